@@ -1,0 +1,76 @@
+# ballplate: `make demo` runs the simulated rig, `make test` the whole suite.
+# Both run `setup` first; setup is idempotent and quiet.
+SHELL := /bin/bash
+.SHELLFLAGS := -eo pipefail -c
+.DEFAULT_GOAL := help
+
+ROOT := $(abspath .)
+VENV := $(ROOT)/.venv
+NATIVE_ROS := $(wildcard /opt/ros/jazzy/setup.bash)
+# On a native Jazzy install the venv must share the system interpreter and see
+# /opt/ros's Python packages; otherwise the ROS wheels go into the venv.
+ifeq ($(NATIVE_ROS),)
+PYTHON ?= python3
+VENV_FLAGS :=
+ROS_REQUIREMENTS := requirements-ros.txt
+else
+PYTHON ?= /usr/bin/python3
+VENV_FLAGS := --system-site-packages
+ROS_REQUIREMENTS :=
+endif
+ENV := source $(ROOT)/env.sh
+VENV_STAMP := $(VENV)/.requirements-stamp
+BUILD_STAMP := ros2_ws/install/.build-stamp
+BUILD_INPUTS := $(wildcard src/*/package.xml src/*/setup.py src/*/setup.cfg config/*.yaml \
+                  src/*/launch/*.launch.py src/*/resource/*)
+
+SCENARIO ?= circle
+CONTROLLER ?= consecutive
+
+.PHONY: help setup build demo test lint bench clean
+
+help:
+	@echo "make demo   - simulated rig tracks the paper's circle; writes runs/<timestamp>/"
+	@echo "make test   - lint + unit + integration tests"
+	@echo "make bench  - benchmarks (results go to docs/benchmarks.md by hand)"
+	@echo "make setup  - venv + colcon build (run automatically by demo/test)"
+
+setup: $(VENV_STAMP) $(BUILD_STAMP)
+
+$(VENV_STAMP): requirements.txt $(ROS_REQUIREMENTS)
+	@echo "setup: creating $(VENV) and installing pinned requirements"
+	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV_FLAGS) $(VENV)
+	@$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check \
+	    $(addprefix -r ,requirements.txt $(ROS_REQUIREMENTS)) 2>&1 \
+	    | grep -v "is ignored: it is neither a file nor a directory" || true
+	@$(VENV)/bin/python -c "import numpy, scipy, yaml, serial, mcap" \
+	    || { echo "setup: the Python dependencies did not install"; exit 1; }
+	@touch $@
+
+# --symlink-install: edits to the Python sources take effect without a rebuild;
+# only a change to package metadata (entry points, data files) needs one.
+$(BUILD_STAMP): $(VENV_STAMP) $(BUILD_INPUTS)
+	@echo "setup: colcon build (log in ros2_ws/log/latest_build)"
+	@$(ENV) && cd ros2_ws && colcon build --symlink-install --base-paths ../src \
+	    > /dev/null 2> build.err || { cat build.err; rm -f build.err; exit 1; }
+	@rm -f ros2_ws/build.err
+	@touch $@
+
+build:
+	@rm -f $(BUILD_STAMP)
+	@$(MAKE) --no-print-directory $(BUILD_STAMP)
+
+demo: setup
+	@$(ENV) && python -m ballplate_bringup.demo --scenario $(SCENARIO) --controller $(CONTROLLER)
+
+lint: setup
+	@$(ENV) && ruff check .
+
+test: setup
+	@$(ENV) && ruff check . && python -m pytest tests
+
+bench: setup
+	@$(ENV) && for b in bench/bench_*.py; do echo "== $$b"; python $$b; done
+
+clean:
+	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log runs

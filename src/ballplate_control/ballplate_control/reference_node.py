@@ -1,0 +1,169 @@
+"""``reference`` node: publishes y_m and ÿ_m every h (DESIGN §3, seed eqs. (2), (31)).
+
+With ``use_sim_time`` it follows ``/clock`` and publishes y_m(t_k) as soon as the
+clock reaches t_k, stamped exactly t_k, with the trajectory's time origin at t = 0;
+on the wall clock it runs a timer at h and the first sample is the origin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+from geometry_msgs.msg import PointStamped, Vector3Stamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from ballplate_control import node_common as nc
+from ballplate_control.trajectories import (
+    REFERENCE_MODELS,
+    TRAJECTORIES,
+    Kinematics,
+    ReferenceConfig,
+    ReferenceGenerator,
+)
+
+_D = ReferenceConfig()
+SPECS = (
+    nc.ParamSpec("trajectory", _D.trajectory, "reference path", choices=TRAJECTORIES),
+    nc.ParamSpec("h", _D.h, "sample period (s)", 1e-4, 1.0),
+    nc.ParamSpec("center", list(_D.center), "centre of circle/figure8/square (m, plate frame)"),
+    nc.ParamSpec("setpoint", list(_D.setpoint), "target of the setpoint trajectory (m)"),
+    nc.ParamSpec("radius", _D.radius, "circle radius (m); seed eq. (31): 0.06", 1e-4, 1.0),
+    nc.ParamSpec("omega", _D.omega, "circle / figure8 angular rate (rad/s)", 1e-3, 50.0),
+    nc.ParamSpec("figure8_half_width", _D.figure8_half_width, "figure8 half width (m)", 1e-4, 1.0),
+    nc.ParamSpec("square_half_side", _D.square_half_side, "square half side (m)", 1e-4, 1.0),
+    nc.ParamSpec(
+        "square_corner_radius", _D.square_corner_radius, "square corner radius (m)", 1e-4, 1.0
+    ),
+    nc.ParamSpec("speed", _D.speed, "square / min_jerk peak path speed (m/s)", 1e-4, 5.0),
+    nc.ParamSpec(
+        "waypoints", list(_D.waypoints), "min_jerk waypoints, flat list x0, y0, x1, y1, … (m)"
+    ),
+    nc.ParamSpec("model", _D.model, "reference model (2)", choices=REFERENCE_MODELS),
+    nc.ParamSpec("model_omega", _D.model_omega, "reference model ω_m (rad/s)", 1e-3, 500.0),
+    nc.ParamSpec("model_zeta", _D.model_zeta, "reference model damping ζ_m", 1e-3, 10.0),
+    nc.ParamSpec(
+        "plate_half_extent", list(_D.plate_half_extent),
+        "usable plate half sizes (x, y) (m); paths must stay inside",
+    ),
+    nc.ParamSpec(
+        "transition_speed", _D.transition_speed,
+        "fastest blend speed when switching paths (m/s)", 1e-4, 5.0,
+    ),
+)
+NAMES = tuple(s.name for s in SPECS)
+_TUPLE_FIELDS = {f.name for f in fields(ReferenceConfig) if f.type.startswith(("Vec2", "tuple"))}
+
+
+def build_config(values: dict) -> ReferenceConfig:
+    """The one validation: proposed parameter values → ReferenceConfig or ValueError."""
+    kwargs = {}
+    for name in NAMES:
+        v = values[name]
+        kwargs[name] = tuple(v) if name in _TUPLE_FIELDS else v
+    return ReferenceConfig(**kwargs)
+
+
+class ReferenceNode(Node):
+    def __init__(self) -> None:
+        super().__init__("reference")
+        try:
+            self._config = build_config(nc.declare(self, SPECS))
+        except ValueError as exc:
+            raise nc.ConfigError(str(exc)) from exc
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._generator = ReferenceGenerator(self._config, time_origin=0.0)
+        # Trajectory time τ is kept relative to an integer-ns origin: t = 0 in sim
+        # time, the first sample on the wall clock.  A float of epoch seconds would
+        # cost 0.2 µs of resolution, i.e. 1e-8 m on the circle.
+        self._origin_ns: int | None = 0 if self._sim_time else None
+        self._pending: ReferenceConfig | None = None
+        self._published = 0
+        self._last_ns: int | None = None
+
+        self._pub = self.create_publisher(PointStamped, nc.REFERENCE, nc.CONTROL_QOS)
+        self._accel_pub = self.create_publisher(Vector3Stamped, nc.REFERENCE_ACCEL, nc.CONTROL_QOS)
+        self._diag_pub = self.create_publisher(
+            nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS
+        )
+        self._timer = None
+        if self._sim_time:
+            # Every /clock tick matters in lockstep, so keep a queue of them.
+            self.create_subscription(ClockMsg, nc.CLOCK, self._on_clock, nc.CONTROL_QOS)
+        else:
+            self._timer = self.create_timer(self._config.h, self._on_timer)
+        # Diagnostics on the steady clock: they keep coming while sim time is paused.
+        self.create_timer(1.0, self._on_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        nc.validated_update(
+            self, lambda: nc.current_values(self, NAMES), build_config, self._accept
+        )
+        self.get_logger().info(
+            f"{self._config.trajectory} reference every {self._config.h * 1e3:.1f} ms "
+            f"({'sim' if self._sim_time else 'wall'} time)"
+        )
+
+    def _accept(self, config: ReferenceConfig) -> None:
+        self._pending = config
+
+    def _on_timer(self) -> None:
+        self._publish(self.get_clock().now().nanoseconds)
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        t_ns = nc.stamp_to_ns(msg.clock)
+        if self._last_ns is not None and t_ns < self._last_ns:
+            # The simulation was restarted: start the trajectory again from t = 0.
+            self.get_logger().warning("/clock jumped back; restarting the reference")
+            self._generator = ReferenceGenerator(self._config, time_origin=0.0)
+            self._last_ns = None
+            self._origin_ns = 0
+        h_ns = round(self._config.h * 1e9)
+        # One sample per h even if /clock ticks faster (1 µs slack for rounding).
+        if self._last_ns is None or t_ns - self._last_ns >= h_ns - 1000:
+            self._publish(t_ns)
+
+    def _publish(self, t_ns: int) -> None:
+        if self._origin_ns is None:
+            self._origin_ns = t_ns
+        t = (t_ns - self._origin_ns) * 1e-9
+        if self._pending is not None:
+            new, self._pending = self._pending, None
+            old_h = self._config.h
+            self._generator.configure(new, t)
+            self._config = new
+            if self._timer is not None and new.h != old_h:
+                self._timer.cancel()
+                self.destroy_timer(self._timer)
+                self._timer = self.create_timer(new.h, self._on_timer)
+        k: Kinematics = self._generator.sample(t)
+        msg = PointStamped()
+        nc.ns_to_stamp(t_ns, msg.header.stamp)
+        msg.header.frame_id = nc.FRAME_ID
+        msg.point.x, msg.point.y = k.position
+        accel = Vector3Stamped()
+        accel.header = msg.header
+        accel.vector.x, accel.vector.y = k.acceleration
+        self._pub.publish(msg)
+        self._accel_pub.publish(accel)
+        self._published += 1
+        self._last_ns = t_ns
+
+    def _on_diagnostics(self) -> None:
+        status = nc.diagnostic_status(
+            self, "reference", nc.OK, f"{self._config.trajectory}, model {self._config.model}",
+            {
+                "samples_published": self._published,
+                "last_stamp_s": "none" if self._last_ns is None else f"{self._last_ns * 1e-9:.3f}",
+                "h_s": self._config.h,
+                "time_source": "sim" if self._sim_time else "wall",
+            },
+        )
+        nc.publish_diagnostics(self, self._diag_pub, [status])
+
+
+def main(args: list[str] | None = None) -> int:
+    return nc.run(ReferenceNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

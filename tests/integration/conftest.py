@@ -1,0 +1,201 @@
+"""Integration harness: real node processes over real DDS.
+
+Nodes are started exactly as ``ros2 run`` would start them: the installed
+executable ``ros2_ws/install/<pkg>/lib/<pkg>/<exe>`` with ``--ros-args``.  Each test
+gets its own ``ROS_DOMAIN_ID`` (and LOCALHOST discovery), so tests never hear each
+other.  The test side is a real rclpy node in the pytest process.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import subprocess
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+ROOT = Path(__file__).resolve().parents[2]
+INSTALL = ROOT / "ros2_ws" / "install"
+CONFIG = ROOT / "config" / "ballplate.yaml"
+STOP_TIMEOUT_S = 5.0
+
+# Domain IDs 1..100; offset by the pid so two suites on one machine rarely meet.
+_domains = itertools.count(os.getpid() % 100)
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if "integration" in str(item.fspath):
+            item.add_marker(pytest.mark.integration)
+
+
+class NodeProcess:
+    """One node process; its output goes to a file shown when the test fails."""
+
+    def __init__(self, pkg: str, exe: str, ros_args: list[str], env: dict, log_dir: Path):
+        self.name = exe
+        self.path = INSTALL / pkg / "lib" / pkg / exe
+        if not self.path.exists():
+            raise FileNotFoundError(f"{self.path} is not installed; run `make setup`")
+        self.log_path = log_dir / f"{exe}-{time.monotonic_ns()}.log"
+        self._log = open(self.log_path, "wb")
+        self.argv = [str(self.path), "--ros-args", *ros_args]
+        self.proc = subprocess.Popen(
+            self.argv, env=env, stdout=self._log, stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+        )
+
+    def output(self) -> str:
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def running(self) -> bool:
+        return self.proc.poll() is None
+
+    def interrupt(self) -> int | None:
+        """SIGINT, as Ctrl-C would; returns the exit code or None if it hung."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        try:
+            return self.proc.wait(timeout=STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            return None
+        finally:
+            self._log.close()
+
+    def kill(self) -> None:
+        self.proc.kill()
+        self.proc.wait()
+
+
+class Graph:
+    """Starts node processes in one isolated ROS domain and stops them cleanly."""
+
+    def __init__(self, domain_id: int, log_dir: Path):
+        self.domain_id = domain_id
+        self.log_dir = log_dir
+        self.env = dict(os.environ)
+        self.env["ROS_DOMAIN_ID"] = str(domain_id)
+        self.env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        self.env["PYTHONUNBUFFERED"] = "1"
+        self.processes: list[NodeProcess] = []
+
+    def start(
+        self,
+        pkg: str,
+        exe: str,
+        *,
+        params_file: Path | None = CONFIG,
+        namespace: str | None = None,
+        params: dict | None = None,
+        extra: list[str] | None = None,
+    ) -> NodeProcess:
+        args: list[str] = []
+        if params_file is not None:
+            args += ["--params-file", str(params_file)]
+        if namespace:
+            args += ["-r", f"__ns:={namespace}"]
+        for k, v in (params or {}).items():
+            args += ["-p", f"{k}:={_yaml_value(v)}"]
+        args += extra or []
+        p = NodeProcess(pkg, exe, args, self.env, self.log_dir)
+        self.processes.append(p)
+        return p
+
+    def stop(self, p: NodeProcess) -> int | None:
+        return p.interrupt()
+
+    def dump(self) -> str:
+        return "\n".join(
+            f"===== {p.name}: {' '.join(p.argv)}\n{p.output()}" for p in self.processes
+        )
+
+
+def _yaml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(_yaml_value(x) for x in v) + "]"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+@pytest.fixture
+def graph(request):
+    """A fresh ROS domain with process management.
+
+    At teardown every process still running gets SIGINT and must exit 0 within
+    5 s without a traceback; the captured output is printed (pytest shows it when
+    the test fails).
+    """
+    domain = 1 + next(_domains) % 100
+    with tempfile.TemporaryDirectory(prefix="ballplate-it-") as d:
+        g = Graph(domain, Path(d))
+        yield g
+        problems = []
+        for p in g.processes:
+            if p.running():
+                code = p.interrupt()
+                if code is None:
+                    problems.append(f"{p.name} did not exit within {STOP_TIMEOUT_S} s of SIGINT")
+                elif code != 0:
+                    problems.append(f"{p.name} exited {code} on SIGINT")
+            if "Traceback" in p.output():
+                problems.append(f"{p.name} printed a traceback")
+        print(g.dump())
+        assert not problems, "; ".join(problems)
+
+
+class TestNode:
+    """The test's own rclpy node in this process, on the graph's domain."""
+
+    def __init__(self, domain_id: int, name: str = "test_probe"):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str = "") -> None:
+        end = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > end:
+                raise AssertionError(f"timed out after {timeout} s waiting for {what or predicate}")
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def call(self, client, request, timeout: float = 10.0):
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise AssertionError(f"service {client.srv_name} not available after {timeout} s")
+        future = client.call_async(request)
+        self.spin_until(future.done, timeout, f"reply from {client.srv_name}")
+        return future.result()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def probe(graph):
+    node = TestNode(graph.domain_id)
+    yield node
+    node.close()
