@@ -11,9 +11,9 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        # The graph description and parameter files live at the repository root (config/)
-        # so README commands and tests use the same files the launch file installs.
-        (f"share/{PACKAGE}/config", sorted(glob("../../config/*.yaml"))),
+        # config/ links to the repository root config/, so README commands, tests and
+        # the installed share/ballplate_bringup/config all read the same files.
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml"))),
         (f"share/{PACKAGE}/launch", sorted(glob("launch/*.launch.py"))),
     ],
     install_requires=["setuptools"],
