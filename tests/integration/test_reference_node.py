@@ -54,10 +54,17 @@ class SimClockDriver:
             t_ns = self.k * H_NS
             msg = Clock()
             nc.ns_to_stamp(t_ns, msg.clock)
-            self.clock_pub.publish(msg)
-            self.probe.spin_until(
-                lambda t=t_ns: t in self.samples, 5.0, f"reference at t={t_ns} ns"
-            )
+            # Like the lockstep plant, offer a tick again until it is answered: the
+            # node's /clock subscription may match a moment after its time source's.
+            for _attempt in range(25):
+                self.clock_pub.publish(msg)
+                try:
+                    self.probe.spin_until(lambda t=t_ns: t in self.samples, 0.2)
+                    break
+                except AssertionError:
+                    continue
+            else:
+                raise AssertionError(f"no reference sample for t = {t_ns} ns within 5 s")
             self.k += 1
 
     def set(self, name: str, value):

@@ -1,69 +1,281 @@
-"""`make demo` (interim): the simulator and controller are not built yet.
+"""`make demo`: the simulated rig tracks a scenario; metrics and a plot come out.
 
-Until they are, the demo starts only what exists, the reference node, as `ros2 run`
-would, listens to it for a few seconds, and reports what it saw.
+Starts the graph of ``config/sim_graph.yaml`` (plant in lockstep, reference,
+controller) as separate processes exactly as ``ros2 run`` would, runs it for
+``--duration`` seconds of simulated time with progress on the terminal, then writes
+``runs/<timestamp>/`` with ``report.json``, ``plot.png`` and each node's log.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
-import signal
-import subprocess
+import random
 import sys
 import time
+from datetime import datetime
 from pathlib import Path
 
+import numpy as np
+import yaml
+
+from ballplate_bringup import metrics as metrics_mod
+from ballplate_bringup.graph import Processes, command, load_graph
+from ballplate_bringup.plots import plot_run
+
 ROOT = Path(__file__).resolve().parents[3]
+DEFAULT_GRAPH = ROOT / "config" / "sim_graph.yaml"
+
+#: Scenario → reference-node parameter overrides (DESIGN §9 scenarios).
+SCENARIOS: dict[str, dict] = {
+    "circle": {"trajectory": "circle"},
+    "figure8": {"trajectory": "figure8"},
+    "square": {"trajectory": "square"},
+    "setpoint": {"trajectory": "setpoint", "setpoint": [0.05, -0.03]},
+    "point_to_point": {"trajectory": "min_jerk"},
+}
+CONTROLLERS = ("consecutive", "pid", "lqr")
+STALL_TIMEOUT_S = 15.0  # no sim-time progress this long (wall) → abort, never hang
+
+
+def _controller_param(params_file: Path, name: str, default):
+    data = yaml.safe_load(params_file.read_text()) or {}
+    for key, section in data.items():
+        if key.rstrip("/").endswith("controller"):
+            return section.get("ros__parameters", {}).get(name, default)
+    return default
+
+
+class _Collector:
+    """The runner's own node: records what the graph publishes, in memory."""
+
+    def __init__(self, domain_id: int):
+        import rclpy
+        from geometry_msgs.msg import PointStamped
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import JointState
+
+        from ballplate_control import node_common as nc
+
+        self._rclpy = rclpy
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node("demo_recorder", context=self.context)
+        self.meas: list[tuple[int, float, float]] = []
+        self.ref: list[tuple[int, float, float]] = []
+        self.cmd: list[tuple[int, float, float]] = []
+        self.clock_ns = 0
+        self.first_clock_wall: float | None = None
+        self.last_clock_wall: float | None = None
+        ns = nc.stamp_to_ns
+
+        def point(store):
+            return lambda m: store.append((ns(m.header.stamp), m.point.x, m.point.y))
+
+        def on_cmd(m):
+            if len(m.position) >= 2:
+                self.cmd.append((ns(m.header.stamp), m.position[0], m.position[1]))
+
+        def on_clock(m):
+            now = time.monotonic()
+            if self.first_clock_wall is None:
+                self.first_clock_wall = now
+            self.last_clock_wall = now
+            self.clock_ns = ns(m.clock)
+
+        n = self.node
+        n.create_subscription(PointStamped, nc.BALL_POSITION, point(self.meas), nc.CONTROL_QOS)
+        n.create_subscription(PointStamped, nc.REFERENCE, point(self.ref), nc.CONTROL_QOS)
+        n.create_subscription(JointState, nc.SERVO_COMMAND, on_cmd, nc.CONTROL_QOS)
+        n.create_subscription(Clock, nc.CLOCK, on_clock, nc.CONTROL_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(n)
+
+    def spin_once(self, timeout: float) -> None:
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+
+
+def _series(rec: _Collector, h: float, duration: float, u_limit: float) -> metrics_mod.RunSeries:
+    def arr(rows):
+        rows = sorted(set(rows))
+        if not rows:
+            return np.zeros(0), np.zeros((0, 2))
+        a = np.array(rows, dtype=float)
+        return a[:, 0] * 1e-9, a[:, 1:3]
+
+    tm, y = arr(rec.meas)
+    tr, ym = arr(rec.ref)
+    tc, u = arr(rec.cmd)
+    return metrics_mod.RunSeries(tm, y, tr, ym, tc, u, h, duration, u_limit)
+
+
+def _progress(sim_s: float, total: float, speed: float, tty: bool) -> None:
+    bar = int(30 * min(sim_s / total, 1.0))
+    line = (f"  sim {sim_s:5.1f} / {total:.0f} s  [{'#' * bar}{'.' * (30 - bar)}]  "
+            f"{speed:5.1f}× real time")
+    if tty:
+        print("\r" + line, end="", flush=True)
+    else:
+        print(line, flush=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    graph = load_graph(args.graph)
+    params_file = graph.params_file
+    h = 0.02
+    u_limit = float(_controller_param(params_file, "u_limit_rad", 0.35))
+    domain = args.domain_id
+    if domain is None:
+        env_domain = os.environ.get("ROS_DOMAIN_ID", "")
+        domain = int(env_domain) if env_domain.isdigit() else random.randint(1, 100)
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    out = Path(args.out) / f"{stamp}-{args.scenario}-{args.controller}"
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    overrides = {
+        "reference": SCENARIOS[args.scenario],
+        "controller": {"algorithm": args.controller},
+        "plant": {"seed": args.seed},
+    }
+    print(f"ballplate demo: {args.scenario} with the {args.controller} controller, "
+          f"{args.duration:.0f} s of sim time (ROS_DOMAIN_ID={domain})")
+    rec = _Collector(domain)
+    procs = Processes()
+    logs = []
+    t_wall0 = time.monotonic()
+    interrupted = False
+    failure = None
+    try:
+        for spec in graph.nodes:
+            log = open(out / "logs" / f"{spec.executable}.log", "wb")
+            logs.append(log)
+            argv = command(spec, params_file, overrides.get(spec.executable))
+            procs.start(spec.executable, argv, env, log)
+        tty = sys.stdout.isatty()
+        last_print, last_progress_ns, last_progress_wall = 0.0, -1, time.monotonic()
+        total_ns = int(args.duration * 1e9)
+        while rec.clock_ns < total_ns:
+            rec.spin_once(0.02)
+            now = time.monotonic()
+            if rec.clock_ns != last_progress_ns:
+                last_progress_ns, last_progress_wall = rec.clock_ns, now
+            elif now - last_progress_wall > STALL_TIMEOUT_S:
+                failure = f"simulated time stopped at {rec.clock_ns * 1e-9:.2f} s"
+                break
+            dead = procs.dead()
+            if dead:
+                failure = ", ".join(f"{n} exited with code {c}" for n, c in dead)
+                break
+            if now - last_print > (0.5 if tty else 5.0) and rec.first_clock_wall is not None:
+                elapsed = max(now - rec.first_clock_wall, 1e-9)
+                _progress(rec.clock_ns * 1e-9, args.duration, rec.clock_ns * 1e-9 / elapsed, tty)
+                last_print = now
+        # Collect what is still in flight for the last sample.
+        end = time.monotonic() + 0.3
+        while time.monotonic() < end:
+            rec.spin_once(0.02)
+    except KeyboardInterrupt:
+        interrupted = True
+        print("\ninterrupted: stopping the graph and saving what was recorded")
+    finally:
+        codes = procs.stop()
+        for log in logs:
+            log.close()
+    wall = time.monotonic() - t_wall0
+    sim_s = rec.clock_ns * 1e-9
+    if rec.first_clock_wall is not None and rec.last_clock_wall is not None:
+        speedup = sim_s / max(rec.last_clock_wall - rec.first_clock_wall, 1e-9)
+    else:
+        speedup = 0.0
+    print()
+    if failure:
+        print(f"demo failed: {failure}; node logs are in {out / 'logs'}", file=sys.stderr)
+        for name, _code in procs.dead():
+            tail = (out / "logs" / f"{name}.log").read_text(errors="replace")[-2000:]
+            print(f"----- {name}.log (end)\n{tail}", file=sys.stderr)
+    series = _series(rec, h, min(sim_s, args.duration), u_limit)
+    try:
+        m = metrics_mod.compute(series, transient_s=args.transient)
+    except ValueError as exc:
+        rec.close()
+        print(f"no metrics: {exc}", file=sys.stderr)
+        return 1
+    rec.close()
+    report = {
+        "scenario": args.scenario,
+        "controller": args.controller,
+        "duration_s": round(min(sim_s, args.duration), 6),
+        "transient_s": args.transient,
+        **m.as_dict(),
+        "sim_speedup": speedup,
+        "wall_time_s": wall,
+        "seed": args.seed,
+        "ros_domain_id": domain,
+        "interrupted": interrupted,
+        "failure": failure,
+        "exit_codes": codes,
+        "source": "live subscription in the runner",
+    }
+    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    plot_run(series, m, f"{args.scenario} — {args.controller} controller (simulated rig)",
+             out / "plot.png")
+    _summary(report, out)
+    bad_exit = {n: c for n, c in codes.items() if c not in (0, None) or c is None}
+    if bad_exit and not failure:
+        print(f"warning: node exit codes {bad_exit}", file=sys.stderr)
+    return 1 if failure else (130 if interrupted else 0)
+
+
+def _summary(r: dict, out: Path) -> None:
+    def f(v, unit="", fmt="{:.2f}"):
+        if v is None or (isinstance(v, float) and math.isnan(v)):
+            return "n/a"
+        return fmt.format(v) + unit
+
+    print(f"  scenario            {r['scenario']}  ({r['controller']} controller)")
+    print(f"  sim time            {f(r['duration_s'], ' s', '{:.1f}')}  "
+          f"(metrics after {r['transient_s']:.0f} s)")
+    print(f"  RMS error           {f(r['rms_error_mm'], ' mm')}   "
+          f"(x {f(r['rms_error_mm_x'], ' mm')}, y {f(r['rms_error_mm_y'], ' mm')})")
+    print(f"  max error           {f(r['max_error_mm'], ' mm')}")
+    print(f"  saturation          {f(r['saturation_share'] * 100, ' %', '{:.1f}')}")
+    print(f"  lost contact        {f(r['lost_contact_s'], ' s')}")
+    print(f"  sim speed-up        {f(r['sim_speedup'], '× real time', '{:.1f}')}")
+    print(f"results: {out}")
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--scenario", default="circle")
-    parser.add_argument("--controller", default="consecutive")
-    parser.add_argument("--seconds", type=float, default=3.0)
+    parser = argparse.ArgumentParser(prog="ballplate-demo", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenario", default="circle", choices=sorted(SCENARIOS))
+    parser.add_argument("--controller", default="consecutive", choices=CONTROLLERS)
+    parser.add_argument("--duration", type=float, default=30.0, help="sim seconds (default 30)")
+    parser.add_argument("--transient", type=float, default=5.0,
+                        help="seconds excluded from the metrics (default 5)")
+    parser.add_argument("--seed", type=int, default=1, help="plant noise seed")
+    parser.add_argument("--graph", type=Path, default=DEFAULT_GRAPH)
+    parser.add_argument("--out", type=Path, default=ROOT / "runs")
+    parser.add_argument("--domain-id", type=int, default=None,
+                        help="ROS_DOMAIN_ID for the graph (default: $ROS_DOMAIN_ID, else random)")
     args = parser.parse_args(argv)
-    print("ballplate demo: the simulated plant and the controller are not built yet;")
-    print("running only the reference generator (trajectory: %s)." % args.scenario)
-
-    import rclpy
-    from geometry_msgs.msg import PointStamped
-    from rclpy.node import Node
-
-    from ballplate_control import node_common as nc
-
-    exe = ROOT / "ros2_ws/install/ballplate_control/lib/ballplate_control/reference"
-    proc = subprocess.Popen(
-        [str(exe), "--ros-args", "--params-file", str(ROOT / "config/ballplate.yaml"),
-         "-p", f"trajectory:={args.scenario}"],
-        env=dict(os.environ, ROS_DOMAIN_ID=str(90 + os.getpid() % 10)),
-    )
-    rclpy.init(domain_id=90 + os.getpid() % 10)
-    node = Node("demo_listener")
-    points: list[tuple[float, float]] = []
-    node.create_subscription(
-        PointStamped, nc.REFERENCE, lambda m: points.append((m.point.x, m.point.y)),
-        nc.CONTROL_QOS,
-    )
+    if not args.duration > args.transient >= 0:
+        parser.error("--duration must be longer than --transient, which must be ≥ 0")
     try:
-        end = time.monotonic() + args.seconds
-        while time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=5)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    if not points:
-        print("no reference samples received", file=sys.stderr)
-        return 1
-    radius = sum(math.hypot(*p) for p in points) / len(points)
-    print(f"received {len(points)} reference samples; mean distance from centre "
-          f"{radius * 1e3:.2f} mm")
-    return 0
+        return run(args)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"demo: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

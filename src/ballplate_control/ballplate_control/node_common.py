@@ -17,6 +17,7 @@ QoS, chosen on purpose (see docs/interfaces.md):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import sys
@@ -112,6 +113,35 @@ class ParamSpec:
             else:
                 d.additional_constraints = f"each element in [{lo}, {hi}]"
         return d
+
+
+def dataclass_specs(
+    cls, descriptions: dict[str, str], prefix: str = "", read_only: bool = False
+) -> tuple[ParamSpec, ...]:
+    """One ParamSpec per field of a validated parameter dataclass.
+
+    Defaults come from the dataclass itself, so the model's defaults and the node's
+    cannot drift apart; tuples become ROS arrays.  Every field needs a description.
+    """
+    default = cls()
+    specs = []
+    for f in dataclasses.fields(cls):
+        value = getattr(default, f.name)
+        if isinstance(value, tuple):
+            value = [float(v) if isinstance(v, (int, float)) else v for v in value]
+        specs.append(
+            ParamSpec(prefix + f.name, value, descriptions[f.name], read_only=read_only)
+        )
+    return tuple(specs)
+
+
+def dataclass_values(cls, values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """The constructor arguments of ``cls`` from parameter values (arrays → tuples)."""
+    out = {}
+    for f in dataclasses.fields(cls):
+        v = values[prefix + f.name]
+        out[f.name] = tuple(v) if isinstance(v, (list, tuple)) or hasattr(v, "tolist") else v
+    return out
 
 
 def declare(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:

@@ -118,8 +118,10 @@ class ReferenceNode(Node):
             self._last_ns = None
             self._origin_ns = 0
         h_ns = round(self._config.h * 1e9)
-        # One sample per h even if /clock ticks faster (1 µs slack for rounding).
-        if self._last_ns is None or t_ns - self._last_ns >= h_ns - 1000:
+        # One sample per h even if /clock ticks faster (1 µs slack for rounding).  A
+        # repeated tick (the lockstep plant re-offering t_0 while the graph connects)
+        # gets the same sample again, so a subscriber that was late still gets it.
+        if self._last_ns is None or t_ns == self._last_ns or t_ns - self._last_ns >= h_ns - 1000:
             self._publish(t_ns)
 
     def _publish(self, t_ns: int) -> None:

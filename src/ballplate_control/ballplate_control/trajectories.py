@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-Vec2 = tuple[float, float]
+from ballplate_control.validation import Vec2, finite, positive, vec2
 
 TRAJECTORIES = ("setpoint", "circle", "figure8", "square", "min_jerk")
 REFERENCE_MODELS = ("none", "second_order")
@@ -278,27 +278,6 @@ class MinimumJerk(Trajectory):
 # ------------------------------------------------------------------ configuration
 
 
-def _finite(name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} = {value} is not a finite number")
-    return value
-
-
-def _positive(name: str, value: float) -> float:
-    value = _finite(name, value)
-    if value <= 0.0:
-        raise ValueError(f"{name} = {value} must be > 0")
-    return value
-
-
-def _vec2(name: str, values) -> Vec2:
-    values = list(values)
-    if len(values) != 2:
-        raise ValueError(f"{name} must have 2 elements (x, y), got {len(values)}")
-    return (_finite(f"{name}[0]", values[0]), _finite(f"{name}[1]", values[1]))
-
-
 @dataclass(frozen=True)
 class ReferenceConfig:
     """Everything the reference generator needs, validated on construction.
@@ -334,23 +313,23 @@ class ReferenceConfig:
             raise ValueError(
                 f"model '{self.model}' is unknown; choose one of {', '.join(REFERENCE_MODELS)}"
             )
-        _positive("h", self.h)
+        positive("h", self.h)
         for name in ("center", "setpoint", "plate_half_extent"):
-            object.__setattr__(self, name, _vec2(name, getattr(self, name)))
+            object.__setattr__(self, name, vec2(name, getattr(self, name)))
         for name in (
             "radius", "omega", "figure8_half_width", "square_half_side", "speed",
             "model_omega", "model_zeta", "transition_speed",
         ):
-            object.__setattr__(self, name, _positive(name, getattr(self, name)))
-        _positive("plate_half_extent[0]", self.plate_half_extent[0])
-        _positive("plate_half_extent[1]", self.plate_half_extent[1])
-        rc = _positive("square_corner_radius", self.square_corner_radius)
+            object.__setattr__(self, name, positive(name, getattr(self, name)))
+        positive("plate_half_extent[0]", self.plate_half_extent[0])
+        positive("plate_half_extent[1]", self.plate_half_extent[1])
+        rc = positive("square_corner_radius", self.square_corner_radius)
         if rc > self.square_half_side:
             raise ValueError(
                 f"square_corner_radius = {rc} must not exceed square_half_side = "
                 f"{self.square_half_side}"
             )
-        wp = tuple(_finite(f"waypoints[{i}]", v) for i, v in enumerate(self.waypoints))
+        wp = tuple(finite(f"waypoints[{i}]", v) for i, v in enumerate(self.waypoints))
         if len(wp) < 2 or len(wp) % 2:
             raise ValueError(
                 f"waypoints must be a flat list x0, y0, x1, y1, …; got {len(wp)} numbers"

@@ -1,0 +1,92 @@
+"""Tracking metrics of a run (DESIGN §9), from time series; pure numpy, no ROS.
+
+The same functions serve the demo, the benchmarks and the tests.  Errors are
+e = y − y_m with the reference interpolated at each measurement stamp (in lockstep
+the stamps coincide exactly, so nothing is interpolated).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RunSeries:
+    """Time series of one run (s, m, rad), each sorted by time."""
+
+    t_meas: np.ndarray       # (n,) measurement stamps
+    y: np.ndarray            # (n, 2) measured ball position
+    t_ref: np.ndarray        # (m,) reference stamps
+    y_m: np.ndarray          # (m, 2) reference
+    t_cmd: np.ndarray        # (k,) command stamps
+    u: np.ndarray            # (k, 2) servo commands
+    h: float                 # sample period
+    duration_s: float        # sim time covered by the run
+    u_limit_rad: float       # servo command limit, for the saturation share
+
+    def errors(self) -> np.ndarray:
+        """(n, 2) e = y − y_m at the measurement stamps."""
+        ref = np.column_stack([np.interp(self.t_meas, self.t_ref, self.y_m[:, i]) for i in (0, 1)])
+        return self.y - ref
+
+
+@dataclass(frozen=True)
+class Metrics:
+    rms_error_mm: float
+    max_error_mm: float
+    rms_error_mm_x: float
+    rms_error_mm_y: float
+    settling_time_s: float | None
+    control_effort_rms_rad: float
+    saturation_share: float
+    lost_contact_s: float
+    samples: int
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def settling_time(t: np.ndarray, err_norm: np.ndarray, band: float) -> float | None:
+    """First time after which |e| stays within ``band`` for good (None if never)."""
+    outside = np.nonzero(err_norm > band)[0]
+    if outside.size == 0:
+        return float(t[0]) if t.size else None
+    last = outside[-1]
+    return None if last + 1 >= t.size else float(t[last + 1])
+
+
+def compute(series: RunSeries, transient_s: float = 5.0, settle_band_m: float = 0.005) -> Metrics:
+    """Metrics after the transient T (DESIGN §9); raises ValueError without data."""
+    if series.t_meas.size == 0 or series.t_ref.size == 0:
+        raise ValueError("no measurements or no reference samples were recorded")
+    e = series.errors()
+    norm = np.hypot(e[:, 0], e[:, 1])
+    keep = series.t_meas >= transient_s
+    if not keep.any():
+        raise ValueError(f"the run ended before the transient of {transient_s} s was over")
+    ek, nk = e[keep], norm[keep]
+    cmd_keep = series.t_cmd >= transient_s
+    uk = series.u[cmd_keep] if cmd_keep.any() else series.u
+    saturated = np.any(np.abs(uk) >= series.u_limit_rad * (1 - 1e-9), axis=1)
+    return Metrics(
+        rms_error_mm=float(np.sqrt(np.mean(nk**2)) * 1e3),
+        max_error_mm=float(nk.max() * 1e3),
+        rms_error_mm_x=float(np.sqrt(np.mean(ek[:, 0] ** 2)) * 1e3),
+        rms_error_mm_y=float(np.sqrt(np.mean(ek[:, 1] ** 2)) * 1e3),
+        settling_time_s=settling_time(series.t_meas, norm, settle_band_m),
+        control_effort_rms_rad=float(np.sqrt(np.mean(uk**2))) if uk.size else 0.0,
+        saturation_share=float(saturated.mean()) if saturated.size else 0.0,
+        lost_contact_s=lost_contact(series.t_meas, series.h, series.duration_s),
+        samples=int(series.t_meas.size),
+    )
+
+
+def lost_contact(t_meas: np.ndarray, h: float, duration_s: float) -> float:
+    """Sim time without a measurement: the gaps beyond one sample period, to the end."""
+    if t_meas.size == 0:
+        return float(duration_s)
+    edges = np.concatenate([[0.0], t_meas, [duration_s]])
+    gaps = np.diff(edges) - h
+    return float(np.sum(gaps[gaps > 0.5 * h]))
