@@ -6,6 +6,9 @@ import itertools
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from ballplate_control.trajectories import (
     TRAJECTORIES,
     MinimumJerk,
@@ -14,8 +17,6 @@ from ballplate_control.trajectories import (
     SecondOrderModel,
     step_overshoot,
 )
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 
 def _sweep(traj, duration: float, dt: float = 1e-3):
