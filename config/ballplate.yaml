@@ -20,3 +20,33 @@
     model_zeta: 0.9             # ζ_m
     plate_half_extent: [0.15, 0.115]
     transition_speed: 0.05      # (m/s)
+
+/**/plant:
+  ros__parameters:
+    mode: lockstep              # lockstep (publishes /clock) | realtime
+    h: 0.02                     # sample period (s)
+    seed: 1                     # touch-screen noise seed
+    initial_position: [0.0, 0.0]
+    lockstep_command_timeout_s: 0.25
+    lockstep_subscribers: 1      # ball/position subscribers to wait for before t_0
+    lockstep_start_timeout_s: 30.0
+    markers_rate_hz: 10.0
+    fidelity: full              # full | linear
+    ball: solid                 # solid | hollow
+    # Every other physical parameter (ball, plate, linkage, servo, screen) has the
+    # defaults of ballplate_sim.plant.PlantParams / touchscreen.TouchScreenParams;
+    # `ros2 param describe /plant <name>` lists them with units.
+
+/**/controller:
+  ros__parameters:
+    algorithm: consecutive      # consecutive | pid | lqr (switchable live)
+    reference_sync: auto        # exact with use_sim_time, latest otherwise
+    sync_timeout_s: 0.05
+    h: 0.02
+    direction: [-1, -1]         # +θ tilts the plate so the ball accelerates to −x / −y
+    u_limit_rad: 0.35
+    lost_timeout_s: 0.2
+    feedforward: false          # the paper's law as published
+    # Per-axis gains of each law: <algorithm>.<x|y>.<name>; defaults come from the
+    # pure modules (see docs/tuning.md), e.g.
+    # consecutive.x.sigma: 20.0

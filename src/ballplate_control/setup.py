@@ -20,6 +20,7 @@ setup(
     entry_points={
         "console_scripts": [
             "reference = ballplate_control.reference_node:main",
+            "controller = ballplate_control.controller_node:main",
         ],
     },
 )

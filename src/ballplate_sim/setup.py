@@ -19,6 +19,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "plant = ballplate_sim.plant_node:main",
         ],
     },
 )

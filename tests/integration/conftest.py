@@ -114,6 +114,10 @@ class Graph:
         self.processes.append(p)
         return p
 
+    def spare_domain(self, i: int) -> int:
+        """Another domain for a second graph in the same test, kept to 101..200."""
+        return 101 + (self.domain_id + 37 * i) % 100
+
     def stop(self, p: NodeProcess) -> int | None:
         return p.interrupt()
 

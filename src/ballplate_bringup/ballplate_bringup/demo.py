@@ -19,11 +19,12 @@ from datetime import datetime
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from ballplate_bringup import metrics as metrics_mod
 from ballplate_bringup.graph import Processes, command, load_graph
 from ballplate_bringup.plots import plot_run
+from ballplate_control import params as params_mod
+from ballplate_control.algorithms import SPECS as CONTROLLER_SPECS
 
 ROOT = Path(__file__).resolve().parents[3]
 DEFAULT_GRAPH = ROOT / "config" / "sim_graph.yaml"
@@ -40,14 +41,6 @@ CONTROLLERS = ("consecutive", "pid", "lqr")
 STALL_TIMEOUT_S = 15.0  # no sim-time progress this long (wall) → abort, never hang
 
 
-def _controller_param(params_file: Path, name: str, default):
-    data = yaml.safe_load(params_file.read_text()) or {}
-    for key, section in data.items():
-        if key.rstrip("/").endswith("controller"):
-            return section.get("ros__parameters", {}).get(name, default)
-    return default
-
-
 class _Collector:
     """The runner's own node: records what the graph publishes, in memory."""
 
@@ -57,7 +50,6 @@ class _Collector:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
-        from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
 
         from ballplate_control import node_common as nc
@@ -77,24 +69,36 @@ class _Collector:
         def point(store):
             return lambda m: store.append((ns(m.header.stamp), m.point.x, m.point.y))
 
-        def on_cmd(m):
-            if len(m.position) >= 2:
-                self.cmd.append((ns(m.header.stamp), m.position[0], m.position[1]))
-
-        def on_clock(m):
+        def on_measurement(m):
+            # Progress follows the measurement stamps (t_k in lockstep): one callback
+            # fewer per step than listening to /clock as well.
             now = time.monotonic()
             if self.first_clock_wall is None:
                 self.first_clock_wall = now
             self.last_clock_wall = now
-            self.clock_ns = ns(m.clock)
+            t = ns(m.header.stamp)
+            self.meas.append((t, m.point.x, m.point.y))
+            self.clock_ns = max(self.clock_ns, t)
+
+        def on_cmd(m):
+            if len(m.position) >= 2:
+                self.cmd.append((ns(m.header.stamp), m.position[0], m.position[1]))
 
         n = self.node
-        n.create_subscription(PointStamped, nc.BALL_POSITION, point(self.meas), nc.CONTROL_QOS)
+        n.create_subscription(PointStamped, nc.BALL_POSITION, on_measurement, nc.CONTROL_QOS)
         n.create_subscription(PointStamped, nc.REFERENCE, point(self.ref), nc.CONTROL_QOS)
         n.create_subscription(JointState, nc.SERVO_COMMAND, on_cmd, nc.CONTROL_QOS)
-        n.create_subscription(Clock, nc.CLOCK, on_clock, nc.CONTROL_QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(n)
+
+    def wait_for_publishers(self, topics, procs: Processes, timeout_s: float = 30.0) -> None:
+        end = time.monotonic() + timeout_s
+        while not all(self.node.count_publishers(t) > 0 for t in topics):
+            if procs.dead():
+                return  # reported by the main loop
+            if time.monotonic() > end:
+                raise ValueError(f"no publisher on {', '.join(topics)} after {timeout_s} s")
+            self.spin_once(0.05)
 
     def spin_once(self, timeout: float) -> None:
         self.executor.spin_once(timeout_sec=timeout)
@@ -106,8 +110,11 @@ class _Collector:
 
 
 def _series(rec: _Collector, h: float, duration: float, u_limit: float) -> metrics_mod.RunSeries:
+    end_ns = round(duration * 1e9)
+
     def arr(rows):
-        rows = sorted(set(rows))
+        # Only what lies inside the run: the graph goes on a little while it stops.
+        rows = sorted({r for r in rows if r[0] <= end_ns})
         if not rows:
             return np.zeros(0), np.zeros((0, 2))
         a = np.array(rows, dtype=float)
@@ -133,7 +140,10 @@ def run(args: argparse.Namespace) -> int:
     graph = load_graph(args.graph)
     params_file = graph.params_file
     h = 0.02
-    u_limit = float(_controller_param(params_file, "u_limit_rad", 0.35))
+    controller_values = params_mod.values_from_file(
+        CONTROLLER_SPECS, params_file, "controller", {"algorithm": args.controller}
+    )
+    u_limit = float(controller_values["u_limit_rad"])
     domain = args.domain_id
     if domain is None:
         env_domain = os.environ.get("ROS_DOMAIN_ID", "")
@@ -146,7 +156,8 @@ def run(args: argparse.Namespace) -> int:
     overrides = {
         "reference": SCENARIOS[args.scenario],
         "controller": {"algorithm": args.controller},
-        "plant": {"seed": args.seed},
+        # Controller + this runner's recorder must both hear t_0.
+        "plant": {"seed": args.seed, "lockstep_subscribers": 2},
     }
     print(f"ballplate demo: {args.scenario} with the {args.controller} controller, "
           f"{args.duration:.0f} s of sim time (ROS_DOMAIN_ID={domain})")
@@ -157,11 +168,21 @@ def run(args: argparse.Namespace) -> int:
     interrupted = False
     failure = None
     try:
-        for spec in graph.nodes:
+        def start(spec):
             log = open(out / "logs" / f"{spec.executable}.log", "wb")
             logs.append(log)
             argv = command(spec, params_file, overrides.get(spec.executable))
             procs.start(spec.executable, argv, env, log)
+
+        # The clock owner starts last, once this recorder hears the other nodes:
+        # discovery can take seconds, and what it missed before t_0 would be lost.
+        plants = [n for n in graph.nodes if n.executable == "plant"]
+        for spec in graph.nodes:
+            if spec not in plants:
+                start(spec)
+        rec.wait_for_publishers(("reference", "servo/command"), procs)
+        for spec in plants:
+            start(spec)
         tty = sys.stdout.isatty()
         last_print, last_progress_ns, last_progress_wall = 0.0, -1, time.monotonic()
         total_ns = int(args.duration * 1e9)
@@ -228,6 +249,9 @@ def run(args: argparse.Namespace) -> int:
         "source": "live subscription in the runner",
     }
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    # The raw series too, so nothing the run saw is lost with the plot.
+    np.savez(out / "series.npz", t_meas=series.t_meas, y=series.y, t_ref=series.t_ref,
+             y_m=series.y_m, t_cmd=series.t_cmd, u=series.u)
     plot_run(series, m, f"{args.scenario} — {args.controller} controller (simulated rig)",
              out / "plot.png")
     _summary(report, out)
@@ -269,6 +293,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--domain-id", type=int, default=None,
                         help="ROS_DOMAIN_ID for the graph (default: $ROS_DOMAIN_ID, else random)")
     args = parser.parse_args(argv)
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        parser.error("--domain-id must be in 0..232 (DDS port range)")
     if not args.duration > args.transient >= 0:
         parser.error("--duration must be longer than --transient, which must be ≥ 0")
     try:

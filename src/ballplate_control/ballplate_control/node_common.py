@@ -17,12 +17,10 @@ QoS, chosen on purpose (see docs/interfaces.md):
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import sys
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
 from typing import Any
 
 import rclpy
@@ -36,6 +34,12 @@ from rcl_interfaces.msg import (
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ballplate_control.params import (  # noqa: F401 (re-exported for the nodes)
+    ParamSpec,
+    dataclass_specs,
+    dataclass_values,
+)
 
 FRAME_ID = "plate"
 
@@ -81,74 +85,34 @@ def ns_to_stamp(t_ns: int, stamp) -> None:
 # ------------------------------------------------------------------ parameters
 
 
-@dataclass(frozen=True)
-class ParamSpec:
-    """One declared parameter: default, description and the range ROS tools show."""
-
-    name: str
-    default: Any
-    description: str
-    min_value: float | None = None
-    max_value: float | None = None
-    read_only: bool = False
-    choices: tuple[str, ...] = ()
-
-    def descriptor(self) -> ParameterDescriptor:
-        d = ParameterDescriptor(
-            name=self.name, description=self.description, read_only=self.read_only
-        )
-        if self.choices:
-            d.additional_constraints = "one of: " + ", ".join(self.choices)
-        if self.min_value is not None or self.max_value is not None:
-            lo = -math.inf if self.min_value is None else self.min_value
-            hi = math.inf if self.max_value is None else self.max_value
-            if isinstance(self.default, bool):
-                pass
-            elif isinstance(self.default, int):
-                d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
-            elif isinstance(self.default, float):
-                d.floating_point_range = [
-                    FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)
-                ]
-            else:
-                d.additional_constraints = f"each element in [{lo}, {hi}]"
-        return d
-
-
-def dataclass_specs(
-    cls, descriptions: dict[str, str], prefix: str = "", read_only: bool = False
-) -> tuple[ParamSpec, ...]:
-    """One ParamSpec per field of a validated parameter dataclass.
-
-    Defaults come from the dataclass itself, so the model's defaults and the node's
-    cannot drift apart; tuples become ROS arrays.  Every field needs a description.
-    """
-    default = cls()
-    specs = []
-    for f in dataclasses.fields(cls):
-        value = getattr(default, f.name)
-        if isinstance(value, tuple):
-            value = [float(v) if isinstance(v, (int, float)) else v for v in value]
-        specs.append(
-            ParamSpec(prefix + f.name, value, descriptions[f.name], read_only=read_only)
-        )
-    return tuple(specs)
-
-
-def dataclass_values(cls, values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """The constructor arguments of ``cls`` from parameter values (arrays → tuples)."""
-    out = {}
-    for f in dataclasses.fields(cls):
-        v = values[prefix + f.name]
-        out[f.name] = tuple(v) if isinstance(v, (list, tuple)) or hasattr(v, "tolist") else v
-    return out
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """The ParameterDescriptor `ros2 param describe` shows for a spec."""
+    d = ParameterDescriptor(
+        name=spec.name, description=spec.description, read_only=spec.read_only
+    )
+    if spec.choices:
+        d.additional_constraints = "one of: " + ", ".join(spec.choices)
+    if spec.min_value is not None or spec.max_value is not None:
+        lo = -math.inf if spec.min_value is None else spec.min_value
+        hi = math.inf if spec.max_value is None else spec.max_value
+        if isinstance(spec.default, bool):
+            pass
+        elif isinstance(spec.default, int):
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
+        elif isinstance(spec.default, float):
+            d.floating_point_range = [
+                FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)
+            ]
+        else:
+            d.additional_constraints = f"each element in [{lo}, {hi}]"
+    return d
 
 
 def declare(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
     """Declare every spec on ``node``; return the values in force (overrides applied)."""
     values = {}
     for spec in specs:
-        param = node.declare_parameter(spec.name, spec.default, spec.descriptor())
+        param = node.declare_parameter(spec.name, spec.default, descriptor(spec))
         values[spec.name] = param.value
     return values
 

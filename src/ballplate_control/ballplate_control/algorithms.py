@@ -1,0 +1,161 @@
+"""The control laws the controller node can run, behind one interface (pure Python).
+
+Each entry maps an ``algorithm`` name to its validated per-axis parameter dataclass
+and its two-axis controller class (:class:`ballplate_control.compensator.PlateController`).
+Fields every law shares (sample time, direction, servo limit …) are set once at the
+node's top level; the rest are per law and per axis.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from ballplate_control.baselines import LQRController, LQRParams, PIDController, PIDParams
+from ballplate_control.compensator import CompensatorParams, ConsecutiveCompensator
+from ballplate_control.params import ParamSpec
+
+ALGORITHMS: dict[str, tuple[type, type]] = {
+    "consecutive": (CompensatorParams, ConsecutiveCompensator),
+    "pid": (PIDParams, PIDController),
+    "lqr": (LQRParams, LQRController),
+}
+
+_SHARED_CANDIDATES = ("h", "direction", "u_limit_rad", "lost_timeout_s", "feedforward", "b_hat")
+#: Fields present in every law's parameters: one top-level parameter each.
+COMMON_FIELDS = tuple(
+    name for name in _SHARED_CANDIDATES
+    if all(name in {f.name for f in dataclasses.fields(p)} for p, _ in ALGORITHMS.values())
+)
+
+FIELD_DESCRIPTIONS = {
+    # shared
+    "h": "sample period of the discrete law (s)",
+    "direction": "θ = direction·u (±1): −1 when +θ accelerates the ball towards −x",
+    "u_limit_rad": "servo arm angle command limit, symmetric (rad)",
+    "lost_timeout_s": "no measurement this long → level the plate and hold (s)",
+    "feedforward": "add u_ff = ÿ_m / b̂ (off reproduces the paper's law)",
+    "b_hat": "nominal ball acceleration per servo angle (m/s² per rad)",
+    # consecutive compensator (seed §II)
+    "rho": "design relative degree ρ ∈ {2, 3, 4}",
+    "sigma": "observer speed σ (1/s), eq. (5); σ > α + β",
+    "kappa": "gain κ = α + β (rad/m), eq. (12)",
+    "c": "observer polynomial (c_1 … c_{ρ−1}), Hurwitz, ascending",
+    "d": "D(λ) coefficients (d_0 … d_{ρ−1}), Hurwitz, ascending",
+    "discretization": "observer (10): euler (paper) | zoh (exact)",
+    # PID baseline
+    "kp": "proportional gain (rad/m)",
+    "ki": "integral gain (rad/(m·s))",
+    "kd": "derivative gain (rad·s/m)",
+    "tf_s": "derivative filter time constant (s)",
+    "anti_windup": "conditional | back_calculation",
+    "tt_s": "back-calculation tracking time (s)",
+    # LQR + observer baseline
+    "q_pos": "LQR weight on e² (1/m²)",
+    "q_vel": "LQR weight on ė² (s²/m²)",
+    "r_u": "LQR weight on θ² (1/rad²)",
+    "servo_tau_s": "servo lag time constant in the design model (s); 0 = none",
+    "accel_noise": "Kalman: acceleration disturbance std per sample (m/s²)",
+    "servo_noise_rad": "Kalman: servo-state noise std (rad)",
+    "meas_noise_m": "Kalman: measurement noise std (m)",
+}
+
+
+# ------------------------------------------------- the controller node's parameters
+
+AXES = ("x", "y")
+SYNC_MODES = ("auto", "exact", "latest")
+
+
+def _axis_specs() -> list[ParamSpec]:
+    specs = []
+    for algo, (params_cls, _) in ALGORITHMS.items():
+        default = params_cls()
+        for f in dataclasses.fields(params_cls):
+            if f.name in COMMON_FIELDS:
+                continue
+            value = getattr(default, f.name)
+            if isinstance(value, tuple):
+                value = [float(v) for v in value]
+            for axis in AXES:
+                specs.append(
+                    ParamSpec(f"{algo}.{axis}.{f.name}", value,
+                                 f"{algo}, {axis} axis: {FIELD_DESCRIPTIONS[f.name]}")
+                )
+    return specs
+
+
+def _common_specs() -> list[ParamSpec]:
+    default = ALGORITHMS["consecutive"][0]()
+    specs = []
+    for name in COMMON_FIELDS:
+        value = getattr(default, name)
+        if name == "direction":
+            specs.append(ParamSpec("direction", [int(value), int(value)],
+                                      "θ = direction·u per axis (x, y), each ±1"))
+        else:
+            specs.append(ParamSpec(name, value, FIELD_DESCRIPTIONS[name]))
+    return specs
+
+
+SPECS = (
+    ParamSpec("algorithm", "consecutive", "control law, switchable live",
+                 choices=tuple(ALGORITHMS)),
+    ParamSpec("reference_sync", "auto",
+                 "pairing of measurement and reference: exact stamp (lockstep), latest "
+                 "(realtime), auto = exact with use_sim_time", choices=SYNC_MODES),
+    ParamSpec("sync_timeout_s", 0.05,
+                 "exact sync: wall time to wait for the reference of a stamp (s)", 0.0, 10.0),
+    *_common_specs(),
+    *_axis_specs(),
+)
+NAMES = tuple(s.name for s in SPECS)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """A complete validated parameter set: one (x, y) pair of param objects per law."""
+
+    algorithm: str
+    reference_sync: str
+    sync_timeout_s: float
+    h: float
+    params: dict[str, tuple[Any, Any]]
+
+
+def build_config(values: dict[str, Any]) -> ControllerConfig:
+    """The one validation of the node: proposed values → ControllerConfig or ValueError."""
+    if values["algorithm"] not in ALGORITHMS:
+        raise ValueError(
+            f"algorithm '{values['algorithm']}' is unknown; choose one of {', '.join(ALGORITHMS)}"
+        )
+    if values["reference_sync"] not in SYNC_MODES:
+        raise ValueError(f"reference_sync must be one of {', '.join(SYNC_MODES)}")
+    direction = list(values["direction"])
+    if len(direction) != 2:
+        raise ValueError(f"direction must have 2 elements (x, y), got {len(direction)}")
+    params = {}
+    for algo, (params_cls, _) in ALGORITHMS.items():
+        pair = []
+        for i, axis in enumerate(AXES):
+            kwargs = {}
+            for f in dataclasses.fields(params_cls):
+                if f.name == "direction":
+                    kwargs[f.name] = direction[i]
+                elif f.name in COMMON_FIELDS:
+                    kwargs[f.name] = values[f.name]
+                else:
+                    v = values[f"{algo}.{axis}.{f.name}"]
+                    kwargs[f.name] = tuple(v) if not isinstance(v, (str, bool, int, float)) else v
+            try:
+                pair.append(params_cls(**kwargs))
+            except ValueError as exc:
+                raise ValueError(f"{algo}.{axis}: {exc}") from exc
+        params[algo] = tuple(pair)
+    sync_timeout = float(values["sync_timeout_s"])
+    if not (math.isfinite(sync_timeout) and sync_timeout >= 0):
+        raise ValueError(f"sync_timeout_s = {sync_timeout} must be ≥ 0")
+    return ControllerConfig(values["algorithm"], values["reference_sync"], sync_timeout,
+                            float(values["h"]), params)

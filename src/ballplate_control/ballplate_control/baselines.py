@@ -1,0 +1,578 @@
+"""Baseline controllers for the benchmarks: PID and LQR + observer, per axis.
+
+Both implement :class:`~ballplate_control.compensator.PlateController` exactly like the
+consecutive compensator (same step/reset/bumpless_from/set_params, same lost-ball
+behaviour, same direction and clipping), so the controller node can switch between
+them live.
+
+Sign convention shared with the compensator: the control u is in the frame with a
+positive high-frequency gain, ë = b̂·u − ÿ_m, and the servo command is θ = direction·u;
+with direction = −1 a positive servo angle accelerates the ball to −x ((30a)).
+
+PID (per axis), on e = y − y_m:
+
+======  =================================================  =============
+symbol  meaning                                            unit
+======  =================================================  =============
+I       integrator state (in u units)                      rad
+D       filtered derivative, first-order, time constant    rad
+        tf_s, backward Euler (stable for any h)
+u       −(kp e + I + D) + u_ff                             rad
+======  =================================================  =============
+
+Anti-windup: back-calculation I += h·ki·e + (h/tt_s)(u − u_sat), or conditional
+integration (stop integrating while saturated and the error drives further in).
+
+LQR (per axis): state x = [e, ė, θ_s] (θ_s the servo angle reached through the
+first-order lag τ; without it when servo_tau_s = 0), model ë = direction·b̂·θ_s − ÿ_m,
+θ̇_s = (θ − θ_s)/τ, discretised with a zero-order hold at h. State feedback from the
+discrete algebraic Riccati equation (scipy.linalg.solve_discrete_are), the state from a
+current-estimator Kalman filter designed by the dual DARE; ÿ_m enters the prediction as
+a known input, measurements as e = y − y_m.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from .compensator import (
+    NOMINAL_B_HAT,
+    AxisPairController,
+    _boolean,
+    _direction,
+    _non_negative,
+    _positive,
+)
+
+__all__ = [
+    "ANTI_WINDUP",
+    "LQRAxis",
+    "LQRController",
+    "LQRDesign",
+    "LQRParams",
+    "PIDAxis",
+    "PIDController",
+    "PIDParams",
+    "lqr_design",
+    "nominal_axis_model",
+    "validate_lqr_params",
+    "validate_pid_params",
+]
+
+ANTI_WINDUP = ("back_calculation", "conditional", "none")
+
+
+def _common(obj: Any) -> dict[str, Any]:
+    """Validate the fields every controller shares; returns the normalised values."""
+    return {
+        "h": _positive("h", obj.h, "s"),
+        "direction": _direction(obj.direction),
+        "u_limit_rad": _positive("u_limit_rad", obj.u_limit_rad, "rad"),
+        "lost_timeout_s": _positive("lost_timeout_s", obj.lost_timeout_s, "s"),
+        "feedforward": _boolean("feedforward", obj.feedforward),
+        "b_hat": _positive("b_hat", obj.b_hat, "m/s² per rad"),
+    }
+
+
+def _set_all(obj: Any, values: dict[str, Any]) -> None:
+    for name, value in values.items():
+        object.__setattr__(obj, name, value)
+
+
+def _build(cls: type, fields_: dict[str, Any]) -> Any:
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(fields_) - known)
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} field(s) {unknown}; known: {sorted(known)}")
+    return cls(**fields_)
+
+
+# --------------------------------------------------------------------------- PID
+
+
+@dataclass(frozen=True)
+class PIDParams:
+    """One axis' PID set; constructing it validates it (ValueError with reason).
+
+    Defaults: tuned on the nominal plant under the same constraints as the compensator
+    defaults (docs/tuning.md).
+    """
+
+    kp: float = 12.0  # rad/m
+    ki: float = 2.0  # rad/(m·s)
+    kd: float = 4.0  # rad·s/m
+    tf_s: float = 0.02  # derivative filter time constant
+    anti_windup: str = "conditional"
+    tt_s: float = 0.2  # back-calculation tracking time
+    h: float = 0.02
+    direction: int = -1
+    u_limit_rad: float = 0.35
+    lost_timeout_s: float = 0.2
+    feedforward: bool = False
+    b_hat: float = NOMINAL_B_HAT
+
+    def __post_init__(self) -> None:
+        values = {
+            "kp": _positive("kp", self.kp, "rad/m"),
+            "ki": _non_negative("ki", self.ki),
+            "kd": _non_negative("kd", self.kd),
+            "tf_s": _positive("tf_s", self.tf_s, "s"),
+            "tt_s": _positive("tt_s", self.tt_s, "s"),
+            **_common(self),
+        }
+        if self.anti_windup not in ANTI_WINDUP:
+            raise ValueError(f"anti_windup must be one of {ANTI_WINDUP}, got {self.anti_windup!r}")
+        if self.anti_windup == "back_calculation" and values["tt_s"] < values["h"]:
+            raise ValueError(
+                f"tt_s = {values['tt_s']!r} s is shorter than the sample time h = "
+                f"{values['h']!r} s: the back-calculation loop would overshoot (needs tt_s ≥ h)"
+            )
+        _set_all(self, values)
+
+    def replace(self, **changes: Any) -> PIDParams:
+        return validate_pid_params(**{**self.as_dict(), **changes})
+
+    def as_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def validate_pid_params(**fields_: Any) -> PIDParams:
+    """Build a :class:`PIDParams`; any problem (also unknown fields) → ValueError."""
+    return _build(PIDParams, fields_)
+
+
+class _AxisBase:
+    """Lost-ball bookkeeping shared by the baseline axes (same rules as the compensator)."""
+
+    def __init__(self) -> None:
+        self._theta = 0.0
+        self._t_last = -math.inf
+        self.saturated = False
+        self.lost = True
+
+    @property
+    def output(self) -> float:
+        """Last servo angle command (rad)."""
+        return self._theta
+
+    def _clip(self, theta: float, lim: float) -> float:
+        if theta > lim:
+            self.saturated = True
+            return lim
+        if theta < -lim:
+            self.saturated = True
+            return -lim
+        self.saturated = False
+        return theta
+
+    def _no_measurement(self, t: float, timeout: float) -> float:
+        if not self.lost and t - self._t_last > timeout:
+            self.lost = True
+            self._theta = 0.0
+            self.saturated = False
+        return self._theta
+
+
+class PIDAxis(_AxisBase):
+    """PID of one axis with filtered derivative and anti-windup."""
+
+    def __init__(self, params: PIDParams | None = None) -> None:
+        super().__init__()
+        self._pending: PIDParams | None = None
+        self._load(params if params is not None else PIDParams())
+        self._i = 0.0
+        self._df = 0.0
+        self._e_prev = 0.0
+
+    def _load(self, p: PIDParams) -> None:
+        self._p = p
+        # Backward Euler of kd·s/(tf·s + 1): D(k) = a·D(k−1) + b·(e(k) − e(k−1)).
+        self._a = p.tf_s / (p.tf_s + p.h)
+        self._b = p.kd / (p.tf_s + p.h)
+        self._hki = p.h * p.ki
+        self._aw = p.anti_windup
+        self._haw = p.h / p.tt_s
+        self._ff = 1.0 / p.b_hat if p.feedforward else 0.0
+
+    @property
+    def params(self) -> PIDParams:
+        return self._p
+
+    @property
+    def integrator(self) -> float:
+        return self._i
+
+    def reset(self) -> None:
+        if self._pending is not None:
+            self._load(self._pending)
+            self._pending = None
+        self._i = self._df = self._e_prev = 0.0
+        self._theta = 0.0
+        self._t_last = -math.inf
+        self.saturated = False
+        self.lost = True
+
+    def set_params(self, params: PIDParams) -> None:
+        """Takes effect at the next step; integrator and derivative state are kept."""
+        if not isinstance(params, PIDParams):
+            raise TypeError(f"expected PIDParams, got {type(params).__name__}")
+        self._pending = params
+
+    def bumpless_from(self, theta_prev: float, t: float, e: float, ydd_m: float = 0.0) -> None:
+        """Derivative state zero (e_prev = e) and the integrator carries the difference,
+        so a step at this sample outputs theta_prev."""
+        if self._pending is not None:
+            self._load(self._pending)
+            self._pending = None
+        p = self._p
+        theta = min(max(float(theta_prev), -p.u_limit_rad), p.u_limit_rad)
+        u_target = p.direction * theta
+        self._e_prev = e
+        self._df = 0.0
+        self._i = self._ff * ydd_m - u_target - p.kp * e
+        self._theta = theta
+        self._t_last = t
+        self.lost = False
+
+    def step(self, t: float, e: float | None, ydd_m: float = 0.0) -> float:
+        if e is not None and not math.isfinite(e):
+            e = None
+        if self._pending is not None and (e is not None or self.lost):
+            self._load(self._pending)
+            self._pending = None
+        p = self._p
+        if e is None:
+            return self._no_measurement(t, p.lost_timeout_s)
+        if self.lost:
+            # Re-acquisition: no derivative kick; the integrator keeps its value.
+            self._e_prev = e
+            self._df = 0.0
+            self.lost = False
+        self._t_last = t
+        df = self._a * self._df + self._b * (e - self._e_prev)
+        u = -(p.kp * e + self._i + df)
+        if self._ff and math.isfinite(ydd_m):
+            u += self._ff * ydd_m
+        theta = self._clip(p.direction * u, p.u_limit_rad)
+        di = self._hki * e
+        if self._aw == "back_calculation":
+            di += self._haw * (u - p.direction * theta)
+        elif self._aw == "conditional" and self.saturated:
+            excess = u - p.direction * theta
+            # −di is the change of u: skip it if it pushes further into the limit.
+            if excess * -di > 0.0:
+                di = 0.0
+        self._i += di
+        self._df = df
+        self._e_prev = e
+        self._theta = theta
+        return theta
+
+
+class PIDController(AxisPairController):
+    """Two independent PID axes behind the PlateController interface."""
+
+    axis_type = PIDAxis
+    params_type = PIDParams
+
+    def __init__(
+        self, params_x: PIDParams | None = None, params_y: PIDParams | None = None
+    ) -> None:
+        super().__init__(params_x, params_y)
+
+
+# --------------------------------------------------------------------------- LQR
+
+
+@dataclass(frozen=True)
+class LQRParams:
+    """One axis' LQR + observer set; constructing it validates it and solves both DAREs.
+
+    Cost J = Σ q_pos e² + q_vel ė² + r_u θ² (units 1/m², s²/m², 1/rad²; only ratios
+    matter). Kalman design: white acceleration disturbance of standard deviation
+    accel_noise (m/s², per sample, entering like ÿ_m), servo-state noise servo_noise_rad,
+    measurement noise meas_noise_m.
+    """
+
+    q_pos: float = 700.0
+    q_vel: float = 15.0
+    r_u: float = 1.0
+    servo_tau_s: float = 0.03
+    accel_noise: float = 0.4
+    servo_noise_rad: float = 0.0
+    meas_noise_m: float = 0.0005
+    h: float = 0.02
+    direction: int = -1
+    u_limit_rad: float = 0.35
+    lost_timeout_s: float = 0.2
+    feedforward: bool = False
+    b_hat: float = NOMINAL_B_HAT
+
+    def __post_init__(self) -> None:
+        values = {
+            "q_pos": _positive("q_pos", self.q_pos, "1/m²"),
+            "q_vel": _non_negative("q_vel", self.q_vel),
+            "r_u": _positive("r_u", self.r_u, "1/rad²"),
+            "servo_tau_s": _non_negative("servo_tau_s", self.servo_tau_s),
+            "accel_noise": _positive("accel_noise", self.accel_noise, "m/s²"),
+            "servo_noise_rad": _non_negative("servo_noise_rad", self.servo_noise_rad),
+            "meas_noise_m": _positive("meas_noise_m", self.meas_noise_m, "m"),
+            **_common(self),
+        }
+        _set_all(self, values)
+        lqr_design(self)  # raises ValueError when a Riccati equation has no solution
+
+    def replace(self, **changes: Any) -> LQRParams:
+        return validate_lqr_params(**{**self.as_dict(), **changes})
+
+    def as_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def validate_lqr_params(**fields_: Any) -> LQRParams:
+    """Build an :class:`LQRParams`; any problem (also unknown fields) → ValueError."""
+    return _build(LQRParams, fields_)
+
+
+def nominal_axis_model(
+    h: float, b_hat: float, direction: int, servo_tau_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Discrete (A, B, E) of one axis' error state under a zero-order hold.
+
+    x = [e, ė] or [e, ė, θ_s]; x(k+1) = A x(k) + B θ(k) + E ÿ_m(k), with
+    ë = direction·b̂·θ_s − ÿ_m and θ̇_s = (θ − θ_s)/servo_tau_s when servo_tau_s > 0.
+    """
+    g = direction * b_hat
+    if servo_tau_s > 0.0:
+        Ac = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, g], [0.0, 0.0, -1.0 / servo_tau_s]])
+        Bc = np.array([0.0, 0.0, 1.0 / servo_tau_s])
+        Ec = np.array([0.0, -1.0, 0.0])
+    else:
+        Ac = np.array([[0.0, 1.0], [0.0, 0.0]])
+        Bc = np.array([0.0, g])
+        Ec = np.array([0.0, -1.0])
+    n = Ac.shape[0]
+    M = np.zeros((n + 2, n + 2))
+    M[:n, :n] = Ac * h
+    M[:n, n] = Bc * h
+    M[:n, n + 1] = Ec * h
+    X = scipy.linalg.expm(M)
+    return X[:n, :n], X[:n, n], X[:n, n + 1]
+
+
+@dataclass(frozen=True)
+class LQRDesign:
+    """Matrices of one LQR axis: model (A, B, E), state feedback K, estimator gain L."""
+
+    A: np.ndarray
+    B: np.ndarray
+    E: np.ndarray
+    K: np.ndarray
+    L: np.ndarray
+
+
+def lqr_design(p: LQRParams) -> LQRDesign:
+    """K from the control DARE, L (current-estimator Kalman gain) from the filter DARE.
+
+    Cached on the fields that enter the design (validation and both axes share one
+    solution; limits, timeout and feed-forward do not change it). The arrays are
+    read-only.
+    """
+    return _lqr_design(
+        p.q_pos, p.q_vel, p.r_u, p.servo_tau_s, p.accel_noise, p.servo_noise_rad,
+        p.meas_noise_m, p.h, p.direction, p.b_hat,
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _lqr_design(
+    q_pos: float, q_vel: float, r_u: float, servo_tau_s: float, accel_noise: float,
+    servo_noise_rad: float, meas_noise_m: float, h: float, direction: int, b_hat: float,
+) -> LQRDesign:
+    A, B, E = nominal_axis_model(h, b_hat, direction, servo_tau_s)
+    n = A.shape[0]
+    Q = np.diag([q_pos, q_vel, 0.0][:n])
+    R = np.array([[r_u]])
+    Bm = B.reshape(-1, 1)
+    C = np.zeros((1, n))
+    C[0, 0] = 1.0
+    Qw = accel_noise**2 * np.outer(E, E)
+    if n == 3:
+        Qw[2, 2] += servo_noise_rad**2
+    Rv = np.array([[meas_noise_m**2]])
+    try:
+        with np.errstate(all="raise"):
+            P = scipy.linalg.solve_discrete_are(A, Bm, Q, R)
+            K = np.linalg.solve(R + Bm.T @ P @ Bm, Bm.T @ P @ A).ravel()
+            S = scipy.linalg.solve_discrete_are(A.T, C.T, Qw, Rv)
+            L = (S @ C.T / (C @ S @ C.T + Rv)).ravel()
+    except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+        raise ValueError(f"LQR design failed for this parameter set: {exc}") from None
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(L))):
+        raise ValueError("LQR design produced non-finite gains")
+    closed = np.max(np.abs(np.linalg.eigvals(A - np.outer(B, K))))
+    est = np.max(np.abs(np.linalg.eigvals((np.eye(n) - np.outer(L, C)) @ A)))
+    if not (closed < 1.0 and est < 1.0):
+        raise ValueError(
+            f"LQR design not stabilising: spectral radius of A − BK is {closed:.6g}, "
+            f"of (I − LC)A is {est:.6g} (both must be < 1)"
+        )
+    for arr in (A, B, E, K, L):
+        arr.flags.writeable = False
+    return LQRDesign(A=A, B=B, E=E, K=K, L=L)
+
+
+class LQRAxis(_AxisBase):
+    """LQR state feedback on a current-estimator Kalman filter, one axis."""
+
+    def __init__(self, params: LQRParams | None = None) -> None:
+        super().__init__()
+        self._pending: tuple[LQRParams, LQRDesign] | None = None
+        p = params if params is not None else LQRParams()
+        self._load(p, lqr_design(p))
+        self._xbar = [0.0] * self._n  # prior estimate x̂(k|k−1)
+
+    def _load(self, p: LQRParams, d: LQRDesign) -> None:
+        self._p = p
+        self._design = d
+        self._n = d.A.shape[0]
+        self._A = tuple(tuple(float(v) for v in row) for row in d.A)
+        self._B = tuple(float(v) for v in d.B)
+        self._E = tuple(float(v) for v in d.E)
+        self._K = tuple(float(v) for v in d.K)
+        self._L = tuple(float(v) for v in d.L)
+        self._ff = p.direction / p.b_hat if p.feedforward else 0.0
+
+    @property
+    def params(self) -> LQRParams:
+        return self._p
+
+    @property
+    def design(self) -> LQRDesign:
+        return self._design
+
+    @property
+    def estimate(self) -> tuple[float, ...]:
+        """Prior state estimate x̂(k|k−1) = [e, ė(, θ_s)]."""
+        return tuple(self._xbar)
+
+    def reset(self) -> None:
+        if self._pending is not None:
+            self._load(*self._pending)
+            self._pending = None
+        self._xbar = [0.0] * self._n
+        self._theta = 0.0
+        self._t_last = -math.inf
+        self.saturated = False
+        self.lost = True
+
+    def set_params(self, params: LQRParams) -> None:
+        """Takes effect at the next step; the estimate is kept when its size is unchanged,
+        otherwise the next measured step restarts it bumplessly from the last output."""
+        if not isinstance(params, LQRParams):
+            raise TypeError(f"expected LQRParams, got {type(params).__name__}")
+        self._pending = (params, lqr_design(params))
+
+    def _apply_pending(self, t: float, e: float | None, ydd_m: float) -> None:
+        assert self._pending is not None
+        n_old = self._n
+        self._load(*self._pending)
+        self._pending = None
+        if self._n != n_old:
+            self._xbar = [0.0] * self._n
+            if not self.lost and e is not None:
+                self.bumpless_from(self._theta, t, e, ydd_m)
+
+    def _natural(self, e: float, theta_servo: float) -> list[float]:
+        x = [e, 0.0]
+        if self._n == 3:
+            x.append(theta_servo)
+        return x
+
+    def _feedback(self, xhat: list[float], theta_ff: float) -> float:
+        K = self._K
+        # With feed-forward the servo state is regulated about the feed-forward angle.
+        acc = K[0] * xhat[0] + K[1] * xhat[1]
+        if self._n == 3:
+            acc += K[2] * (xhat[2] - theta_ff)
+        return theta_ff - acc
+
+    def bumpless_from(self, theta_prev: float, t: float, e: float, ydd_m: float = 0.0) -> None:
+        """Least-squares prior estimate: nearest (Euclidean) to [e, 0, θ_prev] among those
+        whose output at this sample is theta_prev."""
+        if self._pending is not None:
+            self._load(*self._pending)
+            self._pending = None
+        p = self._p
+        theta = min(max(float(theta_prev), -p.u_limit_rad), p.u_limit_rad)
+        theta_ff = self._ff * ydd_m
+        x0 = self._natural(e, theta)
+        # Output is affine in the prior x̄: θ = θ_ff − K((I − LC)x̄ + L e − [0, 0, θ_ff]).
+        n, K, L = self._n, self._K, self._L
+        m = [K[j] for j in range(n)]
+        kl = sum(K[j] * L[j] for j in range(n))
+        m[0] -= kl  # K(I − LC) with C = [1, 0, …]
+        out0 = self._feedback(self._posterior(x0, e), theta_ff)
+        mm = sum(v * v for v in m)
+        if mm > 0.0:
+            shift = (out0 - theta) / mm
+            x0 = [x + v * shift for x, v in zip(x0, m, strict=True)]
+        self._xbar = x0
+        self._theta = theta
+        self._t_last = t
+        self.lost = False
+
+    def _posterior(self, xbar: list[float], e: float) -> list[float]:
+        innov = e - xbar[0]
+        return [x + g * innov for x, g in zip(xbar, self._L, strict=True)]
+
+    def _predict(self, xhat: list[float], theta: float, ydd_m: float) -> None:
+        self._xbar = [
+            sum(a * x for a, x in zip(row, xhat, strict=True)) + b * theta + g * ydd_m
+            for row, b, g in zip(self._A, self._B, self._E, strict=True)
+        ]
+
+    def step(self, t: float, e: float | None, ydd_m: float = 0.0) -> float:
+        if e is not None and not math.isfinite(e):
+            e = None
+        if not math.isfinite(ydd_m):
+            ydd_m = 0.0
+        if self._pending is not None and (e is not None or self.lost):
+            self._apply_pending(t, e, ydd_m)
+        p = self._p
+        if e is None:
+            theta = self._no_measurement(t, p.lost_timeout_s)
+            # Coast the model (a Kalman filter without the update), so a short dropout
+            # does not leave the estimate behind.
+            self._predict(self._xbar, theta, ydd_m)
+            return theta
+        if self.lost:
+            servo = self._xbar[2] if self._n == 3 else 0.0
+            self._xbar = self._natural(e, servo)
+            self.lost = False
+        self._t_last = t
+        xhat = self._posterior(self._xbar, e)
+        theta_ff = self._ff * ydd_m
+        theta = self._clip(self._feedback(xhat, theta_ff), p.u_limit_rad)
+        # The estimator is driven by the command actually sent (saturated): no windup.
+        self._predict(xhat, theta, ydd_m)
+        self._theta = theta
+        return theta
+
+
+class LQRController(AxisPairController):
+    """Two independent LQR + Kalman axes behind the PlateController interface."""
+
+    axis_type = LQRAxis
+    params_type = LQRParams
+
+    def __init__(
+        self, params_x: LQRParams | None = None, params_y: LQRParams | None = None
+    ) -> None:
+        super().__init__(params_x, params_y)

@@ -1,0 +1,691 @@
+"""Consecutive compensator: the discrete robust output controller of the seed paper, §II.
+
+Decentralised (4): one independent compensator per plate axis i ∈ {x, y}; the MIMO
+wrapper :class:`ConsecutiveCompensator` only pairs two :class:`AxisCompensator`.
+
+Signals of one axis (DESIGN.md §4)
+
+=========  =============================================  =====  ==========================
+symbol     meaning                                        unit   range / note
+=========  =============================================  =====  ==========================
+e          tracking error y − y_m                         m      input; None = no measurement
+ξ_1        observer estimate of e                         m      ê = ξ_1
+ξ_{j+1}    scaled derivative, ê^{(j)} = σ^j ξ_{j+1}       m      j = 1 … ρ−2
+u          control in the law's frame (12)                rad    positive high-frequency gain
+u_ff       optional feed-forward ÿ_m / b̂                  rad    off by default
+θ          servo arm angle command direction·(u + u_ff)   rad    clipped to ±u_limit_rad
+=========  =============================================  =====  ==========================
+
+Equations (per axis, σ > 0, κ = α + β > 0):
+
+* observer (5): ξ̇ = σ(Γξ + G e), Γ companion with last row [−c_1 … −c_{ρ−1}],
+  G = [0 … 0 c_1]ᵀ; for ρ = 2, Γ = [−c_1] and G = [c_1];
+* discrete observer (10), forward Euler (with the seed's last-row typo corrected):
+  ξ(k+1) = ξ(k) + hσ(Γξ(k) + G e(k)); or the exact zero-order-hold map
+  ξ(k+1) = Φ ξ(k) + Γ_d e(k), [Φ Γ_d; 0 1] = expm(h[σΓ σG; 0 0]);
+* derivative estimates: ê^{(j)} = σ^j ξ_{j+1} (j ≤ ρ−2),
+  ê^{(ρ−1)} = σ^{ρ−1}(c_1(e − ξ_1) − c_2ξ_2 − … − c_{ρ−1}ξ_{ρ−1}), i.e. the right-hand
+  difference (ξ_{ρ−1}(k+1) − ξ_{ρ−1}(k))/h of the Euler observer scaled by σ^{ρ−2};
+* control law (12): u = −κ Σ_{j=0}^{ρ−1} d_j ê^{(j)}, D(λ) = d_{ρ−1}λ^{ρ−1} + … + d_0.
+
+The law is linear in (ξ, e), so it is evaluated as u = K_e e + Σ K_i ξ_i with
+coefficients computed once per parameter set; the per-sample work is plain float
+arithmetic (numpy/scipy are used only when a parameter set is built).
+
+Coefficient tuples are in ascending order everywhere: ``c = (c_1, …, c_{ρ−1})`` for
+λ^{ρ−1} + c_{ρ−1}λ^{ρ−2} + … + c_1 and ``d = (d_0, …, d_{ρ−1})`` for D(λ).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+import scipy.linalg
+
+__all__ = [
+    "ARM_TO_LINK_RATIO",
+    "DISCRETIZATIONS",
+    "G_MPS2",
+    "NOMINAL_B_HAT",
+    "AxisCompensator",
+    "AxisPairController",
+    "CompensatorParams",
+    "ConsecutiveCompensator",
+    "PlateController",
+    "default_params",
+    "euler_max_h_sigma",
+    "observer_matrices",
+    "validate_compensator_params",
+]
+
+G_MPS2 = 9.81
+#: Nominal r_arm / L of the servo-arm-to-plate linkage (sin α = (r_arm/L) sin θ).
+ARM_TO_LINK_RATIO = 0.2
+#: Nominal ball acceleration per servo angle, m/s² per rad: from (30a) linearised,
+#: |ẍ| = (5/7) g sin α for a solid ball, sin α ≈ (r_arm/L) θ.
+NOMINAL_B_HAT = 5.0 / 7.0 * G_MPS2 * ARM_TO_LINK_RATIO
+
+DISCRETIZATIONS = ("euler", "zoh")
+
+
+@runtime_checkable
+class PlateController(Protocol):
+    """What the controller node drives; the compensator and both baselines implement it."""
+
+    @property
+    def saturated(self) -> tuple[bool, bool]:
+        """Per axis: the last output was clipped to the servo limit."""
+        ...
+
+    @property
+    def lost(self) -> bool:
+        """No measurement for longer than the timeout: the plate is held level."""
+        ...
+
+    def step(
+        self,
+        t: float,
+        y: tuple[float, float] | None,
+        y_m: tuple[float, float],
+        ydd_m: tuple[float, float],
+    ) -> tuple[float, float]:
+        """t: sample time (s); y: measured ball position (m) or None if no measurement
+        this tick; returns servo angle commands (rad), already saturated."""
+        ...
+
+    def reset(self) -> None: ...
+
+    def bumpless_from(
+        self,
+        u_prev: tuple[float, float],
+        t: float,
+        y: tuple[float, float],
+        y_m: tuple[float, float],
+    ) -> None:
+        """Initialise the state so that the next output (same sample) equals u_prev."""
+        ...
+
+    def set_params(self, params_x: Any, params_y: Any = None) -> None:
+        """Apply an accepted parameter set at the next sample."""
+        ...
+
+
+# --------------------------------------------------------------------------- validation
+# Shared with baselines.py: every problem is a ValueError whose message names the
+# offending field, its value and the reason, so the node can hand str(exc) back as the
+# rejection reason of a parameter set.
+
+
+def _finite(name: str, value: Any) -> float:
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ValueError(f"{name} must be a number, got {type(value).__name__} {value!r}")
+    try:
+        out = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(out):
+        raise ValueError(f"{name} must be finite, got {out!r}")
+    return out
+
+
+def _positive(name: str, value: Any, unit: str = "") -> float:
+    out = _finite(name, value)
+    if out <= 0.0:
+        raise ValueError(f"{name} must be > 0{f' ({unit})' if unit else ''}, got {out!r}")
+    return out
+
+
+def _non_negative(name: str, value: Any) -> float:
+    out = _finite(name, value)
+    if out < 0.0:
+        raise ValueError(f"{name} must be ≥ 0, got {out!r}")
+    return out
+
+
+def _direction(value: Any) -> int:
+    out = _finite("direction", value)
+    if out not in (-1.0, 1.0):
+        raise ValueError(f"direction must be -1 or +1, got {value!r}")
+    return int(out)
+
+
+def _boolean(name: str, value: Any) -> bool:
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise ValueError(f"{name} must be a bool, got {value!r}")
+
+
+def _float_tuple(name: str, value: Any, length: int, what: str) -> tuple[float, ...]:
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise ValueError(f"{name} must be a sequence of {length} numbers ({what}), got {value!r}")
+    items = tuple(value)
+    if len(items) != length:
+        raise ValueError(
+            f"{name} must have {length} entries ({what}), got {len(items)}: {list(items)!r}"
+        )
+    return tuple(_finite(f"{name}[{i}]", v) for i, v in enumerate(items))
+
+
+def _format_poly(desc: Sequence[float]) -> str:
+    """'0.3λ + 1' from descending coefficients (for error messages)."""
+    deg = len(desc) - 1
+    terms = []
+    for k, a in enumerate(desc):
+        p = deg - k
+        mono = "" if p == 0 else ("λ" if p == 1 else f"λ^{p}")
+        coef = f"{a:.6g}"
+        if mono and coef == "1":
+            coef = ""
+        terms.append(f"{coef}{mono}" if (coef or mono) else "0")
+    return " + ".join(terms).replace("+ -", "- ")
+
+
+def _format_root(r: complex) -> str:
+    if abs(r.imag) <= 1e-12 * max(1.0, abs(r)):
+        return f"{r.real:.4g}"
+    return f"{r.real:.4g}{r.imag:+.4g}j"
+
+
+def _require_hurwitz(label: str, desc: Sequence[float]) -> None:
+    roots = np.roots(np.asarray(desc, dtype=float))
+    bad = [r for r in roots if not (np.isfinite(r) and r.real < 0.0)]
+    if bad:
+        shown = ", ".join(_format_root(r) for r in roots)
+        raise ValueError(
+            f"{label} = {_format_poly(desc)} has roots [{shown}] not in the open left "
+            "half-plane (must be Hurwitz)"
+        )
+
+
+def euler_max_h_sigma(c: Sequence[float]) -> float:
+    """Largest hσ for which the Euler observer (10) is stable (Remark 1).
+
+    The eigenvalues of I + hσΓ are 1 + hσλ_i with λ_i the roots of the c polynomial,
+    and |1 + hσλ_i| < 1 ⇔ hσ < −2 Re λ_i / |λ_i|².
+    """
+    lam = np.roots(np.concatenate(([1.0], np.asarray(c, dtype=float)[::-1])))
+    return float(np.min(-2.0 * lam.real / np.abs(lam) ** 2))
+
+
+def _companion(c: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    n = len(c)
+    Gamma = np.zeros((n, n))
+    Gamma[:-1, 1:] = np.eye(n - 1)
+    Gamma[-1, :] = -np.asarray(c, dtype=float)
+    G = np.zeros(n)
+    G[-1] = c[0]
+    return Gamma, G
+
+
+def observer_matrices(
+    c: Sequence[float], sigma: float, h: float, discretization: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """(Φ, Γ_d) of the discrete observer ξ(k+1) = Φξ(k) + Γ_d e(k), without any check.
+
+    ``euler`` is (10): Φ = I + hσΓ, Γ_d = hσG. ``zoh`` is exact for e held over the
+    sample: the matrix exponential of the augmented generator of (5).
+    """
+    Gamma, G = _companion(c)
+    n = len(c)
+    if discretization == "euler":
+        return np.eye(n) + h * sigma * Gamma, h * sigma * G
+    if discretization == "zoh":
+        M = np.zeros((n + 1, n + 1))
+        M[:n, :n] = h * sigma * Gamma
+        M[:n, n] = h * sigma * G
+        E = scipy.linalg.expm(M)
+        return E[:n, :n], E[:n, n]
+    raise ValueError(f"discretization must be one of {DISCRETIZATIONS}, got {discretization!r}")
+
+
+# --------------------------------------------------------------------------- parameters
+
+#: Tuned defaults per design relative degree (see docs/tuning.md for the reasoning).
+#: ρ = 2 counts the ball only (ẍ ∝ θ); ρ = 3 adds the servo lag; ρ = 4 a second lag.
+_DEFAULTS: dict[int, dict[str, Any]] = {
+    # D(λ) = 1 + 0.35λ (lead zero at 2.9 rad/s); observer pole σc_1 = 25 rad/s.
+    2: {"sigma": 25.0, "kappa": 12.0, "c": (1.0,), "d": (1.0, 0.35)},
+    # D(λ) = (1 + 0.4λ)(1 + 0.01λ); observer (λ + 1)² scaled by σ = 40.
+    3: {"sigma": 40.0, "kappa": 12.0, "c": (1.0, 2.0), "d": (1.0, 0.41, 0.004)},
+    # D(λ) = (1 + 0.35λ)(1 + 0.02λ)²; observer (λ + 1)³ scaled by σ = 40.
+    4: {"sigma": 40.0, "kappa": 12.0, "c": (1.0, 3.0, 3.0), "d": (1.0, 0.39, 0.0144, 0.00014)},
+}
+
+
+@dataclass(frozen=True)
+class CompensatorParams:
+    """One axis' parameter set; constructing it validates it (ValueError with reason).
+
+    ==================  ==========  ==================================================
+    field               unit        meaning
+    ==================  ==========  ==================================================
+    rho                 –           design relative degree ρ ∈ {2, 3, 4}
+    sigma               1/s         observer speed σ (5); its poles are σ × roots of c
+    kappa               rad/m       κ = α + β (4); u = −κ d_0 e at DC
+    c                   –           (c_1 … c_{ρ−1}): λ^{ρ−1} + c_{ρ−1}λ^{ρ−2} + … + c_1
+    d                   s^j         (d_0 … d_{ρ−1}) of D(λ), Hurwitz, positive
+    h                   s           sample time of the discrete observer (10)
+    discretization      –           'euler' (paper (10)) or 'zoh' (exact)
+    direction           –           θ = direction·u; −1: +θ accelerates the ball to −x
+    u_limit_rad         rad         servo angle command limit (symmetric)
+    lost_timeout_s      s           no measurement this long → level plate, hold
+    feedforward         –           add u_ff = ÿ_m / b̂ (off reproduces the paper)
+    b_hat               m/s²/rad    nominal |ball acceleration| per servo angle
+    ==================  ==========  ==================================================
+    """
+
+    rho: int = 2
+    sigma: float = _DEFAULTS[2]["sigma"]
+    kappa: float = _DEFAULTS[2]["kappa"]
+    c: tuple[float, ...] = _DEFAULTS[2]["c"]
+    d: tuple[float, ...] = _DEFAULTS[2]["d"]
+    h: float = 0.02
+    discretization: str = "euler"
+    direction: int = -1
+    u_limit_rad: float = 0.35
+    lost_timeout_s: float = 0.2
+    feedforward: bool = False
+    b_hat: float = NOMINAL_B_HAT
+
+    def __post_init__(self) -> None:
+        rho_f = _finite("rho", self.rho)
+        if rho_f not in (2.0, 3.0, 4.0):
+            raise ValueError(f"rho must be 2, 3 or 4, got {self.rho!r}")
+        rho = int(rho_f)
+        sigma = _positive("sigma", self.sigma, "1/s")
+        kappa = _positive("kappa", self.kappa, "rad/m")
+        h = _positive("h", self.h, "s")
+        c_what = "c_1" if rho == 2 else f"c_1 … c_{rho - 1}"
+        c = _float_tuple("c", self.c, rho - 1, f"{c_what} for rho = {rho}")
+        d = _float_tuple("d", self.d, rho, f"d_0 … d_{rho - 1} for rho = {rho}")
+        if self.discretization not in DISCRETIZATIONS:
+            raise ValueError(
+                f"discretization must be one of {DISCRETIZATIONS}, got {self.discretization!r}"
+            )
+        direction = _direction(self.direction)
+        u_limit = _positive("u_limit_rad", self.u_limit_rad, "rad")
+        timeout = _positive("lost_timeout_s", self.lost_timeout_s, "s")
+        feedforward = _boolean("feedforward", self.feedforward)
+        b_hat = _positive("b_hat", self.b_hat, "m/s² per rad")
+
+        _require_hurwitz("c polynomial (Γ of (5))", (1.0, *c[::-1]))
+        if d[-1] <= 0.0:
+            raise ValueError(
+                f"D(λ) must have degree rho − 1 = {rho - 1} with a positive leading "
+                f"coefficient, got d[{rho - 1}] = {d[-1]!r}"
+            )
+        _require_hurwitz("D(λ)", d[::-1])
+        # Hurwitz with d_{ρ−1} > 0 already makes every d_j > 0 (u has the right sign).
+
+        hs = h * sigma
+        with np.errstate(all="ignore"):
+            Phi, Gd = observer_matrices(c, sigma, h, self.discretization)
+        if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(Gd))):
+            raise ValueError(
+                f"observer matrices of (10) overflow at hσ = {hs:.6g} with c = {list(c)}"
+            )
+        if self.discretization == "euler":
+            radius = float(np.max(np.abs(np.linalg.eigvals(Phi))))
+            hs_max = euler_max_h_sigma(c)
+            if not radius < 1.0 and hs < hs_max:
+                raise ValueError(
+                    f"Euler observer (10) is frozen: hσ = {hs:.6g} is so small that I + hσΓ "
+                    f"rounds to spectral radius {radius:.17g}; increase σ or h"
+                )
+            if not radius < 1.0:
+                raise ValueError(
+                    f"Euler observer (10) is unstable (Remark 1): spectral radius of "
+                    f"I + hσΓ is {radius:.6g} ≥ 1 at hσ = {hs:.6g}; with c = {list(c)} the "
+                    f"largest admissible hσ is {hs_max:.6g} (σ < {hs_max / h:.6g} 1/s at "
+                    f"h = {h:g} s); reduce h or σ, or use discretization='zoh'"
+                )
+        # Overflow guard: σ^{ρ−1}, hence the law's coefficients, must stay representable.
+        coeffs = _law_coefficients(rho, sigma, kappa, c, d)
+        if not all(math.isfinite(k) for k in coeffs):
+            raise ValueError(
+                f"sigma = {sigma!r}, kappa = {kappa!r} give non-finite law coefficients"
+            )
+
+        for name, value in (
+            ("rho", rho), ("sigma", sigma), ("kappa", kappa), ("h", h), ("c", c), ("d", d),
+            ("direction", direction), ("u_limit_rad", u_limit), ("lost_timeout_s", timeout),
+            ("feedforward", feedforward), ("b_hat", b_hat),
+        ):
+            object.__setattr__(self, name, value)
+
+    def replace(self, **changes: Any) -> CompensatorParams:
+        """A validated copy with some fields changed (ValueError on a bad set)."""
+        return validate_compensator_params(**{**self.as_dict(), **changes})
+
+    def as_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def validate_compensator_params(**fields_: Any) -> CompensatorParams:
+    """Build a :class:`CompensatorParams`; any problem (also unknown fields) → ValueError."""
+    known = {f.name for f in fields(CompensatorParams)}
+    unknown = sorted(set(fields_) - known)
+    if unknown:
+        raise ValueError(f"unknown compensator parameter(s) {unknown}; known: {sorted(known)}")
+    return CompensatorParams(**fields_)
+
+
+def default_params(rho: int = 2, **overrides: Any) -> CompensatorParams:
+    """The tuned default set for design relative degree ρ, with optional overrides."""
+    if rho not in _DEFAULTS:
+        raise ValueError(f"rho must be 2, 3 or 4, got {rho!r}")
+    return validate_compensator_params(rho=rho, **{**_DEFAULTS[rho], **overrides})
+
+
+def _law_coefficients(
+    rho: int, sigma: float, kappa: float, c: Sequence[float], d: Sequence[float]
+) -> tuple[float, ...]:
+    """(K_e, K_1 … K_{ρ−1}) with u = K_e e + Σ K_i ξ_i, expanding (12) with the estimates.
+
+    u = −κ[Σ_{j<ρ−1} d_j σ^j ξ_{j+1} + d_{ρ−1} σ^{ρ−1}(c_1 e − Σ_i c_i ξ_i)].
+    """
+    n = rho - 1
+    try:
+        top = d[n] * sigma**n
+    except OverflowError:
+        return (math.inf,)
+    k_e = -kappa * top * c[0]
+    k = tuple(-kappa * (d[i] * sigma**i - top * c[i]) for i in range(n))
+    return (k_e, *k)
+
+
+class _Coefficients:
+    """Per-sample constants of one parameter set, as plain floats."""
+
+    __slots__ = ("ff_gain", "gam", "k", "k_e", "limit", "n", "params", "phi", "timeout")
+
+    def __init__(self, p: CompensatorParams) -> None:
+        Phi, Gd = observer_matrices(p.c, p.sigma, p.h, p.discretization)
+        if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(Gd))):
+            raise ValueError(f"observer matrices overflow for hσ = {p.h * p.sigma!r}")
+        k_e, *k = _law_coefficients(p.rho, p.sigma, p.kappa, p.c, p.d)
+        self.params = p
+        self.n = p.rho - 1
+        self.phi = tuple(tuple(float(v) for v in row) for row in Phi)
+        self.gam = tuple(float(v) for v in Gd)
+        self.k_e = float(k_e)
+        self.k = tuple(float(v) for v in k)
+        self.limit = p.u_limit_rad
+        self.timeout = p.lost_timeout_s
+        self.ff_gain = 1.0 / p.b_hat if p.feedforward else 0.0
+
+
+# --------------------------------------------------------------------------- one axis
+
+
+class AxisCompensator:
+    """Consecutive compensator of one axis: observer (10) + law (12) + limits + lost ball.
+
+    Call :meth:`step` once per sample with the tracking error (or None). Until the first
+    measurement (and after :meth:`reset` or a lost ball) the axis is ``lost`` and
+    commands 0; the first measurement initialises ξ_1 = e, ξ_{j>1} = 0.
+    """
+
+    def __init__(self, params: CompensatorParams | None = None) -> None:
+        self._co = _Coefficients(params if params is not None else CompensatorParams())
+        self._pending: _Coefficients | None = None
+        self._xi: list[float] = [0.0] * self._co.n
+        self._theta = 0.0
+        self._t_last = -math.inf
+        self.saturated = False
+        self.lost = True
+
+    # -- inspection
+    @property
+    def params(self) -> CompensatorParams:
+        """The parameter set in force (a pending one applies at the next step)."""
+        return self._co.params
+
+    @property
+    def xi(self) -> tuple[float, ...]:
+        return tuple(self._xi)
+
+    @property
+    def output(self) -> float:
+        """Last servo angle command (rad)."""
+        return self._theta
+
+    def estimates(self, e: float) -> tuple[float, ...]:
+        """(ê, ê', …, ê^{(ρ−1)}) from the current observer state and error e."""
+        p = self._co.params
+        s, c, xi = p.sigma, p.c, self._xi
+        out = [s**j * xi[j] for j in range(self._co.n)]
+        last = c[0] * e - sum(ci * x for ci, x in zip(c, xi, strict=True))
+        out.append(s ** self._co.n * last)
+        return tuple(out)
+
+    def law(self, e: float) -> float:
+        """u of (12) for error e and the current state, before feed-forward and limits."""
+        co = self._co
+        return co.k_e * e + sum(k * x for k, x in zip(co.k, self._xi, strict=True))
+
+    # -- state changes
+    def reset(self) -> None:
+        """Back to the start state: lost, plate level, observer cleared."""
+        if self._pending is not None:
+            self._co, self._pending = self._pending, None
+        self._xi = [0.0] * self._co.n
+        self._theta = 0.0
+        self._t_last = -math.inf
+        self.saturated = False
+        self.lost = True
+
+    def initialize(self, e: float) -> None:
+        """The natural (re)start: ξ_1 = e, higher states 0, so ê = e and ê^{(j≥1)} = 0."""
+        xi = [0.0] * self._co.n
+        xi[0] = float(e)
+        self._xi = xi
+
+    def set_params(self, params: CompensatorParams) -> None:
+        """Accept a validated set; it takes effect at the next step.
+
+        Same ρ and discretization: ξ is rescaled so that the derivative estimates
+        ê^{(j)} = σ^j ξ_{j+1} carry over unchanged when σ changes. Otherwise the
+        observer is re-initialised bumplessly (:meth:`bumpless_from` the last output)
+        at the next step that has a measurement.
+        """
+        if not isinstance(params, CompensatorParams):
+            raise TypeError(f"expected CompensatorParams, got {type(params).__name__}")
+        self._pending = _Coefficients(params)  # heavy part here, not in step()
+
+    def _apply_pending(self, t: float, e: float | None, ydd_m: float) -> None:
+        new, old = self._pending, self._co
+        assert new is not None
+        self._pending = None
+        self._co = new
+        if self.lost:
+            self._xi = [0.0] * new.n
+            return
+        p_new, p_old = new.params, old.params
+        if p_new.rho == p_old.rho and p_new.discretization == p_old.discretization:
+            ratio = p_old.sigma / p_new.sigma
+            self._xi = [x * ratio**j for j, x in enumerate(self._xi)]
+        else:
+            assert e is not None
+            self._xi = [0.0] * new.n
+            self.bumpless_from(self._theta, t, e, ydd_m)
+
+    def bumpless_from(self, theta_prev: float, t: float, e: float, ydd_m: float = 0.0) -> None:
+        """Set ξ so that a step at this sample (same e, ÿ_m) outputs theta_prev.
+
+        u = K_e e + K·ξ is affine in ξ, so the admissible states form a hyperplane; take
+        the point of it nearest (Euclidean, all ξ_i are in metres) to the natural init
+        ξ0 = (e, 0, …): ξ = ξ0 + K (r − K·ξ0)/(K·K), r = u_target − K_e e. If K = 0 the
+        output does not depend on ξ and ξ0 is kept.
+        """
+        if self._pending is not None:
+            self._co, self._pending = self._pending, None
+        co = self._co
+        theta = min(max(float(theta_prev), -co.limit), co.limit)
+        u_target = co.params.direction * theta - co.ff_gain * ydd_m
+        self.initialize(e)
+        kk = sum(k * k for k in co.k)
+        if kk > 0.0:
+            r = u_target - co.k_e * e - co.k[0] * e
+            self._xi = [x + k * r / kk for x, k in zip(self._xi, co.k, strict=True)]
+        self._theta = theta
+        self._t_last = t
+        self.lost = False
+
+    # -- the sample
+    def step(self, t: float, e: float | None, ydd_m: float = 0.0) -> float:
+        """One sample at time t (s): returns the clipped servo angle command (rad).
+
+        e = None (or non-finite) means no measurement: the last command is held until
+        ``lost_timeout_s`` after the last measurement, then the plate is levelled (0) and
+        the axis is ``lost`` until a measurement re-initialises it (ξ_1 = e).
+        """
+        if e is not None and not math.isfinite(e):
+            e = None
+        if self._pending is not None and (e is not None or self.lost):
+            self._apply_pending(t, e, ydd_m)
+        co = self._co
+        if e is None:
+            if not self.lost and t - self._t_last > co.timeout:
+                self.lost = True
+                self._theta = 0.0
+                self.saturated = False
+            return self._theta
+        if self.lost:
+            self.initialize(e)
+            self.lost = False
+        self._t_last = t
+        xi = self._xi
+        # (12) from ξ(k), e(k); then (10) advances ξ(k) → ξ(k+1).
+        if co.n == 1:
+            x1 = xi[0]
+            u = co.k_e * e + co.k[0] * x1
+            xi[0] = co.phi[0][0] * x1 + co.gam[0] * e
+        else:
+            u = co.k_e * e
+            for k, x in zip(co.k, xi):  # noqa: B905 - lengths fixed by construction
+                u += k * x
+            old = tuple(xi)
+            for i, (row, g) in enumerate(zip(co.phi, co.gam)):  # noqa: B905
+                acc = g * e
+                for a, x in zip(row, old):  # noqa: B905
+                    acc += a * x
+                xi[i] = acc
+        if co.ff_gain and math.isfinite(ydd_m):
+            u += co.ff_gain * ydd_m
+        theta = co.params.direction * u
+        lim = co.limit
+        if theta > lim:
+            theta, self.saturated = lim, True
+        elif theta < -lim:
+            theta, self.saturated = -lim, True
+        else:
+            self.saturated = False
+        self._theta = theta
+        return theta
+
+
+# --------------------------------------------------------------------------- both axes
+
+
+class AxisPairController:
+    """Two independent axis controllers behind the :class:`PlateController` interface.
+
+    Subclasses set ``axis_type`` (a class taking one parameter set and offering
+    ``step(t, e, ydd_m)``, ``reset()``, ``bumpless_from(theta, t, e, ydd_m)``,
+    ``set_params(p)``, ``params``, ``saturated``, ``lost``) and ``params_type``.
+    """
+
+    axis_type: type = type(None)
+    params_type: type = type(None)
+
+    def __init__(self, params_x: Any = None, params_y: Any = None) -> None:
+        px = params_x if params_x is not None else self.params_type()
+        self.x = self.axis_type(px)
+        self.y = self.axis_type(params_y if params_y is not None else px)
+
+    @property
+    def params(self) -> tuple[Any, Any]:
+        return (self.x.params, self.y.params)
+
+    @property
+    def saturated(self) -> tuple[bool, bool]:
+        return (self.x.saturated, self.y.saturated)
+
+    @property
+    def lost(self) -> bool:
+        return self.x.lost or self.y.lost
+
+    def step(
+        self,
+        t: float,
+        y: tuple[float, float] | None,
+        y_m: tuple[float, float],
+        ydd_m: tuple[float, float] = (0.0, 0.0),
+    ) -> tuple[float, float]:
+        """t: sample time (s); y: measured ball position (m) or None (no measurement this
+        tick); y_m, ydd_m: reference position (m) and acceleration (m/s²).
+        Returns the servo angle commands (rad), already saturated."""
+        if y is None:
+            return (self.x.step(t, None, ydd_m[0]), self.y.step(t, None, ydd_m[1]))
+        return (
+            self.x.step(t, y[0] - y_m[0], ydd_m[0]),
+            self.y.step(t, y[1] - y_m[1], ydd_m[1]),
+        )
+
+    def reset(self) -> None:
+        """Start state: both axes lost (plate level) until the next measurement."""
+        self.x.reset()
+        self.y.reset()
+
+    def bumpless_from(
+        self,
+        u_prev: tuple[float, float],
+        t: float,
+        y: tuple[float, float],
+        y_m: tuple[float, float],
+        ydd_m: tuple[float, float] = (0.0, 0.0),
+    ) -> None:
+        """Initialise the state so that a step at this sample (same t, y, y_m, ydd_m)
+        outputs u_prev (servo angles, rad; clipped to the limits) — live switch."""
+        self.x.bumpless_from(u_prev[0], t, y[0] - y_m[0], ydd_m[0])
+        self.y.bumpless_from(u_prev[1], t, y[1] - y_m[1], ydd_m[1])
+
+    def set_params(self, params_x: Any, params_y: Any = None) -> None:
+        """Accepted (already validated) sets take effect at the next step; params_y
+        defaults to params_x. Wrong types raise TypeError before anything changes."""
+        py = params_y if params_y is not None else params_x
+        for p in (params_x, py):
+            if not isinstance(p, self.params_type):
+                raise TypeError(
+                    f"expected {self.params_type.__name__}, got {type(p).__name__}"
+                )
+        self.x.set_params(params_x)
+        self.y.set_params(py)
+
+    def with_params(self, params_x: Any, params_y: Any = None) -> AxisPairController:
+        """:meth:`set_params`, returning self for chaining."""
+        self.set_params(params_x, params_y)
+        return self
+
+
+class ConsecutiveCompensator(AxisPairController):
+    """Decentralised MIMO consecutive compensator (4): independent x and y axes.
+
+    Implements :class:`PlateController`; the x and y parameter sets may differ.
+    ``ConsecutiveCompensator()`` uses the tuned ρ = 2 defaults on both axes.
+    """
+
+    axis_type = AxisCompensator
+    params_type = CompensatorParams
+
+    def __init__(
+        self,
+        params_x: CompensatorParams | None = None,
+        params_y: CompensatorParams | None = None,
+    ) -> None:
+        super().__init__(params_x, params_y)

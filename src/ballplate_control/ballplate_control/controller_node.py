@@ -1,0 +1,250 @@
+"""``controller`` node: the consecutive compensator (or a baseline) between topics.
+
+On each ``ball/position`` it pairs the measurement with the reference of the same
+stamp (exact-time sync with a bounded wait and a counted fallback to the latest;
+DESIGN §3), computes u and publishes ``servo/command`` stamped with the
+measurement's stamp, plus ``controller/error``.  With no measurement for longer
+than ``lost_timeout_s`` it levels the plate (the algorithm's lost-ball handling).
+
+Parameters: ``algorithm`` picks the law (switchable live, bumplessly); the settings
+shared by every law sit at the top level (``h``, ``direction``, ``u_limit_rad`` …)
+and each law's own gains under ``<algorithm>.<axis>.<name>``, x and y separately.
+Every change is validated as a whole set and applied at the next sample.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+
+from geometry_msgs.msg import PointStamped, Vector3Stamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from ballplate_control import node_common as nc
+from ballplate_control.algorithms import (
+    ALGORITHMS,
+    NAMES,
+    SPECS,
+    ControllerConfig,
+    build_config,
+)
+
+_REF_HISTORY = 200  # reference samples kept for exact-time pairing
+
+
+class ControllerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("controller")
+        try:
+            self._config = build_config(nc.declare(self, SPECS))
+        except ValueError as exc:
+            raise nc.ConfigError(str(exc)) from exc
+        sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._sim_time = sim_time
+        self._controllers = {
+            algo: ctrl_cls(*self._config.params[algo])
+            for algo, (_, ctrl_cls) in ALGORITHMS.items()
+        }
+        self._active = self._config.algorithm
+        self._pending: ControllerConfig | None = None
+        self._refs: dict[int, tuple[float, float]] = {}
+        self._accels: dict[int, tuple[float, float]] = {}
+        self._latest_ref: tuple[int, tuple[float, float]] | None = None
+        self._latest_accel: tuple[float, float] = (0.0, 0.0)
+        self._meas: tuple[int, tuple[float, float], float] | None = None  # t_ns, y, since
+        self._last_answered_ns = -1
+        self._last_meas_ns: int | None = None
+        self._last_u = (0.0, 0.0)
+        self._lost_reported = False
+        # Diagnostic counters, reset every report.
+        self._window_commands = self._window_saturated = 0
+        self._window_dt: list[float] = []
+        self._fallbacks = self._duplicates = self._commands = 0
+
+        q = nc.CONTROL_QOS
+        self._cmd_pub = self.create_publisher(JointState, nc.SERVO_COMMAND, q)
+        self._err_pub = self.create_publisher(Vector3Stamped, nc.CONTROLLER_ERROR, q)
+        self._diag_pub = self.create_publisher(
+            nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS
+        )
+        self.create_subscription(PointStamped, nc.BALL_POSITION, self._on_measurement, q)
+        self.create_subscription(PointStamped, nc.REFERENCE, self._on_reference, q)
+        self.create_subscription(Vector3Stamped, nc.REFERENCE_ACCEL, self._on_accel, q)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # Armed only while a measurement waits for its reference (no polling).
+        self._sync_timer = self.create_timer(
+            max(self._config.sync_timeout_s, 1e-4), self._on_sync_timeout, clock=steady
+        )
+        self._sync_timer.cancel()
+        self.create_timer(1.0, self._on_diagnostics, clock=steady)
+        # The lost-ball watchdog runs on the node clock (sim time in lockstep) and is
+        # pushed back by every measurement, so it only fires when they stop.
+        self._watchdog = self.create_timer(self._lost_timeout_s(), self._on_watchdog)
+        nc.validated_update(
+            self, lambda: nc.current_values(self, NAMES), build_config, self._accept
+        )
+        self.get_logger().info(f"{self._active} controller, h = {self._config.h * 1e3:g} ms")
+
+    # ------------------------------------------------------------- parameters
+    def _accept(self, config: ControllerConfig) -> None:
+        self._pending = config
+
+    def _apply_pending(self, t: float, y, y_m) -> None:
+        new, self._pending = self._pending, None
+        for algo, ctrl in self._controllers.items():
+            if new.params[algo] != self._config.params[algo]:
+                ctrl.set_params(*new.params[algo])
+        if new.algorithm != self._active:
+            # Bumpless transfer: the new law continues from the last command.
+            self._controllers[new.algorithm].bumpless_from(self._last_u, t, y, y_m)
+            self.get_logger().info(f"algorithm {self._active} → {new.algorithm}")
+            self._active = new.algorithm
+        self._config = new
+        self._sync_timer.timer_period_ns = round(max(new.sync_timeout_s, 1e-4) * 1e9)
+        self._watchdog.timer_period_ns = round(self._lost_timeout_s() * 1e9)
+
+    @property
+    def _exact(self) -> bool:
+        mode = self._config.reference_sync
+        return mode == "exact" or (mode == "auto" and self._sim_time)
+
+    # ------------------------------------------------------------------ inputs
+    def _on_reference(self, msg: PointStamped) -> None:
+        t_ns = nc.stamp_to_ns(msg.header.stamp)
+        self._refs[t_ns] = (msg.point.x, msg.point.y)
+        if len(self._refs) > _REF_HISTORY:
+            del self._refs[min(self._refs)]
+        if self._latest_ref is None or t_ns >= self._latest_ref[0]:
+            self._latest_ref = (t_ns, (msg.point.x, msg.point.y))
+        self._try_answer()
+
+    def _on_accel(self, msg: Vector3Stamped) -> None:
+        t_ns = nc.stamp_to_ns(msg.header.stamp)
+        self._accels[t_ns] = (msg.vector.x, msg.vector.y)
+        if len(self._accels) > _REF_HISTORY:
+            del self._accels[min(self._accels)]
+        self._latest_accel = (msg.vector.x, msg.vector.y)
+
+    def _on_measurement(self, msg: PointStamped) -> None:
+        t_ns = nc.stamp_to_ns(msg.header.stamp)
+        y = (msg.point.x, msg.point.y)
+        if t_ns <= self._last_answered_ns:
+            self._duplicates += 1  # already answered (a repeated t_0 in lockstep)
+            return
+        if not all(math.isfinite(v) for v in y):
+            self.get_logger().warning("non-finite ball/position dropped", throttle_duration_sec=5)
+            return
+        if self._last_meas_ns is not None:
+            self._window_dt.append((t_ns - self._last_meas_ns) * 1e-9)
+        self._last_meas_ns = t_ns
+        self._meas = (t_ns, y, time.monotonic())
+        self._watchdog.reset()
+        self._try_answer()
+
+    def _lost_timeout_s(self) -> float:
+        return self._config.params[self._active][0].lost_timeout_s
+
+    def _on_sync_timeout(self) -> None:
+        self._sync_timer.cancel()
+        self._try_answer(force=True)
+
+    def _try_answer(self, force: bool = False) -> None:
+        if self._meas is None:
+            return
+        t_ns, y, _ = self._meas
+        ref = self._refs.get(t_ns) if self._exact else None
+        if ref is None:
+            if self._exact and not force:
+                # Wait for the reference of t_ns, at most sync_timeout_s.
+                if self._sync_timer.is_canceled():
+                    self._sync_timer.reset()
+                return
+            if self._latest_ref is None:
+                return  # no reference yet at all: nothing sensible to track
+            if self._exact:
+                self._fallbacks += 1
+            ref = self._latest_ref[1]
+        accel = self._accels.get(t_ns, self._latest_accel)
+        self._meas = None
+        self._sync_timer.cancel()
+        self._answer(t_ns, y, ref, accel)
+
+    # ----------------------------------------------------------------- output
+    def _answer(self, t_ns: int, y, y_m, ydd_m) -> None:
+        t = t_ns * 1e-9
+        if self._pending is not None:
+            self._apply_pending(t, y, y_m)
+        ctrl = self._controllers[self._active]
+        u = ctrl.step(t, y, y_m, ydd_m)
+        self._last_answered_ns = t_ns
+        self._publish_command(t_ns, u, ctrl.saturated)
+        err = Vector3Stamped()
+        nc.ns_to_stamp(t_ns, err.header.stamp)
+        err.header.frame_id = nc.FRAME_ID
+        err.vector.x, err.vector.y = y[0] - y_m[0], y[1] - y_m[1]
+        self._err_pub.publish(err)
+        self._lost_reported = False
+
+    def _publish_command(self, t_ns: int, u, saturated) -> None:
+        msg = JointState(name=list(nc.SERVO_JOINTS), position=[float(u[0]), float(u[1])])
+        nc.ns_to_stamp(t_ns, msg.header.stamp)
+        self._cmd_pub.publish(msg)
+        self._last_u = (float(u[0]), float(u[1]))
+        self._commands += 1
+        self._window_commands += 1
+        self._window_saturated += bool(saturated[0] or saturated[1])
+
+    def _on_watchdog(self) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        if self._last_meas_ns is None:
+            return
+        ctrl = self._controllers[self._active]
+        if now_ns - self._last_meas_ns < self._lost_timeout_s() * 1e9 * 0.999:
+            return
+        u = ctrl.step(now_ns * 1e-9, None, (0.0, 0.0), (0.0, 0.0))
+        if not self._lost_reported:
+            self.get_logger().warning("no ball measurement: levelling the plate")
+            self._lost_reported = True
+        self._publish_command(now_ns, u, ctrl.saturated)
+
+    def _on_diagnostics(self) -> None:
+        h = self._config.h
+        dts = self._window_dt
+        share = self._window_saturated / self._window_commands if self._window_commands else 0.0
+        jitter_max = max((abs(d - h) for d in dts), default=0.0)
+        jitter_std = statistics.pstdev(dts) if len(dts) > 1 else 0.0
+        now_ns = self.get_clock().now().nanoseconds
+        age = None if self._last_meas_ns is None else (now_ns - self._last_meas_ns) * 1e-9
+        lost = self._controllers[self._active].lost
+        level, message = nc.OK, f"{self._active} tracking"
+        if self._last_meas_ns is None:
+            level, message = nc.WARN, "no ball measurement yet"
+        elif lost:
+            level, message = nc.WARN, "ball lost: plate levelled"
+        elif share > 0.5:
+            level, message = nc.WARN, f"servo saturated {share:.0%} of samples"
+        status = nc.diagnostic_status(self, "controller", level, message, {
+            "algorithm": self._active,
+            "saturation_share": f"{share:.3f}",
+            "measurement_age_s": "n/a" if age is None else f"{age:.3f}",
+            "dt_jitter_max_s": f"{jitter_max:.6f}",
+            "dt_jitter_std_s": f"{jitter_std:.6f}",
+            "commands": self._commands,
+            "sync_fallbacks": self._fallbacks,
+            "duplicate_measurements": self._duplicates,
+            "reference_sync": "exact" if self._exact else "latest",
+        })
+        nc.publish_diagnostics(self, self._diag_pub, [status])
+        self._window_commands = self._window_saturated = 0
+        self._window_dt = []
+
+
+def main(args: list[str] | None = None) -> int:
+    return nc.run(ControllerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

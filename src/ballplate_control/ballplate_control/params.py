@@ -1,0 +1,85 @@
+"""Parameter specifications, independent of ROS (pure Python).
+
+A :class:`ParamSpec` says what a node declares: name, default, description, range.
+The nodes turn them into declared parameters with descriptors; tools that run the
+same models without ROS (the offline loop, benchmarks) read the same specs and the
+same YAML files, so both see identical values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One declared parameter: default, description and the range ROS tools show."""
+
+    name: str
+    default: Any
+    description: str
+    min_value: float | None = None
+    max_value: float | None = None
+    read_only: bool = False
+    choices: tuple[str, ...] = ()
+
+
+def dataclass_specs(
+    cls, descriptions: dict[str, str], prefix: str = "", read_only: bool = False
+) -> tuple[ParamSpec, ...]:
+    """One ParamSpec per field of a validated parameter dataclass.
+
+    Defaults come from the dataclass itself, so the model's defaults and the node's
+    cannot drift apart; tuples become ROS arrays.  Every field needs a description.
+    """
+    default = cls()
+    specs = []
+    for f in dataclasses.fields(cls):
+        value = getattr(default, f.name)
+        if isinstance(value, tuple):
+            value = [float(v) if isinstance(v, (int, float)) else v for v in value]
+        specs.append(
+            ParamSpec(prefix + f.name, value, descriptions[f.name], read_only=read_only)
+        )
+    return tuple(specs)
+
+
+def dataclass_values(cls, values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """The constructor arguments of ``cls`` from parameter values (arrays → tuples)."""
+    out = {}
+    for f in dataclasses.fields(cls):
+        v = values[prefix + f.name]
+        out[f.name] = tuple(v) if isinstance(v, (list, tuple)) or hasattr(v, "tolist") else v
+    return out
+
+
+def values_from_file(
+    specs, params_file: str | Path | None, node_name: str, overrides: dict | None = None
+) -> dict[str, Any]:
+    """What a node would run with: spec defaults < its section of a ROS params file <
+    ``overrides`` (like ``-p name:=value``).  Sections are matched by node name, with
+    or without a namespace wildcard (``/**/controller``, ``controller``)."""
+    values = {s.name: s.default for s in specs}
+    if params_file is not None:
+        data = yaml.safe_load(Path(params_file).read_text()) or {}
+        for key, section in data.items():
+            if key.strip("/").split("/")[-1] == node_name and isinstance(section, dict):
+                values.update(_flatten(section.get("ros__parameters", {})))
+    values.update(overrides or {})
+    return values
+
+
+def _flatten(tree: dict, prefix: str = "") -> dict[str, Any]:
+    """Nested YAML mappings are dotted parameter names, as rcl reads them."""
+    flat = {}
+    for k, v in tree.items():
+        if isinstance(v, dict):
+            flat.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            flat[f"{prefix}{k}"] = v
+    return flat

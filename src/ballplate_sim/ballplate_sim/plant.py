@@ -1,0 +1,632 @@
+"""Ball-and-plate plant: a ball rolling on a plate tilted by two hobby servos.
+
+Physics from section IV of the seed paper, eqs. (30a)–(30d), with its typos fixed
+(see "Equations" below). Frame ``plate`` (origin at the plate centre, x and y along
+the two tilt axes, z up), SI units throughout except where a name says otherwise.
+
+State (one row per plant; ``Plant.state`` has shape ``(N, 8)``)
+
+    =====  ===========================================  =======  ==============================
+    index  meaning                                      unit     range
+    =====  ===========================================  =======  ==============================
+    0      x, ball position along plate x               m        |x| <= plate_half_size_m[0]
+    1      y, ball position along plate y               m        |y| <= plate_half_size_m[1]
+    2      ẋ, ball velocity along x                     m/s      unbounded
+    3      ẏ, ball velocity along y                     m/s      unbounded
+    4      θx, servo-x arm angle (tilts α, drives x)    rad      ≈ ±servo_angle_limit_rad
+    5      θy, servo-y arm angle (tilts β, drives y)    rad      ≈ ±servo_angle_limit_rad
+    6      θ̇x, servo-x arm rate                         rad/s    <= no-load speed (full)
+    7      θ̇y, servo-y arm rate                         rad/s    <= no-load speed (full)
+    =====  ===========================================  =======  ==============================
+
+    Beside the state each plant has a ``contact`` flag (bool) and the servo target it
+    is currently tracking (the command after limits, pulse quantisation and deadband).
+
+Input: servo arm angle commands ``(θx*, θy*)`` in rad, held constant (zero-order
+hold) for the whole ``step()``. Positive servo angle → positive plate angle → the
+ball accelerates towards −x / −y, so a position controller needs direction −1.
+
+Start state: ``reset()`` puts the ball at the given position and velocity (default
+at rest in the centre), both servos settled (rate 0) at the given arm angle (default
+0, plate level), time 0, contact = the ball is on the plate.
+
+Contact ends when the ball centre leaves the plate, |x| > half_x or |y| > half_y
+(checked after every substep). The ball then falls: ``contact`` becomes False and
+stays False until ``reset()``; the ball's row of the state freezes at its last value
+(just past the edge) and the servos stop carrying its weight. No NaNs are produced.
+
+Equations (k = m_b/(m_b + I_b/r_b²) = 5/7 solid, 3/5 hollow; G = r_arm/L)
+
+    linkage          sin α = G sin θx,  sin β = G sin θy
+    (30a)            (m_b + I_b/r_b²) ẍ = m_b (x α̇² + y α̇ β̇) − m_b g sin α
+    (30b)            (m_b + I_b/r_b²) ÿ = m_b (y β̇² + x α̇ β̇) − m_b g sin β
+    (30c)            τα = (I_p,α + I_b + m_b x²) α̈ + m_b x y β̈ + 2 m_b x ẋ α̇
+                          + m_b ẋ y β̇ + m_b x ẏ β̇ + m_b g x cos α
+    (30d)            τβ = (I_p,β + I_b + m_b y²) β̈ + m_b x y α̈ + 2 m_b y ẏ β̇
+                          + m_b ẋ y α̇ + m_b x ẏ α̇ + m_b g y cos β
+    servo (per axis) J_s θ̈ = τ_s (u − θ̇/ω_nl) − (dα/dθ) τα,
+                     u = tanh(K (θ* − θ) − D θ̇)
+
+The paper's (30c) prints "m_b y_b ẏ_b β̇" and "m_b y_b y_b α̇" where the Lagrangian
+(26)–(29) gives m_b x ẏ β̇ and the gravity term m_b g x cos α (its (30d) has them right);
+(30a)–(30b) are printed as "... − m(...) + m_b g sin α = 0", i.e. the signs above.
+
+Fidelity ``full`` (default) integrates all of the above: the ball is coupled to both
+plate axes (centripetal and cross terms), the plate follows the arms through the
+nonlinear linkage, and the plate + ball inertia and the ball's weight (30c)–(30d),
+reflected through the linkage (virtual work: τ_servo = τα·dα/dθ), load the servos.
+The servo is a DC gear-motor under a saturating position loop: the drive u ∈ (−1, 1)
+gives torque τ_s(u − θ̇/ω_nl), so the stall torque limits acceleration against the
+reflected inertia and gravity load, and back-EMF limits the arm rate to the no-load
+speed (Table I). K and D are set so the *unloaded* servo has the small-signal natural
+frequency ``servo_bandwidth_rad_s`` and damping ``servo_damping_ratio``; if back-EMF
+alone already damps more, D = 0 (a pure P servo) and the damping is the back-EMF
+value. The plate and ball then act as the paper's "uncounted" load: they lower the
+loop bandwidth and make the servo droop under the ball's weight.
+
+Fidelity ``linear`` is the small-signal design model: ẍ = −k g G θx, ÿ = −k g G θy
+(no coupling), and the servo is the linearisation of the unloaded full servo,
+θ̈ = ω_n² (θ* − θ) − 2 ζ_eff ω_n θ̇. Commands are only clipped to the angle limits.
+``nominal_linear_gain(params)`` returns b = k g G, the controller's b̂.
+
+Integration: fixed-step classical RK4 with ``ceil(duration / substep_s)`` equal
+substeps, so any requested duration is hit exactly. All non-smooth parts are kept out
+of the ODE so RK4 keeps its fourth order: the command is clipped to the angle limits,
+quantised to whole pulse steps and passed through the deadband once per ``step()``
+(the deadband holds the previous pulse while the new one differs by less than
+``servo_deadband_us``, the way a servo ignores sub-deadband changes of its pulse); the
+servo's torque and speed limits are the smooth tanh / back-EMF above. The plant has
+no randomness: the same inputs give bit-identical results.
+
+Batch: the same code simulates N plants, one row each. ``Plant(params, batch=N)``
+copies one parameter set; ``Plant([p0, p1, ...])`` gives each plant its own
+(``PlantParams.scaled`` builds the robustness-study variants); all plants must share
+the fidelity and integrate with the smallest ``substep_s`` among them. The equations are
+written once, per state component: a single plant runs them on Python floats (≈10×
+faster than on 1-element arrays), a batch on (N,) arrays, and row k of a batch is
+bit-identical to the same plant run alone.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields, replace
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+STATE_SIZE = 8
+STATE_NAMES = (
+    "x_m", "y_m", "vx_m_s", "vy_m_s",
+    "servo_x_rad", "servo_y_rad", "servo_rate_x_rad_s", "servo_rate_y_rad_s",
+)
+KG_CM_TO_N_M = 0.0980665
+FIDELITIES = ("full", "linear")
+BALL_TYPES = {"solid": 2.0 / 5.0, "hollow": 2.0 / 3.0}  # I_b / (m_b r_b²)
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Physical parameters of one ball-and-plate rig; validated on construction.
+
+    Defaults describe the paper's rig (section III, Table I) where the paper gives a
+    number and a plausible build of it where it does not:
+
+    - plate = the AST-150C 15" 4:3 touch screen glued to an acrylic sheet: active area
+      0.304 × 0.228 m (15" diagonal), mass ≈ 0.6 kg → I ≈ m a²/12 about each tilt axis.
+      The paper's circle (radius 60 mm) fits with 54 mm to spare on the short side.
+    - ball: 30 mm steel ball (0.11 kg), heavy enough to press a resistive screen.
+    - linkage: 20 mm servo horn, rod attached 100 mm from the pivot, G = 0.2, so the
+      ±45° servo range tilts the plate ±8.1°.
+    - servo: Hitec HS-8330SH at 6 V (Table I, lower row): 0.08 s/60°, 10 kg·cm. Output-
+      referred gear-motor inertia 8e-4 kg·m² (a ~16 mm coreless motor, ~1e-7 kg·m²,
+      through a ~95:1 train), giving a ~11 ms mechanical time constant. Small-signal
+      loop ω_n = 100 rad/s, ζ = 0.8 (a fast digital servo, ≈12 Hz bandwidth). Pulse
+      1500 ± 500 µs ↔ ±π/4, 1 µs resolution, 2 µs deadband (typical digital servo).
+    """
+
+    fidelity: str = "full"
+    ball: str = "solid"
+    ball_mass_kg: float = 0.11
+    ball_radius_m: float = 0.015
+    plate_half_size_m: tuple[float, float] = (0.152, 0.114)
+    plate_inertia_kg_m2: tuple[float, float] = (4.6e-3, 2.6e-3)  # about the α and β axes
+    servo_arm_m: float = 0.020
+    link_lever_m: float = 0.100
+    servo_speed_s_per_60deg: float = 0.08
+    servo_torque_kg_cm: float = 10.0
+    servo_inertia_kg_m2: float = 8.0e-4
+    servo_bandwidth_rad_s: float = 100.0
+    servo_damping_ratio: float = 0.8
+    servo_angle_limit_rad: float = math.pi / 4
+    servo_deadband_us: float = 2.0
+    pulse_us_per_rad: float = 500.0 / (math.pi / 4)
+    pulse_step_us: float = 1.0
+    substep_s: float = 0.001
+    gravity_m_s2: float = 9.80665
+
+    def __post_init__(self) -> None:
+        for name in ("plate_half_size_m", "plate_inertia_kg_m2"):
+            value = getattr(self, name)
+            try:
+                pair = tuple(float(v) for v in value)
+            except (TypeError, ValueError):
+                raise ValueError(f"PlantParams.{name} must be a pair of numbers "
+                                 f"(got {value!r})") from None
+            _require(len(pair) == 2, name, "must have exactly two entries (x, y)", value)
+            _require(all(math.isfinite(v) and v > 0 for v in pair), name,
+                     "entries must be finite and > 0", value)
+            object.__setattr__(self, name, pair)
+        _require(self.fidelity in FIDELITIES, "fidelity", f"must be one of {FIDELITIES}",
+                 self.fidelity)
+        _require(self.ball in BALL_TYPES, "ball", f"must be one of {tuple(BALL_TYPES)}",
+                 self.ball)
+        for f in fields(self):
+            if f.name in ("fidelity", "ball", "plate_half_size_m", "plate_inertia_kg_m2"):
+                continue
+            value = getattr(self, f.name)
+            _require(isinstance(value, (int, float)) and not isinstance(value, bool)
+                     and math.isfinite(value), f.name, "must be a finite number", value)
+            if f.name in ("servo_deadband_us", "pulse_step_us"):
+                _require(value >= 0, f.name, "must be >= 0", value)
+            else:
+                _require(value > 0, f.name, "must be > 0", value)
+        _require(self.servo_arm_m < self.link_lever_m, "servo_arm_m",
+                 f"must be shorter than link_lever_m={self.link_lever_m} "
+                 "(sin α = r_arm/L·sin θ needs r_arm/L < 1)", self.servo_arm_m)
+        _require(self.servo_angle_limit_rad < math.pi / 2, "servo_angle_limit_rad",
+                 "must be < π/2 (the linkage folds beyond)", self.servo_angle_limit_rad)
+        _require(self.substep_s <= 0.01, "substep_s", "must be <= 0.01 s", self.substep_s)
+        # RK4 is stable to |hλ| ≈ 2.8; keep the fastest servo poles well inside so the
+        # substep, not the servo, sets the accuracy.
+        _require(self.servo_bandwidth_rad_s * self.substep_s <= 0.5, "substep_s",
+                 f"must be <= 0.5/servo_bandwidth_rad_s = "
+                 f"{0.5 / self.servo_bandwidth_rad_s:.3g} s for a stable RK4", self.substep_s)
+        back_emf_rate = self.servo_stall_torque_n_m / (
+            self.servo_no_load_speed_rad_s * self.servo_inertia_kg_m2)
+        _require(back_emf_rate * self.substep_s <= 1.0, "substep_s",
+                 f"must be <= {1.0 / back_emf_rate:.3g} s (servo mechanical time "
+                 "constant) for a stable RK4", self.substep_s)
+
+    @property
+    def rolling_gain(self) -> float:
+        """k = m_b/(m_b + I_b/r_b²): 5/7 for a solid ball, 3/5 for a hollow one."""
+        return 1.0 / (1.0 + BALL_TYPES[self.ball])
+
+    @property
+    def ball_inertia_kg_m2(self) -> float:
+        return BALL_TYPES[self.ball] * self.ball_mass_kg * self.ball_radius_m**2
+
+    @property
+    def linkage_gain(self) -> float:
+        """G = r_arm/L, the small-angle plate angle per servo angle."""
+        return self.servo_arm_m / self.link_lever_m
+
+    @property
+    def servo_no_load_speed_rad_s(self) -> float:
+        return (math.pi / 3) / self.servo_speed_s_per_60deg
+
+    @property
+    def servo_stall_torque_n_m(self) -> float:
+        return self.servo_torque_kg_cm * KG_CM_TO_N_M
+
+    @property
+    def servo_effective_damping_ratio(self) -> float:
+        """Unloaded small-signal damping: max(requested, back-EMF alone)."""
+        emf = self.servo_stall_torque_n_m / (
+            self.servo_no_load_speed_rad_s * self.servo_inertia_kg_m2)
+        return max(self.servo_damping_ratio, emf / (2 * self.servo_bandwidth_rad_s))
+
+    def scaled(self, *, ball_mass: float = 1.0, linkage_gain: float = 1.0,
+               servo_speed: float = 1.0, servo_bandwidth: float = 1.0,
+               **changes: object) -> PlantParams:
+        """A validated variant for robustness studies: multiply the ball mass, the
+        linkage gain r_arm/L (via r_arm), the servo no-load speed and its bandwidth;
+        ``changes`` replace fields outright (e.g. ``ball="hollow"``)."""
+        return replace(
+            self,
+            ball_mass_kg=self.ball_mass_kg * ball_mass,
+            servo_arm_m=self.servo_arm_m * linkage_gain,
+            servo_speed_s_per_60deg=self.servo_speed_s_per_60deg / servo_speed,
+            servo_bandwidth_rad_s=self.servo_bandwidth_rad_s * servo_bandwidth,
+            **changes,
+        )
+
+
+def _require(ok: bool, name: str, why: str, value: object) -> None:
+    if not ok:
+        raise ValueError(f"PlantParams.{name} {why} (got {value!r})")
+
+
+def nominal_linear_gain(params: PlantParams) -> float:
+    """b = k g r_arm/L (m/s² per rad of servo angle): ẍ ≈ −b θx near level."""
+    return params.rolling_gain * params.gravity_m_s2 * params.linkage_gain
+
+
+class Ops(NamedTuple):
+    """The functions the equations use beyond arithmetic, for one kind of operand.
+
+    The physics is written once, component by component (x, y, ẋ, … each a float or an
+    (N,) array) with arithmetic operators and these functions, so one rig runs on
+    Python floats (~30 ns an operation) and a batch on numpy arrays (~1 µs an operation,
+    whatever N). Both give the same bits (the batch tests check it): IEEE arithmetic and
+    sqrt are exact in either, math.sin / math.cos are the same libm as numpy's float64
+    loops, and tanh and arcsin, which numpy computes with its own SIMD kernels (differing
+    from libm in the last bit), go through numpy for floats too.
+    """
+
+    sin: Callable[[Any], Any]
+    cos: Callable[[Any], Any]
+    sqrt: Callable[[Any], Any]
+    tanh: Callable[[Any], Any]
+    arcsin: Callable[[Any], Any]
+    where: Callable[[Any, Any, Any], Any]  # where(condition, if_true, if_false)
+    clip: Callable[[Any, Any, Any], Any]
+    rint: Callable[[Any], Any]  # round half to even
+
+
+def _float_tanh(z: float) -> float:
+    return float(np.tanh(z))
+
+
+def _float_arcsin(v: float) -> float:
+    return float(np.arcsin(v))
+
+
+def _float_where(condition: bool, if_true: float, if_false: float) -> float:
+    return if_true if condition else if_false
+
+
+def _float_clip(value: float, low: float, high: float) -> float:
+    return min(max(value, low), high)
+
+
+def _float_rint(value: float) -> float:
+    return float(round(value))  # round() on a float rounds half to even, like np.rint
+
+
+FLOAT_OPS = Ops(math.sin, math.cos, math.sqrt, _float_tanh, _float_arcsin, _float_where,
+                _float_clip, _float_rint)
+ARRAY_OPS = Ops(np.sin, np.cos, np.sqrt, np.tanh, np.arcsin, np.where, np.clip, np.rint)
+
+# One plant's state, servo target, …: a tuple of components, each a float (batch 1) or
+# an (N,) array. Plant.state and the other accessors build the documented arrays.
+Components = tuple[Any, ...]
+
+
+@dataclass(frozen=True)
+class _Coefficients:
+    """Everything the ODE needs, as floats (one parameter set) or (N,) arrays."""
+
+    linear: bool
+    substep_s: float
+    b: float | NDArray  # k g G, the linear model's gain
+    k: float | NDArray
+    g: float | NDArray
+    G: float | NDArray
+    m: float | NDArray
+    Ib: float | NDArray
+    Ip_a: float | NDArray  # plate inertia about the α axis
+    Ip_b: float | NDArray  # … and about the β axis
+    Js: float | NDArray
+    tau: float | NDArray
+    inv_wnl: float | NDArray
+    K: float | NDArray
+    D: float | NDArray
+    wn2: float | NDArray
+    c1: float | NDArray
+    half_x: float | NDArray
+    half_y: float | NDArray
+    limit: float | NDArray
+    us_per_rad: float | NDArray
+    step_us: float | NDArray
+    deadband_us: float | NDArray
+
+
+def _scalars(p: PlantParams) -> dict[str, float]:
+    wn = p.servo_bandwidth_rad_s
+    Js = p.servo_inertia_kg_m2
+    tau = p.servo_stall_torque_n_m
+    inv_wnl = 1.0 / p.servo_no_load_speed_rad_s
+    zeta = p.servo_effective_damping_ratio
+    # Unloaded small-signal servo: Js θ̈ = τ (K e − (D + 1/ω_nl) θ̇) = Js (ω_n² e − 2ζω_n θ̇).
+    return {
+        "b": nominal_linear_gain(p),
+        "k": p.rolling_gain, "g": p.gravity_m_s2, "G": p.linkage_gain,
+        "m": p.ball_mass_kg, "Ib": p.ball_inertia_kg_m2,
+        "Ip_a": p.plate_inertia_kg_m2[0], "Ip_b": p.plate_inertia_kg_m2[1],
+        "Js": Js, "tau": tau, "inv_wnl": inv_wnl,
+        "K": wn * wn * Js / tau, "D": 2 * zeta * wn * Js / tau - inv_wnl,
+        "wn2": wn * wn, "c1": 2 * zeta * wn,
+        "half_x": p.plate_half_size_m[0], "half_y": p.plate_half_size_m[1],
+        "limit": p.servo_angle_limit_rad, "us_per_rad": p.pulse_us_per_rad,
+        "step_us": p.pulse_step_us, "deadband_us": p.servo_deadband_us,
+    }
+
+
+def _coefficients(params: PlantParams | Sequence[PlantParams]) -> _Coefficients:
+    plist = [params] if isinstance(params, PlantParams) else list(params)
+    if not plist or not all(isinstance(p, PlantParams) for p in plist):
+        raise ValueError("params must be a PlantParams or a non-empty sequence of them")
+    fidelity = {p.fidelity for p in plist}
+    if len(fidelity) != 1:
+        raise ValueError(f"all plants in a batch must share one fidelity (got {fidelity})")
+    rows = [_scalars(p) for p in plist]
+    if len(rows) == 1:
+        values: dict[str, float | NDArray] = dict(rows[0])
+    else:
+        values = {name: np.array([r[name] for r in rows]) for name in rows[0]}
+    return _Coefficients(linear=fidelity == {"linear"},
+                         substep_s=min(p.substep_s for p in plist), **values)
+
+
+def _rhs(s: Components, target: Components, c: _Coefficients, contact: Any,
+         ops: Ops) -> Components:
+    """Time derivative of the state ``s`` = (x, y, ẋ, ẏ, θx, θy, θ̇x, θ̇y) for servo
+    targets (θx*, θy*), ``contact`` per plant; each a float or an (N,) array, with
+    ``ops`` to match. Returns the eight derivative components."""
+    x, y, vx, vy, tx, ty, wx, wy = s
+    gx, gy = target
+    if c.linear:
+        ax = -c.b * tx
+        ay = -c.b * ty
+        wn2, c1 = c.wn2, c.c1
+        ddx = wn2 * (gx - tx) - c1 * wx
+        ddy = wn2 * (gy - ty) - c1 * wy
+    else:
+        sin, cos, sqrt, tanh = ops.sin, ops.cos, ops.sqrt, ops.tanh
+        G, g, k = c.G, c.g, c.k
+        m = c.m * contact                       # a fallen ball loads nothing
+        Ib = c.Ib * contact
+        sa = G * sin(tx)                        # linkage: sin α = G sin θx, sin β = G sin θy
+        sb = G * sin(ty)
+        ca = sqrt(1.0 - sa * sa)
+        cb = sqrt(1.0 - sb * sb)
+        Ja = G * cos(tx) / ca                   # dα/dθx, dβ/dθy
+        Jb = G * cos(ty) / cb
+        ra = Ja * wx                            # α̇, β̇
+        rb = Jb * wy
+        qa = sa * (ra * ra - wx * wx) / ca      # α̈ = Ja θ̈x + qa: velocity part of the linkage
+        qb = sb * (rb * rb - wy * wy) / cb
+        lam = x * ra + y * rb                   # x α̇ + y β̇
+        # (30a), (30b): ẍ = k (α̇ (x α̇ + y β̇) − g sin α), likewise ÿ
+        ax = k * (ra * lam - g * sa)
+        ay = k * (rb * lam - g * sb)
+        # (30c), (30d): τ = M [α̈, β̈]ᵀ + h, with h's velocity terms regrouped as
+        # m (ẋ (x α̇ + y β̇) + x (ẋ α̇ + ẏ β̇)) plus the ball's weight m g x cos α
+        Ma = c.Ip_a + Ib + m * x * x
+        Mb = c.Ip_b + Ib + m * y * y
+        M12 = m * x * y
+        mu = vx * ra + vy * rb
+        ha = m * (vx * lam + x * mu + g * x * ca)
+        hb = m * (vy * lam + y * mu + g * y * cb)
+        # Servo motors: drive u saturates smoothly; back-EMF caps the speed. Each servo
+        # carries its plate axis through the linkage (virtual work: τ_servo = J τ).
+        K, D, tau, inv_wnl, Js = c.K, c.D, c.tau, c.inv_wnl, c.Js
+        ua = tanh(K * (gx - tx) - D * wx)
+        ub = tanh(K * (gy - ty) - D * wy)
+        r_a = tau * (ua - wx * inv_wnl) - Ja * (Ma * qa + M12 * qb + ha)
+        r_b = tau * (ub - wy * inv_wnl) - Jb * (Mb * qb + M12 * qa + hb)
+        Aa = Js + Ja * Ja * Ma
+        Ab = Js + Jb * Jb * Mb
+        A12 = Ja * Jb * M12
+        det = Aa * Ab - A12 * A12
+        ddx = (Ab * r_a - A12 * r_b) / det
+        ddy = (Aa * r_b - A12 * r_a) / det
+    where = ops.where                           # a fallen ball's row freezes
+    return (where(contact, vx, 0.0), where(contact, vy, 0.0),
+            where(contact, ax, 0.0), where(contact, ay, 0.0), wx, wy, ddx, ddy)
+
+
+def _on_plate(x: Any, y: Any, c: _Coefficients) -> Any:
+    return (abs(x) <= c.half_x) & (abs(y) <= c.half_y)
+
+
+def derivatives(state: ArrayLike, command: ArrayLike,
+                params: PlantParams | Sequence[PlantParams],
+                contact: ArrayLike | None = None) -> NDArray:
+    """ds/dt for ``state`` (8,) or (N, 8) under servo targets ``command`` (2,) or (N, 2).
+
+    ``command`` is the target the servo tracks, i.e. after the per-step limits,
+    quantisation and deadband of ``Plant.step``. ``contact`` (bool, (N,)) defaults to
+    all in contact. Pure: the function RK4 integrates inside ``Plant``.
+    """
+    s = np.asarray(state, dtype=float)
+    single = s.ndim == 1
+    s2 = np.atleast_2d(s)
+    n = s2.shape[0]
+    cmd = np.broadcast_to(np.asarray(command, dtype=float), (n, 2))
+    cont = np.broadcast_to(np.asarray(True if contact is None else contact, dtype=bool), (n,))
+    d = np.array(_rhs(tuple(s2.T), tuple(cmd.T), _coefficients(params), cont, ARRAY_OPS)).T
+    return d[0].copy() if single else d.copy()
+
+
+class Plant:
+    """N ball-and-plate rigs integrated together; see the module docstring.
+
+    ``Plant(params, batch=1)`` or ``Plant([params_0, ..., params_{N-1}])``.
+    """
+
+    def __init__(self, params: PlantParams | Sequence[PlantParams],
+                 batch: int | None = None) -> None:
+        self._c = _coefficients(params)
+        n = 1 if isinstance(params, PlantParams) else len(params)
+        if batch is None:
+            batch = n
+        elif n != 1 and batch != n:
+            raise ValueError(f"batch={batch} but {n} parameter sets were given")
+        if batch < 1:
+            raise ValueError(f"batch must be >= 1 (got {batch})")
+        self._n = int(batch)
+        # One rig (then the coefficients are floats too) runs on Python floats.
+        self._ops = FLOAT_OPS if self._n == 1 else ARRAY_OPS
+        self._params = params
+        self.reset()
+
+    # ------------------------------------------------------------------ control
+    def reset(self, ball_position: ArrayLike = (0.0, 0.0),
+              ball_velocity: ArrayLike = (0.0, 0.0),
+              servo_angle: ArrayLike = (0.0, 0.0)) -> None:
+        """Time 0; ball at ``ball_position`` (2,) or (N, 2) m with ``ball_velocity``;
+        servos at rest at ``servo_angle`` (clipped to the limits and quantised)."""
+        x, y = self._columns(ball_position, "ball_position")
+        vx, vy = self._columns(ball_velocity, "ball_velocity")
+        self._time = 0.0
+        self._pulse: Components | None = None  # the deadband lets the first pulse through
+        self._target = self._process(self._columns(servo_angle, "servo_angle"))
+        rest = 0.0 if self._n == 1 else np.zeros(self._n)
+        self._s: Components = (x, y, vx, vy, *self._target, rest, rest)
+        self._contact = _on_plate(x, y, self._c)
+
+    def step(self, servo_command_rad: ArrayLike, duration_s: float) -> None:
+        """Hold ``servo_command_rad`` (2,) or (N, 2) for ``duration_s`` and integrate."""
+        if not (math.isfinite(duration_s) and duration_s >= 0):
+            raise ValueError(f"duration_s must be finite and >= 0 (got {duration_s!r})")
+        self._target = self._process(self._columns(servo_command_rad, "servo_command_rad"))
+        n_sub = math.ceil(duration_s / self._c.substep_s - 1e-9)
+        if n_sub == 0:
+            return
+        h = duration_s / n_sub
+        hh, h6 = 0.5 * h, h / 6.0
+        s, tgt, c, ops, cont = self._s, self._target, self._c, self._ops, self._contact
+        for _ in range(n_sub):
+            k1 = _rhs(s, tgt, c, cont, ops)
+            k2 = _rhs(_axpy(s, hh, k1), tgt, c, cont, ops)
+            k3 = _rhs(_axpy(s, hh, k2), tgt, c, cont, ops)
+            k4 = _rhs(_axpy(s, h, k3), tgt, c, cont, ops)
+            s = _rk4_update(s, h6, k1, k2, k3, k4)
+            cont = cont & _on_plate(s[0], s[1], c)
+        self._s = s
+        self._contact = cont
+        self._time += duration_s
+
+    # --------------------------------------------------------------- read-outs
+    @property
+    def batch(self) -> int:
+        return self._n
+
+    @property
+    def params(self) -> PlantParams | Sequence[PlantParams]:
+        return self._params
+
+    @property
+    def time_s(self) -> float:
+        return self._time
+
+    @property
+    def state(self) -> NDArray:
+        """Copy of the state, (N, 8); columns as in ``STATE_NAMES``."""
+        return self._rows(self._s)
+
+    @property
+    def ball_position(self) -> NDArray:
+        return self._rows(self._s[0:2])
+
+    @property
+    def ball_velocity(self) -> NDArray:
+        return self._rows(self._s[2:4])
+
+    @property
+    def servo_angle(self) -> NDArray:
+        """Servo arm angles actually reached (N, 2), rad."""
+        return self._rows(self._s[4:6])
+
+    @property
+    def servo_target(self) -> NDArray:
+        """What the servos track (N, 2): the command after limits, pulse and deadband."""
+        return self._rows(self._target)
+
+    @property
+    def plate_angle(self) -> NDArray:
+        """(α, β) per plant (N, 2), rad; G·θ in the linear model."""
+        return self._rows(self._plate_angles())
+
+    @property
+    def contact(self) -> NDArray:
+        return np.array(self._contact, dtype=bool).reshape(self._n)
+
+    @property
+    def normal_force_n(self) -> NDArray:
+        """Ball weight pressed into the plate, m_b g cos α cos β (N,); 0 without contact."""
+        return np.array(self._normal_force(), dtype=float).reshape(self._n)
+
+    # ---------------------------------------------------------------- helpers
+    def _plate_angles(self) -> Components:
+        """(α, β), each a float (batch 1) or an (N,) array."""
+        c, ops = self._c, self._ops
+        if c.linear:
+            return tuple([c.G * th for th in self._s[4:6]])
+        return tuple([ops.arcsin(c.G * ops.sin(th)) for th in self._s[4:6]])
+
+    def _normal_force(self) -> Any:
+        """``normal_force_n`` as a float (batch 1) or an (N,) array."""
+        c, ops = self._c, self._ops
+        alpha, beta = self._plate_angles()
+        return ops.where(self._contact, c.m * c.g * ops.cos(alpha) * ops.cos(beta), 0.0)
+
+    def _rows(self, components: Components) -> NDArray:
+        """Components (floats or (N,) arrays) → a fresh (N, len) array."""
+        return np.array(components, dtype=float).reshape(len(components), self._n).T.copy()
+
+    def _columns(self, value: ArrayLike, name: str) -> Components:
+        """A (2,) or (N, 2) input as its two columns: floats (batch 1) or (N,) arrays."""
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (2,):
+            try:
+                arr = np.broadcast_to(arr, (self._n, 2))
+            except ValueError:
+                raise ValueError(f"{name} must have shape (2,) or ({self._n}, 2), "
+                                 f"got {arr.shape}") from None
+        if self._n == 1:
+            cols: Components = tuple(arr.reshape(2).tolist())
+            finite = math.isfinite(cols[0]) and math.isfinite(cols[1])
+        else:
+            arr = np.broadcast_to(arr, (self._n, 2))
+            cols = (arr[:, 0].copy(), arr[:, 1].copy())
+            finite = bool(np.all(np.isfinite(arr)))
+        if not finite:
+            raise ValueError(f"{name} must be finite (got {value!r})")
+        return cols
+
+    def _process(self, command: Components) -> Components:
+        """Angle limits, then (full fidelity) pulse quantisation and deadband."""
+        c, ops = self._c, self._ops
+        angles = [ops.clip(a, -c.limit, c.limit) for a in command]
+        if c.linear:
+            return tuple(angles)
+        quantise = c.step_us > 0
+        step = ops.where(quantise, c.step_us, 1.0)
+        pulses = []
+        for axis, angle in enumerate(angles):
+            pulse = angle * c.us_per_rad  # µs from the 1500 µs centre
+            pulse = ops.where(quantise, ops.rint(pulse / step) * c.step_us, pulse)
+            if self._pulse is not None:
+                last = self._pulse[axis]
+                pulse = ops.where(abs(pulse - last) >= c.deadband_us, pulse, last)
+            pulses.append(pulse)
+        self._pulse = tuple(pulses)
+        return tuple([p / c.us_per_rad for p in pulses])
+
+
+def _axpy(s: Components, h: float, d: Components) -> Components:
+    """s + h·d, component by component (one RK4 stage point)."""
+    s0, s1, s2, s3, s4, s5, s6, s7 = s
+    d0, d1, d2, d3, d4, d5, d6, d7 = d
+    return (s0 + h * d0, s1 + h * d1, s2 + h * d2, s3 + h * d3,
+            s4 + h * d4, s5 + h * d5, s6 + h * d6, s7 + h * d7)
+
+
+def _rk4_update(s: Components, h6: float, k1: Components, k2: Components, k3: Components,
+                k4: Components) -> Components:
+    """s + h/6·(k1 + 2 (k2 + k3) + k4), component by component (``h6`` = h/6)."""
+    s0, s1, s2, s3, s4, s5, s6, s7 = s
+    a0, a1, a2, a3, a4, a5, a6, a7 = k1
+    b0, b1, b2, b3, b4, b5, b6, b7 = k2
+    c0, c1, c2, c3, c4, c5, c6, c7 = k3
+    d0, d1, d2, d3, d4, d5, d6, d7 = k4
+    return (s0 + h6 * (a0 + 2.0 * (b0 + c0) + d0), s1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
+            s2 + h6 * (a2 + 2.0 * (b2 + c2) + d2), s3 + h6 * (a3 + 2.0 * (b3 + c3) + d3),
+            s4 + h6 * (a4 + 2.0 * (b4 + c4) + d4), s5 + h6 * (a5 + 2.0 * (b5 + c5) + d5),
+            s6 + h6 * (a6 + 2.0 * (b6 + c6) + d6), s7 + h6 * (a7 + 2.0 * (b7 + c7) + d7))

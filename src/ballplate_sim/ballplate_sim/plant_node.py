@@ -1,0 +1,341 @@
+"""``plant`` node: the simulated rig behind the same topics as the hardware driver.
+
+Modes (DESIGN §3):
+
+* ``lockstep`` — publishes ``/clock`` = t_k and the measurement of t_k, waits for the
+  ``servo/command`` stamped t_k, then integrates to t_{k+1}.  No command within
+  ``lockstep_command_timeout_s`` (wall) → hold the last one and count a miss; a late
+  command for an old step is dropped and counted.  It never deadlocks.  Before the
+  first step it waits for a controller to appear (at most
+  ``lockstep_start_timeout_s``), and for ``lockstep_subscribers`` subscribers of
+  the measurement (a recorder counts), and repeats t_0 until it is answered, so the first
+  exchange does not depend on discovery order.  Without contact there is nothing to
+  answer, so it does not wait.
+* ``realtime`` — a wall timer at h with zero-order hold of the latest command.
+
+The physics and the screen are :class:`ballplate_sim.rig.SimulatedRig`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from geometry_msgs.msg import PointStamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ballplate_control import node_common as nc
+from ballplate_control.validation import vec2
+from ballplate_sim.plant import PlantParams
+from ballplate_sim.rig import SimulatedRig
+from ballplate_sim.touchscreen import TouchScreenParams
+
+PLANT_DESCRIPTIONS = {
+    "fidelity": "full (nonlinear (30a–d), linkage, loaded servos) | linear (design model)",
+    "ball": "solid (I = 2/5 m r²) | hollow (I = 2/3 m r²)",
+    "ball_mass_kg": "ball mass (kg)",
+    "ball_radius_m": "ball radius (m)",
+    "plate_half_size_m": "plate half sizes (x, y) (m); beyond them the ball falls off",
+    "plate_inertia_kg_m2": "plate inertia about the α and β tilt axes (kg·m²)",
+    "servo_arm_m": "servo horn radius r_arm (m); sin α = (r_arm/L) sin θ",
+    "link_lever_m": "linkage lever L from the plate pivot (m)",
+    "servo_speed_s_per_60deg": "servo no-load speed (s per 60°), Table I: 0.07–0.08",
+    "servo_torque_kg_cm": "servo stall torque (kg·cm), Table I: 10–13",
+    "servo_inertia_kg_m2": "servo output-referred rotor inertia (kg·m²)",
+    "servo_bandwidth_rad_s": "servo position-loop natural frequency, unloaded (rad/s)",
+    "servo_damping_ratio": "servo position-loop damping ratio, unloaded",
+    "servo_angle_limit_rad": "servo arm angle limit (rad)",
+    "servo_deadband_us": "servo pulse deadband (µs)",
+    "pulse_us_per_rad": "servo pulse width per arm angle (µs/rad)",
+    "pulse_step_us": "servo pulse quantisation step (µs)",
+    "substep_s": "RK4 substep (s) under each sample period",
+    "gravity_m_s2": "gravitational acceleration (m/s²)",
+}
+SCREEN_DESCRIPTIONS = {
+    "adc_bits": "touch-screen ADC resolution (bits)",
+    "counts_per_m": "screen gain (counts/m) for x and y",
+    "counts_offset": "screen counts at the plate centre (x, y)",
+    "active_half_size_m": "active area half sizes (x, y) (m)",
+    "noise_std_m": "Gaussian position noise, standard deviation (m)",
+    "x_to_y_read_offset_s": "X is read this long before Y (s)",
+    "z_counts_per_newton": "pressure reading per newton of ball weight (counts/N)",
+    "z_noise_std_counts": "pressure reading noise (counts)",
+    "nominal_load_n": "nominal ball weight on the screen (N)",
+    "contact_threshold_counts": "pressure below this: no contact (counts)",
+    "low_pressure_threshold_counts": "pressure below this: spiky readings (counts)",
+    "spike_probability": "probability of a spike per reading at low pressure",
+    "spike_magnitude_m": "spike size, standard deviation (m)",
+}
+
+# The rig's physical description only changes with a restart (a new plant).
+SPECS = (
+    nc.ParamSpec("mode", "lockstep", "timing mode", read_only=True,
+                 choices=("lockstep", "realtime")),
+    nc.ParamSpec("h", 0.02, "sample period (s)", 0.002, 1.0, read_only=True),
+    nc.ParamSpec("seed", 1, "touch-screen noise seed", 0, 2**31 - 1, read_only=True),
+    nc.ParamSpec("initial_position", [0.0, 0.0], "ball position at start and on ~/reset (m)"),
+    nc.ParamSpec("lockstep_command_timeout_s", 0.25,
+                 "lockstep: wall time to wait for the command of a step (s)", 1e-3, 60.0),
+    nc.ParamSpec("lockstep_subscribers", 1,
+                 "lockstep: ball/position subscribers (controller, recorders …) to wait for "
+                 "before t_0", 0, 100),
+    nc.ParamSpec("lockstep_start_timeout_s", 30.0,
+                 "lockstep: wall time to wait for a controller before starting (s)", 0.0, 600.0),
+    nc.ParamSpec("markers_rate_hz", 10.0, "plate/markers rate (wall, Hz); 0 = off", 0.0, 100.0),
+    *nc.dataclass_specs(PlantParams, PLANT_DESCRIPTIONS, read_only=True),
+    *nc.dataclass_specs(TouchScreenParams, SCREEN_DESCRIPTIONS, prefix="screen.", read_only=True),
+)
+NAMES = tuple(s.name for s in SPECS)
+
+
+class PlantNode(Node):
+    def __init__(self) -> None:
+        super().__init__("plant")
+        values = nc.declare(self, SPECS)
+        try:
+            plant_params = PlantParams(**nc.dataclass_values(PlantParams, values))
+            screen_params = TouchScreenParams(
+                **nc.dataclass_values(TouchScreenParams, values, "screen.")
+            )
+            self._initial = vec2("initial_position", values["initial_position"])
+            self._rig = SimulatedRig(plant_params, screen_params, seed=values["seed"])
+            if values["h"] < screen_params.x_to_y_read_offset_s:
+                raise ValueError("h must be ≥ screen.x_to_y_read_offset_s")
+        except ValueError as exc:
+            raise nc.ConfigError(str(exc)) from exc
+        self._lockstep = values["mode"] == "lockstep"
+        self._h_ns = round(values["h"] * 1e9)
+        self._timeout_s = values["lockstep_command_timeout_s"]
+        self._start_timeout_s = values["lockstep_start_timeout_s"]
+        self._wait_subscribers = values["lockstep_subscribers"]
+        self._limit = plant_params.servo_angle_limit_rad
+        self._half = plant_params.plate_half_size_m
+        self._ball_radius = plant_params.ball_radius_m
+        self._rig.reset(self._initial)
+
+        # Integer-ns simulated time: t_k = k·h exactly, whatever k.
+        self._k = 0
+        self._command = (0.0, 0.0)
+        self._command_ns: int | None = None
+        self._awaiting = False
+        self._started = not self._lockstep
+        self._created = time.monotonic()
+        self._sample = self._rig.measure_now()
+        self._misses = self._late = self._steps = 0
+        self._wall_start: float | None = None
+
+        q = nc.CONTROL_QOS
+        self._meas_pub = self.create_publisher(PointStamped, nc.BALL_POSITION, q)
+        self._state_pub = self.create_publisher(JointState, nc.SERVO_STATE, q)
+        self._marker_pub = self.create_publisher(MarkerArray, nc.PLATE_MARKERS, 1)
+        self._diag_pub = self.create_publisher(
+            nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS
+        )
+        self._clock_pub = (
+            self.create_publisher(ClockMsg, nc.CLOCK, nc.CLOCK_QOS) if self._lockstep else None
+        )
+        self.create_subscription(JointState, nc.SERVO_COMMAND, self._on_command, q)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if self._lockstep:
+            # No polling: the step runs in _on_command; this one-shot-style timer is
+            # re-armed at every step and fires only when a command is overdue, or
+            # straight away when there is nothing to wait for (no contact).
+            self._deadline_timer = self.create_timer(
+                self._timeout_s, self._on_lockstep_tick, clock=steady
+            )
+            self._start_timer = self.create_timer(0.05, self._on_start_tick, clock=steady)
+        else:
+            self.create_timer(values["h"], self._on_realtime_tick, clock=steady)
+        if values["markers_rate_hz"] > 0:
+            self.create_timer(1.0 / values["markers_rate_hz"], self._publish_markers, clock=steady)
+        self.create_timer(1.0, self._on_diagnostics, clock=steady)
+        self.get_logger().info(
+            f"{plant_params.fidelity} plant, {values['mode']} at h = {values['h'] * 1e3:g} ms"
+        )
+
+    # ----------------------------------------------------------------- timing
+    @property
+    def _t_ns(self) -> int:
+        return self._k * self._h_ns
+
+    def _publish_sample(self, t_ns: int) -> None:
+        s = self._sample
+        if s.contact:
+            msg = PointStamped()
+            nc.ns_to_stamp(t_ns, msg.header.stamp)
+            msg.header.frame_id = nc.FRAME_ID
+            msg.point.x, msg.point.y = s.position_m
+            self._meas_pub.publish(msg)
+        st = JointState(name=list(nc.SERVO_JOINTS), position=list(s.servo_angle_rad))
+        nc.ns_to_stamp(t_ns, st.header.stamp)
+        self._state_pub.publish(st)
+
+    def _begin_step(self) -> None:
+        """Lockstep: announce t_k, publish its measurement, wait for its command."""
+        t_ns = self._t_ns
+        clock = ClockMsg()
+        nc.ns_to_stamp(t_ns, clock.clock)
+        self._clock_pub.publish(clock)
+        self._publish_sample(t_ns)
+        self._awaiting = bool(self._sample.contact)
+        # Re-arm the deadline: the full timeout when a command is due, about at once
+        # (1 ms) when there is nothing to answer.
+        self._deadline_timer.timer_period_ns = (
+            round(self._timeout_s * 1e9) if self._awaiting else 1_000_000
+        )
+        self._deadline_timer.reset()
+
+    def _advance(self) -> None:
+        self._sample = self._rig.advance(self._command, self._h_ns * 1e-9)
+        self._k += 1
+        self._steps += 1
+
+    def _on_start_tick(self) -> None:
+        """Before t_0: wait for the graph to connect, then take the first step."""
+        now = time.monotonic()
+        connected = (
+            self.count_publishers(nc.SERVO_COMMAND) > 0
+            and self.count_subscribers(nc.BALL_POSITION) >= self._wait_subscribers
+        )
+        if not (connected or now - self._created > self._start_timeout_s):
+            return
+        self._start_timer.cancel()
+        self._started = True
+        self._wall_start = now
+        if not connected:
+            self.get_logger().warning(
+                "the graph did not connect in time (controller or subscribers "
+                "missing); starting anyway"
+            )
+        self._begin_step()
+
+    def _on_lockstep_tick(self) -> None:
+        if not self._started:
+            self._deadline_timer.cancel()
+            return
+        if self._awaiting:
+            if self._k == 0:
+                # The graph is still connecting: offer t_0 again rather than run on.
+                self._begin_step()
+                return
+            self._misses += 1
+        # Overdue (hold the last command) or nothing to answer (no contact): go on.
+        self._advance()
+        self._begin_step()
+
+    def _on_realtime_tick(self) -> None:
+        if self._wall_start is None:
+            self._wall_start = time.monotonic()
+        self._advance()
+        self._publish_sample(self.get_clock().now().nanoseconds)
+
+    # -------------------------------------------------------------- commands
+    def _on_command(self, msg: JointState) -> None:
+        command = self._parse_command(msg)
+        if command is None:
+            return
+        if not self._lockstep:
+            self._command = command
+            return
+        stamp = nc.stamp_to_ns(msg.header.stamp)
+        if self._awaiting and stamp == self._t_ns:
+            self._command = command
+            self._awaiting = False
+            self._advance()
+            self._begin_step()
+        elif stamp < self._t_ns or (not self._awaiting and stamp == self._t_ns):
+            self._late += 1  # answers a step already taken: dropped
+        else:
+            # Not an answer to a measurement (e.g. the controller levelling the plate
+            # after losing the ball): hold it from now on.
+            self._command = command
+
+    def _parse_command(self, msg: JointState) -> tuple[float, float] | None:
+        try:
+            idx = [msg.name.index(j) for j in nc.SERVO_JOINTS] if msg.name else [0, 1]
+            cmd = (float(msg.position[idx[0]]), float(msg.position[idx[1]]))
+        except (ValueError, IndexError):
+            self.get_logger().warning(
+                f"servo/command needs positions for {list(nc.SERVO_JOINTS)}; dropped",
+                throttle_duration_sec=5.0,
+            )
+            return None
+        if not all(math.isfinite(c) for c in cmd):
+            self.get_logger().warning("non-finite servo/command dropped", throttle_duration_sec=5.0)
+            return None
+        return cmd
+
+    def _on_reset(self, _request, response):
+        self._rig.reset(self._initial)
+        self._command = (0.0, 0.0)
+        self._sample = self._rig.measure_now()
+        response.success = True
+        response.message = (
+            f"ball reset to ({self._initial[0]:.3f}, {self._initial[1]:.3f}) m at "
+            f"t = {self._t_ns * 1e-9:.3f} s"
+        )
+        if self._lockstep and self._started and not self._awaiting:
+            self._begin_step()
+        return response
+
+    # --------------------------------------------------------- visualisation
+    def _publish_markers(self) -> None:
+        stamp = self.get_clock().now().to_msg()
+        plate = Marker(ns="plate", id=0, type=Marker.CUBE, action=Marker.ADD)
+        plate.header.frame_id, plate.header.stamp = nc.FRAME_ID, stamp
+        plate.scale.x, plate.scale.y, plate.scale.z = 2 * self._half[0], 2 * self._half[1], 0.004
+        plate.pose.position.z = -0.002
+        alpha, beta = self._rig.plant.plate_angle[0]
+        # Plate attitude as a quaternion (small rotations about y for α and x for β).
+        plate.pose.orientation.y = math.sin(alpha / 2)
+        plate.pose.orientation.x = -math.sin(beta / 2)
+        plate.pose.orientation.w = math.sqrt(
+            max(0.0, 1 - plate.pose.orientation.x**2 - plate.pose.orientation.y**2)
+        )
+        plate.color.r, plate.color.g, plate.color.b, plate.color.a = 0.6, 0.6, 0.65, 0.8
+        ball = Marker(ns="ball", id=1, type=Marker.SPHERE, action=Marker.ADD)
+        ball.header.frame_id, ball.header.stamp = nc.FRAME_ID, stamp
+        ball.scale.x = ball.scale.y = ball.scale.z = 2 * self._ball_radius
+        bx, by = self._sample.true_position_m
+        ball.pose.position.x, ball.pose.position.y = bx, by
+        ball.pose.position.z = self._ball_radius
+        ball.pose.orientation.w = 1.0
+        ball.color.r, ball.color.g, ball.color.b, ball.color.a = 0.8, 0.2, 0.1, 1.0
+        self._marker_pub.publish(MarkerArray(markers=[plate, ball]))
+
+    def _on_diagnostics(self) -> None:
+        sim_s = self._t_ns * 1e-9
+        speed = 0.0
+        if self._wall_start is not None:
+            speed = sim_s / max(time.monotonic() - self._wall_start, 1e-9)
+        contact = bool(self._sample.contact)
+        level = nc.OK if contact and self._misses == 0 else nc.WARN
+        message = "ball on the plate" if contact else "no contact: the ball is off the plate"
+        if not self._started:
+            level, message = nc.WARN, "waiting for a controller"
+        values = {
+            "mode": "lockstep" if self._lockstep else "realtime",
+            "sim_time_s": f"{sim_s:.3f}",
+            "steps": self._steps,
+            "missed_commands": self._misses,
+            "late_commands_dropped": self._late,
+            "contact": contact,
+        }
+        if self._lockstep:
+            values["speedup"] = f"{speed:.2f}"
+        status = nc.diagnostic_status(self, "simulated rig", level, message, values)
+        nc.publish_diagnostics(self, self._diag_pub, [status])
+
+
+def main(args: list[str] | None = None) -> int:
+    return nc.run(PlantNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,137 @@
+"""Simulated rig: the one place where the plant and the touch screen meet.
+
+One sample period h of ``SimulatedRig.advance(command, h)``, from t_k to t_{k+1}:
+
+    plant.step(command, h − d)      d = screen x_to_y_read_offset_s
+    sample X (ball x, contact)      at t_{k+1} − d
+    plant.step(command, d)          same command: zero-order hold over the whole period
+    sample Y (ball y, contact, F)   at t_{k+1}, the sample instant (Sample.time_s)
+    screen.read(...)                noise, quantisation, pressure, spikes → raw counts
+
+``measure_now()`` takes the initial sample at t_0 with X and Y at the same instant
+(there is no earlier state to read X from). The sim ROS node, the serial device
+emulator and the benchmarks all go through this class; for a given seed everything
+it returns is deterministic.
+
+Batch: with ``batch=N`` (or N plant parameter sets) Sample fields gain a leading
+axis N. The plant rows are independent of N; the screen noise is one stream for the
+whole batch, so screen noise of row k depends on N.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ballplate_sim.plant import Plant, PlantParams
+from ballplate_sim.touchscreen import TouchScreen, TouchScreenParams
+
+
+@dataclass(frozen=True)
+class Sample:
+    """What the rig reports at one sample instant.
+
+    For ``batch == 1`` the fields are plain Python values (tuples, float, bool, int);
+    for a batch they are read-only numpy arrays with a leading axis N (compare those
+    field by field; ``==`` on two batch Samples is ambiguous).
+
+    - ``time_s``: sample instant t (the Y instant).
+    - ``position_m``: (x, y) as the screen reports it through its calibration
+      (meaningful only while ``contact``).
+    - ``contact``: the screen's contact decision from the pressure reading.
+    - ``counts``: raw ADC (x, y, z) counts.
+    - ``true_position_m``: the ball's true (x, y) at t.
+    - ``servo_angle_rad``: servo arm angles actually reached at t.
+    """
+
+    time_s: float
+    position_m: tuple[float, float] | NDArray
+    contact: bool | NDArray
+    counts: tuple[int, int, int] | NDArray
+    true_position_m: tuple[float, float] | NDArray
+    servo_angle_rad: tuple[float, float] | NDArray
+
+
+class SimulatedRig:
+    """Plant + touch screen sampled the way the firmware samples the real rig."""
+
+    def __init__(self, plant_params: PlantParams | Sequence[PlantParams] | None = None,
+                 screen_params: TouchScreenParams | None = None, seed: int | None = 0,
+                 batch: int | None = None) -> None:
+        self.plant = Plant(PlantParams() if plant_params is None else plant_params, batch)
+        self.screen = TouchScreen(screen_params, seed)
+
+    @property
+    def batch(self) -> int:
+        return self.plant.batch
+
+    @property
+    def time_s(self) -> float:
+        return self.plant.time_s
+
+    @property
+    def read_offset_s(self) -> float:
+        return self.screen.params.x_to_y_read_offset_s
+
+    def reset(self, ball_position: ArrayLike = (0.0, 0.0),
+              ball_velocity: ArrayLike = (0.0, 0.0), servo_angle: ArrayLike = (0.0, 0.0),
+              seed: int | None = None) -> None:
+        """Reset the plant (see ``Plant.reset``); reseed the screen if ``seed`` is given."""
+        self.plant.reset(ball_position, ball_velocity, servo_angle)
+        if seed is not None:
+            self.screen.reseed(seed)
+
+    def measure_now(self) -> Sample:
+        """Sample at the current instant (X and Y together); the plant does not move."""
+        pos = self.plant.ball_position
+        return self._sample(pos[:, 0], pos, self.plant.contact)
+
+    def advance(self, servo_command_rad: ArrayLike, h: float) -> Sample:
+        """Hold ``servo_command_rad`` for one period ``h`` and sample at its end."""
+        d = self.read_offset_s
+        if not h >= d:
+            raise ValueError(f"sample period h={h!r} s must be >= the X-to-Y read offset "
+                             f"{d} s (TouchScreenParams.x_to_y_read_offset_s)")
+        plant = self.plant
+        plant.step(servo_command_rad, h - d)
+        x_at_x = plant.ball_position[:, 0]
+        contact_x = plant.contact
+        plant.step(servo_command_rad, d)
+        return self._sample(x_at_x, plant.ball_position, contact_x & plant.contact)
+
+    def _sample(self, x_at_x: NDArray, true_pos: NDArray, contact: NDArray) -> Sample:
+        plant, screen = self.plant, self.screen
+        force = plant.normal_force_n
+        servo = plant.servo_angle
+        if self.batch == 1:  # plain Python values, and one screen reading of plain floats
+            (x, y), (servo_x, servo_y) = true_pos[0].tolist(), servo[0].tolist()
+            counts = screen.read(float(x_at_x[0]), y, bool(contact[0]), float(force[0]))
+            xc, yc, zc = (int(c) for c in counts)
+            px, py = screen.counts_to_position(xc, yc)
+            return Sample(
+                time_s=self.time_s,
+                position_m=(float(px), float(py)),
+                contact=bool(screen.in_contact(zc)),
+                counts=(xc, yc, zc),
+                true_position_m=(x, y),
+                servo_angle_rad=(servo_x, servo_y),
+            )
+        xc, yc, zc = screen.read(x_at_x, true_pos[:, 1], contact, force)
+        px, py = screen.counts_to_position(xc, yc)
+        return Sample(
+            time_s=self.time_s,
+            position_m=_frozen(np.stack((px, py), axis=1)),
+            contact=_frozen(screen.in_contact(zc)),
+            counts=_frozen(np.stack((xc, yc, zc), axis=1)),
+            true_position_m=_frozen(true_pos),
+            servo_angle_rad=_frozen(servo),
+        )
+
+
+def _frozen(a: NDArray) -> NDArray:
+    a = np.array(a)
+    a.flags.writeable = False
+    return a

@@ -1,0 +1,237 @@
+"""4-wire resistive touch screen (AST-150C class) read by a 10-bit ADC.
+
+Forward model (metres → raw counts), per read and per screen axis:
+
+    counts = clip(round(offset + gain · (p + n + spike)), 0, 2^bits − 1)
+
+- ``p`` is the ball position on that axis at the instant the axis is sampled. A
+  4-wire screen cannot read both axes at once (paper §III): it drives one layer and
+  senses the other, so X is sampled ``x_to_y_read_offset_s`` before Y. The caller
+  passes x at the X instant and y at the Y instant (``SimulatedRig`` does this).
+- ``n`` ~ N(0, noise_std_m²), independent per axis and read. Noise is added before
+  the ADC, so reported positions lie on the lattice offset + k/gain (quantisation).
+- Pressure: z = round(z_counts_per_newton · F + N(0, z_noise_std_counts²)) from the
+  normal force F of the ball (its weight, m g cos α cos β). Larger z = firmer touch.
+  While z < ``low_pressure_threshold_counts`` the contact resistance is high and each
+  axis reading, with probability ``spike_probability``, jumps by ±``spike_magnitude_m``
+  × U(0.5, 1.5).
+- No contact (the ball is off the plate, or outside the active area): the layers do
+  not touch, z = 0 and the floating sense line reads 0 counts on both axes.
+  ``in_contact(z)`` is the host-side test ``z >= contact_threshold_counts``.
+
+Calibration: the screen axes are mounted along the plate axes, so the forward map
+is per-axis affine (gain counts/m > 0, offset = counts at the plate centre). The
+inverse, counts → metres, is an ``AffineCalibration`` (a general 2×3 map, the form
+the host driver fits by least squares); both directions live here so the screen
+model, the emulator and the driver share one map.
+
+Randomness: one ``numpy.random.Generator`` per screen (``default_rng(seed)``); every
+``read()`` draws the same number of variates whatever the contact state, so a seed
+fixes the whole stream.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ballplate_sim.plant import ARRAY_OPS, FLOAT_OPS, Ops
+
+_SCALAR_TYPES = (int, float, np.generic)  # inputs of shape () without asking numpy
+
+
+@dataclass(frozen=True)
+class AffineCalibration:
+    """counts → metres: ``[x_m, y_m] = matrix @ [x_counts, y_counts, 1]``."""
+
+    matrix: tuple[tuple[float, float, float], tuple[float, float, float]]
+
+    def __post_init__(self) -> None:
+        try:
+            m = np.array(self.matrix, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"AffineCalibration.matrix must be 2×3 numbers "
+                             f"(got {self.matrix!r})") from None
+        if m.shape != (2, 3) or not np.all(np.isfinite(m)):
+            raise ValueError(f"AffineCalibration.matrix must be a finite 2×3 matrix "
+                             f"(got shape {m.shape})")
+        if abs(np.linalg.det(m[:, :2])) < 1e-18:
+            raise ValueError("AffineCalibration.matrix is singular: counts do not "
+                             "determine a position")
+        object.__setattr__(self, "matrix", tuple(tuple(float(v) for v in row) for row in m))
+
+    @classmethod
+    def from_axes(cls, counts_per_m: tuple[float, float],
+                  counts_offset: tuple[float, float]) -> AffineCalibration:
+        """Per-axis counts = offset + gain·metres, inverted."""
+        (gx, gy), (ox, oy) = counts_per_m, counts_offset
+        return cls(((1.0 / gx, 0.0, -ox / gx), (0.0, 1.0 / gy, -oy / gy)))
+
+    def to_position(self, x_counts: ArrayLike, y_counts: ArrayLike) -> tuple[NDArray, NDArray]:
+        (a, b, c), (d, e, f) = self.matrix
+        xc = np.asarray(x_counts, dtype=float)
+        yc = np.asarray(y_counts, dtype=float)
+        return a * xc + b * yc + c, d * xc + e * yc + f
+
+    def to_counts(self, x_m: ArrayLike, y_m: ArrayLike) -> tuple[NDArray, NDArray]:
+        """Exact inverse (real-valued counts, before rounding and clipping)."""
+        m = np.array(self.matrix)
+        inv = np.linalg.inv(m[:, :2])
+        dx = np.asarray(x_m, dtype=float) - m[0, 2]
+        dy = np.asarray(y_m, dtype=float) - m[1, 2]
+        return inv[0, 0] * dx + inv[0, 1] * dy, inv[1, 0] * dx + inv[1, 1] * dy
+
+
+@dataclass(frozen=True)
+class TouchScreenParams:
+    """Screen, ADC and pressure model; validated on construction.
+
+    Defaults: a 15" 4:3 AST-150C (active area 0.304 × 0.228 m, the plate) on a 10-bit
+    ADC whose usable span is ≈ 94…930 counts in x and ≈ 102…922 in y (the bus bars
+    and the divider take the rest), i.e. 0.36 mm and 0.28 mm per count. Noise 0.5 mm.
+    X is sampled 2 ms before Y (layer switch + settling of the screen's RC filter).
+    Pressure: 400 counts/N puts the default 0.11 kg ball at ≈ 430 counts; below 200
+    (≈ 0.5 N, a ball half as heavy) readings get spiky; below 60 (≈ 0.15 N, the
+    activation force) the host calls it no contact.
+    """
+
+    adc_bits: int = 10
+    counts_per_m: tuple[float, float] = (2750.0, 3600.0)
+    counts_offset: tuple[float, float] = (512.0, 512.0)
+    active_half_size_m: tuple[float, float] = (0.152, 0.114)
+    noise_std_m: float = 0.0005
+    x_to_y_read_offset_s: float = 0.002
+    z_counts_per_newton: float = 400.0
+    z_noise_std_counts: float = 25.0
+    nominal_load_n: float = 0.11 * 9.80665
+    contact_threshold_counts: int = 60
+    low_pressure_threshold_counts: int = 200
+    spike_probability: float = 0.3
+    spike_magnitude_m: float = 0.02
+
+    def __post_init__(self) -> None:
+        def bad(name: str, why: str) -> ValueError:
+            return ValueError(f"TouchScreenParams.{name} {why} (got {getattr(self, name)!r})")
+
+        if not (isinstance(self.adc_bits, int) and 1 <= self.adc_bits <= 24):
+            raise bad("adc_bits", "must be an integer in 1..24")
+        for name in ("counts_per_m", "counts_offset", "active_half_size_m"):
+            try:
+                pair = tuple(float(v) for v in getattr(self, name))
+            except (TypeError, ValueError):
+                raise bad(name, "must be a pair of numbers") from None
+            if len(pair) != 2 or not all(math.isfinite(v) for v in pair):
+                raise bad(name, "must be two finite numbers (x, y)")
+            if name != "counts_offset" and min(pair) <= 0:
+                raise bad(name, "entries must be > 0")
+            object.__setattr__(self, name, pair)
+        for name in ("noise_std_m", "x_to_y_read_offset_s", "z_counts_per_newton",
+                     "z_noise_std_counts", "nominal_load_n", "spike_magnitude_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise bad(name, "must be a finite number >= 0")
+        if not 0.0 <= self.spike_probability <= 1.0:
+            raise bad("spike_probability", "must be in [0, 1]")
+        top = self.counts_max
+        for name in ("contact_threshold_counts", "low_pressure_threshold_counts"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and 1 <= v <= top):
+                raise bad(name, f"must be an integer in 1..{top}")
+        for axis, (g, o, half) in enumerate(zip(self.counts_per_m, self.counts_offset,
+                                                self.active_half_size_m, strict=True)):
+            if o - g * half < 0 or o + g * half > top:
+                raise bad("counts_per_m", f"maps axis {'xy'[axis]} of the active area to "
+                          f"{o - g * half:.0f}..{o + g * half:.0f}, outside the ADC's 0..{top}")
+
+    @property
+    def counts_max(self) -> int:
+        return 2**self.adc_bits - 1
+
+    @property
+    def position_step_m(self) -> tuple[float, float]:
+        """Quantisation step (m per count) on each axis."""
+        return (1.0 / self.counts_per_m[0], 1.0 / self.counts_per_m[1])
+
+    @property
+    def calibration(self) -> AffineCalibration:
+        """The screen's true counts → metres map."""
+        return AffineCalibration.from_axes(self.counts_per_m, self.counts_offset)
+
+
+class TouchScreen:
+    """Stateful noise source around the forward model; see the module docstring."""
+
+    def __init__(self, params: TouchScreenParams | None = None, seed: int | None = 0) -> None:
+        self.params = TouchScreenParams() if params is None else params
+        self._calibration = self.params.calibration
+        self.reseed(seed)
+
+    def reseed(self, seed: int | None) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def read(self, x_at_x_instant: ArrayLike, y_at_y_instant: ArrayLike,
+             contact: ArrayLike = True,
+             normal_force_n: ArrayLike | None = None) -> tuple[NDArray, NDArray, NDArray]:
+        """Raw (x_counts, y_counts, z_counts), int64 arrays of the inputs' broadcast shape.
+
+        ``contact``: the ball is on the plate (bool). ``normal_force_n``: force pressing
+        the ball into the screen; ``params.nominal_load_n`` when omitted.
+        """
+        force = self.params.nominal_load_n if normal_force_n is None else normal_force_n
+        inputs = (x_at_x_instant, y_at_y_instant, contact, force)
+        if all(isinstance(v, _SCALAR_TYPES) for v in inputs):
+            shape: tuple[int, ...] = ()
+        else:
+            shape = np.broadcast_shapes(*(np.shape(v) for v in inputs))
+        rng = self._rng
+        noise = rng.standard_normal((3, *shape))
+        # Rows: spike draw ×2, spike size ×2 (U(0.5, 1.5) = 0.5 + u, as rng.uniform forms
+        # it), spike sign ×2: the same doubles, in the same order, as three separate calls.
+        uniform = rng.random((6, *shape))
+        if shape == ():  # one reading: plain floats cost far less than 0-d arrays
+            xc, yc, zc = self._counts(float(x_at_x_instant), float(y_at_y_instant),
+                                      bool(contact), float(force), noise.tolist(),
+                                      uniform.tolist(), FLOAT_OPS)
+        else:
+            xc, yc, zc = self._counts(np.asarray(x_at_x_instant, dtype=float),
+                                      np.asarray(y_at_y_instant, dtype=float),
+                                      np.asarray(contact, dtype=bool),
+                                      np.asarray(force, dtype=float), noise, uniform, ARRAY_OPS)
+        return (np.array(xc, dtype=np.int64), np.array(yc, dtype=np.int64),
+                np.array(zc, dtype=np.int64))
+
+    def _counts(self, x: Any, y: Any, contact: Any, force: Any, noise: Sequence[Any],
+                uniform: Sequence[Any], ops: Ops) -> tuple[Any, Any, Any]:
+        """The forward model on floats or arrays (``ops`` to match): integral-valued
+        (x, y, z) counts from positions, contact, force and this read's variates."""
+        p = self.params
+        top = float(p.counts_max)
+        hx, hy = p.active_half_size_m
+        # NaN and ±inf positions fail the comparisons, so they read as no contact.
+        touching = contact & (abs(x) <= hx) & (abs(y) <= hy)
+        z = ops.rint(p.z_counts_per_newton * force + p.z_noise_std_counts * noise[2])
+        z = ops.where(touching, ops.clip(z, 0.0, top), 0.0)
+        low = touching & (z < p.low_pressure_threshold_counts)
+        spiky = [low & (uniform[axis] < p.spike_probability) for axis in (0, 1)]
+        spikes = [ops.where(spiky[axis], ops.where(uniform[4 + axis] < 0.5, -1.0, 1.0)
+                            * (0.5 + uniform[2 + axis]) * p.spike_magnitude_m, 0.0)
+                  for axis in (0, 1)]
+        xm = ops.where(touching, x, 0.0) + p.noise_std_m * noise[0] + spikes[0]
+        ym = ops.where(touching, y, 0.0) + p.noise_std_m * noise[1] + spikes[1]
+        (gx, gy), (ox, oy) = p.counts_per_m, p.counts_offset
+        xc = ops.where(touching, ops.clip(ops.rint(ox + gx * xm), 0.0, top), 0.0)
+        yc = ops.where(touching, ops.clip(ops.rint(oy + gy * ym), 0.0, top), 0.0)
+        return xc, yc, z
+
+    def counts_to_position(self, x_counts: ArrayLike,
+                           y_counts: ArrayLike) -> tuple[NDArray, NDArray]:
+        """The screen's own calibration inverse, counts → plate metres."""
+        return self._calibration.to_position(x_counts, y_counts)
+
+    def in_contact(self, z_counts: ArrayLike) -> NDArray:
+        return np.asarray(z_counts) >= self.params.contact_threshold_counts

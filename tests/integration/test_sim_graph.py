@@ -1,0 +1,141 @@
+"""The whole simulated rig over DDS: closed loop, determinism, resilience, reset."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from ballplate_control import node_common as nc
+
+
+def run_demo(tmp_path: Path, domain: int, *extra: str) -> tuple[dict, Path]:
+    """`make demo`'s runner as a process; returns its report and results folder."""
+    out = tmp_path / f"runs-{domain}"
+    proc = subprocess.run(
+        [sys.executable, "-m", "ballplate_bringup.demo", "--out", str(out),
+         "--domain-id", str(domain), *extra],
+        capture_output=True, text=True, timeout=300,
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"),
+    )
+    print(proc.stdout, proc.stderr)
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stdout + proc.stderr
+    (folder,) = list(out.iterdir())
+    assert str(folder) in proc.stdout.splitlines()[-1]  # the summary ends with the path
+    return json.loads((folder / "report.json").read_text()), folder
+
+
+def test_paper_circle_closed_loop_meets_the_tracking_goal(graph, tmp_path):
+    report, folder = run_demo(tmp_path, graph.domain_id)
+    assert report["scenario"] == "circle" and report["controller"] == "consecutive"
+    assert report["duration_s"] >= 30.0 - 1e-9 and report["transient_s"] == 5.0
+    assert report["rms_error_mm"] <= 2.0, report
+    assert report["max_error_mm"] <= 5.0, report
+    assert report["lost_contact_s"] == 0.0
+    assert all(code == 0 for code in report["exit_codes"].values()), report["exit_codes"]
+    assert (folder / "plot.png").stat().st_size > 10_000
+
+
+def test_same_seed_gives_bit_identical_measurements(graph, tmp_path):
+    _, a = run_demo(tmp_path, graph.domain_id, "--duration", "8", "--transient", "1")
+    _, b = run_demo(tmp_path, graph.spare_domain(1), "--duration", "8", "--transient", "1")
+    def first_8s(folder):
+        series = np.load(folder / "series.npz")
+        keep = series["t_meas"] <= 8.0  # the runner stops a few samples after 8 s
+        return series["t_meas"][keep], series["y"][keep]
+
+    (ta, ya), (tb, yb) = first_8s(a), first_8s(b)
+    assert ta.size == 401  # every sample t_0 … t_400 at 50 Hz, none lost
+    assert np.array_equal(ta, tb)
+    assert np.array_equal(ya, yb)  # bit for bit
+    _, c = run_demo(tmp_path, graph.spare_domain(2), "--duration", "8", "--transient", "1",
+                    "--seed", "7")
+    assert not np.array_equal(ya, first_8s(c)[1])
+
+
+class Watch:
+    """Follows /clock, servo/command and the plant's diagnostics."""
+
+    def __init__(self, probe):
+        self.clock_ns = 0
+        self.commands = 0
+        self.misses = 0
+        n = probe.node
+        n.create_subscription(Clock, "/clock", self._on_clock, nc.CONTROL_QOS)
+        n.create_subscription(JointState, "servo/command", self._on_cmd, nc.CONTROL_QOS)
+        n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, nc.DIAGNOSTICS_QOS)
+
+    def _on_clock(self, m):
+        self.clock_ns = nc.stamp_to_ns(m.clock)
+
+    def _on_cmd(self, _m):
+        self.commands += 1
+
+    def _on_diag(self, m):
+        for s in m.status:
+            for kv in s.values:
+                if kv.key == "missed_commands":
+                    self.misses = int(kv.value)
+
+
+def _start_graph(graph, controller: bool = True):
+    graph.start("ballplate_sim", "plant", params={"lockstep_command_timeout_s": 0.1})
+    graph.start("ballplate_control", "reference", params={"use_sim_time": True})
+    if controller:
+        return graph.start("ballplate_control", "controller", params={"use_sim_time": True})
+    return None
+
+
+def test_killed_controller_makes_the_plant_hold_and_a_restart_resumes(graph, probe):
+    ctrl = _start_graph(graph)
+    w = Watch(probe)
+    probe.spin_until(lambda: w.clock_ns > 3_000_000_000, 60.0, "3 s of sim time")
+    ctrl.kill()  # no clean exit: as if it crashed
+    graph.processes.remove(ctrl)
+    t_kill = w.clock_ns
+    misses_before = w.misses
+    probe.spin_until(lambda: w.misses >= misses_before + 5, 30.0, "misses to be counted")
+    assert w.clock_ns > t_kill  # the plant did not hang: it holds and steps on
+    graph.start("ballplate_control", "controller", params={"use_sim_time": True})
+    probe.spin_until(lambda: w.commands > 0 and w.misses > 0, 10.0, "diagnostics")
+    commands = w.commands
+    probe.spin_until(lambda: w.commands > commands + 200, 60.0, "commands to resume")
+    # Once answered again, steps stop missing.
+    settled = w.misses
+    probe.spin_for(2.0)
+    assert w.misses - settled <= 2, (settled, w.misses)
+
+
+def test_reset_service_puts_the_ball_back(graph, probe):
+    _start_graph(graph)
+    w = Watch(probe)
+    probe.spin_until(lambda: w.clock_ns > 1_000_000_000, 60.0, "1 s of sim time")
+    client = probe.node.create_client(Trigger, "plant/reset")
+    reply = probe.call(client, Trigger.Request())
+    assert reply.success and "reset" in reply.message
+    t = w.clock_ns
+    probe.spin_until(lambda: w.clock_ns > t + 500_000_000, 30.0, "the loop to go on")
+
+
+def test_realtime_mode_ticks_on_the_wall_clock(graph, probe):
+    graph.start("ballplate_sim", "plant", params={"mode": "realtime"})
+    stamps: list[int] = []
+    probe.node.create_subscription(
+        JointState, "servo/state", lambda m: stamps.append(nc.stamp_to_ns(m.header.stamp)),
+        nc.CONTROL_QOS,
+    )
+    probe.spin_until(lambda: len(stamps) >= 50, 20.0, "50 servo/state samples")
+    period = (stamps[-1] - stamps[0]) / (len(stamps) - 1) * 1e-9
+    assert abs(period - 0.02) < 0.004
+    now = time.time_ns()
+    assert abs(stamps[-1] - now) < 2_000_000_000  # wall-clock stamps

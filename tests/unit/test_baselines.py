@@ -1,0 +1,349 @@
+"""Baselines (PID, LQR + observer): they stabilise and track the nominal plant, honour
+the same interface as the compensator (limits, lost ball, bumpless switch, parameter
+sets), and their anti-windup / estimator details do what they claim."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ballplate_control.baselines import (
+    LQRAxis,
+    LQRController,
+    LQRParams,
+    PIDAxis,
+    PIDController,
+    PIDParams,
+    lqr_design,
+    nominal_axis_model,
+    validate_lqr_params,
+    validate_pid_params,
+)
+from ballplate_control.compensator import (
+    NOMINAL_B_HAT,
+    ConsecutiveCompensator,
+    PlateController,
+    default_params,
+)
+
+TAU = 0.03  # nominal servo lag (s)
+
+
+def plant_matrices(h: float, b: float = NOMINAL_B_HAT, tau: float = TAU):
+    """Exact ZOH of ẍ = −b θ_s, θ̇_s = (θ − θ_s)/τ; x = [pos, vel, θ_s]."""
+    Ac = np.array([[0, 1, 0], [0, 0, -b], [0, 0, -1 / tau]], dtype=float)
+    Bc = np.array([0, 0, 1 / tau], dtype=float)
+    M = np.zeros((4, 4))
+    M[:3, :3] = Ac * h
+    M[:3, 3] = Bc * h
+    X = scipy.linalg.expm(M)
+    return X[:3, :3], X[:3, 3]
+
+
+def circle(t: float):
+    ym = (0.06 * math.sin(t), 0.06 * math.cos(t))
+    return ym, (-ym[0], -ym[1])
+
+
+def still(t: float):
+    return (0.0, 0.0), (0.0, 0.0)
+
+
+def run(ctrl, T, ref=still, x0=(0.0, 0.0), noise=0.0, h=0.02, seed=3):
+    A, B = plant_matrices(h)
+    X = np.zeros((2, 3))
+    X[:, 0] = x0
+    rng = np.random.default_rng(seed)
+    n = round(T / h)
+    ts, errs, ths = np.arange(n) * h, np.empty((n, 2)), np.empty((n, 2))
+    for k in range(n):
+        ym, ydd = ref(ts[k])
+        nz = rng.normal(0.0, noise, 2) if noise else (0.0, 0.0)
+        th = ctrl.step(ts[k], (X[0, 0] + nz[0], X[1, 0] + nz[1]), ym, ydd)
+        errs[k] = (X[0, 0] - ym[0], X[1, 0] - ym[1])
+        ths[k] = th
+        X = X @ A.T + np.outer(th, B)
+    return ts, errs, ths
+
+
+def rms_after(ts, errs, t0=5.0):
+    e = errs[ts >= t0]
+    return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+
+
+CONTROLLERS = {
+    "pid": lambda **kw: PIDController(PIDParams(**kw)),
+    "lqr": lambda **kw: LQRController(LQRParams(**kw)),
+}
+
+
+# --------------------------------------------------------------------------- closed loop
+
+
+@pytest.mark.parametrize("name", ["pid", "lqr"])
+def test_baseline_stabilises_the_nominal_plant(name):
+    ctrl = CONTROLLERS[name]()
+    ts, errs, ths = run(ctrl, 20.0, x0=(0.02, -0.015))
+    assert np.max(np.abs(errs[ts > 3.0])) < 1e-3  # inside 5 % after 3 s
+    # The PID's small integral gain leaves a slow (≈ kp/ki) but converging tail.
+    assert np.max(np.abs(errs[ts > 18.0])) < 1e-4
+    assert np.max(np.abs(errs)) <= 0.0201 * 1.3  # modest overshoot only
+    assert np.all(np.abs(ths) <= 0.35)
+
+
+@pytest.mark.parametrize(("name", "bound_mm"), [("pid", 4.5), ("lqr", 3.0)])
+def test_baseline_tracks_the_paper_circle(name, bound_mm):
+    ctrl = CONTROLLERS[name]()
+    ts, errs, _ = run(ctrl, 20.0, circle, noise=0.0005)
+    assert rms_after(ts, errs) < bound_mm * 1e-3
+    ctrl_ff = CONTROLLERS[name](feedforward=True)
+    ts, errs, _ = run(ctrl_ff, 20.0, circle, noise=0.0005)
+    assert rms_after(ts, errs) < 0.6e-3  # the feed-forward sign helps here too
+
+
+def overshoot_after_saturating_step(anti_windup: str) -> tuple[float, float]:
+    ctrl = PIDController(PIDParams(ki=8.0, anti_windup=anti_windup))
+    ts, errs, ths = run(ctrl, 10.0, x0=(0.1, 0.0))
+    assert np.mean(np.abs(ths[:, 0]) >= 0.35) > 0.02  # it really saturated
+    ex = errs[:, 0]
+    late = np.where(np.abs(ex) > 0.002)[0]
+    return float(max(0.0, -ex.min())), float(ts[late[-1]] if len(late) else 0.0)
+
+
+def test_anti_windup_recovers_without_large_overshoot():
+    none, t_none = overshoot_after_saturating_step("none")
+    assert none > 0.02  # without anti-windup the 0.1 m step overshoots by > 2 cm
+    for method in ("back_calculation", "conditional"):
+        over, t_settle = overshoot_after_saturating_step(method)
+        assert over < 0.4 * none, method
+        assert t_settle < t_none, method
+
+
+def test_pid_derivative_filter_is_first_order_with_tf():
+    p = PIDParams(kp=1.0, ki=0.0, kd=2.0, tf_s=0.05, direction=1, u_limit_rad=100.0)
+    ax = PIDAxis(p)
+    ax.step(0.0, 0.0)
+    out = [ax.step(0.02 * k, 1.0) for k in range(1, 6)]  # unit step in e at k = 1
+    d = [-(u) - p.kp * 1.0 for u in out]  # u = −(kp e + D) with ki = 0
+    a = p.tf_s / (p.tf_s + p.h)
+    assert d[0] == pytest.approx(p.kd / (p.tf_s + p.h))
+    for k in range(1, 5):
+        assert d[k] == pytest.approx(a * d[k - 1])
+
+
+# --------------------------------------------------------------------------- LQR design
+
+
+def test_lqr_gain_matches_riccati_value_iteration_and_is_stabilising():
+    # An independent check of the DARE solution: iterate the Riccati difference equation.
+    p = LQRParams()
+    d = lqr_design(p)
+    A, B = d.A, d.B.reshape(-1, 1)
+    Q, R = np.diag([p.q_pos, p.q_vel, 0.0]), np.array([[p.r_u]])
+    P = Q.copy()
+    for _ in range(4000):
+        K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+        P = Q + A.T @ P @ (A - B @ K)
+    assert np.allclose(d.K, K.ravel(), rtol=1e-6)
+    assert np.max(np.abs(np.linalg.eigvals(d.A - np.outer(d.B, d.K)))) < 1.0
+    C = np.array([1.0, 0.0, 0.0])
+    assert np.max(np.abs(np.linalg.eigvals((np.eye(3) - np.outer(d.L, C)) @ d.A))) < 1.0
+
+
+def test_nominal_model_sign_and_servo_lag():
+    _A, B, E = nominal_axis_model(0.02, NOMINAL_B_HAT, -1, 0.0)
+    assert B[1] == pytest.approx(-NOMINAL_B_HAT * 0.02)  # ẍ = −b̂θ with direction −1
+    assert E[1] == pytest.approx(-0.02)  # ë = … − ÿ_m
+    A3, _B3, _ = nominal_axis_model(0.02, NOMINAL_B_HAT, -1, TAU)
+    assert A3[2, 2] == pytest.approx(math.exp(-0.02 / TAU))
+
+
+def test_lqr_without_servo_state_also_works():
+    ctrl = LQRController(LQRParams(servo_tau_s=0.0))
+    assert ctrl.x.design.A.shape == (2, 2)
+    ts, errs, _ = run(ctrl, 8.0, x0=(0.02, 0.0))
+    assert np.max(np.abs(errs[ts > 6.0])) < 5e-4
+
+
+def test_lqr_estimator_coasts_through_a_short_dropout():
+    ax = LQRAxis(LQRParams(direction=1, feedforward=False))
+    for k in range(50):
+        ax.step(0.02 * k, 0.0, ydd_m=0.0)
+    prior = ax.estimate
+    ax.step(1.0, None, ydd_m=1.0)  # no measurement but a known reference acceleration
+    assert ax.estimate[1] == pytest.approx(prior[1] - 0.02, abs=2e-3)  # ė̂ −= h·ÿ_m
+
+
+# --------------------------------------------------------------------------- interface
+
+
+@pytest.mark.parametrize("name", ["pid", "lqr"])
+@pytest.mark.parametrize("ff", [False, True])
+def test_bumpless_from_continues_the_previous_output(name, ff):
+    ctrl = CONTROLLERS[name](feedforward=ff)
+    for k in range(25):
+        ctrl.step(0.02 * k, (0.01, -0.02), (0.0, 0.0), (0.2, -0.1))
+    u_prev = (-0.21, 0.07)
+    t, y, ym, ydd = 0.5, (0.012, -0.018), (0.002, 0.001), (0.3, -0.2)
+    ctrl.bumpless_from(u_prev, t, y, ym, ydd)
+    assert ctrl.step(t, y, ym, ydd) == pytest.approx(u_prev, abs=1e-12)
+
+
+def test_switching_between_all_three_is_bumpless():
+    """The node's live switch: compensator → PID → LQR → compensator, mid-circle."""
+    ctrls = [ConsecutiveCompensator(), PIDController(), LQRController()]
+    active = 0
+    A, B = plant_matrices(0.02)
+    X = np.zeros((2, 3))
+    last = (0.0, 0.0)
+    for k in range(600):
+        t = 0.02 * k
+        ym, ydd = circle(t)
+        y = (X[0, 0], X[1, 0])
+        if k in (200, 350, 500):
+            nxt = (active + 1) % 3
+            ctrls[nxt].bumpless_from(last, t, y, ym, ydd)
+            active = nxt
+            u = ctrls[active].step(t, y, ym, ydd)
+            assert u == pytest.approx(last, abs=1e-12)
+        else:
+            u = ctrls[active].step(t, y, ym, ydd)
+        last = u
+        X = X @ A.T + np.outer(u, B)
+    assert math.hypot(X[0, 0] - ym[0], X[1, 0] - ym[1]) < 0.01
+
+
+@pytest.mark.parametrize("name", ["pid", "lqr"])
+def test_lost_ball_levels_and_reacquires(name):
+    ctrl = CONTROLLERS[name]()
+    for k in range(50):
+        ctrl.step(0.02 * k, (0.01, 0.01), (0.0, 0.0), (0.0, 0.0))
+    held = ctrl.step(1.0, None, (0.0, 0.0), (0.0, 0.0))
+    assert held != (0.0, 0.0) and not ctrl.lost
+    assert ctrl.step(1.3, None, (0.0, 0.0), (0.0, 0.0)) == (0.0, 0.0)
+    assert ctrl.lost
+    u = ctrl.step(1.5, (0.005, -0.005), (0.0, 0.0), (0.0, 0.0))
+    assert not ctrl.lost
+    assert all(abs(v) < 0.35 for v in u)  # no derivative kick into the limit
+
+
+def test_pid_reacquisition_has_no_derivative_kick():
+    p = PIDParams(ki=0.0)
+    ax = PIDAxis(p)
+    ax.step(0.0, 0.0)
+    ax.step(0.02, None)
+    ax.step(1.0, None)  # lost
+    assert ax.lost
+    theta = ax.step(1.02, 0.01)
+    assert theta == pytest.approx(p.kp * 0.01)  # only the P term: D starts from zero
+
+
+@pytest.mark.parametrize("name", ["pid", "lqr"])
+def test_set_params_applies_at_next_step(name):
+    ctrl = CONTROLLERS[name]()
+    ctrl.step(0.0, (0.01, 0.0), (0.0, 0.0), (0.0, 0.0))
+    new = PIDParams(kp=20.0) if name == "pid" else LQRParams(q_pos=300.0)
+    ctrl.set_params(new)
+    assert ctrl.params[0] is not new
+    ctrl.step(0.02, (0.01, 0.0), (0.0, 0.0), (0.0, 0.0))
+    assert ctrl.params == (new, new)
+    with pytest.raises(TypeError):
+        ctrl.set_params(default_params(2))
+
+
+def test_lqr_model_size_change_is_bumpless():
+    ctrl = LQRController(LQRParams(servo_tau_s=0.0))
+    for k in range(30):
+        last = ctrl.step(0.02 * k, (0.01, 0.004), (0.0, 0.0), (0.0, 0.0))
+    ctrl.set_params(LQRParams())
+    u = ctrl.step(0.6, (0.01, 0.004), (0.0, 0.0), (0.0, 0.0))
+    assert len(ctrl.x.estimate) == 3
+    assert u == pytest.approx(last, abs=1e-12)
+
+
+def test_all_controllers_satisfy_the_protocol():
+    for ctrl in (ConsecutiveCompensator(), PIDController(), LQRController()):
+        assert isinstance(ctrl, PlateController)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    name=st.sampled_from(["pid", "lqr"]),
+    limit=st.floats(0.01, 1.0),
+    ys=st.lists(st.one_of(st.none(), st.floats(-1.0, 1.0), st.just(math.nan)),
+                min_size=1, max_size=30),
+)
+def test_output_always_within_limits(name, limit, ys):
+    ctrl = CONTROLLERS[name](u_limit_rad=limit, feedforward=True)
+    for k, y in enumerate(ys):
+        meas = None if y is None else (y, -y)
+        u = ctrl.step(0.02 * k, meas, (0.0, 0.0), (5.0, -5.0))
+        assert all(math.isfinite(v) and abs(v) <= limit for v in u)
+
+
+# --------------------------------------------------------------------------- validation
+
+
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [
+        ({"kp": 0.0}, r"kp must be > 0 \(rad/m\), got 0.0"),
+        ({"ki": -1.0}, r"ki must be ≥ 0, got -1.0"),
+        ({"kd": math.nan}, r"kd must be finite, got nan"),
+        ({"tf_s": 0.0}, r"tf_s must be > 0"),
+        ({"anti_windup": "clamp"}, r"anti_windup must be one of"),
+        ({"anti_windup": "back_calculation", "tt_s": 0.01},
+         r"tt_s = 0.01 s is shorter than the sample time h = 0.02 s"),
+        ({"direction": 2}, r"direction must be -1 or \+1"),
+        ({"h": -0.02}, r"h must be > 0"),
+        ({"gain": 1.0}, r"unknown PIDParams field\(s\) \['gain'\]"),
+    ],
+)
+def test_pid_validation_rejects_with_reason(fields, message):
+    with pytest.raises(ValueError, match=message):
+        validate_pid_params(**fields)
+
+
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [
+        ({"q_pos": 0.0}, r"q_pos must be > 0"),
+        ({"q_vel": -1.0}, r"q_vel must be ≥ 0"),
+        ({"r_u": math.inf}, r"r_u must be finite"),
+        ({"meas_noise_m": 0.0}, r"meas_noise_m must be > 0"),
+        ({"servo_tau_s": -0.03}, r"servo_tau_s must be ≥ 0"),
+        ({"b_hat": "1.4"}, r"b_hat must be a number, got str '1.4'"),
+        ({"feedforward": 1}, r"feedforward must be a bool"),
+    ],
+)
+def test_lqr_validation_rejects_with_reason(fields, message):
+    with pytest.raises(ValueError, match=message):
+        validate_lqr_params(**fields)
+
+
+_anything = st.one_of(
+    st.none(), st.booleans(), st.integers(-3, 3), st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=3), st.lists(st.floats(), max_size=2),
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    which=st.sampled_from(["pid", "lqr"]),
+    fields=st.dictionaries(
+        st.sampled_from(["kp", "ki", "kd", "tf_s", "tt_s", "anti_windup", "q_pos", "q_vel",
+                         "r_u", "servo_tau_s", "accel_noise", "meas_noise_m", "h",
+                         "direction", "u_limit_rad", "b_hat", "feedforward"]),
+        _anything, max_size=4),
+)
+def test_validation_only_ever_raises_value_error(which, fields):
+    build = validate_pid_params if which == "pid" else validate_lqr_params
+    try:
+        build(**fields)
+    except ValueError as exc:
+        assert str(exc)

@@ -1,0 +1,455 @@
+"""Consecutive compensator (DESIGN §4, paper §II): observer, law, limits, lost ball,
+bumpless switching, parameter validation — checked on what the ball would do."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ballplate_control.compensator import (
+    NOMINAL_B_HAT,
+    AxisCompensator,
+    CompensatorParams,
+    ConsecutiveCompensator,
+    PlateController,
+    default_params,
+    euler_max_h_sigma,
+    observer_matrices,
+    validate_compensator_params,
+)
+
+C_OF = {2: (1.0,), 3: (1.0, 2.0), 4: (1.0, 3.0, 3.0)}  # (λ + 1)^{ρ−1}
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def plant_matrices(h: float, b: float = NOMINAL_B_HAT, tau: float = 0.0):
+    """Exact ZOH model of one linearised axis, x = [pos, vel(, servo angle)], input θ.
+
+    ẍ = −b·θ_s (30a) linearised; θ̇_s = (θ − θ_s)/τ when τ > 0. Written independently
+    of the controller modules on purpose.
+    """
+    if tau > 0:
+        Ac = np.array([[0, 1, 0], [0, 0, -b], [0, 0, -1 / tau]], dtype=float)
+        Bc = np.array([0, 0, 1 / tau], dtype=float)
+    else:
+        Ac = np.array([[0, 1], [0, 0]], dtype=float)
+        Bc = np.array([0, -b], dtype=float)
+    n = len(Bc)
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n] = Ac * h
+    M[:n, n] = Bc * h
+    X = scipy.linalg.expm(M)
+    return X[:n, :n], X[:n, n]
+
+
+def circle(t: float):
+    """Paper (31) in the plate frame: radius 0.06 m, 1 rad/s, y leads x by π/2."""
+    ym = (0.06 * math.sin(t), 0.06 * math.sin(t + math.pi / 2))
+    return ym, (-ym[0], -ym[1])
+
+
+def still(t: float):
+    return (0.0, 0.0), (0.0, 0.0)
+
+
+def run(ctrl, h, T, ref=still, tau=0.0, noise=0.0, x0=(0.0, 0.0), seed=1, b=NOMINAL_B_HAT):
+    """Closed loop with the linear plant; returns (t, true error (N, 2), θ (N, 2))."""
+    A, B = plant_matrices(h, b, tau)
+    X = np.zeros((2, len(B)))
+    X[:, 0] = x0
+    rng = np.random.default_rng(seed)
+    n = round(T / h)
+    ts, errs, ths = np.arange(n) * h, np.empty((n, 2)), np.empty((n, 2))
+    for k in range(n):
+        t = ts[k]
+        ym, ydd = ref(t)
+        nz = rng.normal(0.0, noise, 2) if noise else (0.0, 0.0)
+        th = ctrl.step(t, (X[0, 0] + nz[0], X[1, 0] + nz[1]), ym, ydd)
+        errs[k] = (X[0, 0] - ym[0], X[1, 0] - ym[1])
+        ths[k] = th
+        X = X @ A.T + np.outer(th, B)
+    return ts, errs, ths
+
+
+def rms_after(ts, errs, t0=5.0):
+    e = errs[ts >= t0]
+    return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+
+
+def observe(ax: AxisCompensator, signal, scale, h: float, T: float, window: float):
+    """Feed e(t) to the axis; worst |ê^{(j)} − e^{(j)}| / scale[j] over t > window."""
+    worst = [0.0] * ax.params.rho
+    for k in range(round(T / h)):
+        t = k * h
+        truth = signal(t)
+        if k and t > window:
+            est = ax.estimates(truth[0])
+            for j in range(len(worst)):
+                worst[j] = max(worst[j], abs(est[j] - truth[j]) / scale[j])
+        ax.step(t, truth[0])
+    return worst
+
+
+# --------------------------------------------------------------------------- observer (5), (10)
+
+
+def sine(w):
+    def signal(t):
+        return [math.sin(w * t), w * math.cos(w * t), -w * w * math.sin(w * t),
+                -(w**3) * math.cos(w * t)]
+    return signal, [w**j for j in range(4)]
+
+
+def observer_params(rho: int, sigma: float, h: float) -> CompensatorParams:
+    return CompensatorParams(rho=rho, sigma=sigma, c=C_OF[rho], d=(1.0,) * rho, h=h,
+                             discretization="zoh")
+
+
+@pytest.mark.parametrize("rho", [2, 3, 4])
+def test_observer_tracks_sine_and_lower_derivatives_better_as_sigma_grows(rho):
+    # hσ = 0.01 fixed, so the lag of the filter (∝ ω/σ) is what changes.
+    signal, scale = sine(2.0)
+    errs = {}
+    for sigma in (20.0, 80.0):
+        p = observer_params(rho, sigma, 0.01 / sigma)
+        errs[sigma] = observe(AxisCompensator(p), signal, scale, p.h, 2.5, 1.0)
+    for j in range(rho - 1):  # ê^{(j)} = σ^j ξ_{j+1}: relative error ≈ (ρ−1)ω/σ
+        assert 3.0 < errs[20.0][j] / errs[80.0][j] < 5.0, (j, errs)
+        assert errs[80.0][j] < 0.1, (j, errs)
+
+
+@pytest.mark.parametrize("rho", [2, 3])
+def test_highest_derivative_estimate_converges_when_h_shrinks_with_sigma(rho):
+    # ê^{(ρ−1)} carries a sampling error ≈ σ^{ρ−1}h·ė/2 (Remark 1), so hold σ^{ρ−1}h.
+    signal, scale = sine(2.0)
+    errs = {}
+    for sigma in (20.0, 60.0):
+        p = observer_params(rho, sigma, 0.02 / sigma ** (rho - 1))
+        errs[sigma] = observe(AxisCompensator(p), signal, scale, p.h, 0.5, 0.3)[rho - 1]
+    assert errs[20.0] / errs[60.0] > 2.5, errs
+    assert errs[60.0] < 0.1, errs
+
+
+def test_observer_on_polynomials_lag_and_sampling_error_as_predicted():
+    """Ramp (ρ = 2) and parabola (ρ = 3): the estimate below the top lags by exactly
+    (ρ − 1)/σ (the c polynomial (λ + 1)^{ρ−1}); the top one is exact in continuous time
+    and carries only the sampling error σ^{ρ−1}h·ė/2 of the right-hand difference."""
+    cases = ((2, lambda t: [t, 1.0]), (3, lambda t: [t * t / 2, t, 1.0]))
+    T, window = 0.6, 0.4
+    for rho, signal in cases:
+        for sigma in (20.0, 80.0):
+            p = observer_params(rho, sigma, 0.01 / sigma)
+            err = observe(AxisCompensator(p), signal, [1.0] * rho, p.h, T, window)
+            assert err[rho - 2] == pytest.approx((rho - 1) / sigma, rel=0.05)
+            e_dot_max = 1.0 if rho == 2 else T
+            sampling = sigma ** (rho - 1) * p.h * e_dot_max / 2
+            assert err[rho - 1] == pytest.approx(sampling, rel=0.1)
+
+
+def test_euler_and_zoh_agree_for_small_h_sigma():
+    states = {}
+    for disc in ("euler", "zoh"):
+        p = CompensatorParams(rho=3, sigma=1.0, c=(1.0, 2.0), d=(1.0, 1.0, 1.0), h=1e-4,
+                              discretization=disc)
+        ax = AxisCompensator(p)
+        traj = []
+        for k in range(200):
+            t = k * p.h
+            ax.step(t, math.sin(50.0 * t) + 0.3)
+            traj.append(ax.xi)
+        states[disc] = np.array(traj)
+    assert np.max(np.abs(states["euler"] - states["zoh"])) < 1e-6
+    assert np.max(np.abs(states["zoh"])) > 1e-3  # the states really moved
+
+
+def test_zoh_is_stable_where_euler_diverges():
+    c, h = (1.0,), 0.02
+    sigma = 1.25 * euler_max_h_sigma(c) / h  # hσ = 2.5 > 2 = bound of (λ + 1)
+    with pytest.raises(ValueError, match=r"spectral radius of I \+ hσΓ is 1.5"):
+        CompensatorParams(sigma=sigma, c=c, h=h, discretization="euler")
+    Phi, G = observer_matrices(c, sigma, h, "euler")
+    xi = np.zeros(1)
+    for _ in range(50):
+        xi = Phi @ xi + G * 1.0
+    assert abs(xi[0]) > 1e6  # the raw Euler recursion blows up on a constant e
+
+    ax = AxisCompensator(CompensatorParams(sigma=sigma, c=c, h=h, discretization="zoh"))
+    ax.reset()
+    ax.step(0.0, 0.0)  # start from ξ = 0, then a constant error of 1
+    for k in range(1, 50):
+        ax.step(k * h, 1.0)
+    assert ax.xi[0] == pytest.approx(1.0, abs=1e-9)
+
+
+# --------------------------------------------------------------------------- closed loop
+
+
+def test_rho2_closes_the_loop_on_the_double_integrator_exponentially():
+    ctrl = ConsecutiveCompensator(default_params(2))
+    ts, errs, ths = run(ctrl, 0.02, 6.0, x0=(0.01, -0.01))
+    env = np.max(np.abs(errs), axis=1)
+
+    def window(a, b):
+        return env[(ts >= a) & (ts < b)].max()
+
+    e1, e2, e3 = window(1, 2), window(2, 3), window(3, 4)
+    assert env.max() <= 0.0101  # never worse than the start
+    assert e2 < 0.1 * e1 and e3 < 0.1 * e2  # a decay rate > ln(10) per second
+    assert e3 / e2 == pytest.approx(e2 / e1, rel=0.5)  # one exponential, not a stall
+    assert np.all(np.abs(ths) <= 0.35)
+
+
+def test_rho3_converges_with_servo_lag():
+    ctrl = ConsecutiveCompensator(default_params(3))
+    ts, errs, _ = run(ctrl, 0.02, 6.0, tau=0.03, x0=(0.02, 0.0))
+    assert np.max(np.abs(errs[ts > 5.0])) < 1e-5
+    assert np.max(np.abs(errs)) <= 0.0201
+
+
+def test_rho4_converges_with_servo_lag():
+    ctrl = ConsecutiveCompensator(default_params(4))
+    ts, errs, _ = run(ctrl, 0.02, 6.0, tau=0.03, x0=(0.02, 0.0))
+    assert np.max(np.abs(errs[ts > 5.0])) < 1e-5
+
+
+def test_defaults_track_the_paper_circle():
+    """Nominal plant (servo lag 30 ms, 0.5 mm noise): the documented figures."""
+    out = {}
+    for ff in (False, True):
+        ctrl = ConsecutiveCompensator(default_params(2, feedforward=ff))
+        ts, errs, ths = run(ctrl, 0.02, 20.0, circle, tau=0.03, noise=0.0005)
+        out[ff] = rms_after(ts, errs)
+        assert np.all(np.abs(ths) <= 0.35)
+    assert 2.5e-3 < out[False] < 4.0e-3  # the law as published: stiffness-limited
+    assert out[True] < 0.5e-3  # feed-forward removes the ÿ_m load
+
+
+def test_circle_error_falls_as_h_falls():
+    """Remark 2: the sampling term θ of (18) shrinks with h. With feed-forward the
+    continuous loop would track exactly (no servo lag), so what is left is θ: ∝ h."""
+    rms = {}
+    for h in (0.04, 0.02, 0.01):
+        ctrl = ConsecutiveCompensator(default_params(2, h=h, feedforward=True))
+        ts, errs, _ = run(ctrl, h, 12.0, circle)
+        rms[h] = rms_after(ts, errs)
+    assert rms[0.04] > 1.6 * rms[0.02] > 1.6 * 1.6 * rms[0.01]
+    # The published law (no feed-forward, Euler) also improves monotonically with h.
+    paper = []
+    for h in (0.04, 0.02, 0.01):
+        ctrl = ConsecutiveCompensator(default_params(2, h=h))
+        ts, errs, _ = run(ctrl, h, 12.0, circle, tau=0.03)
+        paper.append(rms_after(ts, errs))
+    assert paper[0] > paper[1] > paper[2]
+
+
+# --------------------------------------------------------------------------- law and signs
+
+
+def test_sign_ball_at_plus_x_tilts_to_push_it_back():
+    ax = AxisCompensator(default_params(2))
+    theta = ax.step(0.0, 0.01)  # first sample: ξ_1 = e, so u = −κ d_0 e
+    assert theta == pytest.approx(12.0 * 0.01)  # direction −1: +θ accelerates to −x
+    ax2 = AxisCompensator(default_params(2, direction=1))
+    assert ax2.step(0.0, 0.01) == pytest.approx(-12.0 * 0.01)
+
+
+def test_law_is_lead_filter_of_paper_for_rho2():
+    p = default_params(2)
+    ax = AxisCompensator(p)
+    ax.step(0.0, 0.0)
+    ax.step(0.02, 0.004)
+    xi, e = ax.xi[0], 0.005
+    expected = -p.kappa * (p.d[0] * xi + p.d[1] * p.sigma * p.c[0] * (e - xi))
+    assert ax.law(e) == pytest.approx(expected)
+    assert ax.step(0.04, e) == pytest.approx(-expected)
+
+
+def test_feedforward_sign_helps():
+    p = default_params(2, feedforward=True)
+    ax = AxisCompensator(p)
+    theta = ax.step(0.0, 0.0, ydd_m=0.3)
+    # To accelerate the ball by +0.3 m/s² the servo must go negative (ẍ = −b̂θ).
+    assert theta == pytest.approx(-0.3 / p.b_hat)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    rho=st.sampled_from([2, 3, 4]),
+    disc=st.sampled_from(["euler", "zoh"]),
+    limit=st.floats(0.01, 1.0),
+    errors=st.lists(st.one_of(st.none(), st.floats(-10.0, 10.0),
+                              st.sampled_from([math.nan, math.inf])), min_size=1, max_size=40),
+    ff=st.booleans(),
+)
+def test_output_always_within_limits(rho, disc, limit, errors, ff):
+    ax = AxisCompensator(default_params(rho, discretization=disc, u_limit_rad=limit,
+                                        feedforward=ff))
+    for k, e in enumerate(errors):
+        theta = ax.step(k * 0.02, e, ydd_m=3.0 * math.sin(k))
+        assert math.isfinite(theta) and abs(theta) <= limit
+        assert ax.saturated == (abs(theta) == limit and ax.saturated)
+
+
+# --------------------------------------------------------------------------- lost ball
+
+
+@pytest.mark.parametrize("rho", [2, 3])
+def test_lost_ball_levels_then_reacquires_without_jump(rho):
+    p = default_params(rho)
+    ctrl = ConsecutiveCompensator(p)
+    h = p.h
+    ym = (0.0, 0.0)
+    k = 0
+    for k in range(100):  # settle on a slowly moving ball
+        ctrl.step(k * h, (0.01 * math.sin(0.5 * k * h), 0.005), ym, ym)
+    held = ctrl.step((k + 1) * h, None, ym, ym)
+    t_last = k * h
+    assert held != (0.0, 0.0) and not ctrl.lost  # within the timeout: hold
+    t = t_last + p.lost_timeout_s + 0.01
+    assert ctrl.step(t, None, ym, ym) == (0.0, 0.0)
+    assert ctrl.lost
+    assert ctrl.step(t + 0.5, None, ym, ym) == (0.0, 0.0)  # stays level
+    e = (0.02, -0.01)
+    u = ctrl.step(t + 1.0, e, ym, ym)
+    assert not ctrl.lost
+    for ui, ei in zip(u, e, strict=True):
+        assert abs(ui - 0.0) <= p.kappa * abs(p.d[0]) * abs(ei) + 1e-12
+    assert u[0] == pytest.approx(p.kappa * p.d[0] * e[0])  # ξ_1 = e, higher states 0
+
+
+def test_nan_measurement_counts_as_missing():
+    ax = AxisCompensator(default_params(2))
+    ax.step(0.0, 0.01)
+    held = ax.output
+    assert ax.step(0.02, math.nan) == held
+    assert ax.xi[0] != math.nan and math.isfinite(ax.xi[0])
+
+
+# --------------------------------------------------------------------------- bumpless, params
+
+
+@pytest.mark.parametrize("rho", [2, 3, 4])
+@pytest.mark.parametrize("ff", [False, True])
+def test_bumpless_from_continues_the_previous_output(rho, ff):
+    ctrl = ConsecutiveCompensator(default_params(rho, feedforward=ff))
+    for k in range(20):
+        ctrl.step(k * 0.02, (0.02, -0.01), (0.0, 0.0), (0.1, 0.1))
+    u_prev = (0.123, -0.2)
+    t, y, ym, ydd = 0.4, (0.015, -0.012), (0.001, 0.002), (0.3, -0.2)
+    ctrl.bumpless_from(u_prev, t, y, ym, ydd)
+    assert ctrl.step(t, y, ym, ydd) == pytest.approx(u_prev, abs=1e-12)
+    # The state picked is the nearest to the natural init: only a small change.
+    assert np.all(np.isfinite(ctrl.x.xi))
+
+
+def test_bumpless_from_clips_to_the_limit():
+    ctrl = ConsecutiveCompensator()
+    ctrl.bumpless_from((1.0, -1.0), 0.0, (0.0, 0.0), (0.0, 0.0))
+    assert ctrl.step(0.0, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0)) == (0.35, -0.35)
+
+
+def test_set_params_applies_at_next_step_and_keeps_derivative_estimates():
+    ax = AxisCompensator(default_params(3))
+    for k in range(30):
+        ax.step(k * 0.02, 0.01 * k * 0.02)
+    before = ax.estimates(0.006)
+    new = default_params(3, sigma=30.0)
+    ax.set_params(new)
+    assert ax.params.sigma == 40.0  # not yet
+    ax._apply_pending(0.6, 0.006, 0.0)  # what the next step does first
+    assert ax.params is new
+    after = ax.estimates(0.006)
+    assert after[0] == pytest.approx(before[0]) and after[1] == pytest.approx(before[1])
+
+
+def test_changing_rho_reinitialises_bumplessly():
+    ctrl = ConsecutiveCompensator(default_params(2))
+    for k in range(30):
+        last = ctrl.step(k * 0.02, (0.01, 0.004), (0.0, 0.0), (0.0, 0.0))
+    ctrl.set_params(default_params(3, discretization="zoh"))
+    u = ctrl.step(0.6, (0.01, 0.004), (0.0, 0.0), (0.0, 0.0))
+    assert ctrl.params[0].rho == 3 and len(ctrl.x.xi) == 2
+    assert u == pytest.approx(last, abs=1e-12)
+
+
+def test_x_and_y_may_differ():
+    ctrl = ConsecutiveCompensator(default_params(2), default_params(3, kappa=6.0))
+    u = ctrl.step(0.0, (0.01, 0.01), (0.0, 0.0), (0.0, 0.0))
+    assert u[0] == pytest.approx(2 * u[1])
+    assert isinstance(ctrl, PlateController)
+
+
+# --------------------------------------------------------------------------- validation
+
+
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [
+        ({"c": (-1.0,)}, r"c polynomial .* = λ - 1 has roots \[1\] not in the open left"),
+        ({"rho": 3, "c": (1.0, -0.5), "d": (1.0, 1.0, 1.0)}, r"c polynomial .*roots.*not in"),
+        ({"rho": 3, "c": (1.0, 2.0), "d": (1.0, -0.5, 1.0)},
+         r"D\(λ\) = λ\^2 - 0.5λ \+ 1 has roots \[0.25\+0.9682j, 0.25-0.9682j\] not in the open"),
+        ({"d": (1.0, -0.3)}, r"positive leading coefficient, got d\[1\] = -0.3"),
+        ({"d": (1.0,)}, r"d must have 2 entries \(d_0 … d_1 for rho = 2\), got 1"),
+        ({"rho": 3}, r"c must have 2 entries"),
+        ({"c": (1.0, 2.0)}, r"c must have 1 entries \(c_1 for rho = 2\), got 2"),
+        ({"sigma": 0.0}, r"sigma must be > 0 \(1/s\), got 0.0"),
+        ({"sigma": -3.0}, r"sigma must be > 0"),
+        ({"sigma": math.nan}, r"sigma must be finite, got nan"),
+        ({"kappa": math.inf}, r"kappa must be finite, got inf"),
+        ({"h": 0.0}, r"h must be > 0"),
+        ({"c": (math.nan,)}, r"c\[0\] must be finite"),
+        ({"rho": 5}, r"rho must be 2, 3 or 4, got 5"),
+        ({"direction": 0}, r"direction must be -1 or \+1"),
+        ({"discretization": "tustin"}, r"discretization must be one of"),
+        ({"u_limit_rad": -0.1}, r"u_limit_rad must be > 0"),
+        ({"lost_timeout_s": 0.0}, r"lost_timeout_s must be > 0"),
+        ({"feedforward": "yes"}, r"feedforward must be a bool"),
+        ({"sigma": 150.0}, r"Euler observer \(10\) is unstable .* largest admissible hσ is 2 "
+                           r"\(σ < 100 1/s at h = 0.02 s\)"),
+        ({"wrong": 1}, r"unknown compensator parameter\(s\) \['wrong'\]"),
+    ],
+)
+def test_validation_rejects_with_reason(fields, message):
+    with pytest.raises(ValueError, match=message):
+        validate_compensator_params(**fields)
+
+
+def test_validation_accepts_what_the_node_sends_and_normalises():
+    p = validate_compensator_params(rho=3.0, c=[1, 2], d=np.array([1.0, 0.41, 0.004]),
+                                    sigma=40, kappa=12, direction=-1.0)
+    assert p.rho == 3 and isinstance(p.rho, int)
+    assert p.c == (1.0, 2.0) and isinstance(p.d, tuple)
+    assert p.direction == -1
+    assert p.replace(sigma=35.0).sigma == 35.0
+    with pytest.raises(ValueError, match="sigma must be > 0"):
+        p.replace(sigma=-1.0)
+
+
+_anything = st.one_of(
+    st.none(), st.booleans(), st.integers(-5, 5), st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=3), st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=4),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.dictionaries(
+    st.sampled_from(["rho", "sigma", "kappa", "c", "d", "h", "discretization", "direction",
+                     "u_limit_rad", "lost_timeout_s", "feedforward", "b_hat"]),
+    _anything, max_size=6))
+def test_validation_only_ever_raises_value_error(fields):
+    try:
+        p = validate_compensator_params(**fields)
+    except ValueError as exc:
+        assert str(exc)
+        return
+    # Whatever was accepted is usable.
+    ax = AxisCompensator(p)
+    assert abs(ax.step(0.0, 0.01)) <= p.u_limit_rad
