@@ -155,7 +155,9 @@ def test_live_algorithm_switch_causes_no_jump(graph, probe):
         result = feed.set(algorithm=algorithm)[0]
         assert result.successful, result.reason
         # The replica switches the way the node must: bumplessly from the last command.
-        feed.replicas[algorithm].bumpless_from(last, (t_ns + H_NS) * 1e-9, _ball(k), (0.0, 0.0))
+        feed.replicas[algorithm].bumpless_from(
+            last, (t_ns + H_NS) * 1e-9, _ball(k), (0.0, 0.0), (0.0, 0.0)
+        )
         feed.active = algorithm
         t_ns, u = feed.step(_ball(k))
         assert u == feed.expected(t_ns, _ball(k))

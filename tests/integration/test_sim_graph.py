@@ -15,6 +15,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from ballplate_bringup.closed_loop import simulate
+from ballplate_bringup.demo import demo_setup
 from ballplate_control import node_common as nc
 
 
@@ -44,6 +46,13 @@ def test_paper_circle_closed_loop_meets_the_tracking_goal(graph, tmp_path):
     assert report["lost_contact_s"] == 0.0
     assert all(code == 0 for code in report["exit_codes"].values()), report["exit_codes"]
     assert (folder / "plot.png").stat().st_size > 10_000
+    # The multi-process graph is exactly the lockstep protocol: the ROS-free loop
+    # with the same parameters reproduces every measurement and command bit for bit.
+    recorded = np.load(folder / "series.npz")
+    offline = simulate(demo_setup("circle", "consecutive", seed=1), 30.0)
+    assert np.array_equal(recorded["t_meas"], offline.t_meas)
+    assert np.array_equal(recorded["y"], offline.y)
+    assert np.array_equal(recorded["u"], offline.u)
 
 
 def test_same_seed_gives_bit_identical_measurements(graph, tmp_path):

@@ -13,6 +13,7 @@ import json
 import math
 import os
 import random
+import struct
 import sys
 import time
 from datetime import datetime
@@ -21,10 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from ballplate_bringup import metrics as metrics_mod
-from ballplate_bringup.graph import Processes, command, load_graph
+from ballplate_bringup.closed_loop import LoopSetup
+from ballplate_bringup.graph import GraphSpec, Processes, command, load_graph
 from ballplate_bringup.plots import plot_run
 from ballplate_control import params as params_mod
 from ballplate_control.algorithms import SPECS as CONTROLLER_SPECS
+from ballplate_control.algorithms import build_config
 
 ROOT = Path(__file__).resolve().parents[3]
 DEFAULT_GRAPH = ROOT / "config" / "sim_graph.yaml"
@@ -39,6 +42,13 @@ SCENARIOS: dict[str, dict] = {
 }
 CONTROLLERS = ("consecutive", "pid", "lqr")
 STALL_TIMEOUT_S = 15.0  # no sim-time progress this long (wall) → abort, never hang
+
+
+def cdr_stamp_ns(data: bytes) -> int:
+    """header.stamp of a serialized message that starts with a std_msgs/Header."""
+    # 4-byte encapsulation header, then int32 sec and uint32 nanosec.
+    sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
 
 
 class _Collector:
@@ -58,36 +68,30 @@ class _Collector:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = Node("demo_recorder", context=self.context)
-        self.meas: list[tuple[int, float, float]] = []
-        self.ref: list[tuple[int, float, float]] = []
-        self.cmd: list[tuple[int, float, float]] = []
+        # Raw CDR is stored as it arrives and decoded after the run: the recorder
+        # then costs the loop (which shares these 2 cores) as little as possible.
+        self.raw: dict[str, list[bytes]] = {"meas": [], "ref": [], "cmd": []}
         self.clock_ns = 0
         self.first_clock_wall: float | None = None
         self.last_clock_wall: float | None = None
-        ns = nc.stamp_to_ns
+        self._types = {"meas": PointStamped, "ref": PointStamped, "cmd": JointState}
 
-        def point(store):
-            return lambda m: store.append((ns(m.header.stamp), m.point.x, m.point.y))
-
-        def on_measurement(m):
-            # Progress follows the measurement stamps (t_k in lockstep): one callback
-            # fewer per step than listening to /clock as well.
+        def on_measurement(data: bytes):
+            # Progress follows the measurement stamps (t_k in lockstep).
             now = time.monotonic()
             if self.first_clock_wall is None:
                 self.first_clock_wall = now
             self.last_clock_wall = now
-            t = ns(m.header.stamp)
-            self.meas.append((t, m.point.x, m.point.y))
-            self.clock_ns = max(self.clock_ns, t)
-
-        def on_cmd(m):
-            if len(m.position) >= 2:
-                self.cmd.append((ns(m.header.stamp), m.position[0], m.position[1]))
+            self.raw["meas"].append(data)
+            self.clock_ns = max(self.clock_ns, cdr_stamp_ns(data))
 
         n = self.node
-        n.create_subscription(PointStamped, nc.BALL_POSITION, on_measurement, nc.CONTROL_QOS)
-        n.create_subscription(PointStamped, nc.REFERENCE, point(self.ref), nc.CONTROL_QOS)
-        n.create_subscription(JointState, nc.SERVO_COMMAND, on_cmd, nc.CONTROL_QOS)
+        n.create_subscription(PointStamped, nc.BALL_POSITION, on_measurement, nc.RECORDER_QOS,
+                              raw=True)
+        n.create_subscription(PointStamped, nc.REFERENCE, self.raw["ref"].append,
+                              nc.RECORDER_QOS, raw=True)
+        n.create_subscription(JointState, nc.SERVO_COMMAND, self.raw["cmd"].append,
+                              nc.RECORDER_QOS, raw=True)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(n)
 
@@ -99,6 +103,22 @@ class _Collector:
             if time.monotonic() > end:
                 raise ValueError(f"no publisher on {', '.join(topics)} after {timeout_s} s")
             self.spin_once(0.05)
+
+    def decoded(self, kind: str) -> list[tuple[int, float, float]]:
+        """(stamp ns, x, y) rows of one stream; servo commands give (θx, θy)."""
+        from rclpy.serialization import deserialize_message
+
+        from ballplate_control import node_common as nc
+
+        rows = []
+        for data in self.raw[kind]:
+            m = deserialize_message(data, self._types[kind])
+            if kind == "cmd":
+                if len(m.position) >= 2:
+                    rows.append((nc.stamp_to_ns(m.header.stamp), m.position[0], m.position[1]))
+            else:
+                rows.append((nc.stamp_to_ns(m.header.stamp), m.point.x, m.point.y))
+        return rows
 
     def spin_once(self, timeout: float) -> None:
         self.executor.spin_once(timeout_sec=timeout)
@@ -120,9 +140,9 @@ def _series(rec: _Collector, h: float, duration: float, u_limit: float) -> metri
         a = np.array(rows, dtype=float)
         return a[:, 0] * 1e-9, a[:, 1:3]
 
-    tm, y = arr(rec.meas)
-    tr, ym = arr(rec.ref)
-    tc, u = arr(rec.cmd)
+    tm, y = arr(rec.decoded("meas"))
+    tr, ym = arr(rec.decoded("ref"))
+    tc, u = arr(rec.decoded("cmd"))
     return metrics_mod.RunSeries(tm, y, tr, ym, tc, u, h, duration, u_limit)
 
 
@@ -136,14 +156,59 @@ def _progress(sim_s: float, total: float, speed: float, tty: bool) -> None:
         print(line, flush=True)
 
 
+def scenario_overrides(scenario: str, controller: str, seed: int) -> dict[str, dict]:
+    """Per-executable parameter overrides (`-p`) that select a scenario and a law."""
+    return {
+        "reference": SCENARIOS[scenario],
+        "controller": {"algorithm": controller},
+        # Controller + the runner's recorder must both hear t_0.
+        "plant": {"seed": seed, "lockstep_subscribers": 2},
+    }
+
+
+def node_values(graph: GraphSpec, executable: str, overrides: dict[str, dict]) -> dict:
+    """The parameter values a node of the graph runs with (defaults < file < -p)."""
+    from ballplate_control import reference_node
+    from ballplate_sim import plant_node
+
+    specs = {"controller": CONTROLLER_SPECS, "reference": reference_node.SPECS,
+             "plant": plant_node.SPECS}[executable]
+    spec = graph.node(executable)
+    return params_mod.values_from_file(
+        specs, graph.params_file, executable,
+        {**spec.parameters, **overrides.get(executable, {})},
+    )
+
+
+def demo_setup(scenario: str, controller: str, seed: int = 1,
+               graph_path: Path = DEFAULT_GRAPH) -> LoopSetup:
+    """The ROS-free loop with exactly the parameters the demo's processes get."""
+    from ballplate_control import reference_node
+    from ballplate_sim.plant import PlantParams
+    from ballplate_sim.touchscreen import TouchScreenParams
+
+    graph = load_graph(graph_path)
+    ov = scenario_overrides(scenario, controller, seed)
+    ctrl = build_config(node_values(graph, "controller", ov))
+    ref = reference_node.build_config(node_values(graph, "reference", ov))
+    plant = node_values(graph, "plant", ov)
+    return LoopSetup(
+        reference=ref, algorithm=controller,
+        params_x=ctrl.params[controller][0], params_y=ctrl.params[controller][1],
+        plant=PlantParams(**params_mod.dataclass_values(PlantParams, plant)),
+        screen=TouchScreenParams(**params_mod.dataclass_values(TouchScreenParams, plant,
+                                                               "screen.")),
+        seed=plant["seed"], initial_position=tuple(plant["initial_position"]),
+        h_ns=round(plant["h"] * 1e9),
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     graph = load_graph(args.graph)
     params_file = graph.params_file
-    h = 0.02
-    controller_values = params_mod.values_from_file(
-        CONTROLLER_SPECS, params_file, "controller", {"algorithm": args.controller}
-    )
-    u_limit = float(controller_values["u_limit_rad"])
+    overrides = scenario_overrides(args.scenario, args.controller, args.seed)
+    h = float(node_values(graph, "plant", overrides)["h"])
+    u_limit = float(node_values(graph, "controller", overrides)["u_limit_rad"])
     domain = args.domain_id
     if domain is None:
         env_domain = os.environ.get("ROS_DOMAIN_ID", "")
@@ -153,12 +218,6 @@ def run(args: argparse.Namespace) -> int:
     (out / "logs").mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    overrides = {
-        "reference": SCENARIOS[args.scenario],
-        "controller": {"algorithm": args.controller},
-        # Controller + this runner's recorder must both hear t_0.
-        "plant": {"seed": args.seed, "lockstep_subscribers": 2},
-    }
     print(f"ballplate demo: {args.scenario} with the {args.controller} controller, "
           f"{args.duration:.0f} s of sim time (ROS_DOMAIN_ID={domain})")
     rec = _Collector(domain)
@@ -183,6 +242,9 @@ def run(args: argparse.Namespace) -> int:
         rec.wait_for_publishers(("reference", "servo/command"), procs)
         for spec in plants:
             start(spec)
+        # The loop's nodes come first on these 2 cores; this recorder only has to
+        # keep up on average (its queue is deep), so it yields to them.
+        os.nice(10)
         tty = sys.stdout.isatty()
         last_print, last_progress_ns, last_progress_wall = 0.0, -1, time.monotonic()
         total_ns = int(args.duration * 1e9)

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 import statistics
-import time
 
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
@@ -54,7 +53,7 @@ class ControllerNode(Node):
         self._accels: dict[int, tuple[float, float]] = {}
         self._latest_ref: tuple[int, tuple[float, float]] | None = None
         self._latest_accel: tuple[float, float] = (0.0, 0.0)
-        self._meas: tuple[int, tuple[float, float], float] | None = None  # t_ns, y, since
+        self._meas: tuple[int, tuple[float, float]] | None = None  # waiting: t_ns, y
         self._last_answered_ns = -1
         self._last_meas_ns: int | None = None
         self._last_u = (0.0, 0.0)
@@ -92,14 +91,14 @@ class ControllerNode(Node):
     def _accept(self, config: ControllerConfig) -> None:
         self._pending = config
 
-    def _apply_pending(self, t: float, y, y_m) -> None:
+    def _apply_pending(self, t: float, y, y_m, ydd_m) -> None:
         new, self._pending = self._pending, None
         for algo, ctrl in self._controllers.items():
             if new.params[algo] != self._config.params[algo]:
                 ctrl.set_params(*new.params[algo])
         if new.algorithm != self._active:
             # Bumpless transfer: the new law continues from the last command.
-            self._controllers[new.algorithm].bumpless_from(self._last_u, t, y, y_m)
+            self._controllers[new.algorithm].bumpless_from(self._last_u, t, y, y_m, ydd_m)
             self.get_logger().info(f"algorithm {self._active} → {new.algorithm}")
             self._active = new.algorithm
         self._config = new
@@ -127,6 +126,7 @@ class ControllerNode(Node):
         if len(self._accels) > _REF_HISTORY:
             del self._accels[min(self._accels)]
         self._latest_accel = (msg.vector.x, msg.vector.y)
+        self._try_answer()
 
     def _on_measurement(self, msg: PointStamped) -> None:
         t_ns = nc.stamp_to_ns(msg.header.stamp)
@@ -140,7 +140,7 @@ class ControllerNode(Node):
         if self._last_meas_ns is not None:
             self._window_dt.append((t_ns - self._last_meas_ns) * 1e-9)
         self._last_meas_ns = t_ns
-        self._meas = (t_ns, y, time.monotonic())
+        self._meas = (t_ns, y)
         self._watchdog.reset()
         self._try_answer()
 
@@ -154,14 +154,14 @@ class ControllerNode(Node):
     def _try_answer(self, force: bool = False) -> None:
         if self._meas is None:
             return
-        t_ns, y, _ = self._meas
+        t_ns, y = self._meas
         ref = self._refs.get(t_ns) if self._exact else None
+        if self._exact and not force and (ref is None or t_ns not in self._accels):
+            # Wait for y_m(t_k) and ÿ_m(t_k), at most sync_timeout_s.
+            if self._sync_timer.is_canceled():
+                self._sync_timer.reset()
+            return
         if ref is None:
-            if self._exact and not force:
-                # Wait for the reference of t_ns, at most sync_timeout_s.
-                if self._sync_timer.is_canceled():
-                    self._sync_timer.reset()
-                return
             if self._latest_ref is None:
                 return  # no reference yet at all: nothing sensible to track
             if self._exact:
@@ -176,7 +176,7 @@ class ControllerNode(Node):
     def _answer(self, t_ns: int, y, y_m, ydd_m) -> None:
         t = t_ns * 1e-9
         if self._pending is not None:
-            self._apply_pending(t, y, y_m)
+            self._apply_pending(t, y, y_m, ydd_m)
         ctrl = self._controllers[self._active]
         u = ctrl.step(t, y, y_m, ydd_m)
         self._last_answered_ns = t_ns

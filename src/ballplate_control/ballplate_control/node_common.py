@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import sys
 from collections.abc import Callable, Iterable
 from typing import Any
@@ -31,9 +32,10 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from ballplate_control.params import (  # noqa: F401 (re-exported for the nodes)
     ParamSpec,
@@ -63,6 +65,14 @@ CONTROL_QOS = QoSProfile(
 )
 DIAGNOSTICS_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE
+)
+# Recorders keep a deep queue of their own: they may fall behind the loop for a
+# while (they run at lower priority) but must lose nothing.
+RECORDER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=5000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
 )
 CLOCK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE
@@ -182,17 +192,30 @@ OK, WARN, ERROR, STALE = 0, 1, 2, 3
 # ------------------------------------------------------------------------ main
 
 
-def run(node_class: type[Node], args: list[str] | None = None) -> int:
-    """Spin one node; Ctrl-C or an external shutdown exits 0 without a traceback.
+def _interrupt(_signum, _frame) -> None:
+    raise KeyboardInterrupt
 
-    Invalid start-up parameters exit 2 with the reason on stderr.
+
+def run(node_class: type[Node], args: list[str] | None = None) -> int:
+    """Spin one node; Ctrl-C (SIGINT) or SIGTERM exits 0 without a traceback.
+
+    rclpy's own signal handler shuts the context down underneath whatever callback
+    is running, which then fails to publish with a traceback.  Instead SIGINT and
+    SIGTERM raise KeyboardInterrupt between callbacks' bytecodes, and the node is
+    torn down in order.  Invalid start-up parameters exit 2 with the reason.
     """
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
     node = None
     code = 0
     try:
         node = node_class()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            # A bounded wait, so a signal is acted on within 0.2 s even when idle.
+            executor.spin_once(timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigError as exc:
@@ -200,6 +223,7 @@ def run(node_class: type[Node], args: list[str] | None = None) -> int:
         print(f"{name}: invalid parameters: {exc}", file=sys.stderr)
         code = 2
     finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not cut cleanup
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -149,6 +149,7 @@ class PlantNode(Node):
             self._deadline_timer = self.create_timer(
                 self._timeout_s, self._on_lockstep_tick, clock=steady
             )
+            self._deadline_period_ns = round(self._timeout_s * 1e9)
             self._start_timer = self.create_timer(0.05, self._on_start_tick, clock=steady)
         else:
             self.create_timer(values["h"], self._on_realtime_tick, clock=steady)
@@ -186,9 +187,9 @@ class PlantNode(Node):
         self._awaiting = bool(self._sample.contact)
         # Re-arm the deadline: the full timeout when a command is due, about at once
         # (1 ms) when there is nothing to answer.
-        self._deadline_timer.timer_period_ns = (
-            round(self._timeout_s * 1e9) if self._awaiting else 1_000_000
-        )
+        period_ns = round(self._timeout_s * 1e9) if self._awaiting else 1_000_000
+        if period_ns != self._deadline_period_ns:
+            self._deadline_timer.timer_period_ns = self._deadline_period_ns = period_ns
         self._deadline_timer.reset()
 
     def _advance(self) -> None:
