@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import platform
 import statistics
 import sys
 import timeit
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ballplate_control"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import machine
 
 from ballplate_control.baselines import (
     LQRController,
@@ -26,17 +27,6 @@ from ballplate_control.baselines import (
     PIDParams,
 )
 from ballplate_control.compensator import ConsecutiveCompensator, default_params
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
 
 OVERHEAD_US: list[float] = []
 
@@ -97,14 +87,8 @@ def main(argv: list[str] | None = None) -> int:
         p90 = us[min(len(us) - 1, math.ceil(0.9 * len(us)) - 1)]
         rows.append((name, disc, statistics.median(us), p90, us[0]))
 
-    try:
-        load = " ".join(f"{v:.2f}" for v in os.getloadavg())
-    except OSError:
-        load = "n/a"
     print("### Controller step time (both axes, one sample)\n")
-    print(f"- machine: {platform.platform()}, CPU: {cpu_model()}, {os.cpu_count()} logical CPUs")
-    print(f"- Python {platform.python_version()} ({platform.python_implementation()}), "
-          f"load average at start {load}")
+    print(machine.describe())
     print(f"- timeit: {args.repeats} repeats × {args.number} calls; the harness overhead "
           f"(closure call + argument fetch, ≈ {statistics.median(OVERHEAD_US):.2f} µs) is "
           "measured separately and subtracted\n")

@@ -244,7 +244,7 @@ def run(args: argparse.Namespace) -> int:
             start(spec)
         # The loop's nodes come first on these 2 cores; this recorder only has to
         # keep up on average (its queue is deep), so it yields to them.
-        os.nice(10)
+        os.nice(19)
         tty = sys.stdout.isatty()
         last_print, last_progress_ns, last_progress_wall = 0.0, -1, time.monotonic()
         total_ns = int(args.duration * 1e9)

@@ -71,7 +71,8 @@ class ControllerNode(Node):
         )
         self.create_subscription(PointStamped, nc.BALL_POSITION, self._on_measurement, q)
         self.create_subscription(PointStamped, nc.REFERENCE, self._on_reference, q)
-        self.create_subscription(Vector3Stamped, nc.REFERENCE_ACCEL, self._on_accel, q)
+        self._accel_sub = None
+        self._update_accel_subscription()
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # Armed only while a measurement waits for its reference (no polling).
         self._sync_timer = self.create_timer(
@@ -102,8 +103,26 @@ class ControllerNode(Node):
             self.get_logger().info(f"algorithm {self._active} → {new.algorithm}")
             self._active = new.algorithm
         self._config = new
+        self._update_accel_subscription()
         self._sync_timer.timer_period_ns = round(max(new.sync_timeout_s, 1e-4) * 1e9)
         self._watchdog.timer_period_ns = round(self._lost_timeout_s() * 1e9)
+
+    def _needs_accel(self) -> bool:
+        # ÿ_m enters only the feed-forward and the LQR's estimator prediction.
+        return self._active == "lqr" or self._config.params[self._active][0].feedforward
+
+    def _update_accel_subscription(self) -> None:
+        """Listen to reference/accel only while the running law uses it: one callback
+        fewer per sample otherwise, which the lockstep speed feels."""
+        if self._needs_accel() and self._accel_sub is None:
+            self._accel_sub = self.create_subscription(
+                Vector3Stamped, nc.REFERENCE_ACCEL, self._on_accel, nc.CONTROL_QOS
+            )
+        elif not self._needs_accel() and self._accel_sub is not None:
+            self.destroy_subscription(self._accel_sub)
+            self._accel_sub = None
+            self._accels.clear()
+            self._latest_accel = (0.0, 0.0)
 
     @property
     def _exact(self) -> bool:
@@ -156,7 +175,8 @@ class ControllerNode(Node):
             return
         t_ns, y = self._meas
         ref = self._refs.get(t_ns) if self._exact else None
-        if self._exact and not force and (ref is None or t_ns not in self._accels):
+        accel_missing = self._accel_sub is not None and t_ns not in self._accels
+        if self._exact and not force and (ref is None or accel_missing):
             # Wait for y_m(t_k) and ÿ_m(t_k), at most sync_timeout_s.
             if self._sync_timer.is_canceled():
                 self._sync_timer.reset()

@@ -1,0 +1,29 @@
+"""The machine line every benchmark prints above its table."""
+
+from __future__ import annotations
+
+import os
+import platform
+from pathlib import Path
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def describe() -> str:
+    try:
+        load = " ".join(f"{v:.2f}" for v in os.getloadavg())
+    except OSError:
+        load = "n/a"
+    return (
+        f"- machine: {platform.platform()}, CPU: {cpu_model()}, {os.cpu_count()} logical "
+        f"CPUs\n- Python {platform.python_version()} ({platform.python_implementation()}), "
+        f"load average at start {load}"
+    )
