@@ -55,6 +55,7 @@ class ControllerNode(Node):
         self._latest_accel: tuple[float, float] = (0.0, 0.0)
         self._meas: tuple[int, tuple[float, float]] | None = None  # waiting: t_ns, y
         self._last_answered_ns = -1
+        self._last_answer: JointState | None = None
         self._last_meas_ns: int | None = None
         self._last_u = (0.0, 0.0)
         self._lost_reported = False
@@ -151,7 +152,12 @@ class ControllerNode(Node):
         t_ns = nc.stamp_to_ns(msg.header.stamp)
         y = (msg.point.x, msg.point.y)
         if t_ns <= self._last_answered_ns:
-            self._duplicates += 1  # already answered (a repeated t_0 in lockstep)
+            # Already answered: the lockstep plant re-offers t_0 while the graph
+            # connects, maybe because our first answer reached it before it was
+            # listening.  Repeat that answer; never step the law twice on one sample.
+            self._duplicates += 1
+            if t_ns == self._last_answered_ns:
+                self._cmd_pub.publish(self._last_answer)
             return
         if not all(math.isfinite(v) for v in y):
             self.get_logger().warning("non-finite ball/position dropped", throttle_duration_sec=5)
@@ -200,7 +206,7 @@ class ControllerNode(Node):
         ctrl = self._controllers[self._active]
         u = ctrl.step(t, y, y_m, ydd_m)
         self._last_answered_ns = t_ns
-        self._publish_command(t_ns, u, ctrl.saturated)
+        self._last_answer = self._publish_command(t_ns, u, ctrl.saturated)
         err = Vector3Stamped()
         nc.ns_to_stamp(t_ns, err.header.stamp)
         err.header.frame_id = nc.FRAME_ID
@@ -208,7 +214,7 @@ class ControllerNode(Node):
         self._err_pub.publish(err)
         self._lost_reported = False
 
-    def _publish_command(self, t_ns: int, u, saturated) -> None:
+    def _publish_command(self, t_ns: int, u, saturated) -> JointState:
         msg = JointState(name=list(nc.SERVO_JOINTS), position=[float(u[0]), float(u[1])])
         nc.ns_to_stamp(t_ns, msg.header.stamp)
         self._cmd_pub.publish(msg)
@@ -216,6 +222,7 @@ class ControllerNode(Node):
         self._commands += 1
         self._window_commands += 1
         self._window_saturated += bool(saturated[0] or saturated[1])
+        return msg
 
     def _on_watchdog(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
