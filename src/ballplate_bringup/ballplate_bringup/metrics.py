@@ -84,9 +84,11 @@ def compute(series: RunSeries, transient_s: float = 5.0, settle_band_m: float = 
 
 
 def lost_contact(t_meas: np.ndarray, h: float, duration_s: float) -> float:
-    """Sim time without a measurement: the gaps beyond one sample period, to the end."""
+    """Sim time without a measurement: h for every sample t_k = 0, h, …, duration_s
+    that has none."""
     if t_meas.size == 0:
         return float(duration_s)
-    edges = np.concatenate([[0.0], t_meas, [duration_s]])
+    # Bracket the expected samples with one virtual sample before and after.
+    edges = np.concatenate([[-h], t_meas, [duration_s + h]])
     gaps = np.diff(edges) - h
-    return float(np.sum(gaps[gaps > 0.5 * h]))
+    return float(min(np.sum(gaps[gaps > 0.5 * h]), duration_s))

@@ -1,0 +1,33 @@
+"""The math and models never import rclpy (nodes are thin adapters over them)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+PURE = [
+    "ballplate_control.trajectories", "ballplate_control.compensator",
+    "ballplate_control.baselines", "ballplate_control.algorithms",
+    "ballplate_control.params", "ballplate_control.validation",
+    "ballplate_sim.plant", "ballplate_sim.touchscreen", "ballplate_sim.rig",
+    "ballplate_bringup.metrics", "ballplate_bringup.graph", "ballplate_bringup.closed_loop",
+]
+
+
+@pytest.mark.parametrize("module", PURE)
+def test_module_imports_without_ros(module):
+    code = (
+        f"import sys; import {module}; "
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
+        "('rclpy', 'rcl_interfaces', 'geometry_msgs', 'sensor_msgs')); "
+        "sys.exit(', '.join(bad) if bad else 0)"
+    )
+    paths = [str(ROOT / "src" / p) for p in
+             ("ballplate_control", "ballplate_sim", "ballplate_driver", "ballplate_bringup")]
+    env = {"PYTHONPATH": ":".join(paths), "PATH": "/usr/bin:/bin"}
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert r.returncode == 0, f"{module} pulls in ROS: {r.stderr or r.stdout}"
