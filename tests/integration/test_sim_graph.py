@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -148,3 +149,28 @@ def test_realtime_mode_ticks_on_the_wall_clock(graph, probe):
     assert abs(period - 0.02) < 0.004
     now = time.time_ns()
     assert abs(stamps[-1] - now) < 2_000_000_000  # wall-clock stamps
+
+
+def test_ctrl_c_stops_the_demo_cleanly_and_keeps_what_was_recorded(graph, tmp_path):
+    out = tmp_path / "runs"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ballplate_bringup.demo", "--duration", "600", "--out", str(out),
+         "--domain-id", str(graph.domain_id)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"),
+    )
+    deadline = time.monotonic() + 60
+    while not list(out.glob("*/logs/plant.log")) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(6.0)  # let the loop run for a while
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole group
+    text, _ = proc.communicate(timeout=30)
+    print(text)
+    assert proc.returncode == 130
+    assert "Traceback" not in text and "interrupted" in text
+    (folder,) = list(out.iterdir())
+    report = json.loads((folder / "report.json").read_text())
+    assert report["interrupted"] and 5.0 < report["duration_s"] < 600
+    assert all(code == 0 for code in report["exit_codes"].values()), report["exit_codes"]
+    series = np.load(folder / "series.npz")
+    assert series["t_meas"].size == round(report["duration_s"] / 0.02) + 1  # nothing lost

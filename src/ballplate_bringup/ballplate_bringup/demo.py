@@ -60,13 +60,17 @@ class _Collector:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
+        from rclpy.signals import SignalHandlerOptions
         from sensor_msgs.msg import JointState
 
         from ballplate_control import node_common as nc
 
         self._rclpy = rclpy
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
+        # Ctrl-C must reach the runner as KeyboardInterrupt (it then stops the graph
+        # and saves the run), not shut rclpy down underneath it.
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node("demo_recorder", context=self.context)
         # Raw CDR is stored as it arrives and decoded after the run: the recorder
         # then costs the loop (which shares these 2 cores) as little as possible.
@@ -288,19 +292,20 @@ def run(args: argparse.Namespace) -> int:
             tail = (out / "logs" / f"{name}.log").read_text(errors="replace")[-2000:]
             print(f"----- {name}.log (end)\n{tail}", file=sys.stderr)
     series = _series(rec, h, min(sim_s, args.duration), u_limit)
+    rec.close()
+    # The raw series first, so nothing the run saw is lost whatever follows.
+    np.savez(out / "series.npz", t_meas=series.t_meas, y=series.y, t_ref=series.t_ref,
+             y_m=series.y_m, t_cmd=series.t_cmd, u=series.u)
     try:
         m = metrics_mod.compute(series, transient_s=args.transient)
     except ValueError as exc:
-        rec.close()
-        print(f"no metrics: {exc}", file=sys.stderr)
-        return 1
-    rec.close()
+        m, no_metrics = None, str(exc)
     report = {
         "scenario": args.scenario,
         "controller": args.controller,
         "duration_s": round(min(sim_s, args.duration), 6),
         "transient_s": args.transient,
-        **m.as_dict(),
+        **(m.as_dict() if m else {"metrics": None, "no_metrics_because": no_metrics}),
         "sim_speedup": speedup,
         "wall_time_s": wall,
         "seed": args.seed,
@@ -311,9 +316,9 @@ def run(args: argparse.Namespace) -> int:
         "source": "live subscription in the runner",
     }
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
-    # The raw series too, so nothing the run saw is lost with the plot.
-    np.savez(out / "series.npz", t_meas=series.t_meas, y=series.y, t_ref=series.t_ref,
-             y_m=series.y_m, t_cmd=series.t_cmd, u=series.u)
+    if m is None:
+        print(f"no metrics: {no_metrics}; the recorded series is in {out}", file=sys.stderr)
+        return 130 if interrupted else 1
     plot_run(series, m, f"{args.scenario} — {args.controller} controller (simulated rig)",
              out / "plot.png")
     _summary(report, out)

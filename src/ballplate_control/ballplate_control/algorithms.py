@@ -13,8 +13,18 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from ballplate_control.baselines import LQRController, LQRParams, PIDController, PIDParams
-from ballplate_control.compensator import CompensatorParams, ConsecutiveCompensator
+from ballplate_control.baselines import (
+    ANTI_WINDUP,
+    LQRController,
+    LQRParams,
+    PIDController,
+    PIDParams,
+)
+from ballplate_control.compensator import (
+    DISCRETIZATIONS,
+    CompensatorParams,
+    ConsecutiveCompensator,
+)
 from ballplate_control.params import ParamSpec
 
 ALGORITHMS: dict[str, tuple[type, type]] = {
@@ -62,6 +72,28 @@ FIELD_DESCRIPTIONS = {
     "meas_noise_m": "Kalman: measurement noise std (m)",
 }
 
+#: Coarse bounds shown by `ros2 param describe` (and enforced by rclpy); the
+#: parameter dataclasses do the precise checks (Hurwitz, Euler region, …).
+FIELD_RANGES: dict[str, tuple[float, float]] = {
+    "h": (1e-4, 1.0), "u_limit_rad": (1e-3, math.pi / 2), "lost_timeout_s": (1e-3, 60.0),
+    "b_hat": (1e-3, 100.0),
+    "rho": (2, 4), "sigma": (1e-3, 1e4), "kappa": (1e-6, 1e4),
+    "kp": (1e-6, 1e4), "ki": (0.0, 1e4), "kd": (0.0, 1e4), "tf_s": (1e-4, 10.0),
+    "tt_s": (1e-4, 100.0),
+    "q_pos": (1e-9, 1e12), "q_vel": (0.0, 1e12), "r_u": (1e-9, 1e12), "servo_tau_s": (0.0, 1.0),
+    "accel_noise": (1e-9, 1e3), "servo_noise_rad": (0.0, 10.0), "meas_noise_m": (1e-9, 1.0),
+}
+FIELD_CHOICES: dict[str, tuple[str, ...]] = {
+    "discretization": DISCRETIZATIONS,
+    "anti_windup": ANTI_WINDUP,
+}
+
+
+def _spec(name: str, field_name: str, value, description: str) -> ParamSpec:
+    lo, hi = FIELD_RANGES.get(field_name, (None, None))
+    return ParamSpec(name, value, description, lo, hi,
+                     choices=FIELD_CHOICES.get(field_name, ()))
+
 
 # ------------------------------------------------- the controller node's parameters
 
@@ -81,8 +113,8 @@ def _axis_specs() -> list[ParamSpec]:
                 value = [float(v) for v in value]
             for axis in AXES:
                 specs.append(
-                    ParamSpec(f"{algo}.{axis}.{f.name}", value,
-                                 f"{algo}, {axis} axis: {FIELD_DESCRIPTIONS[f.name]}")
+                    _spec(f"{algo}.{axis}.{f.name}", f.name, value,
+                          f"{algo}, {axis} axis: {FIELD_DESCRIPTIONS[f.name]}")
                 )
     return specs
 
@@ -96,7 +128,7 @@ def _common_specs() -> list[ParamSpec]:
             specs.append(ParamSpec("direction", [int(value), int(value)],
                                       "θ = direction·u per axis (x, y), each ±1"))
         else:
-            specs.append(ParamSpec(name, value, FIELD_DESCRIPTIONS[name]))
+            specs.append(_spec(name, name, value, FIELD_DESCRIPTIONS[name]))
     return specs
 
 

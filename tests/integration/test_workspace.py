@@ -1,0 +1,59 @@
+"""The colcon workspace, the installed executables and their parameter interface."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+
+from conftest import INSTALL, ROOT
+from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import DescribeParameters
+
+EXECUTABLES = {"ballplate_control": ("reference", "controller"), "ballplate_sim": ("plant",)}
+
+
+def test_colcon_lists_four_ament_python_packages():
+    out = subprocess.run(["colcon", "list"], cwd=ROOT / "ros2_ws", capture_output=True,
+                         text=True, check=True).stdout
+    rows = sorted(line.split()[0] for line in out.splitlines() if "(ros.ament_python)" in line)
+    assert rows == ["ballplate_bringup", "ballplate_control", "ballplate_driver", "ballplate_sim"]
+    for pkg, exes in EXECUTABLES.items():
+        for exe in exes:
+            path = INSTALL / pkg / "lib" / pkg / exe
+            assert path.is_file() and os.access(path, os.X_OK), path
+    share = INSTALL / "ballplate_bringup" / "share" / "ballplate_bringup"
+    assert (share / "config" / "ballplate.yaml").is_file()
+    assert (share / "config" / "sim_graph.yaml").is_file()
+    assert (share / "launch" / "sim.launch.py").is_file()
+
+
+def test_invalid_start_up_parameters_exit_2_with_the_reason(graph):
+    cases = [
+        ("ballplate_control", "reference", {"radius": 0.5}, "leaves the plate"),
+        ("ballplate_control", "controller", {"consecutive.x.d": [1.0, -1.0]}, "D(λ)"),
+        ("ballplate_sim", "plant", {"ball_mass_kg": -1.0}, "ball_mass_kg"),
+    ]
+    procs = [(graph.start(pkg, exe, params=p), words) for pkg, exe, p, words in cases]
+    for p, words in procs:
+        end = time.monotonic() + 20
+        while p.running() and time.monotonic() < end:
+            time.sleep(0.05)
+        assert p.proc.returncode == 2, p.output()
+        out = p.output()
+        assert "invalid parameters" in out and words in out, out
+        assert "Traceback" not in out
+
+
+def test_parameters_have_descriptors_with_ranges(graph, probe):
+    graph.start("ballplate_control", "controller")
+    client = probe.node.create_client(DescribeParameters, "controller/describe_parameters")
+    names = ["consecutive.x.sigma", "consecutive.y.rho", "algorithm", "direction"]
+    reply = probe.call(client, DescribeParameters.Request(names=names))
+    d = {x.name: x for x in reply.descriptors}
+    sigma = d["consecutive.x.sigma"]
+    assert sigma.type == ParameterType.PARAMETER_DOUBLE and "σ" in sigma.description
+    assert sigma.floating_point_range[0].from_value > 0
+    assert d["consecutive.y.rho"].integer_range[0].to_value == 4
+    assert "consecutive" in d["algorithm"].additional_constraints
+    assert d["direction"].type == ParameterType.PARAMETER_INTEGER_ARRAY
