@@ -23,6 +23,8 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
+from ballplate_bringup.graph import ros_args
+
 ROOT = Path(__file__).resolve().parents[2]
 INSTALL = ROOT / "ros2_ws" / "install"
 CONFIG = ROOT / "config" / "ballplate.yaml"
@@ -102,14 +104,8 @@ class Graph:
         params: dict | None = None,
         extra: list[str] | None = None,
     ) -> NodeProcess:
-        args: list[str] = []
-        if params_file is not None:
-            args += ["--params-file", str(params_file)]
-        if namespace:
-            args += ["-r", f"__ns:={namespace}"]
-        for k, v in (params or {}).items():
-            args += ["-p", f"{k}:={_yaml_value(v)}"]
-        args += extra or []
+        # The same argv builder the demo runner uses: exactly what `ros2 run` gets.
+        args = ros_args(params_file, namespace or "", params)[1:] + (extra or [])
         p = NodeProcess(pkg, exe, args, self.env, self.log_dir)
         self.processes.append(p)
         return p
@@ -125,16 +121,6 @@ class Graph:
         return "\n".join(
             f"===== {p.name}: {' '.join(p.argv)}\n{p.output()}" for p in self.processes
         )
-
-
-def _yaml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (list, tuple)):
-        return "[" + ",".join(_yaml_value(x) for x in v) + "]"
-    if isinstance(v, float):
-        return repr(v)
-    return str(v)
 
 
 @pytest.fixture

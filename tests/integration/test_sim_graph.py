@@ -80,6 +80,7 @@ class Watch:
         self.clock_ns = 0
         self.commands = 0
         self.misses = 0
+        self.diagnostics = 0
         n = probe.node
         n.create_subscription(Clock, "/clock", self._on_clock, nc.CONTROL_QOS)
         n.create_subscription(JointState, "servo/command", self._on_cmd, nc.CONTROL_QOS)
@@ -94,8 +95,9 @@ class Watch:
     def _on_diag(self, m):
         for s in m.status:
             for kv in s.values:
-                if kv.key == "missed_commands":
+                if kv.key == "missed_commands":  # the plant's report
                     self.misses = int(kv.value)
+                    self.diagnostics += 1
 
 
 def _start_graph(graph, controller: bool = True):
@@ -120,10 +122,13 @@ def test_killed_controller_makes_the_plant_hold_and_a_restart_resumes(graph, pro
     probe.spin_until(lambda: w.commands > 0 and w.misses > 0, 10.0, "diagnostics")
     commands = w.commands
     probe.spin_until(lambda: w.commands > commands + 200, 60.0, "commands to resume")
-    # Once answered again, steps stop missing.
-    settled = w.misses
-    probe.spin_for(2.0)
-    assert w.misses - settled <= 2, (settled, w.misses)
+    # Once answered again, steps stop missing.  The plant reports at 1 Hz, so
+    # take the count from a report made after the loop resumed.
+    seen = w.diagnostics
+    probe.spin_until(lambda: w.diagnostics >= seen + 2, 10.0, "fresh plant diagnostics")
+    settled, seen = w.misses, w.diagnostics
+    probe.spin_until(lambda: w.diagnostics >= seen + 2, 10.0, "more plant diagnostics")
+    assert w.misses - settled <= 1, (settled, w.misses)
 
 
 def test_reset_service_puts_the_ball_back(graph, probe):

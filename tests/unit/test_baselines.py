@@ -6,11 +6,12 @@ from __future__ import annotations
 
 import math
 
+import linear_loop
 import numpy as np
 import pytest
-import scipy.linalg
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from linear_loop import circle, rms_after, still
 
 from ballplate_control.baselines import (
     LQRAxis,
@@ -35,45 +36,12 @@ TAU = 0.03  # nominal servo lag (s)
 
 
 def plant_matrices(h: float, b: float = NOMINAL_B_HAT, tau: float = TAU):
-    """Exact ZOH of ẍ = −b θ_s, θ̇_s = (θ − θ_s)/τ; x = [pos, vel, θ_s]."""
-    Ac = np.array([[0, 1, 0], [0, 0, -b], [0, 0, -1 / tau]], dtype=float)
-    Bc = np.array([0, 0, 1 / tau], dtype=float)
-    M = np.zeros((4, 4))
-    M[:3, :3] = Ac * h
-    M[:3, 3] = Bc * h
-    X = scipy.linalg.expm(M)
-    return X[:3, :3], X[:3, 3]
-
-
-def circle(t: float):
-    ym = (0.06 * math.sin(t), 0.06 * math.cos(t))
-    return ym, (-ym[0], -ym[1])
-
-
-def still(t: float):
-    return (0.0, 0.0), (0.0, 0.0)
+    return linear_loop.plant_matrices(h, b, tau)
 
 
 def run(ctrl, T, ref=still, x0=(0.0, 0.0), noise=0.0, h=0.02, seed=3):
-    A, B = plant_matrices(h)
-    X = np.zeros((2, 3))
-    X[:, 0] = x0
-    rng = np.random.default_rng(seed)
-    n = round(T / h)
-    ts, errs, ths = np.arange(n) * h, np.empty((n, 2)), np.empty((n, 2))
-    for k in range(n):
-        ym, ydd = ref(ts[k])
-        nz = rng.normal(0.0, noise, 2) if noise else (0.0, 0.0)
-        th = ctrl.step(ts[k], (X[0, 0] + nz[0], X[1, 0] + nz[1]), ym, ydd)
-        errs[k] = (X[0, 0] - ym[0], X[1, 0] - ym[1])
-        ths[k] = th
-        X = X @ A.T + np.outer(th, B)
-    return ts, errs, ths
-
-
-def rms_after(ts, errs, t0=5.0):
-    e = errs[ts >= t0]
-    return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+    """Closed loop with the servo-lag plant (τ = TAU)."""
+    return linear_loop.run(ctrl, h, T, ref, tau=TAU, noise=noise, x0=x0, seed=seed)
 
 
 CONTROLLERS = {
