@@ -3,7 +3,8 @@
 Modes (DESIGN §3):
 
 * ``lockstep`` — publishes ``/clock`` = t_k and the measurement of t_k, waits for the
-  ``servo/command`` stamped t_k, then integrates to t_{k+1}.  No command within
+  ``servo/command`` stamped t_k, then announces t_{k+1} on ``/clock`` and integrates to
+  it (the reference works out y_m(t_{k+1}) meanwhile).  No command within
   ``lockstep_command_timeout_s`` (wall) → hold the last one and count a miss; a late
   command for an old step is dropped and counted.  It never deadlocks.  Before the
   first step it waits for a controller to appear (at most
@@ -177,12 +178,16 @@ class PlantNode(Node):
         nc.ns_to_stamp(t_ns, st.header.stamp)
         self._state_pub.publish(st)
 
-    def _begin_step(self) -> None:
-        """Lockstep: announce t_k, publish its measurement, wait for its command."""
-        t_ns = self._t_ns
+    def _publish_clock(self, t_ns: int) -> None:
         clock = ClockMsg()
         nc.ns_to_stamp(t_ns, clock.clock)
         self._clock_pub.publish(clock)
+
+    def _begin_step(self, announce: bool = True) -> None:
+        """Lockstep: announce t_k, publish its measurement, wait for its command."""
+        t_ns = self._t_ns
+        if announce:
+            self._publish_clock(t_ns)
         self._publish_sample(t_ns)
         self._awaiting = bool(self._sample.contact)
         # Re-arm the deadline: the full timeout when a command is due, about at once
@@ -196,6 +201,14 @@ class PlantNode(Node):
         self._sample = self._rig.advance(self._command, self._h_ns * 1e-9)
         self._k += 1
         self._steps += 1
+
+    def _next_step(self) -> None:
+        """Lockstep: t_k → t_{k+1} under the held command, then begin step k+1."""
+        # /clock goes first: the reference computes y_m(t_{k+1}) while the plant
+        # integrates, instead of after it, which takes its hop off the critical path.
+        self._publish_clock(self._t_ns + self._h_ns)
+        self._advance()
+        self._begin_step(announce=False)
 
     def _on_start_tick(self) -> None:
         """Before t_0: wait for the graph to connect, then take the first step."""
@@ -227,8 +240,7 @@ class PlantNode(Node):
                 return
             self._misses += 1
         # Overdue (hold the last command) or nothing to answer (no contact): go on.
-        self._advance()
-        self._begin_step()
+        self._next_step()
 
     def _on_realtime_tick(self) -> None:
         if self._wall_start is None:
@@ -248,8 +260,7 @@ class PlantNode(Node):
         if self._awaiting and stamp == self._t_ns:
             self._command = command
             self._awaiting = False
-            self._advance()
-            self._begin_step()
+            self._next_step()
         elif stamp < self._t_ns or (not self._awaiting and stamp == self._t_ns):
             self._late += 1  # answers a step already taken: dropped
         else:
