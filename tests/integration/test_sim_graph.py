@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -179,3 +180,34 @@ def test_ctrl_c_stops_the_demo_cleanly_and_keeps_what_was_recorded(graph, tmp_pa
     assert all(code == 0 for code in report["exit_codes"].values()), report["exit_codes"]
     series = np.load(folder / "series.npz")
     assert series["t_meas"].size == round(report["duration_s"] / 0.02) + 1  # nothing lost
+
+
+def test_lost_ball_levels_the_plate(graph, probe):
+    """With the wrong sign the loop throws the ball off; the controller then levels."""
+    graph.start("ballplate_sim", "plant")
+    graph.start("ballplate_control", "reference", params={"use_sim_time": True})
+    graph.start("ballplate_control", "controller",
+                params={"use_sim_time": True, "direction": [1, 1]})
+    state: dict = {"meas": 0, "servo": None, "t": 0}
+
+    def on_meas(_m):
+        state["meas"] += 1
+
+    def on_state(m):
+        state["servo"] = tuple(m.position)
+        state["t"] = nc.stamp_to_ns(m.header.stamp)
+
+    n = probe.node
+    n.create_subscription(PointStamped, "ball/position", on_meas, nc.CONTROL_QOS)
+    n.create_subscription(JointState, "servo/state", on_state, nc.CONTROL_QOS)
+    probe.spin_until(lambda: state["meas"] > 5, 60.0, "the loop to start")
+    # Every 0.3 s wall: no new measurement since the last look means no contact.
+    count, deadline = state["meas"], time.monotonic() + 60.0
+    while True:
+        probe.spin_for(0.3)
+        off_plate = state["meas"] == count
+        count = state["meas"]
+        servo = state["servo"]
+        if off_plate and servo is not None and max(abs(servo[0]), abs(servo[1])) < 0.01:
+            break  # the ball is gone and the servos hold the plate level
+        assert time.monotonic() < deadline, f"plate not levelled: {state}"

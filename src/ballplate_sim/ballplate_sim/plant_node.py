@@ -261,11 +261,11 @@ class PlantNode(Node):
             self._command = command
             self._awaiting = False
             self._next_step()
-        elif stamp < self._t_ns or (not self._awaiting and stamp == self._t_ns):
+        elif stamp < self._t_ns:
             self._late += 1  # answers a step already taken: dropped
         else:
-            # Not an answer to a measurement (e.g. the controller levelling the plate
-            # after losing the ball): hold it from now on.
+            # Not an answer to a measurement (none was published: the controller
+            # levelling the plate after losing the ball): hold it from now on.
             self._command = command
 
     def _parse_command(self, msg: JointState) -> tuple[float, float] | None:
