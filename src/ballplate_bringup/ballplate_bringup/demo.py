@@ -67,8 +67,8 @@ class _Collector:
 
         self._rclpy = rclpy
         self.context = Context()
-        # Ctrl-C must reach the runner as KeyboardInterrupt (it then stops the graph
-        # and saves the run), not shut rclpy down underneath it.
+        # Ctrl-C is the runner's to handle (it stops the graph and saves the run):
+        # rclpy must not shut its context down underneath it.
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node("demo_recorder", context=self.context)
@@ -99,9 +99,11 @@ class _Collector:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(n)
 
-    def wait_for_publishers(self, topics, procs: Processes, timeout_s: float = 30.0) -> None:
+    def wait_for_publishers(self, topics, procs: Processes, stop, timeout_s: float = 30.0):
         end = time.monotonic() + timeout_s
         while not all(self.node.count_publishers(t) > 0 for t in topics):
+            if stop.requested:
+                raise KeyboardInterrupt
             if procs.dead():
                 return  # reported by the main loop
             if time.monotonic() > end:
@@ -225,6 +227,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"ballplate demo: {args.scenario} with the {args.controller} controller, "
           f"{args.duration:.0f} s of sim time (ROS_DOMAIN_ID={domain})")
     rec = _Collector(domain)
+    from ballplate_control.node_common import StopRequest
+
+    stop = StopRequest()  # Ctrl-C / SIGTERM, checked between callbacks
     procs = Processes()
     logs = []
     t_wall0 = time.monotonic()
@@ -243,7 +248,7 @@ def run(args: argparse.Namespace) -> int:
         for spec in graph.nodes:
             if spec not in plants:
                 start(spec)
-        rec.wait_for_publishers(("reference", "servo/command"), procs)
+        rec.wait_for_publishers(("reference", "servo/command"), procs, stop)
         for spec in plants:
             start(spec)
         # The loop's nodes come first on these 2 cores; this recorder only has to
@@ -254,6 +259,8 @@ def run(args: argparse.Namespace) -> int:
         total_ns = int(args.duration * 1e9)
         while rec.clock_ns < total_ns:
             rec.spin_once(0.02)
+            if stop.requested:
+                raise KeyboardInterrupt
             now = time.monotonic()
             if rec.clock_ns != last_progress_ns:
                 last_progress_ns, last_progress_wall = rec.clock_ns, now
@@ -270,7 +277,7 @@ def run(args: argparse.Namespace) -> int:
                 last_print = now
         # Collect what is still in flight for the last sample.
         end = time.monotonic() + 0.3
-        while time.monotonic() < end:
+        while time.monotonic() < end and not stop.requested:
             rec.spin_once(0.02)
     except KeyboardInterrupt:
         interrupted = True

@@ -192,38 +192,47 @@ OK, WARN, ERROR, STALE = 0, 1, 2, 3
 # ------------------------------------------------------------------------ main
 
 
-def _interrupt(_signum, _frame) -> None:
-    raise KeyboardInterrupt
+class StopRequest:
+    """SIGINT / SIGTERM as a flag that the spin loop checks between callbacks.
+
+    Raising from a signal handler is not safe here: the exception can surface
+    inside rclpy's C++ code (while it builds a message object) and come out as a
+    RuntimeError traceback instead of a KeyboardInterrupt.  rclpy's own handler is
+    no better: it shuts the context down under a running callback.
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._set)
+
+    def _set(self, _signum, _frame) -> None:
+        self.requested = True
 
 
 def run(node_class: type[Node], args: list[str] | None = None) -> int:
     """Spin one node; Ctrl-C (SIGINT) or SIGTERM exits 0 without a traceback.
 
-    rclpy's own signal handler shuts the context down underneath whatever callback
-    is running, which then fails to publish with a traceback.  Instead SIGINT and
-    SIGTERM raise KeyboardInterrupt between callbacks' bytecodes, and the node is
-    torn down in order.  Invalid start-up parameters exit 2 with the reason.
+    Invalid start-up parameters exit 2 with the reason.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
+    stop = StopRequest()
     node = None
     code = 0
     try:
         node = node_class()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok():
+        while rclpy.ok() and not stop.requested:
             # A bounded wait, so a signal is acted on within 0.2 s even when idle.
             executor.spin_once(timeout_sec=0.2)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     except ConfigError as exc:
         name = os.path.basename(sys.argv[0]) or node_class.__name__
         print(f"{name}: invalid parameters: {exc}", file=sys.stderr)
         code = 2
     finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not cut cleanup
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
