@@ -233,7 +233,13 @@ def run(node_class: type[Node], args: list[str] | None = None) -> int:
         print(f"{name}: invalid parameters: {exc}", file=sys.stderr)
         code = 2
     finally:
+        # From here on a second signal (a launcher repeating SIGINT, then SIGTERM)
+        # must not cut the teardown short; and rclpy's shutdown would put the
+        # default handlers back, under which it would kill the process.
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        if rclpy.ok():
+            rclpy.shutdown(uninstall_handlers=False)
     return code
