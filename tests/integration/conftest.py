@@ -171,12 +171,24 @@ class TestNode:
                 raise AssertionError(f"timed out after {timeout} s waiting for {what or predicate}")
             self.executor.spin_once(timeout_sec=0.05)
 
-    def call(self, client, request, timeout: float = 10.0):
+    def call(self, client, request, timeout: float = 20.0):
+        """Call a service; resend if no reply comes within 2 s.
+
+        Right after discovery a DDS service can take a request before its reply
+        writer has matched this client, and that reply is lost.  Every request the
+        tests send is idempotent, so sending it again is safe.
+        """
+        end = time.monotonic() + timeout
         if not client.wait_for_service(timeout_sec=timeout):
             raise AssertionError(f"service {client.srv_name} not available after {timeout} s")
-        future = client.call_async(request)
-        self.spin_until(future.done, timeout, f"reply from {client.srv_name}")
-        return future.result()
+        while time.monotonic() < end:
+            future = client.call_async(request)
+            try:
+                self.spin_until(future.done, min(2.0, max(0.1, end - time.monotonic())))
+                return future.result()
+            except AssertionError:
+                client.remove_pending_request(future)
+        raise AssertionError(f"no reply from {client.srv_name} within {timeout} s")
 
     def close(self) -> None:
         self.executor.shutdown()
