@@ -3,7 +3,8 @@
 Starts the graph of ``config/sim_graph.yaml`` (plant in lockstep, reference,
 controller) as separate processes exactly as ``ros2 run`` would, runs it for
 ``--duration`` seconds of simulated time with progress on the terminal, then writes
-``runs/<timestamp>/`` with ``report.json``, ``plot.png`` and each node's log.
+``runs/<timestamp>/`` with ``report.json``, ``plot.png``, ``series.npz`` (every
+sample) and each node's log.
 """
 
 from __future__ import annotations
@@ -26,8 +27,8 @@ from ballplate_bringup.closed_loop import LoopSetup
 from ballplate_bringup.graph import GraphSpec, Processes, command, load_graph
 from ballplate_bringup.plots import plot_run
 from ballplate_control import params as params_mod
+from ballplate_control.algorithms import ALGORITHMS, build_config
 from ballplate_control.algorithms import SPECS as CONTROLLER_SPECS
-from ballplate_control.algorithms import build_config
 
 ROOT = Path(__file__).resolve().parents[3]
 DEFAULT_GRAPH = ROOT / "config" / "sim_graph.yaml"
@@ -40,7 +41,7 @@ SCENARIOS: dict[str, dict] = {
     "setpoint": {"trajectory": "setpoint", "setpoint": [0.05, -0.03]},
     "point_to_point": {"trajectory": "min_jerk"},
 }
-CONTROLLERS = ("consecutive", "pid", "lqr")
+CONTROLLERS = tuple(ALGORITHMS)
 STALL_TIMEOUT_S = 15.0  # no sim-time progress this long (wall) → abort, never hang
 
 

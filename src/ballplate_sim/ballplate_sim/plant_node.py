@@ -114,7 +114,6 @@ class PlantNode(Node):
         self._timeout_s = values["lockstep_command_timeout_s"]
         self._start_timeout_s = values["lockstep_start_timeout_s"]
         self._wait_subscribers = values["lockstep_subscribers"]
-        self._limit = plant_params.servo_angle_limit_rad
         self._half = plant_params.plate_half_size_m
         self._ball_radius = plant_params.ball_radius_m
         self._rig.reset(self._initial)
@@ -122,7 +121,6 @@ class PlantNode(Node):
         # Integer-ns simulated time: t_k = k·h exactly, whatever k.
         self._k = 0
         self._command = (0.0, 0.0)
-        self._command_ns: int | None = None
         self._awaiting = False
         self._started = not self._lockstep
         self._created = time.monotonic()
@@ -151,6 +149,7 @@ class PlantNode(Node):
                 self._timeout_s, self._on_lockstep_tick, clock=steady
             )
             self._deadline_period_ns = round(self._timeout_s * 1e9)
+            self._deadline_timer.cancel()  # armed by the first step
             self._start_timer = self.create_timer(0.05, self._on_start_tick, clock=steady)
         else:
             self.create_timer(values["h"], self._on_realtime_tick, clock=steady)
@@ -230,9 +229,6 @@ class PlantNode(Node):
         self._begin_step()
 
     def _on_lockstep_tick(self) -> None:
-        if not self._started:
-            self._deadline_timer.cancel()
-            return
         if self._awaiting:
             if self._k == 0:
                 # The graph is still connecting: offer t_0 again rather than run on.
