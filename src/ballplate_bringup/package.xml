@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ballplate_common</exec_depend>
   <exec_depend>ballplate_control</exec_depend>
   <exec_depend>ballplate_sim</exec_depend>
   <exec_depend>ballplate_driver</exec_depend>

@@ -15,9 +15,9 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from ballplate_control import node_common as nc
+from ballplate_common import node_common as nc
+from ballplate_common.params import values_from_file
 from ballplate_control.algorithms import ALGORITHMS, SPECS, build_config
-from ballplate_control.params import values_from_file
 
 H_NS = 20_000_000
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "ballplate.yaml"

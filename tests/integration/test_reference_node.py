@@ -10,7 +10,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
-from ballplate_control import node_common as nc
+from ballplate_common import node_common as nc
 
 H_NS = 20_000_000  # h = 0.02 s, as in config/ballplate.yaml
 RADIUS, OMEGA = 0.06, 1.0

@@ -20,7 +20,7 @@ from std_srvs.srv import Trigger
 
 from ballplate_bringup.closed_loop import simulate
 from ballplate_bringup.demo import demo_setup
-from ballplate_control import node_common as nc
+from ballplate_common import node_common as nc
 
 
 def run_demo(tmp_path: Path, domain: int, *extra: str) -> tuple[dict, Path]:

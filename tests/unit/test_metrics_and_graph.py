@@ -9,8 +9,8 @@ import pytest
 
 from ballplate_bringup.graph import load_graph, ros_args
 from ballplate_bringup.metrics import RunSeries, compute, lost_contact, settling_time
+from ballplate_common.params import values_from_file
 from ballplate_control.algorithms import SPECS, build_config
-from ballplate_control.params import values_from_file
 
 H = 0.02
 

@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[2]
 PURE = [
     "ballplate_control.trajectories", "ballplate_control.compensator",
     "ballplate_control.baselines", "ballplate_control.algorithms",
-    "ballplate_control.params", "ballplate_control.validation",
+    "ballplate_common.params", "ballplate_common.validation",
     "ballplate_sim.plant", "ballplate_sim.touchscreen", "ballplate_sim.rig",
     "ballplate_bringup.metrics", "ballplate_bringup.graph", "ballplate_bringup.closed_loop",
 ]
@@ -26,8 +26,9 @@ def test_module_imports_without_ros(module):
         "('rclpy', 'rcl_interfaces', 'geometry_msgs', 'sensor_msgs')); "
         "sys.exit(', '.join(bad) if bad else 0)"
     )
-    paths = [str(ROOT / "src" / p) for p in
-             ("ballplate_control", "ballplate_sim", "ballplate_driver", "ballplate_bringup")]
+    packages = ("ballplate_common", "ballplate_control", "ballplate_sim", "ballplate_driver",
+                "ballplate_bringup")
+    paths = [str(ROOT / "src" / p) for p in packages]
     env = {"PYTHONPATH": ":".join(paths), "PATH": "/usr/bin:/bin"}
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert r.returncode == 0, f"{module} pulls in ROS: {r.stderr or r.stdout}"

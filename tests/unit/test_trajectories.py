@@ -100,13 +100,15 @@ def test_reference_model_has_unit_dc_gain_and_the_analytic_overshoot():
         ({"radius": 0.5}, "leaves the plate"),
         ({"waypoints": (0.0, 0.0, 0.3, 0.0)}, "leaves the plate"),
         ({"waypoints": (0.0, 0.0, 0.1)}, "flat list"),
-        ({"h": 0.0}, "h = 0.0 must be > 0"),
-        ({"h": float("nan")}, "not a finite"),
+        ({"h": 0.0}, "h must be > 0, got 0.0"),
+        ({"h": float("nan")}, "h must be finite"),
+        ({"radius": "0.05"}, "radius must be a number"),
+        ({"radius": True}, "radius must be a number"),
         ({"model_omega": -1.0}, "model_omega"),
         ({"model_zeta": 0.0}, "model_zeta"),
         ({"model": "third_order"}, "unknown"),
         ({"square_corner_radius": 0.1}, "must not exceed"),
-        ({"center": (0.0,)}, "2 elements"),
+        ({"center": (0.0,)}, "2 entries"),
     ],
 )
 def test_invalid_configuration_is_rejected_with_its_reason(changes, words):

@@ -26,7 +26,7 @@ from ballplate_bringup import metrics as metrics_mod
 from ballplate_bringup.closed_loop import LoopSetup
 from ballplate_bringup.graph import GraphSpec, Processes, command, load_graph
 from ballplate_bringup.plots import plot_run
-from ballplate_control import params as params_mod
+from ballplate_common import params as params_mod
 from ballplate_control.algorithms import ALGORITHMS, build_config
 from ballplate_control.algorithms import SPECS as CONTROLLER_SPECS
 
@@ -64,7 +64,7 @@ class _Collector:
         from rclpy.signals import SignalHandlerOptions
         from sensor_msgs.msg import JointState
 
-        from ballplate_control import node_common as nc
+        from ballplate_common import node_common as nc
 
         self._rclpy = rclpy
         self.context = Context()
@@ -115,7 +115,7 @@ class _Collector:
         """(stamp ns, x, y) rows of one stream; servo commands give (θx, θy)."""
         from rclpy.serialization import deserialize_message
 
-        from ballplate_control import node_common as nc
+        from ballplate_common import node_common as nc
 
         rows = []
         for data in self.raw[kind]:
@@ -228,7 +228,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"ballplate demo: {args.scenario} with the {args.controller} controller, "
           f"{args.duration:.0f} s of sim time (ROS_DOMAIN_ID={domain})")
     rec = _Collector(domain)
-    from ballplate_control.node_common import StopRequest
+    from ballplate_common.node_common import StopRequest
 
     stop = StopRequest()  # Ctrl-C / SIGTERM, checked between callbacks
     procs = Processes()

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from ballplate_common.params import ParamSpec
 from ballplate_control.baselines import (
     ANTI_WINDUP,
     LQRController,
@@ -25,7 +26,6 @@ from ballplate_control.compensator import (
     CompensatorParams,
     ConsecutiveCompensator,
 )
-from ballplate_control.params import ParamSpec
 
 ALGORITHMS: dict[str, tuple[type, type]] = {
     "consecutive": (CompensatorParams, ConsecutiveCompensator),

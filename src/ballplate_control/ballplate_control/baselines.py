@@ -41,14 +41,12 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from .compensator import (
-    NOMINAL_B_HAT,
-    AxisPairController,
-    _boolean,
-    _direction,
-    _non_negative,
-    _positive,
-)
+from ballplate_common.validation import boolean as _boolean
+from ballplate_common.validation import direction as _direction
+from ballplate_common.validation import non_negative as _non_negative
+from ballplate_common.validation import positive as _positive
+
+from .compensator import NOMINAL_B_HAT, AxisPairController
 
 __all__ = [
     "ANTI_WINDUP",

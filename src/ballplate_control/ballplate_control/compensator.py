@@ -46,6 +46,12 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import scipy.linalg
 
+from ballplate_common.validation import boolean as _boolean
+from ballplate_common.validation import direction as _direction
+from ballplate_common.validation import finite as _finite
+from ballplate_common.validation import float_tuple as _float_tuple
+from ballplate_common.validation import positive as _positive
+
 __all__ = [
     "ARM_TO_LINK_RATIO",
     "DISCRETIZATIONS",
@@ -115,59 +121,9 @@ class PlateController(Protocol):
 
 
 # --------------------------------------------------------------------------- validation
-# Shared with baselines.py: every problem is a ValueError whose message names the
-# offending field, its value and the reason, so the node can hand str(exc) back as the
-# rejection reason of a parameter set.
-
-
-def _finite(name: str, value: Any) -> float:
-    if isinstance(value, (bool, np.bool_, str, bytes)):
-        raise ValueError(f"{name} must be a number, got {type(value).__name__} {value!r}")
-    try:
-        out = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(out):
-        raise ValueError(f"{name} must be finite, got {out!r}")
-    return out
-
-
-def _positive(name: str, value: Any, unit: str = "") -> float:
-    out = _finite(name, value)
-    if out <= 0.0:
-        raise ValueError(f"{name} must be > 0{f' ({unit})' if unit else ''}, got {out!r}")
-    return out
-
-
-def _non_negative(name: str, value: Any) -> float:
-    out = _finite(name, value)
-    if out < 0.0:
-        raise ValueError(f"{name} must be ≥ 0, got {out!r}")
-    return out
-
-
-def _direction(value: Any) -> int:
-    out = _finite("direction", value)
-    if out not in (-1.0, 1.0):
-        raise ValueError(f"direction must be -1 or +1, got {value!r}")
-    return int(out)
-
-
-def _boolean(name: str, value: Any) -> bool:
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    raise ValueError(f"{name} must be a bool, got {value!r}")
-
-
-def _float_tuple(name: str, value: Any, length: int, what: str) -> tuple[float, ...]:
-    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
-        raise ValueError(f"{name} must be a sequence of {length} numbers ({what}), got {value!r}")
-    items = tuple(value)
-    if len(items) != length:
-        raise ValueError(
-            f"{name} must have {length} entries ({what}), got {len(items)}: {list(items)!r}"
-        )
-    return tuple(_finite(f"{name}[{i}]", v) for i, v in enumerate(items))
+# Field checks come from ballplate_common.validation (the project's one library);
+# every problem is a ValueError that names the field, its value and the reason, so
+# the node can hand str(exc) back as the rejection reason of a parameter set.
 
 
 def _format_poly(desc: Sequence[float]) -> str:

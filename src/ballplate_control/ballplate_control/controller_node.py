@@ -22,7 +22,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ballplate_control import node_common as nc
+from ballplate_common import node_common as nc
 from ballplate_control.algorithms import (
     ALGORITHMS,
     NAMES,

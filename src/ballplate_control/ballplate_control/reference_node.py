@@ -14,7 +14,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from ballplate_control import node_common as nc
+from ballplate_common import node_common as nc
 from ballplate_control.trajectories import (
     REFERENCE_MODELS,
     TRAJECTORIES,

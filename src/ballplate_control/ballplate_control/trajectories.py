@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from ballplate_control.validation import Vec2, finite, positive, vec2
+from ballplate_common.validation import Vec2, finite, positive, vec2
 
 TRAJECTORIES = ("setpoint", "circle", "figure8", "square", "min_jerk")
 REFERENCE_MODELS = ("none", "second_order")

@@ -30,8 +30,8 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ballplate_control import node_common as nc
-from ballplate_control.validation import vec2
+from ballplate_common import node_common as nc
+from ballplate_common.validation import vec2
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.rig import SimulatedRig
 from ballplate_sim.touchscreen import TouchScreenParams

@@ -37,7 +37,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from ballplate_control.params import (  # noqa: F401 (re-exported for the nodes)
+from ballplate_common.params import (  # noqa: F401 (re-exported for the nodes)
     ParamSpec,
     dataclass_specs,
     dataclass_values,
