@@ -14,6 +14,7 @@ PURE = [
     "ballplate_control.baselines", "ballplate_control.algorithms",
     "ballplate_common.params", "ballplate_common.validation",
     "ballplate_sim.plant", "ballplate_sim.touchscreen", "ballplate_sim.rig",
+    "ballplate_driver.protocol",
     "ballplate_bringup.metrics", "ballplate_bringup.graph", "ballplate_bringup.closed_loop",
 ]
 
