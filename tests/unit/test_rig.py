@@ -103,3 +103,21 @@ def test_pd_loop_through_the_rig_centres_the_ball():
         s = rig.advance(np.clip((kp * pos + kd * vel) / b, -0.7, 0.7), H)
         assert s.contact
     assert np.linalg.norm(s.true_position_m) < 0.005
+
+
+def test_hold_and_reads_are_advance_in_pieces():
+    """The emulator's piecewise path gives what advance() gives for the same holds."""
+    a, b = SimulatedRig(seed=3), SimulatedRig(seed=3)
+    for rig in (a, b):
+        rig.reset((0.05, -0.02), (0.1, 0.0))
+    d = a.read_offset_s
+    for k in range(5):
+        cmd = (0.02 * k, -0.01 * k)
+        sa = a.advance(cmd, 0.02)
+        b.hold(cmd, 0.02 - d)
+        x_read = b.read_x()
+        b.hold(cmd, d)
+        sb = b.read_y(x_read)
+        assert sa.counts == sb.counts
+        assert sa.time_s == pytest.approx(sb.time_s)
+        assert sa.true_position_m == pytest.approx(sb.true_position_m, abs=1e-12)

@@ -102,6 +102,24 @@ class SimulatedRig:
         plant.step(servo_command_rad, d)
         return self._sample(x_at_x, plant.ball_position, contact_x & plant.contact)
 
+    # Finer-grained pieces of ``advance`` for a real-time device (the serial emulator):
+    # commands arrive at any instant within a period, and X and Y are read at their
+    # own instants, so it holds each command only until the next event.
+    def hold(self, servo_command_rad: ArrayLike, duration_s: float) -> None:
+        """Hold ``servo_command_rad`` for ``duration_s`` (> 0) without sampling."""
+        if duration_s > 0:
+            self.plant.step(servo_command_rad, duration_s)
+
+    def read_x(self) -> tuple[NDArray, NDArray]:
+        """The X read now: (ball x, contact), to hand to ``read_y`` later."""
+        return self.plant.ball_position[:, 0].copy(), self.plant.contact.copy()
+
+    def read_y(self, x_read: tuple[NDArray, NDArray]) -> Sample:
+        """The Y read now, completing the sample whose X was ``x_read``."""
+        x_at_x, contact_x = x_read
+        plant = self.plant
+        return self._sample(x_at_x, plant.ball_position, contact_x & plant.contact)
+
     def _sample(self, x_at_x: NDArray, true_pos: NDArray, contact: NDArray) -> Sample:
         plant, screen = self.plant, self.screen
         force = plant.normal_force_n

@@ -22,8 +22,9 @@ Forward model (metres → raw counts), per read and per screen axis:
 Calibration: the screen axes are mounted along the plate axes, so the forward map
 is per-axis affine (gain counts/m > 0, offset = counts at the plate centre). The
 inverse, counts → metres, is an ``AffineCalibration`` (a general 2×3 map, the form
-the host driver fits by least squares); both directions live here so the screen
-model, the emulator and the driver share one map.
+the host driver fits by least squares). It lives in ``ballplate_common.calibration``
+so the screen model, the emulator and the driver share one map without the driver
+importing the simulator.
 
 Randomness: one ``numpy.random.Generator`` per screen (``default_rng(seed)``); every
 ``read()`` draws the same number of variates whatever the contact state, so a seed
@@ -40,51 +41,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ballplate_common.calibration import AffineCalibration
 from ballplate_sim.plant import ARRAY_OPS, FLOAT_OPS, Ops
 
+__all__ = ["AffineCalibration", "TouchScreen", "TouchScreenParams"]
+
 _SCALAR_TYPES = (int, float, np.generic)  # inputs of shape () without asking numpy
-
-
-@dataclass(frozen=True)
-class AffineCalibration:
-    """counts → metres: ``[x_m, y_m] = matrix @ [x_counts, y_counts, 1]``."""
-
-    matrix: tuple[tuple[float, float, float], tuple[float, float, float]]
-
-    def __post_init__(self) -> None:
-        try:
-            m = np.array(self.matrix, dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError(f"AffineCalibration.matrix must be 2×3 numbers "
-                             f"(got {self.matrix!r})") from None
-        if m.shape != (2, 3) or not np.all(np.isfinite(m)):
-            raise ValueError(f"AffineCalibration.matrix must be a finite 2×3 matrix "
-                             f"(got shape {m.shape})")
-        if abs(np.linalg.det(m[:, :2])) < 1e-18:
-            raise ValueError("AffineCalibration.matrix is singular: counts do not "
-                             "determine a position")
-        object.__setattr__(self, "matrix", tuple(tuple(float(v) for v in row) for row in m))
-
-    @classmethod
-    def from_axes(cls, counts_per_m: tuple[float, float],
-                  counts_offset: tuple[float, float]) -> AffineCalibration:
-        """Per-axis counts = offset + gain·metres, inverted."""
-        (gx, gy), (ox, oy) = counts_per_m, counts_offset
-        return cls(((1.0 / gx, 0.0, -ox / gx), (0.0, 1.0 / gy, -oy / gy)))
-
-    def to_position(self, x_counts: ArrayLike, y_counts: ArrayLike) -> tuple[NDArray, NDArray]:
-        (a, b, c), (d, e, f) = self.matrix
-        xc = np.asarray(x_counts, dtype=float)
-        yc = np.asarray(y_counts, dtype=float)
-        return a * xc + b * yc + c, d * xc + e * yc + f
-
-    def to_counts(self, x_m: ArrayLike, y_m: ArrayLike) -> tuple[NDArray, NDArray]:
-        """Exact inverse (real-valued counts, before rounding and clipping)."""
-        m = np.array(self.matrix)
-        inv = np.linalg.inv(m[:, :2])
-        dx = np.asarray(x_m, dtype=float) - m[0, 2]
-        dy = np.asarray(y_m, dtype=float) - m[1, 2]
-        return inv[0, 0] * dx + inv[0, 1] * dy, inv[1, 0] * dx + inv[1, 1] * dy
 
 
 @dataclass(frozen=True)
