@@ -239,7 +239,19 @@ def test_output_always_within_limits(rho, disc, limit, errors, ff):
     for k, e in enumerate(errors):
         theta = ax.step(k * 0.02, e, ydd_m=3.0 * math.sin(k))
         assert math.isfinite(theta) and abs(theta) <= limit
-        assert ax.saturated == (abs(theta) == limit and ax.saturated)
+        if ax.saturated:
+            assert abs(theta) == limit
+
+
+@pytest.mark.parametrize("rho", [2, 3, 4])
+def test_saturated_flag_tells_when_the_command_was_clipped(rho):
+    ax = AxisCompensator(default_params(rho))
+    limit = ax.params.u_limit_rad
+    assert abs(ax.step(0.0, 0.001)) < limit and not ax.saturated  # 1 mm: well inside
+    ax.reset()
+    assert abs(ax.step(0.0, 0.5)) == limit and ax.saturated  # 0.5 m: clipped
+    ax.reset()
+    assert abs(ax.step(0.0, 0.001)) < limit and not ax.saturated  # and cleared again
 
 
 # --------------------------------------------------------------------------- lost ball
@@ -273,8 +285,9 @@ def test_nan_measurement_counts_as_missing():
     ax = AxisCompensator(default_params(2))
     ax.step(0.0, 0.01)
     held = ax.output
+    xi = ax.xi
     assert ax.step(0.02, math.nan) == held
-    assert ax.xi[0] != math.nan and math.isfinite(ax.xi[0])
+    assert ax.xi == xi and all(math.isfinite(v) for v in xi)  # NaN never enters ξ
 
 
 # --------------------------------------------------------------------------- bumpless, params

@@ -146,6 +146,53 @@ def test_switching_trajectory_is_bumpless(model, target):
         assert math.dist(after[-1].position, final.position) < 1e-6
 
 
+def _on_plate(position, extent) -> bool:
+    return abs(position[0]) <= extent[0] + 1e-12 and abs(position[1]) <= extent[1] + 1e-12
+
+
+@pytest.mark.parametrize(("old", "new"), list(itertools.permutations(TRAJECTORIES, 2)))
+def test_every_switch_stays_on_the_plate(old, new):
+    """The shipped paths, every ordered pair, 50 switch moments: the blended
+    reference never leaves the plate (a gap-removal blend reached 1.5× the limit)."""
+    h = 0.02
+    extent = ReferenceConfig().plate_half_extent
+    for i in range(50):
+        t_switch = round(0.37 * i / h) * h  # spread over 18 s of the old path
+        gen = ReferenceGenerator(ReferenceConfig(trajectory=old), time_origin=0.0)
+        gen.sample(0.0)
+        gen.sample(t_switch)
+        blend_s = gen.configure(ReferenceConfig(trajectory=new), t_switch)
+        assert blend_s >= ReferenceGenerator.MIN_BLEND_S
+        t = t_switch
+        while t <= t_switch + blend_s + h:
+            k = gen.sample(t)
+            assert _on_plate(k.position, extent), (old, new, t_switch, t, k.position)
+            t += h
+
+
+@pytest.mark.parametrize("new", ["circle", "square", "figure8"])
+def test_switches_through_the_reference_model_stay_on_the_plate(new):
+    h = 0.02
+    extent = ReferenceConfig().plate_half_extent
+    for t_switch in (1.0, 2.3, 4.1):
+        gen = ReferenceGenerator(ReferenceConfig(trajectory="square", model="second_order"),
+                                 time_origin=0.0)
+        out, t = _run(gen, 0.0, t_switch, h)
+        blend_s = gen.configure(ReferenceConfig(trajectory=new, model="second_order"), t)
+        after, _ = _run(gen, t, t + blend_s + 1.0, h)
+        assert all(_on_plate(k.position, extent) for k in out + after)
+
+
+def test_a_switch_keeps_velocity_and_acceleration_continuous():
+    h = 0.001
+    gen = ReferenceGenerator(ReferenceConfig(trajectory="circle"), time_origin=0.0)
+    before, t = _run(gen, 0.0, 1.7, h)
+    gen.configure(ReferenceConfig(trajectory="square"), t)
+    after, _ = _run(gen, t, t + 0.01, h)
+    assert math.dist(before[-1].velocity, after[0].velocity) < 1e-3
+    assert math.dist(before[-1].acceleration, after[0].acceleration) < 1e-2
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     radius=st.floats(-1.0, 1.0),

@@ -17,10 +17,12 @@ QoS, chosen on purpose (see docs/interfaces.md):
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import signal
 import sys
+import time
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -32,6 +34,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -39,23 +42,23 @@ from rclpy.signals import SignalHandlerOptions
 
 from ballplate_common.params import (  # noqa: F401 (re-exported for the nodes)
     ParamSpec,
+    check_value,
     dataclass_specs,
     dataclass_values,
 )
-
-FRAME_ID = "plate"
-
-# Topic names, all relative so `-r __ns:=/plate2` moves a whole rig (DESIGN §3).
-BALL_POSITION = "ball/position"
-REFERENCE = "reference"
-REFERENCE_ACCEL = "reference/accel"
-SERVO_COMMAND = "servo/command"
-SERVO_STATE = "servo/state"
-CONTROLLER_ERROR = "controller/error"
-PLATE_MARKERS = "plate/markers"
-DIAGNOSTICS = "/diagnostics"
-CLOCK = "/clock"
-SERVO_JOINTS = ("servo_x", "servo_y")
+from ballplate_common.topics import (  # noqa: F401 (re-exported for the nodes)
+    BALL_POSITION,
+    CLOCK,
+    CONTROLLER_ERROR,
+    DIAGNOSTICS,
+    FRAME_ID,
+    PLATE_MARKERS,
+    REFERENCE,
+    REFERENCE_ACCEL,
+    SERVO_COMMAND,
+    SERVO_JOINTS,
+    SERVO_STATE,
+)
 
 CONTROL_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -119,11 +122,20 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
 
 
 def declare(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
-    """Declare every spec on ``node``; return the values in force (overrides applied)."""
+    """Declare every spec on ``node``; return the values in force (overrides applied).
+
+    rclpy itself refuses an override of the wrong type (``kappa:=30`` for a double)
+    or outside the descriptor's range; ``run`` turns that into a one-line reason.
+    Choices are checked here, so ``mode:=bogus`` never starts a node.
+    """
     values = {}
     for spec in specs:
         param = node.declare_parameter(spec.name, spec.default, descriptor(spec))
         values[spec.name] = param.value
+        try:
+            check_value(spec, param.value)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
     return values
 
 
@@ -132,20 +144,26 @@ def validated_update(
     current: Callable[[], dict[str, Any]],
     build: Callable[[dict[str, Any]], Any],
     accept: Callable[[Any], None],
+    specs: Iterable[ParamSpec] = (),
 ) -> None:
-    """Validate every live change as a whole set (DESIGN §8).
+    """Validate every live change as a whole set (docs/interfaces.md, "Parameters").
 
     ``build(values)`` turns the complete proposed set into a config object, raising
     ValueError with a human reason if the set is invalid; the change is then
     rejected and the node keeps running with what it had.  On success ``accept``
-    receives the new config, which the node applies at its next sample.
+    receives the new config, which the node applies at its next sample.  Each
+    changed value is first checked against its spec (type, range, choices).
     """
+    specs = {s.name: s for s in specs}
 
     def on_set(params) -> SetParametersResult:
         proposed = dict(current())
         for p in params:
             proposed[p.name] = p.value
         try:
+            for p in params:
+                if p.name in specs:
+                    check_value(specs[p.name], p.value)
             config = build(proposed)
         except (ValueError, TypeError) as exc:
             node.get_logger().warning(f"rejected parameter change: {exc}")
@@ -166,6 +184,16 @@ class ConfigError(Exception):
 
 # ------------------------------------------------------------------ diagnostics
 
+# DiagnosticStatus levels as ints (the message stores them as one byte).
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}
+#: Diagnostics period (steady clock).  Two reports a second, so that a stall is
+#: reported WARN and then STALE within 2 s of its start (docs/interfaces.md).
+DIAGNOSTICS_PERIOD_S = 0.5
+#: Sim time or an input that stops for this long (wall) is WARN, then STALE.
+STALL_WARN_S = 0.5
+STALL_STALE_S = 1.0
+
 
 def diagnostic_status(
     node: Node, name: str, level: int, message: str, values: dict[str, Any]
@@ -185,8 +213,75 @@ def publish_diagnostics(node: Node, publisher, statuses: list[DiagnosticStatus])
     publisher.publish(msg)
 
 
-# DiagnosticStatus levels as ints (the message stores them as one byte).
-OK, WARN, ERROR, STALE = 0, 1, 2, 3
+class Freshness:
+    """How long ago (steady clock) an input last arrived or a time last advanced.
+
+    Diagnostics only: nothing in the control path depends on it, so lockstep stays
+    free of wall-clock time.
+    """
+
+    def __init__(self) -> None:
+        self._last: float | None = None
+
+    def touch(self) -> None:
+        self._last = time.monotonic()
+
+    def age_s(self) -> float | None:
+        return None if self._last is None else time.monotonic() - self._last
+
+    def level(self, stale_after_s: float = STALL_STALE_S,
+              warn_after_s: float = STALL_WARN_S) -> int:
+        """OK while fresh, WARN after ``warn_after_s``, STALE after ``stale_after_s``;
+        OK before the first arrival (the node says what it waits for instead)."""
+        age = self.age_s()
+        if age is None or age < min(warn_after_s, stale_after_s):
+            return OK
+        return STALE if age >= stale_after_s else WARN
+
+
+class Health:
+    """One diagnostic status of a node, published with its level changes logged once.
+
+    A condition that persists is reported at every diagnostics period but logged
+    only when the level changes; a recovery to OK is logged once, as INFO.
+    """
+
+    def __init__(self, node: Node, name: str, publisher) -> None:
+        self._node, self._name, self._pub = node, name, publisher
+        self._level: int | None = None
+
+    @property
+    def level(self) -> int | None:
+        return self._level
+
+    def report(self, level: int, message: str, values: dict[str, Any]) -> None:
+        log = self._node.get_logger()
+        if level != self._level:
+            if level == OK and self._level is not None:
+                log.info(f"recovered: {message}")
+            elif level == ERROR:
+                log.error(message)
+            elif level in (WARN, STALE):
+                log.warning(f"{LEVEL_NAMES[level]}: {message}")
+            self._level = level
+        values = {"level": LEVEL_NAMES[level], **values}
+        status = diagnostic_status(self._node, self._name, level, message, values)
+        publish_diagnostics(self._node, self._pub, [status])
+
+
+def period_mismatch(name: str, stamps_ns: list[int], h: float) -> str | None:
+    """A reason if the spacing of consecutive stamps disagrees with h, else None.
+
+    Uses the median spacing, so a dropped sample or a restart does not count; a
+    5 % tolerance covers wall-clock jitter in realtime.
+    """
+    gaps = sorted(b - a for a, b in itertools.pairwise(stamps_ns) if b > a)
+    if len(gaps) < 5:
+        return None
+    median_s = gaps[len(gaps) // 2] * 1e-9
+    if abs(median_s - h) <= 0.05 * h:
+        return None
+    return f"{name} arrives every {median_s * 1e3:.3g} ms but h = {h * 1e3:.3g} ms here"
 
 
 # ------------------------------------------------------------------------ main
@@ -228,9 +323,12 @@ def run(node_class: type[Node], args: list[str] | None = None) -> int:
             executor.spin_once(timeout_sec=0.2)
     except ExternalShutdownException:
         pass
-    except ConfigError as exc:
+    except (ConfigError, ParameterException) as exc:
+        # rclpy's own checks (type, range, read-only) raise ParameterException
+        # subclasses at declare time; both kinds are a bad value, not a crash.
         name = os.path.basename(sys.argv[0]) or node_class.__name__
-        print(f"{name}: invalid parameters: {exc}", file=sys.stderr)
+        reason = " ".join(str(exc).split())
+        print(f"{name}: invalid parameters: {reason}", file=sys.stderr)
         code = 2
     finally:
         # From here on a second signal (a launcher repeating SIGINT, then SIGTERM)

@@ -9,6 +9,7 @@ same YAML files, so both see identical values.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,42 @@ class ParamSpec:
     max_value: float | None = None
     read_only: bool = False
     choices: tuple[str, ...] = ()
+
+
+def _type_name(value: Any) -> str:
+    if isinstance(value, bool):
+        return "bool"
+    if isinstance(value, int):
+        return "integer"
+    if isinstance(value, float):
+        return "double"
+    if isinstance(value, str):
+        return "string"
+    if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
+        items = list(value.tolist() if hasattr(value, "tolist") else value)
+        return (_type_name(items[0]) if items else "double") + " array"
+    return type(value).__name__
+
+
+def check_value(spec: ParamSpec, value: Any) -> None:
+    """The checks ROS applies to a parameter value, plus choices (ValueError with reason).
+
+    Types are strict as in rclpy: ``30`` for a double parameter is refused, as the
+    node would refuse it, so the offline tools and the nodes agree on every file.
+    """
+    expected, got = _type_name(spec.default), _type_name(value)
+    empty_array = got.endswith("array") and not list(value)
+    if got != expected and not (empty_array and expected.endswith("array")):
+        hint = f" (write {float(value)!r})" if (expected, got) == ("double", "integer") else ""
+        raise ValueError(f"{spec.name} = {value!r} is of type {got}, expected {expected}{hint}")
+    if spec.choices and value not in spec.choices:
+        raise ValueError(f"{spec.name} = {value!r} must be one of {', '.join(spec.choices)}")
+    if expected in ("integer", "double") and (spec.min_value is not None
+                                             or spec.max_value is not None):
+        lo = -math.inf if spec.min_value is None else spec.min_value
+        hi = math.inf if spec.max_value is None else spec.max_value
+        if not lo <= value <= hi:
+            raise ValueError(f"{spec.name} = {value!r} must be in [{lo:g}, {hi:g}]")
 
 
 def dataclass_specs(
@@ -64,13 +101,17 @@ def values_from_file(
     """What a node would run with: spec defaults < its section of a ROS params file <
     ``overrides`` (like ``-p name:=value``).  Sections are matched by node name, with
     or without a namespace wildcard (``/**/controller``, ``controller``)."""
-    values = {s.name: s.default for s in specs}
+    specs = {s.name: s for s in specs}
+    values = {name: s.default for name, s in specs.items()}
     if params_file is not None:
         data = yaml.safe_load(Path(params_file).read_text()) or {}
         for key, section in data.items():
             if key.strip("/").split("/")[-1] == node_name and isinstance(section, dict):
                 values.update(_flatten(section.get("ros__parameters", {})))
     values.update(overrides or {})
+    for name, value in values.items():
+        if name in specs:
+            check_value(specs[name], value)
     return values
 
 

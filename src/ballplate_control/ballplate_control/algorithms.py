@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ballplate_common.params import ParamSpec
+from ballplate_common.validation import vec2
 from ballplate_control.baselines import (
     ANTI_WINDUP,
     LQRController,
@@ -140,6 +141,9 @@ SPECS = (
                  "(realtime), auto = exact with use_sim_time", choices=SYNC_MODES),
     ParamSpec("sync_timeout_s", 0.05,
                  "exact sync: wall time to wait for the reference of a stamp (s)", 0.0, 10.0),
+    ParamSpec("measurement_bound_m", [0.172, 0.134],
+                 "|x|, |y| of a ball/position beyond these (m) is no ball on the plate: "
+                 "dropped and counted (screen half extent + 20 mm)"),
     *_common_specs(),
     *_axis_specs(),
 )
@@ -153,6 +157,7 @@ class ControllerConfig:
     algorithm: str
     reference_sync: str
     sync_timeout_s: float
+    measurement_bound_m: tuple[float, float]
     h: float
     params: dict[str, tuple[Any, Any]]
 
@@ -189,5 +194,8 @@ def build_config(values: dict[str, Any]) -> ControllerConfig:
     sync_timeout = float(values["sync_timeout_s"])
     if not (math.isfinite(sync_timeout) and sync_timeout >= 0):
         raise ValueError(f"sync_timeout_s = {sync_timeout} must be ≥ 0")
+    bound = vec2("measurement_bound_m", values["measurement_bound_m"])
+    if min(bound) <= 0.0:
+        raise ValueError(f"measurement_bound_m = {list(bound)} must be > 0 on both axes")
     return ControllerConfig(values["algorithm"], values["reference_sync"], sync_timeout,
-                            float(values["h"]), params)
+                            bound, float(values["h"]), params)

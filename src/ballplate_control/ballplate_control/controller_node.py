@@ -2,9 +2,16 @@
 
 On each ``ball/position`` it pairs the measurement with the reference of the same
 stamp (exact-time sync with a bounded wait and a counted fallback to the latest;
-DESIGN §3), computes u and publishes ``servo/command`` stamped with the
-measurement's stamp, plus ``controller/error``.  With no measurement for longer
-than ``lost_timeout_s`` it levels the plate (the algorithm's lost-ball handling).
+docs/interfaces.md, "Timing"), computes u and publishes ``servo/command`` stamped
+with the measurement's stamp, plus ``controller/error``.  With no measurement for
+longer than ``lost_timeout_s`` it levels the plate (the algorithm's lost-ball
+handling).
+
+Inputs are checked at the boundary: a non-finite or off-plate measurement
+(beyond ``measurement_bound_m``) and a non-finite reference are dropped, counted
+and logged.  A stamp that goes backwards is a restart of the plant or the
+reference: the stored references after it are forgotten and, for a measurement,
+every law starts afresh, so a restarted plant is answered from its t_0 on.
 
 Parameters: ``algorithm`` picks the law (switchable live, bumplessly); the settings
 shared by every law sit at the top level (``h``, ``direction``, ``u_limit_rad`` …)
@@ -16,10 +23,12 @@ from __future__ import annotations
 
 import math
 import statistics
+from collections import deque
 
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from ballplate_common import node_common as nc
@@ -30,8 +39,10 @@ from ballplate_control.algorithms import (
     ControllerConfig,
     build_config,
 )
+from ballplate_control.compensator import default_params
 
 _REF_HISTORY = 200  # reference samples kept for exact-time pairing
+_PERIOD_HISTORY = 25  # stamps kept per input to check its period against h
 
 
 class ControllerNode(Node):
@@ -63,6 +74,12 @@ class ControllerNode(Node):
         self._window_commands = self._window_saturated = 0
         self._window_dt: list[float] = []
         self._fallbacks = self._duplicates = self._commands = 0
+        self._dropped = {"non_finite_measurement": 0, "off_plate_measurement": 0,
+                         "non_finite_reference": 0}
+        self._restarts = 0
+        self._meas_stamps: deque[int] = deque(maxlen=_PERIOD_HISTORY)
+        self._ref_stamps: deque[int] = deque(maxlen=_PERIOD_HISTORY)
+        self._meas_fresh, self._ref_fresh = nc.Freshness(), nc.Freshness()
 
         q = nc.CONTROL_QOS
         self._cmd_pub = self.create_publisher(JointState, nc.SERVO_COMMAND, q)
@@ -80,18 +97,45 @@ class ControllerNode(Node):
             max(self._config.sync_timeout_s, 1e-4), self._on_sync_timeout, clock=steady
         )
         self._sync_timer.cancel()
-        self.create_timer(1.0, self._on_diagnostics, clock=steady)
+        self._health = nc.Health(self, "controller", self._diag_pub)
+        self.create_timer(nc.DIAGNOSTICS_PERIOD_S, self._on_diagnostics, clock=steady)
         # The lost-ball watchdog runs on the node clock (sim time in lockstep) and is
         # pushed back by every measurement, so it only fires when they stop.
         self._watchdog = self.create_timer(self._lost_timeout_s(), self._on_watchdog)
         nc.validated_update(
-            self, lambda: nc.current_values(self, NAMES), build_config, self._accept
+            self, lambda: nc.current_values(self, NAMES), build_config, self._accept, SPECS
         )
+        self.add_pre_set_parameters_callback(self._complete_rho_change)
         self.get_logger().info(f"{self._active} controller, h = {self._config.h * 1e3:g} ms")
 
     # ------------------------------------------------------------- parameters
     def _accept(self, config: ControllerConfig) -> None:
         self._pending = config
+
+    def _complete_rho_change(self, params: list[Parameter]) -> list[Parameter]:
+        """A ρ change alone (``ros2 param set … consecutive.x.rho 3``) brings the tuned
+        default c and d of that ρ along, so it is a valid set; a request that names
+        c or d itself keeps the values it gives (docs/tuning.md, "Changing ρ")."""
+        names = {p.name for p in params}
+        extra = []
+        for p in params:
+            prefix, _, field = p.name.rpartition(".")
+            if field != "rho" or not prefix.startswith("consecutive."):
+                continue
+            try:
+                defaults = default_params(int(p.value))
+            except (TypeError, ValueError):
+                continue  # the validation rejects it with the reason
+            for name in ("c", "d"):
+                full = f"{prefix}.{name}"
+                if full not in names and len(self.get_parameter(full).value) != p.value:
+                    extra.append(Parameter(full, value=[float(v) for v in getattr(defaults, name)]))
+        if extra:
+            self.get_logger().info(
+                "ρ change: " + ", ".join(f"{q.name} = {list(q.value)}" for q in extra)
+                + " (tuned defaults for that ρ)"
+            )
+        return list(params) + extra
 
     def _apply_pending(self, t: float, y, y_m, ydd_m) -> None:
         new, self._pending = self._pending, None
@@ -131,9 +175,31 @@ class ControllerNode(Node):
         return mode == "exact" or (mode == "auto" and self._sim_time)
 
     # ------------------------------------------------------------------ inputs
+    def _forget_after(self, t_ns: int) -> None:
+        """A stamp went back to t_ns: what is stored after it belongs to the old run."""
+        for store in (self._refs, self._accels):
+            for stamp in [s for s in store if s > t_ns]:
+                del store[stamp]
+        if self._latest_ref is not None and self._latest_ref[0] > t_ns:
+            self._latest_ref = None
+        self._meas_stamps.clear()
+        self._ref_stamps.clear()
+
     def _on_reference(self, msg: PointStamped) -> None:
         t_ns = nc.stamp_to_ns(msg.header.stamp)
-        self._refs[t_ns] = (msg.point.x, msg.point.y)
+        y_m = (msg.point.x, msg.point.y)
+        if not all(math.isfinite(v) for v in y_m):
+            self._dropped["non_finite_reference"] += 1
+            self.get_logger().error(
+                f"non-finite reference {y_m} at t = {t_ns * 1e-9:.3f} s dropped",
+                throttle_duration_sec=5.0,
+            )
+            return
+        if self._latest_ref is not None and t_ns < self._latest_ref[0]:
+            self._forget_after(t_ns)
+        self._ref_fresh.touch()
+        self._ref_stamps.append(t_ns)
+        self._refs[t_ns] = y_m
         if len(self._refs) > _REF_HISTORY:
             del self._refs[min(self._refs)]
         if self._latest_ref is None or t_ns >= self._latest_ref[0]:
@@ -148,9 +214,28 @@ class ControllerNode(Node):
         self._latest_accel = (msg.vector.x, msg.vector.y)
         self._try_answer()
 
+    def _restart(self, t_ns: int) -> None:
+        """ball/position went back in time: the plant was restarted.  Start afresh."""
+        self._restarts += 1
+        self.get_logger().warning(
+            f"ball/position went back from t = {self._last_answered_ns * 1e-9:.3f} s to "
+            f"{t_ns * 1e-9:.3f} s: the plant restarted; resetting the controller"
+        )
+        self._forget_after(t_ns)
+        for ctrl in self._controllers.values():
+            ctrl.reset()
+        self._meas = None
+        self._last_answered_ns = -1
+        self._last_answer = None
+        self._last_meas_ns = None
+        self._last_u = (0.0, 0.0)
+        self._window_dt = []
+
     def _on_measurement(self, msg: PointStamped) -> None:
         t_ns = nc.stamp_to_ns(msg.header.stamp)
         y = (msg.point.x, msg.point.y)
+        if t_ns < self._last_answered_ns:
+            self._restart(t_ns)
         if t_ns <= self._last_answered_ns:
             # Already answered: the lockstep plant re-offers t_0 while the graph
             # connects, maybe because our first answer reached it before it was
@@ -160,8 +245,19 @@ class ControllerNode(Node):
                 self._cmd_pub.publish(self._last_answer)
             return
         if not all(math.isfinite(v) for v in y):
+            self._dropped["non_finite_measurement"] += 1
             self.get_logger().warning("non-finite ball/position dropped", throttle_duration_sec=5)
             return
+        bx, by = self._config.measurement_bound_m
+        if abs(y[0]) > bx or abs(y[1]) > by:
+            self._dropped["off_plate_measurement"] += 1
+            self.get_logger().warning(
+                f"ball/position ({y[0]:.4g}, {y[1]:.4g}) m is off the plate "
+                f"(measurement_bound_m = [{bx}, {by}]): dropped", throttle_duration_sec=5.0,
+            )
+            return
+        self._meas_fresh.touch()
+        self._meas_stamps.append(t_ns)
         if self._last_meas_ns is not None:
             self._window_dt.append((t_ns - self._last_meas_ns) * 1e-9)
         self._last_meas_ns = t_ns
@@ -246,14 +342,23 @@ class ControllerNode(Node):
         now_ns = self.get_clock().now().nanoseconds
         age = None if self._last_meas_ns is None else (now_ns - self._last_meas_ns) * 1e-9
         lost = self._controllers[self._active].lost
+        stale = max(self._meas_fresh.level(), self._ref_fresh.level())
+        mismatch = (nc.period_mismatch("ball/position", list(self._meas_stamps), h)
+                    or nc.period_mismatch("reference", list(self._ref_stamps), h))
         level, message = nc.OK, f"{self._active} tracking"
         if self._last_meas_ns is None:
-            level, message = nc.WARN, "no ball measurement yet"
+            level, message = nc.WARN, "waiting for ball/position"
+        elif stale != nc.OK:
+            which = ("ball/position" if self._meas_fresh.level() != nc.OK else "reference")
+            fresh = self._meas_fresh if which == "ball/position" else self._ref_fresh
+            level, message = stale, f"no {which} for {fresh.age_s():.1f} s"
+        elif mismatch:
+            level, message = nc.WARN, f"sample period mismatch: {mismatch}"
         elif lost:
             level, message = nc.WARN, "ball lost: plate levelled"
         elif share > 0.5:
             level, message = nc.WARN, f"servo saturated {share:.0%} of samples"
-        status = nc.diagnostic_status(self, "controller", level, message, {
+        self._health.report(level, message, {
             "algorithm": self._active,
             "saturation_share": f"{share:.3f}",
             "measurement_age_s": "n/a" if age is None else f"{age:.3f}",
@@ -262,9 +367,10 @@ class ControllerNode(Node):
             "commands": self._commands,
             "sync_fallbacks": self._fallbacks,
             "duplicate_measurements": self._duplicates,
+            "restarts": self._restarts,
+            **{f"dropped_{k}": v for k, v in self._dropped.items()},
             "reference_sync": "exact" if self._exact else "latest",
         })
-        nc.publish_diagnostics(self, self._diag_pub, [status])
         self._window_commands = self._window_saturated = 0
         self._window_dt = []
 

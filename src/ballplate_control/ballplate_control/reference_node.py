@@ -1,12 +1,15 @@
-"""``reference`` node: publishes y_m and ÿ_m every h (DESIGN §3, seed eqs. (2), (31)).
+"""``reference`` node: publishes y_m and ÿ_m every h (seed eqs. (2), (31)).
 
 With ``use_sim_time`` it follows ``/clock`` and publishes y_m(t_k) as soon as the
 clock reaches t_k, stamped exactly t_k, with the trajectory's time origin at t = 0;
-on the wall clock it runs a timer at h and the first sample is the origin.
+on the wall clock it runs a timer at h and the first sample is the origin.  A
+``/clock`` that goes backwards is a restarted simulation: the reference starts
+again from t = 0.  ``plate_half_extent`` is the physical plate and read-only.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import fields
 
 from geometry_msgs.msg import PointStamped, Vector3Stamped
@@ -45,7 +48,7 @@ SPECS = (
     nc.ParamSpec("model_zeta", _D.model_zeta, "reference model damping ζ_m", 1e-3, 10.0),
     nc.ParamSpec(
         "plate_half_extent", list(_D.plate_half_extent),
-        "usable plate half sizes (x, y) (m); paths must stay inside",
+        "usable plate half sizes (x, y) (m); paths must stay inside", read_only=True,
     ),
     nc.ParamSpec(
         "transition_speed", _D.transition_speed,
@@ -81,6 +84,9 @@ class ReferenceNode(Node):
         self._pending: ReferenceConfig | None = None
         self._published = 0
         self._last_ns: int | None = None
+        self._restarts = 0
+        self._clock_fresh = nc.Freshness()
+        self._clock_stamps: deque[int] = deque(maxlen=25)
 
         self._pub = self.create_publisher(PointStamped, nc.REFERENCE, nc.CONTROL_QOS)
         self._accel_pub = self.create_publisher(Vector3Stamped, nc.REFERENCE_ACCEL, nc.CONTROL_QOS)
@@ -94,9 +100,11 @@ class ReferenceNode(Node):
         else:
             self._timer = self.create_timer(self._config.h, self._on_timer)
         # Diagnostics on the steady clock: they keep coming while sim time is paused.
-        self.create_timer(1.0, self._on_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._health = nc.Health(self, "reference", self._diag_pub)
+        self.create_timer(nc.DIAGNOSTICS_PERIOD_S, self._on_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         nc.validated_update(
-            self, lambda: nc.current_values(self, NAMES), build_config, self._accept
+            self, lambda: nc.current_values(self, NAMES), build_config, self._accept, SPECS
         )
         self.get_logger().info(
             f"{self._config.trajectory} reference every {self._config.h * 1e3:.1f} ms "
@@ -111,9 +119,18 @@ class ReferenceNode(Node):
 
     def _on_clock(self, msg: ClockMsg) -> None:
         t_ns = nc.stamp_to_ns(msg.clock)
+        self._clock_fresh.touch()
+        if self._clock_stamps and t_ns < self._clock_stamps[-1]:
+            self._clock_stamps.clear()
+        self._clock_stamps.append(t_ns)
         if self._last_ns is not None and t_ns < self._last_ns:
             # The simulation was restarted: start the trajectory again from t = 0.
-            self.get_logger().warning("/clock jumped back; restarting the reference")
+            self._restarts += 1
+            self.get_logger().warning(
+                f"/clock went back from {self._last_ns * 1e-9:.3f} s to {t_ns * 1e-9:.3f} s: "
+                "the simulation restarted; the reference starts again from t = 0",
+                throttle_duration_sec=5.0,
+            )
             self._generator = ReferenceGenerator(self._config, time_origin=0.0)
             self._last_ns = None
             self._origin_ns = 0
@@ -131,8 +148,14 @@ class ReferenceNode(Node):
         if self._pending is not None:
             new, self._pending = self._pending, None
             old_h = self._config.h
-            self._generator.configure(new, t)
+            old_trajectory = self._config.trajectory
+            blend_s = self._generator.configure(new, t)
             self._config = new
+            if blend_s > 0.0:
+                self.get_logger().info(
+                    f"trajectory {old_trajectory} → {new.trajectory} at t = {t:.3f} s, "
+                    f"blended over {blend_s:.2f} s"
+                )
             if self._timer is not None and new.h != old_h:
                 self._timer.cancel()
                 self.destroy_timer(self._timer)
@@ -151,16 +174,24 @@ class ReferenceNode(Node):
         self._last_ns = t_ns
 
     def _on_diagnostics(self) -> None:
-        status = nc.diagnostic_status(
-            self, "reference", nc.OK, f"{self._config.trajectory}, model {self._config.model}",
-            {
-                "samples_published": self._published,
-                "last_stamp_s": "none" if self._last_ns is None else f"{self._last_ns * 1e-9:.3f}",
-                "h_s": self._config.h,
-                "time_source": "sim" if self._sim_time else "wall",
-            },
-        )
-        nc.publish_diagnostics(self, self._diag_pub, [status])
+        level, message = nc.OK, f"{self._config.trajectory}, model {self._config.model}"
+        if self._sim_time:
+            stall = self._clock_fresh.level()
+            mismatch = nc.period_mismatch("/clock", list(self._clock_stamps), self._config.h)
+            if self._clock_fresh.age_s() is None:
+                level, message = nc.WARN, "waiting for /clock"
+            elif stall != nc.OK:
+                level = stall
+                message = f"/clock stopped {self._clock_fresh.age_s():.1f} s ago"
+            elif mismatch:
+                level, message = nc.WARN, f"sample period mismatch: {mismatch}"
+        self._health.report(level, message, {
+            "samples_published": self._published,
+            "last_stamp_s": "none" if self._last_ns is None else f"{self._last_ns * 1e-9:.3f}",
+            "h_s": self._config.h,
+            "time_source": "sim" if self._sim_time else "wall",
+            "restarts": self._restarts,
+        })
 
 
 def main(args: list[str] | None = None) -> int:

@@ -23,10 +23,11 @@ The reference model (2), Q_m(p) y_m = R_m(p) r with unit DC gain, is either ``no
 (y_m = r, which reproduces the paper's experiment (31)) or ``second_order``:
 ÿ_m + 2ζ_m ω_m ẏ_m + ω_m² y_m = ω_m² r.
 
-A live change of trajectory is bumpless: :class:`ReferenceGenerator` keeps the
-position gap between the old output and the new trajectory and removes it with a
-minimum-jerk blend, slow enough that the blend adds at most a quarter of the new
-trajectory's peak speed.
+A live change of trajectory is bumpless and stays on the plate:
+:class:`ReferenceGenerator` cross-fades from the old path, which keeps running, to
+the new one with a minimum-jerk ramp, slow enough that the blend adds at most a
+quarter of the new trajectory's peak speed.  A convex combination of two points on
+the (rectangular, hence convex) plate is on the plate.
 """
 
 from __future__ import annotations
@@ -433,53 +434,82 @@ def step_overshoot(zeta: float) -> float:
 # -------------------------------------------------------------------- generator
 
 
+class _Segment:
+    """A trajectory started at ``origin``, cross-faded in from the previous output.
+
+    During the blend r(t) = (1 − p)·r_old(t) + p·r_new(t − origin), p the minimum-jerk
+    ramp over ``duration``.  Both paths keep running and both lie on the plate, and
+    the plate is convex, so every blended point lies on it too; position, velocity
+    and acceleration stay continuous at the switch (p, ṗ and p̈ start at 0).
+    """
+
+    def __init__(self, trajectory: Trajectory, origin: float,
+                 previous: _Segment | None = None, duration: float = 0.0) -> None:
+        self.trajectory, self.origin = trajectory, origin
+        self.previous, self.duration = previous, duration
+
+    def at(self, t: float) -> Kinematics:
+        k = self.trajectory.at(t - self.origin)
+        if self.previous is None:
+            return k
+        s = (t - self.origin) / self.duration
+        if s >= 1.0:
+            return k
+        p, dp, ddp = _min_jerk(s)
+        o = self.previous.at(t)
+        d = self.duration
+        dp, ddp = dp / d, ddp / (d * d)
+        return Kinematics(
+            tuple((1 - p) * a + p * b for a, b in zip(o.position, k.position, strict=True)),
+            tuple((1 - p) * va + p * vb + dp * (b - a) for a, b, va, vb in zip(
+                o.position, k.position, o.velocity, k.velocity, strict=True)),
+            tuple((1 - p) * aa + p * ab + 2 * dp * (vb - va) + ddp * (b - a)
+                  for a, b, va, vb, aa, ab in zip(
+                      o.position, k.position, o.velocity, k.velocity,
+                      o.acceleration, k.acceleration, strict=True)),
+        )
+
+    def settle(self, t: float) -> None:
+        """Forget the old path once the blend is over (t is non-decreasing)."""
+        if self.previous is not None and t - self.origin >= self.duration:
+            self.previous = None
+
+
 class ReferenceGenerator:
     """r(t) with bumpless switching, followed by the reference model (2).
 
     ``sample(t)`` must be called with non-decreasing t (s, the node's clock).  The
     first call sets the time origin of the first trajectory; after a
-    :meth:`configure` the new trajectory starts at the switch time.
+    :meth:`configure` the new trajectory starts at the switch time and the old one
+    is cross-faded out (:class:`_Segment`), so the reference never leaves the plate.
     """
 
     #: Shortest blend after a switch (s), so even a tiny gap is removed smoothly.
     MIN_BLEND_S = 0.5
+    #: Samples per blend window when sizing a blend to the paths' separation.
+    _SIZING_SAMPLES = 200
 
     def __init__(self, config: ReferenceConfig, time_origin: float | None = None) -> None:
         self.config = config
         self.trajectory = config.build()
-        self._origin = time_origin
-        self._gap: Vec2 = (0.0, 0.0)
-        self._blend_start = 0.0
-        self._blend_duration = 0.0
+        self._segment: _Segment | None = (
+            None if time_origin is None else _Segment(self.trajectory, time_origin)
+        )
         self._model: SecondOrderModel | None = None
         self._last_t: float | None = None
         self._last_output: Kinematics | None = None
 
     @property
     def time_origin(self) -> float | None:
-        return self._origin
+        return None if self._segment is None else self._segment.origin
 
     def _r(self, t: float) -> Kinematics:
-        """Blended trajectory: r_new(τ) + (1 − p(s))·gap, with p the minimum-jerk ramp."""
-        k = self.trajectory.at(t - self._origin)
-        if self._blend_duration <= 0.0:
-            return k
-        s = (t - self._blend_start) / self._blend_duration
-        p, dp, ddp = _min_jerk(s)
-        if s >= 1.0:
-            self._blend_duration = 0.0
-            return k
-        g, d = self._gap, self._blend_duration
-        return Kinematics(
-            (k.position[0] + (1 - p) * g[0], k.position[1] + (1 - p) * g[1]),
-            (k.velocity[0] - dp / d * g[0], k.velocity[1] - dp / d * g[1]),
-            (k.acceleration[0] - ddp / d**2 * g[0], k.acceleration[1] - ddp / d**2 * g[1]),
-        )
+        return self._segment.at(t)
 
     def sample(self, t: float) -> Kinematics:
         """y_m, ẏ_m and ÿ_m at time t (s)."""
-        if self._origin is None:
-            self._origin = t
+        if self._segment is None:
+            self._segment = _Segment(self.trajectory, t)
         if self.config.model == "none":
             self._model = None
             out = self._r(t)
@@ -498,33 +528,46 @@ class ReferenceGenerator:
                 tuple(self._model.position), tuple(self._model.velocity),
                 self._model.acceleration(r),
             )
+        self._segment.settle(t)
         self._last_t = t
         self._last_output = out
         return out
 
-    def configure(self, config: ReferenceConfig, t: float) -> None:
-        """Switch to a new (already validated) configuration at time t, bumplessly."""
-        current = self._last_output.position if self._last_output else None
-        if current is None:
-            self.config, self.trajectory = config, config.build()
-            return
+    def configure(self, config: ReferenceConfig, t: float) -> float:
+        """Switch to a new (already validated) configuration at time t, bumplessly.
+
+        Returns the blend duration (s); 0 when the path itself did not change.
+        """
         new_trajectory = config.build()
         self.config = config
+        if self._last_output is None or self._segment is None:
+            self.trajectory = new_trajectory
+            self._segment = None
+            return 0.0
         if new_trajectory == self.trajectory:
-            return  # only the model, h or limits changed: the path carries on
-        # Where the (possibly still blending) reference input is now, to carry over.
-        now = self._r(t).position
+            return 0.0  # only the model, h or limits changed: the path carries on
         self.trajectory = new_trajectory
-        self._origin = t
-        start = self.trajectory.at(0.0).position
-        gap = (now[0] - start[0], now[1] - start[1])
-        self._gap = gap
-        self._blend_start = t
-        dist = math.hypot(*gap)
-        # Peak blend speed is 1.875·|gap|/T; cap it at a quarter of the new path's
-        # peak speed (or the transition speed for a still target) so the blended
-        # path never runs much faster than the new trajectory itself.
+        # Peak blend speed is 1.875·separation/T; cap it at a quarter of the new
+        # path's peak speed (or the transition speed for a still target) so the
+        # blended path never runs much faster than the two paths themselves.
         cap = config.transition_speed
-        if self.trajectory.peak_speed > 0.0:
-            cap = min(cap, 0.25 * self.trajectory.peak_speed)
-        self._blend_duration = max(self.MIN_BLEND_S, MIN_JERK_PEAK_OVER_MEAN * dist / cap)
+        if new_trajectory.peak_speed > 0.0:
+            cap = min(cap, 0.25 * new_trajectory.peak_speed)
+        old = self._segment
+        duration = self.MIN_BLEND_S
+        # The separation of the two running paths varies over the blend: grow the
+        # window until it covers the largest separation inside it (it converges,
+        # since the separation is bounded by the plate).
+        for _ in range(20):
+            times = [t + duration * i / self._SIZING_SAMPLES
+                     for i in range(self._SIZING_SAMPLES + 1)]
+            separation = max(
+                math.dist(old.at(tt).position, new_trajectory.at(tt - t).position)
+                for tt in times
+            )
+            needed = max(self.MIN_BLEND_S, MIN_JERK_PEAK_OVER_MEAN * separation / cap)
+            if needed <= duration:
+                break
+            duration = needed
+        self._segment = _Segment(new_trajectory, t, old, duration)
+        return duration

@@ -1,6 +1,6 @@
 """``plant`` node: the simulated rig behind the same topics as the hardware driver.
 
-Modes (DESIGN §3):
+Modes (docs/interfaces.md, "Timing"):
 
 * ``lockstep`` — publishes ``/clock`` = t_k and the measurement of t_k, waits for the
   ``servo/command`` stamped t_k, then announces t_{k+1} on ``/clock`` and integrates to
@@ -14,6 +14,11 @@ Modes (DESIGN §3):
   answer, so it does not wait.
 * ``realtime`` — a wall timer at h with zero-order hold of the latest command.
 
+Live parameters (validated as a set, applied at the next sample): ``initial_position``
+(used by ``~/reset``; must lie on the plate), ``markers_rate_hz`` and
+``lockstep_command_timeout_s``.  Everything else describes the rig or the start-up
+and is read-only.
+
 The physics and the screen are :class:`ballplate_sim.rig.SimulatedRig`.
 """
 
@@ -21,6 +26,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
@@ -31,7 +37,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ballplate_common import node_common as nc
-from ballplate_common.validation import vec2
+from ballplate_common.validation import in_range, vec2
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.rig import SimulatedRig
 from ballplate_sim.touchscreen import TouchScreenParams
@@ -84,14 +90,40 @@ SPECS = (
                  "lockstep: wall time to wait for the command of a step (s)", 1e-3, 60.0),
     nc.ParamSpec("lockstep_subscribers", 1,
                  "lockstep: ball/position subscribers (controller, recorders …) to wait for "
-                 "before t_0", 0, 100),
+                 "before t_0", 0, 100, read_only=True),
     nc.ParamSpec("lockstep_start_timeout_s", 30.0,
-                 "lockstep: wall time to wait for a controller before starting (s)", 0.0, 600.0),
+                 "lockstep: wall time to wait for a controller before starting (s)", 0.0, 600.0,
+                 read_only=True),
     nc.ParamSpec("markers_rate_hz", 10.0, "plate/markers rate (wall, Hz); 0 = off", 0.0, 100.0),
     *nc.dataclass_specs(PlantParams, PLANT_DESCRIPTIONS, read_only=True),
     *nc.dataclass_specs(TouchScreenParams, SCREEN_DESCRIPTIONS, prefix="screen.", read_only=True),
 )
 NAMES = tuple(s.name for s in SPECS)
+LIVE_NAMES = tuple(s.name for s in SPECS if not s.read_only)
+
+
+@dataclass(frozen=True)
+class LiveSettings:
+    """The plant node's writable parameters, validated as one set."""
+
+    initial_position: tuple[float, float]
+    markers_rate_hz: float
+    lockstep_command_timeout_s: float
+
+
+def build_live_settings(values: dict, plate_half_size_m) -> LiveSettings:
+    """Proposed values → LiveSettings, or ValueError with the reason."""
+    x, y = vec2("initial_position", values["initial_position"])
+    hx, hy = plate_half_size_m
+    if not (abs(x) < hx and abs(y) < hy):
+        raise ValueError(
+            f"initial_position = ({x}, {y}) m is off the plate (|x| < {hx}, |y| < {hy} m)"
+        )
+    return LiveSettings(
+        (x, y),
+        in_range("markers_rate_hz", values["markers_rate_hz"], 0.0, 100.0),
+        in_range("lockstep_command_timeout_s", values["lockstep_command_timeout_s"], 1e-3, 60.0),
+    )
 
 
 class PlantNode(Node):
@@ -103,7 +135,7 @@ class PlantNode(Node):
             screen_params = TouchScreenParams(
                 **nc.dataclass_values(TouchScreenParams, values, "screen.")
             )
-            self._initial = vec2("initial_position", values["initial_position"])
+            self._live = build_live_settings(values, plant_params.plate_half_size_m)
             self._rig = SimulatedRig(plant_params, screen_params, seed=values["seed"])
             if values["h"] < screen_params.x_to_y_read_offset_s:
                 raise ValueError("h must be ≥ screen.x_to_y_read_offset_s")
@@ -111,12 +143,12 @@ class PlantNode(Node):
             raise nc.ConfigError(str(exc)) from exc
         self._lockstep = values["mode"] == "lockstep"
         self._h_ns = round(values["h"] * 1e9)
-        self._timeout_s = values["lockstep_command_timeout_s"]
         self._start_timeout_s = values["lockstep_start_timeout_s"]
         self._wait_subscribers = values["lockstep_subscribers"]
         self._half = plant_params.plate_half_size_m
         self._ball_radius = plant_params.ball_radius_m
-        self._rig.reset(self._initial)
+        self._pending: LiveSettings | None = None
+        self._rig.reset(self._live.initial_position)
 
         # Integer-ns simulated time: t_k = k·h exactly, whatever k.
         self._k = 0
@@ -126,7 +158,10 @@ class PlantNode(Node):
         self._created = time.monotonic()
         self._sample = self._rig.measure_now()
         self._misses = self._late = self._steps = 0
+        self._window_misses = 0
         self._wall_start: float | None = None
+        # Lockstep: when sim time last advanced; realtime: when a command last came.
+        self._progress = nc.Freshness()
 
         q = nc.CONTROL_QOS
         self._meas_pub = self.create_publisher(PointStamped, nc.BALL_POSITION, q)
@@ -141,24 +176,49 @@ class PlantNode(Node):
         self.create_subscription(JointState, nc.SERVO_COMMAND, self._on_command, q)
         self.create_service(Trigger, "~/reset", self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._steady = steady
         if self._lockstep:
             # No polling: the step runs in _on_command; this one-shot-style timer is
             # re-armed at every step and fires only when a command is overdue, or
             # straight away when there is nothing to wait for (no contact).
-            self._deadline_timer = self.create_timer(
-                self._timeout_s, self._on_lockstep_tick, clock=steady
-            )
-            self._deadline_period_ns = round(self._timeout_s * 1e9)
+            timeout = self._live.lockstep_command_timeout_s
+            self._deadline_timer = self.create_timer(timeout, self._on_lockstep_tick, clock=steady)
+            self._deadline_period_ns = round(timeout * 1e9)
             self._deadline_timer.cancel()  # armed by the first step
             self._start_timer = self.create_timer(0.05, self._on_start_tick, clock=steady)
         else:
             self.create_timer(values["h"], self._on_realtime_tick, clock=steady)
-        if values["markers_rate_hz"] > 0:
-            self.create_timer(1.0 / values["markers_rate_hz"], self._publish_markers, clock=steady)
-        self.create_timer(1.0, self._on_diagnostics, clock=steady)
+        self._marker_timer = None
+        self._set_markers_rate(self._live.markers_rate_hz)
+        self._health = nc.Health(self, "simulated rig", self._diag_pub)
+        self.create_timer(nc.DIAGNOSTICS_PERIOD_S, self._on_diagnostics, clock=steady)
+        nc.validated_update(
+            self, lambda: nc.current_values(self, LIVE_NAMES),
+            lambda v: build_live_settings(v, self._half), self._accept, SPECS,
+        )
         self.get_logger().info(
             f"{plant_params.fidelity} plant, {values['mode']} at h = {values['h'] * 1e3:g} ms"
         )
+
+    # ------------------------------------------------------------- parameters
+    def _accept(self, settings: LiveSettings) -> None:
+        self._pending = settings
+
+    def _apply_pending(self) -> None:
+        """Accepted live changes take effect here, at the next sample."""
+        new, self._pending = self._pending, None
+        if new.markers_rate_hz != self._live.markers_rate_hz:
+            self._set_markers_rate(new.markers_rate_hz)
+        self._live = new
+
+    def _set_markers_rate(self, rate_hz: float) -> None:
+        if self._marker_timer is not None:
+            self.destroy_timer(self._marker_timer)
+            self._marker_timer = None
+        if rate_hz > 0:
+            self._marker_timer = self.create_timer(
+                1.0 / rate_hz, self._publish_markers, clock=self._steady
+            )
 
     # ----------------------------------------------------------------- timing
     @property
@@ -184,6 +244,8 @@ class PlantNode(Node):
 
     def _begin_step(self, announce: bool = True) -> None:
         """Lockstep: announce t_k, publish its measurement, wait for its command."""
+        if self._pending is not None:
+            self._apply_pending()
         t_ns = self._t_ns
         if announce:
             self._publish_clock(t_ns)
@@ -191,7 +253,8 @@ class PlantNode(Node):
         self._awaiting = bool(self._sample.contact)
         # Re-arm the deadline: the full timeout when a command is due, about at once
         # (1 ms) when there is nothing to answer.
-        period_ns = round(self._timeout_s * 1e9) if self._awaiting else 1_000_000
+        timeout_s = self._live.lockstep_command_timeout_s
+        period_ns = round(timeout_s * 1e9) if self._awaiting else 1_000_000
         if period_ns != self._deadline_period_ns:
             self._deadline_timer.timer_period_ns = self._deadline_period_ns = period_ns
         self._deadline_timer.reset()
@@ -200,6 +263,8 @@ class PlantNode(Node):
         self._sample = self._rig.advance(self._command, self._h_ns * 1e-9)
         self._k += 1
         self._steps += 1
+        if self._lockstep:
+            self._progress.touch()
 
     def _next_step(self) -> None:
         """Lockstep: t_k → t_{k+1} under the held command, then begin step k+1."""
@@ -221,6 +286,7 @@ class PlantNode(Node):
         self._start_timer.cancel()
         self._started = True
         self._wall_start = now
+        self._progress.touch()
         if not connected:
             self.get_logger().warning(
                 "the graph did not connect in time (controller or subscribers "
@@ -235,12 +301,20 @@ class PlantNode(Node):
                 self._begin_step()
                 return
             self._misses += 1
+            self._window_misses += 1
+            self.get_logger().warning(
+                f"no servo/command for t = {self._t_ns * 1e-9:.3f} s within "
+                f"{self._live.lockstep_command_timeout_s} s: holding the last one",
+                throttle_duration_sec=5.0,
+            )
         # Overdue (hold the last command) or nothing to answer (no contact): go on.
         self._next_step()
 
     def _on_realtime_tick(self) -> None:
         if self._wall_start is None:
             self._wall_start = time.monotonic()
+        if self._pending is not None:
+            self._apply_pending()
         self._advance()
         self._publish_sample(self.get_clock().now().nanoseconds)
 
@@ -251,6 +325,7 @@ class PlantNode(Node):
             return
         if not self._lockstep:
             self._command = command
+            self._progress.touch()
             return
         stamp = nc.stamp_to_ns(msg.header.stamp)
         if self._awaiting and stamp == self._t_ns:
@@ -280,12 +355,15 @@ class PlantNode(Node):
         return cmd
 
     def _on_reset(self, _request, response):
-        self._rig.reset(self._initial)
+        if self._pending is not None:
+            self._apply_pending()
+        initial = self._live.initial_position
+        self._rig.reset(initial)
         self._command = (0.0, 0.0)
         self._sample = self._rig.measure_now()
         response.success = True
         response.message = (
-            f"ball reset to ({self._initial[0]:.3f}, {self._initial[1]:.3f}) m at "
+            f"ball reset to ({initial[0]:.3f}, {initial[1]:.3f}) m at "
             f"t = {self._t_ns * 1e-9:.3f} s"
         )
         if self._lockstep and self._started and not self._awaiting:
@@ -323,10 +401,21 @@ class PlantNode(Node):
         if self._wall_start is not None:
             speed = sim_s / max(time.monotonic() - self._wall_start, 1e-9)
         contact = bool(self._sample.contact)
-        level = nc.OK if contact and self._misses == 0 else nc.WARN
-        message = "ball on the plate" if contact else "no contact: the ball is off the plate"
+        stall = self._progress.level()
+        age = self._progress.age_s()
         if not self._started:
             level, message = nc.WARN, "waiting for a controller"
+        elif stall != nc.OK and self._lockstep:
+            level, message = stall, f"sim time stopped at {sim_s:.3f} s {age:.1f} s ago"
+        elif stall != nc.OK:
+            level, message = stall, f"no servo/command for {age:.1f} s"
+        elif self._window_misses:
+            level = nc.WARN
+            message = f"{self._window_misses} command(s) missed since the last report"
+        elif not contact:
+            level, message = nc.WARN, "no contact: the ball is off the plate"
+        else:
+            level, message = nc.OK, "ball on the plate"
         values = {
             "mode": "lockstep" if self._lockstep else "realtime",
             "sim_time_s": f"{sim_s:.3f}",
@@ -334,11 +423,12 @@ class PlantNode(Node):
             "missed_commands": self._misses,
             "late_commands_dropped": self._late,
             "contact": contact,
+            "progress_age_s": "n/a" if age is None else f"{age:.3f}",
         }
         if self._lockstep:
             values["speedup"] = f"{speed:.2f}"
-        status = nc.diagnostic_status(self, "simulated rig", level, message, values)
-        nc.publish_diagnostics(self, self._diag_pub, [status])
+        self._health.report(level, message, values)
+        self._window_misses = 0
 
 
 def main(args: list[str] | None = None) -> int:

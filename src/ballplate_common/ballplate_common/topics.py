@@ -1,0 +1,18 @@
+"""Topic names and the frame of the topic contract (pure Python; docs/interfaces.md).
+
+Every name except ``/diagnostics`` and ``/clock`` is relative, so
+``--ros-args -r __ns:=/plate2`` moves a whole rig into a namespace of its own.
+"""
+
+FRAME_ID = "plate"
+
+BALL_POSITION = "ball/position"
+REFERENCE = "reference"
+REFERENCE_ACCEL = "reference/accel"
+SERVO_COMMAND = "servo/command"
+SERVO_STATE = "servo/state"
+CONTROLLER_ERROR = "controller/error"
+PLATE_MARKERS = "plate/markers"
+DIAGNOSTICS = "/diagnostics"
+CLOCK = "/clock"
+SERVO_JOINTS = ("servo_x", "servo_y")
