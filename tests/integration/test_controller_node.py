@@ -166,3 +166,27 @@ def test_live_algorithm_switch_causes_no_jump(graph, probe):
         last, k = u, k + 1
     bad = feed.set(algorithm="bang_bang")[0]
     assert not bad.successful and "bang_bang" in bad.reason
+
+
+def test_gains_set_for_an_inactive_law_apply_when_it_takes_over(graph, probe):
+    params = _node_params()
+    graph.start("ballplate_control", "controller", params={"reference_sync": "exact"})
+    feed = Feeder(probe, params)
+    for k in range(10):
+        t_ns, u = feed.step(_ball(k))
+        assert u == feed.expected(t_ns, _ball(k))
+    changes = {"pid.x.kp": params["pid.x.kp"] * 2.0, "pid.y.kd": params["pid.y.kd"] * 0.5}
+    for name, value in changes.items():
+        assert feed.set(**{name: value})[0].successful
+    feed.values.update(changes)
+    feed.replicas["pid"].set_params(*build_config(feed.values).params["pid"])
+    for k in range(10, 15):  # consecutive still runs, unchanged
+        t_ns, last = feed.step(_ball(k))
+        assert last == feed.expected(t_ns, _ball(k))
+    assert feed.set(algorithm="pid")[0].successful
+    feed.replicas["pid"].bumpless_from(last, (t_ns + H_NS) * 1e-9, _ball(15), (0.0, 0.0),
+                                       (0.0, 0.0))
+    feed.active = "pid"
+    for k in range(15, 35):  # now the PID with the gains set while it was idle
+        t_ns, u = feed.step(_ball(k))
+        assert u == feed.expected(t_ns, _ball(k)), k

@@ -187,9 +187,10 @@ class ConfigError(Exception):
 # DiagnosticStatus levels as ints (the message stores them as one byte).
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}
-#: Diagnostics period (steady clock).  Two reports a second, so that a stall is
-#: reported WARN and then STALE within 2 s of its start (docs/interfaces.md).
-DIAGNOSTICS_PERIOD_S = 0.5
+#: Diagnostics period (steady clock).  Four reports a second, so that a stall is
+#: reported WARN and then STALE within 2 s of its start (docs/interfaces.md), and
+#: the half-second WARN window holds a report even when a timer runs late.
+DIAGNOSTICS_PERIOD_S = 0.25
 #: Sim time or an input that stops for this long (wall) is WARN, then STALE.
 STALL_WARN_S = 0.5
 STALL_STALE_S = 1.0

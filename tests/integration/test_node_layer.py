@@ -1,0 +1,402 @@
+"""The node layer as a user meets it: bad values, live changes, restarts, stalls.
+
+Each test starts installed executables over DDS, as `ros2 run` would, and talks to
+them through the same services and topics the ros2 CLI uses.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, Vector3Stamped
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from ballplate_common import node_common as nc
+
+LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
+
+
+def _wait_exit(probe, proc, timeout: float = 30.0) -> int:
+    probe.spin_until(lambda: not proc.running(), timeout, f"{proc.name} to exit")
+    return proc.proc.returncode
+
+
+def _set(probe, node: str, atomically: bool = False, **values):
+    srv = SetParametersAtomically if atomically else SetParameters
+    name = "set_parameters_atomically" if atomically else "set_parameters"
+    client = probe.node.create_client(srv, f"{node}/{name}")
+    req = srv.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
+                                  for k, v in values.items()])
+    reply = probe.call(client, req)
+    return [reply.result] if atomically else list(reply.results)
+
+
+class Diagnostics:
+    """The latest status level and message per node, from /diagnostics."""
+
+    def __init__(self, probe):
+        self.latest: dict[str, tuple[str, str, dict]] = {}
+        self.history: dict[str, list[str]] = {}
+        probe.node.create_subscription(DiagnosticArray, "/diagnostics", self._on,
+                                       nc.DIAGNOSTICS_QOS)
+
+    def _on(self, msg):
+        for s in msg.status:
+            node = s.name.split(":")[0].lstrip("/")
+            level = LEVELS[s.level[0] if isinstance(s.level, bytes) else s.level]
+            self.latest[node] = (level, s.message, {kv.key: kv.value for kv in s.values})
+            self.history.setdefault(node, []).append(level)
+
+    def level(self, node: str) -> str | None:
+        return self.latest.get(node, (None,))[0]
+
+
+# ------------------------------------------------------------------ bad values
+
+def test_bad_start_up_values_exit_2_with_one_line_naming_the_parameter(graph, probe, tmp_path):
+    bad_yaml = tmp_path / "kappa.yaml"
+    bad_yaml.write_text("/**/controller:\n  ros__parameters:\n    consecutive:\n"
+                        "      x:\n        kappa: 30\n")
+    cases = [
+        ("ballplate_control", "controller", {"consecutive.x.kappa": 30}, None,
+         "consecutive.x.kappa"),
+        ("ballplate_control", "controller", {}, bad_yaml, "consecutive.x.kappa"),
+        ("ballplate_control", "controller", {"h": 0.0}, None, "h"),
+        ("ballplate_control", "reference", {"h": 0.0}, None, "h"),
+        ("ballplate_control", "reference", {"radius": 5.0}, None, "radius"),
+        ("ballplate_control", "reference", {"trajectory": "bogus"}, None, "trajectory"),
+        ("ballplate_sim", "plant", {"h": 0.0}, None, "h"),
+        ("ballplate_sim", "plant", {"h": 0.001}, None, "h"),
+        ("ballplate_sim", "plant", {"mode": "bogus"}, None, "mode"),
+        ("ballplate_sim", "plant", {"seed": -1}, None, "seed"),
+        ("ballplate_sim", "plant", {"initial_position": [0.5, 0.0]}, None, "initial_position"),
+        ("ballplate_control", "controller", {"algorithm": "bogus"}, None, "algorithm"),
+    ]
+    procs = []
+    for pkg, exe, params, params_file, name in cases:
+        kwargs = {"params": params}
+        if params_file is not None:
+            kwargs["params_file"] = params_file
+        procs.append((graph.start(pkg, exe, **kwargs), name))
+    for proc, name in procs:
+        assert _wait_exit(probe, proc) == 2, proc.output()
+        lines = [line for line in proc.output().splitlines() if line.strip()]
+        assert len(lines) == 1, lines
+        assert "invalid parameters" in lines[0] and name in lines[0], lines[0]
+        assert "Traceback" not in proc.output()
+
+
+def test_plant_live_parameters_are_validated_and_reset_uses_them(graph, probe):
+    graph.start("ballplate_sim", "plant", params={"mode": "realtime"})
+    where: dict = {}
+    probe.node.create_subscription(
+        PointStamped, "ball/position",
+        lambda m: where.update(p=(m.point.x, m.point.y)), nc.CONTROL_QOS)
+    probe.spin_until(lambda: "p" in where, 30.0, "a measurement")
+    for bad in ({"initial_position": [math.nan, 1e9]}, {"initial_position": [0.3, 0.0]},
+                {"markers_rate_hz": -1.0}, {"lockstep_subscribers": 3},
+                {"lockstep_start_timeout_s": 1.0}, {"ball_mass_kg": 0.2}):
+        (result,) = _set(probe, "plant", **bad)
+        assert not result.successful, bad
+        assert result.reason, bad
+    reset = probe.node.create_client(Trigger, "plant/reset")
+    reply = probe.call(reset, Trigger.Request())
+    assert reply.success and "(0.000, 0.000)" in reply.message  # the rejected values did nothing
+    (ok,) = _set(probe, "plant", initial_position=[0.05, -0.03])
+    assert ok.successful, ok.reason
+    reply = probe.call(reset, Trigger.Request())
+    assert reply.success and "(0.050, -0.030)" in reply.message
+    # The ball really is there: the screen reports it within its noise.
+    probe.spin_until(lambda: math.dist(where["p"], (0.05, -0.03)) < 0.005, 10.0,
+                     f"the ball at the new initial position (now {where})")
+
+
+def test_realtime_plant_applies_the_commands_it_receives(graph, probe):
+    graph.start("ballplate_sim", "plant", params={"mode": "realtime"})
+    state: dict = {}
+    n = probe.node
+    n.create_subscription(JointState, "servo/state",
+                          lambda m: state.update(servo=tuple(m.position)), nc.CONTROL_QOS)
+    pub = n.create_publisher(JointState, "servo/command", nc.CONTROL_QOS)
+    probe.spin_until(lambda: "servo" in state and pub.get_subscription_count() > 0, 30.0,
+                     "the plant to connect")
+
+    def command():
+        msg = JointState(name=list(nc.SERVO_JOINTS), position=[0.1, -0.1])
+        msg.header.stamp = n.get_clock().now().to_msg()
+        pub.publish(msg)
+        return state["servo"]
+
+    probe.spin_until(lambda: math.dist(command(), (0.1, -0.1)) < 0.01, 20.0,
+                     "the servos to follow the command")
+
+
+def test_lockstep_plant_steps_only_on_the_command_for_its_stamp(graph, probe):
+    graph.start("ballplate_sim", "plant",
+                params={"lockstep_command_timeout_s": 60.0, "lockstep_subscribers": 1})
+    n = probe.node
+    seen: dict = {"clock": [], "meas": [], "servo": {}}
+    n.create_subscription(Clock, "/clock", lambda m: seen["clock"].append(
+        nc.stamp_to_ns(m.clock)), nc.CONTROL_QOS)
+    n.create_subscription(PointStamped, "ball/position", lambda m: seen["meas"].append(
+        nc.stamp_to_ns(m.header.stamp)), nc.CONTROL_QOS)
+    n.create_subscription(JointState, "servo/state", lambda m: seen["servo"].__setitem__(
+        nc.stamp_to_ns(m.header.stamp), tuple(m.position)), nc.CONTROL_QOS)
+    pub = n.create_publisher(JointState, "servo/command", nc.CONTROL_QOS)
+    probe.spin_until(lambda: 0 in seen["meas"], 30.0, "the measurement of t_0")
+
+    def send(stamp_ns: int, position):
+        msg = JointState(name=list(nc.SERVO_JOINTS), position=list(position))
+        nc.ns_to_stamp(stamp_ns, msg.header.stamp)
+        pub.publish(msg)
+
+    # A command for a stamp that was not offered must not be taken as the answer to
+    # t_0: it arrives first (same writer, in order), yet the step that follows uses
+    # the command stamped t_0.
+    send(1_000_000, (0.3, 0.3))
+    send(0, (0.0, 0.0))
+    h_ns = 20_000_000
+    probe.spin_until(lambda: h_ns in seen["servo"], 30.0, "step t_1")
+    assert max(abs(v) for v in seen["servo"][h_ns]) < 1e-3, seen["servo"][h_ns]
+
+
+# ------------------------------------------------------------- reference node
+
+def test_reference_plate_extent_is_read_only_and_switches_are_logged(graph, probe):
+    ref = graph.start("ballplate_control", "reference")
+    (result,) = _set(probe, "reference", plate_half_extent=[10.0, 10.0])
+    assert not result.successful
+    (result,) = _set(probe, "reference", radius=0.9)
+    assert not result.successful and "leaves the plate" in result.reason
+    (result,) = _set(probe, "reference", trajectory="square")
+    assert result.successful, result.reason
+    probe.spin_until(lambda: "trajectory circle → square" in ref.output(), 20.0,
+                     "the switch to be logged")
+
+
+def test_reference_starts_again_when_clock_goes_back(graph, probe):
+    graph.start("ballplate_control", "reference", params={"use_sim_time": True})
+    n = probe.node
+    refs: list[tuple[int, float, float]] = []
+    n.create_subscription(PointStamped, "reference", lambda m: refs.append(
+        (nc.stamp_to_ns(m.header.stamp), m.point.x, m.point.y)), nc.CONTROL_QOS)
+    pub = n.create_publisher(Clock, "/clock", nc.CONTROL_QOS)
+    probe.spin_until(lambda: pub.get_subscription_count() > 0, 30.0, "the reference")
+
+    def tick(t_ns: int) -> None:
+        msg = Clock()
+        nc.ns_to_stamp(t_ns, msg.clock)
+        pub.publish(msg)
+        probe.spin_until(lambda: refs and refs[-1][0] == t_ns, 10.0, f"y_m at {t_ns}")
+
+    for k in range(60):
+        tick(k * 20_000_000)
+    before = len(refs)
+    tick(0)  # the simulation restarted
+    tick(20_000_000)
+    assert refs[before][0] == 0 and refs[before][1:] == refs[0][1:]
+    assert refs[before + 1][1:] == refs[1][1:]
+
+
+# ---------------------------------------------------------------- whole graph
+
+def _lockstep_graph(graph, **controller):
+    graph.start("ballplate_sim", "plant")
+    graph.start("ballplate_control", "reference", params={"use_sim_time": True})
+    return graph.start("ballplate_control", "controller",
+                       params={"use_sim_time": True, **controller})
+
+
+class ClockWatch:
+    def __init__(self, probe):
+        self.ticks: list[int] = []
+        self.commands: list[int] = []
+        probe.node.create_subscription(Clock, "/clock", lambda m: self.ticks.append(
+            nc.stamp_to_ns(m.clock)), nc.CONTROL_QOS)
+        probe.node.create_subscription(JointState, "servo/command", lambda m: self.commands
+                                       .append(nc.stamp_to_ns(m.header.stamp)), nc.CONTROL_QOS)
+
+
+def test_a_restarted_plant_resumes_the_loop_without_restarting_the_others(graph, probe):
+    ctrl = _lockstep_graph(graph)
+    plant = graph.processes[0]
+    w = ClockWatch(probe)
+    probe.spin_until(lambda: w.ticks and w.ticks[-1] > 3_000_000_000, 60.0, "3 s of sim time")
+    plant.kill()
+    graph.processes.remove(plant)
+    graph.start("ballplate_sim", "plant")
+    probe.spin_until(lambda: w.ticks[-1] < 3_000_000_000, 30.0, "the new plant's /clock")
+    # From its first tick, the new plant's loop runs on within 2 s: commands answer
+    # its measurements and its sim time passes 1 s.
+    probe.spin_until(lambda: 1_000_000_000 < w.ticks[-1] < 3_000_000_000, 2.0,
+                     "the loop to resume")
+    assert any(c < 1_000_000_000 for c in w.commands[-200:])
+    assert "restarted" in ctrl.output()
+
+
+def test_a_stopped_clock_goes_warn_then_stale_and_recovers(graph, probe):
+    _lockstep_graph(graph)
+    diag = Diagnostics(probe)
+    w = ClockWatch(probe)
+    probe.spin_until(lambda: w.ticks and w.ticks[-1] > 2_000_000_000, 60.0, "2 s of sim time")
+    probe.spin_until(lambda: diag.level("controller") == "OK"
+                     and diag.level("reference") == "OK", 10.0, "OK diagnostics")
+    plant = graph.processes[0]
+    os.kill(plant.proc.pid, signal.SIGSTOP)  # sim time stops; the others keep reporting
+    try:
+        for node in ("controller", "reference"):
+            diag.history[node] = []
+        probe.spin_until(lambda: diag.level("controller") == "STALE"
+                         and diag.level("reference") == "STALE", 2.0 + 3.0, "STALE")
+        for node in ("controller", "reference"):
+            assert "WARN" in diag.history[node], diag.history[node]  # WARN came first
+    finally:
+        os.kill(plant.proc.pid, signal.SIGCONT)
+    probe.spin_until(lambda: diag.level("controller") == "OK"
+                     and diag.level("reference") == "OK", 10.0, "recovery to OK")
+    assert diag.level("plant") in ("OK", "WARN")
+
+
+def test_sample_period_mismatch_is_reported(graph, probe):
+    _lockstep_graph(graph, h=0.04)
+    diag = Diagnostics(probe)
+    probe.spin_until(lambda: "mismatch" in diag.latest.get("controller", ("", ""))[1], 30.0,
+                     "a period mismatch warning")
+    level, message, _ = diag.latest["controller"]
+    assert level == "WARN" and "20 ms" in message and "40 ms" in message, message
+
+
+# ------------------------------------------------------------ controller inputs
+
+class Feed:
+    def __init__(self, probe):
+        n = probe.node
+        self.probe = probe
+        self.ref = n.create_publisher(PointStamped, "reference", nc.CONTROL_QOS)
+        self.acc = n.create_publisher(Vector3Stamped, "reference/accel", nc.CONTROL_QOS)
+        self.meas = n.create_publisher(PointStamped, "ball/position", nc.CONTROL_QOS)
+        self.commands: list[tuple[int, tuple[float, float]]] = []
+        n.create_subscription(JointState, "servo/command", lambda m: self.commands.append(
+            (nc.stamp_to_ns(m.header.stamp), tuple(m.position))), nc.CONTROL_QOS)
+        probe.spin_until(lambda: self.meas.get_subscription_count() > 0
+                         and self.ref.get_subscription_count() > 0
+                         and n.count_publishers("servo/command") > 0, 30.0, "the controller")
+        probe.spin_for(0.3)
+        self.t0 = n.get_clock().now().nanoseconds // 20_000_000 * 20_000_000
+
+    def publish(self, k: int, y, y_m=(0.0, 0.0), accel=(0.0, 0.0)) -> int:
+        t_ns = self.t0 + k * 20_000_000
+        r, a, m = PointStamped(), Vector3Stamped(), PointStamped()
+        for msg in (r, a, m):
+            nc.ns_to_stamp(t_ns, msg.header.stamp)
+            msg.header.frame_id = nc.FRAME_ID
+        r.point.x, r.point.y = y_m
+        a.vector.x, a.vector.y = accel
+        m.point.x, m.point.y = y
+        self.ref.publish(r)
+        self.acc.publish(a)
+        self.meas.publish(m)
+        return t_ns
+
+    def answer(self, k: int, y, **kw) -> tuple[float, float]:
+        t_ns = self.publish(k, y, **kw)
+        self.probe.spin_until(lambda: any(s == t_ns for s, _ in self.commands), 10.0,
+                              f"the command for step {k}")
+        return next(u for s, u in reversed(self.commands) if s == t_ns)
+
+
+def test_off_plate_and_non_finite_inputs_are_dropped_counted_and_logged(graph, probe):
+    ctrl = graph.start("ballplate_control", "controller", params={"reference_sync": "exact"})
+    diag = Diagnostics(probe)
+    feed = Feed(probe)
+    feed.answer(0, (0.01, 0.0))
+    feed.publish(1, (1.7e308, 0.0))  # far off the plate: no command may answer it
+    feed.publish(2, (0.01, 0.0), y_m=(math.nan, 0.0))  # NaN reference
+    u3 = feed.answer(3, (0.01, 0.0))
+    assert all(math.isfinite(v) for v in u3)
+    assert not any(s == feed.t0 + 20_000_000 for s, _ in feed.commands)
+
+    def counted():
+        values = diag.latest.get("controller", ("", "", {}))[2]
+        return (values.get("dropped_off_plate_measurement") == "1"
+                and values.get("dropped_non_finite_reference") == "1")
+
+    probe.spin_until(counted, 10.0, "the drops in diagnostics")
+    assert "off the plate" in ctrl.output() and "non-finite reference" in ctrl.output()
+
+
+def _paper_law_x(errors: list[float]) -> list[float]:
+    """The shipped default law on x, written out independently of the package:
+    ρ = 2, Euler observer (10) ξ(k+1) = ξ + hσc_1(e − ξ), law (12)
+    u = −κ(d_0 ξ + d_1 σ c_1 (e − ξ)), θ = −u clipped to ±0.35 rad, ξ(0) = e(0)."""
+    sigma, kappa, c1, d0, d1, h = 25.0, 12.0, 1.0, 1.0, 0.35, 0.02
+    xi, out = None, []
+    for e in errors:
+        xi = e if xi is None else xi
+        u = -kappa * (d0 * xi + d1 * sigma * c1 * (e - xi))
+        out.append(min(max(-u, -0.35), 0.35))
+        xi = xi + h * sigma * c1 * (e - xi)
+    return out
+
+
+def test_controller_answers_with_the_paper_law_and_repeats_a_re_offered_answer(graph, probe):
+    graph.start("ballplate_control", "controller", params={"reference_sync": "exact"})
+    feed = Feed(probe)
+    xs = [0.02, 0.019, 0.017, 0.016]
+    expected = _paper_law_x(xs)
+    got = [feed.answer(0, (xs[0], 0.0)), feed.answer(1, (xs[1], 0.0))]
+    feed.commands.clear()
+    assert feed.answer(1, (xs[1], 0.0)) == got[1]  # the lockstep plant re-offering a sample
+    got += [feed.answer(2, (xs[2], 0.0)), feed.answer(3, (xs[3], 0.0))]
+    # The law stepped once per sample (a second step on the re-offered one would
+    # move ξ), and it is the paper's law (an observer sign flip would show here).
+    for (ux, uy), want in zip(got, expected, strict=True):
+        assert abs(ux - want) < 1e-12 and uy == 0.0, (got, expected)
+
+
+def test_feedforward_uses_reference_accel(graph, probe):
+    graph.start("ballplate_control", "controller",
+                params={"reference_sync": "exact", "feedforward": True})
+    feed = Feed(probe)
+    assert feed.answer(0, (0.0, 0.0)) == (0.0, 0.0)  # e = 0 and ξ = 0: u = 0
+    with_ff = feed.answer(1, (0.0, 0.0), accel=(0.2, -0.2))
+    b_hat = 5.0 / 7.0 * 9.81 * 0.2
+    # θ = direction·(u + ÿ_m/b̂) with direction −1 and u = 0 for e = ξ = 0.
+    assert abs(with_ff[0] - (-0.2 / b_hat)) < 1e-9, with_ff
+    assert abs(with_ff[1] - (0.2 / b_hat)) < 1e-9, with_ff
+
+
+def test_rho_change_through_set_parameters_applies_a_valid_set(graph, probe):
+    graph.start("ballplate_control", "controller")
+    (r,) = _set(probe, "controller", **{"consecutive.x.rho": 3})
+    assert r.successful, r.reason
+    (r,) = _set(probe, "controller", atomically=True, **{
+        "consecutive.y.rho": 3, "consecutive.y.c": [1.0, 2.0],
+        "consecutive.y.d": [1.0, 0.4, 0.004]})
+    assert r.successful, r.reason
+    (r,) = _set(probe, "controller", atomically=True, **{
+        "consecutive.y.rho": 2, "consecutive.y.c": [1.0, 2.0],
+        "consecutive.y.d": [1.0, 0.4, 0.004]})
+    assert not r.successful and "c" in r.reason  # all or nothing
+
+
+def test_every_topic_follows_the_namespace(graph, probe):
+    ns = ["-r", "__ns:=/rig7"]
+    graph.start("ballplate_sim", "plant", params={"mode": "realtime"}, extra=ns)
+    graph.start("ballplate_control", "reference", extra=ns)
+    graph.start("ballplate_control", "controller", extra=ns)
+    wanted = {"ball/position", "reference", "reference/accel", "servo/command",
+              "servo/state", "controller/error", "plate/markers"}
+
+    def names():
+        return {name for name, _ in probe.node.get_topic_names_and_types()}
+
+    probe.spin_until(lambda: {f"/rig7/{t}" for t in wanted} <= names(), 30.0, "the topics")
+    assert not {f"/{t}" for t in wanted} & names(), names()

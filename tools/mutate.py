@@ -1,0 +1,134 @@
+"""Mutation check: break the code the plausible way and see the suite go red.
+
+Each mutant replaces one exact piece of source text, runs the tests that must
+catch it, and puts the file back, whatever happens.  Run it in a shell set up by
+`source env.sh`, on a clean tree (it refuses to touch a file with uncommitted
+changes)::
+
+    python tools/mutate.py            # every mutant
+    python tools/mutate.py 3 7        # mutants 3 and 7 (numbers from --list)
+    python tools/mutate.py --list
+
+It exits 1 if any mutant survives.  docs/testing.md lists the mutants and why.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CONTROL = "src/ballplate_control/ballplate_control/"
+SIM = "src/ballplate_sim/ballplate_sim/"
+COMMON = "src/ballplate_common/ballplate_common/"
+NODE_LAYER = "tests/integration/test_node_layer.py::"
+
+# (what the mutant breaks, file, original text, mutated text, tests that must fail)
+MUTANTS = [
+    ("the saturated flag is never set", CONTROL + "compensator.py",
+     "theta, self.saturated = lim, True", "theta, self.saturated = lim, False",
+     ["tests/unit/test_compensator.py"]),
+    ("the lockstep plant takes a command for any stamp", SIM + "plant_node.py",
+     "if self._awaiting and stamp == self._t_ns:", "if self._awaiting:",
+     [NODE_LAYER + "test_lockstep_plant_steps_only_on_the_command_for_its_stamp"]),
+    ("reference/accel is never subscribed", CONTROL + "controller_node.py",
+     "if self._needs_accel() and self._accel_sub is None:",
+     "if False and self._accel_sub is None:",
+     [NODE_LAYER + "test_feedforward_uses_reference_accel"]),
+    ("~/reset does not touch the rig", SIM + "plant_node.py",
+     "        self._rig.reset(initial)\n", "",
+     [NODE_LAYER + "test_plant_live_parameters_are_validated_and_reset_uses_them"]),
+    ("realtime mode ignores commands", SIM + "plant_node.py",
+     "            self._command = command\n            self._progress.touch()",
+     "            self._progress.touch()",
+     [NODE_LAYER + "test_realtime_plant_applies_the_commands_it_receives"]),
+    ("the reference ignores a /clock that goes back", CONTROL + "reference_node.py",
+     "if self._last_ns is not None and t_ns < self._last_ns:", "if False:",
+     [NODE_LAYER + "test_reference_starts_again_when_clock_goes_back"]),
+    ("a re-offered measurement is not answered again", CONTROL + "controller_node.py",
+     "                self._cmd_pub.publish(self._last_answer)", "                pass",
+     [NODE_LAYER + "test_controller_answers_with_the_paper_law_and_repeats_a_re_offered_answer"]),
+    ("an absolute topic name", COMMON + "topics.py",
+     'SERVO_STATE = "servo/state"', 'SERVO_STATE = "/servo/state"',
+     [NODE_LAYER + "test_every_topic_follows_the_namespace"]),
+    ("accepted gains of an inactive law are not applied", CONTROL + "controller_node.py",
+     "            if new.params[algo] != self._config.params[algo]:",
+     "            if algo == self._active and new.params[algo] != self._config.params[algo]:",
+     ["tests/integration/test_controller_node.py::"
+      "test_gains_set_for_an_inactive_law_apply_when_it_takes_over"]),
+    ("the observer's sign is flipped", CONTROL + "compensator.py",
+     "return co.k_e * e + sum(k * x for k, x in zip(co.k, self._xi, strict=True))",
+     "return co.k_e * e - sum(k * x for k, x in zip(co.k, self._xi, strict=True))",
+     [NODE_LAYER + "test_controller_answers_with_the_paper_law_and_repeats_a_re_offered_answer"]),
+    ("a stamp going back is not a restart", CONTROL + "controller_node.py",
+     "        if t_ns < self._last_answered_ns:\n            self._restart(t_ns)\n", "",
+     [NODE_LAYER + "test_a_restarted_plant_resumes_the_loop_without_restarting_the_others"]),
+    ("a stall never goes STALE", COMMON + "node_common.py",
+     "        return STALE if age >= stale_after_s else WARN", "        return WARN",
+     [NODE_LAYER + "test_a_stopped_clock_goes_warn_then_stale_and_recovers"]),
+    ("period mismatches go unreported", COMMON + "node_common.py",
+     "    if abs(median_s - h) <= 0.05 * h:", "    if True:",
+     [NODE_LAYER + "test_sample_period_mismatch_is_reported"]),
+    ("off-plate measurements reach the law", CONTROL + "controller_node.py",
+     "        if abs(y[0]) > bx or abs(y[1]) > by:", "        if False:",
+     [NODE_LAYER + "test_off_plate_and_non_finite_inputs_are_dropped_counted_and_logged"]),
+    ("choices are not checked at start-up", COMMON + "params.py",
+     "    if spec.choices and value not in spec.choices:", "    if False:",
+     [NODE_LAYER + "test_bad_start_up_values_exit_2_with_one_line_naming_the_parameter"]),
+    ("the switch blend is the old gap removal", CONTROL + "trajectories.py",
+     "        o = self.previous.at(t)\n",
+     "        o0, n0 = self.previous.at(self.origin), self.trajectory.at(0.0)\n"
+     "        o = Kinematics(tuple(b + a - c for b, a, c in zip(\n"
+     "            k.position, o0.position, n0.position, strict=True)),\n"
+     "            k.velocity, k.acceleration)\n",
+     ["tests/unit/test_trajectories.py::test_every_switch_stays_on_the_plate"]),
+]
+
+
+def run(index: int) -> bool:
+    what, rel, original, mutated, tests = MUTANTS[index]
+    path = ROOT / rel
+    dirty = subprocess.run(["git", "diff", "--quiet", "--", rel], cwd=ROOT).returncode
+    if dirty:
+        sys.exit(f"{rel} has uncommitted changes; commit or stash them first")
+    text = path.read_text()
+    if text.count(original) != 1:
+        sys.exit(f"mutant {index} ({what}): its source text is not found once in {rel}")
+    path.write_text(text.replace(original, mutated))
+    try:
+        result = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q",
+                                 "-p", "no:cacheprovider", *tests],
+                                cwd=ROOT, capture_output=True, text=True)
+    finally:
+        path.write_text(text)
+    killed = result.returncode != 0
+    print(f"[{index:2d}] {'killed  ' if killed else 'SURVIVED'} {what}", flush=True)
+    return killed
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("numbers", nargs="*", type=int, help="mutants to run (default: all)")
+    parser.add_argument("--list", action="store_true", help="list the mutants and exit")
+    args = parser.parse_args()
+    if args.list:
+        for i, (what, rel, *_rest) in enumerate(MUTANTS):
+            print(f"[{i:2d}] {what}  ({rel})")
+        return 0
+    chosen = args.numbers or range(len(MUTANTS))
+    bad = [i for i in chosen if i not in range(len(MUTANTS))]
+    if bad:
+        parser.error(f"no mutant numbered {bad}; see --list")
+    try:
+        survivors = [i for i in chosen if not run(i)]
+    except KeyboardInterrupt:
+        print("interrupted; every file was put back", file=sys.stderr)
+        return 130
+    print(f"{len(chosen) - len(survivors)} of {len(chosen)} mutants killed")
+    return 1 if survivors else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
