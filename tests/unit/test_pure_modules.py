@@ -16,6 +16,7 @@ PURE = [
     "ballplate_sim.plant", "ballplate_sim.touchscreen", "ballplate_sim.rig",
     "ballplate_driver.protocol",
     "ballplate_bringup.metrics", "ballplate_bringup.graph", "ballplate_bringup.closed_loop",
+    "ballplate_bringup.bag_schema", "ballplate_bringup.bag_io", "ballplate_bringup.bag_inspect",
 ]
 
 

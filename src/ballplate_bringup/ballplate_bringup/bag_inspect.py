@@ -1,0 +1,248 @@
+"""``inspect``: what a bag holds, as ``ros2 bag info`` prints it, plus the run's metrics.
+
+    ros2 run ballplate_bringup inspect runs/<timestamp>/bag
+    ros2 run ballplate_bringup inspect --json some_bag/
+    ros2 run ballplate_bringup inspect --repair killed_bag/
+
+Reads bags of this recorder and of ``ros2 bag record -s mcap`` (metadata versions
+4 to 9, split files, compressed chunks, QoS as integers or names) and bare
+``.mcap`` files.  For a ballplate bag (``ball/position``, ``reference`` and
+``servo/command`` recorded) it adds the tracking metrics ``report.json`` holds and
+writes ``plot.png``.  No ROS needed: this module never imports rclpy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+from ballplate_bringup import metrics as metrics_mod
+from ballplate_bringup.bag_io import Bag, BagError, open_bag, repair
+from ballplate_bringup.bag_schema import qos_yaml
+
+# custom_data keys the demo stores, so a bag alone gives the report's figures.
+KEY_H = "ballplate.h"
+KEY_U_LIMIT = "ballplate.u_limit_rad"
+KEY_DURATION = "ballplate.duration_s"
+KEY_TITLE = "ballplate.title"
+
+
+# --------------------------------------------------------------- CDR by offset
+
+
+def _align(off: int, n: int) -> int:
+    # CDR aligns relative to the end of the 4-byte encapsulation header.
+    return 4 + ((off - 4 + n - 1) // n) * n
+
+
+def _header_end(data: bytes) -> tuple[int, str]:
+    """Offset after std_msgs/Header (stamp + frame_id) and the struct byte order."""
+    e = "<" if data[1] == 1 else ">"
+    (n,) = np.frombuffer(data, dtype=e + "u4", count=1, offset=12)
+    return 16 + int(n), e
+
+
+def stamp_ns(data: bytes) -> int:
+    e = "<" if data[1] == 1 else ">"
+    sec = int(np.frombuffer(data, dtype=e + "i4", count=1, offset=4)[0])
+    nsec = int(np.frombuffer(data, dtype=e + "u4", count=1, offset=8)[0])
+    return sec * 1_000_000_000 + nsec
+
+
+def point_xy(data: bytes) -> tuple[float, float]:
+    """point.x, point.y of a PointStamped (also vector.x/y of a Vector3Stamped)."""
+    off, e = _header_end(data)
+    x, y = np.frombuffer(data, dtype=e + "f8", count=2, offset=_align(off, 8))
+    return float(x), float(y)
+
+
+def joint_positions(data: bytes) -> list[float]:
+    """position[] of a sensor_msgs/JointState."""
+    off, e = _header_end(data)
+    off = _align(off, 4)
+    (count,) = np.frombuffer(data, dtype=e + "u4", count=1, offset=off)
+    off += 4
+    for _ in range(int(count)):  # name[]: strings
+        off = _align(off, 4)
+        (n,) = np.frombuffer(data, dtype=e + "u4", count=1, offset=off)
+        off += 4 + int(n)
+    off = _align(off, 4)
+    (count,) = np.frombuffer(data, dtype=e + "u4", count=1, offset=off)
+    off += 4
+    if count == 0:
+        return []
+    return [float(v) for v in np.frombuffer(data, dtype=e + "f8", count=int(count),
+                                            offset=_align(off, 8))]
+
+
+# ---------------------------------------------------------------------- facts
+
+
+def _iso(ns: int) -> str:
+    return datetime.fromtimestamp(ns / 1e9, tz=UTC).isoformat(timespec="milliseconds")
+
+
+def facts(bag: Bag) -> dict:
+    """The facts of ``ros2 bag info``, as a dict (the --json output)."""
+    meta = bag.metadata or {}
+    dur = bag.duration_ns * 1e-9
+    return {
+        "path": str(bag.path),
+        "files": [str(f.name) for f in bag.files],
+        "metadata_version": meta.get("version"),
+        "storage_identifier": "mcap",
+        "message_count": bag.message_count,
+        "duration_s": dur,
+        "start_ns": bag.start_ns,
+        "end_ns": bag.end_ns,
+        "start": _iso(bag.start_ns),
+        "end": _iso(bag.end_ns),
+        "custom_data": meta.get("custom_data") or {},
+        "topics": [
+            {
+                "name": t.name, "type": t.type, "count": t.count,
+                "rate_hz": (t.count - 1) / dur if dur > 0 and t.count > 1 else 0.0,
+                "serialization_format": t.serialization_format,
+                "offered_qos_profiles": qos_yaml(t.offered_qos),
+            }
+            for t in sorted(bag.topics.values(), key=lambda t: t.name)
+        ],
+    }
+
+
+def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
+    """The run's series from a ballplate bag, or None if the topics are not there."""
+    ns = namespace.rstrip("/") + "/"
+    names = {k: ns + k for k in ("ball/position", "reference", "servo/command")}
+    if not all(n in bag.topics for n in names.values()):
+        return None
+    custom = (bag.metadata or {}).get("custom_data") or {}
+    rows: dict[str, list] = {k: [] for k in names}
+    wanted = {v: k for k, v in names.items()}
+    for m in bag.messages(set(wanted)):
+        kind = wanted[m.topic]
+        if kind == "servo/command":
+            p = joint_positions(m.data)
+            if len(p) >= 2:
+                rows[kind].append((stamp_ns(m.data), p[0], p[1]))
+        else:
+            rows[kind].append((stamp_ns(m.data), *point_xy(m.data)))
+    end_ns = round(float(custom[KEY_DURATION]) * 1e9) if KEY_DURATION in custom else None
+
+    def arr(r):
+        # One row per stamp, inside the run (the graph goes on a little while it stops).
+        r = sorted({x for x in r if end_ns is None or x[0] <= end_ns})
+        if not r:
+            return np.zeros(0), np.zeros((0, 2))
+        a = np.array(r, dtype=float)
+        return a[:, 0] * 1e-9, a[:, 1:3]
+
+    tm, y = arr(rows["ball/position"])
+    tr, ym = arr(rows["reference"])
+    tc, u = arr(rows["servo/command"])
+    if KEY_H in custom:
+        h = float(custom[KEY_H])
+    else:
+        h = float(np.median(np.diff(tr))) if tr.size > 1 else 0.0
+    if end_ns is not None:
+        duration = end_ns * 1e-9
+    else:
+        duration = float(max(tm.max(initial=0), tr.max(initial=0)))
+    u_limit = float(custom.get(KEY_U_LIMIT, "inf"))
+    return metrics_mod.RunSeries(tm, y, tr, ym, tc, u, h, duration, u_limit)
+
+
+def report(bag: Bag, transient_s: float, namespace: str = "/"):
+    """(facts, series, metrics or None, reason); metrics only for a ballplate bag."""
+    out = facts(bag)
+    series = run_series(bag, namespace)
+    if series is None:
+        return out, None, None, "not a ballplate run (ball/position, reference, servo/command)"
+    try:
+        m = metrics_mod.compute(series, transient_s=transient_s)
+    except ValueError as exc:
+        return out, series, None, str(exc)
+    d = m.as_dict()
+    if not np.isfinite(series.u_limit_rad):
+        d["saturation_share"] = None  # the servo limit was not recorded
+    out["metrics"] = {"transient_s": transient_s, "duration_s": series.duration_s, **d}
+    return out, series, m, None
+
+
+def print_facts(f: dict) -> None:
+    print(f"Files:             {', '.join(f['files'])}")
+    print(f"Bag size:          {f.get('size_bytes', 0):,} B")
+    print("Storage id:        mcap")
+    print(f"Metadata version:  {f['metadata_version'] or 'none (bare MCAP)'}")
+    print(f"Duration:          {f['duration_s']:.9f} s")
+    print(f"Start:             {f['start']} ({f['start_ns']})")
+    print(f"End:               {f['end']} ({f['end_ns']})")
+    print(f"Messages:          {f['message_count']}")
+    print("Topic information:")
+    width = max((len(t["name"]) for t in f["topics"]), default=0)
+    for t in f["topics"]:
+        print(f"  {t['name']:<{width}}  {t['type']:<36} count {t['count']:>8}  "
+              f"{t['rate_hz']:8.2f} Hz  {t['serialization_format']}")
+    m = f.get("metrics")
+    if m:
+        sat = m["saturation_share"]
+        print(f"Tracking (after {m['transient_s']:g} s of {m['duration_s']:.1f} s):")
+        print(f"  RMS error        {m['rms_error_mm']:.4f} mm  (x {m['rms_error_mm_x']:.4f}, "
+              f"y {m['rms_error_mm_y']:.4f})")
+        print(f"  max error        {m['max_error_mm']:.4f} mm")
+        print(f"  saturation       {'n/a' if sat is None else f'{sat:.1%}'}")
+        print(f"  lost contact     {m['lost_contact_s']:.3f} s")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="inspect", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("bag", type=Path, help="bag directory or .mcap file")
+    p.add_argument("--json", action="store_true", help="print the facts as JSON")
+    p.add_argument("--repair", action="store_true",
+                   help="rewrite a bag a killed recorder left as a valid one")
+    p.add_argument("--plot", type=Path, default=None,
+                   help="where to write the plot (default plot.png beside the bag)")
+    p.add_argument("--no-plot", action="store_true", help="write no plot")
+    p.add_argument("--transient", type=float, default=5.0,
+                   help="seconds excluded from the metrics (default 5)")
+    p.add_argument("--namespace", default="/", help="namespace of the rig's topics")
+    args = p.parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        if args.repair:
+            kept, notes = repair(args.bag)
+            for n in notes:
+                print(f"inspect: {n}", flush=True)
+            print(f"inspect: repaired {args.bag}: kept {kept} messages")
+        bag = open_bag(args.bag)
+    except BagError as exc:
+        print(f"inspect: {exc}", file=sys.stderr)
+        return 2
+    out, series, m, reason = report(bag, args.transient, args.namespace)
+    out["size_bytes"] = sum(f.stat().st_size for f in bag.files)
+    if m is not None and not args.no_plot:
+        from ballplate_bringup.plots import plot_run
+
+        path = args.plot or (args.bag / "plot.png" if args.bag.is_dir()
+                             else args.bag.with_suffix(".png"))
+        title = ((bag.metadata or {}).get("custom_data") or {}).get(KEY_TITLE, str(args.bag))
+        plot_run(series, m, title, path)
+        out["plot"] = str(path)
+    elif reason:
+        out["no_metrics_because"] = reason
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print_facts(out)
+        if "plot" in out:
+            print(f"Plot:              {out['plot']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,558 @@
+"""rosbag2 bags in MCAP: writing, reading, recovering; pure Python, no ROS.
+
+A bag is a directory with ``metadata.yaml`` (rosbag2 version 9) and
+``<name>_0.mcap``, ``<name>_1.mcap`` … (a new file per split).  Each file is
+profile ``ros2``; schemas are ``ros2msg`` texts (``bag_schema``); messages are
+``cdr`` as received; channels carry ``offered_qos_profiles`` and
+``topic_type_hash``.  ``log_time`` is the receive time, ``publish_time`` the
+header stamp where the message has one.
+
+Reading does not trust a file's summary: it walks the records from the start, so a
+file a killed recorder left (no summary, no footer) reads up to its last complete
+chunk, and damage is reported with the file and byte offset where it starts.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from ballplate_bringup.bag_schema import Qos, parse_qos_yaml, qos_yaml
+
+MAGIC = b"\x89MCAP0\r\n"
+METADATA_VERSION = 9
+ROS_DISTRO = "jazzy"
+COMPRESSIONS = ("none", "zstd", "lz4")
+# Chunks close at this size or at the flush interval, whichever comes first:
+# what a crash can lose is bounded by both.
+CHUNK_BYTES = 1 << 20
+
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
+OP_METADATA, OP_DATA_END = 0x0C, 0x0F
+
+
+class BagError(Exception):
+    """A bag that cannot be read as asked: the message names the file (and offset)."""
+
+
+# ------------------------------------------------------------------------ CDR
+
+
+def header_stamp_ns(data: bytes) -> int | None:
+    """header.stamp of a CDR message that starts with std_msgs/Header, else None."""
+    if len(data) < 12:
+        return None
+    sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+# Types whose first field is a std_msgs/Header (publish_time = header stamp).
+STAMPED_TYPES = frozenset({
+    "geometry_msgs/msg/PointStamped", "geometry_msgs/msg/Vector3Stamped",
+    "sensor_msgs/msg/JointState", "diagnostic_msgs/msg/DiagnosticArray",
+})
+
+
+# --------------------------------------------------------------------- writing
+
+
+@dataclass
+class TopicInfo:
+    name: str
+    type: str
+    offered_qos: list[Qos] = field(default_factory=list)
+    type_hash: str = ""
+    definition: str = ""
+    serialization_format: str = "cdr"
+    count: int = 0
+    registered: bool = False
+
+
+@dataclass
+class _FileStats:
+    path: str
+    start_ns: int | None = None
+    end_ns: int | None = None
+    count: int = 0
+
+
+class BagWriter:
+    """Writes one bag; ``close()`` finalises the MCAP summary and metadata.yaml."""
+
+    def __init__(self, directory: Path, compression: str = "none", max_bytes: int = 0,
+                 max_duration_ns: int = 0, custom_data: dict[str, str] | None = None,
+                 chunk_bytes: int = CHUNK_BYTES):
+        from mcap.writer import CompressionType
+
+        if compression not in COMPRESSIONS:
+            raise ValueError(f"compression must be one of {', '.join(COMPRESSIONS)}")
+        self.directory = Path(directory)
+        if self.directory.exists():
+            raise FileExistsError(f"{self.directory} exists already")
+        self.directory.mkdir(parents=True)
+        self.name = self.directory.name
+        self.compression = compression
+        self._ctype = {"none": CompressionType.NONE, "zstd": CompressionType.ZSTD,
+                       "lz4": CompressionType.LZ4}[compression]
+        self.max_bytes = max_bytes
+        self.max_duration_ns = max_duration_ns
+        self.custom_data = dict(custom_data or {})
+        self.chunk_bytes = chunk_bytes
+        self.topics: list[TopicInfo] = []
+        self.files: list[_FileStats] = []
+        self._writer = None
+        self._stream = None
+        self._channels: dict[int, int] = {}  # topic index → channel id in the open file
+        self._open_file()
+
+    # One MCAP file of the bag.
+    def _open_file(self) -> None:
+        from mcap.writer import Writer
+
+        path = self.directory / f"{self.name}_{len(self.files)}.mcap"
+        self._stream = open(path, "wb")  # closed in _close_file
+        self._writer = Writer(self._stream, chunk_size=self.chunk_bytes,
+                              compression=self._ctype)
+        self._writer.start(profile="ros2", library="ballplate_bringup.bag_io")
+        self.files.append(_FileStats(path.name))
+        self._channels = {}
+
+    def _register(self, index: int) -> None:
+        # Channels are written when first needed, so the QoS they carry is the one
+        # the publishers offered by then; from here on it is fixed, and
+        # metadata.yaml says the same (readers match the two).
+        t = self.topics[index]
+        t.registered = True
+        schema = self._writer.register_schema(t.type, "ros2msg", t.definition.encode())
+        self._channels[index] = self._writer.register_channel(
+            t.name, t.serialization_format, schema,
+            {"offered_qos_profiles": qos_yaml(t.offered_qos), "topic_type_hash": t.type_hash},
+        )
+
+    def _close_file(self, last: bool = False) -> None:
+        if last:  # topics that never had a message are still part of the bag
+            for i, t in enumerate(self.topics):
+                if not t.registered:
+                    self._register(i)
+        self._writer.add_metadata("rosbag2", {"serialized_metadata": "",
+                                              "ROS_DISTRO": ROS_DISTRO})
+        self._writer.finish()
+        self._stream.close()
+
+    def add_topic(self, topic: TopicInfo) -> int:
+        """Register a topic; returns the index ``write`` takes."""
+        self.topics.append(topic)
+        return len(self.topics) - 1
+
+    def set_offered_qos(self, index: int, offered: list[Qos]) -> bool:
+        """Update a topic's offered QoS until its channel is written; False after."""
+        t = self.topics[index]
+        if t.registered:
+            return False
+        t.offered_qos = offered
+        return True
+
+    def write(self, index: int, data: bytes, log_time_ns: int,
+              publish_time_ns: int | None = None) -> None:
+        f = self.files[-1]
+        if f.count and (
+            (self.max_bytes and self._stream.tell() >= self.max_bytes)
+            or (self.max_duration_ns and log_time_ns - f.start_ns >= self.max_duration_ns)
+        ):
+            self._close_file()
+            self._open_file()
+            f = self.files[-1]
+        t = self.topics[index]
+        if index not in self._channels:
+            self._register(index)
+        if publish_time_ns is None:
+            publish_time_ns = log_time_ns
+        self._writer.add_message(self._channels[index], log_time_ns, data, publish_time_ns,
+                                 sequence=t.count)
+        t.count += 1
+        f.count += 1
+        f.start_ns = log_time_ns if f.start_ns is None else min(f.start_ns, log_time_ns)
+        f.end_ns = log_time_ns if f.end_ns is None else max(f.end_ns, log_time_ns)
+
+    def flush(self) -> None:
+        """Close the open chunk and hand it to the OS: a crash now loses nothing before."""
+        self._writer.flush()
+
+    def close(self) -> dict:
+        """Finish the open file and write metadata.yaml; returns the metadata."""
+        self._close_file(last=True)
+        meta = bag_metadata(self.topics, self.files, self.compression, self.custom_data)
+        write_metadata(self.directory, meta)
+        return meta
+
+
+def bag_metadata(topics: list[TopicInfo], files: list[_FileStats], compression: str,
+                 custom_data: dict[str, str] | None = None) -> dict:
+    """``rosbag2_bagfile_information`` of metadata version 9, with every key it has."""
+    starts = [f.start_ns for f in files if f.start_ns is not None]
+    ends = [f.end_ns for f in files if f.end_ns is not None]
+    start = min(starts) if starts else 0
+    end = max(ends) if ends else 0
+    return {
+        "version": METADATA_VERSION,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": end - start},
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": sum(f.count for f in files),
+        "topics_with_message_count": [
+            {
+                "topic_metadata": {
+                    "name": t.name,
+                    "type": t.type,
+                    "serialization_format": t.serialization_format,
+                    "offered_qos_profiles": qos_yaml(t.offered_qos),
+                    "type_description_hash": t.type_hash,
+                },
+                "message_count": t.count,
+            }
+            for t in topics
+        ],
+        # MCAP compresses chunks itself: rosbag2 then leaves these two empty.
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [f.path for f in files],
+        "files": [
+            {
+                "path": f.path,
+                "starting_time": {"nanoseconds_since_epoch": f.start_ns or 0},
+                "duration": {"nanoseconds": (f.end_ns or 0) - (f.start_ns or 0)},
+                "message_count": f.count,
+            }
+            for f in files
+        ],
+        "custom_data": dict(custom_data or {}),
+        "ros_distro": ROS_DISTRO,
+    }
+
+
+def write_metadata(directory: Path, info: dict) -> None:
+    text = yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False,
+                          default_flow_style=False, width=1000)
+    tmp = Path(directory) / "metadata.yaml.tmp"
+    tmp.write_text(text)
+    tmp.replace(Path(directory) / "metadata.yaml")
+
+
+# --------------------------------------------------------------------- reading
+
+
+@dataclass
+class Message:
+    topic: str
+    log_time_ns: int
+    publish_time_ns: int
+    data: bytes
+
+
+@dataclass
+class McapContent:
+    """What one MCAP file holds, read record by record."""
+
+    path: Path
+    schemas: dict[int, tuple[str, str, str]] = field(default_factory=dict)  # name, enc, text
+    channels: dict[int, tuple[str, int, str, dict]] = field(default_factory=dict)
+    messages: list[tuple[int, int, int, bytes]] = field(default_factory=list)
+    complete: bool = False      # a footer was found
+    error: str | None = None    # damage, with the byte offset where it starts
+    good_bytes: int = 0         # end of the last complete top-level record kept
+
+
+def _string(buf, off: int) -> tuple[str, int]:
+    (n,) = struct.unpack_from("<I", buf, off)
+    off += 4
+    if off + n > len(buf):
+        raise struct.error("string runs past its record")
+    return bytes(buf[off:off + n]).decode(), off + n
+
+
+def _decompress(kind: str, data: bytes, size: int) -> bytes:
+    if kind == "":
+        return data
+    if kind == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if kind == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(data)
+    raise ValueError(f"unknown chunk compression {kind!r}")
+
+
+def _records(buf, start: int, end: int) -> Iterator[tuple[int, int, int, int]]:
+    """(opcode, offset, body start, body end) of each record in buf[start:end]."""
+    off = start
+    while off < end:
+        if off + 9 > end:
+            raise BagError(f"truncated record header at byte {off}")
+        op, n = struct.unpack_from("<BQ", buf, off)
+        if off + 9 + n > end:
+            raise BagError(f"truncated record (opcode 0x{op:02x}, {n} bytes) at byte {off}")
+        yield op, off, off + 9, off + 9 + n
+        off += 9 + n
+
+
+def _read_into(content: McapContent, op: int, buf, a: int, b: int) -> None:
+    if op == OP_SCHEMA:
+        (sid,) = struct.unpack_from("<H", buf, a)
+        name, o = _string(buf, a + 2)
+        enc, o = _string(buf, o)
+        (n,) = struct.unpack_from("<I", buf, o)
+        content.schemas[sid] = (name, enc, bytes(buf[o + 4:o + 4 + n]).decode())
+    elif op == OP_CHANNEL:
+        cid, sid = struct.unpack_from("<HH", buf, a)
+        topic, o = _string(buf, a + 4)
+        enc, o = _string(buf, o)
+        (n,) = struct.unpack_from("<I", buf, o)
+        o += 4
+        meta, stop = {}, o + n
+        while o < stop:
+            k, o = _string(buf, o)
+            v, o = _string(buf, o)
+            meta[k] = v
+        content.channels[cid] = (topic, sid, enc, meta)
+    elif op == OP_MESSAGE:
+        cid, _seq, log_t, pub_t = struct.unpack_from("<HIQQ", buf, a)
+        content.messages.append((cid, log_t, pub_t, bytes(buf[a + 22:b])))
+
+
+def read_mcap(path: Path, strict: bool = True) -> McapContent:
+    """Every schema, channel and message of an MCAP file, in file order.
+
+    ``strict``: damage raises BagError; otherwise it is noted in ``error`` and
+    everything before it is kept (the last incomplete chunk is dropped whole).
+    """
+    path = Path(path)
+    content = McapContent(path)
+    try:
+        buf = memoryview(path.read_bytes())
+    except OSError as exc:
+        raise BagError(f"{path}: {exc.strerror}") from None
+    if bytes(buf[:8]) != MAGIC:
+        raise BagError(f"{path}: not an MCAP file (bad magic at byte 0)")
+    try:
+        for op, off, a, b in _records(buf, 8, len(buf)):
+            if op in (OP_FOOTER, OP_DATA_END):
+                content.complete = True
+                content.good_bytes = b
+                break
+            if op == OP_CHUNK:
+                _start, _end, size, crc = struct.unpack_from("<QQQI", buf, a)
+                kind, o = _string(buf, a + 28)
+                (n,) = struct.unpack_from("<Q", buf, o)
+                if o + 8 + n > b:
+                    raise BagError(f"chunk longer than its record at byte {off}")
+                try:
+                    inner = _decompress(kind, bytes(buf[o + 8:o + 8 + n]), size)
+                except Exception as exc:  # any codec failure is damage at this chunk
+                    raise BagError(f"chunk does not decompress ({exc}) at byte {off}") from None
+                if crc and zlib.crc32(inner) != crc:
+                    raise BagError(f"chunk CRC mismatch at byte {off}")
+                staged = McapContent(path)
+                for iop, _ioff, ia, ib in _records(inner, 0, len(inner)):
+                    _read_into(staged, iop, inner, ia, ib)
+                content.schemas.update(staged.schemas)
+                content.channels.update(staged.channels)
+                content.messages.extend(staged.messages)
+            else:
+                _read_into(content, op, buf, a, b)
+            content.good_bytes = b
+    except (BagError, struct.error, UnicodeDecodeError) as exc:
+        reason = str(exc) if isinstance(exc, BagError) else f"malformed record after byte " \
+            f"{content.good_bytes}"
+        content.error = f"{path}: {reason}"
+        if strict:
+            raise BagError(content.error) from None
+    return content
+
+
+@dataclass
+class Bag:
+    """A bag opened for reading: topics with true counts, messages on demand."""
+
+    path: Path
+    files: list[Path]
+    topics: dict[str, TopicInfo]
+    start_ns: int
+    end_ns: int
+    message_count: int
+    metadata: dict | None
+    contents: list[McapContent]
+
+    @property
+    def duration_ns(self) -> int:
+        return self.end_ns - self.start_ns
+
+    def messages(self, topics: set[str] | None = None) -> list[Message]:
+        """Messages of all files (of the given topics), in log-time order."""
+        out = []
+        for c in self.contents:
+            names = {cid: ch[0] for cid, ch in c.channels.items()}
+            for cid, log_t, pub_t, data in c.messages:
+                name = names.get(cid)
+                if name is not None and (topics is None or name in topics):
+                    out.append(Message(name, log_t, pub_t, data))
+        out.sort(key=lambda m: m.log_time_ns)
+        return out
+
+
+def _bag_files(path: Path) -> tuple[list[Path], dict | None]:
+    if path.is_file():
+        return [path], None
+    if not path.is_dir():
+        raise BagError(f"{path}: no such bag (neither a directory nor an .mcap file)")
+    meta_path = path / "metadata.yaml"
+    if meta_path.exists():
+        try:
+            doc = yaml.safe_load(meta_path.read_text())
+            info = doc["rosbag2_bagfile_information"]
+            files = [path / p for p in info.get("relative_file_paths", [])]
+        except (yaml.YAMLError, KeyError, TypeError) as exc:
+            raise BagError(f"{meta_path}: not rosbag2 metadata ({exc})") from None
+        if info.get("storage_identifier", "mcap") != "mcap":
+            raise BagError(f"{meta_path}: storage {info['storage_identifier']!r}; "
+                           "only mcap bags are read")
+        missing = [str(f) for f in files if not f.exists()]
+        if missing:
+            raise BagError(f"{meta_path}: lists files that are missing: {', '.join(missing)}")
+        return files, info
+    files = sorted(path.glob("*.mcap"), key=_split_index)
+    if not files:
+        raise BagError(f"{path}: no metadata.yaml and no .mcap file")
+    return files, None
+
+
+def _split_index(p: Path) -> tuple[str, int]:
+    stem, _, n = p.stem.rpartition("_")
+    return (stem, int(n)) if n.isdigit() else (p.stem, -1)
+
+
+def open_bag(path: Path, strict: bool = True) -> Bag:
+    """A bag directory (with or without metadata.yaml) or a bare .mcap file."""
+    path = Path(path)
+    files, meta = _bag_files(path)
+    contents = [read_mcap(f, strict=strict) for f in files]
+    topics: dict[str, TopicInfo] = {}
+    if meta:
+        for entry in meta.get("topics_with_message_count") or []:
+            tm = entry["topic_metadata"]
+            qos = tm.get("offered_qos_profiles") or ""
+            topics[tm["name"]] = TopicInfo(
+                tm["name"], tm["type"],
+                parse_qos_yaml(qos) if isinstance(qos, str) else [],
+                tm.get("type_description_hash", ""), "", tm.get("serialization_format", "cdr"))
+    for c in contents:
+        for topic, sid, enc, ch_meta in c.channels.values():
+            if topic not in topics:
+                schema = c.schemas.get(sid, ("", "", ""))
+                topics[topic] = TopicInfo(topic, schema[0],
+                                          parse_qos_yaml(ch_meta.get("offered_qos_profiles", "")),
+                                          ch_meta.get("topic_type_hash", ""), schema[2], enc)
+            elif not topics[topic].definition and sid in c.schemas:
+                topics[topic].definition = c.schemas[sid][2]
+    times = []
+    for t in topics.values():
+        t.count = 0
+    for c in contents:
+        for cid, log_t, _pub, _data in c.messages:
+            topics[c.channels[cid][0]].count += 1
+            times.append(log_t)
+    return Bag(path, files, topics, min(times, default=0), max(times, default=0), len(times),
+               meta, contents)
+
+
+# --------------------------------------------------------------------- repair
+
+
+def repair(path: Path) -> tuple[int, list[str]]:
+    """Rewrite a bag a killed recorder left as a valid one; returns (kept, notes).
+
+    Every complete chunk of every file is kept; the first damaged or incomplete
+    record ends a file.  Each file is rewritten in place (the original is kept as
+    ``<file>.damaged``) and metadata.yaml is regenerated from what was kept.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        raise BagError(f"{path}: --repair takes a bag directory")
+    files = sorted(path.glob("*.mcap"), key=_split_index)
+    if not files:
+        raise BagError(f"{path}: no .mcap file to repair")
+    notes, topics_by_name, stats = [], {}, []
+    kept = 0
+    order: list[TopicInfo] = []
+    contents = [read_mcap(f, strict=False) for f in files]
+    for f, c in zip(files, contents, strict=True):
+        if c.complete and c.error is None:
+            notes.append(f"{f.name}: complete, kept as it is ({len(c.messages)} messages)")
+        else:
+            notes.append(f"{f.name}: {c.error or 'no footer (recorder stopped early)'}; "
+                         f"kept {len(c.messages)} messages before it")
+            _rewrite(f, c)
+        fs = _FileStats(f.name)
+        for cid, log_t, _p, _d in c.messages:
+            topic, sid, enc, meta = c.channels[cid]
+            if topic not in topics_by_name:
+                schema = c.schemas.get(sid, ("", "", ""))
+                t = TopicInfo(topic, schema[0], parse_qos_yaml(meta.get("offered_qos_profiles",
+                                                                        "")),
+                              meta.get("topic_type_hash", ""), schema[2], enc)
+                topics_by_name[topic] = t
+                order.append(t)
+            topics_by_name[topic].count += 1
+            fs.count += 1
+            fs.start_ns = log_t if fs.start_ns is None else min(fs.start_ns, log_t)
+            fs.end_ns = log_t if fs.end_ns is None else max(fs.end_ns, log_t)
+        kept += fs.count
+        stats.append(fs)
+    # Topics registered but never written still belong in the metadata.
+    for c in contents:
+        for topic, sid, enc, meta in c.channels.values():
+            if topic not in topics_by_name:
+                schema = c.schemas.get(sid, ("", "", ""))
+                t = TopicInfo(topic, schema[0],
+                              parse_qos_yaml(meta.get("offered_qos_profiles", "")),
+                              meta.get("topic_type_hash", ""), schema[2], enc)
+                topics_by_name[topic] = t
+                order.append(t)
+    old = path / "metadata.yaml"
+    custom = {}
+    if old.exists():
+        try:
+            custom = yaml.safe_load(old.read_text())["rosbag2_bagfile_information"].get(
+                "custom_data") or {}
+        except (yaml.YAMLError, KeyError, TypeError):
+            custom = {}
+    compression = "none"
+    write_metadata(path, bag_metadata(order, stats, compression, custom))
+    return kept, notes
+
+
+def _rewrite(path: Path, c: McapContent) -> None:
+    from mcap.writer import CompressionType, Writer
+
+    tmp = path.with_suffix(".mcap.tmp")
+    with open(tmp, "wb") as stream:
+        w = Writer(stream, compression=CompressionType.ZSTD)
+        w.start(profile="ros2", library="ballplate_bringup.bag_io (repaired)")
+        schema_ids, channel_ids = {}, {}
+        for sid, (name, enc, text) in sorted(c.schemas.items()):
+            schema_ids[sid] = w.register_schema(name, enc, text.encode())
+        for cid, (topic, sid, enc, meta) in sorted(c.channels.items()):
+            channel_ids[cid] = w.register_channel(topic, enc, schema_ids.get(sid, 0), meta)
+        for cid, log_t, pub_t, data in c.messages:
+            w.add_message(channel_ids[cid], log_t, data, pub_t)
+        w.add_metadata("rosbag2", {"serialized_metadata": "", "ROS_DISTRO": ROS_DISTRO})
+        w.finish()
+    path.replace(path.with_suffix(".mcap.damaged"))
+    tmp.replace(path)
+

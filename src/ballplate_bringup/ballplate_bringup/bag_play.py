@@ -1,0 +1,151 @@
+"""``play``: publish a bag's messages again with their original timing.
+
+    ros2 run ballplate_bringup play runs/<timestamp>/bag
+    ros2 run ballplate_bringup play BAG --rate 2 --loop --topics ball/position reference
+    ros2 run ballplate_bringup play BAG --clock --topics ball/position reference reference/accel
+
+Messages go out as the raw CDR the bag holds, in receive-time order, spaced as they
+were recorded (divided by ``--rate``), each topic with the QoS its publishers
+offered.  ``--clock`` publishes ``/clock`` so that nodes with ``use_sim_time``
+follow the bag: a bag that recorded ``/clock`` (a lockstep run) has those very
+messages replayed in their place among the others; any other bag gets its receive
+time published at ``--clock-rate`` Hz.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from ballplate_bringup.bag_io import BagError, open_bag
+
+CLOCK = "/clock"
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="play", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("bag", type=Path, help="bag directory or .mcap file")
+    p.add_argument("-r", "--rate", type=float, default=1.0, help="speed factor (default 1)")
+    p.add_argument("-l", "--loop", action="store_true", help="start again at the end")
+    p.add_argument("--topics", nargs="+", default=None, help="only these topics")
+    p.add_argument("--start-offset", type=float, default=0.0, metavar="S",
+                   help="skip the first S seconds of the bag")
+    p.add_argument("--clock", action="store_true", help="publish /clock from the bag")
+    p.add_argument("--clock-rate", type=float, default=100.0,
+                   help="Hz of /clock for a bag without one (default 100)")
+    args = p.parse_args(argv)
+    if args.rate <= 0 or args.start_offset < 0 or args.clock_rate <= 0:
+        p.error("--rate and --clock-rate must be > 0, --start-offset ≥ 0")
+    return args
+
+
+def _qos(offered):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    # Offer what the original publishers offered (rosbag2 does the same when they
+    # agree); depth is ours: playback may burst.
+    reliable = not offered or all(q.reliability != "best_effort" for q in offered)
+    latched = bool(offered) and all(q.durability == "transient_local" for q in offered)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=100,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import remove_ros_args
+    from rosgraph_msgs.msg import Clock
+
+    from ballplate_bringup.bag_record import message_class
+    from ballplate_common.node_common import StopRequest
+
+    argv = sys.argv if argv is None else argv
+    args = parse_args(remove_ros_args(argv)[1:])
+    try:
+        bag = open_bag(args.bag)
+    except BagError as exc:
+        print(f"play: {exc}", file=sys.stderr)
+        return 2
+    wanted = None
+    if args.topics:
+        wanted = {t if t.startswith("/") else "/" + t for t in args.topics}
+        unknown = sorted(wanted - set(bag.topics))
+        if unknown:
+            print(f"play: {args.bag} has no topic {', '.join(unknown)}", file=sys.stderr)
+            return 2
+        if args.clock and CLOCK in bag.topics:
+            wanted.add(CLOCK)
+    messages = bag.messages(wanted)
+    if not args.clock:
+        messages = [m for m in messages if m.topic != CLOCK or (wanted and CLOCK in wanted)]
+    t_first = bag.start_ns + round(args.start_offset * 1e9)
+    messages = [m for m in messages if m.log_time_ns >= t_first]
+    if not messages:
+        print(f"play: nothing to play in {args.bag}", file=sys.stderr)
+        return 2
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopRequest()
+    node = Node("player")
+    try:
+        pubs = {}
+        for name in sorted({m.topic for m in messages}):
+            t = bag.topics[name]
+            pubs[name] = node.create_publisher(message_class(t.type), name, _qos(t.offered_qos))
+        synth_clock = args.clock and CLOCK not in bag.topics
+        clock_pub = node.create_publisher(Clock, CLOCK, 10) if synth_clock else None
+        clock_period_ns = round(1e9 / args.clock_rate)
+        print(f"play: {len(messages)} messages on {len(pubs)} topics from {args.bag}, "
+              f"{(messages[-1].log_time_ns - messages[0].log_time_ns) * 1e-9:.1f} s of bag "
+              f"time at ×{args.rate:g}", flush=True)
+        # Give subscribers a moment to match; later ones simply miss the start, as
+        # with ros2 bag play.
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end and not stop.requested:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        played = 0
+        while not stop.requested:
+            t0_bag, t0_wall = messages[0].log_time_ns, time.monotonic_ns()
+            next_clock = t0_bag
+            for m in messages:
+                due = t0_wall + round((m.log_time_ns - t0_bag) / args.rate)
+                while not stop.requested:
+                    now = time.monotonic_ns()
+                    if clock_pub is not None and next_clock <= t0_bag + (now - t0_wall) * \
+                            args.rate:
+                        c = Clock()
+                        c.clock.sec, c.clock.nanosec = divmod(next_clock, 1_000_000_000)
+                        clock_pub.publish(c)
+                        next_clock += clock_period_ns
+                    if now >= due:
+                        break
+                    time.sleep(min((due - now) * 1e-9, 0.01))
+                if stop.requested:
+                    break
+                pubs[m.topic].publish(m.data)
+                played += 1
+            if not args.loop:
+                break
+        # Reliable delivery of the last messages needs the writers a little longer.
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end and not stop.requested:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        print(f"play: published {played} messages", flush=True)
+    finally:
+        import signal
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown(uninstall_handlers=False)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,329 @@
+"""``record``: topics to a rosbag2 MCAP bag, as ``ros2 bag record -s mcap`` would.
+
+    ros2 run ballplate_bringup record --all -o runs/today
+    ros2 run ballplate_bringup record ball/position servo/command --compression zstd
+
+Messages are taken as raw CDR (no decode, no re-encode) with their receive time.
+Each topic is subscribed with QoS its publishers' offers accept (rosbag2's rule:
+RELIABLE only if every publisher is, TRANSIENT_LOCAL only if every publisher is),
+and again if later publishers need something else.  The bag is flushed at least
+every ``--flush-interval`` seconds, so a crash loses at most about that much;
+SIGINT or SIGTERM finalise it.  Gaps in a single publisher's sequence numbers are
+counted as drops, on ``/diagnostics`` and in the final summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+
+from ballplate_bringup.bag_io import (
+    COMPRESSIONS,
+    STAMPED_TYPES,
+    BagWriter,
+    TopicInfo,
+    header_stamp_ns,
+)
+from ballplate_bringup.bag_schema import (
+    DURABILITY,
+    HISTORY,
+    LIVELINESS,
+    RELIABILITY,
+    DefinitionNotFoundError,
+    Qos,
+    message_definition,
+    type_hash,
+)
+
+# The topic contract: a topic of it is subscribed at once, before any publisher
+# exists, so nothing a node publishes right after it starts is missed.
+CONTRACT_TYPES = {
+    "ball/position": "geometry_msgs/msg/PointStamped",
+    "reference": "geometry_msgs/msg/PointStamped",
+    "reference/accel": "geometry_msgs/msg/Vector3Stamped",
+    "servo/command": "sensor_msgs/msg/JointState",
+    "servo/state": "sensor_msgs/msg/JointState",
+    "controller/error": "geometry_msgs/msg/Vector3Stamped",
+    "plate/markers": "visualization_msgs/msg/MarkerArray",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/clock": "rosgraph_msgs/msg/Clock",
+}
+DISCOVERY_PERIOD_S = 0.25
+DIAGNOSTICS_PERIOD_S = 1.0
+IDLE_WAIT_S = 0.005
+
+
+def _ns(d) -> int:
+    return int(d.nanoseconds)
+
+
+def qos_of(profile) -> Qos:
+    """rclpy QoSProfile → the bag's Qos record."""
+    return Qos(
+        history=HISTORY.get(int(profile.history), "unknown"), depth=int(profile.depth),
+        reliability=RELIABILITY.get(int(profile.reliability), "unknown"),
+        durability=DURABILITY.get(int(profile.durability), "unknown"),
+        deadline_ns=_ns(profile.deadline), lifespan_ns=_ns(profile.lifespan),
+        liveliness=LIVELINESS.get(int(profile.liveliness), "unknown"),
+        liveliness_lease_ns=_ns(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def message_class(type_name: str):
+    """The Python class of ``pkg/msg/Type`` (rosidl_runtime_py is not always there)."""
+    import importlib
+
+    package, namespace, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.{namespace}"), name)
+
+
+@dataclass
+class _Topic:
+    name: str
+    type: str
+    index: int
+    stamped: bool
+    sub: object = None
+    msg_class: object = None
+    key: tuple = ()          # (reliable, transient_local) the subscription has
+    last_seq: int | None = None
+    dropped: int = 0
+    single_publisher: bool = False
+
+
+class Recorder:
+    def __init__(self, node, writer: BagWriter, names: list[str], record_all: bool,
+                 depth: int):
+        self.node = node
+        self.writer = writer
+        self.record_all = record_all
+        self.depth = depth
+        self.wanted = {node.resolve_topic_name(n) for n in names}
+        self.topics: dict[str, _Topic] = {}
+        self.received = 0
+        self.warned: set[str] = set()
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from ballplate_common import node_common as nc
+
+        self._diag = node.create_publisher(DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS)
+        contract = {node.resolve_topic_name(k): v for k, v in CONTRACT_TYPES.items()}
+        for name in sorted(self.wanted):
+            if name in contract:
+                self._add(name, contract[name], [])
+        self.discover()
+
+    # ------------------------------------------------------------- discovery
+
+    def discover(self) -> None:
+        names = dict(self.node.get_topic_names_and_types())
+        for name, types in names.items():
+            if not (self.record_all or name in self.wanted) or not types:
+                continue
+            offers = self.node.get_publishers_info_by_topic(name)
+            if name not in self.topics:
+                if not offers and not self.record_all and name not in self.wanted:
+                    continue
+                self._add(name, types[0], offers)
+            else:
+                self._adapt(self.topics[name], offers)
+
+    def _add(self, name: str, type_name: str, offers) -> None:
+        try:
+            definition = message_definition(type_name)
+        except (DefinitionNotFoundError, ValueError) as exc:
+            if name not in self.warned:
+                self.warned.add(name)
+                print(f"record: not recording {name}: {exc}", file=sys.stderr, flush=True)
+            return
+        index = self.writer.add_topic(TopicInfo(
+            name, type_name, [qos_of(o.qos_profile) for o in offers],
+            (offers[0].topic_type_hash if offers else "") or type_hash(type_name), definition))
+        t = _Topic(name, type_name, index, type_name in STAMPED_TYPES)
+        self.topics[name] = t
+        self._adapt(t, offers)
+        print(f"record: subscribed to {name} [{type_name}]", flush=True)
+
+    def _adapt(self, t: _Topic, offers) -> None:
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        reliable = all(o.qos_profile.reliability == ReliabilityPolicy.RELIABLE for o in offers)
+        latched = bool(offers) and all(
+            o.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
+        t.single_publisher = len(offers) == 1
+        key = (reliable, latched)
+        if key == t.key:
+            return
+        if offers:
+            self.writer.set_offered_qos(t.index, [qos_of(o.qos_profile) for o in offers])
+        if t.sub is not None:
+            self._drain(t)  # what the old subscription holds, before it goes
+            self.node.destroy_subscription(t.sub)
+        if t.msg_class is None:
+            t.msg_class = message_class(t.type)
+        qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=self.depth,
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
+        # The executor only serves a topic when the loop is idle; the callback then
+        # records the one message it took.
+        t.sub = self.node.create_subscription(
+            t.msg_class, t.name, lambda data, info, t=t: self._record(t, data, info), qos,
+            raw=True)
+        t.key = key
+
+    # ------------------------------------------------------------- recording
+
+    def _record(self, t: _Topic, data: bytes, info: dict) -> None:
+        seq = info.get("publication_sequence_number")
+        if seq is not None and t.last_seq is not None and t.single_publisher:
+            if seq <= t.last_seq:
+                return  # a latched sample offered again to a new subscription
+            t.dropped += seq - t.last_seq - 1
+        if seq is not None:
+            t.last_seq = seq if t.last_seq is None else max(seq, t.last_seq)
+        stamp = header_stamp_ns(data) if t.stamped else None
+        self.writer.write(t.index, data, info["received_timestamp"], stamp)
+        self.received += 1
+
+    def _drain(self, t: _Topic) -> int:
+        """Take everything queued on one topic, bypassing the executor's per-message cost."""
+        n = 0
+        with t.sub.handle:
+            while (taken := t.sub.handle.take_message(t.msg_class, True)) is not None:
+                self._record(t, *taken)
+                n += 1
+        return n
+
+    def drain_all(self) -> int:
+        return sum(self._drain(t) for t in self.topics.values())
+
+    @property
+    def dropped(self) -> int:
+        return sum(t.dropped for t in self.topics.values())
+
+    def publish_diagnostics(self) -> None:
+        from ballplate_common import node_common as nc
+
+        values = {"messages": self.received, "dropped": self.dropped,
+                  "topics": len(self.topics), "bag": str(self.writer.directory)}
+        for t in self.topics.values():
+            values[f"count {t.name}"] = self.writer.topics[t.index].count
+            if t.dropped:
+                values[f"dropped {t.name}"] = t.dropped
+        level = nc.WARN if self.dropped else nc.OK
+        status = nc.diagnostic_status(self.node, "recorder", level,
+                                      "dropping messages" if self.dropped else "recording",
+                                      values)
+        nc.publish_diagnostics(self.node, self._diag, [status])
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="record", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("topics", nargs="*", help="topics to record (relative names allowed)")
+    p.add_argument("-a", "--all", action="store_true",
+                   help="every topic, including those that appear later")
+    p.add_argument("-o", "--output", type=Path,
+                   help="bag directory to create (default rosbag2_<date>-<time>)")
+    p.add_argument("--compression", choices=COMPRESSIONS, default="none",
+                   help="MCAP chunk compression (default none)")
+    p.add_argument("-b", "--max-bag-size", type=int, default=0, metavar="BYTES",
+                   help="start a new _N.mcap file after this many bytes (0: never)")
+    p.add_argument("-d", "--max-bag-duration", type=float, default=0.0, metavar="S",
+                   help="start a new _N.mcap file after this many seconds (0: never)")
+    p.add_argument("--flush-interval", type=float, default=1.0, metavar="S",
+                   help="write to disk at least this often (default 1 s)")
+    p.add_argument("--queue-depth", type=int, default=5000,
+                   help="subscription queue depth per topic (default 5000)")
+    p.add_argument("--custom-data", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="strings stored in metadata.yaml's custom_data")
+    args = p.parse_args(argv)
+    if not args.topics and not args.all:
+        p.error("give topics to record or --all")
+    if args.flush_interval <= 0 or args.queue_depth < 1 or args.max_bag_size < 0 \
+            or args.max_bag_duration < 0:
+        p.error("--flush-interval and --queue-depth must be > 0, split limits ≥ 0")
+    custom = {}
+    for item in args.custom_data:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            p.error(f"--custom-data takes KEY=VALUE, not {item!r}")
+        custom[key] = value
+    args.custom = custom
+    if args.output is None:
+        args.output = Path(datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import remove_ros_args
+
+    from ballplate_common.node_common import StopRequest
+
+    argv = sys.argv if argv is None else argv
+    args = parse_args(remove_ros_args(argv)[1:])
+    try:
+        writer = BagWriter(args.output, args.compression, args.max_bag_size,
+                           round(args.max_bag_duration * 1e9), args.custom)
+    except (OSError, ValueError) as exc:
+        print(f"record: {exc}", file=sys.stderr)
+        return 2
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopRequest()
+    node = Node("recorder")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    rec = None
+    try:
+        rec = Recorder(node, writer, args.topics, args.all, args.queue_depth)
+        print(f"record: writing {args.output}", flush=True)
+        now = time.monotonic()
+        next_discovery = now + DISCOVERY_PERIOD_S
+        next_flush = now + args.flush_interval
+        next_diag = now + DIAGNOSTICS_PERIOD_S
+        while not stop.requested and rclpy.ok():
+            if rec.drain_all() == 0:
+                # Nothing waiting: let the executor serve the graph (and sleep a little)
+                # instead of spinning on empty queues.
+                executor.spin_once(timeout_sec=IDLE_WAIT_S)
+            now = time.monotonic()
+            if now >= next_discovery:
+                rec.discover()
+                next_discovery = now + DISCOVERY_PERIOD_S
+            if now >= next_flush:
+                writer.flush()
+                next_flush = now + args.flush_interval
+            if now >= next_diag:
+                rec.publish_diagnostics()
+                next_diag = now + DIAGNOSTICS_PERIOD_S
+    finally:
+        import signal
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
+        if rec is not None:
+            rec.drain_all()
+        meta = writer.close()
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown(uninstall_handlers=False)
+    dropped = rec.dropped if rec else 0
+    print(f"record: {meta['message_count']} messages on {len(meta['topics_with_message_count'])}"
+          f" topics, {dropped} dropped, {meta['duration']['nanoseconds'] * 1e-9:.1f} s, "
+          f"in {args.output}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

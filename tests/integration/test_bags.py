@@ -1,0 +1,189 @@
+"""record → bag → independent readers; repair of a killed recorder; inspect over DDS runs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped
+from rclpy.qos import QoSProfile
+
+from ballplate_common import node_common as nc
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bag_messages import LATCHED, QOS, messages
+
+HERE = Path(__file__).resolve().parent
+
+N = 25  # messages per topic
+
+
+def _relative(topic: str) -> str:
+    """Bag topics are absolute; the contract's control topics are relative."""
+    return topic if topic in ("/diagnostics", "/clock") else topic.lstrip("/")
+
+
+def _absolute(topic: str) -> str:
+    return topic if topic.startswith("/") else "/" + topic
+
+
+def _recorder_counts(probe, seen: dict) -> None:
+    def on_diag(m):
+        for s in m.status:
+            if s.name.endswith(": recorder"):
+                seen.update({kv.key: kv.value for kv in s.values})
+
+    probe.node.create_subscription(DiagnosticArray, nc.DIAGNOSTICS, on_diag, 10)
+
+
+def start_recorder(graph, bag: Path, *args: str):
+    return graph.start("ballplate_bringup", "record", params_file=None,
+                       extra=["--", "-o", str(bag), *args])
+
+
+def test_every_contract_type_round_trips_byte_identical(graph, probe, tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import Reader
+
+    first = messages(0)
+    # The probe hears every topic raw, as the recorder does; both are readers in
+    # other processes than the writer, so both get the bytes it put on the wire.
+    received: dict[str, list[bytes]] = {t: [] for t in first}
+    for t, m in first.items():
+        qos = LATCHED if t == "plate/markers" else QoSProfile(
+            depth=1000, reliability=QOS.get(t, QoSProfile(depth=1)).reliability)
+        probe.node.create_subscription(type(m), t, received[t].append, qos, raw=True)
+    seen: dict = {}
+    _recorder_counts(probe, seen)
+    bag = tmp_path / "bag"
+    rec = start_recorder(graph, bag, *first)
+    publisher = subprocess.Popen(
+        [sys.executable, str(HERE / "contract_publisher.py"), str(N), "2", "5"],
+        env=graph.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    expected = {t: N + (1 if t == "plate/markers" else 0) for t in first}
+
+    def all_heard():
+        return all(len(received[t]) >= n for t, n in expected.items())
+
+    def recorded_all():
+        return all(int(seen.get(f"count {_absolute(t)}", 0)) >= n for t, n in expected.items())
+
+    try:
+        probe.spin_until(all_heard, 60.0, "the probe to hear every message")
+        probe.spin_until(recorded_all, 30.0, "the recorder's counts to reach what was sent")
+    except AssertionError as exc:
+        publisher.kill()
+        raise AssertionError(f"{exc}; the recorder reported {seen}; publisher: "
+                             f"{publisher.communicate()[0]}") from None
+    assert publisher.wait(timeout=30) == 0
+    assert graph.stop(rec) == 0
+    assert "Traceback" not in rec.output()
+
+    # rosbags, from metadata.yaml and the MCAP summary.
+    with Reader(bag) as reader:
+        from_rosbags = {t: [] for t in first}
+        for conn, _ts, data in reader.messages():
+            from_rosbags[_relative(conn.topic)].append(bytes(data))
+        meta_counts = {c.topic: c.msgcount for c in reader.connections}
+        duration = reader.duration
+        count = reader.message_count
+    for t, raw in received.items():
+        got = from_rosbags[t]
+        if t == "/diagnostics":  # the recorder's own reports are there too: leave them out
+            raw = [b for b in raw if b"test: probe" in b]
+            got = [b for b in got if b"test: probe" in b]
+        assert len(raw) == expected[t], t
+        assert got == raw, t  # byte-identical, complete, in order
+    assert received["plate/markers"][0] == from_rosbags["plate/markers"][0]  # latched sample
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
+    assert meta["message_count"] == count == sum(len(v) for v in from_rosbags.values())
+    for entry in meta["topics_with_message_count"]:
+        assert entry["message_count"] == meta_counts[entry["topic_metadata"]["name"]]
+        assert entry["topic_metadata"]["type_description_hash"].startswith("RIHS01_")
+    assert meta["files"][0]["message_count"] == meta["message_count"]
+
+    # AnyReader decodes from the definitions embedded in the bag.
+    with AnyReader([bag]) as reader:
+        assert reader.duration == duration
+        decoded = {}
+        for conn, _ts, data in reader.messages():
+            decoded.setdefault(conn.topic, []).append(reader.deserialize(data, conn.msgtype))
+    assert [m.point.x for m in decoded["/ball/position"]] == [0.001 * k for k in range(1, N + 1)]
+    assert [list(m.position) for m in decoded["/servo/command"]][-1] == [0.01 * N, -0.01 * N]
+    assert decoded["/plate/markers"][0].markers[0].id == 0
+
+    # mcap_ros2: profile, encodings, channel metadata, log and publish times.
+    (mcap_file,) = bag.glob("*.mcap")
+    with open(mcap_file, "rb") as f:
+        r = make_reader(f, decoder_factories=[DecoderFactory()])
+        assert r.get_header().profile == "ros2"
+        by_topic: dict[str, list[bytes]] = {}
+        for schema, channel, message, ros_msg in r.iter_decoded_messages():
+            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+            assert {"offered_qos_profiles", "topic_type_hash"} <= set(channel.metadata)
+            by_topic.setdefault(channel.topic, []).append(message.data)
+            if channel.topic == "/ball/position":
+                assert message.publish_time == nc.stamp_to_ns(ros_msg.header.stamp)
+                assert message.log_time > message.publish_time  # wall receive time ≫ 1000 s
+        qos = {c.topic: yaml.safe_load(c.metadata["offered_qos_profiles"])
+               for c in r.get_summary().channels.values()}
+    assert by_topic["/reference"] == received["reference"]
+    assert {_relative(t) for t in by_topic} == set(first)
+    assert qos["/clock"][0]["reliability"] == "best_effort"
+    assert qos["/plate/markers"][0]["durability"] == "transient_local"
+
+
+def test_killed_recorder_is_repaired_keeping_all_but_the_last_second(graph, probe, tmp_path):
+    from rosbags.rosbag2 import Reader
+
+    pub = probe.node.create_publisher(PointStamped, "ball/position", nc.CONTROL_QOS)
+    bag = tmp_path / "bag"
+    rec = start_recorder(graph, bag, "ball/position")
+    probe.spin_until(lambda: pub.get_subscription_count() >= 1, 30.0, "the recorder")
+    sent: list[tuple[int, float]] = []  # (k, wall time of publishing)
+    k, t0 = 0, time.monotonic()
+    while time.monotonic() - t0 < 10.0:  # 50 Hz for 10 s
+        m = messages(k)["ball/position"]
+        pub.publish(m)
+        sent.append((k, time.monotonic()))
+        k += 1
+        probe.spin_for(0.02)
+    rec.kill()  # SIGKILL: no summary, no metadata.yaml
+    t_kill = time.monotonic()
+    graph.processes.remove(rec)
+    assert not (bag / "metadata.yaml").exists()
+    r = subprocess.run([sys.executable, "-m", "ballplate_bringup.bag_inspect", "--repair",
+                        "--json", str(bag)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "kept" in r.stdout
+    with Reader(bag) as reader:
+        ks = [int.from_bytes(data[4:8], "little") - 1000 for _c, _t, data in reader.messages()]
+        assert reader.message_count == len(ks)
+    # Everything older than the flush interval (1 s) plus slack for a loaded machine.
+    old = [k for k, t in sent if t < t_kill - 1.5]
+    assert set(old) <= set(ks), sorted(set(old) - set(ks))[:10]
+    assert ks == sorted(ks) and len(ks) > 0.8 * len(sent) - 100
+
+
+def test_inspect_reads_rosbag2_fixtures_with_their_metadata_counts(tmp_path):
+    fixtures = Path(__file__).resolve().parents[1] / "fixtures" / "rosbag2"
+    for folder in sorted(p for p in fixtures.iterdir() if p.is_dir()):
+        r = subprocess.run([sys.executable, "-m", "ballplate_bringup.bag_inspect", "--json",
+                            str(folder)], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 0, r.stderr
+        facts = json.loads(r.stdout)
+        meta = yaml.safe_load((folder / "metadata.yaml").read_text())
+        meta = meta["rosbag2_bagfile_information"]
+        counts = {t["name"]: t["count"] for t in facts["topics"]}
+        assert facts["message_count"] == meta["message_count"], folder
+        for entry in meta["topics_with_message_count"]:
+            assert counts[entry["topic_metadata"]["name"]] == entry["message_count"], folder

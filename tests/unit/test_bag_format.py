@@ -1,0 +1,165 @@
+"""Bag format pieces without ROS: schema text, QoS YAML, writer ↔ reader, damage."""
+
+from __future__ import annotations
+
+import os
+import struct
+from pathlib import Path
+
+import pytest
+import yaml
+
+from ballplate_bringup import bag_io, bag_schema
+from ballplate_bringup.bag_inspect import joint_positions, point_xy, stamp_ns
+
+ROOT = Path(__file__).resolve().parents[2]
+FIXTURES = ROOT / "tests" / "fixtures" / "rosbag2"
+SEP = "=" * 80 + "\n"
+
+
+def _share(pkg: str) -> Path:
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if (Path(prefix) / "share" / pkg / "msg").is_dir():
+            return Path(prefix) / "share" / pkg
+    pytest.fail(f"{pkg} is not installed on AMENT_PREFIX_PATH (run in `source env.sh`)")
+
+
+def _msg(name: str) -> str:
+    pkg, typ = name.split("/")
+    return (_share(pkg) / "msg" / f"{typ}.msg").read_text()
+
+
+def test_point_stamped_schema_is_rosbag2s_local_definition_text():
+    # rosbag2's LocalMessageDefinitionSource: the root text, then each dependency
+    # once, depth first in sorted name order, each after "\n", 80 '=' and "MSG: ".
+    expected = (
+        _msg("geometry_msgs/PointStamped")
+        + "\n" + SEP + "MSG: geometry_msgs/Point\n" + _msg("geometry_msgs/Point")
+        + "\n" + SEP + "MSG: std_msgs/Header\n" + _msg("std_msgs/Header")
+        + "\n" + SEP + "MSG: builtin_interfaces/Time\n" + _msg("builtin_interfaces/Time")
+    )
+    assert bag_schema.message_definition("geometry_msgs/msg/PointStamped") == expected
+
+
+def test_joint_state_schema_is_rosbag2s_local_definition_text():
+    expected = (
+        _msg("sensor_msgs/JointState")
+        + "\n" + SEP + "MSG: std_msgs/Header\n" + _msg("std_msgs/Header")
+        + "\n" + SEP + "MSG: builtin_interfaces/Time\n" + _msg("builtin_interfaces/Time")
+    )
+    assert bag_schema.message_definition("sensor_msgs/msg/JointState") == expected
+
+
+def test_each_dependency_appears_once():
+    text = bag_schema.message_definition("visualization_msgs/msg/MarkerArray")
+    headers = [line for line in text.splitlines() if line.startswith("MSG: ")]
+    assert len(headers) == len(set(headers))
+    assert "MSG: std_msgs/Header" in headers and "MSG: builtin_interfaces/Time" in headers
+
+
+def test_qos_yaml_reads_back_as_names_and_from_integers():
+    q = bag_schema.Qos(reliability="best_effort", durability="transient_local", depth=3)
+    (back,) = bag_schema.parse_qos_yaml(bag_schema.qos_yaml([q]))
+    assert back == q
+    # Metadata before version 9 stores the rmw enum values.
+    old = yaml.safe_dump([{"history": 1, "depth": 3, "reliability": 2, "durability": 1,
+                           "deadline": {"sec": 0, "nsec": 0}, "liveliness": 1}])
+    (q_old,) = bag_schema.parse_qos_yaml(old)
+    assert (q_old.reliability, q_old.durability, q_old.deadline_ns) == (
+        "best_effort", "transient_local", 0)
+
+
+def _point_cdr(k: int, frame: bytes = b"plate\x00") -> bytes:
+    body = struct.pack("<iII", k, 5 * k, len(frame)) + frame
+    body += bytes(-len(body) % 8)  # align the doubles (relative to the payload start)
+    return b"\x00\x01\x00\x00" + body + struct.pack("<ddd", 0.1 * k, -0.2 * k, 0.0)
+
+
+def _joint_cdr(k: int) -> bytes:
+    body = struct.pack("<iII", k, 0, 1) + b"\x00" + bytes(3)
+    body += struct.pack("<I", 2) + struct.pack("<I", 8) + b"servo_x\x00" \
+        + struct.pack("<I", 8) + b"servo_y\x00" + struct.pack("<I", 2)
+    body += bytes(-len(body) % 8) + struct.pack("<dd", 0.01 * k, -0.01 * k)
+    return b"\x00\x01\x00\x00" + body + struct.pack("<II", 0, 0)
+
+
+def test_cdr_fields_are_read_by_offset():
+    assert stamp_ns(_point_cdr(3)) == 3_000_000_015
+    assert point_xy(_point_cdr(3)) == (0.1 * 3, -0.2 * 3)
+    assert joint_positions(_joint_cdr(4)) == [0.04, -0.04]
+
+
+def _write_bag(path: Path, n: int, **kw) -> bag_io.BagWriter:
+    w = bag_io.BagWriter(path, **kw)
+    i = w.add_topic(bag_io.TopicInfo("/ball/position", "geometry_msgs/msg/PointStamped",
+                                     [bag_schema.Qos()], "RIHS01_x",
+                                     bag_schema.message_definition(
+                                         "geometry_msgs/msg/PointStamped")))
+    for k in range(n):
+        w.write(i, _point_cdr(k), 1_000 + 10_000_000 * k, k * 1_000_000_000 + 5 * k)
+    return w
+
+
+@pytest.mark.parametrize("compression", ["none", "zstd", "lz4"])
+def test_written_bag_reads_back_with_rosbags(tmp_path, compression):
+    from rosbags.rosbag2 import Reader
+
+    bag = tmp_path / "b"
+    _write_bag(bag, 200, compression=compression).close()
+    with Reader(bag) as r:
+        got = [(ts, bytes(d)) for _c, ts, d in r.messages()]
+        assert r.message_count == 200 and r.duration == 199 * 10_000_000 + 1
+    assert got == [(1_000 + 10_000_000 * k, _point_cdr(k)) for k in range(200)]
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["version"] == 9 and meta["message_count"] == 200
+    assert meta["duration"]["nanoseconds"] == 199 * 10_000_000
+
+
+def test_split_by_size_and_duration_gives_numbered_files(tmp_path):
+    from rosbags.rosbag2 import Reader
+
+    _write_bag(tmp_path / "s", 300, max_bytes=4000, chunk_bytes=1000).close()
+    files = sorted(p.name for p in (tmp_path / "s").glob("*.mcap"))
+    assert len(files) > 2 and "s_0.mcap" in files and "s_1.mcap" in files
+    _write_bag(tmp_path / "d", 300, max_duration_ns=1_000_000_000).close()
+    assert len(list((tmp_path / "d").glob("*.mcap"))) == 3  # 3 s of messages, 1 s files
+    for b in ("s", "d"):
+        with Reader(tmp_path / b) as r:
+            assert r.message_count == 300
+            assert [int(stamp_ns(bytes(d))) for _c, _t, d in r.messages()] == [
+                k * 1_000_000_000 + 5 * k for k in range(300)]
+
+
+def test_truncated_file_names_file_and_offset_and_keeps_what_precedes(tmp_path):
+    w = _write_bag(tmp_path / "t", 100, chunk_bytes=500)
+    w.flush()
+    mcap = tmp_path / "t" / "t_0.mcap"
+    size = mcap.stat().st_size
+    w.close()
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:size * 6 // 10])  # cut inside a chunk: as a kill mid-write
+    with pytest.raises(bag_io.BagError) as err:
+        bag_io.read_mcap(mcap)
+    assert str(mcap) in str(err.value) and "at byte" in str(err.value)
+    c = bag_io.read_mcap(mcap, strict=False)
+    assert 0 < len(c.messages) < 100 and c.error
+    kept, notes = bag_io.repair(tmp_path / "t")
+    assert kept == len(c.messages) and any("kept" in n for n in notes)
+    assert bag_io.open_bag(tmp_path / "t").message_count == kept
+
+
+@pytest.mark.parametrize("name", ["talker", "cdr_test", "wbag"])
+def test_rosbag2_fixtures_read_with_their_metadata_counts(name):
+    bag = bag_io.open_bag(FIXTURES / name)
+    meta = bag.metadata
+    assert bag.message_count == meta["message_count"]
+    for entry in meta["topics_with_message_count"]:
+        assert bag.topics[entry["topic_metadata"]["name"]].count == entry["message_count"]
+
+
+def test_bare_mcap_file_reads_without_metadata(tmp_path):
+    bag = bag_io.open_bag(FIXTURES / "talker" / "talker.mcap")
+    assert bag.metadata is None
+    assert {t.name: t.count for t in bag.topics.values() if t.count} == {"/topic": 10,
+                                                                         "/rosout": 10}
+    assert bag.topics["/topic"].offered_qos[0].durability == "volatile"  # from an integer
