@@ -27,24 +27,29 @@ BUILD_INPUTS := $(wildcard src/*/package.xml src/*/setup.py src/*/setup.cfg conf
 SCENARIO ?= circle
 CONTROLLER ?= consecutive
 
-.PHONY: help setup build demo test lint bench clean
+.PHONY: help setup build demo test lint bench clean lock
 
 help:
 	@echo "make demo   - simulated rig tracks the paper's circle; writes runs/<timestamp>/"
 	@echo "make test   - lint + unit + integration tests"
 	@echo "make bench  - benchmarks (results go to docs/benchmarks.md by hand)"
 	@echo "make setup  - venv + colcon build (run automatically by demo/test)"
+	@echo "make lock   - re-pin the transitive dependency set into constraints.txt"
 
 setup: $(VENV_STAMP) $(BUILD_STAMP)
 
-$(VENV_STAMP): requirements.txt $(ROS_REQUIREMENTS)
+# constraints.txt pins the whole transitive set (regenerate it with `make lock`),
+# so a fresh clone installs exactly the versions the suite was run with.
+$(VENV_STAMP): requirements.txt constraints.txt $(ROS_REQUIREMENTS)
 	@echo "setup: creating $(VENV) and installing pinned requirements"
 	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV_FLAGS) $(VENV)
 	@$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check \
-	    $(addprefix -r ,requirements.txt $(ROS_REQUIREMENTS)) 2>&1 \
-	    | grep -v "is ignored: it is neither a file nor a directory" || true
-	@$(VENV)/bin/python -c "import numpy, scipy, yaml, serial, mcap" \
-	    || { echo "setup: the Python dependencies did not install"; exit 1; }
+	    $(addprefix -r ,requirements.txt $(ROS_REQUIREMENTS)) -c constraints.txt \
+	    > $(VENV)/pip.log 2>&1 \
+	    || { cat $(VENV)/pip.log; echo "setup: pip install failed (log above)"; exit 1; }
+	@$(VENV)/bin/python -c "import numpy, scipy, yaml, serial, mcap, rclpy" 2>$(VENV)/import.log \
+	    || { cat $(VENV)/import.log; \
+	         echo "setup: the Python dependencies or rclpy do not import (above)"; exit 1; }
 	@touch $@
 
 # --symlink-install: edits to the Python sources take effect without a rebuild;
@@ -71,6 +76,12 @@ test: setup
 
 bench: setup
 	@$(ENV) && for b in bench/bench_*.py; do echo "== $$b"; python $$b; done
+
+# Re-pin the transitive set after changing requirements*.txt (wheel install only).
+lock: $(VENV_STAMP)
+	@$(VENV)/bin/python -m pip freeze --exclude-editable --disable-pip-version-check \
+	    | grep -v "^-e " > constraints.txt
+	@echo "lock: constraints.txt pins $$(wc -l < constraints.txt) packages"
 
 clean:
 	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log runs

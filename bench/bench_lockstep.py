@@ -1,4 +1,4 @@
-"""Lockstep speed-up of the whole multi-process graph (DESIGN §9, runtime).
+"""Lockstep speed-up of the whole multi-process graph (docs/benchmarks.md, runtime).
 
 Run: ``python bench/bench_lockstep.py [--runs N]`` in a shell where ``env.sh`` is
 sourced (``make bench`` does it).  Starts ``make demo``'s runner N times (30 s of sim

@@ -1,4 +1,4 @@
-"""Tracking metrics per scenario and controller (DESIGN §9), on the simulated rig.
+"""Tracking metrics per scenario and controller (docs/benchmarks.md), on the simulated rig.
 
 Run: ``python bench/bench_scenarios.py``.  Uses the ROS-free lockstep loop
 (``ballplate_bringup.closed_loop``), which reproduces a ``make demo`` run bit for bit,

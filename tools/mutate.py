@@ -59,8 +59,8 @@ MUTANTS = [
      ["tests/integration/test_controller_node.py::"
       "test_gains_set_for_an_inactive_law_apply_when_it_takes_over"]),
     ("the observer's sign is flipped", CONTROL + "compensator.py",
-     "return co.k_e * e + sum(k * x for k, x in zip(co.k, self._xi, strict=True))",
-     "return co.k_e * e - sum(k * x for k, x in zip(co.k, self._xi, strict=True))",
+     "xi[0] = co.phi[0][0] * x1 + co.gam[0] * e",
+     "xi[0] = co.phi[0][0] * x1 - co.gam[0] * e",
      [NODE_LAYER + "test_controller_answers_with_the_paper_law_and_repeats_a_re_offered_answer"]),
     ("a stamp going back is not a restart", CONTROL + "controller_node.py",
      "        if t_ns < self._last_answered_ns:\n            self._restart(t_ns)\n", "",

@@ -126,7 +126,9 @@ def test_switch_to_figure8_is_bumpless(graph, probe):
     clock.tick(40)
     result = clock.set("trajectory", "figure8")
     assert result.successful, result.reason
-    clock.tick(300)
+    # The cross-fade is sized to the largest separation of the two running paths
+    # (about 9 s here); 14 s of ticks see it end.
+    clock.tick(700)
     # Peak speed of the new path: A·ω·√2 for the lemniscate x = A sin ωτ, y = A/2 sin 2ωτ.
     bound = 0.06 * OMEGA * math.sqrt(2.0) * (H_NS * 1e-9) * 1.5
     points = [clock.samples[t] for t in clock.order]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import os
 import signal
 import subprocess
@@ -103,7 +104,7 @@ class Watch:
 
 
 def _start_graph(graph, controller: bool = True):
-    graph.start("ballplate_sim", "plant", params={"lockstep_command_timeout_s": 0.1})
+    graph.start("ballplate_sim", "plant")
     graph.start("ballplate_control", "reference", params={"use_sim_time": True})
     if controller:
         return graph.start("ballplate_control", "controller", params={"use_sim_time": True})
@@ -134,14 +135,25 @@ def test_killed_controller_makes_the_plant_hold_and_a_restart_resumes(graph, pro
 
 
 def test_reset_service_puts_the_ball_back(graph, probe):
-    _start_graph(graph)
+    meas: list[tuple[int, float, float]] = []
+    probe.node.create_subscription(PointStamped, "ball/position", lambda m: meas.append(
+        (nc.stamp_to_ns(m.header.stamp), m.point.x, m.point.y)), nc.CONTROL_QOS)
     w = Watch(probe)
-    probe.spin_until(lambda: w.clock_ns > 1_000_000_000, 60.0, "1 s of sim time")
+    _start_graph(graph)
+    # On the circle: about 60 mm from the centre, where ~/reset puts the ball.
+    probe.spin_until(lambda: w.clock_ns > 3_000_000_000 and meas
+                     and math.hypot(meas[-1][1], meas[-1][2]) > 0.04, 60.0, "the circle")
     client = probe.node.create_client(Trigger, "plant/reset")
     reply = probe.call(client, Trigger.Request())
-    assert reply.success and "reset" in reply.message
-    t = w.clock_ns
-    probe.spin_until(lambda: w.clock_ns > t + 500_000_000, 30.0, "the loop to go on")
+    assert reply.success and "(0.000, 0.000)" in reply.message
+    # "… at t = 21.620 s": the step the reset happened in; the measurement two steps
+    # on was certainly taken after it.
+    t_reset = round(float(reply.message.rsplit("t = ", 1)[1].split()[0]) * 1e9) + 40_000_000
+    probe.spin_until(lambda: meas[-1][0] >= t_reset, 30.0, "a measurement after the reset")
+    after = next(m for m in meas if m[0] >= t_reset)
+    assert math.hypot(after[1], after[2]) < 0.01, after  # the ball really is back
+    probe.spin_until(lambda: w.clock_ns > t_reset + 500_000_000, 30.0, "the loop to go on")
+    assert math.hypot(meas[-1][1], meas[-1][2]) > 0.03  # and back towards the circle
 
 
 def test_realtime_mode_ticks_on_the_wall_clock(graph, probe):
@@ -185,30 +197,26 @@ def test_ctrl_c_stops_the_demo_cleanly_and_keeps_what_was_recorded(graph, tmp_pa
 
 def test_lost_ball_levels_the_plate(graph, probe):
     """With the wrong sign the loop throws the ball off; the controller then levels."""
+    state: dict = {"contact": None, "servo": None}
+
+    def on_state(m):
+        state["servo"] = tuple(m.position)
+
+    def on_diag(m):
+        for s in m.status:
+            values = {kv.key: kv.value for kv in s.values}
+            if "contact" in values:  # the plant's report
+                state["contact"] = values["contact"] == "True"
+
+    n = probe.node
+    n.create_subscription(JointState, "servo/state", on_state, nc.CONTROL_QOS)
+    n.create_subscription(DiagnosticArray, "/diagnostics", on_diag, nc.DIAGNOSTICS_QOS)
+    # The probe listens before the plant starts, so it sees the loop from t_0 on.
     graph.start("ballplate_sim", "plant")
     graph.start("ballplate_control", "reference", params={"use_sim_time": True})
     graph.start("ballplate_control", "controller",
                 params={"use_sim_time": True, "direction": [1, 1]})
-    state: dict = {"meas": 0, "servo": None, "t": 0}
-
-    def on_meas(_m):
-        state["meas"] += 1
-
-    def on_state(m):
-        state["servo"] = tuple(m.position)
-        state["t"] = nc.stamp_to_ns(m.header.stamp)
-
-    n = probe.node
-    n.create_subscription(PointStamped, "ball/position", on_meas, nc.CONTROL_QOS)
-    n.create_subscription(JointState, "servo/state", on_state, nc.CONTROL_QOS)
-    probe.spin_until(lambda: state["meas"] > 5, 60.0, "the loop to start")
-    # Every 0.3 s wall: no new measurement since the last look means no contact.
-    count, deadline = state["meas"], time.monotonic() + 60.0
-    while True:
-        probe.spin_for(0.3)
-        off_plate = state["meas"] == count
-        count = state["meas"]
-        servo = state["servo"]
-        if off_plate and servo is not None and max(abs(servo[0]), abs(servo[1])) < 0.01:
-            break  # the ball is gone and the servos hold the plate level
-        assert time.monotonic() < deadline, f"plate not levelled: {state}"
+    probe.spin_until(lambda: state["contact"] is False, 60.0, "the ball to fall off")
+    probe.spin_until(lambda: state["servo"] is not None
+                     and max(abs(state["servo"][0]), abs(state["servo"][1])) < 0.01, 30.0,
+                     f"the plate to be levelled: {state}")

@@ -13,11 +13,13 @@ from rcl_interfaces.srv import DescribeParameters
 EXECUTABLES = {"ballplate_control": ("reference", "controller"), "ballplate_sim": ("plant",)}
 
 
-def test_colcon_lists_four_ament_python_packages():
+def test_colcon_lists_every_package_as_ament_python():
     out = subprocess.run(["colcon", "list"], cwd=ROOT / "ros2_ws", capture_output=True,
                          text=True, check=True).stdout
     rows = sorted(line.split()[0] for line in out.splitlines() if "(ros.ament_python)" in line)
-    assert rows == ["ballplate_bringup", "ballplate_control", "ballplate_driver", "ballplate_sim"]
+    packages = sorted(p.name for p in (ROOT / "src").iterdir() if (p / "package.xml").exists())
+    assert len(packages) >= 5 and "ballplate_common" in packages
+    assert rows == packages
     for pkg, exes in EXECUTABLES.items():
         for exe in exes:
             path = INSTALL / pkg / "lib" / pkg / exe

@@ -1,4 +1,4 @@
-"""Consecutive compensator (DESIGN §4, paper §II): observer, law, limits, lost ball,
+"""Consecutive compensator (paper §II): observer, law, limits, lost ball,
 bumpless switching, parameter validation — checked on what the ball would do."""
 
 from __future__ import annotations

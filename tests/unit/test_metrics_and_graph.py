@@ -84,3 +84,20 @@ def test_parameter_file_values_reach_the_validated_config(tmp_path):
     values["consecutive.x.d"] = [1.0, -0.2]
     with pytest.raises(ValueError, match=r"consecutive\.x: .*D\(λ\)"):
         build_config(values)
+
+
+def test_params_file_reader_refuses_what_the_node_refuses(tmp_path):
+    """`kappa: 30` crashes nothing: the node exits 2 on it, and so the offline reader
+    must refuse it too, or the ROS-free loop would run a file the graph cannot."""
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**/controller:\n  ros__parameters:\n    consecutive:\n"
+                   "      x:\n        kappa: 30\n")
+    with pytest.raises(ValueError, match=r"consecutive\.x\.kappa = 30 is of type integer"):
+        values_from_file(SPECS, bad, "controller")
+    bad.write_text("controller:\n  ros__parameters:\n    algorithm: bogus\n")
+    with pytest.raises(ValueError, match="algorithm"):
+        values_from_file(SPECS, bad, "controller")
+    good = tmp_path / "good.yaml"
+    good.write_text("controller:\n  ros__parameters:\n    consecutive:\n"
+                    "      x:\n        kappa: 30.0\n")
+    assert values_from_file(SPECS, good, "controller")["consecutive.x.kappa"] == 30.0

@@ -1,4 +1,4 @@
-"""Tracking metrics of a run (DESIGN §9), from time series; pure numpy, no ROS.
+"""Tracking metrics of a run (docs/benchmarks.md), from time series; pure numpy, no ROS.
 
 The same functions serve the demo, the benchmarks and the tests.  Errors are
 e = y − y_m with the reference interpolated at each measurement stamp (in lockstep
@@ -58,7 +58,7 @@ def settling_time(t: np.ndarray, err_norm: np.ndarray, band: float) -> float | N
 
 
 def compute(series: RunSeries, transient_s: float = 5.0, settle_band_m: float = 0.005) -> Metrics:
-    """Metrics after the transient T (DESIGN §9); raises ValueError without data."""
+    """Metrics after the transient T (docs/benchmarks.md); raises ValueError without data."""
     if series.t_meas.size == 0 or series.t_ref.size == 0:
         raise ValueError("no measurements or no reference samples were recorded")
     e = series.errors()

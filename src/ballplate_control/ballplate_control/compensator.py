@@ -3,7 +3,7 @@
 Decentralised (4): one independent compensator per plate axis i ∈ {x, y}; the MIMO
 wrapper :class:`ConsecutiveCompensator` only pairs two :class:`AxisCompensator`.
 
-Signals of one axis (DESIGN.md §4)
+Signals of one axis (docs/tuning.md)
 
 =========  =============================================  =====  ==========================
 symbol     meaning                                        unit   range / note
