@@ -107,7 +107,9 @@ def test_every_contract_type_round_trips_byte_identical(graph, probe, tmp_path):
     assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
     assert meta["message_count"] == count == sum(len(v) for v in from_rosbags.values())
     for entry in meta["topics_with_message_count"]:
-        assert entry["message_count"] == meta_counts[entry["topic_metadata"]["name"]]
+        name = entry["topic_metadata"]["name"]
+        # True counts: what the files hold, not only what the metadata claims.
+        assert entry["message_count"] == meta_counts[name] == len(from_rosbags[_relative(name)])
         assert entry["topic_metadata"]["type_description_hash"].startswith("RIHS01_")
     assert meta["files"][0]["message_count"] == meta["message_count"]
 
@@ -187,3 +189,24 @@ def test_inspect_reads_rosbag2_fixtures_with_their_metadata_counts(tmp_path):
         assert facts["message_count"] == meta["message_count"], folder
         for entry in meta["topics_with_message_count"]:
             assert counts[entry["topic_metadata"]["name"]] == entry["message_count"], folder
+
+
+def test_demo_report_comes_from_its_bag_and_inspect_gives_it_again(graph, tmp_path):
+    from test_sim_graph import run_demo
+
+    report, folder = run_demo(tmp_path, graph.domain_id, "--duration", "8", "--transient", "1")
+    bag = folder / "bag"
+    assert report["source"] == f"inspect of {bag}"
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    names = {t["topic_metadata"]["name"] for t in meta["topics_with_message_count"]}
+    assert {"/ball/position", "/reference", "/reference/accel", "/servo/command", "/servo/state",
+            "/controller/error", "/diagnostics", "/plate/markers", "/clock"} <= names
+    r = subprocess.run([sys.executable, "-m", "ballplate_bringup.bag_inspect", "--json",
+                        "--transient", "1", "--plot", str(tmp_path / "again.png"), str(bag)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    again = json.loads(r.stdout)["metrics"]
+    for key in ("rms_error_mm", "max_error_mm", "rms_error_mm_x", "rms_error_mm_y",
+                "saturation_share", "lost_contact_s", "samples"):
+        assert again[key] == report[key], key  # the same figures to the last digit
+    assert (tmp_path / "again.png").stat().st_size > 10_000

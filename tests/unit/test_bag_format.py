@@ -50,6 +50,14 @@ def test_joint_state_schema_is_rosbag2s_local_definition_text():
     assert bag_schema.message_definition("sensor_msgs/msg/JointState") == expected
 
 
+def test_dependencies_are_field_types_in_sorted_order_with_the_package_context():
+    text = ("# std_msgs/Ignored comment\nzeta_msgs/Z z\nstd_msgs/Header header\n"
+            "float64 x\nPoint[3] corners\nalpha_msgs/A[] a\nuint8 OK=0\n"
+            "beta_msgs/B<=5 bounded\n  mid_msgs/M m  # indented\nBar b\n")
+    assert bag_schema.dependencies(text, "pkg") == [
+        "alpha_msgs/A", "mid_msgs/M", "pkg/Bar", "pkg/Point", "std_msgs/Header", "zeta_msgs/Z"]
+
+
 def test_each_dependency_appears_once():
     text = bag_schema.message_definition("visualization_msgs/msg/MarkerArray")
     headers = [line for line in text.splitlines() if line.startswith("MSG: ")]

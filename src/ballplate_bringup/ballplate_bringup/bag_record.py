@@ -143,7 +143,8 @@ class Recorder:
             return
         index = self.writer.add_topic(TopicInfo(
             name, type_name, [qos_of(o.qos_profile) for o in offers],
-            (offers[0].topic_type_hash if offers else "") or type_hash(type_name), definition))
+            type_hash(type_name) or (str(offers[0].topic_type_hash) if offers else ""),
+            definition))
         t = _Topic(name, type_name, index, type_name in STAMPED_TYPES)
         self.topics[name] = t
         self._adapt(t, offers)
@@ -229,7 +230,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("topics", nargs="*", help="topics to record (relative names allowed)")
     p.add_argument("-a", "--all", action="store_true",
-                   help="every topic, including those that appear later")
+                   help="every topic, including those that appear later (with topics "
+                        "given too, those are subscribed at once)")
     p.add_argument("-o", "--output", type=Path,
                    help="bag directory to create (default rosbag2_<date>-<time>)")
     p.add_argument("--compression", choices=COMPRESSIONS, default="none",

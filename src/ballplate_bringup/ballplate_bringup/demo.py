@@ -3,8 +3,9 @@
 Starts the graph of ``config/sim_graph.yaml`` (plant in lockstep, reference,
 controller) as separate processes exactly as ``ros2 run`` would, runs it for
 ``--duration`` seconds of simulated time with progress on the terminal, then writes
-``runs/<timestamp>/`` with ``report.json``, ``plot.png``, ``series.npz`` (every
-sample) and each node's log.
+``runs/<timestamp>/`` with ``bag/`` (every topic of the graph, recorded by the
+``record`` executable), ``report.json`` and ``plot.png`` (both from ``inspect`` of
+that bag), ``series.npz`` (the samples the metrics use) and each node's log.
 """
 
 from __future__ import annotations
@@ -22,9 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ballplate_bringup import metrics as metrics_mod
+from ballplate_bringup import bag_inspect
+from ballplate_bringup.bag_io import BagError, open_bag, write_metadata
+from ballplate_bringup.bag_record import CONTRACT_TYPES
 from ballplate_bringup.closed_loop import LoopSetup
-from ballplate_bringup.graph import GraphSpec, Processes, command, load_graph
+from ballplate_bringup.graph import GraphSpec, Processes, command, find_executable, load_graph
 from ballplate_bringup.plots import plot_run
 from ballplate_common import params as params_mod
 from ballplate_control.algorithms import ALGORITHMS, build_config
@@ -33,7 +36,7 @@ from ballplate_control.algorithms import SPECS as CONTROLLER_SPECS
 ROOT = Path(__file__).resolve().parents[3]
 DEFAULT_GRAPH = ROOT / "config" / "sim_graph.yaml"
 
-#: Scenario → reference-node parameter overrides (DESIGN §9 scenarios).
+#: Scenario → reference-node parameter overrides (the scenarios of docs/benchmarks.md).
 SCENARIOS: dict[str, dict] = {
     "circle": {"trajectory": "circle"},
     "figure8": {"trajectory": "figure8"},
@@ -45,24 +48,16 @@ CONTROLLERS = tuple(ALGORITHMS)
 STALL_TIMEOUT_S = 15.0  # no sim-time progress this long (wall) → abort, never hang
 
 
-def cdr_stamp_ns(data: bytes) -> int:
-    """header.stamp of a serialized message that starts with a std_msgs/Header."""
-    # 4-byte encapsulation header, then int32 sec and uint32 nanosec.
-    sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
-    return sec * 1_000_000_000 + nanosec
-
-
-class _Collector:
-    """The runner's own node: records what the graph publishes, in memory."""
+class _Progress:
+    """The runner's own node: follows /clock for progress; the bag holds the data."""
 
     def __init__(self, domain_id: int):
         import rclpy
-        from geometry_msgs.msg import PointStamped
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.signals import SignalHandlerOptions
-        from sensor_msgs.msg import JointState
+        from rosgraph_msgs.msg import Clock
 
         from ballplate_common import node_common as nc
 
@@ -72,60 +67,39 @@ class _Collector:
         # rclpy must not shut its context down underneath it.
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        self.node = Node("demo_recorder", context=self.context)
-        # Raw CDR is stored as it arrives and decoded after the run: the recorder
-        # then costs the loop (which shares these 2 cores) as little as possible.
-        self.raw: dict[str, list[bytes]] = {"meas": [], "ref": [], "cmd": []}
+        self.node = Node("demo_progress", context=self.context)
         self.clock_ns = 0
         self.first_clock_wall: float | None = None
         self.last_clock_wall: float | None = None
-        self._types = {"meas": PointStamped, "ref": PointStamped, "cmd": JointState}
 
-        def on_measurement(data: bytes):
-            # Progress follows the measurement stamps (t_k in lockstep).
+        def on_clock(data: bytes):
             now = time.monotonic()
             if self.first_clock_wall is None:
                 self.first_clock_wall = now
             self.last_clock_wall = now
-            self.raw["meas"].append(data)
-            self.clock_ns = max(self.clock_ns, cdr_stamp_ns(data))
+            # builtin_interfaces/Time right after the 4-byte CDR header.
+            sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+            self.clock_ns = max(self.clock_ns, sec * 1_000_000_000 + nanosec)
 
-        n = self.node
-        n.create_subscription(PointStamped, nc.BALL_POSITION, on_measurement, nc.RECORDER_QOS,
-                              raw=True)
-        n.create_subscription(PointStamped, nc.REFERENCE, self.raw["ref"].append,
-                              nc.RECORDER_QOS, raw=True)
-        n.create_subscription(JointState, nc.SERVO_COMMAND, self.raw["cmd"].append,
-                              nc.RECORDER_QOS, raw=True)
+        self.node.create_subscription(Clock, nc.CLOCK, on_clock, nc.RECORDER_QOS, raw=True)
         self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(n)
+        self.executor.add_node(self.node)
 
-    def wait_for_publishers(self, topics, procs: Processes, stop, timeout_s: float = 30.0):
+    def wait_for(self, ready, procs: Processes, stop, what: str, timeout_s: float = 30.0):
         end = time.monotonic() + timeout_s
-        while not all(self.node.count_publishers(t) > 0 for t in topics):
+        while not ready():
             if stop.requested:
                 raise KeyboardInterrupt
             if procs.dead():
                 return  # reported by the main loop
             if time.monotonic() > end:
-                raise ValueError(f"no publisher on {', '.join(topics)} after {timeout_s} s")
+                raise ValueError(f"{what} after {timeout_s} s")
             self.spin_once(0.05)
 
-    def decoded(self, kind: str) -> list[tuple[int, float, float]]:
-        """(stamp ns, x, y) rows of one stream; servo commands give (θx, θy)."""
-        from rclpy.serialization import deserialize_message
-
-        from ballplate_common import node_common as nc
-
-        rows = []
-        for data in self.raw[kind]:
-            m = deserialize_message(data, self._types[kind])
-            if kind == "cmd":
-                if len(m.position) >= 2:
-                    rows.append((nc.stamp_to_ns(m.header.stamp), m.position[0], m.position[1]))
-            else:
-                rows.append((nc.stamp_to_ns(m.header.stamp), m.point.x, m.point.y))
-        return rows
+    def subscribed(self, node_name: str, topics) -> bool:
+        """Whether ``node_name`` subscribes to every topic (as this node sees the graph)."""
+        return all(any(i.node_name == node_name
+                       for i in self.node.get_subscriptions_info_by_topic(t)) for t in topics)
 
     def spin_once(self, timeout: float) -> None:
         self.executor.spin_once(timeout_sec=timeout)
@@ -134,23 +108,6 @@ class _Collector:
         self.executor.shutdown()
         self.node.destroy_node()
         self._rclpy.try_shutdown(context=self.context)
-
-
-def _series(rec: _Collector, h: float, duration: float, u_limit: float) -> metrics_mod.RunSeries:
-    end_ns = round(duration * 1e9)
-
-    def arr(rows):
-        # Only what lies inside the run: the graph goes on a little while it stops.
-        rows = sorted({r for r in rows if r[0] <= end_ns})
-        if not rows:
-            return np.zeros(0), np.zeros((0, 2))
-        a = np.array(rows, dtype=float)
-        return a[:, 0] * 1e-9, a[:, 1:3]
-
-    tm, y = arr(rec.decoded("meas"))
-    tr, ym = arr(rec.decoded("ref"))
-    tc, u = arr(rec.decoded("cmd"))
-    return metrics_mod.RunSeries(tm, y, tr, ym, tc, u, h, duration, u_limit)
 
 
 def _progress(sim_s: float, total: float, speed: float, tty: bool) -> None:
@@ -168,7 +125,7 @@ def scenario_overrides(scenario: str, controller: str, seed: int) -> dict[str, d
     return {
         "reference": SCENARIOS[scenario],
         "controller": {"algorithm": controller},
-        # Controller + the runner's recorder must both hear t_0.
+        # Controller + the recorder must both hear t_0.
         "plant": {"seed": seed, "lockstep_subscribers": 2},
     }
 
@@ -227,11 +184,14 @@ def run(args: argparse.Namespace) -> int:
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"ballplate demo: {args.scenario} with the {args.controller} controller, "
           f"{args.duration:.0f} s of sim time (ROS_DOMAIN_ID={domain})")
-    rec = _Collector(domain)
+    rec = _Progress(domain)
     from ballplate_common.node_common import StopRequest
 
     stop = StopRequest()  # Ctrl-C / SIGTERM, checked between callbacks
     procs = Processes()
+    recorder = Processes()  # stopped after the graph, so it hears the last samples
+    bag_dir = out / "bag"
+    title = f"{args.scenario} — {args.controller} controller (simulated rig)"
     logs = []
     t_wall0 = time.monotonic()
     interrupted = False
@@ -243,18 +203,33 @@ def run(args: argparse.Namespace) -> int:
             argv = command(spec, params_file, overrides.get(spec.executable))
             procs.start(spec.executable, argv, env, log)
 
-        # The clock owner starts last, once this recorder hears the other nodes:
-        # discovery can take seconds, and what it missed before t_0 would be lost.
+        # The recorder first; it subscribes to every topic of the contract at once.
+        # The loop's nodes come first on these 2 cores: the recorder only has to
+        # keep up on average (its queues are deep), so it runs at the lowest priority.
+        log = open(out / "logs" / "record.log", "wb")
+        logs.append(log)
+        recorder.start("record", ["nice", "-n", "19", str(find_executable(
+            "ballplate_bringup", "record")), *CONTRACT_TYPES, "--all", "-o", str(bag_dir),
+            "--custom-data",
+            f"{bag_inspect.KEY_H}={h!r}", f"{bag_inspect.KEY_U_LIMIT}={u_limit!r}",
+            f"{bag_inspect.KEY_TITLE}={title}", "--ros-args", "-r", "__node:=demo_recorder"],
+            env, log)
+        # The clock owner starts last, once the recorder is subscribed and the other
+        # nodes are up: discovery can take seconds, and what the bag missed before
+        # t_0 would be lost.
         plants = [n for n in graph.nodes if n.executable == "plant"]
         for spec in graph.nodes:
             if spec not in plants:
                 start(spec)
-        rec.wait_for_publishers(("reference", "servo/command"), procs, stop)
+        both = Processes()
+        both.procs = procs.procs + recorder.procs
+        rec.wait_for(lambda: rec.subscribed("demo_recorder", (
+            "/ball/position", "/reference", "/servo/command", "/clock")) and all(
+            rec.node.count_publishers(t) > 0 for t in ("reference", "servo/command")),
+            both, stop, "the recorder and the controller were not up")
         for spec in plants:
             start(spec)
-        # The loop's nodes come first on these 2 cores; this recorder only has to
-        # keep up on average (its queue is deep), so it yields to them.
-        os.nice(19)
+        os.nice(19)  # this runner only shows progress
         tty = sys.stdout.isatty()
         last_print, last_progress_ns, last_progress_wall = 0.0, -1, time.monotonic()
         total_ns = int(args.duration * 1e9)
@@ -268,7 +243,7 @@ def run(args: argparse.Namespace) -> int:
             elif now - last_progress_wall > STALL_TIMEOUT_S:
                 failure = f"simulated time stopped at {rec.clock_ns * 1e-9:.2f} s"
                 break
-            dead = procs.dead()
+            dead = procs.dead() + recorder.dead()
             if dead:
                 failure = ", ".join(f"{n} exited with code {c}" for n, c in dead)
                 break
@@ -276,7 +251,7 @@ def run(args: argparse.Namespace) -> int:
                 elapsed = max(now - rec.first_clock_wall, 1e-9)
                 _progress(rec.clock_ns * 1e-9, args.duration, rec.clock_ns * 1e-9 / elapsed, tty)
                 last_print = now
-        # Collect what is still in flight for the last sample.
+        # Let the recorder take what is still in flight for the last sample.
         end = time.monotonic() + 0.3
         while time.monotonic() < end and not stop.requested:
             rec.spin_once(0.02)
@@ -285,6 +260,7 @@ def run(args: argparse.Namespace) -> int:
         print("\ninterrupted: stopping the graph and saving what was recorded")
     finally:
         codes = procs.stop()
+        codes.update(recorder.stop(timeout_s=30.0))  # it finalises the bag
         for log in logs:
             log.close()
     wall = time.monotonic() - t_wall0
@@ -299,19 +275,21 @@ def run(args: argparse.Namespace) -> int:
         for name, _code in procs.dead():
             tail = (out / "logs" / f"{name}.log").read_text(errors="replace")[-2000:]
             print(f"----- {name}.log (end)\n{tail}", file=sys.stderr)
-    series = _series(rec, h, min(sim_s, args.duration), u_limit)
     rec.close()
-    # The raw series first, so nothing the run saw is lost whatever follows.
-    np.savez(out / "series.npz", t_meas=series.t_meas, y=series.y, t_ref=series.t_ref,
-             y_m=series.y_m, t_cmd=series.t_cmd, u=series.u)
+    duration = min(sim_s, args.duration)
+    m, series, no_metrics = None, None, None
     try:
-        m = metrics_mod.compute(series, transient_s=args.transient)
-    except ValueError as exc:
-        m, no_metrics = None, str(exc)
+        bag = _finish_bag(bag_dir, duration)
+        _facts, series, m, no_metrics = bag_inspect.report(bag, args.transient)
+    except (BagError, OSError) as exc:
+        no_metrics = f"the bag could not be read: {exc}"
+    if series is not None:
+        np.savez(out / "series.npz", t_meas=series.t_meas, y=series.y, t_ref=series.t_ref,
+                 y_m=series.y_m, t_cmd=series.t_cmd, u=series.u)
     report = {
         "scenario": args.scenario,
         "controller": args.controller,
-        "duration_s": round(min(sim_s, args.duration), 6),
+        "duration_s": round(duration, 6),
         "transient_s": args.transient,
         **(m.as_dict() if m else {"metrics": None, "no_metrics_because": no_metrics}),
         "sim_speedup": speedup,
@@ -321,19 +299,30 @@ def run(args: argparse.Namespace) -> int:
         "interrupted": interrupted,
         "failure": failure,
         "exit_codes": codes,
-        "source": "live subscription in the runner",
+        "source": f"inspect of {bag_dir}",
     }
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     if m is None:
-        print(f"no metrics: {no_metrics}; the recorded series is in {out}", file=sys.stderr)
+        print(f"no metrics: {no_metrics}; what was recorded is in {out}", file=sys.stderr)
         return 130 if interrupted else 1
-    plot_run(series, m, f"{args.scenario} — {args.controller} controller (simulated rig)",
-             out / "plot.png")
+    plot_run(series, m, title, out / "plot.png")
     _summary(report, out)
     bad_exit = {n: c for n, c in codes.items() if c not in (0, None) or c is None}
     if bad_exit and not failure:
         print(f"warning: node exit codes {bad_exit}", file=sys.stderr)
     return 1 if failure else (130 if interrupted else 0)
+
+
+def _finish_bag(bag_dir: Path, duration_s: float):
+    """Store the run's length in the bag, so ``inspect`` alone gives this report."""
+    meta_path = bag_dir / "metadata.yaml"
+    import yaml
+
+    doc = yaml.safe_load(meta_path.read_text())
+    info = doc["rosbag2_bagfile_information"]
+    info.setdefault("custom_data", {})[bag_inspect.KEY_DURATION] = repr(duration_s)
+    write_metadata(bag_dir, info)
+    return open_bag(bag_dir)
 
 
 def _summary(r: dict, out: Path) -> None:
