@@ -59,3 +59,38 @@ def test_parameters_have_descriptors_with_ranges(graph, probe):
     assert d["consecutive.y.rho"].integer_range[0].to_value == 4
     assert "consecutive" in d["algorithm"].additional_constraints
     assert d["direction"].type == ParameterType.PARAMETER_INTEGER_ARRAY
+
+
+def test_launch_file_arguments_and_graph_parameters_are_real():
+    """launch and launch_ros are not installable from PyPI, so sim.launch.py cannot be
+    run here; what it reads is checked instead: every launch argument overrides a
+    parameter its node declares, with a valid default, and the graph description's
+    parameters pass each node's own validation on top of config/ballplate.yaml."""
+    import ast
+
+    from ballplate_bringup.graph import load_graph
+    from ballplate_common.params import values_from_file
+    from ballplate_control import algorithms, reference_node
+    from ballplate_sim import plant_node
+
+    specs = {"controller": algorithms.SPECS, "reference": reference_node.SPECS,
+             "plant": plant_node.SPECS}
+    build = {"controller": algorithms.build_config, "reference": reference_node.build_config,
+             "plant": lambda v: plant_node.build_live_settings(v, (0.152, 0.114))}
+    share = INSTALL / "ballplate_bringup" / "share" / "ballplate_bringup"
+    tree = ast.parse((share / "launch" / "sim.launch.py").read_text())
+    (arguments,) = [ast.literal_eval(node.value) for node in ast.walk(tree)
+                    if isinstance(node, ast.Assign)
+                    and [getattr(t, "id", None) for t in node.targets] == ["ARGUMENTS"]]
+    graph = load_graph(share / "config" / "sim_graph.yaml")
+    assert {n.executable for n in graph.nodes} == set(specs)
+    for node in graph.nodes:
+        overrides = {k: v for k, v in node.parameters.items() if k != "use_sim_time"}
+        values = values_from_file(specs[node.executable], graph.params_file,
+                                  node.executable, overrides)
+        build[node.executable](values)
+        for exe, name, default in arguments.values():
+            if exe == node.executable:
+                assert name in values, (exe, name)
+                build[exe](values_from_file(specs[exe], graph.params_file, exe,
+                                            {**overrides, name: default}))
