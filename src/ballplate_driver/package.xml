@@ -3,13 +3,12 @@
 <package format="3">
   <name>ballplate_driver</name>
   <version>0.1.0</version>
-  <description>Serial driver for the ball-and-plate Arduino bridge (touch screen and servos), device emulator and calibration.</description>
+  <description>Serial protocol codec, hardware driver node and touch-screen calibration for the ball-and-plate Arduino bridge (touch screen and servos).</description>
   <maintainer email="maintainers@ballplate.dev">ballplate maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ballplate_common</exec_depend>
-  <exec_depend>ballplate_sim</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

@@ -19,6 +19,8 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "driver = ballplate_driver.driver_node:main",
+            "calibrate = ballplate_driver.calibrate:main",
         ],
     },
 )

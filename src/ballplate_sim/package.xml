@@ -3,12 +3,13 @@
 <package format="3">
   <name>ballplate_sim</name>
   <version>0.1.0</version>
-  <description>Simulated ball-and-plate plant (nonlinear rolling ball, linkage, servos, resistive touch screen) and its ROS node.</description>
+  <description>Simulated ball-and-plate plant (nonlinear rolling ball, linkage, servos, resistive touch screen), its ROS node, and a serial device emulator on a pseudo-terminal.</description>
   <maintainer email="maintainers@ballplate.dev">ballplate maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ballplate_common</exec_depend>
+  <exec_depend>ballplate_driver</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

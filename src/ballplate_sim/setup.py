@@ -20,6 +20,7 @@ setup(
     entry_points={
         "console_scripts": [
             "plant = ballplate_sim.plant_node:main",
+            "emulator = ballplate_sim.emulator:main",
         ],
     },
 )

@@ -331,6 +331,11 @@ class Deframer:
                 continue
             self.stats.frames += 1
 
+    def discard_partial(self) -> None:
+        """Forget a half-received frame (the link was reopened); counters stay."""
+        self._buf.clear()
+        self._overrun = False
+
     def _append(self, data: bytes) -> None:
         if self._overrun or not data:
             return

@@ -1,0 +1,461 @@
+"""``emulator``: a virtual Arduino bridge on a pseudo-terminal, backed by the simulated rig.
+
+It speaks docs/protocol.md exactly as the firmware does (hello on open, samples at
+the configured period, X read before Y, angle and slew limits, a command watchdog
+that levels the plate, status every second), over a real pty, so the ``driver``
+node runs against it unchanged: ``driver`` + ``emulator`` replace ``plant``.  Behind
+the protocol is :class:`ballplate_sim.rig.SimulatedRig` (plant + touch screen, raw
+counts), integrated in real time between events.
+
+``Firmware`` is the device logic, driven by explicit times (no I/O); ``main`` runs it
+on a pty and prints the slave path.  A control socket (``--control PATH``, one JSON
+object per line) places the ball and injects faults: garbage bytes, dropped frames,
+CRC errors, stalls, and unplugging the pty (``disconnect``), for tests and the
+calibration tool.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import itertools
+import json
+import os
+import select
+import signal
+import socket
+import sys
+import time
+import tty
+from dataclasses import dataclass
+
+import numpy as np
+import yaml
+
+from ballplate_driver import protocol as p
+from ballplate_sim.plant import PlantParams
+from ballplate_sim.rig import SimulatedRig
+from ballplate_sim.touchscreen import TouchScreenParams
+
+FIRMWARE_VERSION = (1, 0)
+STATUS_PERIOD_S = 1.0
+DEFAULT_CONFIG = p.Config(20_000, 4, 0, 200, 1000, 1000, 2000, 2000, 1500, 1500, 8000)
+
+
+@dataclass
+class Faults:
+    drop_frames: int = 0       # the next n outgoing frames vanish (the host sees a seq gap)
+    corrupt_frames: int = 0    # the next n outgoing frames carry a wrong CRC
+    stall_until_s: float = 0.0  # nothing leaves the device until then
+
+
+class Firmware:
+    """The bridge firmware (docs/protocol.md, "Device behaviour") over a simulated rig."""
+
+    def __init__(self, rig: SimulatedRig, pulse_us_per_rad: float, center_us: float = 1500.0,
+                 now_s: float = 0.0, version: int = p.PROTOCOL_VERSION) -> None:
+        self.rig = rig
+        self.pulse_us_per_rad = pulse_us_per_rad
+        self.center_us = center_us
+        self.version = version
+        self.faults = Faults()
+        self._sim_s = now_s  # the instant up to which the rig has been integrated
+        self.held: tuple[float, float] | None = None  # a hand holds the ball here
+        self.pulses = (round(center_us), round(center_us))
+        self.boot(now_s)
+
+    # ------------------------------------------------------------------ life cycle
+    def boot(self, now_s: float) -> bytes:
+        """Reset (power-up or DTR): defaults, level servos, seq 0, then the hello."""
+        self._advance_to(now_s)
+        self.boot_s = now_s
+        self.config = DEFAULT_CONFIG
+        self.config_seq = 0
+        self.configured = False
+        self.deframer = p.Deframer()
+        self.seq = 0
+        self.command_seq = 0
+        self.commands = self.rejected = self.trips = self.tx_dropped = self.unknown_dir = 0
+        self.last_command_s: float | None = None
+        self.watchdog = True  # no command yet: the plate is held level
+        self.pulses = (self.config.level_pulse_x_us, self.config.level_pulse_y_us)
+        self._last_y_s = now_s
+        self._next_status_s = now_s + STATUS_PERIOD_S
+        self._x_read = None
+        self._schedule_next_sample()
+        return b"\x00" + self._frame(self._status(boot=True), now_s)
+
+    def _schedule_next_sample(self) -> None:
+        # From the last sample, so a new period applies from the next sample on.
+        self._y_s = self._last_y_s + self.config.sample_period_us * 1e-6
+        self._x_s = self._y_s - self.rig.read_offset_s
+
+    @property
+    def angles_rad(self) -> tuple[float, float]:
+        """Arm angles the pulses in force ask for (the servo's own µs ↔ rad map)."""
+        return tuple((u - self.center_us) / self.pulse_us_per_rad for u in self.pulses)
+
+    def _advance_to(self, now_s: float) -> None:
+        if now_s > self._sim_s:
+            self.rig.hold(self.angles_rad, now_s - self._sim_s)
+            self._sim_s = now_s
+            if self.held is not None:
+                self.rig.plant.reset(self.held, (0.0, 0.0), self.angles_rad)
+
+    def place_ball(self, position_m: tuple[float, float], now_s: float,
+                   hold: bool = False) -> None:
+        """A hand puts the ball at rest at ``position_m``, and keeps it there if ``hold``
+        (the servos sag a little under the ball's weight, so a free ball rolls)."""
+        self._advance_to(now_s)
+        self.rig.plant.reset(position_m, (0.0, 0.0), self.angles_rad)
+        self.held = tuple(position_m) if hold else None
+
+    # ----------------------------------------------------------------- host input
+    def receive(self, data: bytes, now_s: float) -> bytes:
+        out = b""
+        for frame in self.deframer.feed(data):
+            m = frame.message
+            if isinstance(m, p.ServoCommand):
+                self._advance_to(now_s)
+                self._apply(m.pulse_x_us, m.pulse_y_us)
+                self.command_seq = frame.seq
+                self.commands += 1
+                self.last_command_s = now_s
+                self.watchdog = False
+            elif isinstance(m, p.Config):
+                if m.problems():
+                    self.rejected += 1
+                else:
+                    self.config, self.config_seq, self.configured = m, frame.seq, True
+                    if self._x_read is None:
+                        self._schedule_next_sample()
+                out += self._frame(self._status(), now_s)
+            else:
+                self.unknown_dir += 1  # a device-to-host frame sent to the device
+        return out
+
+    def _limit(self, target: tuple[int, int]) -> tuple[int, int]:
+        c = self.config
+        step = c.slew_us_per_s * c.sample_period_us * 1e-6
+        bounds = ((c.pulse_min_x_us, c.pulse_max_x_us), (c.pulse_min_y_us, c.pulse_max_y_us))
+        out = []
+        for axis in (0, 1):
+            lo, hi = bounds[axis]
+            want = min(max(target[axis], lo), hi)
+            prev = self.pulses[axis]
+            out.append(round(min(max(want, prev - step), prev + step)))
+        return out[0], out[1]
+
+    def _apply(self, x_us: int, y_us: int) -> None:
+        self.pulses = self._limit((x_us, y_us))
+
+    # ---------------------------------------------------------------------- time
+    def next_event_s(self) -> float:
+        candidates = [self._x_s if self._x_read is None else self._y_s, self._next_status_s]
+        if not self.watchdog and self.last_command_s is not None:
+            candidates.append(self.last_command_s + self.config.watchdog_timeout_ms * 1e-3)
+        return min(candidates)
+
+    def due(self, now_s: float) -> bytes:
+        """Everything whose time has come by ``now_s``, in order; the bytes to send."""
+        out = b""
+        while True:
+            t = self.next_event_s()
+            if t > now_s:
+                return out
+            self._advance_to(t)
+            timeout_s = self.config.watchdog_timeout_ms * 1e-3
+            if (not self.watchdog and self.last_command_s is not None
+                    and t >= self.last_command_s + timeout_s):
+                self.watchdog = True
+                self.trips += 1
+            elif t == self._next_status_s:
+                self._next_status_s += STATUS_PERIOD_S
+                out += self._frame(self._status(), t)
+            elif self._x_read is None:
+                self._x_read = self.rig.read_x()
+            else:
+                out += self._sample(t)
+
+    def _sample(self, t: float) -> bytes:
+        if self.watchdog:  # slew towards level, one period's step at a time
+            self._apply(self.config.level_pulse_x_us, self.config.level_pulse_y_us)
+        s = self.rig.read_y(self._x_read)
+        self._x_read = None
+        xc, yc, zc = s.counts
+        # Pressure is reported as two reads with z = 1023 − (z2 − z1).
+        z1 = zc // 2
+        z2 = z1 + 1023 - zc
+        t_us = round((t - self.boot_s) * 1e6) % (1 << 32)
+        frame = self._frame(p.Sample(t_us, xc, yc, z1, z2, *self.pulses, self.command_seq), t)
+        self._last_y_s = t
+        self._schedule_next_sample()
+        return frame
+
+    def _status(self, boot: bool = False) -> p.Status:
+        flags = ((p.FLAG_BOOT if boot else 0) | (p.FLAG_WATCHDOG if self.watchdog else 0)
+                 | (p.FLAG_CONFIGURED if self.configured else 0))
+        st = self.deframer.stats
+        wrap = 0xFFFF
+        return p.Status(
+            *FIRMWARE_VERSION, flags, 0, round((self._sim_s - self.boot_s) * 1e3) % (1 << 32),
+            self.config.sample_period_us, self.config_seq, st.crc_errors & wrap,
+            (st.framing + st.overruns) & wrap,
+            (st.unknown_types + st.bad_lengths + st.version_mismatches + self.unknown_dir) & wrap,
+            self.rejected & wrap, self.trips & wrap, self.commands & wrap, self.tx_dropped & wrap,
+        )
+
+    def _frame(self, message: p.Message, now_s: float) -> bytes:
+        seq = self.seq
+        self.seq = (self.seq + 1) % p.SEQ_MODULO
+        f = self.faults
+        if now_s < f.stall_until_s:
+            self.tx_dropped += 1
+            return b""
+        if f.drop_frames > 0:
+            f.drop_frames -= 1
+            return b""
+        if f.corrupt_frames > 0:
+            f.corrupt_frames -= 1
+            body = bytearray(p.frame_body(message, seq, self.version))
+            body[-1] ^= 0xA5
+            return p.cobs_encode(bytes(body)) + b"\x00"
+        return p.encode(message, seq, self.version)
+
+
+# --------------------------------------------------------------------- the pty
+
+
+class Pty:
+    """The device end of a pseudo-terminal; ``link`` (a symlink) names the host end."""
+
+    def __init__(self, link: str | None) -> None:
+        self.link = link
+        self.master, slave = os.openpty()
+        self.path = os.ttyname(slave)
+        tty.setraw(slave)  # bytes pass untouched: no echo, no CR/LF translation
+        os.close(slave)
+        os.set_blocking(self.master, False)
+        if link:
+            tmp = f"{link}.tmp{os.getpid()}"
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            os.symlink(self.path, tmp)
+            os.replace(tmp, link)  # atomic: the host never sees a missing link
+
+    def host_has_it_open(self) -> bool:
+        # The master reports POLLHUP while no process has the slave open.
+        poller = select.poll()
+        poller.register(self.master, select.POLLIN)
+        return not any(ev & select.POLLHUP for _, ev in poller.poll(0))
+
+    def close(self) -> None:
+        os.close(self.master)
+
+
+def _write(pty: Pty, data: bytes, fw: Firmware) -> None:
+    if not data:
+        return
+    try:
+        os.write(pty.master, data)
+    except (BlockingIOError, OSError):
+        fw.tx_dropped += 1  # the UART buffer is full (or the host went away)
+
+
+class Control:
+    """JSON-lines control socket: place the ball, inject faults, read counters."""
+
+    def __init__(self, path: str) -> None:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(path)
+        self.path = path
+        self.server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        self.server.bind(path)
+        self.server.listen(4)
+        self.clients: dict[socket.socket, bytes] = {}
+
+    def sockets(self) -> list[socket.socket]:
+        return [self.server, *self.clients]
+
+    def handle(self, ready, on_request) -> None:
+        for s in ready:
+            if s is self.server:
+                conn, _ = self.server.accept()
+                self.clients[conn] = b""
+                continue
+            if s not in self.clients:
+                continue
+            try:
+                data = s.recv(4096)
+            except OSError:
+                data = b""
+            if not data:
+                del self.clients[s]
+                s.close()
+                continue
+            buf = self.clients[s] + data
+            *lines, self.clients[s] = buf.split(b"\n")
+            for line in lines:
+                try:
+                    reply = on_request(json.loads(line))
+                except (ValueError, KeyError, TypeError) as exc:
+                    reply = {"ok": False, "error": str(exc)}
+                s.sendall(json.dumps(reply).encode() + b"\n")
+
+    def close(self) -> None:
+        for c in self.clients:
+            c.close()
+        self.server.close()
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.path)
+
+
+# ``-p name:=value`` after ``--ros-args`` sets the option of the same name, so launch
+# files, the demo runner and the test harness start the emulator like any node.
+def _ros_overrides(ros_args: list[str]) -> list[str]:
+    out = []
+    for flag, arg in itertools.pairwise(ros_args):
+        if flag == "-p" and ":=" in arg:
+            name, value = arg.split(":=", 1)
+            parsed = yaml.safe_load(value)
+            values = parsed if isinstance(parsed, list) else [parsed]
+            out += [f"--{name.replace('_', '-')}", *(str(v) for v in values)]
+    return out
+
+
+def _parse(argv: list[str] | None) -> argparse.Namespace:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        argv = argv[:i] + _ros_overrides(argv[i + 1:])
+    ap = argparse.ArgumentParser(prog="emulator", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--link", help="keep a symlink to the current pty here (stable port name "
+                    "across disconnect/reconnect)")
+    ap.add_argument("--control", help="path of the JSON-lines control socket")
+    ap.add_argument("--seed", type=int, default=1, help="touch-screen noise seed")
+    ap.add_argument("--initial-position", type=float, nargs=2, default=(0.0, 0.0),
+                    metavar=("X_M", "Y_M"))
+    ap.add_argument("--counts-per-m", type=float, nargs=2, metavar=("GX", "GY"),
+                    help="screen gain (counts/m); default: the screen model's")
+    ap.add_argument("--counts-offset", type=float, nargs=2, metavar=("OX", "OY"),
+                    help="screen counts at the plate centre; default: the screen model's")
+    ap.add_argument("--noise-std-m", type=float, help="screen position noise (m)")
+    ap.add_argument("--protocol-version", type=int, default=p.PROTOCOL_VERSION,
+                    help="protocol version to speak (a wrong one tests the host's check)")
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parse(argv)
+    screen = {}
+    if args.counts_per_m:
+        screen["counts_per_m"] = tuple(args.counts_per_m)
+    if args.counts_offset:
+        screen["counts_offset"] = tuple(args.counts_offset)
+    if args.noise_std_m is not None:
+        screen["noise_std_m"] = args.noise_std_m
+    try:
+        plant_params = PlantParams()
+        rig = SimulatedRig(plant_params, TouchScreenParams(**screen), seed=args.seed)
+        rig.reset(tuple(args.initial_position))
+    except ValueError as exc:
+        print(f"emulator: {exc}", file=sys.stderr)
+        return 2
+    stop = {"flag": False}
+
+    def on_signal(_sig, _frame):
+        stop["flag"] = True
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+
+    fw = Firmware(rig, plant_params.pulse_us_per_rad, now_s=time.monotonic(),
+                  version=args.protocol_version)
+    pty: Pty | None = Pty(args.link)
+    control = Control(args.control) if args.control else None
+    host_open = False
+    reconnect_at = 0.0
+    rng = np.random.default_rng(args.seed + 1)
+    print(f"emulator: device on {pty.path}" + (f" (link {args.link})" if args.link else ""),
+          flush=True)
+
+    def on_request(req: dict) -> dict:
+        nonlocal pty, host_open, reconnect_at
+        now = time.monotonic()
+        op = req["op"]
+        if op == "place":
+            fw.place_ball(tuple(float(v) for v in req["position_m"]), now,
+                          bool(req.get("hold", False)))
+        elif op == "garbage":
+            if pty is not None and host_open:
+                _write(pty, rng.integers(0, 256, int(req["bytes"]), dtype=np.uint8).tobytes(),
+                       fw)
+        elif op == "drop":
+            fw.faults.drop_frames += int(req["frames"])
+        elif op == "corrupt":
+            fw.faults.corrupt_frames += int(req["frames"])
+        elif op == "stall":
+            fw.faults.stall_until_s = now + float(req["seconds"])
+        elif op == "disconnect":
+            if pty is not None:
+                pty.close()
+                pty, host_open = None, False
+            reconnect_at = now + float(req["seconds"])
+        elif op != "status":
+            raise ValueError(f"unknown op {op!r}")
+        return {"ok": True, "commands": fw.commands, "watchdog_trips": fw.trips,
+                "watchdog": fw.watchdog, "pulses_us": list(fw.pulses),
+                "ball_m": list(rig.plant.ball_position[0]), "contact": bool(rig.plant.contact[0]),
+                "path": pty.path if pty else None}
+
+    try:
+        while not stop["flag"]:
+            now = time.monotonic()
+            if pty is None and now >= reconnect_at:
+                pty = Pty(args.link)  # plugged back in: a new device node, the link follows
+                print(f"emulator: device on {pty.path} again", flush=True)
+            if pty is not None:
+                is_open = pty.host_has_it_open()
+                if is_open and not host_open:
+                    _write(pty, fw.boot(now), fw)  # opening the port resets the board
+                host_open = is_open
+            out = fw.due(now)
+            if host_open and pty is not None:
+                _write(pty, out, fw)
+            # Sleep until the next event; while nobody has the port open, look again
+            # every 50 ms (the master would report POLLHUP at once: no busy loop).
+            wait = max(0.0, fw.next_event_s() - time.monotonic())
+            readers = [*(control.sockets() if control else [])]
+            if host_open and pty is not None:
+                readers.append(pty.master)
+            else:
+                wait = min(wait, 0.05)
+            try:
+                ready, _, _ = select.select(readers, [], [], wait)
+            except InterruptedError:
+                continue
+            if pty is not None and pty.master in ready:
+                try:
+                    data = os.read(pty.master, 4096)
+                except (BlockingIOError, InterruptedError):
+                    data = b""
+                except OSError:  # EIO: the host closed its end
+                    data, host_open = b"", False
+                if data:
+                    _write(pty, fw.receive(data, time.monotonic()), fw)
+            if control:
+                control.handle([r for r in ready if r is not getattr(pty, "master", None)],
+                               on_request)
+    finally:
+        if control:
+            control.close()
+        if pty is not None:
+            pty.close()
+        if args.link:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(args.link)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,265 @@
+"""The hardware path: `driver` against the device `emulator` over a real pty, real DDS.
+
+`driver` + `emulator` stand in for `plant`; reference and controller are unchanged
+and run in realtime (the device's clock sets the pace).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped
+from sensor_msgs.msg import JointState
+
+from ballplate_bringup import metrics
+from ballplate_bringup.closed_loop import simulate
+from ballplate_bringup.demo import demo_setup
+from ballplate_common import node_common as nc
+from ballplate_common.calibration import AffineCalibration, read_parameters_file
+
+ROOT = Path(__file__).resolve().parents[2]
+INSTALL = ROOT / "ros2_ws" / "install"
+
+SIM_GRAPH = ROOT / "config" / "sim_graph.yaml"
+
+
+def controller_gains() -> dict:
+    """The demo's controller parameters, in realtime (no /clock on the serial path)."""
+    graph = yaml.safe_load(SIM_GRAPH.read_text())
+    (ctrl,) = [n for n in graph["nodes"] if n["executable"] == "controller"]
+    return {**ctrl["parameters"], "use_sim_time": False}
+
+
+class Device:
+    """An emulator process with its pty link and control socket in ``folder``."""
+
+    def __init__(self, graph, folder: Path, **params):
+        self.link = folder / "tty"
+        self.control = folder / "ctl"
+        self.proc = graph.start("ballplate_sim", "emulator", params_file=None,
+                                params={"link": str(self.link), "control": str(self.control),
+                                        **params})
+        end = time.monotonic() + 20
+        while not (self.link.exists() and self.control.exists()):
+            assert self.proc.running(), self.proc.output()
+            assert time.monotonic() < end, "emulator did not come up"
+            time.sleep(0.02)
+
+    def ctl(self, op: str, **kw) -> dict:
+        with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+            s.connect(str(self.control))
+            s.sendall(json.dumps({"op": op, **kw}).encode() + b"\n")
+            reply = json.loads(s.makefile().readline())
+        assert reply["ok"], reply
+        return reply
+
+
+class Watch:
+    """What the probe hears: measurements, references, servo state, driver diagnostics."""
+
+    def __init__(self, probe):
+        self.meas: list[tuple[int, float, float]] = []
+        self.ref: list[tuple[int, float, float]] = []
+        self.state: list[tuple[int, float, float]] = []
+        self.diag: dict[str, str] = {}
+        self.levels: list[int] = []
+        n = probe.node
+        n.create_subscription(PointStamped, nc.BALL_POSITION, self._point(self.meas),
+                              nc.CONTROL_QOS)
+        n.create_subscription(PointStamped, nc.REFERENCE, self._point(self.ref), nc.CONTROL_QOS)
+        n.create_subscription(JointState, nc.SERVO_STATE, self._on_state, nc.CONTROL_QOS)
+        n.create_subscription(DiagnosticArray, nc.DIAGNOSTICS, self._on_diag,
+                              nc.DIAGNOSTICS_QOS)
+
+    @staticmethod
+    def _point(store):
+        return lambda m: store.append((nc.stamp_to_ns(m.header.stamp), m.point.x, m.point.y))
+
+    def _on_state(self, m):
+        self.state.append((nc.stamp_to_ns(m.header.stamp), *m.position))
+
+    def _on_diag(self, m):
+        for s in m.status:
+            if s.name.endswith("serial bridge"):
+                self.diag = {kv.key: kv.value for kv in s.values}
+                self.levels.append(s.level[0] if isinstance(s.level, bytes) else s.level)
+
+    def count(self, key: str) -> int:
+        return int(self.diag.get(key, 0))
+
+    def rms_mm(self, since_ns: int, transient_s: float = 0.0) -> float:
+        m = np.array([r for r in self.meas if r[0] >= since_ns], dtype=float)
+        r = np.array(self.ref, dtype=float)
+        t0 = m[0, 0]
+        tm, tr = (m[:, 0] - t0) * 1e-9, (r[:, 0] - t0) * 1e-9
+        series = metrics.RunSeries(tm, m[:, 1:], tr, r[:, 1:], tr, 0 * r[:, 1:], 0.02,
+                                   float(tm[-1]), 0.35)
+        return metrics.compute(series, transient_s=transient_s).rms_error_mm
+
+
+def start_rig(graph, tmp_path, controller: bool = True, **driver_params):
+    dev = Device(graph, tmp_path)
+    driver = graph.start("ballplate_driver", "driver",
+                         params={"port": str(dev.link), **driver_params})
+    graph.start("ballplate_control", "reference")
+    ctrl = graph.start("ballplate_control", "controller", params=controller_gains()) \
+        if controller else None
+    return dev, driver, ctrl
+
+
+def test_closed_loop_on_the_paper_circle_tracks_like_the_simulated_demo(graph, probe, tmp_path):
+    start_rig(graph, tmp_path)
+    w = Watch(probe)
+    probe.spin_until(lambda: len(w.meas) > 0, 60.0, "the first measurement")
+    first = w.meas[0][0]
+    # 25 s of the loop through the serial path, in real time (samples 20 ms apart).
+    probe.spin_until(lambda: w.meas[-1][0] - first > 25e9, 90.0, "25 s of measurements")
+    stamps = np.array([r[0] for r in w.meas])
+    assert np.all(np.diff(stamps) > 0)
+    assert np.median(np.diff(stamps)) == pytest.approx(20e6, rel=0.01)  # device clock, h
+    rms = w.rms_mm(first, transient_s=5.0)
+    # `make demo`: the same gains on the lockstep simulated rig, ROS-free, bit-exact.
+    demo = simulate(demo_setup("circle", "consecutive", seed=1), 30.0)
+    demo_rms = metrics.compute(demo, transient_s=5.0).rms_error_mm
+    assert rms <= 1.5 * demo_rms, (rms, demo_rms)
+    assert w.count("commands_sent") > 1000 and w.count("sequence_gaps") == 0
+    assert w.diag["round_trip_p50_ms"] != "n/a"
+
+
+def _loop_running(probe, w, seconds: float = 2.0):
+    n = len(w.meas)
+    probe.spin_until(lambda: len(w.meas) >= n + int(seconds / 0.02 * 0.8), 30.0,
+                     f"{seconds} s more of measurements")
+
+
+def test_injected_faults_are_counted_and_the_loop_recovers(graph, probe, tmp_path):
+    dev, driver, _ = start_rig(graph, tmp_path, link_timeout_s=0.2)
+    w = Watch(probe)
+    probe.spin_until(lambda: len(w.meas) > 100 and w.diag, 60.0, "the loop and diagnostics")
+    dropped = ("crc_errors", "framing_errors", "unknown_frames", "version_mismatches")
+
+    def codec_drops():
+        return sum(w.count(k) for k in dropped)
+
+    before = codec_drops()
+    dev.ctl("garbage", bytes=300)
+    probe.spin_until(lambda: codec_drops() > before, 10.0, "garbage to be counted")
+    crc = w.count("crc_errors")
+    dev.ctl("corrupt", frames=5)
+    probe.spin_until(lambda: w.count("crc_errors") >= crc + 5, 10.0, "5 CRC errors")
+    gaps = w.count("sequence_gaps")
+    dev.ctl("drop", frames=5)
+    probe.spin_until(lambda: w.count("sequence_gaps") >= gaps + 5, 10.0, "5 sequence gaps")
+    # A stall longer than the driver's link timeout (0.2 s here) but short enough
+    # for the ball to stay on the plate while the device holds, then levels it.
+    dev.ctl("stall", seconds=0.4)
+    probe.spin_until(lambda: w.count("link_stalls") >= 1, 10.0, "the stall to be counted")
+    assert driver.running()
+    # Recovered: the ball is still on the plate and the loop tracks again.
+    mark = w.meas[-1][0]
+    _loop_running(probe, w, 4.0)
+    assert w.rms_mm(mark + 2_000_000_000) < 5.0
+    assert w.diag["link_up"] == "True" and w.count("reconnects") == 0
+
+
+def test_pty_disconnect_and_reconnect_is_recovered_without_a_restart(graph, probe, tmp_path):
+    dev, driver, _ = start_rig(graph, tmp_path)
+    w = Watch(probe)
+    probe.spin_until(lambda: len(w.meas) > 100 and w.diag, 60.0, "the loop and diagnostics")
+    n_levels = len(w.levels)
+    dev.ctl("disconnect", seconds=1.5)
+    probe.spin_until(lambda: nc.ERROR in w.levels[n_levels:], 10.0, "ERROR while unplugged")
+    probe.spin_until(lambda: w.count("reconnects") >= 1 and w.diag["link_up"] == "True",
+                     30.0, "the driver to reconnect")
+    assert driver.running()
+    n = len(w.meas)
+    probe.spin_until(lambda: len(w.meas) > n + 50, 20.0, "measurements after the reconnect")
+    assert w.meas[-1][0] > w.meas[n - 1][0]
+
+
+def test_stopped_controller_lets_the_device_watchdog_level_the_plate(graph, probe, tmp_path):
+    dev, _, ctrl = start_rig(graph, tmp_path)
+    w = Watch(probe)
+    probe.spin_until(lambda: len(w.meas) > 100, 60.0, "the loop")
+    assert any(abs(s[1]) > 0.005 for s in w.state[-50:])  # the plate is being steered
+    assert graph.stop(ctrl) == 0
+    graph.processes.remove(ctrl)
+    n = len(w.state)
+    probe.spin_until(lambda: len(w.state) > n and w.state[-1][1:] == (0.0, 0.0), 20.0,
+                     "servo/state to report the level plate")
+    probe.spin_until(lambda: w.diag.get("watchdog") == "True", 10.0, "watchdog in diagnostics")
+    assert dev.ctl("status")["watchdog_trips"] >= 1
+
+
+def test_bad_commands_are_rejected_counted_and_never_sent(graph, probe, tmp_path):
+    dev, _, _ = start_rig(graph, tmp_path, controller=False)
+    w = Watch(probe)
+    pub = probe.node.create_publisher(JointState, nc.SERVO_COMMAND, nc.CONTROL_QOS)
+    probe.spin_until(lambda: w.diag and pub.get_subscription_count() > 0, 60.0, "the driver")
+    bad = [JointState(name=list(nc.SERVO_JOINTS), position=[math.nan, 0.0]),
+           JointState(name=list(nc.SERVO_JOINTS), position=[math.inf, 0.0]),
+           JointState(position=[0.1])]
+    for m in bad:
+        pub.publish(m)
+    probe.spin_until(lambda: w.count("commands_rejected") >= 3, 10.0, "3 rejected commands")
+    assert dev.ctl("status")["commands"] == 0 and w.count("commands_sent") == 0
+    pub.publish(JointState(name=list(nc.SERVO_JOINTS), position=[0.05, -0.05]))
+    probe.spin_until(lambda: w.count("commands_sent") == 1, 10.0, "a good command sent")
+    assert dev.ctl("status")["commands"] == 1
+
+
+def _run_driver(link: Path, *extra: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
+    exe = INSTALL / "ballplate_driver" / "lib" / "ballplate_driver" / "driver"
+    return subprocess.run([str(exe), "--ros-args", "-p", f"port:={link}", *extra],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_a_second_driver_on_the_same_port_exits_nonzero_naming_the_port(graph, probe,
+                                                                        tmp_path):
+    dev, driver, _ = start_rig(graph, tmp_path, controller=False)
+    w = Watch(probe)
+    probe.spin_until(lambda: bool(w.diag), 60.0, "the first driver")
+    r = _run_driver(dev.link)
+    assert r.returncode != 0 and "busy" in r.stderr and str(dev.link) in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr + r.stdout
+    assert driver.running()
+
+
+def test_missing_port_wrong_version_and_bad_parameters_are_clear_errors(graph, tmp_path):
+    r = _run_driver(tmp_path / "nothing-here")
+    assert r.returncode == 1 and str(tmp_path / "nothing-here") in r.stderr, r.stderr
+    dev = Device(graph, tmp_path, protocol_version=2)
+    r = _run_driver(dev.link, "-p", "hello_timeout_s:=2.0")
+    assert r.returncode == 1 and "protocol version 2" in r.stderr, r.stderr
+    r = _run_driver(dev.link, "-p", "servo.direction:=[1, 3]")
+    assert r.returncode == 2 and "direction" in r.stderr and len(r.stderr.splitlines()) == 1
+    for out in (r.stdout, r.stderr):
+        assert "Traceback" not in out
+
+
+def test_calibrate_auto_recovers_a_known_affine_map(graph, tmp_path):
+    true = AffineCalibration.from_axes((2600.0, 3500.0), (500.0, 530.0))
+    dev = Device(graph, tmp_path, counts_per_m=[2600.0, 3500.0], counts_offset=[500.0, 530.0])
+    out = tmp_path / "calibration.yaml"
+    exe = INSTALL / "ballplate_driver" / "lib" / "ballplate_driver" / "calibrate"
+    r = subprocess.run([str(exe), "--port", str(dev.link), "--auto", "--control",
+                        str(dev.control), "--points", "6", "--out", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "residual RMS" in r.stdout
+    fitted = read_parameters_file(out)
+    grid = np.stack(np.meshgrid(np.linspace(-0.14, 0.14, 15), np.linspace(-0.1, 0.1, 11)),
+                    -1).reshape(-1, 2)
+    xc, yc = true.to_counts(grid[:, 0], grid[:, 1])
+    fx, fy = fitted.to_position(xc, yc)
+    err = np.hypot(fx - grid[:, 0], fy - grid[:, 1])
+    assert np.sqrt(np.mean(err**2)) < 0.5e-3
