@@ -27,12 +27,14 @@ BUILD_INPUTS := $(wildcard src/*/package.xml src/*/setup.py src/*/setup.cfg conf
 SCENARIO ?= circle
 CONTROLLER ?= consecutive
 
-.PHONY: help setup build demo test lint bench clean lock
+.PHONY: help setup build demo test lint bench clean lock firmware flash
 
 help:
 	@echo "make demo   - simulated rig tracks the paper's circle; writes runs/<timestamp>/"
 	@echo "make test   - lint + unit + integration tests"
 	@echo "make bench  - benchmarks (results go to docs/benchmarks.md by hand)"
+	@echo "make firmware - Arduino Uno firmware (installs gcc-avr, simavr when missing)"
+	@echo "make flash PORT=/dev/ttyACM0 - upload the firmware with avrdude"
 	@echo "make setup  - venv + colcon build (run automatically by demo/test)"
 	@echo "make lock   - re-pin the transitive dependency set into constraints.txt"
 
@@ -71,8 +73,17 @@ demo: setup
 lint: setup
 	@$(ENV) && ruff check .
 
-test: setup
+test: setup firmware
+	@$(MAKE) --no-print-directory -C firmware check
 	@$(ENV) && ruff check . && python -m pytest tests
+
+# The bridge firmware: toolchain, ELF + HEX with its size check, the simavr harness.
+firmware:
+	@$(MAKE) --no-print-directory -C firmware all
+
+PORT ?= /dev/ttyACM0
+flash:
+	@$(MAKE) --no-print-directory -C firmware flash PORT=$(PORT)
 
 bench: setup
 	@$(ENV) && for b in bench/bench_*.py; do echo "== $$b"; python $$b; done
