@@ -37,6 +37,19 @@
     # defaults of ballplate_sim.plant.PlantParams / touchscreen.TouchScreenParams;
     # `ros2 param describe /plant <name>` lists them with units.
 
+/**/driver:
+  ros__parameters:
+    port: /dev/ttyACM0          # the bridge (an Uno: /dev/ttyACM*; see the README's udev rule)
+    baud: 115200
+    h: 0.02                     # sample period the device is configured to (s)
+    oversampling: 4             # ADC reads averaged per axis on the device
+    watchdog_timeout_s: 0.2     # the device levels the plate after this long without commands
+    hello_timeout_s: 3.0        # opening the port resets an Uno; it boots in ≈ 1.5 s
+    link_timeout_s: 0.5
+    contact_threshold_counts: 60
+    # calibration.matrix comes from `calibrate` (config/calibration.yaml); servo.* trims,
+    # directions and limits default to 1500 µs ± 500 µs for ±π/4 (docs/interfaces.md).
+
 /**/controller:
   ros__parameters:
     algorithm: consecutive      # consecutive | pid | lqr (switchable live)

@@ -181,9 +181,13 @@ def test_pty_disconnect_and_reconnect_is_recovered_without_a_restart(graph, prob
     probe.spin_until(lambda: w.count("reconnects") >= 1 and w.diag["link_up"] == "True",
                      30.0, "the driver to reconnect")
     assert driver.running()
+    n = len(w.state)
+    probe.spin_until(lambda: len(w.state) > n + 50, 20.0, "servo/state after the reconnect")
+    assert w.state[-1][0] > w.state[n - 1][0]
+    # The ball may have rolled off while the plate was unattended: put it back.
+    dev.ctl("place", position_m=[0.0, 0.0])
     n = len(w.meas)
     probe.spin_until(lambda: len(w.meas) > n + 50, 20.0, "measurements after the reconnect")
-    assert w.meas[-1][0] > w.meas[n - 1][0]
 
 
 def test_stopped_controller_lets_the_device_watchdog_level_the_plate(graph, probe, tmp_path):
@@ -263,3 +267,20 @@ def test_calibrate_auto_recovers_a_known_affine_map(graph, tmp_path):
     fx, fy = fitted.to_position(xc, yc)
     err = np.hypot(fx - grid[:, 0], fy - grid[:, 1])
     assert np.sqrt(np.mean(err**2)) < 0.5e-3
+
+
+def test_measurements_stop_while_the_screen_reports_no_contact(graph, probe, tmp_path):
+    dev, _, _ = start_rig(graph, tmp_path, controller=False)
+    w = Watch(probe)
+    dev.ctl("place", position_m=[0.02, 0.01], hold=True)
+    probe.spin_until(lambda: len(w.meas) > 10, 60.0, "measurements while the ball is held")
+    assert w.meas[-1][1:] == pytest.approx((0.02, 0.01), abs=3e-3)
+    dev.ctl("place", position_m=[0.2, 0.0])  # beyond the plate edge: it falls off
+    probe.spin_until(lambda: dev.ctl("status")["contact"] is False, 10.0, "the ball to fall")
+    n_state = len(w.state)
+    probe.spin_until(lambda: len(w.state) > n_state + 25, 20.0, "servo/state to go on")
+    # Whatever was in flight when it fell has arrived by now; from here on, nothing.
+    n_meas, n_state = len(w.meas), len(w.state)
+    probe.spin_until(lambda: len(w.state) > n_state + 50, 20.0, "servo/state to go on")
+    assert len(w.meas) == n_meas
+    probe.spin_until(lambda: w.diag.get("contact") == "False", 10.0, "no contact reported")

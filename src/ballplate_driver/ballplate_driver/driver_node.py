@@ -21,10 +21,12 @@ diagnostics say ERROR meanwhile.  Realtime only: the device's clock sets the pac
 
 from __future__ import annotations
 
+import collections
 import math
 import sys
 import time
 
+import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -44,6 +46,7 @@ from ballplate_driver.servo_map import ServoMap
 # AST-150C (2750 / 3600 counts per metre, 512 at the centre).
 DEFAULT_CALIBRATION = AffineCalibration.from_axes((2750.0, 3600.0), (512.0, 512.0))
 _SERVO = ServoMap()
+LATENCY_WINDOW = 10_000  # latency percentiles cover the last this many commands
 
 SPECS = (
     nc.ParamSpec("port", "/dev/ttyACM0", "serial port of the bridge", read_only=True),
@@ -134,8 +137,12 @@ class DriverNode(Node):
         self._status: p.Status | None = None
         self._pulses: tuple[int, int] | None = None
         self._sent_ns: dict[int, int] = {}
-        self._latencies_ns: list[int] = []
-        self._latency_last_ms = math.nan
+        # The most recent round trips and sample → command delays (ns), for percentiles.
+        self._round_trips_ns: collections.deque[int] = collections.deque(maxlen=LATENCY_WINDOW)
+        self._answer_ns: collections.deque[int] = collections.deque(maxlen=LATENCY_WINDOW)
+        # Stamps of the last measurements published: a command answers one of them (a
+        # levelling command after a lost ball answers none and is not timed).
+        self._published_ns: collections.deque[int] = collections.deque(maxlen=64)
         self._frames = self._samples = self._commands = self._rejected = self._unsent = 0
         self._contact = False
         self._last_position: tuple[float, float] | None = None
@@ -151,7 +158,8 @@ class DriverNode(Node):
             nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, nc.SERVO_COMMAND, self._on_command, q)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0, self._on_diagnostics, clock=steady)
+        # Four reports a second, like every node (docs/interfaces.md).
+        self.create_timer(0.25, self._on_diagnostics, clock=steady)
         if v["markers_rate_hz"] > 0:
             self.create_timer(1.0 / v["markers_rate_hz"], self._publish_markers, clock=steady)
         # The reader thread wakes the executor through this guard condition: no polling.
@@ -195,7 +203,7 @@ class DriverNode(Node):
         t_ns = self._device_clock.to_host_ns(s.t_us, received_ns)
         sent = self._sent_ns.pop(s.command_seq, None)
         if sent is not None:
-            self._latencies_ns.append(received_ns - sent)
+            self._round_trips_ns.append(received_ns - sent)
             for seq in [q for q in self._sent_ns if (s.command_seq - q) % p.SEQ_MODULO < 32768]:
                 del self._sent_ns[seq]  # older commands that this sample supersedes
         self._contact = p.pressure_counts(s.z1_counts, s.z2_counts) >= self._threshold
@@ -207,6 +215,7 @@ class DriverNode(Node):
             msg.header.frame_id = nc.FRAME_ID
             msg.point.x, msg.point.y = self._last_position
             self._meas_pub.publish(msg)
+            self._published_ns.append(t_ns)
         self._pulses = (s.pulse_x_us, s.pulse_y_us)
         self._angles = self._servo.to_angles(self._pulses)
         st = JointState(name=list(nc.SERVO_JOINTS), position=list(self._angles))
@@ -237,6 +246,10 @@ class DriverNode(Node):
         seq = self._send(p.ServoCommand(*pulses))
         if seq is not None:
             self._commands += 1
+            # The command is stamped with the sample it answers (mapped device time).
+            stamp_ns = nc.stamp_to_ns(msg.header.stamp)
+            if stamp_ns in self._published_ns:
+                self._answer_ns.append(time.time_ns() - stamp_ns)
             if len(self._sent_ns) > 1000:  # the device stopped echoing: do not grow
                 self._sent_ns.clear()
             self._sent_ns[seq] = time.time_ns()
@@ -254,8 +267,6 @@ class DriverNode(Node):
         now = time.monotonic()
         rate = (self._frames - self._diag_frames) / max(now - self._diag_wall, 1e-9)
         self._diag_frames, self._diag_wall = self._frames, now
-        lat = sorted(self._latencies_ns)
-        self._latencies_ns = []
         link = self._link
         st = link.deframer.stats
         silent_ns = time.time_ns() - link.last_rx_ns
@@ -275,8 +286,8 @@ class DriverNode(Node):
             "commands_sent": self._commands,
             "commands_rejected": self._rejected,
             "frames_not_sent": self._unsent,
-            "round_trip_p50_ms": f"{lat[len(lat) // 2] * 1e-6:.2f}" if lat else "n/a",
-            "round_trip_max_ms": f"{lat[-1] * 1e-6:.2f}" if lat else "n/a",
+            **_percentiles_ms("round_trip", self._round_trips_ns),
+            **_percentiles_ms("sample_to_command", self._answer_ns),
             "contact": self._contact,
             "watchdog": watchdog,
             "device_watchdog_trips": status.watchdog_trips if status else 0,
@@ -297,6 +308,13 @@ class DriverNode(Node):
             level, message = nc.OK, "link up, ball on the plate"
         nc.publish_diagnostics(self, self._diag_pub, [
             nc.diagnostic_status(self, "serial bridge", level, message, values)])
+
+
+def _percentiles_ms(name: str, values_ns) -> dict[str, str]:
+    if not values_ns:
+        return {f"{name}_p50_ms": "n/a", f"{name}_p99_ms": "n/a"}
+    p50, p99 = np.percentile(np.fromiter(values_ns, dtype=float), [50, 99]) * 1e-6
+    return {f"{name}_p50_ms": f"{p50:.2f}", f"{name}_p99_ms": f"{p99:.2f}"}
 
 
 def main(args: list[str] | None = None) -> int:

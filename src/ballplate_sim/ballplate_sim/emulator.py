@@ -39,6 +39,14 @@ from ballplate_sim.touchscreen import TouchScreenParams
 
 FIRMWARE_VERSION = (1, 0)
 STATUS_PERIOD_S = 1.0
+CONTROL_HELP = """control socket (--control PATH): one JSON object per line, one reply each
+  {"op": "place", "position_m": [x, y], "hold": true}  put the ball there (and keep it)
+  {"op": "garbage", "bytes": n}      send n random bytes to the host now
+  {"op": "drop", "frames": n}        the next n frames vanish (sequence gaps)
+  {"op": "corrupt", "frames": n}     the next n frames carry a wrong CRC
+  {"op": "stall", "seconds": s}      send nothing for s seconds
+  {"op": "disconnect", "seconds": s} unplug: close the pty, plug a new one in after s
+  {"op": "status"}                   counters, pulses, ball position, contact"""
 DEFAULT_CONFIG = p.Config(20_000, 4, 0, 200, 1000, 1000, 2000, 2000, 1500, 1500, 8000)
 
 
@@ -328,7 +336,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     if "--ros-args" in argv:
         i = argv.index("--ros-args")
         argv = argv[:i] + _ros_overrides(argv[i + 1:])
-    ap = argparse.ArgumentParser(prog="emulator", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="emulator", description=__doc__.split("\n\n")[0],
+                                 epilog=CONTROL_HELP,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--link", help="keep a symlink to the current pty here (stable port name "
                     "across disconnect/reconnect)")
     ap.add_argument("--control", help="path of the JSON-lines control socket")
