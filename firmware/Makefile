@@ -15,10 +15,12 @@ FLASH_MAX := 32256
 RAM_MAX := 1536
 PORT ?= /dev/ttyACM0
 
-# Debian packages: the AVR toolchain for the ELF, libsimavr for the harness.
-PACKAGES := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev pkg-config
-NEEDED := /usr/bin/avr-gcc /usr/lib/avr/include/avr/io.h /usr/include/simavr/sim_avr.h \
-          /usr/include/libelf.h /usr/bin/pkg-config
+# Debian packages: the AVR toolchain for the ELF (required), libsimavr for the
+# harness (optional: without it the simavr tests skip and say why).
+AVR_PACKAGES := gcc-avr avr-libc binutils-avr
+AVR_NEEDED := /usr/bin/avr-gcc /usr/lib/avr/include/avr/io.h
+SIM_PACKAGES := simavr libsimavr-dev libelf-dev pkg-config
+SIM_NEEDED := /usr/include/simavr/sim_avr.h /usr/include/libelf.h /usr/bin/pkg-config
 
 AVR_CFLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -Wall -Wextra -Werror -ffunction-sections \
               -fdata-sections -Isrc
@@ -30,23 +32,31 @@ VECTORS := ../docs/protocol_vectors.json
 C_SRC := src/bp_protocol.c src/bp_device.c
 AVR_OBJ := $(patsubst src/%.c,$(BUILD)/avr/%.o,$(C_SRC)) $(BUILD)/avr/main.o
 
-.PHONY: all toolchain firmware check harness flash clean
+.PHONY: all toolchain sim-toolchain firmware check harness flash clean
 
-all: firmware
+all: firmware harness
 
 # Installs only what is missing, so a second run is silent; apt-get update only
 # when the package lists do not know the packages yet.
+define apt_install
+missing=0; for f in $(2); do [ -e $$f ] || missing=1; done; \
+if [ $$missing = 1 ]; then \
+    echo "firmware: installing $(1)"; \
+    export DEBIAN_FRONTEND=noninteractive; \
+    apt-get install -y -qq $(1) > $(CURDIR)/apt.log 2>&1 \
+    || { apt-get update -qq >> $(CURDIR)/apt.log 2>&1 \
+         && apt-get install -y -qq $(1) >> $(CURDIR)/apt.log 2>&1; } \
+    || { cat $(CURDIR)/apt.log; echo "firmware: apt-get install $(1) failed (log above)"; \
+         rm -f $(CURDIR)/apt.log; exit 1; }; \
+    rm -f $(CURDIR)/apt.log; \
+fi
+endef
+
 toolchain:
-	@missing=0; for f in $(NEEDED); do [ -e $$f ] || missing=1; done; \
-	if [ $$missing = 1 ]; then \
-	    echo "firmware: installing $(PACKAGES)"; \
-	    export DEBIAN_FRONTEND=noninteractive; \
-	    apt-get install -y -qq $(PACKAGES) > $(CURDIR)/apt.log 2>&1 \
-	    || { apt-get update -qq >> $(CURDIR)/apt.log 2>&1 \
-	         && apt-get install -y -qq $(PACKAGES) >> $(CURDIR)/apt.log 2>&1; } \
-	    || { cat $(CURDIR)/apt.log; echo "firmware: apt-get install failed (log above)"; exit 1; }; \
-	    rm -f $(CURDIR)/apt.log; \
-	fi
+	@$(call apt_install,$(AVR_PACKAGES),$(AVR_NEEDED))
+
+sim-toolchain:
+	@$(call apt_install,$(SIM_PACKAGES),$(SIM_NEEDED))
 
 firmware: toolchain $(BUILD)/firmware.hex
 	@flash=$$(avr-size -A $(BUILD)/firmware.elf | awk '$$1==".text"||$$1==".data"{s+=$$2} END{print s}'); \
@@ -83,9 +93,13 @@ check: toolchain $(BUILD)/host_tests
 $(BUILD)/simavr_rig: sim/simavr_rig.c
 	@mkdir -p $(BUILD)
 	@cc -std=gnu11 -O2 -Wall -Wextra -Werror $$(pkg-config --cflags simavr) sim/simavr_rig.c \
-	    -o $@ $$(pkg-config --libs --static simavr) -lelf -lutil -lpthread
+	    -o $@ $$(pkg-config --libs --static simavr) -lelf -lutil -lpthread -lm
 
-harness: toolchain $(BUILD)/simavr_rig
+# Without libsimavr the harness is not built; the tests that need it skip.
+harness:
+	@if $(MAKE) --no-print-directory -s sim-toolchain; then \
+	    $(MAKE) --no-print-directory -s $(BUILD)/simavr_rig; \
+	else echo "firmware: no simavr; the firmware-in-the-loop tests will skip"; fi
 
 flash: firmware
 	@command -v avrdude > /dev/null || { echo "flash: install avrdude (apt-get install avrdude)"; exit 1; }

@@ -40,6 +40,12 @@
 /* X is read this long before Y: one layer switch plus settling (protocol.md). */
 #define X_TO_Y_US 2000ul
 #define STATUS_PERIOD_MS 1000ul
+/* The Y read comes this long before a servo frame starts (Timer1 BOTTOM, where
+ * OCR1x loads): time for the sample to go out (2.3 ms), the host to answer and the
+ * command to come back (1 ms), so the answer drives the very next pulse. Without
+ * the phase lock a command waits up to a whole 20 ms frame, on average half. */
+#define SERVO_LEAD_US 10000ul
+#define SERVO_FRAME_US 20000ul
 #define TICK_US 100u
 
 /* ---------------------------------------------------------------- the clock */
@@ -204,7 +210,7 @@ static uint16_t pulses[2];
 static uint8_t configured, watchdog;
 static uint16_t rejected, unknown_dir, trips, commands, tx_dropped;
 static uint32_t last_command_us, last_y_us, next_y_us, next_status_ms;
-static uint8_t x_done;
+static uint8_t x_done, status_due;
 static uint16_t x_counts;
 
 static void send_frame(uint8_t type, const uint8_t *payload, uint8_t len, uint8_t is_sample)
@@ -320,10 +326,17 @@ static void sample_y(void)
 static void poll_schedule(void)
 {
     uint32_t now = micros_now();
-    if (!x_done && (int32_t)(now - (next_y_us - X_TO_Y_US)) >= 0)
+    if (!x_done && (int32_t)(now - (next_y_us - X_TO_Y_US)) >= 0) {
         sample_x();
-    else if (x_done && (int32_t)(now - next_y_us) >= 0)
+    } else if (x_done && (int32_t)(now - next_y_us) >= 0) {
         sample_y();
+        /* The status goes out right after a sample: building it takes ~0.2 ms,
+         * which would otherwise delay a read that falls due meanwhile. */
+        if (status_due) {
+            status_due = 0;
+            send_status(0);
+        }
+    }
     now = micros_now();
     if (!watchdog && now - last_command_us >= (uint32_t)config.watchdog_timeout_ms * 1000u) {
         watchdog = 1;
@@ -332,7 +345,7 @@ static void poll_schedule(void)
     uint32_t ms = millis_now();
     if ((int32_t)(ms - next_status_ms) >= 0) {
         next_status_ms += STATUS_PERIOD_MS;
-        send_status(0);
+        status_due = 1;
     }
 }
 
@@ -361,8 +374,15 @@ int main(void)
     uart_send(&zero, 1); /* ends whatever the host had buffered */
     send_status(1);
     next_status_ms = STATUS_PERIOD_MS;
-    last_y_us = micros_now();
-    next_y_us = last_y_us + config.sample_period_us;
+    /* Both timers count 0.5 us ticks of the one crystal, so this phase holds. */
+    cli();
+    uint32_t now = micros_now();
+    uint32_t since_bottom_us = TCNT1 / 2u;
+    sei();
+    next_y_us = now - since_bottom_us + SERVO_FRAME_US - SERVO_LEAD_US;
+    while ((int32_t)(next_y_us - X_TO_Y_US - now) <= 0)
+        next_y_us += SERVO_FRAME_US;
+    last_y_us = next_y_us - config.sample_period_us;
     wdt_enable(WDTO_250MS);
 
     set_sleep_mode(SLEEP_MODE_IDLE);

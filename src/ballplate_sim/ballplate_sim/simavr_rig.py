@@ -1,0 +1,249 @@
+"""``simavr_rig``: the real firmware, on a simulated ATmega328P, balancing the simulated plate.
+
+``python -m ballplate_sim.simavr_rig --link /tmp/tty --control /tmp/ctl``
+
+The compiled firmware (``firmware/build/firmware.elf``) runs in the C harness
+``firmware/build/simavr_rig`` on libsimavr: its UART is on a pty (``--link``), the
+device the ``driver`` node opens; its ADC reads the voltages of the 4-wire touch
+screen; its Timer1 pulses drive the servos. This process is the plant behind it:
+:class:`ballplate_sim.rig.SimulatedRig` (plant + screen model), integrated to the
+AVR's own clock. So ``driver`` + ``simavr_rig`` replace ``plant``, like the Python
+``emulator``, but every byte, pulse and ADC read comes from the firmware.
+
+Harness ↔ plant: the harness is this process's child, on a pair of pipes (its
+stdin/stdout); the messages are listed at the top of ``firmware/sim/simavr_rig.c``
+and in docs/firmware.md. The harness asks for a screen reading at each drive change
+of the screen and reports each servo pulse as it ends; the plant integrates to
+that AVR instant with the pulse widths last measured (a servo holds the last pulse
+it saw), so plant time and AVR time are one clock, paced to the wall clock by the
+harness.
+
+The control socket (``--control``, JSON lines) reads the firmware's own status
+frames as it sent them (its receive counters, watchdog), the timing the harness saw
+(sample periods from the device timestamps, UART time per frame), and injects bytes
+on the UART's input line (garbage, a frame with a bad CRC): ``status``, ``timing``,
+``inject`` (``hex``), ``garbage`` (``bytes``), ``place`` (``position_m``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import select
+import signal
+import struct
+import subprocess
+import sys
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from ballplate_driver import protocol as p
+from ballplate_sim.emulator import Control
+from ballplate_sim.plant import PlantParams
+from ballplate_sim.rig import SimulatedRig
+from ballplate_sim.touchscreen import TouchScreenParams
+
+# A source checkout (colcon --symlink-install resolves to it): firmware/build beside src/.
+FIRMWARE_BUILD = Path(__file__).resolve().parents[3] / "firmware" / "build"
+LEVEL_PULSE_US = 1500.0
+BAUD = 115200
+BYTE_S = 10 / BAUD  # start, 8 data, stop
+
+_HEAD = struct.Struct("<cQ")
+_PULSE = struct.Struct("<BI")
+_COUNTS = struct.Struct("<cHHH")
+_SIZES = {b"P": _HEAD.size + _PULSE.size, b"S": _HEAD.size, b"T": _HEAD.size + 1,
+          b"B": _HEAD.size}
+
+
+class FirmwarePlant:
+    """The plant side of the harness: messages in, screen readings out."""
+
+    def __init__(self, rig: SimulatedRig, pulse_us_per_rad: float) -> None:
+        self.rig = rig
+        self.pulse_us_per_rad = pulse_us_per_rad
+        self.t_ns = 0
+        self.pulses_us = [LEVEL_PULSE_US, LEVEL_PULSE_US]
+        self.boots = 0
+        self.held: tuple[float, float] | None = None
+        self.deframer = p.Deframer()
+        self.status: p.Status | None = None
+        self.samples = 0
+        self.sample_t_us: list[int] = []     # device timestamps, in order
+        self.frame_s: dict[str, list[float]] = {}  # UART time per frame, by type
+        self._frame_start_ns: int | None = None
+        self._buf = b""
+
+    def angles_rad(self) -> tuple[float, float]:
+        return tuple((u - LEVEL_PULSE_US) / self.pulse_us_per_rad for u in self.pulses_us)
+
+    def advance(self, t_ns: int) -> None:
+        if t_ns > self.t_ns:
+            self.rig.hold(self.angles_rad(), (t_ns - self.t_ns) * 1e-9)
+            self.t_ns = t_ns
+            if self.held is not None:
+                self.rig.plant.reset(self.held, (0.0, 0.0), self.angles_rad())
+
+    def feed(self, data: bytes) -> bytes:
+        """Handle the harness's messages; returns the replies to send it."""
+        self._buf += data
+        out = b""
+        buf = self._buf
+        i = 0
+        while i < len(buf):
+            kind = buf[i:i + 1]
+            size = _SIZES.get(kind)
+            if size is None:
+                raise RuntimeError(f"simavr_rig: unknown message {kind!r} from the harness")
+            if len(buf) - i < size:
+                break
+            _, t_ns = _HEAD.unpack_from(buf, i)
+            self.advance(t_ns)
+            if kind == b"P":
+                axis, width_ns = _PULSE.unpack_from(buf, i + _HEAD.size)
+                self.pulses_us[axis] = width_ns * 1e-3
+            elif kind == b"S":
+                out += _COUNTS.pack(b"V", *self.screen_counts())
+            elif kind == b"T":
+                self._on_tx(buf[i + _HEAD.size], t_ns)
+            else:
+                self.boots += 1  # the host opened the port: the AVR was reset
+                self.deframer.discard_partial()
+                self._frame_start_ns = None
+                self.sample_t_us.clear()  # the device clock starts again
+            i += size
+        self._buf = buf[i:]
+        return out
+
+    def screen_counts(self) -> tuple[int, int, int]:
+        plant = self.rig.plant
+        x, y = plant.ball_position[0]
+        counts = self.rig.screen.read(float(x), float(y), bool(plant.contact[0]),
+                                      float(plant.normal_force_n[0]))
+        return tuple(int(c) for c in counts)
+
+    def _on_tx(self, byte: int, t_ns: int) -> None:
+        if byte and self._frame_start_ns is None:
+            self._frame_start_ns = t_ns
+        frames = self.deframer.feed(bytes((byte,)))
+        if byte == 0:
+            start, self._frame_start_ns = self._frame_start_ns, None
+            for f in frames:
+                kind = type(f.message).__name__
+                # First byte written to the UART until the delimiter has left it.
+                self.frame_s.setdefault(kind, []).append((t_ns - start) * 1e-9 + BYTE_S)
+                if isinstance(f.message, p.Status):
+                    self.status = f.message
+                elif isinstance(f.message, p.Sample):
+                    self.samples += 1
+                    self.sample_t_us.append(f.message.t_us)
+
+    def timing(self) -> dict:
+        t = np.unwrap(np.array(self.sample_t_us, dtype=float), period=2.0**32)
+        periods = np.diff(t)
+        out: dict = {"samples": len(t)}
+        if len(periods):
+            out["period_us"] = {"mean": float(periods.mean()), "std": float(periods.std()),
+                                "min": float(periods.min()), "max": float(periods.max())}
+        out["frame_ms"] = {k: {"n": len(v), "mean": 1e3 * float(np.mean(v)),
+                               "max": 1e3 * float(np.max(v))} for k, v in self.frame_s.items()}
+        return out
+
+
+def _parse(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="simavr_rig", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--link", required=True, help="symlink to the device's pty (the port)")
+    ap.add_argument("--control", help="path of the JSON-lines control socket")
+    ap.add_argument("--firmware", type=Path, default=FIRMWARE_BUILD / "firmware.elf")
+    ap.add_argument("--harness", type=Path, default=FIRMWARE_BUILD / "simavr_rig")
+    ap.add_argument("--seed", type=int, default=1, help="touch-screen noise seed")
+    ap.add_argument("--initial-position", type=float, nargs=2, default=(0.0, 0.0),
+                    metavar=("X_M", "Y_M"))
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parse(argv)
+    for path in (args.firmware, args.harness):
+        if not path.exists():
+            print(f"simavr_rig: {path} is missing; run `make firmware`", file=sys.stderr)
+            return 2
+    plant_params = PlantParams()
+    rig = SimulatedRig(plant_params, TouchScreenParams(), seed=args.seed)
+    rig.reset(tuple(args.initial_position))
+    plant = FirmwarePlant(rig, plant_params.pulse_us_per_rad)
+    stop = {"flag": False}
+
+    def on_signal(_sig, _frame):
+        stop["flag"] = True
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+    harness = subprocess.Popen([str(args.harness), str(args.firmware), args.link],
+                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
+    control = Control(args.control) if args.control else None
+    rng = np.random.default_rng(args.seed + 1)
+    to_harness = harness.stdin.fileno()
+    from_harness = harness.stdout.fileno()
+
+    def inject(data: bytes) -> None:
+        for k in range(0, len(data), 255):
+            chunk = data[k:k + 255]
+            os.write(to_harness, b"I" + bytes((len(chunk),)) + chunk)
+
+    def on_request(req: dict) -> dict:
+        op = req["op"]
+        if op == "inject":
+            inject(bytes.fromhex(req["hex"]))
+        elif op == "garbage":
+            inject(rng.integers(0, 256, int(req["bytes"]), dtype=np.uint8).tobytes())
+        elif op == "place":
+            pos = tuple(float(v) for v in req["position_m"])
+            rig.plant.reset(pos, (0.0, 0.0), plant.angles_rad())
+            plant.held = pos if req.get("hold") else None
+        elif op == "timing":
+            return {"ok": True, **plant.timing()}
+        elif op != "status":
+            raise ValueError(f"unknown op {op!r}")
+        return {"ok": True, "boots": plant.boots, "samples": plant.samples,
+                "status": asdict(plant.status) if plant.status else None,
+                "pulses_us": plant.pulses_us, "ball_m": list(rig.plant.ball_position[0]),
+                "contact": bool(rig.plant.contact[0]), "avr_time_s": plant.t_ns * 1e-9}
+
+    code = 0
+    try:
+        while not stop["flag"]:
+            readers = [from_harness, *(control.sockets() if control else [])]
+            try:
+                ready, _, _ = select.select(readers, [], [], 0.5)
+            except InterruptedError:
+                continue
+            if from_harness in ready:
+                data = os.read(from_harness, 65536)
+                if not data:
+                    code = harness.wait()
+                    print(f"simavr_rig: the harness exited with {code}", file=sys.stderr)
+                    code = code or 1
+                    break
+                reply = plant.feed(data)
+                if reply:
+                    os.write(to_harness, reply)
+            if control:
+                control.handle([r for r in ready if r is not from_harness], on_request)
+    finally:
+        if control:
+            control.close()
+        if harness.poll() is None:
+            harness.terminate()
+            try:
+                harness.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                harness.kill()
+                harness.wait()
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,170 @@
+"""The firmware in the loop: the compiled ELF on simavr, the real `driver` on its pty.
+
+`simavr_rig` runs firmware/build/firmware.elf on a simulated ATmega328P whose ADC,
+servo pulses and UART are wired to the simulated plate; `driver`, `reference` and
+`controller` are the same processes as on a rig. Everything the driver hears comes
+from the firmware's code: its sampling, limits, watchdog and receive counters.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from sensor_msgs.msg import JointState
+from test_serial_path import Device, Watch, controller_gains
+
+from ballplate_bringup import metrics
+from ballplate_bringup.closed_loop import simulate
+from ballplate_bringup.demo import demo_setup
+from ballplate_common import node_common as nc
+from ballplate_driver import protocol as p
+
+ROOT = Path(__file__).resolve().parents[2]
+BUILD = ROOT / "firmware" / "build"
+HARNESS = BUILD / "simavr_rig"
+
+pytestmark = pytest.mark.skipif(
+    not HARNESS.exists(),
+    reason=f"{HARNESS} was not built: libsimavr-dev could not be installed "
+           "(`make firmware` says why)")
+
+
+class FirmwareRig(Device):
+    """A simavr_rig process (plant + harness + firmware) with its pty and control socket;
+    ``ctl`` as the emulator's."""
+
+    def __init__(self, folder: Path, env: dict):
+        self.link = folder / "tty"
+        self.control = folder / "ctl"
+        self.log = open(folder / "simavr_rig.log", "wb")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "ballplate_sim.simavr_rig", "--link", str(self.link),
+             "--control", str(self.control)],
+            env=env, stdout=self.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        end = time.monotonic() + 30
+        while not (self.link.exists() and self.control.exists()):
+            assert self.proc.poll() is None, self.output()
+            assert time.monotonic() < end, "simavr_rig did not come up"
+            time.sleep(0.02)
+
+    def output(self) -> str:
+        if not self.log.closed:
+            self.log.flush()
+        return Path(self.log.name).read_text(errors="replace")
+
+    def status(self) -> dict:
+        """The firmware's last status frame, as it sent it."""
+        st = self.ctl("status")["status"]
+        assert st is not None, "no status frame from the firmware yet"
+        return st
+
+    def stop(self) -> int:
+        self.proc.send_signal(signal.SIGINT)
+        try:
+            return self.proc.wait(timeout=10)
+        finally:
+            self.log.close()
+
+
+@pytest.fixture
+def rig(graph):
+    r = FirmwareRig(graph.log_dir, graph.env)
+    yield r
+    code = r.stop()
+    out = r.output()
+    print(f"===== simavr_rig\n{out}")
+    assert code == 0 and "Traceback" not in out, f"simavr_rig exited {code}"
+
+
+def start_loop(graph, rig, controller: bool = True):
+    driver = graph.start("ballplate_driver", "driver", params={"port": str(rig.link)})
+    graph.start("ballplate_control", "reference")
+    ctrl = graph.start("ballplate_control", "controller", params=controller_gains()) \
+        if controller else None
+    return driver, ctrl
+
+
+def _wait_status(probe, rig, pred, what: str, timeout: float = 10.0) -> dict:
+    """Spin until the firmware's own status frame satisfies pred (it sends one a second)."""
+    out = {}
+
+    def ok():
+        out.update(rig.status())
+        return pred(out)
+
+    probe.spin_until(ok, timeout, what)
+    return out
+
+
+def test_firmware_tracks_the_paper_circle_and_counts_injected_faults(graph, probe, rig):
+    start_loop(graph, rig)
+    w = Watch(probe)
+    probe.spin_until(lambda: len(w.meas) > 0, 60.0, "the first measurement")
+    first = w.meas[0][0]
+    probe.spin_until(lambda: w.meas[-1][0] - first > 25e9, 120.0, "25 s of measurements")
+    rms = w.rms_mm(first, transient_s=5.0)
+    demo = simulate(demo_setup("circle", "consecutive", seed=1), 30.0)
+    demo_rms = metrics.compute(demo, transient_s=5.0).rms_error_mm
+    assert rms <= 2.0 * demo_rms, (rms, demo_rms)
+
+    # The driver configured the firmware, and the firmware applied its commands.
+    st = rig.status()
+    assert st["flags"] & p.FLAG_CONFIGURED and not st["flags"] & p.FLAG_WATCHDOG
+    assert st["commands"] > 1000
+    # The sample period from the device's own timestamps: the timer, not loop().
+    timing = rig.ctl("timing")
+    assert timing["samples"] > 1000
+    assert timing["period_us"]["mean"] == pytest.approx(20000, abs=1)
+    assert 20000 - timing["period_us"]["min"] < 50 and timing["period_us"]["max"] - 20000 < 50
+
+    # Faults on the line into the firmware: counted in its status frame, exactly.
+    before = _wait_status(probe, rig, lambda s: s["uptime_ms"] > 0, "a status")
+    garbage = bytes.fromhex("00ffffff123400")  # a broken COBS block between delimiters
+    good = p.encode(p.ServoCommand(1500, 1500), seq=0)
+    bad_crc = good[:-2] + bytes((good[-2] ^ 0x01,)) + b"\x00"
+    rig.ctl("inject", hex=(garbage + bad_crc).hex())
+    after = _wait_status(probe, rig, lambda s: s["crc_errors"] > before["crc_errors"]
+                         and s["framing_errors"] > before["framing_errors"],
+                         "the firmware to count the injected frames")
+    assert after["crc_errors"] == before["crc_errors"] + 1
+    assert after["framing_errors"] == before["framing_errors"] + 1
+    assert after["unknown_frames"] == before["unknown_frames"]
+    # ...and the loop goes on: the firmware keeps taking commands, the ball tracks.
+    mark = w.meas[-1][0]
+    probe.spin_until(lambda: w.meas[-1][0] - mark > 4e9, 30.0, "4 s more of the loop")
+    assert rig.status()["commands"] > after["commands"]
+    assert w.rms_mm(mark + 1_000_000_000) <= 2.0 * demo_rms
+    assert not rig.status()["flags"] & p.FLAG_WATCHDOG
+
+
+def test_stopped_controller_lets_the_firmware_watchdog_level_the_plate(graph, probe, rig):
+    _, ctrl = start_loop(graph, rig)
+    w = Watch(probe)
+    commands: list[int] = []
+    probe.node.create_subscription(
+        JointState, nc.SERVO_COMMAND,
+        lambda m: commands.append(nc.stamp_to_ns(m.header.stamp)), nc.CONTROL_QOS)
+    probe.spin_until(lambda: len(w.state) > 150, 60.0, "the loop")
+    assert any(abs(s[1]) > 0.005 for s in w.state[-50:])  # the plate is being steered
+    trips = rig.status()["watchdog_trips"]
+    assert graph.stop(ctrl) == 0
+    graph.processes.remove(ctrl)
+    probe.spin_until(lambda: w.state and w.state[-1][0] > commands[-1]
+                     and w.state[-1][1:] == (0.0, 0.0), 20.0,
+                     "servo/state to report the level plate")
+    # Device time (stamps are device timestamps mapped to host time) from the sample
+    # the last command answered to the first level sample: the 200 ms timeout, the
+    # slew back to level (at most 500 us at 160 us a sample: 4 samples) and the
+    # sample period that quantises both.
+    last_cmd = commands[-1]
+    level_at = next(s[0] for s in w.state if s[0] > last_cmd and s[1:] == (0.0, 0.0))
+    assert level_at - last_cmd <= (0.2 + 4 * 0.02 + 2 * 0.02) * 1e9, (level_at - last_cmd) * 1e-9
+    st = _wait_status(probe, rig, lambda s: s["flags"] & p.FLAG_WATCHDOG,
+                      "the WATCHDOG flag in the firmware's status")
+    assert st["watchdog_trips"] == trips + 1
+    probe.spin_until(lambda: w.diag.get("watchdog") == "True", 10.0, "watchdog in diagnostics")
