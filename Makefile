@@ -26,6 +26,11 @@ BUILD_INPUTS := $(wildcard src/*/package.xml src/*/setup.py src/*/setup.cfg conf
 
 SCENARIO ?= circle
 CONTROLLER ?= consecutive
+# sim: lockstep simulation; emulated: the same graph through the serial driver and the
+# device emulator on a pty, in real time.
+RIG ?= sim
+DEMO_MODULE_sim := demo
+DEMO_MODULE_emulated := emulated_demo
 
 .PHONY: help setup build demo test lint bench clean lock firmware flash
 
@@ -68,7 +73,9 @@ build:
 	@$(MAKE) --no-print-directory $(BUILD_STAMP)
 
 demo: setup
-	@$(ENV) && python -m ballplate_bringup.demo --scenario $(SCENARIO) --controller $(CONTROLLER)
+	@test -n "$(DEMO_MODULE_$(RIG))" || { echo "make demo: RIG must be sim or emulated"; exit 2; }
+	@$(ENV) && python -m ballplate_bringup.$(DEMO_MODULE_$(RIG)) --scenario $(SCENARIO) \
+	    --controller $(CONTROLLER)
 
 lint: setup
 	@$(ENV) && ruff check .

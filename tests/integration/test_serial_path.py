@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import socket
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -116,23 +118,29 @@ def start_rig(graph, tmp_path, controller: bool = True, **driver_params):
     return dev, driver, ctrl
 
 
-def test_closed_loop_on_the_paper_circle_tracks_like_the_simulated_demo(graph, probe, tmp_path):
-    start_rig(graph, tmp_path)
-    w = Watch(probe)
-    probe.spin_until(lambda: len(w.meas) > 0, 60.0, "the first measurement")
-    first = w.meas[0][0]
-    # 25 s of the loop through the serial path, in real time (samples 20 ms apart).
-    probe.spin_until(lambda: w.meas[-1][0] - first > 25e9, 90.0, "25 s of measurements")
-    stamps = np.array([r[0] for r in w.meas])
-    assert np.all(np.diff(stamps) > 0)
-    assert np.median(np.diff(stamps)) == pytest.approx(20e6, rel=0.01)  # device clock, h
-    rms = w.rms_mm(first, transient_s=5.0)
+def test_make_demo_rig_emulated_tracks_the_circle_like_the_simulated_demo(graph, tmp_path):
+    """`make demo RIG=emulated`: 30 s of the loop through the pty in real time."""
+    out = tmp_path / "runs"
+    proc = subprocess.run(
+        [sys.executable, "-m", "ballplate_bringup.emulated_demo", "--out", str(out),
+         "--domain-id", str(graph.domain_id)],
+        capture_output=True, text=True, timeout=180,
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+    print(proc.stdout, proc.stderr)
+    assert proc.returncode == 0 and "Traceback" not in proc.stdout + proc.stderr
+    (folder,) = list(out.iterdir())
+    report = json.loads((folder / "report.json").read_text())
+    assert all(c == 0 for c in report["exit_codes"].values()), report["exit_codes"]
+    assert set(report["exit_codes"]) == {"emulator", "driver", "reference", "controller"}
+    t = np.load(folder / "series.npz")["t_meas"]
+    # Stamped by the device clock: one sample every h = 20 ms, none lost.
+    assert np.allclose(np.diff(t), 0.02, atol=1e-4) and t.size >= 1500
     # `make demo`: the same gains on the lockstep simulated rig, ROS-free, bit-exact.
     demo = simulate(demo_setup("circle", "consecutive", seed=1), 30.0)
     demo_rms = metrics.compute(demo, transient_s=5.0).rms_error_mm
-    assert rms <= 1.5 * demo_rms, (rms, demo_rms)
-    assert w.count("commands_sent") > 1000 and w.count("sequence_gaps") == 0
-    assert w.diag["round_trip_p50_ms"] != "n/a"
+    assert report["rms_error_mm"] <= 1.5 * demo_rms, (report["rms_error_mm"], demo_rms)
+    assert report["lost_contact_s"] == 0.0
+    assert (folder / "plot.png").stat().st_size > 10_000
 
 
 def _loop_running(probe, w, seconds: float = 2.0):
@@ -169,6 +177,8 @@ def test_injected_faults_are_counted_and_the_loop_recovers(graph, probe, tmp_pat
     _loop_running(probe, w, 4.0)
     assert w.rms_mm(mark + 2_000_000_000) < 5.0
     assert w.diag["link_up"] == "True" and w.count("reconnects") == 0
+    for key in ("round_trip_p50_ms", "sample_to_command_p99_ms"):
+        assert 0 < float(w.diag[key]) < 1000, w.diag
 
 
 def test_pty_disconnect_and_reconnect_is_recovered_without_a_restart(graph, probe, tmp_path):

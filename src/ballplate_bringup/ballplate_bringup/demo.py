@@ -343,9 +343,8 @@ def _summary(r: dict, out: Path) -> None:
     print(f"results: {out}")
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="ballplate-demo", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The runner's options (shared with the emulated-rig runner)."""
     parser.add_argument("--scenario", default="circle", choices=sorted(SCENARIOS))
     parser.add_argument("--controller", default="consecutive", choices=CONTROLLERS)
     parser.add_argument("--duration", type=float, default=30.0, help="sim seconds (default 30)")
@@ -356,6 +355,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=ROOT / "runs")
     parser.add_argument("--domain-id", type=int, default=None,
                         help="ROS_DOMAIN_ID for the graph (default: $ROS_DOMAIN_ID, else random)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="ballplate-demo", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(parser)
     args = parser.parse_args(argv)
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         parser.error("--domain-id must be in 0..232 (DDS port range)")

@@ -84,6 +84,14 @@ class SerialLink:
                         "(is the bridge firmware flashed, and the port the right one?)")
 
     def start(self, on_frames: Callable[[], None]) -> None:
+        # Samples that queued up while the node was being built would all arrive in
+        # one read: their receive times say nothing about when they were taken, and
+        # mapping the device clock starts from the first ones.  Start fresh.
+        try:
+            self._ser.reset_input_buffer()
+        except (serial.SerialException, OSError) as exc:
+            self._lost(f"flush failed: {exc}")
+        self.deframer.discard_partial()
         self._on_frames = on_frames
         self._thread = threading.Thread(target=self._run, name="serial-reader", daemon=True)
         self._thread.start()

@@ -1,0 +1,204 @@
+"""`make demo RIG=emulated`: the demo's graph through the serial path, in real time.
+
+The graph of ``config/sim_graph.yaml`` with its ``plant`` swapped for the device
+``emulator`` (a virtual bridge on a pty, backed by the same simulated rig) and the
+``driver`` on that pty; reference and controller keep their parameters and run on
+the wall clock (``use_sim_time: false``), as they would against the real rig.  It
+runs ``--duration`` seconds, then writes ``runs/<timestamp>-emulated-…/`` with
+``report.json``, ``plot.png``, ``series.npz`` and each process's log.  Times in the
+report count from the first measurement.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import random
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+
+from ballplate_bringup import metrics as metrics_mod
+from ballplate_bringup.demo import (
+    _Progress,
+    add_arguments,
+    scenario_overrides,
+)
+from ballplate_bringup.graph import GraphSpec, NodeSpec, Processes, command, load_graph
+from ballplate_bringup.plots import plot_run
+
+ROOT = Path(__file__).resolve().parents[3]
+
+
+def emulated_graph(sim: GraphSpec, link: Path, seed: int) -> GraphSpec:
+    """The simulated graph with the plant replaced by emulator + driver (realtime)."""
+    nodes = [NodeSpec("ballplate_sim", "emulator", parameters={"link": str(link), "seed": seed}),
+             NodeSpec("ballplate_driver", "driver", parameters={"port": str(link)})]
+    for n in sim.nodes:
+        if n.executable != "plant":
+            nodes.append(dataclasses.replace(n, parameters={**n.parameters,
+                                                            "use_sim_time": False}))
+    return GraphSpec(tuple(nodes), sim.params_file)
+
+
+class _Recorder:
+    """The runner's node: measurements, references and commands, in memory.
+
+    It is the demo's own progress node (``demo._Progress``) with three more
+    subscriptions; its ``/clock`` one stays silent here (nothing owns a clock).
+    """
+
+    def __init__(self, domain_id: int):
+        from geometry_msgs.msg import PointStamped
+        from sensor_msgs.msg import JointState
+
+        from ballplate_common import node_common as nc
+
+        self._base = _Progress(domain_id)
+        self.executor = self._base.executor
+        self.rows: dict[str, list] = {"meas": [], "ref": [], "cmd": []}
+
+        def point(kind):
+            return lambda m: self.rows[kind].append(
+                (nc.stamp_to_ns(m.header.stamp), m.point.x, m.point.y))
+
+        def joints(m):
+            if len(m.position) >= 2:
+                self.rows["cmd"].append((nc.stamp_to_ns(m.header.stamp), *m.position[:2]))
+
+        node, q = self._base.node, nc.RECORDER_QOS
+        node.create_subscription(PointStamped, nc.BALL_POSITION, point("meas"), q)
+        node.create_subscription(PointStamped, nc.REFERENCE, point("ref"), q)
+        node.create_subscription(JointState, nc.SERVO_COMMAND, joints, q)
+
+    def elapsed_s(self) -> float:
+        m = self.rows["meas"]
+        return (m[-1][0] - m[0][0]) * 1e-9 if m else 0.0
+
+    def series(self, h: float, duration: float, u_limit: float) -> metrics_mod.RunSeries:
+        if not self.rows["meas"]:
+            raise ValueError("no measurement arrived")
+        t0 = self.rows["meas"][0][0]
+
+        def arr(rows):
+            rows = sorted(r for r in rows if 0 <= (r[0] - t0) * 1e-9 <= duration)
+            a = np.array(rows, dtype=float).reshape(-1, 3)
+            return (a[:, 0] - t0) * 1e-9, a[:, 1:3]
+
+        return metrics_mod.RunSeries(*arr(self.rows["meas"]), *arr(self.rows["ref"]),
+                                     *arr(self.rows["cmd"]), h, duration, u_limit)
+
+    def close(self) -> None:
+        self._base.close()
+
+
+def run(args: argparse.Namespace) -> int:
+    from ballplate_common.node_common import StopRequest
+    from ballplate_common.params import values_from_file
+    from ballplate_control.algorithms import SPECS as CONTROLLER_SPECS
+
+    domain = args.domain_id if args.domain_id is not None else random.randint(1, 100)
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    out = Path(args.out) / f"{stamp}-emulated-{args.scenario}-{args.controller}"
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    link = out / "tty"
+    graph = emulated_graph(load_graph(args.graph), link, args.seed)
+    overrides = scenario_overrides(args.scenario, args.controller, args.seed)
+    ctrl = graph.node("controller")
+    ctrl_values = values_from_file(CONTROLLER_SPECS, graph.params_file, "controller",
+                                   {**ctrl.parameters, **overrides["controller"]})
+    h, u_limit = float(ctrl_values["h"]), float(ctrl_values["u_limit_rad"])
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    print(f"ballplate demo (emulated rig, serial path): {args.scenario} with the "
+          f"{args.controller} controller, {args.duration:.0f} s in real time "
+          f"(ROS_DOMAIN_ID={domain})")
+    rec = _Recorder(domain)
+    stop = StopRequest()
+    procs = Processes()
+    logs = []
+    interrupted, failure = False, None
+    try:
+        for spec in graph.nodes:
+            log = open(out / "logs" / f"{spec.executable}.log", "wb")
+            logs.append(log)
+            procs.start(spec.executable,
+                        command(spec, graph.params_file, overrides.get(spec.executable)), env,
+                        log)
+            if spec.executable == "emulator":  # the driver needs its pty
+                end = time.monotonic() + 20
+                while not link.exists() and not procs.dead() and time.monotonic() < end:
+                    time.sleep(0.02)
+        last_print = 0.0
+        end = time.monotonic() + args.duration + 60  # start-up allowance, never hang
+        while rec.elapsed_s() < args.duration:
+            rec.executor.spin_once(timeout_sec=0.05)
+            if stop.requested:
+                raise KeyboardInterrupt
+            dead = procs.dead()
+            if dead or time.monotonic() > end:
+                failure = (", ".join(f"{n} exited with code {c}" for n, c in dead)
+                           or "the loop did not run for the requested time")
+                break
+            if time.monotonic() - last_print > 5.0:
+                print(f"  {rec.elapsed_s():5.1f} / {args.duration:.0f} s", flush=True)
+                last_print = time.monotonic()
+    except KeyboardInterrupt:
+        interrupted = True
+        print("\ninterrupted: stopping the graph and saving what was recorded")
+    finally:
+        codes = procs.stop()
+        for log in logs:
+            log.close()
+    duration = min(rec.elapsed_s(), args.duration)
+    try:
+        series = rec.series(h, duration, u_limit)
+        m = metrics_mod.compute(series, transient_s=args.transient)
+    except ValueError as exc:
+        series, m, failure = None, None, failure or str(exc)
+    rec.close()
+    report = {"rig": "emulated", "scenario": args.scenario, "controller": args.controller,
+              "duration_s": round(duration, 6), "transient_s": args.transient,
+              **(m.as_dict() if m else {"metrics": None}), "seed": args.seed,
+              "ros_domain_id": domain, "interrupted": interrupted, "failure": failure,
+              "exit_codes": codes}
+    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    if series is not None:
+        np.savez(out / "series.npz", t_meas=series.t_meas, y=series.y, t_ref=series.t_ref,
+                 y_m=series.y_m, t_cmd=series.t_cmd, u=series.u)
+    if m is None:
+        print(f"demo failed: {failure}; logs in {out / 'logs'}", file=sys.stderr)
+        return 130 if interrupted else 1
+    plot_run(series, m, f"{args.scenario} — {args.controller} controller (emulated rig, "
+             "serial path)", out / "plot.png")
+    print(f"  RMS error {m.rms_error_mm:.2f} mm, max {m.max_error_mm:.2f} mm after "
+          f"{args.transient:g} s; lost contact {m.lost_contact_s:.2f} s")
+    print(f"results: {out}")
+    if failure:
+        print(f"demo failed: {failure}", file=sys.stderr)
+    return 1 if failure else (130 if interrupted else 0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="ballplate-demo-emulated", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(ap)  # the simulated demo's options; --duration is wall seconds here
+    args = ap.parse_args(argv)
+    problem = (None if args.duration > args.transient >= 0
+               else "--duration must be longer than --transient, which must be ≥ 0")
+    if problem:
+        ap.error(problem)
+    try:
+        return run(args)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"emulated demo: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
