@@ -13,6 +13,9 @@ installed executables, lets the loop run, and reads the driver's own figures fro
   the driver writing the command that answers it: pty, driver, DDS to the
   controller, the control law, DDS back, driver.
 
+The emulator holds the ball at the centre (its control socket), so every sample is
+answered and timed whatever the loop does.
+
 Percentiles cover the last 10 000 commands.  CPU share of the driver is its user +
 system time from /proc over the measured window, per one core.
 """
@@ -20,7 +23,9 @@ system time from /proc over the measured window, per one core.
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import socket
 import sys
 import tempfile
 import time
@@ -59,14 +64,22 @@ def run(h: float, seconds: float, domain: int) -> dict:
     procs = Processes()
     quiet = open(os.devnull, "wb")  # the nodes' output is not part of the figures
     with tempfile.TemporaryDirectory() as tmp:
-        link = Path(tmp) / "tty"
+        link, control = Path(tmp) / "tty", Path(tmp) / "ctl"
         procs.start("emulator", [str(find_executable("ballplate_sim", "emulator")),
-                                 *ros_args(None, "", {"link": str(link)})], env, quiet)
+                                 *ros_args(None, "", {"link": str(link),
+                                                      "control": str(control)})], env, quiet)
         end = time.monotonic() + 20
-        while not link.exists():
+        while not (link.exists() and control.exists()):
             if time.monotonic() > end:
                 raise RuntimeError("emulator did not start")
             time.sleep(0.05)
+        # A hand holds the ball at the centre: every sample has contact and is answered,
+        # whatever the loop does on a loaded machine, so every period is timed.
+        with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+            s.connect(str(control))
+            s.sendall(json.dumps({"op": "place", "position_m": [0.0, 0.0],
+                                  "hold": True}).encode() + b"\n")
+            s.makefile().readline()
         nodes = {"driver": ("ballplate_driver", {"port": str(link), "h": h}),
                  "reference": ("ballplate_control", {"h": h}),
                  "controller": ("ballplate_control", controller_params(h))}
@@ -116,11 +129,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=30.0)
     args = ap.parse_args(argv)
     rows = []
+    machine_line = machine.describe()  # the load before this benchmark adds its own
     for i, h in enumerate((0.02, 0.005)):
         print(f"h = {h * 1e3:g} ms: {args.seconds:g} s of the loop", file=sys.stderr, flush=True)
         rows.append((h, run(h, args.seconds, 170 + i)))
     print("### Serial path: command → sample latency and driver CPU\n")
-    print(machine.describe())
+    print(machine_line)
     print(f"- emulator on a pty + driver + reference + controller, realtime, "
           f"{args.seconds:g} s measured per period after the loop is up\n")
     print("| h (ms) | round trip p50 (ms) | p99 (ms) | sample → command p50 (ms) | p99 (ms) "
