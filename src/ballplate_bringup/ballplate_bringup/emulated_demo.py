@@ -12,7 +12,6 @@ report count from the first measurement.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import random
@@ -29,21 +28,11 @@ from ballplate_bringup.demo import (
     add_arguments,
     scenario_overrides,
 )
-from ballplate_bringup.graph import GraphSpec, NodeSpec, Processes, command, load_graph
+from ballplate_bringup.graph import Processes, command, load_graph
 from ballplate_bringup.plots import plot_run
+from ballplate_bringup.rigs import emulated_graph
 
 ROOT = Path(__file__).resolve().parents[3]
-
-
-def emulated_graph(sim: GraphSpec, link: Path, seed: int) -> GraphSpec:
-    """The simulated graph with the plant replaced by emulator + driver (realtime)."""
-    nodes = [NodeSpec("ballplate_sim", "emulator", parameters={"link": str(link), "seed": seed}),
-             NodeSpec("ballplate_driver", "driver", parameters={"port": str(link)})]
-    for n in sim.nodes:
-        if n.executable != "plant":
-            nodes.append(dataclasses.replace(n, parameters={**n.parameters,
-                                                            "use_sim_time": False}))
-    return GraphSpec(tuple(nodes), sim.params_file)
 
 
 class _Recorder:

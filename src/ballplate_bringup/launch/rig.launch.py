@@ -1,0 +1,65 @@
+"""The whole graph on a native Jazzy install, simulated or on the real rig.
+
+    ros2 launch ballplate_bringup rig.launch.py                       # rig:=sim
+    ros2 launch ballplate_bringup rig.launch.py rig:=hardware port:=/dev/ttyACM0 \
+        calibration:=config/calibration.yaml
+
+``rig:=sim`` starts config/sim_graph.yaml as sim.launch.py does; ``rig:=hardware``
+swaps its plant for the driver on ``port`` (``ballplate_bringup.rigs.hardware_graph``),
+everything on the wall clock, with the calibration file written by ``calibrate``.
+Arguments: ``trajectory:=…``, ``algorithm:=…``, ``namespace:=/plate2``.
+"""
+
+from pathlib import Path
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from ballplate_bringup.graph import load_graph
+from ballplate_bringup.rigs import hardware_graph
+
+RIGS = ("sim", "hardware")
+# Launch arguments → (executable, parameter) they override.
+ARGUMENTS = {
+    "trajectory": ("reference", "trajectory", "circle"),
+    "algorithm": ("controller", "algorithm", "consecutive"),
+}
+
+
+def _nodes(context):
+    rig = LaunchConfiguration("rig").perform(context)
+    if rig not in RIGS:
+        raise ValueError(f"rig:={rig!r}: must be one of {', '.join(RIGS)}")
+    share = Path(get_package_share_directory("ballplate_bringup"))
+    graph = load_graph(share / "config" / "sim_graph.yaml")
+    extra_files = []
+    if rig == "hardware":
+        graph = hardware_graph(graph, LaunchConfiguration("port").perform(context))
+        calibration = LaunchConfiguration("calibration").perform(context)
+        if calibration:
+            extra_files.append(str(Path(calibration).resolve()))
+    actions = []
+    for spec in graph.nodes:
+        overrides = dict(spec.parameters)
+        for arg, (exe, name, _) in ARGUMENTS.items():
+            if exe == spec.executable:
+                overrides[name] = LaunchConfiguration(arg).perform(context)
+        files = [str(graph.params_file)] + (extra_files if spec.executable == "driver" else [])
+        actions.append(Node(package=spec.package, executable=spec.executable,
+                            namespace=LaunchConfiguration("namespace"),
+                            parameters=[*files, overrides], output="screen",
+                            emulate_tty=True))
+    return actions
+
+
+def generate_launch_description() -> LaunchDescription:
+    args = [DeclareLaunchArgument("rig", default_value="sim", choices=list(RIGS)),
+            DeclareLaunchArgument("port", default_value="/dev/ttyACM0"),
+            DeclareLaunchArgument("calibration", default_value="",
+                                  description="driver parameters file from calibrate"),
+            DeclareLaunchArgument("namespace", default_value="")]
+    args += [DeclareLaunchArgument(a, default_value=d) for a, (_, _, d) in ARGUMENTS.items()]
+    return LaunchDescription([*args, OpaqueFunction(function=_nodes)])
