@@ -210,3 +210,69 @@ def test_demo_report_comes_from_its_bag_and_inspect_gives_it_again(graph, tmp_pa
                 "saturation_share", "lost_contact_s", "samples"):
         assert again[key] == report[key], key  # the same figures to the last digit
     assert (tmp_path / "again.png").stat().st_size > 10_000
+
+
+def _commands(stamped: list[tuple[int, tuple]]) -> dict[int, tuple]:
+    """stamp → servo command; a t_0 offered twice is answered twice, identically."""
+    out: dict[int, tuple] = {}
+    for stamp, u in stamped:
+        assert out.setdefault(stamp, u) == u, (stamp, [x for x in stamped if x[0] == stamp])
+    return out
+
+
+def _replay(graph, probe, bag: Path, controller_params: dict) -> dict[int, tuple]:
+    from sensor_msgs.msg import JointState
+
+    got: list[tuple[int, tuple]] = []
+    sub = probe.node.create_subscription(
+        JointState, "servo/command",
+        lambda m: got.append((nc.stamp_to_ns(m.header.stamp), tuple(m.position))),
+        QoSProfile(depth=1000))
+    ctrl = graph.start("ballplate_control", "controller", params=controller_params)
+    probe.spin_until(lambda: sub.get_publisher_count() >= 1, 30.0, "the controller")
+    play = graph.start("ballplate_bringup", "play", params_file=None, extra=[
+        # Lockstep replay: a controller fed at the bag's pace (10× real time) without
+        # waiting for its answers would have measurements overtaken by the next.
+        "--", str(bag), "--clock", "--wait-for-subscribers", "--await-answer", "servo/command",
+        # The demo's law runs without feed-forward: reference/accel has no subscriber.
+        "--topics", "ball/position", "reference"])
+    probe.spin_until(lambda: play.proc.poll() is not None, 120.0, "play to finish")
+    assert play.proc.returncode == 0, play.output()
+    n = len(got)
+    probe.spin_for(0.5)
+    assert len(got) == n  # nothing after the bag ended
+    assert graph.stop(ctrl) == 0
+    probe.node.destroy_subscription(sub)
+    return _commands(got)
+
+
+def test_play_clock_drives_a_controller_to_the_recorded_commands_bit_exact(graph, probe,
+                                                                           tmp_path):
+    from test_sim_graph import run_demo
+
+    from ballplate_bringup.bag_inspect import joint_positions, stamp_ns
+    from ballplate_bringup.bag_io import open_bag
+    from ballplate_bringup.demo import DEFAULT_GRAPH
+    from ballplate_bringup.graph import load_graph
+
+    _, folder = run_demo(tmp_path, graph.spare_domain(3), "--duration", "6", "--transient", "1")
+    bag = folder / "bag"
+    b = open_bag(bag)
+    # The run is its first 6 s; while the demo stops the graph afterwards the nodes
+    # exit one by one and the lockstep protocol no longer holds.
+    end_ns = round(float(b.metadata["custom_data"]["ballplate.duration_s"]) * 1e9)
+    recorded = {k: u for k, u in _commands([
+        (stamp_ns(m.data), tuple(joint_positions(m.data)))
+        for m in b.messages({"/servo/command"})]).items() if k <= end_ns}
+    assert len(recorded) == 301  # t_0 … t_300, every step of the run
+    # The replayed controller waits for each step's reference as long as it takes:
+    # the player keeps the bag's receive-time spacing, and on a loaded machine a
+    # stall of the original recorder can put most of a second between a measurement
+    # and its reference; the 50 ms default would fall back to the previous one.
+    same = {**load_graph(DEFAULT_GRAPH).node("controller").parameters, "sync_timeout_s": 10.0}
+    replayed = _replay(graph, probe, bag, same)
+    assert {k: replayed.get(k) for k in recorded} == recorded  # bit for bit
+    other = {**same, "consecutive.x.kappa": 30.0, "consecutive.y.kappa": 30.0}
+    changed = _replay(graph, probe, bag, other)
+    assert recorded.keys() <= changed.keys()
+    assert sum(changed[k] != recorded[k] for k in recorded) > 0.9 * len(recorded)

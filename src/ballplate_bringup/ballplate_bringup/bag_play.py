@@ -10,6 +10,13 @@ offered.  ``--clock`` publishes ``/clock`` so that nodes with ``use_sim_time``
 follow the bag: a bag that recorded ``/clock`` (a lockstep run) has those very
 messages replayed in their place among the others; any other bag gets its receive
 time published at ``--clock-rate`` Hz.
+
+``--await-answer TOPIC`` makes the replay lockstep, for the offline "what would
+these gains have done" check: before each stamped message of ``--await-after``
+(default ``ball/position``) the player waits until the previous one was answered
+on TOPIC (e.g. ``servo/command``) with a message of the same header stamp, at most
+``--answer-timeout`` s; so a controller never has a measurement overtaken by the
+next one, however slow it runs.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ import sys
 import time
 from pathlib import Path
 
-from ballplate_bringup.bag_io import BagError, open_bag
+from ballplate_bringup.bag_io import BagError, header_stamp_ns, open_bag
 
 CLOCK = "/clock"
 
@@ -34,6 +41,12 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--start-offset", type=float, default=0.0, metavar="S",
                    help="skip the first S seconds of the bag")
     p.add_argument("--clock", action="store_true", help="publish /clock from the bag")
+    p.add_argument("--wait-for-subscribers", action="store_true",
+                   help="start only once every topic played has a matched subscriber")
+    p.add_argument("--await-answer", metavar="TOPIC", default=None,
+                   help="after each --await-after message, wait for TOPIC to answer its stamp")
+    p.add_argument("--await-after", metavar="TOPIC", default="ball/position")
+    p.add_argument("--answer-timeout", type=float, default=2.0, metavar="S")
     p.add_argument("--clock-rate", type=float, default=100.0,
                    help="Hz of /clock for a bag without one (default 100)")
     args = p.parse_args(argv)
@@ -100,13 +113,37 @@ def main(argv: list[str] | None = None) -> int:
         synth_clock = args.clock and CLOCK not in bag.topics
         clock_pub = node.create_publisher(Clock, CLOCK, 10) if synth_clock else None
         clock_period_ns = round(1e9 / args.clock_rate)
+        answered: set[int] = set()
+        await_after, pending = None, None
+        missed = 0
+
+        def wait_answer(stamp: int) -> bool:
+            end = time.monotonic() + args.answer_timeout
+            while stamp not in answered and not stop.requested:
+                if time.monotonic() > end:
+                    return False
+                rclpy.spin_once(node, timeout_sec=0.01)
+            return True
+
+        if args.await_answer:
+            await_after = args.await_after if args.await_after.startswith("/") \
+                else "/" + args.await_after
+            answer = args.await_answer if args.await_answer.startswith("/") \
+                else "/" + args.await_answer
+            answer_type = bag.topics[answer].type if answer in bag.topics \
+                else "sensor_msgs/msg/JointState"
+            node.create_subscription(
+                message_class(answer_type), answer,
+                lambda data: answered.add(header_stamp_ns(data)), 1000, raw=True)
         print(f"play: {len(messages)} messages on {len(pubs)} topics from {args.bag}, "
               f"{(messages[-1].log_time_ns - messages[0].log_time_ns) * 1e-9:.1f} s of bag "
               f"time at ×{args.rate:g}", flush=True)
-        # Give subscribers a moment to match; later ones simply miss the start, as
-        # with ros2 bag play.
+        # Give subscribers a moment to match (later ones miss the start, as with
+        # ros2 bag play), or wait for all of them when asked to.
         end = time.monotonic() + 1.0
-        while time.monotonic() < end and not stop.requested:
+        while not stop.requested and (
+                time.monotonic() < end if not args.wait_for_subscribers
+                else any(p.get_subscription_count() == 0 for p in pubs.values())):
             rclpy.spin_once(node, timeout_sec=0.05)
         played = 0
         while not stop.requested:
@@ -127,15 +164,30 @@ def main(argv: list[str] | None = None) -> int:
                     time.sleep(min((due - now) * 1e-9, 0.01))
                 if stop.requested:
                     break
+                if m.topic == await_after:
+                    # The previous sample must be answered before the next goes out;
+                    # what else the bag holds in between (its reference) is sent
+                    # meanwhile: the receive order of two topics is not their order.
+                    if pending is not None:
+                        waited_from = time.monotonic_ns()
+                        missed += not wait_answer(pending)
+                        # The bag's spacing resumes from here, not from before the wait.
+                        t0_wall += time.monotonic_ns() - waited_from
+                    pending = header_stamp_ns(m.data)
                 pubs[m.topic].publish(m.data)
                 played += 1
+            if pending is not None and not stop.requested:
+                missed += not wait_answer(pending)
+                pending = None
             if not args.loop:
                 break
         # Reliable delivery of the last messages needs the writers a little longer.
         end = time.monotonic() + 0.5
         while time.monotonic() < end and not stop.requested:
             rclpy.spin_once(node, timeout_sec=0.05)
-        print(f"play: published {played} messages", flush=True)
+        print(f"play: published {played} messages"
+              + (f", {missed} unanswered on {args.await_answer}" if args.await_answer else ""),
+              flush=True)
     finally:
         import signal
 

@@ -216,6 +216,7 @@ class Recorder:
                   "topics": len(self.topics), "bag": str(self.writer.directory)}
         for t in self.topics.values():
             values[f"count {t.name}"] = self.writer.topics[t.index].count
+            values[f"publishers {t.name}"] = t.sub.get_publisher_count()  # matched
             if t.dropped:
                 values[f"dropped {t.name}"] = t.dropped
         level = nc.WARN if self.dropped else nc.OK

@@ -82,6 +82,18 @@ class _Progress:
             self.clock_ns = max(self.clock_ns, sec * 1_000_000_000 + nanosec)
 
         self.node.create_subscription(Clock, nc.CLOCK, on_clock, nc.RECORDER_QOS, raw=True)
+        # The recorder's reports: which of its subscriptions have matched a publisher.
+        self.recorder_report: dict[str, str] = {}
+
+        def on_diagnostics(msg):
+            for status in msg.status:
+                if status.name.endswith(": recorder"):
+                    self.recorder_report = {kv.key: kv.value for kv in status.values}
+
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.node.create_subscription(DiagnosticArray, nc.DIAGNOSTICS, on_diagnostics,
+                                      nc.DIAGNOSTICS_QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
@@ -96,10 +108,9 @@ class _Progress:
                 raise ValueError(f"{what} after {timeout_s} s")
             self.spin_once(0.05)
 
-    def subscribed(self, node_name: str, topics) -> bool:
-        """Whether ``node_name`` subscribes to every topic (as this node sees the graph)."""
-        return all(any(i.node_name == node_name
-                       for i in self.node.get_subscriptions_info_by_topic(t)) for t in topics)
+    def recorder_matched(self, topics) -> bool:
+        """Whether the recorder reports a matched publisher on every topic."""
+        return all(int(self.recorder_report.get(f"publishers {t}", 0)) > 0 for t in topics)
 
     def spin_once(self, timeout: float) -> None:
         self.executor.spin_once(timeout_sec=timeout)
@@ -223,10 +234,12 @@ def run(args: argparse.Namespace) -> int:
                 start(spec)
         both = Processes()
         both.procs = procs.procs + recorder.procs
-        rec.wait_for(lambda: rec.subscribed("demo_recorder", (
-            "/ball/position", "/reference", "/servo/command", "/clock")) and all(
-            rec.node.count_publishers(t) > 0 for t in ("reference", "servo/command")),
-            both, stop, "the recorder and the controller were not up")
+        # Matched, not only discovered: what the controller and the reference publish
+        # from t_0 on must reach the bag.  (The plant's own topics are matched before
+        # it steps: it waits for the recorder on ball/position.)
+        rec.wait_for(lambda: rec.recorder_matched((
+            "/reference", "/reference/accel", "/servo/command", "/controller/error")),
+            both, stop, "the recorder did not match the controller and the reference")
         for spec in plants:
             start(spec)
         os.nice(19)  # this runner only shows progress
