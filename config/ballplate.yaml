@@ -27,7 +27,7 @@
     h: 0.02                     # sample period (s)
     seed: 1                     # touch-screen noise seed
     initial_position: [0.0, 0.0]
-    lockstep_command_timeout_s: 0.25
+    lockstep_command_timeout_s: 10.0  # wall; past it: ERROR, step with the last command
     lockstep_subscribers: 1      # ball/position subscribers to wait for before t_0
     lockstep_start_timeout_s: 30.0
     markers_rate_hz: 10.0
@@ -54,7 +54,7 @@
   ros__parameters:
     algorithm: consecutive      # consecutive | pid | lqr (switchable live)
     reference_sync: auto        # exact with use_sim_time, latest otherwise
-    sync_timeout_s: 0.05
+    sync_timeout_s: 10.0        # wall; exact sync waits this long for y_m(t_k), then ERROR
     h: 0.02
     direction: [-1, -1]         # +θ tilts the plate so the ball accelerates to −x / −y
     u_limit_rad: 0.35

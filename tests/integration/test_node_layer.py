@@ -190,19 +190,25 @@ def test_reference_starts_again_when_clock_goes_back(graph, probe):
     pub = n.create_publisher(Clock, "/clock", nc.CONTROL_QOS)
     probe.spin_until(lambda: pub.get_subscription_count() > 0, 30.0, "the reference")
 
-    def tick(t_ns: int) -> None:
+    def tick(t_ns: int) -> tuple[float, float]:
+        """Publish /clock = t_ns until y_m(t_ns) comes back (a tick sent before the
+        node's subscription matched is lost; a repeated tick gets the same sample)."""
         msg = Clock()
         nc.ns_to_stamp(t_ns, msg.clock)
-        pub.publish(msg)
-        probe.spin_until(lambda: refs and refs[-1][0] == t_ns, 10.0, f"y_m at {t_ns}")
+        for _ in range(20):
+            pub.publish(msg)
+            try:
+                probe.spin_until(lambda: refs and refs[-1][0] == t_ns, 0.5)
+                return refs[-1][1:]
+            except AssertionError:
+                continue
+        raise AssertionError(f"no y_m for /clock = {t_ns} ns")
 
-    for k in range(60):
-        tick(k * 20_000_000)
-    before = len(refs)
-    tick(0)  # the simulation restarted
-    tick(20_000_000)
-    assert refs[before][0] == 0 and refs[before][1:] == refs[0][1:]
-    assert refs[before + 1][1:] == refs[1][1:]
+    first = [tick(k * 20_000_000) for k in range(60)]
+    # The simulation restarted: the reference starts again from t = 0 (without the
+    # restart it would wait for /clock to pass 1.2 s and answer nothing).
+    assert tick(0) == first[0]
+    assert tick(20_000_000) == first[1]
 
 
 # ---------------------------------------------------------------- whole graph
@@ -400,3 +406,17 @@ def test_every_topic_follows_the_namespace(graph, probe):
 
     probe.spin_until(lambda: {f"/rig7/{t}" for t in wanted} <= names(), 30.0, "the topics")
     assert not {f"/{t}" for t in wanted} & names(), names()
+
+
+def test_both_executors_deliver_across_processes_and_a_bad_choice_exits_2(graph, probe):
+    """The EventsExecutor's spin() delivers nothing in this build; the nodes use its
+    spin_once, which must carry messages between processes like the default."""
+    graph.env[nc.EXECUTOR_ENV] = "bogus"
+    bad = graph.start("ballplate_control", "controller")
+    assert _wait_exit(probe, bad) == 2 and nc.EXECUTOR_ENV in bad.output()
+    graph.env[nc.EXECUTOR_ENV] = "events"
+    graph.start("ballplate_control", "controller", params={"reference_sync": "exact"})
+    feed = Feed(probe)
+    xs = [0.02, 0.019, 0.017]
+    got = [feed.answer(k, (x, 0.0))[0] for k, x in enumerate(xs)]
+    assert max(abs(a - b) for a, b in zip(got, _paper_law_x(xs), strict=True)) < 1e-12

@@ -104,7 +104,8 @@ class Watch:
 
 
 def _start_graph(graph, controller: bool = True):
-    graph.start("ballplate_sim", "plant")
+    # A short command timeout: these tests kill the controller and count the misses.
+    graph.start("ballplate_sim", "plant", params={"lockstep_command_timeout_s": 0.25})
     graph.start("ballplate_control", "reference", params={"use_sim_time": True})
     if controller:
         return graph.start("ballplate_control", "controller", params={"use_sim_time": True})

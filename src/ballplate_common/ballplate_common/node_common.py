@@ -36,6 +36,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -306,6 +307,28 @@ class StopRequest:
         self.requested = True
 
 
+#: Environment switch for the executor: ``single`` (default) or ``events``.
+EXECUTOR_ENV = "BALLPLATE_EXECUTOR"
+EXECUTORS = ("single", "events")
+
+
+def make_executor():
+    """The executor every node spins in (docs/interfaces.md, "Executor").
+
+    ``BALLPLATE_EXECUTOR=events`` selects rclpy's EventsExecutor, which takes a
+    callback about twice as fast; only its ``spin_once(timeout_sec=…)`` is used,
+    since in this Jazzy build its ``spin()`` busy-spins and delivers nothing.  It is
+    not the default: after a plant restart the loop took ~2.4 s instead of < 1 s to
+    resume in half the runs under it, and that is not understood yet.
+    """
+    choice = os.environ.get(EXECUTOR_ENV, "single")
+    if choice not in EXECUTORS:
+        raise ConfigError(f"{EXECUTOR_ENV}={choice!r} must be one of {', '.join(EXECUTORS)}")
+    if choice == "single":
+        return SingleThreadedExecutor()
+    return EventsExecutor()
+
+
 def run(node_class: type[Node], args: list[str] | None = None) -> int:
     """Spin one node; Ctrl-C (SIGINT) or SIGTERM exits 0 without a traceback.
 
@@ -317,7 +340,7 @@ def run(node_class: type[Node], args: list[str] | None = None) -> int:
     code = 0
     try:
         node = node_class()
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         while rclpy.ok() and not stop.requested:
             # A bounded wait, so a signal is acted on within 0.2 s even when idle.

@@ -139,8 +139,9 @@ SPECS = (
     ParamSpec("reference_sync", "auto",
                  "pairing of measurement and reference: exact stamp (lockstep), latest "
                  "(realtime), auto = exact with use_sim_time", choices=SYNC_MODES),
-    ParamSpec("sync_timeout_s", 0.05,
-                 "exact sync: wall time to wait for the reference of a stamp (s)", 0.0, 10.0),
+    ParamSpec("sync_timeout_s", 10.0,
+                 "exact sync: wall time to wait for the reference of a stamp (s); past it "
+                 "the latest reference is used, logged as an ERROR and counted", 0.0, 600.0),
     ParamSpec("measurement_bound_m", [0.172, 0.134],
                  "|x|, |y| of a ball/position beyond these (m) is no ball on the plate: "
                  "dropped and counted (screen half extent + 20 mm)"),

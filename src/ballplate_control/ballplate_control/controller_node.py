@@ -1,8 +1,8 @@
 """``controller`` node: the consecutive compensator (or a baseline) between topics.
 
 On each ``ball/position`` it pairs the measurement with the reference of the same
-stamp (exact-time sync with a bounded wait and a counted fallback to the latest;
-docs/interfaces.md, "Timing"), computes u and publishes ``servo/command`` stamped
+stamp (exact-time sync; only past the generous ``sync_timeout_s`` the latest one,
+logged as an ERROR and counted; docs/interfaces.md, "Lockstep timing"), computes u and publishes ``servo/command`` stamped
 with the measurement's stamp, plus ``controller/error``.  With no measurement for
 longer than ``lost_timeout_s`` it levels the plate (the algorithm's lost-ball
 handling).
@@ -287,7 +287,14 @@ class ControllerNode(Node):
             if self._latest_ref is None:
                 return  # no reference yet at all: nothing sensible to track
             if self._exact:
+                # Only after the generous timeout: the pairing now depends on wall
+                # time, so the run is no longer deterministic. Say so loudly.
                 self._fallbacks += 1
+                self.get_logger().error(
+                    f"no reference stamped t = {t_ns * 1e-9:.3f} s within "
+                    f"{self._config.sync_timeout_s} s: using the latest "
+                    f"({self._fallbacks} fallbacks so far)", throttle_duration_sec=5.0,
+                )
             ref = self._latest_ref[1]
         accel = self._accels.get(t_ns, self._latest_accel)
         self._meas = None

@@ -1,12 +1,14 @@
 """``plant`` node: the simulated rig behind the same topics as the hardware driver.
 
-Modes (docs/interfaces.md, "Timing"):
+Modes (docs/interfaces.md, "Lockstep timing"):
 
 * ``lockstep`` — publishes ``/clock`` = t_k and the measurement of t_k, waits for the
   ``servo/command`` stamped t_k, then announces t_{k+1} on ``/clock`` and integrates to
-  it (the reference works out y_m(t_{k+1}) meanwhile).  No command within
-  ``lockstep_command_timeout_s`` (wall) → hold the last one and count a miss; a late
-  command for an old step is dropped and counted.  It never deadlocks.  Before the
+  it (the reference works out y_m(t_{k+1}) meanwhile).  Nothing here depends on wall
+  time: it waits for the command of the exact stamp.  Only a command overdue by the
+  generous ``lockstep_command_timeout_s`` (wall, 10 s) lets the step go on with the
+  last one, logged as an ERROR and counted; a late command for an old step is
+  dropped and counted.  It never deadlocks.  Before the
   first step it waits for a controller to appear (at most
   ``lockstep_start_timeout_s``), and for ``lockstep_subscribers`` subscribers of
   the measurement (a recorder counts), and repeats t_0 until it is answered, so the first
@@ -86,8 +88,10 @@ SPECS = (
     nc.ParamSpec("h", 0.02, "sample period (s)", 0.002, 1.0, read_only=True),
     nc.ParamSpec("seed", 1, "touch-screen noise seed", 0, 2**31 - 1, read_only=True),
     nc.ParamSpec("initial_position", [0.0, 0.0], "ball position at start and on ~/reset (m)"),
-    nc.ParamSpec("lockstep_command_timeout_s", 0.25,
-                 "lockstep: wall time to wait for the command of a step (s)", 1e-3, 60.0),
+    nc.ParamSpec("lockstep_command_timeout_s", 10.0,
+                 "lockstep: wall time to wait for the command of a step (s); past it the "
+                 "step goes on with the last command, logged as an ERROR and counted",
+                 1e-3, 600.0),
     nc.ParamSpec("lockstep_subscribers", 1,
                  "lockstep: ball/position subscribers (controller, recorders …) to wait for "
                  "before t_0", 0, 100, read_only=True),
@@ -100,6 +104,7 @@ SPECS = (
 )
 NAMES = tuple(s.name for s in SPECS)
 LIVE_NAMES = tuple(s.name for s in SPECS if not s.read_only)
+_REOFFER_NS = 250_000_000  # t_0 re-offer period while the graph connects (wall)
 
 
 @dataclass(frozen=True)
@@ -122,7 +127,7 @@ def build_live_settings(values: dict, plate_half_size_m) -> LiveSettings:
     return LiveSettings(
         (x, y),
         in_range("markers_rate_hz", values["markers_rate_hz"], 0.0, 100.0),
-        in_range("lockstep_command_timeout_s", values["lockstep_command_timeout_s"], 1e-3, 60.0),
+        in_range("lockstep_command_timeout_s", values["lockstep_command_timeout_s"], 1e-3, 600.0),
     )
 
 
@@ -173,7 +178,9 @@ class PlantNode(Node):
         self._clock_pub = (
             self.create_publisher(ClockMsg, nc.CLOCK, nc.CLOCK_QOS) if self._lockstep else None
         )
-        self.create_subscription(JointState, nc.SERVO_COMMAND, self._on_command, q)
+        self._cmd_sub = self.create_subscription(
+            JointState, nc.SERVO_COMMAND, self._on_command, q
+        )
         self.create_service(Trigger, "~/reset", self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._steady = steady
@@ -252,9 +259,14 @@ class PlantNode(Node):
         self._publish_sample(t_ns)
         self._awaiting = bool(self._sample.contact)
         # Re-arm the deadline: the full timeout when a command is due, about at once
-        # (1 ms) when there is nothing to answer.
-        timeout_s = self._live.lockstep_command_timeout_s
-        period_ns = round(timeout_s * 1e9) if self._awaiting else 1_000_000
+        # (1 ms) when there is nothing to answer; t_0 is re-offered every 0.25 s while
+        # the graph connects (a repeated offer changes nothing: it gets the same answer).
+        if not self._awaiting:
+            period_ns = 1_000_000
+        elif self._k == 0:
+            period_ns = _REOFFER_NS
+        else:
+            period_ns = round(self._live.lockstep_command_timeout_s * 1e9)
         if period_ns != self._deadline_period_ns:
             self._deadline_timer.timer_period_ns = self._deadline_period_ns = period_ns
         self._deadline_timer.reset()
@@ -277,9 +289,12 @@ class PlantNode(Node):
     def _on_start_tick(self) -> None:
         """Before t_0: wait for the graph to connect, then take the first step."""
         now = time.monotonic()
+        # Matched endpoints, not merely discovered ones: a measurement published
+        # before the controller's reader matched this writer would be lost, and t_0
+        # would wait for a re-offer.
         connected = (
-            self.count_publishers(nc.SERVO_COMMAND) > 0
-            and self.count_subscribers(nc.BALL_POSITION) >= self._wait_subscribers
+            self._cmd_sub.get_publisher_count() > 0
+            and self._meas_pub.get_subscription_count() >= self._wait_subscribers
         )
         if not (connected or now - self._created > self._start_timeout_s):
             return
@@ -302,9 +317,12 @@ class PlantNode(Node):
                 return
             self._misses += 1
             self._window_misses += 1
-            self.get_logger().warning(
+            # Not a fallback the run can hide: the step now depends on wall time, so
+            # the run is no longer the deterministic lockstep protocol.
+            self.get_logger().error(
                 f"no servo/command for t = {self._t_ns * 1e-9:.3f} s within "
-                f"{self._live.lockstep_command_timeout_s} s: holding the last one",
+                f"{self._live.lockstep_command_timeout_s} s: holding the last one "
+                f"({self._misses} missed so far)",
                 throttle_duration_sec=5.0,
             )
         # Overdue (hold the last command) or nothing to answer (no contact): go on.
