@@ -24,6 +24,8 @@ CONTROL = "src/ballplate_control/ballplate_control/"
 SIM = "src/ballplate_sim/ballplate_sim/"
 COMMON = "src/ballplate_common/ballplate_common/"
 NODE_LAYER = "tests/integration/test_node_layer.py::"
+DRIVER = "src/ballplate_driver/ballplate_driver/"
+SERIAL = "tests/integration/test_serial_path.py::"
 
 # (what the mutant breaks, file, original text, mutated text, tests that must fail)
 MUTANTS = [
@@ -84,6 +86,41 @@ MUTANTS = [
      "            k.position, o0.position, n0.position, strict=True)),\n"
      "            k.velocity, k.acceleration)\n",
      ["tests/unit/test_trajectories.py::test_every_switch_stays_on_the_plate"]),
+    ("the deframer delivers frames whose CRC fails", DRIVER + "protocol.py",
+     "    if crc != crc16_ccitt_false(body[:-CRC.size]):", "    if False:",
+     ["tests/unit/test_protocol.py"]),
+    ("an overlong run is not skipped to its delimiter", DRIVER + "protocol.py",
+     "            self._overrun = True", "            self._overrun = False",
+     ["tests/unit/test_protocol.py"]),
+    ("COBS closes a final 254-byte run with an extra block", DRIVER + "protocol.py",
+     "            open_block = i < last", "            open_block = True",
+     ["tests/unit/test_protocol.py"]),
+    ("frames of another protocol version are accepted", DRIVER + "protocol.py",
+     "    if version != PROTOCOL_VERSION:", "    if False:",
+     ["tests/unit/test_protocol.py"]),
+    ("the port is not opened exclusively", DRIVER + "link.py",
+     "write_timeout=0.5, exclusive=True", "write_timeout=0.5, exclusive=False",
+     [SERIAL + "test_a_second_driver_on_the_same_port_exits_nonzero_naming_the_port"]),
+    ("the reader gives up after a read error", DRIVER + "link.py",
+     '                self._lost(f"read failed: {exc}")\n                continue',
+     '                self._lost(f"read failed: {exc}")\n                return',
+     [SERIAL + "test_pty_disconnect_and_reconnect_is_recovered_without_a_restart"]),
+    ("measurements are published without contact", DRIVER + "driver_node.py",
+     "        if self._contact:\n", "        if True:\n",
+     [SERIAL + "test_measurements_stop_while_the_screen_reports_no_contact"]),
+    ("a one-element servo command is accepted", DRIVER + "driver_node.py",
+     "            if len(msg.position) != 2:", "            if len(msg.position) > 2:",
+     [SERIAL + "test_bad_commands_are_rejected_counted_and_never_sent"]),
+    ("the emulated watchdog trips but does not level the plate", SIM + "emulator.py",
+     "        if self.watchdog:  # slew towards level", "        if False:  # slew towards level",
+     ["tests/unit/test_emulator_firmware.py"]),
+    ("the emulated firmware ignores the slew limit", SIM + "emulator.py",
+     "            out.append(round(min(max(want, prev - step), prev + step)))",
+     "            out.append(round(want))",
+     ["tests/unit/test_emulator_firmware.py"]),
+    ("the hardware graph keeps the simulated rig's gains", "src/ballplate_bringup/"
+     "ballplate_bringup/rigs.py", "*_wall_clock(sim, keep_parameters=False)",
+     "*_wall_clock(sim, keep_parameters=True)", ["tests/unit/test_rigs.py"]),
 ]
 
 

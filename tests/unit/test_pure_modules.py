@@ -15,6 +15,9 @@ PURE = [
     "ballplate_common.params", "ballplate_common.validation",
     "ballplate_sim.plant", "ballplate_sim.touchscreen", "ballplate_sim.rig",
     "ballplate_driver.protocol",
+    "ballplate_driver.servo_map", "ballplate_driver.clock_map", "ballplate_driver.link",
+    "ballplate_driver.calibrate", "ballplate_common.calibration", "ballplate_sim.emulator",
+    "ballplate_bringup.rigs",
     "ballplate_bringup.metrics", "ballplate_bringup.graph", "ballplate_bringup.closed_loop",
     "ballplate_bringup.bag_schema", "ballplate_bringup.bag_io", "ballplate_bringup.bag_inspect",
 ]
