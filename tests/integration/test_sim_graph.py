@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rosgraph_msgs.msg import Clock
@@ -41,7 +42,19 @@ def run_demo(tmp_path: Path, domain: int, *extra: str) -> tuple[dict, Path]:
     return json.loads((folder / "report.json").read_text()), folder
 
 
-def test_paper_circle_closed_loop_meets_the_tracking_goal(graph, tmp_path):
+@pytest.fixture
+def cpu_hog():
+    """Both cores busy, as on a shared CI machine, for the length of a test."""
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
+            for _ in range(os.cpu_count() or 2)]
+    yield
+    for h in hogs:
+        h.kill()
+        h.wait()
+
+
+def test_paper_circle_closed_loop_meets_the_tracking_goal(graph, tmp_path, cpu_hog):
+    """Under load too: lockstep never depends on wall time, so it stays bit-exact."""
     report, folder = run_demo(tmp_path, graph.domain_id)
     assert report["scenario"] == "circle" and report["controller"] == "consecutive"
     assert report["duration_s"] >= 30.0 - 1e-9 and report["transient_s"] == 5.0

@@ -11,8 +11,11 @@ QoS, chosen on purpose (see docs/interfaces.md):
   still matches these publishers.  The depth of 10 absorbs a burst if a callback
   stalls for a few samples without buffering seconds of stale data.
 * ``/diagnostics``: RELIABLE, KEEP_LAST 10, like ``diagnostic_updater``.
-* ``/clock``: RELIABLE, KEEP_LAST 1 for the publisher; rclpy's own time source
-  subscribes BEST_EFFORT depth 1, which matches it.
+* ``/clock``: RELIABLE; rclpy's own time source subscribes BEST_EFFORT depth 1,
+  which matches it.
+* Publishers of the per-step topics and ``/clock`` keep KEEP_LAST 1000, so that a
+  recorder that falls behind for a while still gets every sample (see
+  ``CONTROL_PUB_QOS``).
 """
 
 from __future__ import annotations
@@ -80,6 +83,21 @@ RECORDER_QOS = QoSProfile(
 )
 CLOCK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE
+)
+# Publishers of the per-step topics keep a deep history: a reliable writer drops
+# what a slow reader (a recorder) has not acknowledged once its history is full, so
+# with 10 a recorder lost hundreds of samples on a loaded machine.  Readers of the
+# loop keep 10 (CONTROL_QOS), so the loop never works through stale data.
+PUBLISHER_DEPTH = 1000
+CONTROL_PUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=PUBLISHER_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+CLOCK_PUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=PUBLISHER_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE,
 )
 
 

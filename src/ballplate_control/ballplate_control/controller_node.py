@@ -82,8 +82,9 @@ class ControllerNode(Node):
         self._meas_fresh, self._ref_fresh = nc.Freshness(), nc.Freshness()
 
         q = nc.CONTROL_QOS
-        self._cmd_pub = self.create_publisher(JointState, nc.SERVO_COMMAND, q)
-        self._err_pub = self.create_publisher(Vector3Stamped, nc.CONTROLLER_ERROR, q)
+        pq = nc.CONTROL_PUB_QOS
+        self._cmd_pub = self.create_publisher(JointState, nc.SERVO_COMMAND, pq)
+        self._err_pub = self.create_publisher(Vector3Stamped, nc.CONTROLLER_ERROR, pq)
         self._diag_pub = self.create_publisher(
             nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS
         )

@@ -88,8 +88,9 @@ class ReferenceNode(Node):
         self._clock_fresh = nc.Freshness()
         self._clock_stamps: deque[int] = deque(maxlen=25)
 
-        self._pub = self.create_publisher(PointStamped, nc.REFERENCE, nc.CONTROL_QOS)
-        self._accel_pub = self.create_publisher(Vector3Stamped, nc.REFERENCE_ACCEL, nc.CONTROL_QOS)
+        pq = nc.CONTROL_PUB_QOS
+        self._pub = self.create_publisher(PointStamped, nc.REFERENCE, pq)
+        self._accel_pub = self.create_publisher(Vector3Stamped, nc.REFERENCE_ACCEL, pq)
         self._diag_pub = self.create_publisher(
             nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS
         )

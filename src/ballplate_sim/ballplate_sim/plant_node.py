@@ -169,14 +169,15 @@ class PlantNode(Node):
         self._progress = nc.Freshness()
 
         q = nc.CONTROL_QOS
-        self._meas_pub = self.create_publisher(PointStamped, nc.BALL_POSITION, q)
-        self._state_pub = self.create_publisher(JointState, nc.SERVO_STATE, q)
+        pq = nc.CONTROL_PUB_QOS
+        self._meas_pub = self.create_publisher(PointStamped, nc.BALL_POSITION, pq)
+        self._state_pub = self.create_publisher(JointState, nc.SERVO_STATE, pq)
         self._marker_pub = self.create_publisher(MarkerArray, nc.PLATE_MARKERS, 1)
         self._diag_pub = self.create_publisher(
             nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS
         )
         self._clock_pub = (
-            self.create_publisher(ClockMsg, nc.CLOCK, nc.CLOCK_QOS) if self._lockstep else None
+            self.create_publisher(ClockMsg, nc.CLOCK, nc.CLOCK_PUB_QOS) if self._lockstep else None
         )
         self._cmd_sub = self.create_subscription(
             JointState, nc.SERVO_COMMAND, self._on_command, q
