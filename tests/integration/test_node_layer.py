@@ -420,3 +420,14 @@ def test_both_executors_deliver_across_processes_and_a_bad_choice_exits_2(graph,
     xs = [0.02, 0.019, 0.017]
     got = [feed.answer(k, (x, 0.0))[0] for k, x in enumerate(xs)]
     assert max(abs(a - b) for a, b in zip(got, _paper_law_x(xs), strict=True)) < 1e-12
+
+
+def test_a_second_lockstep_plant_is_refused_and_the_first_runs_on(graph, probe):
+    _lockstep_graph(graph)
+    w = ClockWatch(probe)
+    probe.spin_until(lambda: w.ticks and w.ticks[-1] > 1_000_000_000, 60.0, "1 s of sim time")
+    second = graph.start("ballplate_sim", "plant", extra=["-r", "__ns:=/rig2"])
+    assert _wait_exit(probe, second) == 2
+    assert "already publishes /clock" in second.output(), second.output()
+    t = w.ticks[-1]
+    probe.spin_until(lambda: w.ticks[-1] > t + 1_000_000_000, 30.0, "the first rig to go on")

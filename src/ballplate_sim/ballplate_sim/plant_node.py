@@ -289,13 +289,24 @@ class PlantNode(Node):
 
     def _on_start_tick(self) -> None:
         """Before t_0: wait for the graph to connect, then take the first step."""
+        clock_owners = self.count_publishers(nc.CLOCK) - 1  # less our own
+        if clock_owners > 0:
+            # One /clock per graph: two lockstep plants would interleave their times
+            # and every use_sim_time node would see time jump back and forth.
+            raise nc.ConfigError(
+                f"another node already publishes {nc.CLOCK} on this ROS domain (a "
+                "lockstep plant or a bag player); run this rig with mode:=realtime, "
+                "or in a domain of its own (ROS_DOMAIN_ID)"
+            )
         now = time.monotonic()
-        # Matched endpoints, not merely discovered ones: a measurement published
-        # before the controller's reader matched this writer would be lost, and t_0
-        # would wait for a re-offer.
+        # Matched endpoints, not merely discovered ones, and every reader the graph
+        # knows of: a measurement or tick published before a reader matched this
+        # writer is lost to it, and t_0 would wait for a re-offer.
         connected = (
             self._cmd_sub.get_publisher_count() > 0
-            and self._meas_pub.get_subscription_count() >= self._wait_subscribers
+            and self._meas_pub.get_subscription_count()
+            >= max(self._wait_subscribers, self.count_subscribers(nc.BALL_POSITION))
+            and self._clock_pub.get_subscription_count() >= self.count_subscribers(nc.CLOCK)
         )
         if not (connected or now - self._created > self._start_timeout_s):
             return
