@@ -2,8 +2,9 @@
 
 On each ``ball/position`` it pairs the measurement with the reference of the same
 stamp (exact-time sync; only past the generous ``sync_timeout_s`` the latest one,
-logged as an ERROR and counted; docs/interfaces.md, "Lockstep timing"), computes u and publishes ``servo/command`` stamped
-with the measurement's stamp, plus ``controller/error``.  With no measurement for
+logged as an ERROR and counted; docs/interfaces.md, "Lockstep timing"), computes u
+and publishes ``servo/command`` stamped with the measurement's stamp, plus
+``controller/error``.  With no measurement for
 longer than ``lost_timeout_s`` it levels the plate (the algorithm's lost-ball
 handling).
 
@@ -350,16 +351,17 @@ class ControllerNode(Node):
         now_ns = self.get_clock().now().nanoseconds
         age = None if self._last_meas_ns is None else (now_ns - self._last_meas_ns) * 1e-9
         lost = self._controllers[self._active].lost
-        stale = max(self._meas_fresh.level(), self._ref_fresh.level())
+        stale = [(name, fresh) for name, fresh in (("ball/position", self._meas_fresh),
+                                                  ("reference", self._ref_fresh))
+                 if fresh.level() != nc.OK]
         mismatch = (nc.period_mismatch("ball/position", list(self._meas_stamps), h)
                     or nc.period_mismatch("reference", list(self._ref_stamps), h))
         level, message = nc.OK, f"{self._active} tracking"
         if self._last_meas_ns is None:
             level, message = nc.WARN, "waiting for ball/position"
-        elif stale != nc.OK:
-            which = ("ball/position" if self._meas_fresh.level() != nc.OK else "reference")
-            fresh = self._meas_fresh if which == "ball/position" else self._ref_fresh
-            level, message = stale, f"no {which} for {fresh.age_s():.1f} s"
+        elif stale:
+            name, fresh = max(stale, key=lambda item: item[1].level())
+            level, message = fresh.level(), f"no {name} for {fresh.age_s():.1f} s"
         elif mismatch:
             level, message = nc.WARN, f"sample period mismatch: {mismatch}"
         elif lost:
