@@ -22,7 +22,8 @@
  *                   'S' t:u64                        screen reading wanted now; the
  *                                                    plant answers 'V' before the
  *                                                    AVR runs on
- *                   'T' t:u64 byte:u8                the UART sent a byte (its stop bit)
+ *                   'T' t:u64 byte:u8                the firmware wrote a byte to UDR0
+ *                   'R' t:u64 byte:u8                a byte reached the UART's input
  *                   'B' t:u64                        the host opened the port: reset
  *   from the plant  'V' x:u16 y:u16 z:u16            screen counts (x, y, pressure)
  *                   'I' n:u8 bytes                   bytes to put on the UART's input
@@ -178,7 +179,12 @@ static uint32_t sense_mv(uint8_t channel)
     if (key != drive_key) {
         drive_key = key;
         drive_since_ns = now;
-        if (ddr & 0x0F)
+        /* One screen reading (x, y, pressure) per layer drive; the pressure drive
+         * that follows the Y drive reuses the Y reading (0.7 ms later, the ball
+         * has not moved measurably): one plant round trip fewer per sample. */
+        int z_drive = bit(ddr, YP) && bit(port, YP) && bit(ddr, XM) && !bit(port, XM)
+                      && !bit(ddr, XP) && !bit(ddr, YM);
+        if ((ddr & 0x0F) && !z_drive)
             screen_counts(counts);
     }
 #define HI(p) (bit(ddr, p) && bit(port, p))
@@ -391,6 +397,8 @@ int main(int argc, char **argv)
         while (sim_cycles() < target) {
             if (rxq_len && sim_cycles() >= next_feed) {
                 avr_raise_irq(uart_irq + UART_IRQ_INPUT, rxq[0]);
+                msg_head('R');
+                put(&rxq[0], 1);
                 memmove(rxq, rxq + 1, --rxq_len);
                 next_feed = sim_cycles() + CYCLES_PER_BYTE;
             }

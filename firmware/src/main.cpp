@@ -41,11 +41,16 @@
 #define X_TO_Y_US 2000ul
 #define STATUS_PERIOD_MS 1000ul
 /* The Y read comes this long before a servo frame starts (Timer1 BOTTOM, where
- * OCR1x loads): time for the sample to go out (2.3 ms), the host to answer and the
- * command to come back (1 ms), so the answer drives the very next pulse. Without
- * the phase lock a command waits up to a whole 20 ms frame, on average half. */
-#define SERVO_LEAD_US 10000ul
+ * the double-buffered OCR1x load): time for the reads to finish and the sample to
+ * go out (~4.5 ms), the host to answer and the command to come back (~1 ms), so
+ * the answer drives the next pulse. Without this phase lock a command waits for a
+ * frame start that falls anywhere in the period. */
+#define SERVO_LEAD_US 17000ul
 #define SERVO_FRAME_US 20000ul
+/* No frame is decoded this close to a scheduled read: decoding and answering a
+ * frame takes up to ~0.2 ms, which would delay the read and jitter its timestamp.
+ * The bytes wait in the receive buffer (at 115200 baud, 5 bytes per 0.4 ms). */
+#define READ_GUARD_US 400
 #define TICK_US 100u
 
 /* ---------------------------------------------------------------- the clock */
@@ -323,6 +328,12 @@ static void sample_y(void)
         next_y_us += config.sample_period_us;
 }
 
+static uint8_t read_is_near(void)
+{
+    uint32_t next = x_done ? next_y_us : next_y_us - X_TO_Y_US;
+    return (int32_t)(next - micros_now()) < READ_GUARD_US;
+}
+
 static void poll_schedule(void)
 {
     uint32_t now = micros_now();
@@ -389,7 +400,7 @@ int main(void)
     for (;;) {
         wdt_reset();
         int b;
-        while ((b = uart_read()) >= 0)
+        while (!read_is_near() && (b = uart_read()) >= 0)
             if (bp_deframer_feed(&rx, (uint8_t)b))
                 on_frame();
         poll_schedule();

@@ -110,6 +110,9 @@ def test_firmware_tracks_the_paper_circle_and_counts_injected_faults(graph, prob
     rms = w.rms_mm(first, transient_s=5.0)
     demo = simulate(demo_setup("circle", "consecutive", seed=1), 30.0)
     demo_rms = metrics.compute(demo, transient_s=5.0).rms_error_mm
+    timing = rig.ctl("timing")
+    print("timing", timing)
+    print(f"firmware in the loop: RMS {rms:.2f} mm, make demo {demo_rms:.2f} mm")
     assert rms <= 2.0 * demo_rms, (rms, demo_rms)
 
     # The driver configured the firmware, and the firmware applied its commands.
@@ -117,7 +120,6 @@ def test_firmware_tracks_the_paper_circle_and_counts_injected_faults(graph, prob
     assert st["flags"] & p.FLAG_CONFIGURED and not st["flags"] & p.FLAG_WATCHDOG
     assert st["commands"] > 1000
     # The sample period from the device's own timestamps: the timer, not loop().
-    timing = rig.ctl("timing")
     assert timing["samples"] > 1000
     assert timing["period_us"]["mean"] == pytest.approx(20000, abs=1)
     assert 20000 - timing["period_us"]["min"] < 50 and timing["period_us"]["max"] - 20000 < 50

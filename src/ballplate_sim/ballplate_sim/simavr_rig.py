@@ -28,6 +28,7 @@ on the UART's input line (garbage, a frame with a bad CRC): ``status``, ``timing
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import select
 import signal
@@ -55,7 +56,7 @@ _HEAD = struct.Struct("<cQ")
 _PULSE = struct.Struct("<BI")
 _COUNTS = struct.Struct("<cHHH")
 _SIZES = {b"P": _HEAD.size + _PULSE.size, b"S": _HEAD.size, b"T": _HEAD.size + 1,
-          b"B": _HEAD.size}
+          b"R": _HEAD.size + 1, b"B": _HEAD.size}
 
 
 class FirmwarePlant:
@@ -68,7 +69,14 @@ class FirmwarePlant:
         self.pulses_us = [LEVEL_PULSE_US, LEVEL_PULSE_US]
         self.boots = 0
         self.held: tuple[float, float] | None = None
+        # A hand keeps the ball here until the servos first move: the plate's
+        # level pulses do not hold a free ball still (the servos sag under it), and
+        # the host opens the port only seconds after this process starts.
+        self.hold_until_driven: bool | None = None
         self.deframer = p.Deframer()
+        self.rx_deframer = p.Deframer()  # what the host sent, as the UART received it
+        self.boot_ns = 0
+        self.command_lag_s: list[float] = []  # last Y read → servo command received
         self.status: p.Status | None = None
         self.samples = 0
         self.sample_t_us: list[int] = []     # device timestamps, in order
@@ -104,12 +112,18 @@ class FirmwarePlant:
             if kind == b"P":
                 axis, width_ns = _PULSE.unpack_from(buf, i + _HEAD.size)
                 self.pulses_us[axis] = width_ns * 1e-3
+                if self.hold_until_driven and abs(self.pulses_us[axis] - LEVEL_PULSE_US) > 1.0:
+                    self.held = self.hold_until_driven = None  # the hand lets go
             elif kind == b"S":
                 out += _COUNTS.pack(b"V", *self.screen_counts())
             elif kind == b"T":
                 self._on_tx(buf[i + _HEAD.size], t_ns)
+            elif kind == b"R":
+                self._on_rx(buf[i + _HEAD.size], t_ns)
             else:
                 self.boots += 1  # the host opened the port: the AVR was reset
+                self.boot_ns = t_ns
+                self.command_lag_s.clear()
                 self.deframer.discard_partial()
                 self._frame_start_ns = None
                 self.sample_t_us.clear()  # the device clock starts again
@@ -140,6 +154,12 @@ class FirmwarePlant:
                     self.samples += 1
                     self.sample_t_us.append(f.message.t_us)
 
+    def _on_rx(self, byte: int, t_ns: int) -> None:
+        for f in self.rx_deframer.feed(bytes((byte,))):
+            if isinstance(f.message, p.ServoCommand) and self.sample_t_us:
+                y_ns = self.boot_ns + self.sample_t_us[-1] * 1000
+                self.command_lag_s.append((t_ns - y_ns) * 1e-9)
+
     def timing(self) -> dict:
         t = np.unwrap(np.array(self.sample_t_us, dtype=float), period=2.0**32)
         periods = np.diff(t)
@@ -147,6 +167,11 @@ class FirmwarePlant:
         if len(periods):
             out["period_us"] = {"mean": float(periods.mean()), "std": float(periods.std()),
                                 "min": float(periods.min()), "max": float(periods.max())}
+        if self.command_lag_s:
+            lag = np.array(self.command_lag_s) * 1e3
+            out["command_lag_ms"] = {"p50": float(np.median(lag)),
+                                     "p90": float(np.percentile(lag, 90)),
+                                     "max": float(lag.max())}
         out["frame_ms"] = {k: {"n": len(v), "mean": 1e3 * float(np.mean(v)),
                                "max": 1e3 * float(np.max(v))} for k, v in self.frame_s.items()}
         return out
@@ -161,6 +186,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--seed", type=int, default=1, help="touch-screen noise seed")
     ap.add_argument("--initial-position", type=float, nargs=2, default=(0.0, 0.0),
                     metavar=("X_M", "Y_M"))
+    ap.add_argument("--no-hold-until-driven", dest="hold_until_driven", action="store_false",
+                    help="let the ball roll from the start instead of holding it at its "
+                    "initial position until the servos first move")
     return ap.parse_args(argv)
 
 
@@ -174,6 +202,8 @@ def main(argv: list[str] | None = None) -> int:
     rig = SimulatedRig(plant_params, TouchScreenParams(), seed=args.seed)
     rig.reset(tuple(args.initial_position))
     plant = FirmwarePlant(rig, plant_params.pulse_us_per_rad)
+    if args.hold_until_driven:
+        plant.held, plant.hold_until_driven = tuple(args.initial_position), True
     stop = {"flag": False}
 
     def on_signal(_sig, _frame):
@@ -181,6 +211,11 @@ def main(argv: list[str] | None = None) -> int:
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
+    # The simulated device is hardware on a real rig: it must not queue behind the
+    # host's processes for the CPU, or its replies to the harness (a few per
+    # sample) stall AVR time. Root may raise the priority; the harness inherits it.
+    with contextlib.suppress(PermissionError):
+        os.nice(-10)
     harness = subprocess.Popen([str(args.harness), str(args.firmware), args.link],
                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
     control = Control(args.control) if args.control else None
