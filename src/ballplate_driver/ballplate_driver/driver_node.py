@@ -148,6 +148,7 @@ class DriverNode(Node):
         self._last_position: tuple[float, float] | None = None
         self._angles = (0.0, 0.0)
         self._diag_frames = 0
+        self._last_report: tuple[int, str] | None = None
         self._diag_wall = time.monotonic()
 
         q = nc.CONTROL_QOS
@@ -306,6 +307,19 @@ class DriverNode(Node):
             level, message = nc.WARN, "no contact: the ball is off the plate"
         else:
             level, message = nc.OK, "link up, ball on the plate"
+        # Once per change, like every node: a lasting condition is not logged again
+        # (the key leaves out the parts of the message that change every report).
+        key = (level, message.split(" (")[0].split(" for ")[0])
+        if key != self._last_report:
+            log = self.get_logger()
+            if level == nc.OK:
+                if self._last_report is not None:
+                    log.info(f"recovered: {message}")
+            elif level == nc.WARN:
+                log.warning(message)
+            else:
+                log.error(message)
+            self._last_report = key
         nc.publish_diagnostics(self, self._diag_pub, [
             nc.diagnostic_status(self, "serial bridge", level, message, values)])
 
