@@ -44,9 +44,16 @@ def still(t: float):
     return (0.0, 0.0), (0.0, 0.0)
 
 
-def run(ctrl, h, T, ref=still, tau=0.0, noise=0.0, x0=(0.0, 0.0), seed=1, b=NOMINAL_B_HAT):
-    """Closed loop with the linear plant; returns (t, true error (N, 2), θ (N, 2))."""
+def run(ctrl, h, T, ref=still, tau=0.0, noise=0.0, x0=(0.0, 0.0), seed=1, b=NOMINAL_B_HAT,
+        tilt_rad=(0.0, 0.0)):
+    """Closed loop with the linear plant; returns (t, true error (N, 2), θ (N, 2)).
+
+    ``tilt_rad``: a plate level error per axis, a constant ẍ = −(5/7) g sin(tilt) that
+    enters like the servo angle does (same sign convention as (30a)).
+    """
     A, B = plant_matrices(h, b, tau)
+    # The tilt is the same as a constant servo angle offset of sin(tilt)·(5/7)g/b.
+    offset = [math.sin(a) * (5.0 / 7.0) * 9.81 / b for a in tilt_rad]
     X = np.zeros((2, len(B)))
     X[:, 0] = x0
     rng = np.random.default_rng(seed)
@@ -59,7 +66,7 @@ def run(ctrl, h, T, ref=still, tau=0.0, noise=0.0, x0=(0.0, 0.0), seed=1, b=NOMI
         th = ctrl.step(t, (X[0, 0] + nz[0], X[1, 0] + nz[1]), ym, ydd)
         errs[k] = (X[0, 0] - ym[0], X[1, 0] - ym[1])
         ths[k] = th
-        X = X @ A.T + np.outer(th, B)
+        X = X @ A.T + np.outer(np.add(th, offset), B)
     return ts, errs, ths
 
 

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from linear_loop import circle, plant_matrices, rms_after, run, still  # noqa: F401
 
 from ballplate_control.compensator import (
+    NOMINAL_B_HAT,
     AxisCompensator,
     CompensatorParams,
     ConsecutiveCompensator,
@@ -373,6 +374,8 @@ def test_x_and_y_may_differ():
         ({"sigma": 150.0}, r"Euler observer \(10\) is unstable .* largest admissible hσ is 2 "
                            r"\(σ < 100 1/s at h = 0.02 s\)"),
         ({"wrong": 1}, r"unknown compensator parameter\(s\) \['wrong'\]"),
+        ({"integral_rate": -0.5}, r"integral_rate must be ≥ 0, got -0.5"),
+        ({"integral_rate": 50.0}, r"integral_rate = 50.0 1/s must be < 1/h = 50 1/s"),
     ],
 )
 def test_validation_rejects_with_reason(fields, message):
@@ -400,7 +403,8 @@ _anything = st.one_of(
 @settings(max_examples=300, deadline=None)
 @given(st.dictionaries(
     st.sampled_from(["rho", "sigma", "kappa", "c", "d", "h", "discretization", "direction",
-                     "u_limit_rad", "lost_timeout_s", "feedforward", "b_hat"]),
+                     "u_limit_rad", "lost_timeout_s", "feedforward", "b_hat",
+                     "integral_rate"]),
     _anything, max_size=6))
 def test_validation_only_ever_raises_value_error(fields):
     try:
@@ -411,3 +415,106 @@ def test_validation_only_ever_raises_value_error(fields):
     # Whatever was accepted is usable.
     ax = AxisCompensator(p)
     assert abs(ax.step(0.0, 0.01)) <= p.u_limit_rad
+
+
+# --------------------------------------------------------------------------- integral action
+# The integral term is an extension beyond the paper (docs/tuning.md §11).
+
+TILT_2DEG = (math.radians(2.0), math.radians(-2.0))
+
+
+def _settled_after(ts, errs, band):
+    """First time after which |e| stays within band (None if never)."""
+    norm = np.hypot(errs[:, 0], errs[:, 1])
+    outside = np.nonzero(norm > band)[0]
+    if outside.size == 0:
+        return float(ts[0])
+    return None if outside[-1] + 1 >= ts.size else float(ts[outside[-1] + 1])
+
+
+def test_integral_action_removes_a_constant_plate_tilt():
+    """2° level error on both axes, setpoint at the centre, servo lag and screen noise:
+    the published law keeps a standing error of b̂κe = (5/7)g sin 2°; ω_I = 1/s brings
+    the ball back within 1 mm inside 5 s and keeps it there."""
+    errs = {}
+    for rate in (0.0, 1.0):
+        ctrl = ConsecutiveCompensator(default_params(2, integral_rate=rate))
+        ts, errs[rate], ths = run(ctrl, 0.02, 12.0, tau=0.03, noise=0.0005,
+                                  tilt_rad=TILT_2DEG)
+        assert np.all(np.abs(ths) <= 0.35)
+    late = ts >= 5.0
+    standing = 5.0 / 7.0 * 9.81 * math.sin(TILT_2DEG[0]) / (NOMINAL_B_HAT * 12.0)
+    assert np.abs(errs[0.0][late]).mean(axis=0) == pytest.approx([standing] * 2, rel=0.05)
+    settled = _settled_after(ts, errs[1.0], 1e-3)
+    assert settled is not None and settled <= 5.0, settled
+    # q converges to the servo offset that cancels the tilt, |q| = (5/7)g sin 2°/b̂ =
+    # b̂κ·standing/b̂; its sign follows the tilt's through direction = −1.
+    assert ctrl.x.integral == pytest.approx(-standing * 12.0, rel=0.1)
+    assert ctrl.y.integral == pytest.approx(standing * 12.0, rel=0.1)
+
+
+def test_anti_windup_bounds_the_overshoot_after_a_2_s_saturation():
+    """The ball is held 5 cm off the setpoint for 2 s (the command is clipped all that
+    time), then released: conditional integration keeps q from winding up, so the
+    overshoot stays well below what a wound-up integrator (q at the limit) causes."""
+    ctrl = ConsecutiveCompensator(default_params(2, integral_rate=1.0))
+    for k in range(100):
+        ctrl.step(-2.0 + k * 0.02, (0.05, 0.05), (0.0, 0.0), (0.0, 0.0))
+        assert ctrl.saturated == (True, True)
+    assert ctrl.x.integral == 0.0  # every step would have driven deeper into the limit
+    ts, errs, _ = run(ctrl, 0.02, 8.0, tau=0.03, x0=(0.05, 0.05))
+    overshoot = -errs[:, 0].min()
+    assert overshoot < 0.015, overshoot  # a wound-up q (0.35 rad) gives ≈ 31 mm
+    settled = _settled_after(ts, errs, 1e-3)
+    assert settled is not None and settled <= 6.0, settled
+
+
+@pytest.mark.parametrize("rho", [2, 3])
+def test_bumpless_switch_with_integral_puts_the_difference_into_q(rho):
+    ctrl = ConsecutiveCompensator(default_params(rho, integral_rate=1.0))
+    u_prev = (0.2, -0.1)  # e.g. what a PID that had learned a tilt was commanding
+    t, y, ym = 0.0, (0.004, -0.002), (0.0, 0.0)
+    ctrl.bumpless_from(u_prev, t, y, ym)
+    assert ctrl.step(t, y, ym, (0.0, 0.0)) == pytest.approx(u_prev, abs=1e-12)
+    # The offset sits in the integral, not in the derivative estimates: the next
+    # sample (same ball) does not jump back towards −κ d_0 e.
+    assert abs(ctrl.x.integral) > 0.1
+    nxt = ctrl.step(t + 0.02, y, ym, (0.0, 0.0))
+    assert nxt == pytest.approx(u_prev, abs=0.01)
+
+
+def test_switching_the_integral_off_live_is_bumpless():
+    ctrl = ConsecutiveCompensator(default_params(2, integral_rate=1.0))
+    for k in range(200):  # learn a standing offset
+        last = ctrl.step(k * 0.02, (0.01, -0.01), (0.0, 0.0), (0.0, 0.0))
+    assert abs(ctrl.x.integral) > 0.05
+    ctrl.set_params(default_params(2, integral_rate=0.0))
+    u = ctrl.step(200 * 0.02, (0.01, -0.01), (0.0, 0.0), (0.0, 0.0))
+    assert u == pytest.approx(last, abs=1e-3)
+    assert ctrl.x.integral == 0.0
+
+
+def test_lost_ball_drops_the_integral_and_levels_the_plate():
+    p = default_params(2, integral_rate=1.0)
+    ctrl = ConsecutiveCompensator(p)
+    for k in range(100):
+        ctrl.step(k * 0.02, (0.01, 0.01), (0.0, 0.0), (0.0, 0.0))
+    assert ctrl.x.integral != 0.0
+    t = 100 * 0.02 + p.lost_timeout_s + 0.01
+    assert ctrl.step(t, None, (0.0, 0.0), (0.0, 0.0)) == (0.0, 0.0) and ctrl.lost
+    e = (0.02, -0.01)
+    u = ctrl.step(t + 1.0, e, (0.0, 0.0), (0.0, 0.0))
+    assert u[0] == pytest.approx(p.kappa * p.d[0] * e[0])  # ξ_1 = e, q = 0
+
+
+def test_integral_never_exceeds_the_servo_limit():
+    # A constant error while the feed-forward holds the output well away from the
+    # limit on the other side: conditional integration never triggers, so only the
+    # clamp of q to ±u_limit keeps the integral term itself within what a servo can do.
+    ax = AxisCompensator(default_params(2, integral_rate=1.0, feedforward=True))
+    ydd_m = -0.6 * ax.params.b_hat  # u_ff = −0.6 rad
+    for k in range(3000):
+        theta = ax.step(k * 0.02, -0.01, ydd_m)
+    assert not ax.saturated
+    assert ax.integral == pytest.approx(-ax.params.u_limit_rad)
+    assert theta == pytest.approx(-(0.12 + 0.35 - 0.6))  # direction·(P − q + u_ff)

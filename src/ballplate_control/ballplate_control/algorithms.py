@@ -56,6 +56,8 @@ FIELD_DESCRIPTIONS = {
     "c": "observer polynomial (c_1 … c_{ρ−1}), Hurwitz, ascending",
     "d": "D(λ) coefficients (d_0 … d_{ρ−1}), Hurwitz, ascending",
     "discretization": "observer (10): euler (paper) | zoh (exact)",
+    "integral_rate": "integral zero ω_I (1/s): u −= κ d_0 ω_I ∫e, conditional anti-windup; "
+                     "0 = off (the paper's law); an extension beyond the paper",
     # PID baseline
     "kp": "proportional gain (rad/m)",
     "ki": "integral gain (rad/(m·s))",
@@ -79,6 +81,7 @@ FIELD_RANGES: dict[str, tuple[float, float]] = {
     "h": (1e-4, 1.0), "u_limit_rad": (1e-3, math.pi / 2), "lost_timeout_s": (1e-3, 60.0),
     "b_hat": (1e-3, 100.0),
     "rho": (2, 4), "sigma": (1e-3, 1e4), "kappa": (1e-6, 1e4),
+    "integral_rate": (0.0, 1e3),
     "kp": (1e-6, 1e4), "ki": (0.0, 1e4), "kd": (0.0, 1e4), "tf_s": (1e-4, 10.0),
     "tt_s": (1e-4, 100.0),
     "q_pos": (1e-9, 1e12), "q_vel": (0.0, 1e12), "r_u": (1e-9, 1e12), "servo_tau_s": (0.0, 1.0),

@@ -28,6 +28,17 @@ Equations (per axis, σ > 0, κ = α + β > 0):
   difference (ξ_{ρ−1}(k+1) − ξ_{ρ−1}(k))/h of the Euler observer scaled by σ^{ρ−2};
 * control law (12): u = −κ Σ_{j=0}^{ρ−1} d_j ê^{(j)}, D(λ) = d_{ρ−1}λ^{ρ−1} + … + d_0.
 
+Extension beyond the paper (docs/tuning.md §11), off by default: integral action
+against a constant disturbance such as a plate that is not level. With ω_I =
+``integral_rate`` > 0, u = (12) − q, where q (rad, in the law's frame) is the integral
+κ d_0 ω_I ∫e dt, discretised like (10) (forward Euler, q(k) is used at sample k):
+
+  q(k+1) = clip(q(k) + h κ d_0 ω_I e(k), ±u_limit_rad)   unless the output is clipped
+                                                         and the step drives it further
+
+(conditional integration: anti-windup). At DC the law is κ d_0 (e + ω_I ∫e), a PI
+zero at ω_I on the paper's D(λ), which keeps the observer and D untouched.
+
 The law is linear in (ξ, e), so it is evaluated as u = K_e e + Σ K_i ξ_i with
 coefficients computed once per parameter set; the per-sample work is plain float
 arithmetic (numpy/scipy are used only when a parameter set is built).
@@ -50,6 +61,7 @@ from ballplate_common.validation import boolean as _boolean
 from ballplate_common.validation import direction as _direction
 from ballplate_common.validation import finite as _finite
 from ballplate_common.validation import float_tuple as _float_tuple
+from ballplate_common.validation import non_negative as _non_negative
 from ballplate_common.validation import positive as _positive
 
 __all__ = [
@@ -231,6 +243,7 @@ class CompensatorParams:
     lost_timeout_s      s           no measurement this long → level plate, hold
     feedforward         –           add u_ff = ÿ_m / b̂ (off reproduces the paper)
     b_hat               m/s²/rad    nominal |ball acceleration| per servo angle
+    integral_rate       1/s         ω_I of the integral term (extension); 0 = off
     ==================  ==========  ==================================================
     """
 
@@ -246,6 +259,7 @@ class CompensatorParams:
     lost_timeout_s: float = 0.2
     feedforward: bool = False
     b_hat: float = NOMINAL_B_HAT
+    integral_rate: float = 0.0
 
     def __post_init__(self) -> None:
         rho_f = _finite("rho", self.rho)
@@ -267,6 +281,14 @@ class CompensatorParams:
         timeout = _positive("lost_timeout_s", self.lost_timeout_s, "s")
         feedforward = _boolean("feedforward", self.feedforward)
         b_hat = _positive("b_hat", self.b_hat, "m/s² per rad")
+        integral_rate = _non_negative("integral_rate", self.integral_rate)
+        # hω_I < 1 keeps the Euler update of q a slow accumulation, not a second
+        # proportional path acting within one sample.
+        if integral_rate * h >= 1.0:
+            raise ValueError(
+                f"integral_rate = {integral_rate!r} 1/s must be < 1/h = {1.0 / h:.6g} 1/s "
+                "(the integrator would act within one sample)"
+            )
 
         _require_hurwitz("c polynomial (Γ of (5))", (1.0, *c[::-1]))
         if d[-1] <= 0.0:
@@ -309,7 +331,7 @@ class CompensatorParams:
         for name, value in (
             ("rho", rho), ("sigma", sigma), ("kappa", kappa), ("h", h), ("c", c), ("d", d),
             ("direction", direction), ("u_limit_rad", u_limit), ("lost_timeout_s", timeout),
-            ("feedforward", feedforward), ("b_hat", b_hat),
+            ("feedforward", feedforward), ("b_hat", b_hat), ("integral_rate", integral_rate),
         ):
             object.__setattr__(self, name, value)
 
@@ -357,7 +379,8 @@ def _law_coefficients(
 class _Coefficients:
     """Per-sample constants of one parameter set, as plain floats."""
 
-    __slots__ = ("ff_gain", "gam", "k", "k_e", "limit", "n", "params", "phi", "timeout")
+    __slots__ = ("ff_gain", "gam", "i_gain", "k", "k_e", "limit", "n", "params", "phi",
+                 "timeout")
 
     def __init__(self, p: CompensatorParams) -> None:
         Phi, Gd = observer_matrices(p.c, p.sigma, p.h, p.discretization)
@@ -373,6 +396,8 @@ class _Coefficients:
         self.limit = p.u_limit_rad
         self.timeout = p.lost_timeout_s
         self.ff_gain = 1.0 / p.b_hat if p.feedforward else 0.0
+        # q(k+1) = q(k) + i_gain·e(k): h κ d_0 ω_I (0 when the extension is off).
+        self.i_gain = p.h * p.kappa * p.d[0] * p.integral_rate
 
 
 # --------------------------------------------------------------------------- one axis
@@ -390,6 +415,7 @@ class AxisCompensator:
         self._co = _Coefficients(params if params is not None else CompensatorParams())
         self._pending: _Coefficients | None = None
         self._xi: list[float] = [0.0] * self._co.n
+        self._q = 0.0  # integral term (rad, law's frame); stays 0 unless integral_rate > 0
         self._theta = 0.0
         self._t_last = -math.inf
         self.saturated = False
@@ -404,6 +430,11 @@ class AxisCompensator:
     @property
     def xi(self) -> tuple[float, ...]:
         return tuple(self._xi)
+
+    @property
+    def integral(self) -> float:
+        """The integral term q (rad, law's frame): the output is direction·((12) − q + u_ff)."""
+        return self._q
 
     @property
     def output(self) -> float:
@@ -430,6 +461,7 @@ class AxisCompensator:
         if self._pending is not None:
             self._co, self._pending = self._pending, None
         self._xi = [0.0] * self._co.n
+        self._q = 0.0
         self._theta = 0.0
         self._t_last = -math.inf
         self.saturated = False
@@ -460,9 +492,14 @@ class AxisCompensator:
         self._co = new
         if self.lost:
             self._xi = [0.0] * new.n
+            self._q = 0.0
             return
         p_new, p_old = new.params, old.params
-        if p_new.rho == p_old.rho and p_new.discretization == p_old.discretization:
+        # q is kept in rad, so a new κ, d_0 or ω_I changes only its future growth; it
+        # is re-clipped to the new limit. Switching the integral off folds q into ξ.
+        keep_q = min(max(self._q, -new.limit), new.limit) if new.i_gain else 0.0
+        same_structure = p_new.rho == p_old.rho and p_new.discretization == p_old.discretization
+        if same_structure and keep_q == self._q:
             ratio = p_old.sigma / p_new.sigma
             self._xi = [x * ratio**j for j, x in enumerate(self._xi)]
         else:
@@ -477,6 +514,10 @@ class AxisCompensator:
         the point of it nearest (Euclidean, all ξ_i are in metres) to the natural init
         ξ0 = (e, 0, …): ξ = ξ0 + K (r − K·ξ0)/(K·K), r = u_target − K_e e. If K = 0 the
         output does not depend on ξ and ξ0 is kept.
+
+        With the integral term on, q first takes the difference between the natural
+        init's output and u_target (as a PID's integrator does), clipped to ±u_limit;
+        ξ takes whatever q could not.
         """
         if self._pending is not None:
             self._co, self._pending = self._pending, None
@@ -484,9 +525,14 @@ class AxisCompensator:
         theta = min(max(float(theta_prev), -co.limit), co.limit)
         u_target = co.params.direction * theta - co.ff_gain * ydd_m
         self.initialize(e)
+        natural = co.k_e * e + co.k[0] * e
+        q = 0.0
+        if co.i_gain:
+            q = min(max(natural - u_target, -co.limit), co.limit)
+        self._q = q
         kk = sum(k * k for k in co.k)
         if kk > 0.0:
-            r = u_target - co.k_e * e - co.k[0] * e
+            r = u_target + q - natural
             self._xi = [x + k * r / kk for x, k in zip(self._xi, co.k, strict=True)]
         self._theta = theta
         self._t_last = t
@@ -509,6 +555,7 @@ class AxisCompensator:
             if not self.lost and t - self._t_last > co.timeout:
                 self.lost = True
                 self._theta = 0.0
+                self._q = 0.0  # the plate is levelled: nothing of the old tilt is held
                 self.saturated = False
             return self._theta
         if self.lost:
@@ -533,8 +580,18 @@ class AxisCompensator:
                 xi[i] = acc
         if co.ff_gain and math.isfinite(ydd_m):
             u += co.ff_gain * ydd_m
-        theta = co.params.direction * u
         lim = co.limit
+        direction = co.params.direction
+        if co.i_gain:
+            u -= self._q
+            # Conditional integration: while clipped, only a step that pulls the output
+            # back inside is taken, so q cannot wind up behind the limit.
+            dq = co.i_gain * e
+            theta_raw = direction * u
+            if not ((theta_raw > lim and direction * dq < 0.0)
+                    or (theta_raw < -lim and direction * dq > 0.0)):
+                self._q = min(max(self._q + dq, -lim), lim)
+        theta = direction * u
         if theta > lim:
             theta, self.saturated = lim, True
         elif theta < -lim:
