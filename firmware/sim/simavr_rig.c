@@ -76,8 +76,7 @@ static uint8_t rxq[4096]; /* host → device bytes waiting for the line */
 static size_t rxq_len;
 static uint64_t next_feed;
 
-static uint8_t txq[4096]; /* device → host bytes for the pty */
-static size_t txq_len;
+static unsigned long tx_lost; /* device → host bytes the pty did not take */
 
 static uint64_t sim_cycles(void) { return cycle_base + avr->cycle; }
 static uint64_t sim_ns(void) { return sim_cycles() * 1000ull / (F_CPU / 1000000ull); }
@@ -261,8 +260,11 @@ static void on_uart_out(avr_irq_t *irq, uint32_t value, void *param)
     uint8_t b = (uint8_t)value;
     msg_head('T');
     put(&b, 1);
-    if (host_open && txq_len < sizeof txq)
-        txq[txq_len++] = b;
+    /* Straight to the pty: held until the end of a pacing step, a byte would reach
+     * the host up to that step late. A host that does not read loses it, as on a
+     * full line. */
+    if (host_open && write(master, &b, 1) != 1)
+        tx_lost++;
 }
 
 static void wire_up(void)
@@ -287,7 +289,6 @@ static void reset_device(void)
     avr_reset(avr);
     cycle_base += before - avr->cycle;
     rxq_len = 0;
-    txq_len = 0;
     drive_key = -1;
     msg_head('B');
 }
@@ -323,18 +324,6 @@ static int slave_is_open(void)
     struct pollfd p = {master, POLLIN, 0};
     poll(&p, 1, 0);
     return !(p.revents & POLLHUP);
-}
-
-static void flush_tx(void)
-{
-    size_t off = 0;
-    while (off < txq_len) {
-        ssize_t n = write(master, txq + off, txq_len - off);
-        if (n <= 0)
-            break; /* the host is not reading: the bytes are lost, as on a full line */
-        off += (size_t)n;
-    }
-    txq_len = 0;
 }
 
 static uint64_t wall_ns(void)
@@ -409,8 +398,6 @@ int main(int argc, char **argv)
                 return 1;
             }
         }
-        if (host_open)
-            flush_tx();
         fflush(chan);
 
         struct pollfd fds[2] = {{STDIN_FILENO, POLLIN, 0}, {master, POLLIN, 0}};
@@ -438,5 +425,7 @@ int main(int argc, char **argv)
         host_open = is_open;
     }
     unlink(argv[2]);
+    if (tx_lost)
+        fprintf(stderr, "simavr_rig: %lu bytes to the host were lost (pty full)\n", tx_lost);
     return 0;
 }

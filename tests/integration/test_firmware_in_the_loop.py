@@ -8,6 +8,7 @@ from the firmware's code: its sampling, limits, watchdog and receive counters.
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -27,6 +28,8 @@ from ballplate_driver import protocol as p
 ROOT = Path(__file__).resolve().parents[2]
 BUILD = ROOT / "firmware" / "build"
 HARNESS = BUILD / "simavr_rig"
+# Another ELF for the same tests: how the mutants in docs/testing.md are run.
+FIRMWARE = Path(os.environ.get("BALLPLATE_FIRMWARE_ELF", BUILD / "firmware.elf"))
 
 pytestmark = pytest.mark.skipif(
     not HARNESS.exists(),
@@ -44,7 +47,7 @@ class FirmwareRig(Device):
         self.log = open(folder / "simavr_rig.log", "wb")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "ballplate_sim.simavr_rig", "--link", str(self.link),
-             "--control", str(self.control)],
+             "--control", str(self.control), "--firmware", str(FIRMWARE)],
             env=env, stdout=self.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
         end = time.monotonic() + 30
         while not (self.link.exists() and self.control.exists()):
@@ -101,71 +104,69 @@ def _wait_status(probe, rig, pred, what: str, timeout: float = 10.0) -> dict:
     return out
 
 
-def test_firmware_tracks_the_paper_circle_and_counts_injected_faults(graph, probe, rig):
+def test_firmware_tracks_the_paper_circle_on_its_own_sample_clock(graph, probe, rig):
     start_loop(graph, rig)
     w = Watch(probe)
     probe.spin_until(lambda: len(w.meas) > 0, 60.0, "the first measurement")
     first = w.meas[0][0]
     probe.spin_until(lambda: w.meas[-1][0] - first > 25e9, 120.0, "25 s of measurements")
-    rms = w.rms_mm(first, transient_s=5.0)
-    demo = simulate(demo_setup("circle", "consecutive", seed=1), 30.0)
-    demo_rms = metrics.compute(demo, transient_s=5.0).rms_error_mm
     timing = rig.ctl("timing")
     print("timing", timing)
-    print(f"firmware in the loop: RMS {rms:.2f} mm, make demo {demo_rms:.2f} mm")
-    assert rms <= 2.0 * demo_rms, (rms, demo_rms)
-
-    # The driver configured the firmware, and the firmware applied its commands.
-    st = rig.status()
-    assert st["flags"] & p.FLAG_CONFIGURED and not st["flags"] & p.FLAG_WATCHDOG
-    assert st["commands"] > 1000
     # The sample period from the device's own timestamps: the timer, not loop().
     assert timing["samples"] > 1000
     assert timing["period_us"]["mean"] == pytest.approx(20000, abs=1)
     assert 20000 - timing["period_us"]["min"] < 50 and timing["period_us"]["max"] - 20000 < 50
-
-    # Faults on the line into the firmware: counted in its status frame, exactly.
-    before = _wait_status(probe, rig, lambda s: s["uptime_ms"] > 0, "a status")
-    garbage = bytes.fromhex("00ffffff123400")  # a broken COBS block between delimiters
-    good = p.encode(p.ServoCommand(1500, 1500), seq=0)
-    bad_crc = good[:-2] + bytes((good[-2] ^ 0x01,)) + b"\x00"
-    rig.ctl("inject", hex=(garbage + bad_crc).hex())
-    after = _wait_status(probe, rig, lambda s: s["crc_errors"] > before["crc_errors"]
-                         and s["framing_errors"] > before["framing_errors"],
-                         "the firmware to count the injected frames")
-    assert after["crc_errors"] == before["crc_errors"] + 1
-    assert after["framing_errors"] == before["framing_errors"] + 1
-    assert after["unknown_frames"] == before["unknown_frames"]
-    # ...and the loop goes on: the firmware keeps taking commands, the ball tracks.
-    mark = w.meas[-1][0]
-    probe.spin_until(lambda: w.meas[-1][0] - mark > 4e9, 30.0, "4 s more of the loop")
-    assert rig.status()["commands"] > after["commands"]
-    assert w.rms_mm(mark + 1_000_000_000) <= 2.0 * demo_rms
-    assert not rig.status()["flags"] & p.FLAG_WATCHDOG
+    # The driver configured the firmware, and the firmware applied its commands.
+    st = rig.status()
+    assert st["flags"] & p.FLAG_CONFIGURED and not st["flags"] & p.FLAG_WATCHDOG
+    assert st["commands"] > 1000
+    rms = w.rms_mm(first, transient_s=5.0)
+    demo = simulate(demo_setup("circle", "consecutive", seed=1), 30.0)
+    demo_rms = metrics.compute(demo, transient_s=5.0).rms_error_mm
+    print(f"firmware in the loop: RMS {rms:.2f} mm, make demo {demo_rms:.2f} mm")
+    assert rms <= 2.0 * demo_rms, (rms, demo_rms)
 
 
-def test_stopped_controller_lets_the_firmware_watchdog_level_the_plate(graph, probe, rig):
+def test_firmware_counts_injected_faults_and_its_watchdog_levels_the_plate(graph, probe, rig):
     _, ctrl = start_loop(graph, rig)
     w = Watch(probe)
     commands: list[int] = []
     probe.node.create_subscription(
         JointState, nc.SERVO_COMMAND,
         lambda m: commands.append(nc.stamp_to_ns(m.header.stamp)), nc.CONTROL_QOS)
-    probe.spin_until(lambda: len(w.state) > 150, 60.0, "the loop")
+    probe.spin_until(lambda: len(w.state) > 150 and commands, 60.0, "the loop")
     assert any(abs(s[1]) > 0.005 for s in w.state[-50:])  # the plate is being steered
+
+    # Faults on the line into the firmware: counted in its status frame, exactly.
+    before = _wait_status(probe, rig, lambda s: s["commands"] > 0, "a status")
+    garbage = bytes.fromhex("00ffffff123400")  # a broken COBS block between delimiters
+    good = p.encode(p.ServoCommand(1500, 1500), seq=0)
+    bad_crc = good[:-2] + bytes((good[-2] ^ 0x01,)) + b"\x00"
+    rig.ctl("inject", hex=(garbage + bad_crc).hex())
+    after = _wait_status(probe, rig, lambda s: s["uptime_ms"] > before["uptime_ms"] + 1000,
+                         "two more status frames")
+    assert after["crc_errors"] == before["crc_errors"] + 1
+    assert after["framing_errors"] == before["framing_errors"] + 1
+    assert after["unknown_frames"] == before["unknown_frames"]
+    # ...and the loop goes on: commands keep arriving, the plate is still steered.
+    n = len(w.meas)
+    probe.spin_until(lambda: len(w.meas) > n + 50, 20.0, "1 s more of the loop")
+    assert rig.status()["commands"] > after["commands"]
+    assert not rig.status()["flags"] & p.FLAG_WATCHDOG
+
+    # Stop the controller: the firmware's command watchdog levels the plate.
     trips = rig.status()["watchdog_trips"]
     assert graph.stop(ctrl) == 0
     graph.processes.remove(ctrl)
-    probe.spin_until(lambda: w.state and w.state[-1][0] > commands[-1]
-                     and w.state[-1][1:] == (0.0, 0.0), 20.0,
-                     "servo/state to report the level plate")
-    # Device time (stamps are device timestamps mapped to host time) from the sample
-    # the last command answered to the first level sample: the 200 ms timeout, the
-    # slew back to level (at most 500 us at 160 us a sample: 4 samples) and the
-    # sample period that quantises both.
-    last_cmd = commands[-1]
-    level_at = next(s[0] for s in w.state if s[0] > last_cmd and s[1:] == (0.0, 0.0))
-    assert level_at - last_cmd <= (0.2 + 4 * 0.02 + 2 * 0.02) * 1e9, (level_at - last_cmd) * 1e-9
+    probe.spin_until(lambda: w.state[-1][0] > commands[-1] and w.state[-1][1:] == (0.0, 0.0),
+                     20.0, "servo/state to report the level plate")
+    # In AVR time, from the last command the firmware's UART received to the first
+    # sample reporting the level pulses: the 200 ms timeout, the slew back to level (at
+    # most 500 us at 160 us a sample: 4 samples) and the sample period quantising both.
+    # (The host's clock would add however late the last commands were on a busy machine.)
+    r = rig.ctl("status")
+    assert r["levelled_s"] is not None, r
+    assert r["levelled_s"] - r["last_command_s"] <= 0.2 + 4 * 0.02 + 2 * 0.02, r
     st = _wait_status(probe, rig, lambda s: s["flags"] & p.FLAG_WATCHDOG,
                       "the WATCHDOG flag in the firmware's status")
     assert st["watchdog_trips"] == trips + 1

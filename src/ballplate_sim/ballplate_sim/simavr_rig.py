@@ -77,6 +77,11 @@ class FirmwarePlant:
         self.rx_deframer = p.Deframer()  # what the host sent, as the UART received it
         self.boot_ns = 0
         self.command_lag_s: list[float] = []  # last Y read → servo command received
+        # Watchdog, in AVR time: the last servo command the UART received, and the
+        # first sample after it that reports the level pulses of the host's config.
+        self.last_command_ns: int | None = None
+        self.levelled_ns: int | None = None
+        self.level_pulses_us = (int(LEVEL_PULSE_US), int(LEVEL_PULSE_US))
         self.status: p.Status | None = None
         self.samples = 0
         self.sample_t_us: list[int] = []     # device timestamps, in order
@@ -151,14 +156,24 @@ class FirmwarePlant:
                 if isinstance(f.message, p.Status):
                     self.status = f.message
                 elif isinstance(f.message, p.Sample):
+                    m = f.message
                     self.samples += 1
-                    self.sample_t_us.append(f.message.t_us)
+                    self.sample_t_us.append(m.t_us)
+                    # The first sample since the last command that reports level pulses.
+                    if (self.levelled_ns is None and self.last_command_ns is not None
+                            and (m.pulse_x_us, m.pulse_y_us) == self.level_pulses_us):
+                        self.levelled_ns = t_ns
 
     def _on_rx(self, byte: int, t_ns: int) -> None:
         for f in self.rx_deframer.feed(bytes((byte,))):
-            if isinstance(f.message, p.ServoCommand) and self.sample_t_us:
-                y_ns = self.boot_ns + self.sample_t_us[-1] * 1000
-                self.command_lag_s.append((t_ns - y_ns) * 1e-9)
+            m = f.message
+            if isinstance(m, p.ServoCommand):
+                self.last_command_ns, self.levelled_ns = t_ns, None
+                if self.sample_t_us:
+                    y_ns = self.boot_ns + self.sample_t_us[-1] * 1000
+                    self.command_lag_s.append((t_ns - y_ns) * 1e-9)
+            elif isinstance(m, p.Config):
+                self.level_pulses_us = (m.level_pulse_x_us, m.level_pulse_y_us)
 
     def timing(self) -> dict:
         t = np.unwrap(np.array(self.sample_t_us, dtype=float), period=2.0**32)
@@ -175,6 +190,10 @@ class FirmwarePlant:
         out["frame_ms"] = {k: {"n": len(v), "mean": 1e3 * float(np.mean(v)),
                                "max": 1e3 * float(np.max(v))} for k, v in self.frame_s.items()}
         return out
+
+
+def _s(t_ns: int | None) -> float | None:
+    return None if t_ns is None else t_ns * 1e-9
 
 
 def _parse(argv: list[str] | None) -> argparse.Namespace:
@@ -245,7 +264,8 @@ def main(argv: list[str] | None = None) -> int:
         return {"ok": True, "boots": plant.boots, "samples": plant.samples,
                 "status": asdict(plant.status) if plant.status else None,
                 "pulses_us": plant.pulses_us, "ball_m": list(rig.plant.ball_position[0]),
-                "contact": bool(rig.plant.contact[0]), "avr_time_s": plant.t_ns * 1e-9}
+                "contact": bool(rig.plant.contact[0]), "avr_time_s": plant.t_ns * 1e-9,
+                "last_command_s": _s(plant.last_command_ns), "levelled_s": _s(plant.levelled_ns)}
 
     code = 0
     try:
