@@ -8,6 +8,7 @@ other.  The test side is a real rclpy node in the pytest process.
 
 from __future__ import annotations
 
+import fcntl
 import itertools
 import os
 import signal
@@ -30,8 +31,38 @@ INSTALL = ROOT / "ros2_ws" / "install"
 CONFIG = ROOT / "config" / "ballplate.yaml"
 STOP_TIMEOUT_S = 5.0
 
-# Domain IDs 1..100; offset by the pid so two suites on one machine rarely meet.
-_domains = itertools.count(os.getpid() % 100)
+# Domain IDs 1..101: above 101 the DDS ports reach into Linux's ephemeral range
+# (the ROS 2 docs' limit).  Each test claims its
+# domains with an exclusive lock file, so suites running side by side on one
+# machine (a developer's and CI's) never share a domain; the pid offset only
+# spreads the search.
+_domains = itertools.count(os.getpid() % 101)
+_LOCK_DIR = Path(tempfile.gettempdir())
+
+
+class DomainLease:
+    """Exclusive use of ROS domain IDs on this machine for as long as it is held."""
+
+    def __init__(self) -> None:
+        self._files: list = []
+
+    def claim(self) -> int:
+        for _ in range(101):
+            domain = 1 + next(_domains) % 101
+            f = open(_LOCK_DIR / f"ballplate-ros-domain-{domain}.lock", "w")
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                f.close()
+                continue
+            self._files.append(f)
+            return domain
+        raise RuntimeError("every ROS domain 1..101 is in use by other test runs")
+
+    def release(self) -> None:
+        for f in self._files:
+            f.close()  # closing drops the lock
+        self._files = []
 
 
 def pytest_collection_modifyitems(items):
@@ -85,7 +116,10 @@ class NodeProcess:
 class Graph:
     """Starts node processes in one isolated ROS domain and stops them cleanly."""
 
-    def __init__(self, domain_id: int, log_dir: Path):
+    def __init__(self, lease: DomainLease, log_dir: Path):
+        self._lease = lease
+        self._spares: list[int] = []
+        domain_id = lease.claim()
         self.domain_id = domain_id
         self.log_dir = log_dir
         self.env = dict(os.environ)
@@ -111,8 +145,10 @@ class Graph:
         return p
 
     def spare_domain(self, i: int) -> int:
-        """Another domain for a second graph in the same test, kept to 101..200."""
-        return 101 + (self.domain_id + 37 * i) % 100
+        """Another domain for a second graph in the same test (the i-th; claimed once)."""
+        while len(self._spares) <= i:
+            self._spares.append(self._lease.claim())
+        return self._spares[i]
 
     def stop(self, p: NodeProcess) -> int | None:
         return p.interrupt()
@@ -131,22 +167,27 @@ def graph(request):
     5 s without a traceback; the captured output is printed (pytest shows it when
     the test fails).
     """
-    domain = 1 + next(_domains) % 100
-    with tempfile.TemporaryDirectory(prefix="ballplate-it-") as d:
-        g = Graph(domain, Path(d))
-        yield g
-        problems = []
-        for p in g.processes:
-            if p.running():
-                code = p.interrupt()
-                if code is None:
-                    problems.append(f"{p.name} did not exit within {STOP_TIMEOUT_S} s of SIGINT")
-                elif code != 0:
-                    problems.append(f"{p.name} exited {code} on SIGINT")
-            if "Traceback" in p.output():
-                problems.append(f"{p.name} printed a traceback")
-        print(g.dump())
-        assert not problems, "; ".join(problems)
+    lease = DomainLease()
+    try:
+        with tempfile.TemporaryDirectory(prefix="ballplate-it-") as d:
+            g = Graph(lease, Path(d))
+            yield g
+            problems = []
+            for p in g.processes:
+                if p.running():
+                    code = p.interrupt()
+                    if code is None:
+                        problems.append(
+                            f"{p.name} did not exit within {STOP_TIMEOUT_S} s of SIGINT"
+                        )
+                    elif code != 0:
+                        problems.append(f"{p.name} exited {code} on SIGINT")
+                if "Traceback" in p.output():
+                    problems.append(f"{p.name} printed a traceback")
+            print(g.dump())
+            assert not problems, "; ".join(problems)
+    finally:
+        lease.release()  # only after every process of the test has gone
 
 
 class TestNode:
