@@ -2,7 +2,7 @@
 
 Run as its own process by test_bags.py: readers in other processes then all get the
 very bytes this writer put on the wire (in-process delivery may serialize anew).
-Usage: contract_publisher.py N SUBSCRIBERS
+Usage: contract_publisher.py N SUBSCRIBERS [LINGER_S]; starts publishing on a line on stdin.
 """
 
 from __future__ import annotations
@@ -29,6 +29,10 @@ def main() -> int:
             print("contract_publisher: subscribers did not appear", file=sys.stderr)
             return 1
         rclpy.spin_once(node, timeout_sec=0.05)
+    # Matched on this side is not yet matched on the readers' side: the test says
+    # when every reader has matched this writer.
+    print("matched", flush=True)
+    sys.stdin.readline()
     for k in range(1, n + 1):
         for t, m in messages(k).items():
             pubs[t].publish(m)

@@ -16,7 +16,7 @@ from rclpy.qos import QoSProfile
 from ballplate_common import node_common as nc
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bag_messages import LATCHED, QOS, messages
+from bag_messages import QOS, messages
 
 HERE = Path(__file__).resolve().parent
 
@@ -56,17 +56,29 @@ def test_every_contract_type_round_trips_byte_identical(graph, probe, tmp_path):
     # The probe hears every topic raw, as the recorder does; both are readers in
     # other processes than the writer, so both get the bytes it put on the wire.
     received: dict[str, list[bytes]] = {t: [] for t in first}
+    subs = []
     for t, m in first.items():
-        qos = LATCHED if t == "plate/markers" else QoSProfile(
-            depth=1000, reliability=QOS.get(t, QoSProfile(depth=1)).reliability)
-        probe.node.create_subscription(type(m), t, received[t].append, qos, raw=True)
+        offered = QOS.get(t, QoSProfile(depth=1))
+        qos = QoSProfile(depth=1000, reliability=offered.reliability,
+                         durability=offered.durability)
+        subs.append(probe.node.create_subscription(type(m), t, received[t].append, qos,
+                                                   raw=True))
     seen: dict = {}
     _recorder_counts(probe, seen)
     bag = tmp_path / "bag"
     rec = start_recorder(graph, bag, *first)
     publisher = subprocess.Popen(
         [sys.executable, str(HERE / "contract_publisher.py"), str(N), "2", "5"],
-        env=graph.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        env=graph.env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True)
+
+    def readers_matched():
+        return all(s.get_publisher_count() >= 1 for s in subs) and all(
+            int(seen.get(f"publishers {_absolute(t)}", 0)) >= 1 for t in first)
+
+    probe.spin_until(readers_matched, 60.0, "the recorder and the probe to match the writer")
+    publisher.stdin.write("go\n")
+    publisher.stdin.flush()
     expected = {t: N + (1 if t == "plate/markers" else 0) for t in first}
 
     def all_heard():
@@ -149,8 +161,12 @@ def test_killed_recorder_is_repaired_keeping_all_but_the_last_second(graph, prob
 
     pub = probe.node.create_publisher(PointStamped, "ball/position", nc.CONTROL_QOS)
     bag = tmp_path / "bag"
+    seen: dict = {}
+    _recorder_counts(probe, seen)
     rec = start_recorder(graph, bag, "ball/position")
-    probe.spin_until(lambda: pub.get_subscription_count() >= 1, 30.0, "the recorder")
+    # Matched on the recorder's side too (its report), not only on the writer's.
+    probe.spin_until(lambda: int(seen.get("publishers /ball/position", 0)) >= 1, 30.0,
+                     "the recorder to match the publisher")
     sent: list[tuple[int, float]] = []  # (k, wall time of publishing)
     k, t0 = 0, time.monotonic()
     while time.monotonic() - t0 < 10.0:  # 50 Hz for 10 s
@@ -276,3 +292,47 @@ def test_play_clock_drives_a_controller_to_the_recorded_commands_bit_exact(graph
     changed = _replay(graph, probe, bag, other)
     assert recorded.keys() <= changed.keys()
     assert sum(changed[k] != recorded[k] for k in recorded) > 0.9 * len(recorded)
+
+
+def test_dropped_messages_are_counted_in_diagnostics_and_the_summary(graph, probe, tmp_path):
+    import os
+    import signal
+
+    from ballplate_bringup.bag_inspect import stamp_ns
+    from ballplate_bringup.bag_io import open_bag
+
+    pub = probe.node.create_publisher(PointStamped, "burst", QoSProfile(depth=1000))
+    seen: dict = {}
+    _recorder_counts(probe, seen)
+    bag = tmp_path / "bag"
+    rec = start_recorder(graph, bag, "--all", "--queue-depth", "1")
+    probe.spin_until(lambda: int(seen.get("publishers /burst", 0)) >= 1, 30.0,
+                     "the recorder to match the publisher")
+
+    def publish(k):
+        m = PointStamped()
+        m.header.stamp.sec = k
+        pub.publish(m)
+
+    def counted():
+        return int(seen.get("count /burst", 0)) + int(seen.get("dropped /burst", 0))
+
+    for k in range(10):
+        publish(k)
+        probe.spin_for(0.02)
+    probe.spin_until(lambda: counted() == 10, 30.0, "the first 10 to be recorded")
+    # A recorder that cannot keep up: stopped, with a queue of one, while 5000 go out.
+    os.kill(rec.proc.pid, signal.SIGSTOP)
+    try:
+        for k in range(10, 5010):
+            publish(k)
+    finally:
+        os.kill(rec.proc.pid, signal.SIGCONT)
+    # Every message is either in the bag or reported as dropped.
+    probe.spin_until(lambda: counted() == 5010, 60.0, "recorded + dropped to reach 5010")
+    assert graph.stop(rec) == 0
+    stamps = [stamp_ns(m.data) // 1_000_000_000 for m in open_bag(bag).messages({"/burst"})]
+    dropped = 5010 - len(stamps)
+    assert stamps == sorted(set(stamps)) and stamps[:10] == list(range(10))
+    assert dropped > 0 and int(seen["dropped"]) == dropped
+    assert f", {dropped} dropped," in rec.output().strip().splitlines()[-1]

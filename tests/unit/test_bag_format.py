@@ -83,10 +83,14 @@ def _point_cdr(k: int, frame: bytes = b"plate\x00") -> bytes:
     return b"\x00\x01\x00\x00" + body + struct.pack("<ddd", 0.1 * k, -0.2 * k, 0.0)
 
 
-def _joint_cdr(k: int) -> bytes:
+def _joint_cdr(k: int, names=(b"servo_x", b"servo_y")) -> bytes:
     body = struct.pack("<iII", k, 0, 1) + b"\x00" + bytes(3)
-    body += struct.pack("<I", 2) + struct.pack("<I", 8) + b"servo_x\x00" \
-        + struct.pack("<I", 8) + b"servo_y\x00" + struct.pack("<I", 2)
+    body += struct.pack("<I", len(names))
+    for n in names:
+        body += bytes(-len(body) % 4) + struct.pack("<I", len(n) + 1) + n + b"\x00"
+    body += bytes(-len(body) % 4) + struct.pack("<I", 2)
+    # The doubles align to 8 (relative to the payload start): 4 bytes of padding
+    # with one name, none with two.
     body += bytes(-len(body) % 8) + struct.pack("<dd", 0.01 * k, -0.01 * k)
     return b"\x00\x01\x00\x00" + body + struct.pack("<II", 0, 0)
 
@@ -95,6 +99,8 @@ def test_cdr_fields_are_read_by_offset():
     assert stamp_ns(_point_cdr(3)) == 3_000_000_015
     assert point_xy(_point_cdr(3)) == (0.1 * 3, -0.2 * 3)
     assert joint_positions(_joint_cdr(4)) == [0.04, -0.04]
+    assert joint_positions(_joint_cdr(5, names=(b"servo_x",))) == [0.05, -0.05]
+    assert joint_positions(_joint_cdr(6, names=(b"a", b"bcd", b"ef"))) == [0.06, -0.06]
 
 
 def _write_bag(path: Path, n: int, **kw) -> bag_io.BagWriter:

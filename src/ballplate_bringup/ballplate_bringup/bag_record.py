@@ -54,7 +54,11 @@ CONTRACT_TYPES = {
 }
 DISCOVERY_PERIOD_S = 0.25
 DIAGNOSTICS_PERIOD_S = 1.0
-IDLE_WAIT_S = 0.005
+# The loop drains every queue, then sleeps this long unless it found a burst: taking
+# messages in batches costs the machine (and the loop's nodes on it) far less than
+# waking for each one, and the queues (--queue-depth) hold seconds of traffic.
+POLL_S = 0.01
+BURST = 200
 
 
 def _ns(d) -> int:
@@ -172,8 +176,8 @@ class Recorder:
             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
         )
-        # The executor only serves a topic when the loop is idle; the callback then
-        # records the one message it took.
+        # The loop takes messages itself; should the executor take one while it
+        # serves the node's services, the callback records it.
         t.sub = self.node.create_subscription(
             t.msg_class, t.name, lambda data, info, t=t: self._record(t, data, info), qos,
             raw=True)
@@ -296,12 +300,11 @@ def main(argv: list[str] | None = None) -> int:
         next_flush = now + args.flush_interval
         next_diag = now + DIAGNOSTICS_PERIOD_S
         while not stop.requested and rclpy.ok():
-            if rec.drain_all() == 0:
-                # Nothing waiting: let the executor serve the graph (and sleep a little)
-                # instead of spinning on empty queues.
-                executor.spin_once(timeout_sec=IDLE_WAIT_S)
+            if rec.drain_all() < BURST:
+                time.sleep(POLL_S)
             now = time.monotonic()
             if now >= next_discovery:
+                executor.spin_once(timeout_sec=0)  # the node's parameter services
                 rec.discover()
                 next_discovery = now + DISCOVERY_PERIOD_S
             if now >= next_flush:
@@ -324,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
     dropped = rec.dropped if rec else 0
     print(f"record: {meta['message_count']} messages on {len(meta['topics_with_message_count'])}"
           f" topics, {dropped} dropped, {meta['duration']['nanoseconds'] * 1e-9:.1f} s, "
-          f"in {args.output}", flush=True)
+          f"in {args.output}; {time.process_time():.2f} s of CPU", flush=True)
     return 0
 
 

@@ -131,13 +131,14 @@ def _progress(sim_s: float, total: float, speed: float, tty: bool) -> None:
         print(line, flush=True)
 
 
-def scenario_overrides(scenario: str, controller: str, seed: int) -> dict[str, dict]:
+def scenario_overrides(scenario: str, controller: str, seed: int,
+                       record: bool = True) -> dict[str, dict]:
     """Per-executable parameter overrides (`-p`) that select a scenario and a law."""
     return {
         "reference": SCENARIOS[scenario],
         "controller": {"algorithm": controller},
         # Controller + the recorder must both hear t_0.
-        "plant": {"seed": seed, "lockstep_subscribers": 2},
+        "plant": {"seed": seed, "lockstep_subscribers": 2 if record else 1},
     }
 
 
@@ -181,7 +182,7 @@ def demo_setup(scenario: str, controller: str, seed: int = 1,
 def run(args: argparse.Namespace) -> int:
     graph = load_graph(args.graph)
     params_file = graph.params_file
-    overrides = scenario_overrides(args.scenario, args.controller, args.seed)
+    overrides = scenario_overrides(args.scenario, args.controller, args.seed, args.record)
     h = float(node_values(graph, "plant", overrides)["h"])
     u_limit = float(node_values(graph, "controller", overrides)["u_limit_rad"])
     domain = args.domain_id
@@ -217,14 +218,15 @@ def run(args: argparse.Namespace) -> int:
         # The recorder first; it subscribes to every topic of the contract at once.
         # The loop's nodes come first on these 2 cores: the recorder only has to
         # keep up on average (its queues are deep), so it runs at the lowest priority.
-        log = open(out / "logs" / "record.log", "wb")
-        logs.append(log)
-        recorder.start("record", ["nice", "-n", "19", str(find_executable(
-            "ballplate_bringup", "record")), *CONTRACT_TYPES, "--all", "-o", str(bag_dir),
-            "--custom-data",
-            f"{bag_inspect.KEY_H}={h!r}", f"{bag_inspect.KEY_U_LIMIT}={u_limit!r}",
-            f"{bag_inspect.KEY_TITLE}={title}", "--ros-args", "-r", "__node:=demo_recorder"],
-            env, log)
+        if args.record:
+            log = open(out / "logs" / "record.log", "wb")
+            logs.append(log)
+            recorder.start("record", ["nice", "-n", "19", str(find_executable(
+                "ballplate_bringup", "record")), *CONTRACT_TYPES, "--all", "-o", str(bag_dir),
+                "--custom-data",
+                f"{bag_inspect.KEY_H}={h!r}", f"{bag_inspect.KEY_U_LIMIT}={u_limit!r}",
+                f"{bag_inspect.KEY_TITLE}={title}", "--ros-args", "-r",
+                "__node:=demo_recorder"], env, log)
         # The clock owner starts last, once the recorder is subscribed and the other
         # nodes are up: discovery can take seconds, and what the bag missed before
         # t_0 would be lost.
@@ -237,9 +239,14 @@ def run(args: argparse.Namespace) -> int:
         # Matched, not only discovered: what the controller and the reference publish
         # from t_0 on must reach the bag.  (The plant's own topics are matched before
         # it steps: it waits for the recorder on ball/position.)
-        rec.wait_for(lambda: rec.recorder_matched((
-            "/reference", "/reference/accel", "/servo/command", "/controller/error")),
-            both, stop, "the recorder did not match the controller and the reference")
+        if args.record:
+            rec.wait_for(lambda: rec.recorder_matched((
+                "/reference", "/reference/accel", "/servo/command", "/controller/error")),
+                both, stop, "the recorder did not match the controller and the reference")
+        else:
+            rec.wait_for(lambda: all(rec.node.count_publishers(t) > 0
+                                     for t in ("reference", "servo/command")),
+                         both, stop, "the controller and the reference were not up")
         for spec in plants:
             start(spec)
         os.nice(19)  # this runner only shows progress
@@ -292,8 +299,11 @@ def run(args: argparse.Namespace) -> int:
     duration = min(sim_s, args.duration)
     m, series, no_metrics = None, None, None
     try:
-        bag = _finish_bag(bag_dir, duration)
-        _facts, series, m, no_metrics = bag_inspect.report(bag, args.transient)
+        if args.record:
+            bag, duration = _finish_bag(bag_dir, duration)
+            _facts, series, m, no_metrics = bag_inspect.report(bag, args.transient)
+        else:
+            no_metrics = "nothing recorded (--no-record)"
     except (BagError, OSError) as exc:
         no_metrics = f"the bag could not be read: {exc}"
     if series is not None:
@@ -312,9 +322,13 @@ def run(args: argparse.Namespace) -> int:
         "interrupted": interrupted,
         "failure": failure,
         "exit_codes": codes,
-        "source": f"inspect of {bag_dir}",
+        "source": f"inspect of {bag_dir}" if args.record else None,
     }
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    if m is None and not args.record:
+        print(f"  sim speed-up        {speedup:.1f}× real time (nothing recorded)")
+        print(f"results: {out}")
+        return 1 if failure else (130 if interrupted else 0)
     if m is None:
         print(f"no metrics: {no_metrics}; what was recorded is in {out}", file=sys.stderr)
         return 130 if interrupted else 1
@@ -327,15 +341,24 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _finish_bag(bag_dir: Path, duration_s: float):
-    """Store the run's length in the bag, so ``inspect`` alone gives this report."""
-    meta_path = bag_dir / "metadata.yaml"
-    import yaml
+    """Store the run's length in the bag, so ``inspect`` alone gives this report.
 
-    doc = yaml.safe_load(meta_path.read_text())
-    info = doc["rosbag2_bagfile_information"]
-    info.setdefault("custom_data", {})[bag_inspect.KEY_DURATION] = repr(duration_s)
+    The run ends at the last step the plant completed inside ``duration_s`` (its
+    servo/state comes every step, with or without contact): /clock announces t_{k+1}
+    before the plant gets there, so after Ctrl-C the clock can be a step ahead.
+    Returns the bag and that length.
+    """
+    bag = open_bag(bag_dir)
+    stamps = [bag_inspect.stamp_ns(m.data) for m in bag.messages({"/servo/state"})]
+    end_ns = round(duration_s * 1e9)
+    inside = [s for s in stamps if s <= end_ns]
+    if inside:
+        duration_s = max(inside) * 1e-9
+    info = dict(bag.metadata)
+    info["custom_data"] = {**(info.get("custom_data") or {}),
+                           bag_inspect.KEY_DURATION: repr(duration_s)}
     write_metadata(bag_dir, info)
-    return open_bag(bag_dir)
+    return open_bag(bag_dir), duration_s
 
 
 def _summary(r: dict, out: Path) -> None:
@@ -364,6 +387,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--transient", type=float, default=5.0,
                         help="seconds excluded from the metrics (default 5)")
     parser.add_argument("--seed", type=int, default=1, help="plant noise seed")
+    parser.add_argument("--no-record", dest="record", action="store_false",
+                        help="run the graph without the recorder (no bag, no metrics): "
+                             "for measuring what recording costs")
     parser.add_argument("--graph", type=Path, default=DEFAULT_GRAPH)
     parser.add_argument("--out", type=Path, default=ROOT / "runs")
     parser.add_argument("--domain-id", type=int, default=None,
