@@ -305,3 +305,59 @@ def test_bad_inputs_are_rejected():
         plant.step((0.0, 0.0), -1.0)
     with pytest.raises(ValueError, match="fidelity"):
         Plant([FULL, LINEAR])
+
+
+# ----------------------------------------------------- imperfections of a built rig
+
+
+@pytest.mark.parametrize("fidelity", ["full", "linear"])
+def test_level_error_rolls_a_ball_off_with_the_servos_centred(fidelity):
+    p = PlantParams(fidelity=fidelity)
+    a0, b0 = math.radians(2.0), math.radians(-1.0)
+    plant = Plant(p, level_error_rad=(a0, b0))
+    plant.reset()
+    plant.step((0.0, 0.0), 0.2)
+    k = p.rolling_gain
+    # x = −½ k g sin α₀ t² (the servos droop a little under the moving ball: 2 %)
+    expected = -0.5 * k * p.gravity_m_s2 * np.array([math.sin(a0), math.sin(b0)]) * 0.2**2
+    np.testing.assert_allclose(plant.ball_position[0], expected, rtol=0.02)
+    np.testing.assert_allclose(plant.plate_angle[0], (a0, b0), atol=2e-3)
+    # A perfect rig keeps the centred ball still.
+    level = Plant(p)
+    level.step((0.0, 0.0), 0.2)
+    assert np.all(level.ball_position == 0.0)
+
+
+def test_rolling_resistance_decelerates_a_coasting_ball():
+    p = PlantParams(fidelity="linear")
+    crr = 0.004
+    plant = Plant(p, rolling_resistance=crr)
+    plant.reset(ball_velocity=(0.2, -0.1))
+    plant.step((0.0, 0.0), 0.5)
+    dv = p.rolling_gain * crr * p.gravity_m_s2 * 0.5  # |v| ≫ 5 mm/s: tanh ≈ ±1
+    np.testing.assert_allclose(plant.ball_velocity[0], (0.2 - dv, -0.1 + dv), rtol=1e-6)
+    assert np.all(Plant(p, rolling_resistance=0.0).ball_velocity == 0.0)
+
+
+def test_imperfect_rows_match_single_imperfect_plants_bit_for_bit():
+    base = PlantParams()
+    variants = [base.scaled(ball_mass=0.5), base.scaled(linkage_gain=1.3), base]
+    tilts = np.array([[0.03, -0.01], [0.0, 0.0], [-0.02, 0.035]])
+    crr = np.array([0.002, 0.0, 0.004])
+    commands = np.tile([0.1, -0.05], (15, 1))
+    plant = Plant(variants, level_error_rad=tilts, rolling_resistance=crr)
+    batch = _drive(plant, (0.05, 0.02), (0.1, 0.0), commands).state
+    for k, p in enumerate(variants):
+        one = Plant(p, level_error_rad=tilts[k], rolling_resistance=crr[k])
+        single = _drive(one, (0.05, 0.02), (0.1, 0.0), commands).state
+        np.testing.assert_array_equal(single[0], batch[k])
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"level_error_rad": (0.5, 0.0)}, "level_error_rad must be within"),
+    ({"level_error_rad": (0.0, 0.0, 0.0)}, "level_error_rad must have shape"),
+    ({"rolling_resistance": -0.01}, r"rolling_resistance must be in \[0, 0.1\]"),
+])
+def test_bad_imperfections_are_rejected(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        Plant(PlantParams(), **kwargs)

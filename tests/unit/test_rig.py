@@ -121,3 +121,32 @@ def test_hold_and_reads_are_advance_in_pieces():
         assert sa.counts == sb.counts
         assert sa.time_s == pytest.approx(sb.time_s)
         assert sa.true_position_m == pytest.approx(sb.true_position_m, abs=1e-12)
+
+
+def _batch_samples(rig, steps=20):
+    rig.reset(ball_position=np.tile((0.04, -0.03), (rig.batch, 1)))
+    out = [rig.measure_now()]
+    out += [rig.advance((0.03, -0.02), H) for _ in range(steps)]
+    return out
+
+
+def test_a_batch_row_does_not_depend_on_the_batch_size():
+    """Row k of a batch reads the same counts whether N = 3 or N = 7, and a row with
+    an explicit seed reads exactly what a one-plant rig with that seed reads."""
+    screens = [TouchScreenParams(noise_std_m=s) for s in (0.0005, 0.001, 0.002, 0.0015,
+                                                             0.0005, 0.001, 0.002)]
+    small = _batch_samples(SimulatedRig(PlantParams(), screens[:3], seed=5, batch=3))
+    large = _batch_samples(SimulatedRig(PlantParams(), screens, seed=5, batch=7))
+    for a, b in zip(small, large, strict=True):
+        np.testing.assert_array_equal(a.counts, b.counts[:3])
+        np.testing.assert_array_equal(a.position_m, b.position_m[:3])
+    rows = {k: [s.counts[k].tolist() for s in large] for k in range(7)}
+    assert len({str(v) for v in rows.values()}) == 7  # every row its own stream
+
+    seeded = _batch_samples(SimulatedRig(PlantParams(), screens[:3], seed=[11, 12, 13],
+                                         batch=3))
+    for k, seed in enumerate((11, 12, 13)):
+        one = SimulatedRig(PlantParams(), screens[k], seed=seed)
+        one.reset(ball_position=(0.04, -0.03))
+        singles = [one.measure_now()] + [one.advance((0.03, -0.02), H) for _ in range(20)]
+        assert [list(s.counts) for s in singles] == [s.counts[k].tolist() for s in seeded]

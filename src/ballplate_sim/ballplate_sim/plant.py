@@ -64,6 +64,16 @@ alone already damps more, D = 0 (a pure P servo) and the damping is the back-EMF
 value. The plate and ball then act as the paper's "uncounted" load: they lower the
 loop bandwidth and make the servo droop under the ball's weight.
 
+Imperfections of a built rig (per plant, keywords of ``Plant``; 0 by default, and then
+the equations above run unchanged, bit for bit):
+
+- ``level_error_rad`` (α₀, β₀): the plate is level at servo angle 0 only up to a
+  mounting error, so the plate angles are α = arcsin(G sin θx) + α₀, β likewise. The
+  ball's weight then pulls it along −x by k g sin α₀ with the servos centred.
+- ``rolling_resistance`` c_rr: a rolling-resistance force c_rr m_b g opposing the ball's
+  velocity on each axis (smoothed as tanh(v / 5 mm/s) so RK4 keeps its order), i.e.
+  ẍ −= k c_rr g tanh(ẋ / v₀) in (30a), likewise ÿ in (30b).
+
 Fidelity ``linear`` is the small-signal design model: ẍ = −k g G θx, ÿ = −k g G θy
 (no coupling), and the servo is the linearisation of the unloaded full servo,
 θ̈ = ω_n² (θ* − θ) − 2 ζ_eff ω_n θ̇. Commands are only clipped to the angle limits.
@@ -323,6 +333,19 @@ class _Coefficients:
     us_per_rad: float | NDArray
     step_us: float | NDArray
     deadband_us: float | NDArray
+    # Rig imperfections (see the module docstring); ``imperfect`` False skips them all.
+    imperfect: bool = False
+    sin_a0: float | NDArray = 0.0
+    cos_a0: float | NDArray = 1.0
+    sin_b0: float | NDArray = 0.0
+    cos_b0: float | NDArray = 1.0
+    a0: float | NDArray = 0.0
+    b0: float | NDArray = 0.0
+    friction: float | NDArray = 0.0  # k c_rr g, m/s²
+
+
+#: Velocity scale of the smoothed rolling resistance (m/s).
+ROLLING_SMOOTHING_M_S = 0.005
 
 
 def _scalars(p: PlantParams) -> dict[str, float]:
@@ -372,6 +395,9 @@ def _rhs(s: Components, target: Components, c: _Coefficients, contact: Any,
     if c.linear:
         ax = -c.b * tx
         ay = -c.b * ty
+        if c.imperfect:
+            ax = ax - c.k * c.g * c.sin_a0
+            ay = ay - c.k * c.g * c.sin_b0
         wn2, c1 = c.wn2, c.c1
         ddx = wn2 * (gx - tx) - c1 * wx
         ddy = wn2 * (gy - ty) - c1 * wy
@@ -391,6 +417,9 @@ def _rhs(s: Components, target: Components, c: _Coefficients, contact: Any,
         qa = sa * (ra * ra - wx * wx) / ca      # α̈ = Ja θ̈x + qa: velocity part of the linkage
         qb = sb * (rb * rb - wy * wy) / cb
         lam = x * ra + y * rb                   # x α̇ + y β̇
+        if c.imperfect:                         # α = α_linkage + α₀: sin, cos of the sum
+            sa, ca = sa * c.cos_a0 + ca * c.sin_a0, ca * c.cos_a0 - sa * c.sin_a0
+            sb, cb = sb * c.cos_b0 + cb * c.sin_b0, cb * c.cos_b0 - sb * c.sin_b0
         # (30a), (30b): ẍ = k (α̇ (x α̇ + y β̇) − g sin α), likewise ÿ
         ax = k * (ra * lam - g * sa)
         ay = k * (rb * lam - g * sb)
@@ -415,6 +444,9 @@ def _rhs(s: Components, target: Components, c: _Coefficients, contact: Any,
         det = Aa * Ab - A12 * A12
         ddx = (Ab * r_a - A12 * r_b) / det
         ddy = (Aa * r_b - A12 * r_a) / det
+    if c.imperfect:
+        ax = ax - c.friction * ops.tanh(vx / ROLLING_SMOOTHING_M_S)
+        ay = ay - c.friction * ops.tanh(vy / ROLLING_SMOOTHING_M_S)
     where = ops.where                           # a fallen ball's row freezes
     return (where(contact, vx, 0.0), where(contact, vy, 0.0),
             where(contact, ax, 0.0), where(contact, ay, 0.0), wx, wy, ddx, ddy)
@@ -446,11 +478,14 @@ def derivatives(state: ArrayLike, command: ArrayLike,
 class Plant:
     """N ball-and-plate rigs integrated together; see the module docstring.
 
-    ``Plant(params, batch=1)`` or ``Plant([params_0, ..., params_{N-1}])``.
+    ``Plant(params, batch=1)`` or ``Plant([params_0, ..., params_{N-1}])``;
+    ``level_error_rad`` (2,) or (N, 2) and ``rolling_resistance`` () or (N,) are the
+    rig imperfections of the module docstring.
     """
 
     def __init__(self, params: PlantParams | Sequence[PlantParams],
-                 batch: int | None = None) -> None:
+                 batch: int | None = None, *, level_error_rad: ArrayLike = (0.0, 0.0),
+                 rolling_resistance: ArrayLike = 0.0) -> None:
         self._c = _coefficients(params)
         n = 1 if isinstance(params, PlantParams) else len(params)
         if batch is None:
@@ -460,6 +495,7 @@ class Plant:
         if batch < 1:
             raise ValueError(f"batch must be >= 1 (got {batch})")
         self._n = int(batch)
+        self._c = self._with_imperfections(level_error_rad, rolling_resistance)
         # One rig (then the coefficients are floats too) runs on Python floats.
         self._ops = FLOAT_OPS if self._n == 1 else ARRAY_OPS
         self._params = params
@@ -553,12 +589,38 @@ class Plant:
         return np.array(self._normal_force(), dtype=float).reshape(self._n)
 
     # ---------------------------------------------------------------- helpers
+    def _with_imperfections(self, level_error_rad: ArrayLike,
+                            rolling_resistance: ArrayLike) -> _Coefficients:
+        a0, b0 = self._columns(level_error_rad, "level_error_rad")
+        crr = np.broadcast_to(np.asarray(rolling_resistance, dtype=float), (self._n,))
+        bound = math.radians(10.0)
+        if not (np.all(np.abs(np.asarray(a0)) <= bound)
+                and np.all(np.abs(np.asarray(b0)) <= bound)):
+            raise ValueError(f"level_error_rad must be within ±{bound:.4g} rad (10°)")
+        if not (np.all(np.isfinite(crr)) and np.all((crr >= 0) & (crr <= 0.1))):
+            raise ValueError("rolling_resistance must be in [0, 0.1]")
+        if not (np.any(np.asarray(a0) != 0) or np.any(np.asarray(b0) != 0) or np.any(crr)):
+            return self._c  # a perfect rig: the published equations, untouched
+        c = self._c
+        if self._n == 1:
+            fr: float | NDArray = float(crr[0])
+            trig = (math.sin(a0), math.cos(a0), math.sin(b0), math.cos(b0))
+        else:
+            fr = crr.copy()
+            trig = (np.sin(a0), np.cos(a0), np.sin(b0), np.cos(b0))
+        return replace(c, imperfect=True, sin_a0=trig[0], cos_a0=trig[1], sin_b0=trig[2],
+                       cos_b0=trig[3], a0=a0, b0=b0, friction=c.k * fr * c.g)
+
     def _plate_angles(self) -> Components:
         """(α, β), each a float (batch 1) or an (N,) array."""
         c, ops = self._c, self._ops
         if c.linear:
-            return tuple([c.G * th for th in self._s[4:6]])
-        return tuple([ops.arcsin(c.G * ops.sin(th)) for th in self._s[4:6]])
+            angles = tuple([c.G * th for th in self._s[4:6]])
+        else:
+            angles = tuple([ops.arcsin(c.G * ops.sin(th)) for th in self._s[4:6]])
+        if c.imperfect:
+            angles = (angles[0] + c.a0, angles[1] + c.b0)
+        return angles
 
     def _normal_force(self) -> Any:
         """``normal_force_n`` as a float (batch 1) or an (N,) array."""

@@ -14,14 +14,18 @@ emulator and the benchmarks all go through this class; for a given seed everythi
 it returns is deterministic.
 
 Batch: with ``batch=N`` (or N plant parameter sets) Sample fields gain a leading
-axis N. The plant rows are independent of N; the screen noise is one stream for the
-whole batch, so screen noise of row k depends on N.
+axis N. Each row has its own screen (its own parameters if a sequence is given) and
+its own noise stream: ``seed`` is one seed per row, or an int s, which gives row k the
+stream of ``SeedSequence(s, spawn_key=(k,))``. So row k depends on its own plant,
+screen and seed only, never on N, and a row seeded s reads exactly what a one-plant
+rig seeded s reads (batch 1 keeps the single ``default_rng(s)`` stream).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -59,10 +63,41 @@ class SimulatedRig:
     """Plant + touch screen sampled the way the firmware samples the real rig."""
 
     def __init__(self, plant_params: PlantParams | Sequence[PlantParams] | None = None,
-                 screen_params: TouchScreenParams | None = None, seed: int | None = 0,
-                 batch: int | None = None) -> None:
-        self.plant = Plant(PlantParams() if plant_params is None else plant_params, batch)
-        self.screen = TouchScreen(screen_params, seed)
+                 screen_params: TouchScreenParams | Sequence[TouchScreenParams] | None = None,
+                 seed: int | Sequence[int] | None = 0, batch: int | None = None, *,
+                 level_error_rad: ArrayLike = (0.0, 0.0),
+                 rolling_resistance: ArrayLike = 0.0) -> None:
+        self.plant = Plant(PlantParams() if plant_params is None else plant_params, batch,
+                           level_error_rad=level_error_rad,
+                           rolling_resistance=rolling_resistance)
+        n = self.plant.batch
+        if screen_params is None or isinstance(screen_params, TouchScreenParams):
+            screen_list = [screen_params] * n
+        else:
+            screen_list = list(screen_params)
+            if len(screen_list) != n:
+                raise ValueError(f"{len(screen_list)} screen parameter sets for {n} plants")
+        offsets = {(TouchScreenParams() if sp is None else sp).x_to_y_read_offset_s
+                   for sp in screen_list}
+        if len(offsets) != 1:
+            raise ValueError("all screens of a batch must share x_to_y_read_offset_s "
+                             f"(got {sorted(offsets)})")
+        self.screens = [TouchScreen(sp, sd)
+                        for sp, sd in zip(screen_list, self._row_seeds(seed), strict=True)]
+        self.screen = self.screens[0]
+
+    def _row_seeds(self, seed: Any) -> list[Any]:
+        n = self.plant.batch
+        if seed is None or isinstance(seed, (int, np.integer)):
+            if n == 1:
+                return [seed]
+            if seed is None:
+                return [None] * n
+            return [np.random.SeedSequence(int(seed), spawn_key=(k,)) for k in range(n)]
+        seeds = list(seed)
+        if len(seeds) != n:
+            raise ValueError(f"{len(seeds)} seeds for {n} plants")
+        return seeds
 
     @property
     def batch(self) -> int:
@@ -82,7 +117,8 @@ class SimulatedRig:
         """Reset the plant (see ``Plant.reset``); reseed the screen if ``seed`` is given."""
         self.plant.reset(ball_position, ball_velocity, servo_angle)
         if seed is not None:
-            self.screen.reseed(seed)
+            for screen, row_seed in zip(self.screens, self._row_seeds(seed), strict=True):
+                screen.reseed(row_seed)
 
     def measure_now(self) -> Sample:
         """Sample at the current instant (X and Y together); the plant does not move."""
@@ -137,13 +173,23 @@ class SimulatedRig:
                 true_position_m=(x, y),
                 servo_angle_rad=(servo_x, servo_y),
             )
-        xc, yc, zc = screen.read(x_at_x, true_pos[:, 1], contact, force)
-        px, py = screen.counts_to_position(xc, yc)
+        # Row by row, each through its own screen and stream, on the same float path
+        # as one rig: that is what makes a row independent of N.
+        counts = np.empty((self.batch, 3), dtype=np.int64)
+        pos = np.empty((self.batch, 2))
+        touch = np.empty(self.batch, dtype=bool)
+        xs, ys, cs, fs = (x_at_x.tolist(), true_pos[:, 1].tolist(), contact.tolist(),
+                          force.tolist())
+        for k, row_screen in enumerate(self.screens):
+            xc, yc, zc = (int(c) for c in row_screen.read(xs[k], ys[k], cs[k], fs[k]))
+            counts[k] = (xc, yc, zc)
+            pos[k] = row_screen.counts_to_position(xc, yc)
+            touch[k] = zc >= row_screen.params.contact_threshold_counts
         return Sample(
             time_s=self.time_s,
-            position_m=_frozen(np.stack((px, py), axis=1)),
-            contact=_frozen(screen.in_contact(zc)),
-            counts=_frozen(np.stack((xc, yc, zc), axis=1)),
+            position_m=_frozen(pos),
+            contact=_frozen(touch),
+            counts=_frozen(counts),
             true_position_m=_frozen(true_pos),
             servo_angle_rad=_frozen(servo),
         )
