@@ -73,20 +73,25 @@ class _Recorder:
         if not self.rows["meas"]:
             raise ValueError("no measurement arrived")
         t0 = self.rows["meas"][0][0]
+        # Mapped device stamps are k·h to within microseconds (the clock map's offset
+        # moves a little), so the sample of t = duration may land a hair past it.
+        end_s = duration + h / 2
 
         def arr(rows):
-            rows = sorted(r for r in rows if 0 <= (r[0] - t0) * 1e-9 <= duration)
+            rows = sorted(r for r in rows if 0 <= (r[0] - t0) * 1e-9 <= end_s)
             a = np.array(rows, dtype=float).reshape(-1, 3)
             return (a[:, 0] - t0) * 1e-9, a[:, 1:3]
 
-        return metrics_mod.RunSeries(*arr(self.rows["meas"]), *arr(self.rows["ref"]),
-                                     *arr(self.rows["cmd"]), h, duration, u_limit)
+        t_meas, y = arr(self.rows["meas"])
+        return metrics_mod.RunSeries(t_meas, y, *arr(self.rows["ref"]),
+                                     *arr(self.rows["cmd"]), h, float(t_meas[-1]), u_limit)
 
     def close(self) -> None:
         self._base.close()
 
 
 def run(args: argparse.Namespace) -> int:
+    from ballplate_common import node_common as nc
     from ballplate_common.node_common import StopRequest
     from ballplate_common.params import values_from_file
     from ballplate_control.algorithms import SPECS as CONTROLLER_SPECS
@@ -113,16 +118,40 @@ def run(args: argparse.Namespace) -> int:
     logs = []
     interrupted, failure = False, None
     try:
-        for spec in graph.nodes:
+        def start(spec):
             log = open(out / "logs" / f"{spec.executable}.log", "wb")
             logs.append(log)
             procs.start(spec.executable,
                         command(spec, graph.params_file, overrides.get(spec.executable)), env,
                         log)
+
+        def wait(ready, what: str) -> None:
+            end = time.monotonic() + 60
+            while not ready():
+                if stop.requested:
+                    raise KeyboardInterrupt
+                if procs.dead() or time.monotonic() > end:
+                    raise ValueError(f"{what} did not come up; logs in {out / 'logs'}")
+                rec.executor.spin_once(timeout_sec=0.05)
+
+        # The reference starts last, once the loop's other nodes are up, so that its
+        # t = 0 meets a ball at rest in the centre, as in the lockstep demo, however
+        # long the processes take to start on a busy machine.
+        reference = [n for n in graph.nodes if n.executable == "reference"]
+        for spec in graph.nodes:
+            if spec in reference:
+                continue
+            start(spec)
             if spec.executable == "emulator":  # the driver needs its pty
-                end = time.monotonic() + 20
-                while not link.exists() and not procs.dead() and time.monotonic() < end:
-                    time.sleep(0.02)
+                wait(link.exists, "the emulator's pty")
+        node = rec._base.node
+        wait(lambda: rec.rows["meas"] and node.count_subscribers(nc.BALL_POSITION) >= 2
+             and node.count_publishers(nc.SERVO_COMMAND) >= 1, "the driver and controller")
+        rec.rows["meas"].clear()  # the run starts with the reference
+        for spec in reference:
+            start(spec)
+        wait(lambda: bool(rec.rows["ref"]), "the reference")
+        rec.rows["meas"].clear()
         last_print = 0.0
         end = time.monotonic() + args.duration + 60  # start-up allowance, never hang
         while rec.elapsed_s() < args.duration:
@@ -132,7 +161,8 @@ def run(args: argparse.Namespace) -> int:
             dead = procs.dead()
             if dead or time.monotonic() > end:
                 failure = (", ".join(f"{n} exited with code {c}" for n, c in dead)
-                           or "the loop did not run for the requested time")
+                           or f"no measurement after t = {rec.elapsed_s():.1f} s: the ball "
+                           "left the plate (or the loop never started)")
                 break
             if time.monotonic() - last_print > 5.0:
                 print(f"  {rec.elapsed_s():5.1f} / {args.duration:.0f} s", flush=True)
@@ -145,11 +175,12 @@ def run(args: argparse.Namespace) -> int:
         for log in logs:
             log.close()
     duration = min(rec.elapsed_s(), args.duration)
+    series = m = None
     try:
-        series = rec.series(h, duration, u_limit)
+        series = rec.series(h, duration, u_limit)  # kept even when the metrics fail
         m = metrics_mod.compute(series, transient_s=args.transient)
     except ValueError as exc:
-        series, m, failure = None, None, failure or str(exc)
+        failure = failure or str(exc)
     rec.close()
     report = {"rig": "emulated", "scenario": args.scenario, "controller": args.controller,
               "duration_s": round(duration, 6), "transient_s": args.transient,
