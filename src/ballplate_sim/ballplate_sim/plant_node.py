@@ -36,9 +36,10 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
 from ballplate_common import node_common as nc
+from ballplate_common.markers import plate_and_ball
 from ballplate_common.validation import in_range, vec2
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.rig import SimulatedRig
@@ -402,28 +403,12 @@ class PlantNode(Node):
 
     # --------------------------------------------------------- visualisation
     def _publish_markers(self) -> None:
-        stamp = self.get_clock().now().to_msg()
-        plate = Marker(ns="plate", id=0, type=Marker.CUBE, action=Marker.ADD)
-        plate.header.frame_id, plate.header.stamp = nc.FRAME_ID, stamp
-        plate.scale.x, plate.scale.y, plate.scale.z = 2 * self._half[0], 2 * self._half[1], 0.004
-        plate.pose.position.z = -0.002
-        alpha, beta = self._rig.plant.plate_angle[0]
-        # Plate attitude as a quaternion (small rotations about y for α and x for β).
-        plate.pose.orientation.y = math.sin(alpha / 2)
-        plate.pose.orientation.x = -math.sin(beta / 2)
-        plate.pose.orientation.w = math.sqrt(
-            max(0.0, 1 - plate.pose.orientation.x**2 - plate.pose.orientation.y**2)
-        )
-        plate.color.r, plate.color.g, plate.color.b, plate.color.a = 0.6, 0.6, 0.65, 0.8
-        ball = Marker(ns="ball", id=1, type=Marker.SPHERE, action=Marker.ADD)
-        ball.header.frame_id, ball.header.stamp = nc.FRAME_ID, stamp
-        ball.scale.x = ball.scale.y = ball.scale.z = 2 * self._ball_radius
-        bx, by = self._sample.true_position_m
-        ball.pose.position.x, ball.pose.position.y = bx, by
-        ball.pose.position.z = self._ball_radius
-        ball.pose.orientation.w = 1.0
-        ball.color.r, ball.color.g, ball.color.b, ball.color.a = 0.8, 0.2, 0.1, 1.0
-        self._marker_pub.publish(MarkerArray(markers=[plate, ball]))
+        # The simulation knows where the ball really is, contact or not.
+        self._marker_pub.publish(plate_and_ball(
+            self.get_clock().now().to_msg(), nc.FRAME_ID, self._half,
+            tuple(self._rig.plant.plate_angle[0]), self._ball_radius,
+            self._sample.true_position_m,
+        ))
 
     def _on_diagnostics(self) -> None:
         sim_s = self._t_ns * 1e-9
