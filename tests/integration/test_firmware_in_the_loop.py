@@ -134,8 +134,8 @@ def test_firmware_counts_injected_faults_and_its_watchdog_levels_the_plate(graph
     probe.node.create_subscription(
         JointState, nc.SERVO_COMMAND,
         lambda m: commands.append(nc.stamp_to_ns(m.header.stamp)), nc.CONTROL_QOS)
-    probe.spin_until(lambda: len(w.state) > 150 and commands, 60.0, "the loop")
-    assert any(abs(s[1]) > 0.005 for s in w.state[-50:])  # the plate is being steered
+    probe.spin_until(lambda: commands and any(abs(s[1]) > 0.005 for s in w.state[-50:]),
+                     60.0, "the controller to steer the plate")
 
     # Faults on the line into the firmware: counted in its status frame, exactly.
     before = _wait_status(probe, rig, lambda s: s["commands"] > 0, "a status")
