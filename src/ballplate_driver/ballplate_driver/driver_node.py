@@ -152,8 +152,9 @@ class DriverNode(Node):
         self._diag_wall = time.monotonic()
 
         q = nc.CONTROL_QOS
-        self._meas_pub = self.create_publisher(PointStamped, nc.BALL_POSITION, q)
-        self._state_pub = self.create_publisher(JointState, nc.SERVO_STATE, q)
+        pq = nc.CONTROL_PUB_QOS  # deep writer history: a lagging recorder loses nothing
+        self._meas_pub = self.create_publisher(PointStamped, nc.BALL_POSITION, pq)
+        self._state_pub = self.create_publisher(JointState, nc.SERVO_STATE, pq)
         self._marker_pub = self.create_publisher(MarkerArray, nc.PLATE_MARKERS, 1)
         self._diag_pub = self.create_publisher(
             nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS)
