@@ -96,10 +96,12 @@ def run(seconds: float, domain: int) -> dict:
                     raise RuntimeError("no measurement arrived")
                 ex.spin_once(timeout_sec=0.1)
             first = rows["meas"][0][0]
-            end = time.monotonic() + seconds + 60
+            end = time.monotonic() + seconds + 30
+            lost = False
             while rows["meas"][-1][0] - first < seconds * 1e9:
                 if time.monotonic() > end:
-                    raise RuntimeError("the measurements stopped (ball lost?)")
+                    lost = True  # the ball left the plate: no more measurements
+                    break
                 ex.spin_once(timeout_sec=0.1)
             timing = ctl(control, "timing")
             status = ctl(control, "status")["status"]
@@ -114,7 +116,7 @@ def run(seconds: float, domain: int) -> dict:
     tm, tr = (m[:, 0] - first) * 1e-9, (r[:, 0] - first) * 1e-9
     series = metrics.RunSeries(tm, m[:, 1:], tr, r[:, 1:], tr, 0 * r[:, 1:], 0.02,
                                float(tm[-1]), 0.35)
-    rms = metrics.compute(series, transient_s=5.0).rms_error_mm
+    rms = float("nan") if lost else metrics.compute(series, transient_s=5.0).rms_error_mm
     return {"rms_mm": rms, "timing": timing, "status": status, "exit_codes": codes}
 
 
@@ -122,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=30.0)
     args = ap.parse_args(argv)
-    machine_line = machine.describe()
+    machine_line = machine.describe()  # the load before this benchmark adds its own
     r = run(args.seconds, 180)
     t = r["timing"]
     per, lag = t["period_us"], t.get("command_lag_ms", {})
@@ -136,7 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     fr = t["frame_ms"]
     st = r["status"]
-    print(f"| {r['rms_mm']:.2f} | {t['samples']} | {per['mean']:.2f} | {per['std']:.2f} | "
+    rms = "ball lost" if r["rms_mm"] != r["rms_mm"] else f"{r['rms_mm']:.2f}"
+    print(f"| {rms} | {t['samples']} | {per['mean']:.2f} | {per['std']:.2f} | "
           f"{per['min']:.0f}…{per['max']:.0f} | {fr['Sample']['mean']:.3f} | "
           f"{fr['Status']['mean']:.3f} | {lag.get('p50', float('nan')):.1f} / "
           f"{lag.get('p90', float('nan')):.1f} / {lag.get('max', float('nan')):.1f} | "
