@@ -38,6 +38,7 @@ help:
 	@echo "make demo   - simulated rig tracks the paper's circle; writes runs/<timestamp>/"
 	@echo "make test   - lint + unit + integration tests"
 	@echo "make bench  - benchmarks (results go to docs/benchmarks.md by hand)"
+	@echo "make bench QUICK=1 - the robustness table on 100 plants of Ξ"
 	@echo "make firmware - Arduino Uno firmware (installs gcc-avr, simavr when missing)"
 	@echo "make flash PORT=/dev/ttyACM0 - upload the firmware with avrdude"
 	@echo "make setup  - venv + colcon build (run automatically by demo/test)"
@@ -92,8 +93,10 @@ PORT ?= /dev/ttyACM0
 flash:
 	@$(MAKE) --no-print-directory -C firmware flash PORT=$(PORT)
 
+# QUICK=1: only the robustness table, on 100 plants of Ξ (prints; writes nothing).
 bench: setup
-	@$(ENV) && for b in bench/bench_*.py; do echo "== $$b"; python $$b; done
+	@$(ENV) && if [ -n "$(QUICK)" ]; then python bench/bench_robustness.py --quick; \
+	    else for b in bench/bench_*.py; do echo "== $$b"; python $$b; done; fi
 
 # Re-pin the transitive set after changing requirements*.txt (wheel install only).
 lock: $(VENV_STAMP)

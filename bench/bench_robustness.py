@@ -1,0 +1,268 @@
+"""Robustness over Ξ: each gain set on the same seeded sample of plants, and the goals.
+
+Run: ``python bench/bench_robustness.py`` (1000 plants, 30 s each, writes
+bench/results.json, docs/img/robustness_*.png and the "Robustness over Ξ" section of
+docs/benchmarks.md) or ``--quick`` (100 plants; prints only, unless ``--out`` is given).
+``make bench QUICK=1`` runs the quick one. Ξ is ``ballplate_sim.uncertainty``; the loop
+and the figures are ``ballplate_bringup.robustness``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import machine
+import numpy as np
+import yaml
+
+from ballplate_bringup.robustness import (
+    DELTA_M,
+    TRANSIENT_S,
+    ControllerSet,
+    run_batch,
+    summarise,
+    worst,
+)
+from ballplate_control.baselines import LQRParams, PIDParams
+from ballplate_control.compensator import default_params
+from ballplate_control.trajectories import ReferenceConfig
+from ballplate_sim.uncertainty import nominal_variant, sample_xi
+
+ROOT = Path(__file__).resolve().parents[1]
+#: The Ξ test sample's seed (the tuner's training sample would use another).
+TEST_SEED = 20261214
+UNITS = {"plants": "plants", "stable_share": "share", "rms_median_mm": "mm",
+         "rms_p90_mm": "mm", "rms_worst_mm": "mm", "max_worst_mm": "mm",
+         "jitter_median_mrad": "mrad", "saturation_share": "share",
+         "plant_s_per_wall_s": "plant-s/wall-s"}
+BEGIN, END = "<!-- robustness:begin -->", "<!-- robustness:end -->"
+TILT_RAD = math.radians(2.0)
+
+
+def demo_gains() -> dict:
+    """The consecutive gains `make demo` runs, read from config/sim_graph.yaml."""
+    graph = yaml.safe_load((ROOT / "config" / "sim_graph.yaml").read_text())
+    for node in graph["nodes"]:
+        if node["executable"] == "controller":
+            p = node.get("parameters", {})
+            return {f: (tuple(v) if isinstance(v, list) else v)
+                    for k, v in p.items() if k.startswith("consecutive.x.")
+                    for f in [k.split(".")[-1]]}
+    raise RuntimeError("config/sim_graph.yaml has no controller node")
+
+
+def controller_sets() -> list[ControllerSet]:
+    def pair(name, algo, p):
+        return ControllerSet(name, algo, p, p)
+
+    return [
+        pair("consecutive, demo set (make demo), FF off", "consecutive",
+             default_params(2, **demo_gains())),
+        pair("consecutive, module defaults, FF on", "consecutive",
+             default_params(2, feedforward=True)),
+        pair("consecutive, module defaults, FF on, ω_I = 1/s", "consecutive",
+             default_params(2, feedforward=True, integral_rate=1.0)),
+        pair("PID defaults, FF on", "pid", PIDParams(feedforward=True)),
+        pair("LQR + Kalman defaults, FF on", "lqr", LQRParams(feedforward=True)),
+    ]
+
+
+def goal(value: float, unit: str, goal_text: str, met: bool) -> dict:
+    return {"value": value if math.isfinite(value) else None, "unit": unit,
+            "goal": goal_text, "met": bool(met)}
+
+
+def nominal_figures(duration_s: float) -> dict:
+    """The nominal-rig rows of the goals: the demo set, with FF, with the integral."""
+    out = {}
+    demo = controller_sets()[0]
+    nominal = [nominal_variant(seed=1, noise_std_m=0.0005)]
+    r = run_batch(demo, nominal, duration_s)
+    s = summarise(r)
+    out["nominal_circle_rms_mm"] = goal(s["rms_worst_mm"], "mm", "≤ 0.5",
+                                        s["rms_worst_mm"] <= 0.5)
+    out["nominal_circle_max_mm"] = goal(s["max_worst_mm"], "mm", "≤ 1.5",
+                                        s["max_worst_mm"] <= 1.5)
+    out["nominal_jitter_mrad"] = goal(s["jitter_median_mrad"], "mrad", "≤ 30",
+                                      s["jitter_median_mrad"] <= 30.0)
+    fb = ControllerSet("demo set + ω_I = 1/s, FF off", "consecutive",
+                       demo.params_x.replace(integral_rate=1.0),
+                       demo.params_x.replace(integral_rate=1.0))
+    s_fb = summarise(run_batch(fb, nominal, duration_s))
+    out["nominal_circle_feedback_only_integral_rms_mm"] = goal(
+        s_fb["rms_worst_mm"], "mm", "≤ 1.5", s_fb["rms_worst_mm"] <= 1.5)
+    tilted = [replace(nominal[0], level_error_rad=(TILT_RAD, -TILT_RAD))]
+    integ = controller_sets()[2]
+    rt = run_batch(integ, tilted, 12.0, reference=ReferenceConfig(trajectory="setpoint"),
+                   trace=True)
+    settle = float(rt.settled_after(0.001)[0])
+    out["tilt_2deg_setpoint_settle_s"] = goal(settle, "s", "≤ 5 (within 1 mm)", settle <= 5.0)
+    return out
+
+
+def cdf_plot(res, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.6), constrained_layout=True)
+    for metric, label in ((res.rms_mm, "RMS |e|"), (res.max_mm, "max |e|")):
+        v = np.sort(np.where(np.isfinite(metric), metric, 1e3))
+        ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=label)
+    ax.axvline(DELTA_M * 1e3, color="k", ls="--", lw=0.8, label="δ = 10 mm")
+    ax.set(xscale="log", xlabel="error after T = 5 s (mm); fallen balls at 1000",
+           ylabel="share of plants", title=res.name)
+    ax.set_xlim(0.1, 1.2e3)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(loc="lower right")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run(plants: int, duration_s: float, seed: int) -> tuple[list, dict, dict]:
+    xi = sample_xi(seed, plants)
+    results, rows = [], {}
+    for cset in controller_sets():
+        res = run_batch(cset, xi, duration_s)
+        results.append(res)
+        rows[cset.name] = summarise(res)
+    return results, rows, nominal_figures(duration_s)
+
+
+def markdown(results, rows, nominal, plants, duration_s, seed, wall_s, command) -> str:
+    lines = [
+        "## Robustness over Ξ",
+        "",
+        f"Command: `{command}` ({wall_s / 60:.1f} min wall).",
+        "",
+        machine.describe(),
+        f"- {plants} plants of Ξ (`ballplate_sim.uncertainty`, seed {seed}), "
+        f"{duration_s:g} s of the paper circle each, h = 20 ms, full-fidelity plant;",
+        f"  figures after T = {TRANSIENT_S:g} s from the ball's true position; stable = "
+        f"on the plate and |e| < δ = {DELTA_M * 1e3:g} mm for every t ≥ T; jitter = RMS "
+        "of the sample-to-sample change of the command vector.",
+        "",
+        "Ξ, per plant, drawn independently (uniform unless noted): solid or hollow ball, "
+        "ball mass ×0.5–2 (log-uniform), linkage gain ×0.7–1.3, plate level error ±2° per "
+        "axis, servo bandwidth ×0.5–2 (log-uniform) and slew ×0.5–1, 0–2 samples of extra "
+        "command delay, screen noise 0.5–2 mm, quantisation from the native 0.36 mm to 1 mm, "
+        "contact dropouts (0–5 % of samples start one, 1–3 samples long), rolling "
+        "resistance c_rr 0–0.004, ball starting at rest anywhere within 70 % of the plate's "
+        "half sizes; cross-axis coupling (30a)–(30d) always on. None of the gain sets was "
+        "tuned on Ξ (there is no tuner yet): they are the documented sets of "
+        "docs/tuning.md.",
+        "",
+        "| gain set | stable | RMS median / p90 / worst (mm) | worst max (mm) "
+        "| jitter median (mrad) | saturated | plant-s per wall-s |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+
+    def f(v):
+        return f"{v:.2f}" if math.isfinite(v) else "fell off"
+
+    for name, s in rows.items():
+        lines.append(
+            f"| {name} | {s['stable_share'] * 100:.1f} % | {f(s['rms_median_mm'])} / "
+            f"{f(s['rms_p90_mm'])} / {f(s['rms_worst_mm'])} | {f(s['max_worst_mm'])} | "
+            f"{s['jitter_median_mrad']:.0f} | {s['saturation_share'] * 100:.1f} % | "
+            f"{s['plant_s_per_wall_s']:.0f} |")
+    lines += ["", "Goals (docs: each met or not, with the figure):", "",
+              "| figure | value | goal | met |", "|---|---:|---|---|"]
+    for key, g in goals(rows, nominal).items():
+        v = "–" if g["value"] is None else f"{g['value']:.3g} {g['unit']}"
+        lines.append(f"| {key} | {v} | {g['goal']} | {'met' if g['met'] else 'NOT met'} |")
+    lines += ["", "The five worst plants per gain set (by RMS):", ""]
+    for res in results:
+        lines.append(f"- **{res.name}**")
+        for v, rms, mx in worst(res):
+            figs = f"RMS {rms:.2f} mm, max {mx:.2f} mm" if math.isfinite(rms) else "fell off"
+            lines.append(f"  - #{v.index}: {figs} — {v.describe()}")
+    lines += ["", "CDF plots: " + ", ".join(
+        f"[{r.name}](img/{_slug(r.name)}.png)" for r in results), ""]
+    return "\n".join(lines)
+
+
+def _slug(name: str) -> str:
+    keep = "".join(c if c.isascii() and c.isalnum() else "_"
+                   for c in name.lower().replace("ω_i", "integral"))
+    return "robustness_" + "_".join(p for p in keep.split("_") if p)[:60]
+
+
+def goals(rows: dict, nominal: dict) -> dict:
+    names = list(rows)
+    best = rows[names[2]]  # consecutive, FF on, integral on
+    pid = rows[names[3]]
+    out = dict(nominal)
+    out["xi_stable_share_consecutive"] = goal(best["stable_share"] * 100, "%", "100 %",
+                                              best["stable_share"] == 1.0)
+    ratio = best["rms_worst_mm"] / pid["rms_worst_mm"] if math.isfinite(
+        pid["rms_worst_mm"]) else math.nan
+    out["xi_worst_rms_consecutive_over_pid"] = goal(
+        ratio, "ratio", "≤ 0.5 (vs the PID defaults; no tuner yet)",
+        math.isfinite(ratio) and ratio <= 0.5)
+    return out
+
+
+def write_outputs(results, rows, nominal, text: str, out_dir: Path, docs: Path | None) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    # One key per figure: the goal rows, then every table cell (no goal of its own).
+    data = dict(goals(rows, nominal))
+    for name, s in rows.items():
+        for key, v in s.items():
+            data[f"{_slug(name)}.{key}"] = {"value": v if math.isfinite(v) else None,
+                                            "unit": UNITS[key], "goal": None, "met": None}
+    (out_dir / "results.json").write_text(json.dumps(data, indent=1, ensure_ascii=False) + "\n")
+    img = (docs.parent / "img") if docs is not None else out_dir
+    img.mkdir(parents=True, exist_ok=True)
+    for res in results:
+        cdf_plot(res, img / f"{_slug(res.name)}.png")
+    if docs is not None:
+        body = docs.read_text()
+        section = f"{BEGIN}\n{text}\n{END}"
+        if BEGIN in body:
+            head, rest = body.split(BEGIN, 1)
+            body = head + section + rest.split(END, 1)[1]
+        else:
+            body = body.rstrip("\n") + "\n\n" + section + "\n"
+        docs.write_text(body)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="100 plants, print only")
+    ap.add_argument("--plants", type=int, default=None)
+    ap.add_argument("--duration", type=float, default=30.0, help="sim seconds per plant")
+    ap.add_argument("--seed", type=int, default=TEST_SEED)
+    ap.add_argument("--out", type=Path, default=None,
+                    help="write results.json and plots here (full run: bench/)")
+    args = ap.parse_args(argv)
+    plants = args.plants or (100 if args.quick else 1000)
+    t0 = time.perf_counter()
+    results, rows, nominal = run(plants, args.duration, args.seed)
+    wall = time.perf_counter() - t0
+    command = "python bench/bench_robustness.py" + (" --quick" if args.quick else "")
+    if args.plants is not None:
+        command += f" --plants {plants}"
+    if args.duration != 30.0:
+        command += f" --duration {args.duration:g}"
+    text = markdown(results, rows, nominal, plants, args.duration, args.seed, wall, command)
+    print(text)
+    full = not args.quick and args.plants is None and args.out is None
+    if full:
+        write_outputs(results, rows, nominal, text, ROOT / "bench", ROOT / "docs" / "benchmarks.md")
+    elif args.out is not None:
+        write_outputs(results, rows, nominal, text, args.out, None)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

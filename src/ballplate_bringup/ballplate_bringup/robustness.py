@@ -1,0 +1,193 @@
+"""Robustness over Ξ: one gain set run on a batch of plants, and its table (pure, no ROS).
+
+The loop is the lockstep protocol of ``closed_loop.simulate`` (measure at t_k, the
+controller answers, the rig holds that command to t_{k+1}) on a batch of N plants drawn
+from Ξ (``ballplate_sim.uncertainty``), each row with its own controller instance of
+the same gain set, plus what Ξ adds outside the plant: ``extra_delay_samples`` delays
+the command that reaches the servos, and a contact dropout withholds the measurement
+(the controller is not called and the last command is held, as when the screen reports
+no contact).
+
+Figures per plant, after the transient T (DESIGN §9, docs/benchmarks.md), from the
+ball's true position (what the robustness claim is about, not the noisy reading):
+
+- ``stable``: the ball stayed on the plate the whole run and |e| < δ for every t ≥ T;
+- RMS and max of |e| = |y − y_m| (mm);
+- jitter: RMS of the sample-to-sample change of the command vector (mrad);
+- saturation share: samples with either command at its limit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ballplate_control.algorithms import ALGORITHMS
+from ballplate_control.trajectories import ReferenceConfig, ReferenceGenerator
+from ballplate_sim.rig import SimulatedRig
+from ballplate_sim.uncertainty import MAX_DROPOUT_SAMPLES, RigVariant
+
+__all__ = ["BatchResult", "ControllerSet", "run_batch", "summarise"]
+
+DELTA_M = 0.010      # δ of the stable share
+TRANSIENT_S = 5.0    # T
+
+
+@dataclass(frozen=True)
+class ControllerSet:
+    """A named gain set: the law and its (x, y) parameter objects."""
+
+    name: str
+    algorithm: str
+    params_x: object
+    params_y: object
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Per-plant figures of one gain set on a batch (arrays of length N)."""
+
+    name: str
+    variants: tuple[RigVariant, ...]
+    stable: np.ndarray
+    rms_mm: np.ndarray
+    max_mm: np.ndarray
+    jitter_mrad: np.ndarray
+    saturation_share: np.ndarray
+    on_plate: np.ndarray
+    plant_seconds: float
+    wall_s: float
+    #: (N, steps + 1) true |e| (m) per sample, when ``run_batch(..., trace=True)``.
+    error_trace: np.ndarray | None = None
+    h: float = 0.02
+
+    def settled_after(self, band_m: float) -> np.ndarray:
+        """Per plant, the first time (s) after which |e| ≤ band_m for good (inf if never)."""
+        if self.error_trace is None:
+            raise ValueError("run_batch(..., trace=True) records the error trace")
+        outside = self.error_trace > band_m
+        last = np.where(outside.any(axis=1),
+                        outside.shape[1] - 1 - np.argmax(outside[:, ::-1], axis=1), -1)
+        t = (last + 1) * self.h
+        return np.where(last + 1 >= outside.shape[1], np.inf, t)
+
+
+def run_batch(cset: ControllerSet, variants: Sequence[RigVariant], duration_s: float,
+              reference: ReferenceConfig | None = None, h: float = 0.02,
+              trace: bool = False) -> BatchResult:
+    """Run ``cset`` on every plant of ``variants`` for ``duration_s`` of sim time."""
+    import time
+
+    t_wall = time.perf_counter()
+    variants = tuple(variants)
+    n = len(variants)
+    if n == 0:
+        raise ValueError("no plants to run")
+    if duration_s <= TRANSIENT_S:
+        raise ValueError(f"duration_s = {duration_s} must exceed the transient {TRANSIENT_S} s")
+    rig = SimulatedRig([v.plant for v in variants], [v.screen for v in variants],
+                       seed=[v.screen_seed for v in variants], batch=n,
+                       level_error_rad=[v.level_error_rad for v in variants],
+                       rolling_resistance=[v.rolling_resistance for v in variants])
+    rig.reset(ball_position=[v.initial_position_m for v in variants])
+    ctrl_cls = ALGORITHMS[cset.algorithm][1]
+    ctrls = [ctrl_cls(cset.params_x, cset.params_y) for _ in range(n)]
+    limit = float(cset.params_x.u_limit_rad)
+    ref = ReferenceGenerator(reference or ReferenceConfig(trajectory="circle", h=h),
+                             time_origin=0.0)
+    drop_rng = [np.random.default_rng(v.dropout_seed) for v in variants]
+    drop_rate = [v.dropout_rate for v in variants]
+    drop_left = [0] * n
+    delays = [v.extra_delay_samples for v in variants]
+    queues = [[(0.0, 0.0)] * d for d in delays]  # commands in flight, oldest first
+    held = [(0.0, 0.0)] * n
+
+    steps = round(duration_s / h)
+    k0 = round(TRANSIENT_S / h)
+    sq_err = np.zeros(n)
+    max_err = np.zeros(n)
+    sq_jit = np.zeros(n)
+    sat = np.zeros(n)
+    count = 0
+    prev_cmd: np.ndarray | None = None
+    on_plate = np.ones(n, dtype=bool)
+    errors = np.empty((n, steps + 1)) if trace else None
+    sample = rig.measure_now()
+    for k in range(steps + 1):
+        t = k * h
+        r = ref.sample(t)
+        ym, ydd = r.position, r.acceleration
+        # A batch of one reports plain Python values: make every field (N, …).
+        contact = np.atleast_1d(sample.contact)
+        pos = np.atleast_2d(np.asarray(sample.position_m, dtype=float))
+        for i in range(n):
+            if drop_left[i] > 0:  # inside a dropout: no measurement, command held
+                drop_left[i] -= 1
+                continue
+            if drop_rate[i] and drop_rng[i].random() < drop_rate[i]:
+                # A dropout of 1 … MAX_DROPOUT_SAMPLES samples starts with this one.
+                drop_left[i] = int(drop_rng[i].integers(0, MAX_DROPOUT_SAMPLES))
+                continue
+            if contact[i]:
+                held[i] = ctrls[i].step(t, (float(pos[i, 0]), float(pos[i, 1])), ym, ydd)
+        cmd = np.array(held)
+        true = np.atleast_2d(np.asarray(sample.true_position_m, dtype=float))
+        on_plate &= rig.plant.contact
+        e = np.hypot(true[:, 0] - ym[0], true[:, 1] - ym[1])
+        if errors is not None:
+            errors[:, k] = np.where(on_plate, e, np.inf)
+        if k >= k0:
+            sq_err += e * e
+            np.maximum(max_err, e, out=max_err)
+            if prev_cmd is not None:
+                d = cmd - prev_cmd
+                sq_jit += np.einsum("ij,ij->i", d, d)
+            sat += np.any(np.abs(cmd) >= limit * (1 - 1e-9), axis=1)
+            count += 1
+        prev_cmd = cmd
+        if k < steps:
+            applied = []
+            for i in range(n):
+                if delays[i]:
+                    queues[i].append(held[i])
+                    applied.append(queues[i].pop(0))
+                else:
+                    applied.append(held[i])
+            sample = rig.advance(np.array(applied), h)
+    max_err = np.where(on_plate, max_err, np.inf)
+    rms = np.where(on_plate, np.sqrt(sq_err / count), np.inf)
+    return BatchResult(
+        name=cset.name, variants=variants, stable=on_plate & (max_err < DELTA_M),
+        rms_mm=rms * 1e3, max_mm=max_err * 1e3,
+        jitter_mrad=np.sqrt(sq_jit / max(count - 1, 1)) * 1e3,
+        saturation_share=sat / count, on_plate=on_plate,
+        plant_seconds=n * steps * h, wall_s=time.perf_counter() - t_wall,
+        error_trace=errors, h=h,
+    )
+
+
+def _quantile(a: np.ndarray, q: float) -> float:
+    return float(np.quantile(a, q, method="higher"))
+
+
+def summarise(res: BatchResult) -> dict[str, float]:
+    """The table's figures of one gain set (inf where a ball fell off)."""
+    return {
+        "plants": float(res.stable.size),
+        "stable_share": float(res.stable.mean()),
+        "rms_median_mm": _quantile(res.rms_mm, 0.5),
+        "rms_p90_mm": _quantile(res.rms_mm, 0.9),
+        "rms_worst_mm": float(res.rms_mm.max()),
+        "max_worst_mm": float(res.max_mm.max()),
+        "jitter_median_mrad": _quantile(res.jitter_mrad, 0.5),
+        "saturation_share": float(res.saturation_share.mean()),
+        "plant_s_per_wall_s": res.plant_seconds / res.wall_s if res.wall_s > 0 else 0.0,
+    }
+
+
+def worst(res: BatchResult, count: int = 5) -> list[tuple[RigVariant, float, float]]:
+    """The ``count`` plants with the largest RMS error: (variant, RMS mm, max mm)."""
+    order = np.argsort(-np.nan_to_num(res.rms_mm, posinf=1e9), kind="stable")[:count]
+    return [(res.variants[i], float(res.rms_mm[i]), float(res.max_mm[i])) for i in order]

@@ -1,0 +1,93 @@
+"""The robustness loop over Ξ and the bench table built on it (reduced sizes)."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ballplate_bringup.robustness import ControllerSet, run_batch, summarise
+from ballplate_control.compensator import default_params
+from ballplate_control.trajectories import ReferenceConfig
+from ballplate_sim.uncertainty import nominal_variant, sample_xi
+
+ROOT = Path(__file__).resolve().parents[2]
+GOOD = default_params(2, feedforward=True, integral_rate=1.0)
+GOOD_SET = ControllerSet("good", "consecutive", GOOD, GOOD)
+
+
+def test_a_working_set_is_stable_on_the_nominal_rig_and_a_sign_error_is_not():
+    nominal = [nominal_variant(seed=3, initial_position_m=(0.03, -0.02))]
+    good = summarise(run_batch(GOOD_SET, nominal, 8.0))
+    assert good["stable_share"] == 1.0 and good["rms_worst_mm"] < 2.0
+    wrong = GOOD.replace(direction=1)  # pushes the ball away: it must fall off
+    bad = run_batch(ControllerSet("bad", "consecutive", wrong, wrong), nominal, 8.0)
+    assert not bad.stable[0] and not bad.on_plate[0] and math.isinf(bad.rms_mm[0])
+
+
+def test_rows_of_the_loop_do_not_depend_on_the_batch_size():
+    xi = sample_xi(5, 4)
+    small, large = run_batch(GOOD_SET, xi[:2], 6.0), run_batch(GOOD_SET, xi, 6.0)
+    np.testing.assert_array_equal(small.rms_mm, large.rms_mm[:2])
+    np.testing.assert_array_equal(small.jitter_mrad, large.jitter_mrad[:2])
+
+
+def test_extra_delay_and_dropouts_reach_the_loop():
+    base = nominal_variant(seed=3)
+    variants = [base, replace(base, extra_delay_samples=2), replace(base, dropout_rate=0.05)]
+    res = run_batch(GOOD_SET, variants, 8.0)
+    # Two samples of delay cost phase: the circle error grows; dropouts hold commands
+    # (same plant, same noise stream: any difference comes from the loop).
+    assert res.rms_mm[1] > res.rms_mm[0]
+    assert res.jitter_mrad[2] != res.jitter_mrad[0]
+
+
+def test_the_integral_set_removes_a_2_degree_tilt_on_the_full_rig():
+    tilt = math.radians(2.0)
+    rig = [replace(nominal_variant(seed=2, noise_std_m=0.0005), level_error_rad=(tilt, -tilt))]
+    setpoint = ReferenceConfig(trajectory="setpoint")
+    with_i = run_batch(GOOD_SET, rig, 8.0, reference=setpoint, trace=True)
+    assert with_i.settled_after(0.001)[0] <= 5.0
+    p0 = GOOD.replace(integral_rate=0.0)
+    without = run_batch(ControllerSet("p", "consecutive", p0, p0), rig, 8.0,
+                        reference=setpoint, trace=True)
+    assert math.isinf(without.settled_after(0.001)[0])
+
+
+def test_bench_writes_the_table_and_one_entry_per_figure(tmp_path, capsys):
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        import bench_robustness
+    finally:
+        sys.path.pop(0)
+    assert bench_robustness.main(["--plants", "3", "--duration", "6",
+                                  "--out", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    lines = text.splitlines()
+    start = lines.index(next(line for line in lines if line.startswith("| gain set |")))
+    rows = []
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        rows.append(line.split("|")[1:-1])
+    assert [r[0].strip() for r in rows] == [c.name for c in bench_robustness.controller_sets()]
+    for cells in rows:
+        assert len(cells) == 7 and cells[1].strip().endswith("%")
+    data = json.loads((tmp_path / "results.json").read_text())
+    for key in ("nominal_circle_rms_mm", "nominal_jitter_mrad", "tilt_2deg_setpoint_settle_s",
+                "xi_stable_share_consecutive", "xi_worst_rms_consecutive_over_pid"):
+        assert set(data[key]) == {"value", "unit", "goal", "met"}, key
+        assert isinstance(data[key]["met"], bool)
+    assert data["tilt_2deg_setpoint_settle_s"]["met"] is True
+    assert len(list(tmp_path.glob("robustness_*.png"))) == len(rows)
+
+
+@pytest.mark.parametrize("duration", [5.0, 2.0])
+def test_a_run_must_outlast_the_transient(duration):
+    with pytest.raises(ValueError, match="must exceed the transient"):
+        run_batch(GOOD_SET, [nominal_variant()], duration)
