@@ -1,0 +1,225 @@
+"""Tuner: one procedure for every controller, over a training sample of Ξ (pure, no ROS).
+
+``python -m ballplate_bringup.tune --controller consecutive --budget 40 --seed 1``
+
+- **Search**: seeded random search in a box per controller (``SPACES``); evaluation 0
+  is always the documented default set, so the result is never worse than it on the
+  training sample.
+- **Objective**: CVaR_α (mean of the worst α share, default 20 %) over the training
+  plants of a per-plant cost: circle RMS |e| after T (mm) + ``jitter_weight`` × command
+  jitter (mrad) + ``saturation_weight`` × saturated share, and ``FALL_COST`` for a ball
+  that left the plate. The ball starts anywhere on the plate (Ξ), so the first 5 s are
+  the step part of the task; the cost is taken after them.
+- **Budget**: exactly ``budget`` evaluations for every controller, each one run of the
+  candidate on the whole training sample.
+- **Validation**: the best candidate and the default are run on a test sample drawn
+  with another seed; both are reported.
+- **Output**: a ``ros2 param load``-able YAML (``/**/controller: ros__parameters``) and
+  a markdown report.
+
+Deterministic: the same arguments give the same candidates, costs and result.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ballplate_bringup.robustness import ControllerSet, run_batch
+from ballplate_control.baselines import LQRParams, PIDParams
+from ballplate_control.compensator import default_params
+from ballplate_sim.uncertainty import RigVariant, sample_xi
+
+FALL_COST = 1000.0
+
+# (name, low, high, log scale) per free parameter.
+Space = tuple[tuple[str, float, float, bool], ...]
+_CONSECUTIVE: Space = (("sigma", 8.0, 45.0, True), ("kappa", 5.0, 40.0, True),
+                       ("d1", 0.15, 0.6, False))
+SPACES: dict[str, Space] = {
+    "consecutive": _CONSECUTIVE,
+    "consecutive_integral": (*_CONSECUTIVE, ("integral_rate", 0.2, 2.5, False)),
+    "pid": (("kp", 4.0, 40.0, True), ("ki", 0.0, 10.0, False), ("kd", 1.0, 10.0, True)),
+    "lqr": (("q_pos", 50.0, 5000.0, True), ("q_vel", 1.0, 100.0, True)),
+}
+
+
+def build(controller: str, values: dict[str, float], feedforward: bool) -> ControllerSet:
+    """The gain set of ``controller`` with the free ``values`` (ValueError if invalid)."""
+    if controller.startswith("consecutive"):
+        v = dict(values)
+        d1 = v.pop("d1", None)
+        p = default_params(2, feedforward=feedforward, **v,
+                           **({} if d1 is None else {"d": (1.0, d1)}))
+        return ControllerSet(controller, "consecutive", p, p)
+    if controller == "pid":
+        p = PIDParams(feedforward=feedforward, **values)
+        return ControllerSet(controller, "pid", p, p)
+    if controller == "lqr":
+        p = LQRParams(feedforward=feedforward, **values)
+        return ControllerSet(controller, "lqr", p, p)
+    raise ValueError(f"controller must be one of {sorted(SPACES)}, got {controller!r}")
+
+
+def default_values(controller: str) -> dict[str, float]:
+    """The documented defaults of the free parameters (evaluation 0)."""
+    cs = build(controller, {}, False)
+    out = {}
+    for name, lo, hi, _ in SPACES[controller]:
+        if name == "d1":
+            out[name] = float(cs.params_x.d[1])
+        elif name == "integral_rate":
+            out[name] = 1.0  # the documented recommendation (docs/tuning.md §11)
+        else:
+            out[name] = float(getattr(cs.params_x, name))
+        out[name] = min(max(out[name], lo), hi)
+    return out
+
+
+@dataclass(frozen=True)
+class Objective:
+    duration_s: float = 20.0
+    cvar_alpha: float = 0.2
+    jitter_weight: float = 0.02      # mm of cost per mrad of jitter
+    saturation_weight: float = 10.0  # mm of cost for always saturated
+
+
+def plant_costs(cset: ControllerSet, plants: Sequence[RigVariant], obj: Objective) -> np.ndarray:
+    res = run_batch(cset, plants, obj.duration_s)
+    cost = (res.rms_mm + obj.jitter_weight * res.jitter_mrad
+            + obj.saturation_weight * res.saturation_share)
+    return np.where(res.on_plate, cost, FALL_COST)
+
+
+def cvar(costs: np.ndarray, alpha: float) -> float:
+    """Mean of the worst ⌈α N⌉ costs."""
+    k = max(1, math.ceil(alpha * costs.size))
+    return float(np.sort(costs)[-k:].mean())
+
+
+@dataclass
+class TuneResult:
+    controller: str
+    feedforward: bool
+    best: dict[str, float]
+    best_cost: float
+    default_cost: float
+    history: list[tuple[dict[str, float], float]] = field(default_factory=list)
+    test: dict[str, dict[str, float]] = field(default_factory=dict)
+
+
+def tune(controller: str, budget: int, seed: int, train: Sequence[RigVariant],
+         feedforward: bool = True, objective: Objective | None = None,
+         evaluate: Callable[[ControllerSet], np.ndarray] | None = None) -> TuneResult:
+    """Seeded random search with exactly ``budget`` evaluations on ``train``."""
+    if budget < 1:
+        raise ValueError(f"budget must be ≥ 1, got {budget}")
+    obj = objective or Objective()
+    space = SPACES[controller]
+    rng = np.random.default_rng([seed, sorted(SPACES).index(controller)])
+    evaluate = evaluate or (lambda cs: plant_costs(cs, train, obj))
+    history: list[tuple[dict[str, float], float]] = []
+    candidate = default_values(controller)
+    for i in range(budget):
+        if i:
+            candidate = {}
+            for name, lo, hi, log in space:
+                u = rng.random()
+                candidate[name] = (math.exp(math.log(lo) + u * (math.log(hi) - math.log(lo)))
+                                   if log else lo + u * (hi - lo))
+        try:
+            cost = cvar(evaluate(build(controller, candidate, feedforward)), obj.cvar_alpha)
+        except ValueError:
+            cost = math.inf  # an invalid set (e.g. Euler unstable) spends its evaluation
+        history.append((candidate, cost))
+    best, best_cost = min(history, key=lambda hc: hc[1])
+    return TuneResult(controller, feedforward, best, best_cost, history[0][1], history)
+
+
+def validate(result: TuneResult, test: Sequence[RigVariant], obj: Objective) -> None:
+    """Run the best and the default set on the test sample; figures into result.test."""
+    for label, values in (("default", default_values(result.controller)),
+                          ("tuned", result.best)):
+        cs = build(result.controller, values, result.feedforward)
+        res = run_batch(cs, test, obj.duration_s)
+        costs = np.where(res.on_plate, res.rms_mm + obj.jitter_weight * res.jitter_mrad
+                         + obj.saturation_weight * res.saturation_share, FALL_COST)
+        result.test[label] = {
+            "cvar": cvar(costs, obj.cvar_alpha), "stable_share": float(res.stable.mean()),
+            "rms_median_mm": float(np.median(res.rms_mm)),
+            "rms_worst_mm": float(res.rms_mm.max()),
+            "jitter_median_mrad": float(np.median(res.jitter_mrad)),
+        }
+
+
+def to_yaml(result: TuneResult) -> str:
+    """The tuned set as a `ros2 param load` / --params-file YAML for the controller."""
+    cs = build(result.controller, result.best, result.feedforward)
+    algo = cs.algorithm
+    lines = ["/**/controller:", "  ros__parameters:", f"    algorithm: {algo}",
+             f"    feedforward: {str(result.feedforward).lower()}"]
+    names = [n for n, *_ in SPACES[result.controller]]
+    for axis in ("x", "y"):
+        for name in names:
+            if name == "d1":
+                lines.append(f"    {algo}.{axis}.d: [1.0, {result.best['d1']:.6g}]")
+            else:
+                lines.append(f"    {algo}.{axis}.{name}: {result.best[name]:.6g}")
+    return "\n".join(lines) + "\n"
+
+
+def report(result: TuneResult, train_seed: int, test_seed: int, n_train: int,
+           n_test: int) -> str:
+    def fmt(d: dict[str, Any]) -> str:
+        return ", ".join(f"{k} {v:.4g}" for k, v in d.items())
+
+    lines = [f"# Tuning report: {result.controller} (feed-forward "
+             f"{'on' if result.feedforward else 'off'})", "",
+             f"- training sample: {n_train} plants of Ξ, seed {train_seed}; test sample: "
+             f"{n_test} plants, seed {test_seed}",
+             f"- budget: {len(result.history)} evaluations",
+             f"- training CVaR: default {result.default_cost:.4g}, tuned "
+             f"{result.best_cost:.4g}",
+             f"- tuned values: {fmt(result.best)}", ""]
+    for label, figs in result.test.items():
+        lines.append(f"- test, {label}: {fmt(figs)}")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--controller", choices=sorted(SPACES), required=True)
+    ap.add_argument("--budget", type=int, default=40)
+    ap.add_argument("--seed", type=int, default=1, help="search seed")
+    ap.add_argument("--train-seed", type=int, default=101)
+    ap.add_argument("--test-seed", type=int, default=202)
+    ap.add_argument("--train-plants", type=int, default=24)
+    ap.add_argument("--test-plants", type=int, default=100)
+    ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--no-feedforward", action="store_true")
+    ap.add_argument("--out", type=Path, default=Path("tuned"))
+    args = ap.parse_args(argv)
+    if args.train_seed == args.test_seed:
+        ap.error("the training and test samples need different seeds")
+    obj = Objective(duration_s=args.duration)
+    train = sample_xi(args.train_seed, args.train_plants)
+    result = tune(args.controller, args.budget, args.seed, train,
+                  feedforward=not args.no_feedforward, objective=obj)
+    validate(result, sample_xi(args.test_seed, args.test_plants), obj)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / f"{args.controller}.yaml").write_text(to_yaml(result))
+    text = report(result, args.train_seed, args.test_seed, args.train_plants,
+                  args.test_plants)
+    (args.out / f"{args.controller}.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,69 @@
+"""The tuner: deterministic for a seed, the same budget for every controller, a
+loadable YAML."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from ballplate_bringup.tune import (
+    SPACES,
+    Objective,
+    build,
+    default_values,
+    to_yaml,
+    tune,
+)
+from ballplate_control.algorithms import NAMES
+from ballplate_sim.uncertainty import sample_xi
+
+
+def _fake_costs(calls):
+    """A cheap stand-in for the plant runs: a deterministic function of the gains."""
+    def evaluate(cs):
+        calls.append(cs)
+        p = cs.params_x
+        key = sum(float(v) for v in (getattr(p, n, 0.0) for n in ("sigma", "kappa", "kp", "kd",
+                                                                   "q_pos", "q_vel")))
+        return np.array([abs(key - 30.0), abs(key - 35.0)])
+    return evaluate
+
+
+@pytest.mark.parametrize("controller", sorted(SPACES))
+def test_every_controller_gets_exactly_the_budget(controller):
+    calls = []
+    result = tune(controller, 7, seed=3, train=[], evaluate=_fake_costs(calls))
+    assert len(calls) == 7 and len(result.history) == 7
+    assert result.history[0][0] == default_values(controller)  # evaluation 0: the default
+    assert result.best_cost == min(c for _, c in result.history) <= result.default_cost
+    for values, _ in result.history:  # every candidate inside its box
+        for name, lo, hi, _ in SPACES[controller]:
+            assert lo <= values[name] <= hi
+
+
+def test_the_search_is_deterministic_for_a_seed_and_differs_across_seeds():
+    runs = [tune("pid", 6, seed=s, train=[], evaluate=_fake_costs([])) for s in (4, 4, 5)]
+    assert runs[0].history == runs[1].history
+    assert runs[0].history[1:] != runs[2].history[1:]
+
+
+def test_a_real_tuning_run_repeats_bit_for_bit():
+    train = sample_xi(101, 2)
+    obj = Objective(duration_s=6.0)
+    a = tune("consecutive_integral", 3, seed=1, train=train, objective=obj)
+    b = tune("consecutive_integral", 3, seed=1, train=train, objective=obj)
+    assert a.history == b.history and a.best == b.best
+    assert all(np.isfinite(c) for _, c in a.history)
+
+
+@pytest.mark.parametrize("controller", sorted(SPACES))
+def test_the_yaml_sets_real_controller_parameters(controller):
+    result = tune(controller, 2, seed=1, train=[], evaluate=_fake_costs([]))
+    doc = yaml.safe_load(to_yaml(result))
+    params = doc["/**/controller"]["ros__parameters"]
+    assert set(params) <= set(NAMES)
+    cs = build(controller, result.best, True)
+    assert params["algorithm"] == cs.algorithm
+    for name in (n for n, *_ in SPACES[controller] if n != "d1"):
+        assert params[f"{cs.algorithm}.x.{name}"] == pytest.approx(result.best[name], rel=1e-5)
