@@ -98,15 +98,6 @@ class Watch:
     def count(self, key: str) -> int:
         return int(self.diag.get(key, 0))
 
-    def rms_mm(self, since_ns: int, transient_s: float = 0.0) -> float:
-        m = np.array([r for r in self.meas if r[0] >= since_ns], dtype=float)
-        r = np.array(self.ref, dtype=float)
-        t0 = m[0, 0]
-        tm, tr = (m[:, 0] - t0) * 1e-9, (r[:, 0] - t0) * 1e-9
-        series = metrics.RunSeries(tm, m[:, 1:], tr, r[:, 1:], tr, 0 * r[:, 1:], 0.02,
-                                   float(tm[-1]), 0.35)
-        return metrics.compute(series, transient_s=transient_s).rms_error_mm
-
 
 def start_rig(graph, tmp_path, controller: bool = True, **driver_params):
     dev = Device(graph, tmp_path)
@@ -151,6 +142,9 @@ def _loop_running(probe, w, seconds: float = 2.0):
 
 def test_injected_faults_are_counted_and_the_loop_recovers(graph, probe, tmp_path):
     dev, driver, _ = start_rig(graph, tmp_path, link_timeout_s=0.2)
+    # A hand holds the ball, so contact (and the loop) never depends on how well it
+    # tracks on a loaded machine; tracking itself is the make-demo test's.
+    dev.ctl("place", position_m=[0.02, -0.01], hold=True)
     w = Watch(probe)
     probe.spin_until(lambda: len(w.meas) > 100 and w.diag, 60.0, "the loop and diagnostics")
     dropped = ("crc_errors", "framing_errors", "unknown_frames", "version_mismatches")
@@ -167,15 +161,15 @@ def test_injected_faults_are_counted_and_the_loop_recovers(graph, probe, tmp_pat
     gaps = w.count("sequence_gaps")
     dev.ctl("drop", frames=5)
     probe.spin_until(lambda: w.count("sequence_gaps") >= gaps + 5, 10.0, "5 sequence gaps")
-    # A stall longer than the driver's link timeout (0.2 s here) but short enough
-    # for the ball to stay on the plate while the device holds, then levels it.
+    # A stall longer than the driver's link timeout (0.2 s here).
     dev.ctl("stall", seconds=0.4)
     probe.spin_until(lambda: w.count("link_stalls") >= 1, 10.0, "the stall to be counted")
     assert driver.running()
-    # Recovered: the ball is still on the plate and the loop tracks again.
-    mark = w.meas[-1][0]
-    _loop_running(probe, w, 4.0)
-    assert w.rms_mm(mark + 2_000_000_000) < 5.0
+    # Recovered: samples are answered again and the device applies the commands.
+    applied = dev.ctl("status")["commands"]
+    _loop_running(probe, w, 2.0)
+    assert dev.ctl("status")["commands"] >= applied + 50
+    probe.spin_until(lambda: w.levels[-1] == nc.OK, 10.0, "diagnostics OK again")
     assert w.diag["link_up"] == "True" and w.count("reconnects") == 0
     for key in ("round_trip_p50_ms", "sample_to_command_p99_ms"):
         assert 0 < float(w.diag[key]) < 1000, w.diag
@@ -202,9 +196,11 @@ def test_pty_disconnect_and_reconnect_is_recovered_without_a_restart(graph, prob
 
 def test_stopped_controller_lets_the_device_watchdog_level_the_plate(graph, probe, tmp_path):
     dev, _, ctrl = start_rig(graph, tmp_path)
+    dev.ctl("place", position_m=[0.04, -0.03], hold=True)  # off the path: it steers hard
     w = Watch(probe)
     probe.spin_until(lambda: len(w.meas) > 100, 60.0, "the loop")
-    assert any(abs(s[1]) > 0.005 for s in w.state[-50:])  # the plate is being steered
+    probe.spin_until(lambda: any(abs(s[1]) > 0.005 for s in w.state[-25:]), 20.0,
+                     "the controller to steer the plate")
     assert graph.stop(ctrl) == 0
     graph.processes.remove(ctrl)
     n = len(w.state)
