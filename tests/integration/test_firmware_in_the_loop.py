@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
 from test_serial_path import Device, Watch, controller_gains
@@ -84,12 +85,16 @@ def rig(graph):
     assert code == 0 and "Traceback" not in out, f"simavr_rig exited {code}"
 
 
-def start_loop(graph, rig, controller: bool = True):
-    driver = graph.start("ballplate_driver", "driver", params={"port": str(rig.link)})
+def start_loop(graph, probe, rig, w: Watch):
+    """Driver and controller first, the reference once the measurements flow: the
+    reference's t = 0 then meets the ball at rest, as in `make demo` (started with the
+    rest, it would be seconds into the circle before the loop closes)."""
+    graph.start("ballplate_driver", "driver", params={"port": str(rig.link)})
+    ctrl = graph.start("ballplate_control", "controller", params=controller_gains())
+    probe.spin_until(lambda: len(w.meas) > 0, 60.0, "the first measurement")
     graph.start("ballplate_control", "reference")
-    ctrl = graph.start("ballplate_control", "controller", params=controller_gains()) \
-        if controller else None
-    return driver, ctrl
+    probe.spin_until(lambda: len(w.ref) > 0, 60.0, "the first reference")
+    return ctrl
 
 
 def _wait_status(probe, rig, pred, what: str, timeout: float = 10.0) -> dict:
@@ -105,10 +110,9 @@ def _wait_status(probe, rig, pred, what: str, timeout: float = 10.0) -> dict:
 
 
 def test_firmware_tracks_the_paper_circle_on_its_own_sample_clock(graph, probe, rig):
-    start_loop(graph, rig)
     w = Watch(probe)
-    probe.spin_until(lambda: len(w.meas) > 0, 60.0, "the first measurement")
-    first = w.meas[0][0]
+    start_loop(graph, probe, rig, w)
+    first = w.ref[0][0]
     probe.spin_until(lambda: w.meas[-1][0] - first > 25e9, 120.0, "25 s of measurements")
     timing = rig.ctl("timing")
     print("timing", timing)
@@ -120,7 +124,12 @@ def test_firmware_tracks_the_paper_circle_on_its_own_sample_clock(graph, probe, 
     st = rig.status()
     assert st["flags"] & p.FLAG_CONFIGURED and not st["flags"] & p.FLAG_WATCHDOG
     assert st["commands"] > 1000
-    rms = w.rms_mm(first, transient_s=5.0)
+    m = np.array([r for r in w.meas if r[0] >= first], dtype=float)
+    r = np.array(w.ref, dtype=float)
+    tm, tr = (m[:, 0] - first) * 1e-9, (r[:, 0] - first) * 1e-9
+    series = metrics.RunSeries(tm, m[:, 1:], tr, r[:, 1:], tr, 0 * r[:, 1:], 0.02,
+                               float(tm[-1]), 0.35)
+    rms = metrics.compute(series, transient_s=5.0).rms_error_mm
     demo = simulate(demo_setup("circle", "consecutive", seed=1), 30.0)
     demo_rms = metrics.compute(demo, transient_s=5.0).rms_error_mm
     print(f"firmware in the loop: RMS {rms:.2f} mm, make demo {demo_rms:.2f} mm")
@@ -128,8 +137,8 @@ def test_firmware_tracks_the_paper_circle_on_its_own_sample_clock(graph, probe, 
 
 
 def test_firmware_counts_injected_faults_and_its_watchdog_levels_the_plate(graph, probe, rig):
-    _, ctrl = start_loop(graph, rig)
     w = Watch(probe)
+    ctrl = start_loop(graph, probe, rig, w)
     commands: list[int] = []
     probe.node.create_subscription(
         JointState, nc.SERVO_COMMAND,
