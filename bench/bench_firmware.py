@@ -7,7 +7,8 @@ the driver on its pty, the reference (paper circle) and the controller with the 
 gains, all in real time, and reports:
 
 - RMS tracking error after a 5 s transient, from ``ball/position`` and ``reference``
-  (measurement stamps are the device clock mapped to host time);
+  (measurement stamps are the device clock mapped to host time); the reference starts
+  once the measurements flow;
 - the sample period from the firmware's own timestamps (``t_us`` of every sample
   frame it wrote to its UART), and its spread: the jitter of the timer-driven sampling;
 - the UART time per frame, from the first byte the firmware writes to UDR0 until its
@@ -69,13 +70,12 @@ def run(seconds: float, domain: int) -> dict:
             if time.monotonic() > end:
                 raise RuntimeError("simavr_rig did not start")
             time.sleep(0.05)
-        nodes = {"driver": ("ballplate_driver", {"port": str(link)}),
-                 "reference": ("ballplate_control", {}),
-                 "controller": ("ballplate_control",
-                                {**ctrl["parameters"], "use_sim_time": False})}
-        for exe, (pkg, params) in nodes.items():
+        def start(pkg: str, exe: str, params: dict) -> None:
             procs.start(exe, [str(find_executable(pkg, exe)), *ros_args(PARAMS, "", params)],
                         env, quiet)
+
+        start("ballplate_driver", "driver", {"port": str(link)})
+        start("ballplate_control", "controller", {**ctrl["parameters"], "use_sim_time": False})
         ctx = Context()
         rclpy.init(context=ctx, domain_id=domain)
         node = Node("bench_firmware", context=ctx)
@@ -90,12 +90,17 @@ def run(seconds: float, domain: int) -> dict:
         node.create_subscription(PointStamped, nc.BALL_POSITION, point("meas"), nc.CONTROL_QOS)
         node.create_subscription(PointStamped, nc.REFERENCE, point("ref"), nc.CONTROL_QOS)
         try:
-            end = time.monotonic() + 60
-            while not rows["meas"]:
-                if time.monotonic() > end:
-                    raise RuntimeError("no measurement arrived")
-                ex.spin_once(timeout_sec=0.1)
-            first = rows["meas"][0][0]
+            # The reference starts once the measurements flow, so its t = 0 meets the
+            # ball at rest, as in `make demo`.
+            for kind in ("meas", "ref"):
+                end = time.monotonic() + 60
+                if kind == "ref":
+                    start("ballplate_control", "reference", {})
+                while not rows[kind]:
+                    if time.monotonic() > end:
+                        raise RuntimeError(f"no {kind} arrived")
+                    ex.spin_once(timeout_sec=0.1)
+            first = rows["ref"][0][0]
             end = time.monotonic() + seconds + 30
             lost = False
             while rows["meas"][-1][0] - first < seconds * 1e9:
@@ -111,7 +116,7 @@ def run(seconds: float, domain: int) -> dict:
             rclpy.shutdown(context=ctx)
             codes = procs.stop()
             quiet.close()
-    m = np.array(rows["meas"], dtype=float)
+    m = np.array([row for row in rows["meas"] if row[0] >= first], dtype=float)
     r = np.array(rows["ref"], dtype=float)
     tm, tr = (m[:, 0] - first) * 1e-9, (r[:, 0] - first) * 1e-9
     series = metrics.RunSeries(tm, m[:, 1:], tr, r[:, 1:], tr, 0 * r[:, 1:], 0.02,
