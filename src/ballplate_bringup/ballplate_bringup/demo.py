@@ -280,7 +280,15 @@ def run(args: argparse.Namespace) -> int:
         print("\ninterrupted: stopping the graph and saving what was recorded")
     finally:
         codes = procs.stop()
-        codes.update(recorder.stop(timeout_s=30.0))  # it finalises the bag
+        # The recorder finalises the bag now. At nice 19 on a saturated machine it
+        # gets almost no CPU, so it gets its priority back where the system allows
+        # that, and time: killed, it would leave a bag that needs --repair.
+        for _name, p in recorder.procs:
+            try:
+                os.setpriority(os.PRIO_PROCESS, p.pid, 0)
+            except OSError:
+                pass
+        codes.update(recorder.stop(timeout_s=120.0))
         for log in logs:
             log.close()
     wall = time.monotonic() - t_wall0
