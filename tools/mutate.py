@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+MUTANT_TIMEOUT_S = 600
 CONTROL = "src/ballplate_control/ballplate_control/"
 SIM = "src/ballplate_sim/ballplate_sim/"
 COMMON = "src/ballplate_common/ballplate_common/"
@@ -135,13 +136,19 @@ def run(index: int) -> bool:
         sys.exit(f"mutant {index} ({what}): its source text is not found once in {rel}")
     path.write_text(text.replace(original, mutated))
     try:
-        result = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q",
-                                 "-p", "no:cacheprovider", *tests],
-                                cwd=ROOT, capture_output=True, text=True)
+        try:
+            result = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q",
+                                     "-p", "no:cacheprovider", *tests],
+                                    cwd=ROOT, capture_output=True, text=True,
+                                    timeout=MUTANT_TIMEOUT_S)
+            killed, how = result.returncode != 0, ""
+        except subprocess.TimeoutExpired:
+            # A mutant that hangs the tests is caught too; the tests' own processes
+            # were started in pytest's process group and are gone with it.
+            killed, how = True, f" (tests hung > {MUTANT_TIMEOUT_S} s)"
     finally:
         path.write_text(text)
-    killed = result.returncode != 0
-    print(f"[{index:2d}] {'killed  ' if killed else 'SURVIVED'} {what}", flush=True)
+    print(f"[{index:2d}] {'killed  ' if killed else 'SURVIVED'} {what}{how}", flush=True)
     return killed
 
 
