@@ -15,6 +15,8 @@ It exits 1 if any mutant survives.  docs/testing.md lists the mutants and why.
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -136,16 +138,18 @@ def run(index: int) -> bool:
         sys.exit(f"mutant {index} ({what}): its source text is not found once in {rel}")
     path.write_text(text.replace(original, mutated))
     try:
+        # pytest in a session of its own, so that on a hang the node processes it
+        # started go with it.
+        proc = subprocess.Popen([sys.executable, "-m", "pytest", "-x", "-q",
+                                 "-p", "no:cacheprovider", *tests], cwd=ROOT,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                start_new_session=True)
         try:
-            result = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q",
-                                     "-p", "no:cacheprovider", *tests],
-                                    cwd=ROOT, capture_output=True, text=True,
-                                    timeout=MUTANT_TIMEOUT_S)
-            killed, how = result.returncode != 0, ""
+            killed, how = proc.wait(timeout=MUTANT_TIMEOUT_S) != 0, ""
         except subprocess.TimeoutExpired:
-            # A mutant that hangs the tests is caught too; the tests' own processes
-            # were started in pytest's process group and are gone with it.
-            killed, how = True, f" (tests hung > {MUTANT_TIMEOUT_S} s)"
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            killed, how = True, f" (the tests hung > {MUTANT_TIMEOUT_S} s)"
     finally:
         path.write_text(text)
     print(f"[{index:2d}] {'killed  ' if killed else 'SURVIVED'} {what}{how}", flush=True)
