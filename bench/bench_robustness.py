@@ -158,8 +158,8 @@ def markdown(results, rows, nominal, plants, duration_s, seed, wall_s, command) 
         "contact dropouts (0–5 % of samples start one, 1–3 samples long), rolling "
         "resistance c_rr 0–0.004, ball starting at rest anywhere within 70 % of the plate's "
         "half sizes; cross-axis coupling (30a)–(30d) always on. None of the gain sets was "
-        "tuned on Ξ (there is no tuner yet): they are the documented sets of "
-        "docs/tuning.md.",
+        "tuned on Ξ: they are the documented sets of docs/tuning.md (the tuner of its §12 "
+        "has not been run at this scale).",
         "",
         "| gain set | stable | RMS median / p90 / worst (mm) | worst max (mm) "
         "| jitter median (mrad) | saturated | plant-s per wall-s |",
@@ -207,7 +207,7 @@ def goals(rows: dict, nominal: dict) -> dict:
     ratio = best["rms_worst_mm"] / pid["rms_worst_mm"] if math.isfinite(
         pid["rms_worst_mm"]) else math.nan
     out["xi_worst_rms_consecutive_over_pid"] = goal(
-        ratio, "ratio", "≤ 0.5 (vs the PID defaults; no tuner yet)",
+        ratio, "ratio", "≤ 0.5 (vs the PID defaults, neither tuned on Ξ)",
         math.isfinite(ratio) and ratio <= 0.5)
     return out
 
