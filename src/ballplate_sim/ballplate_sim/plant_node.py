@@ -8,7 +8,9 @@ Modes (docs/interfaces.md, "Lockstep timing"):
   time: it waits for the command of the exact stamp.  Only a command overdue by the
   generous ``lockstep_command_timeout_s`` (wall, 10 s) lets the step go on with the
   last one, logged as an ERROR and counted; a late command for an old step is
-  dropped and counted.  It never deadlocks.  Before the
+  dropped and counted.  It never deadlocks.  A step not answered within 0.25 s is
+  offered again (``/clock`` and the measurement; the same answer comes back), so a
+  message lost to a reader that had not matched yet cannot stall the loop.  Before the
   first step it waits for a controller to appear (at most
   ``lockstep_start_timeout_s``), and for ``lockstep_subscribers`` subscribers of
   the measurement (a recorder counts), and repeats t_0 until it is answered, so the first
@@ -105,7 +107,7 @@ SPECS = (
 )
 NAMES = tuple(s.name for s in SPECS)
 LIVE_NAMES = tuple(s.name for s in SPECS if not s.read_only)
-_REOFFER_NS = 250_000_000  # t_0 re-offer period while the graph connects (wall)
+_REOFFER_NS = 250_000_000  # a step not answered within this (wall) is offered again
 
 
 @dataclass(frozen=True)
@@ -163,7 +165,8 @@ class PlantNode(Node):
         self._started = not self._lockstep
         self._created = time.monotonic()
         self._sample = self._rig.measure_now()
-        self._misses = self._late = self._steps = 0
+        self._misses = self._late = self._steps = self._reoffers = 0
+        self._step_wall_start = time.monotonic()
         self._window_misses = 0
         self._wall_start: float | None = None
         # Lockstep: when sim time last advanced; realtime: when a command last came.
@@ -190,9 +193,10 @@ class PlantNode(Node):
             # No polling: the step runs in _on_command; this one-shot-style timer is
             # re-armed at every step and fires only when a command is overdue, or
             # straight away when there is nothing to wait for (no contact).
-            timeout = self._live.lockstep_command_timeout_s
-            self._deadline_timer = self.create_timer(timeout, self._on_lockstep_tick, clock=steady)
-            self._deadline_period_ns = round(timeout * 1e9)
+            self._deadline_timer = self.create_timer(
+                _REOFFER_NS * 1e-9, self._on_lockstep_tick, clock=steady
+            )
+            self._deadline_period_ns = _REOFFER_NS
             self._deadline_timer.cancel()  # armed by the first step
             self._start_timer = self.create_timer(0.05, self._on_start_tick, clock=steady)
         else:
@@ -260,18 +264,30 @@ class PlantNode(Node):
             self._publish_clock(t_ns)
         self._publish_sample(t_ns)
         self._awaiting = bool(self._sample.contact)
-        # Re-arm the deadline: the full timeout when a command is due, about at once
-        # (1 ms) when there is nothing to answer; t_0 is re-offered every 0.25 s while
-        # the graph connects (a repeated offer changes nothing: it gets the same answer).
-        if not self._awaiting:
-            period_ns = 1_000_000
-        elif self._k == 0:
-            period_ns = _REOFFER_NS
-        else:
-            period_ns = round(self._live.lockstep_command_timeout_s * 1e9)
+        self._step_wall_start = time.monotonic()
+        # Re-arm the deadline timer: about at once (1 ms) when there is nothing to
+        # answer, else the re-offer period.
+        period_ns = _REOFFER_NS if self._awaiting else 1_000_000
         if period_ns != self._deadline_period_ns:
             self._deadline_timer.timer_period_ns = self._deadline_period_ns = period_ns
         self._deadline_timer.reset()
+
+    def _reoffer(self) -> None:
+        """Publish /clock = t_k and the measurement of t_k again.
+
+        A message published before a reader matched this writer is lost to that
+        reader (at start-up, after a restart of this or another node).  A repeated
+        offer gets the same answer from the reference and the controller, so it
+        changes nothing in the run; servo/state is not repeated.
+        """
+        self._reoffers += 1
+        t_ns = self._t_ns
+        self._publish_clock(t_ns)
+        msg = PointStamped()
+        nc.ns_to_stamp(t_ns, msg.header.stamp)
+        msg.header.frame_id = nc.FRAME_ID
+        msg.point.x, msg.point.y = self._sample.position_m
+        self._meas_pub.publish(msg)
 
     def _advance(self) -> None:
         self._sample = self._rig.advance(self._command, self._h_ns * 1e-9)
@@ -324,9 +340,9 @@ class PlantNode(Node):
 
     def _on_lockstep_tick(self) -> None:
         if self._awaiting:
-            if self._k == 0:
-                # The graph is still connecting: offer t_0 again rather than run on.
-                self._begin_step()
+            waited_s = time.monotonic() - self._step_wall_start
+            if self._k == 0 or waited_s < self._live.lockstep_command_timeout_s:
+                self._reoffer()  # the timer is periodic: again in 0.25 s if need be
                 return
             self._misses += 1
             self._window_misses += 1
@@ -437,6 +453,7 @@ class PlantNode(Node):
             "steps": self._steps,
             "missed_commands": self._misses,
             "late_commands_dropped": self._late,
+            "reoffers": self._reoffers,
             "contact": contact,
             "progress_age_s": "n/a" if age is None else f"{age:.3f}",
         }
