@@ -3,7 +3,7 @@
 <package format="3">
   <name>ballplate_bringup</name>
   <version>0.1.0</version>
-  <description>Launch files, graph runner, MCAP recorder and bag inspection for the ball-and-plate rig.</description>
+  <description>Launch files, the graph runner and demo, rosbag2-format MCAP record, inspect and play, the robustness study and the gain tuner for the ball-and-plate rig.</description>
   <maintainer email="maintainers@ballplate.dev">ballplate maintainers</maintainer>
   <license>Apache-2.0</license>
 
