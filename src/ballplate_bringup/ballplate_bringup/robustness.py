@@ -8,7 +8,7 @@ the command that reaches the servos, and a contact dropout withholds the measure
 (the controller is not called and the last command is held, as when the screen reports
 no contact).
 
-Figures per plant, after the transient T (DESIGN §9, docs/benchmarks.md), from the
+Figures per plant, after the transient T (docs/benchmarks.md), from the
 ball's true position (what the robustness claim is about, not the noisy reading):
 
 - ``stable``: the ball stayed on the plate the whole run and |e| < δ for every t ≥ T;
