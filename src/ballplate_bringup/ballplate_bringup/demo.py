@@ -271,9 +271,13 @@ def run(args: argparse.Namespace) -> int:
                 elapsed = max(now - rec.first_clock_wall, 1e-9)
                 _progress(rec.clock_ns * 1e-9, args.duration, rec.clock_ns * 1e-9 / elapsed, tty)
                 last_print = now
-        # Let the recorder take what is still in flight for the last sample.
-        end = time.monotonic() + 0.3
-        while time.monotonic() < end and not stop.requested:
+        # Before the graph stops, let the recorder take every step: it runs at nice
+        # 19 and may lag. Wait (at most 10 s) until it reports a servo/state for each
+        # step up to the last /clock (t_0 … t_k while /clock shows t_{k+1}).
+        steps = rec.clock_ns // round(h * 1e9)
+        end = time.monotonic() + 10.0
+        while (time.monotonic() < end and not stop.requested and args.record
+               and int(rec.recorder_report.get("count /servo/state", 0)) < steps):
             rec.spin_once(0.02)
     except KeyboardInterrupt:
         interrupted = True
