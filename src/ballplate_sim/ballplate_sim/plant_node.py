@@ -238,14 +238,17 @@ class PlantNode(Node):
     def _t_ns(self) -> int:
         return self._k * self._h_ns
 
+    def _publish_measurement(self, t_ns: int) -> None:
+        msg = PointStamped()
+        nc.ns_to_stamp(t_ns, msg.header.stamp)
+        msg.header.frame_id = nc.FRAME_ID
+        msg.point.x, msg.point.y = self._sample.position_m
+        self._meas_pub.publish(msg)
+
     def _publish_sample(self, t_ns: int) -> None:
         s = self._sample
         if s.contact:
-            msg = PointStamped()
-            nc.ns_to_stamp(t_ns, msg.header.stamp)
-            msg.header.frame_id = nc.FRAME_ID
-            msg.point.x, msg.point.y = s.position_m
-            self._meas_pub.publish(msg)
+            self._publish_measurement(t_ns)
         st = JointState(name=list(nc.SERVO_JOINTS), position=list(s.servo_angle_rad))
         nc.ns_to_stamp(t_ns, st.header.stamp)
         self._state_pub.publish(st)
@@ -281,13 +284,8 @@ class PlantNode(Node):
         changes nothing in the run; servo/state is not repeated.
         """
         self._reoffers += 1
-        t_ns = self._t_ns
-        self._publish_clock(t_ns)
-        msg = PointStamped()
-        nc.ns_to_stamp(t_ns, msg.header.stamp)
-        msg.header.frame_id = nc.FRAME_ID
-        msg.point.x, msg.point.y = self._sample.position_m
-        self._meas_pub.publish(msg)
+        self._publish_clock(self._t_ns)
+        self._publish_measurement(self._t_ns)
 
     def _advance(self) -> None:
         self._sample = self._rig.advance(self._command, self._h_ns * 1e-9)
