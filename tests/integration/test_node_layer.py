@@ -234,15 +234,18 @@ def test_a_restarted_plant_resumes_the_loop_without_restarting_the_others(graph,
     ctrl = _lockstep_graph(graph)
     plant = graph.processes[0]
     w = ClockWatch(probe)
-    probe.spin_until(lambda: w.ticks and w.ticks[-1] > 3_000_000_000, 60.0, "3 s of sim time")
+    # 20 s into the old run: the new run takes ~2 s to get that far, time enough for
+    # this probe's reader to match the new plant's /clock writer and see it start.
+    old_s = 20_000_000_000
+    probe.spin_until(lambda: w.ticks and w.ticks[-1] > old_s, 120.0, "20 s of sim time")
     plant.kill()
     graph.processes.remove(plant)
     commands_before = len(w.commands)
     graph.start("ballplate_sim", "plant")
-    probe.spin_until(lambda: w.ticks[-1] < 3_000_000_000, 30.0, "the new plant's /clock")
+    probe.spin_until(lambda: w.ticks[-1] < old_s, 30.0, "the new plant's /clock")
     # From its first tick, the new plant's loop runs on within 2 s: commands answer
     # its measurements and its sim time passes 1 s.
-    probe.spin_until(lambda: 1_000_000_000 < w.ticks[-1] < 3_000_000_000, 2.0,
+    probe.spin_until(lambda: 1_000_000_000 < w.ticks[-1] < old_s, 2.0,
                      "the loop to resume")
     # Commands answer the new run's measurements (its stamps start again at 0).
     assert any(c < 1_000_000_000 for c in w.commands[commands_before:])
