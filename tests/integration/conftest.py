@@ -25,6 +25,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from ballplate_bringup.graph import ros_args
+from ballplate_common import node_common as nc
 
 ROOT = Path(__file__).resolve().parents[2]
 INSTALL = ROOT / "ros2_ws" / "install"
@@ -108,9 +109,14 @@ class NodeProcess:
         finally:
             self._log.close()
 
-    def kill(self) -> None:
-        self.proc.kill()
-        self.proc.wait()
+    def kill(self, sig: int = signal.SIGKILL) -> int:
+        """Send sig (SIGKILL: no goodbye to its DDS peers) and reap the process."""
+        self.proc.send_signal(sig)
+        try:
+            return self.proc.wait(timeout=STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            return self.proc.wait()
 
 
 class Graph:
@@ -164,8 +170,8 @@ def graph(request):
     """A fresh ROS domain with process management.
 
     At teardown every process still running gets SIGINT and must exit 0 within
-    5 s without a traceback; the captured output is printed (pytest shows it when
-    the test fails).
+    5 s without a traceback or a Fast DDS profile error; the captured output is
+    printed (pytest shows it when the test fails).
     """
     lease = DomainLease()
     try:
@@ -184,6 +190,8 @@ def graph(request):
                         problems.append(f"{p.name} exited {code} on SIGINT")
                 if "Traceback" in p.output():
                     problems.append(f"{p.name} printed a traceback")
+                if "XMLPARSER" in p.output():  # Fast DDS refused the project's profile
+                    problems.append(f"{p.name}: Fast DDS could not load its XML profile")
             print(g.dump())
             assert not problems, "; ".join(problems)
     finally:
@@ -195,6 +203,7 @@ class TestNode:
 
     def __init__(self, domain_id: int, name: str = "test_probe"):
         self.context = Context()
+        nc.use_project_dds_profile()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = Node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)

@@ -10,6 +10,7 @@ import math
 import os
 import signal
 
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
@@ -230,7 +231,14 @@ class ClockWatch:
                                        .append(nc.stamp_to_ns(m.header.stamp)), nc.CONTROL_QOS)
 
 
-def test_a_restarted_plant_resumes_the_loop_without_restarting_the_others(graph, probe):
+# A plant stopped by `kill` (SIGTERM) or Ctrl-C says goodbye to its DDS peers, and
+# the loop must resume within 2 s.  SIGKILL leaves its reader in the controller's
+# writer until its lease ends, and the new plant on the same ports gets no command
+# for 1-3 s (docs/interfaces.md, "Restarts"): that case is allowed 10 s.
+@pytest.mark.parametrize("sig, resume_bound_s", [(signal.SIGTERM, 2.0), (signal.SIGKILL, 10.0)],
+                         ids=["sigterm", "sigkill"])
+def test_a_restarted_plant_resumes_the_loop_without_restarting_the_others(
+        graph, probe, sig, resume_bound_s):
     ctrl = _lockstep_graph(graph)
     plant = graph.processes[0]
     w = ClockWatch(probe)
@@ -238,17 +246,17 @@ def test_a_restarted_plant_resumes_the_loop_without_restarting_the_others(graph,
     # this probe's reader to match the new plant's /clock writer and see it start.
     old_s = 20_000_000_000
     probe.spin_until(lambda: w.ticks and w.ticks[-1] > old_s, 120.0, "20 s of sim time")
-    plant.kill()
+    plant.kill(sig)
     graph.processes.remove(plant)
     commands_before = len(w.commands)
+    ticks_before = len(w.ticks)
     graph.start("ballplate_sim", "plant")
-    probe.spin_until(lambda: w.ticks[-1] < old_s, 30.0, "the new plant's /clock")
+    probe.spin_until(lambda: any(t < old_s for t in w.ticks[ticks_before:]), 30.0,
+                     "the new plant's /clock")
     # From its first tick, the new plant's loop runs on: commands answer its
-    # measurements and its sim time passes 1 s.  Usually within 2 s; in about one
-    # fresh-clone run in three the controller's command writer matched the new
-    # plant's reader only after 1-2 s more, so the bound here is 10 s (open issue).
-    probe.spin_until(lambda: 1_000_000_000 < w.ticks[-1] < old_s, 10.0,
-                     "the loop to resume")
+    # measurements and its sim time passes 1 s.
+    probe.spin_until(lambda: any(1_000_000_000 < t < old_s for t in w.ticks[ticks_before:]),
+                     resume_bound_s, "the loop to resume")
     # Commands answer the new run's measurements (its stamps start again at 0).
     assert any(c < 1_000_000_000 for c in w.commands[commands_before:])
     assert "restarted" in ctrl.output()

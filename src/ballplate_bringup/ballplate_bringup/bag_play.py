@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     from rosgraph_msgs.msg import Clock
 
     from ballplate_bringup.bag_record import message_class
-    from ballplate_common.node_common import StopRequest
+    from ballplate_common.node_common import StopRequest, use_project_dds_profile
 
     argv = sys.argv if argv is None else argv
     args = parse_args(remove_ros_args(argv)[1:])
@@ -102,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     if not messages:
         print(f"play: nothing to play in {args.bag}", file=sys.stderr)
         return 2
+    use_project_dds_profile()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
     node = Node("player")

@@ -276,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 
-    from ballplate_common.node_common import StopRequest
+    from ballplate_common.node_common import StopRequest, use_project_dds_profile
 
     argv = sys.argv if argv is None else argv
     args = parse_args(remove_ros_args(argv)[1:])
@@ -286,6 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError) as exc:
         print(f"record: {exc}", file=sys.stderr)
         return 2
+    use_project_dds_profile()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
     node = Node("recorder")

@@ -65,6 +65,7 @@ class _Progress:
         self.context = Context()
         # Ctrl-C is the runner's to handle (it stops the graph and saves the run):
         # rclpy must not shut its context down underneath it.
+        nc.use_project_dds_profile()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node("demo_progress", context=self.context)
