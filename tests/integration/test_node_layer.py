@@ -280,9 +280,11 @@ def test_a_stopped_clock_goes_warn_then_stale_and_recovers(graph, probe):
             assert "WARN" in diag.history[node], diag.history[node]  # WARN came first
     finally:
         os.kill(plant.proc.pid, signal.SIGCONT)
+    # The plant's first report after SIGCONT still says STALE (its timer fired late,
+    # not its clock): wait for the one after, as for the others.
     probe.spin_until(lambda: diag.level("controller") == "OK"
-                     and diag.level("reference") == "OK", 10.0, "recovery to OK")
-    assert diag.level("plant") in ("OK", "WARN")
+                     and diag.level("reference") == "OK"
+                     and diag.level("plant") in ("OK", "WARN"), 10.0, "recovery to OK")
 
 
 def test_sample_period_mismatch_is_reported(graph, probe):
