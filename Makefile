@@ -27,10 +27,12 @@ BUILD_INPUTS := $(wildcard src/*/package.xml src/*/setup.py src/*/setup.cfg conf
 SCENARIO ?= circle
 CONTROLLER ?= consecutive
 # sim: lockstep simulation; emulated: the same graph through the serial driver and the
-# device emulator on a pty, in real time.
+# device emulator on a pty, in real time; simavr: the same, with the compiled firmware
+# on a simulated ATmega328P behind the pty.
 RIG ?= sim
 DEMO_MODULE_sim := demo
-DEMO_MODULE_emulated := emulated_demo
+DEMO_MODULE_emulated := emulated_demo --device emulator
+DEMO_MODULE_simavr := emulated_demo --device simavr
 
 .PHONY: help setup build demo test lint bench clean lock firmware flash
 
@@ -73,8 +75,8 @@ build:
 	@rm -f $(BUILD_STAMP)
 	@$(MAKE) --no-print-directory $(BUILD_STAMP)
 
-demo: setup
-	@test -n "$(DEMO_MODULE_$(RIG))" || { echo "make demo: RIG must be sim or emulated"; exit 2; }
+demo: setup $(if $(filter simavr,$(RIG)),firmware)
+	@test -n "$(DEMO_MODULE_$(RIG))" || { echo "make demo: RIG must be sim, emulated or simavr"; exit 2; }
 	@$(ENV) && python -m ballplate_bringup.$(DEMO_MODULE_$(RIG)) --scenario $(SCENARIO) \
 	    --controller $(CONTROLLER)
 

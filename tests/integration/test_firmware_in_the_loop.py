@@ -8,6 +8,7 @@ from the firmware's code: its sampling, limits, watchdog and receive counters.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -134,6 +135,37 @@ def test_firmware_tracks_the_paper_circle_on_its_own_sample_clock(graph, probe, 
     demo_rms = metrics.compute(demo, transient_s=5.0).rms_error_mm
     print(f"firmware in the loop: RMS {rms:.2f} mm, make demo {demo_rms:.2f} mm")
     assert rms <= 2.0 * demo_rms, (rms, demo_rms)
+
+
+def test_make_demo_rig_simavr_writes_a_run_within_2x_of_the_simulated_demo(graph, tmp_path):
+    """`make demo RIG=simavr`: plant ↔ harness ↔ firmware ↔ pty ↔ driver ↔ controller."""
+    out = tmp_path / "runs"
+    proc = subprocess.run(
+        [sys.executable, "-m", "ballplate_bringup.emulated_demo", "--device", "simavr",
+         "--out", str(out), "--domain-id", str(graph.domain_id)],
+        capture_output=True, text=True, timeout=240,
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+    print(proc.stdout, proc.stderr)
+    assert proc.returncode == 0 and "Traceback" not in proc.stdout + proc.stderr
+    (folder,) = list(out.iterdir())
+    assert folder.name.split("-")[2] == "simavr"
+    report = json.loads((folder / "report.json").read_text())
+    assert set(report["exit_codes"]) == {"simavr_rig", "driver", "reference", "controller"}
+    assert all(c == 0 for c in report["exit_codes"].values()), report["exit_codes"]
+    assert report["rig"] == "simavr" and report["lost_contact_s"] == 0.0
+    # The report's own comparison, against the lockstep demo's loop computed here.
+    demo = simulate(demo_setup("circle", "consecutive", seed=1), report["duration_s"])
+    demo_rms = metrics.compute(demo, transient_s=5.0).rms_error_mm
+    assert report["sim_rms_error_mm"] == pytest.approx(demo_rms, rel=1e-6)
+    assert report["within_2x_of_sim"] is True
+    assert report["rms_error_mm"] <= 2.0 * demo_rms
+    t = np.load(folder / "series.npz")["t_meas"]
+    # Stamped by the firmware's timer, mapped to host time by the driver (whose offset
+    # estimate moves by up to ~0.1 ms): one sample every h = 20 ms, none lost.
+    dt = np.diff(t)
+    assert np.allclose(dt, 0.02, atol=1e-3) and t.size >= 1500, (dt.min(), dt.max(), t.size)
+    assert (folder / "plot.png").stat().st_size > 10_000
+    assert (folder / "logs" / "simavr_rig.log").exists()
 
 
 def test_firmware_counts_injected_faults_and_its_watchdog_levels_the_plate(graph, probe, rig):

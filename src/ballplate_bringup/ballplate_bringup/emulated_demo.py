@@ -1,12 +1,22 @@
-"""`make demo RIG=emulated`: the demo's graph through the serial path, in real time.
+"""`make demo RIG=emulated` / `RIG=simavr`: the demo's graph through the serial path.
 
-The graph of ``config/sim_graph.yaml`` with its ``plant`` swapped for the device
-``emulator`` (a virtual bridge on a pty, backed by the same simulated rig) and the
-``driver`` on that pty; reference and controller keep their parameters and run on
-the wall clock (``use_sim_time: false``), as they would against the real rig.  It
-runs ``--duration`` seconds, then writes ``runs/<timestamp>-emulated-…/`` with
-``report.json``, ``plot.png``, ``series.npz`` and each process's log.  Times in the
-report count from the first measurement.
+The graph of ``config/sim_graph.yaml`` with its ``plant`` swapped for a device on a
+pty and the ``driver`` on that pty; reference and controller keep their parameters
+and run on the wall clock (``use_sim_time: false``), as they would against the real
+rig. The device (``--device``) is
+
+* ``emulator``: the Python device emulator (a virtual bridge backed by the simulated
+  rig);
+* ``simavr``: the compiled firmware (``firmware/build/firmware.elf``) on a simulated
+  ATmega328P, its ADC and servo pulses wired to the same simulated rig
+  (``ballplate_sim.simavr_rig``; ``make firmware`` builds it).
+
+It runs ``--duration`` seconds in real time, then writes
+``runs/<timestamp>-<device>-…/`` with ``report.json``, ``plot.png``, ``series.npz``
+and each process's log.  Times in the report count from the first measurement.  The
+report compares the RMS error with the simulated demo's loop at the same gains
+(``sim_rms_error_mm``, computed offline by ``closed_loop.simulate``): the firmware
+in the loop is meant to stay within twice it.
 """
 
 from __future__ import annotations
@@ -30,7 +40,11 @@ from ballplate_bringup.demo import (
 )
 from ballplate_bringup.graph import Processes, command, load_graph
 from ballplate_bringup.plots import plot_run
-from ballplate_bringup.rigs import emulated_graph
+from ballplate_bringup.rigs import device_graph, emulated_graph
+
+# The firmware in the loop must track within this factor of the simulated demo's RMS.
+SIMAVR_RMS_FACTOR = 2.0
+RIG_NAMES = {"emulator": "emulated", "simavr": "simavr"}
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -98,10 +112,13 @@ def run(args: argparse.Namespace) -> int:
 
     domain = args.domain_id if args.domain_id is not None else random.randint(1, 100)
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    out = Path(args.out) / f"{stamp}-emulated-{args.scenario}-{args.controller}"
+    rig = RIG_NAMES[args.device]
+    out = Path(args.out) / f"{stamp}-{rig}-{args.scenario}-{args.controller}"
     (out / "logs").mkdir(parents=True, exist_ok=True)
     link = out / "tty"
-    graph = emulated_graph(load_graph(args.graph), link, args.seed)
+    sim = load_graph(args.graph)
+    graph = (emulated_graph(sim, link, args.seed) if args.device == "emulator"
+             else device_graph(sim, link))
     overrides = scenario_overrides(args.scenario, args.controller, args.seed)
     ctrl = graph.node("controller")
     ctrl_values = values_from_file(CONTROLLER_SPECS, graph.params_file, "controller",
@@ -109,7 +126,9 @@ def run(args: argparse.Namespace) -> int:
     h, u_limit = float(ctrl_values["h"]), float(ctrl_values["u_limit_rad"])
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    print(f"ballplate demo (emulated rig, serial path): {args.scenario} with the "
+    what = ("emulated rig" if args.device == "emulator"
+            else "the firmware on simavr")
+    print(f"ballplate demo ({what}, serial path): {args.scenario} with the "
           f"{args.controller} controller, {args.duration:.0f} s in real time "
           f"(ROS_DOMAIN_ID={domain})")
     rec = _Recorder(domain)
@@ -134,6 +153,19 @@ def run(args: argparse.Namespace) -> int:
                     raise ValueError(f"{what} did not come up; logs in {out / 'logs'}")
                 rec.executor.spin_once(timeout_sec=0.05)
 
+        if args.device == "simavr":
+            from ballplate_sim.simavr_rig import FIRMWARE_BUILD
+            missing = [f for f in ("firmware.elf", "simavr_rig")
+                       if not (FIRMWARE_BUILD / f).exists()]
+            if missing:
+                raise FileNotFoundError(f"{', '.join(missing)} not built in {FIRMWARE_BUILD}: "
+                                        "run `make firmware` (it says what is missing)")
+            log = open(out / "logs" / "simavr_rig.log", "wb")
+            logs.append(log)
+            procs.start("simavr_rig", [sys.executable, "-m", "ballplate_sim.simavr_rig",
+                                       "--link", str(link), "--seed", str(args.seed)],
+                        env, log)
+            wait(link.exists, "the firmware on simavr (its pty)")
         # The reference starts last, once the loop's other nodes are up, so that its
         # t = 0 meets a ball at rest in the centre, as in the lockstep demo, however
         # long the processes take to start on a busy machine.
@@ -182,9 +214,16 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         failure = failure or str(exc)
     rec.close()
-    report = {"rig": "emulated", "scenario": args.scenario, "controller": args.controller,
+    comparison = {}
+    if m is not None:
+        sim_rms = sim_rms_error_mm(args, duration)
+        comparison = {"sim_rms_error_mm": round(sim_rms, 6),
+                      "rms_ratio_to_sim": round(m.rms_error_mm / sim_rms, 6)}
+        if args.device == "simavr":
+            comparison["within_2x_of_sim"] = m.rms_error_mm <= SIMAVR_RMS_FACTOR * sim_rms
+    report = {"rig": rig, "scenario": args.scenario, "controller": args.controller,
               "duration_s": round(duration, 6), "transient_s": args.transient,
-              **(m.as_dict() if m else {"metrics": None}), "seed": args.seed,
+              **(m.as_dict() if m else {"metrics": None}), **comparison, "seed": args.seed,
               "ros_domain_id": domain, "interrupted": interrupted, "failure": failure,
               "exit_codes": codes}
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
@@ -194,20 +233,38 @@ def run(args: argparse.Namespace) -> int:
     if m is None:
         print(f"demo failed: {failure}; logs in {out / 'logs'}", file=sys.stderr)
         return 130 if interrupted else 1
-    plot_run(series, m, f"{args.scenario} — {args.controller} controller (emulated rig, "
+    plot_run(series, m, f"{args.scenario} — {args.controller} controller ({what}, "
              "serial path)", out / "plot.png")
     print(f"  RMS error {m.rms_error_mm:.2f} mm, max {m.max_error_mm:.2f} mm after "
           f"{args.transient:g} s; lost contact {m.lost_contact_s:.2f} s")
+    print(f"  the simulated demo's loop at the same gains: RMS "
+          f"{comparison['sim_rms_error_mm']:.2f} mm (ratio {comparison['rms_ratio_to_sim']:.2f})")
+    if comparison.get("within_2x_of_sim") is False:
+        failure = failure or (f"RMS error {m.rms_error_mm:.2f} mm is more than "
+                              f"{SIMAVR_RMS_FACTOR:g}× the simulated demo's")
     print(f"results: {out}")
     if failure:
         print(f"demo failed: {failure}", file=sys.stderr)
     return 1 if failure else (130 if interrupted else 0)
 
 
+def sim_rms_error_mm(args: argparse.Namespace, duration: float) -> float:
+    """The RMS error of the simulated demo's loop (same graph, gains, seed) offline."""
+    from ballplate_bringup.closed_loop import simulate
+    from ballplate_bringup.demo import demo_setup
+
+    series = simulate(demo_setup(args.scenario, args.controller, args.seed, args.graph),
+                      duration)
+    return metrics_mod.compute(series, transient_s=args.transient).rms_error_mm
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="ballplate-demo-emulated", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(ap)  # the simulated demo's options; --duration is wall seconds here
+    ap.add_argument("--device", choices=sorted(RIG_NAMES), default="emulator",
+                    help="what serves the pty: the Python emulator or the firmware on "
+                         "simavr (default emulator)")
     args = ap.parse_args(argv)
     problem = (None if args.duration > args.transient >= 0
                else "--duration must be longer than --transient, which must be ≥ 0")

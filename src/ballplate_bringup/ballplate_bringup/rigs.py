@@ -2,7 +2,8 @@
 
 "Swapping the sim for the hardware means stopping the plant and starting the
 driver: nothing else changes" — these functions do exactly that to a graph
-description, for the launch file (``rig:=hardware``) and ``make demo RIG=emulated``.
+description, for the launch file (``rig:=hardware``) and ``make demo RIG=emulated`` /
+``RIG=simavr``.
 Everything then runs on the wall clock: the device sets the pace, nobody owns /clock.
 """
 
@@ -32,12 +33,17 @@ def hardware_graph(sim: GraphSpec, port: str) -> GraphSpec:
     return GraphSpec((driver, *_wall_clock(sim, keep_parameters=False)), sim.params_file)
 
 
+def device_graph(sim: GraphSpec, link: Path) -> GraphSpec:
+    """The driver on the pty at ``link``; the other nodes keep the sim graph's
+    parameters, so the loop is the simulated demo's, through the serial path. Whatever
+    serves the pty (the emulator, the firmware on simavr) is started beside it."""
+    driver = NodeSpec("ballplate_driver", "driver", parameters={"port": str(link)})
+    return GraphSpec((driver, *_wall_clock(sim, keep_parameters=True)), sim.params_file)
+
+
 def emulated_graph(sim: GraphSpec, link: Path, seed: int) -> GraphSpec:
-    """The device emulator on a pty at ``link`` and the driver on it; the other nodes keep
-    the sim graph's parameters, so the loop is the simulated demo's, through the serial
-    path."""
+    """The device emulator on a pty at ``link`` and the driver on it (``device_graph``)."""
     emulator = NodeSpec("ballplate_sim", "emulator",
                         parameters={"link": str(link), "seed": seed})
-    driver = NodeSpec("ballplate_driver", "driver", parameters={"port": str(link)})
-    return GraphSpec((emulator, driver, *_wall_clock(sim, keep_parameters=True)),
-                     sim.params_file)
+    driven = device_graph(sim, link)
+    return GraphSpec((emulator, *driven.nodes), sim.params_file)
