@@ -42,7 +42,7 @@
     port: /dev/ttyACM0          # the bridge (an Uno: /dev/ttyACM*; see the README's udev rule)
     baud: 115200
     h: 0.02                     # sample period the device is configured to (s)
-    oversampling: 4             # ADC reads averaged per axis on the device
+    oversampling: 4             # ADC reads per axis on the device (median kept)
     watchdog_timeout_s: 0.2     # the device levels the plate after this long without commands
     hello_timeout_s: 3.0        # opening the port resets an Uno; it boots in ≈ 1.5 s
     link_timeout_s: 0.5

@@ -203,7 +203,7 @@ class Config(Message):
     TYPE: ClassVar[int] = 0x04
     LAYOUT: ClassVar[struct.Struct] = struct.Struct("<IBBH6HI")
     sample_period_us: int
-    oversampling: int        # ADC reads averaged per axis (1..16)
+    oversampling: int        # ADC reads per axis, the median kept (1..16)
     reserved: int
     watchdog_timeout_ms: int
     pulse_min_x_us: int
