@@ -53,7 +53,7 @@ SPECS = (
     nc.ParamSpec("baud", 115200, "serial baud rate", 1200, 4_000_000, read_only=True),
     nc.ParamSpec("h", 0.02, "sample period the device is configured to (s)", 0.002, 1.0,
                  read_only=True),
-    nc.ParamSpec("oversampling", 4, "ADC reads per axis on the device; it keeps their median", 1, 16,
+    nc.ParamSpec("oversampling", 4, "ADC reads per axis on the device (median kept)", 1, 16,
                  read_only=True),
     nc.ParamSpec("watchdog_timeout_s", 0.2,
                  "device levels the plate after this long without a command (s)", 0.01, 10.0,
