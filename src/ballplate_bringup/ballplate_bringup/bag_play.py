@@ -16,7 +16,8 @@ these gains have done" check: before each stamped message of ``--await-after``
 (default ``ball/position``) the player waits until the previous one was answered
 on TOPIC (e.g. ``servo/command``) with a message of the same header stamp, at most
 ``--answer-timeout`` s; so a controller never has a measurement overtaken by the
-next one, however slow it runs.
+next one, however slow it runs.  Stamped messages are then played in the order of
+their stamps (``in_step_order``), not in the order the recorder happened to get them.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import sys
 import time
 from pathlib import Path
 
-from ballplate_bringup.bag_io import BagError, header_stamp_ns, open_bag
+from ballplate_bringup.bag_io import STAMPED_TYPES, BagError, header_stamp_ns, open_bag
 
 CLOCK = "/clock"
 
@@ -68,6 +69,30 @@ def _qos(offered):
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
+def in_step_order(messages: list, topics: dict) -> list:
+    """The stamped messages (header stamp, or /clock's time) in the order of their
+    stamps, each in the slot one of them had; the others stay where they are.
+
+    A recorder receives two topics in no fixed order: a reference whose first
+    delivery was lost and repaired can land after the next step's measurement. A
+    lockstep replay must give the controller every message of step k before the
+    measurement of step k+1, or it would wait in vain for the reference of step k.
+    """
+    def stamp(m) -> int | None:
+        kind = topics[m.topic].type
+        if kind in STAMPED_TYPES or kind == "rosgraph_msgs/msg/Clock":
+            return header_stamp_ns(m.data)  # Clock's time sits where a header's stamp does
+        return None
+
+    stamps = [stamp(m) for m in messages]
+    slots = [i for i, t in enumerate(stamps) if t is not None]
+    ordered = sorted(slots, key=lambda i: stamps[i])  # stable: ties keep receive order
+    out = list(messages)
+    for slot, i in zip(slots, ordered, strict=True):
+        out[slot] = messages[i]
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.node import Node
@@ -99,6 +124,8 @@ def main(argv: list[str] | None = None) -> int:
         messages = [m for m in messages if m.topic != CLOCK or (wanted and CLOCK in wanted)]
     t_first = bag.start_ns + round(args.start_offset * 1e9)
     messages = [m for m in messages if m.log_time_ns >= t_first]
+    if args.await_answer:
+        messages = in_step_order(messages, bag.topics)
     if not messages:
         print(f"play: nothing to play in {args.bag}", file=sys.stderr)
         return 2
