@@ -1,11 +1,14 @@
-"""Lockstep speed-up of the whole multi-process graph (docs/benchmarks.md, runtime).
+"""Lockstep speed-up: the composed graph, separate processes, the ROS-free loop.
 
 Run: ``python bench/bench_lockstep.py [--runs N]`` in a shell where ``env.sh`` is
-sourced (``make bench`` does it).  Starts ``make demo``'s runner N times (30 s of sim
-time each: plant in lockstep, reference, controller and the runner's recorder, four
-processes on this machine) and reports the sim speed-up (sim seconds per wall
-second, measured by the runner between the first and last sample), the wall time of
-a whole run including start-up, and whether every sample arrived.
+sourced (``make bench`` does it).  Alternates ``make demo``'s runner composed (the
+default: plant, reference and controller in one ``compose`` process, the recorder
+in another) and with ``--processes`` (one process per node), N runs each, 30 s of
+sim time each; the sim speed-up is sim seconds per wall second, measured by the
+runner between the first and last sample.  In the same run it times
+``closed_loop.simulate`` (the same loop without ROS), the limit both approach.
+Every run must be bit-identical to that loop.  Goals (issue "Runtime"): composed
+≥ 40×, separate processes ≥ 20×.
 """
 
 from __future__ import annotations
@@ -22,45 +25,72 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import machine
 
+GOALS = {"composed": 40.0, "processes": 20.0}
+
+
+def demo(out: Path, domain: int, *extra: str) -> tuple[dict, float]:
+    t0 = time.monotonic()
+    proc = subprocess.run(
+        [sys.executable, "-m", "ballplate_bringup.demo", "--out", str(out),
+         "--domain-id", str(domain), *extra],
+        capture_output=True, text=True, timeout=600,
+    )
+    wall = time.monotonic() - t0
+    if proc.returncode != 0:
+        print(proc.stdout, proc.stderr, file=sys.stderr)
+        raise SystemExit(1)
+    (folder,) = out.iterdir()
+    return json.loads((folder / "report.json").read_text()), wall
+
+
+def ros_free_speedup(seconds: float = 30.0) -> float:
+    from ballplate_bringup.closed_loop import simulate
+    from ballplate_bringup.demo import demo_setup
+
+    setup = demo_setup("circle", "consecutive", seed=1)
+    t0 = time.perf_counter()
+    simulate(setup, seconds)
+    return seconds / (time.perf_counter() - t0)
+
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
     args = ap.parse_args(argv)
-    rows = []
+    rows: dict[str, list] = {"composed": [], "processes": []}
+    free = []
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.runs):
-            out = Path(tmp) / str(i)
-            t0 = time.monotonic()
-            proc = subprocess.run(
-                [sys.executable, "-m", "ballplate_bringup.demo", "--out", str(out),
-                 "--domain-id", str(150 + i)],
-                capture_output=True, text=True, timeout=600,
-            )
-            wall = time.monotonic() - t0
-            if proc.returncode != 0:
-                print(proc.stdout, proc.stderr, file=sys.stderr)
-                return 1
-            (folder,) = out.iterdir()
-            r = json.loads((folder / "report.json").read_text())
-            rows.append((r["sim_speedup"], wall, r["samples"], r["rms_error_mm"]))
-            print(f"run {i + 1}/{args.runs}: {r['sim_speedup']:.1f}× real time, "
-                  f"{wall:.1f} s wall", file=sys.stderr, flush=True)
-    speed = [r[0] for r in rows]
-    print("### Lockstep graph speed-up (make demo, 30 s of sim time)\n")
+            for mode, extra in (("composed", ()), ("processes", ("--processes",))):
+                r, wall = demo(Path(tmp) / f"{mode}{i}", 150 + 2 * i + (mode == "processes"),
+                               *extra)
+                rows[mode].append((r["sim_speedup"], wall, r["samples"],
+                                   r["bit_identical_to_ros_free_loop"]))
+                print(f"run {i + 1}/{args.runs} {mode}: {r['sim_speedup']:.1f}× real time, "
+                      f"{wall:.1f} s wall", file=sys.stderr, flush=True)
+            free.append(ros_free_speedup())
+    print("### Lockstep speed-up (make demo, 30 s of sim time)\n")
     print(machine.describe())
-    print(f"- {args.runs} runs of `python -m ballplate_bringup.demo` (4 processes)\n")
-    print("| | median | min | max |")
-    print("|---|---:|---:|---:|")
-    print(f"| sim speed-up (× real time) | {statistics.median(speed):.1f} | {min(speed):.1f} "
-          f"| {max(speed):.1f} |")
-    walls = [r[1] for r in rows]
-    print(f"| wall time of a run incl. start-up (s) | {statistics.median(walls):.1f} | "
-          f"{min(walls):.1f} | {max(walls):.1f} |")
-    samples = {r[2] for r in rows}
-    rms = {round(r[3], 9) for r in rows}
-    print(f"\nSamples per run: {sorted(samples)} (1501 = every t_k from 0 to 30 s); "
-          f"RMS error identical in every run: {len(rms) == 1}.")
+    print(f"- {args.runs} runs of each, alternating: `python -m ballplate_bringup.demo` "
+          "(composed) and `… --processes`; the recorder is a process of its own in both\n")
+    print("| | median | min | max | goal | met |")
+    print("|---|---:|---:|---:|---:|---|")
+    for mode, label in (("composed", "composed graph (1 process + recorder)"),
+                        ("processes", "separate processes (3 + recorder)")):
+        speed = [r[0] for r in rows[mode]]
+        med = statistics.median(speed)
+        print(f"| {label}, × real time | {med:.1f} | {min(speed):.1f} | {max(speed):.1f} "
+              f"| ≥ {GOALS[mode]:g} | {'yes' if med >= GOALS[mode] else 'no'} |")
+    print(f"| ROS-free loop (`closed_loop.simulate`), × real time | "
+          f"{statistics.median(free):.1f} | {min(free):.1f} | {max(free):.1f} | limit | |")
+    ratio = statistics.median(r[0] for r in rows["composed"]) / statistics.median(
+        r[0] for r in rows["processes"])
+    print(f"\nComposed / separate processes (medians): {ratio:.2f}×.")
+    for mode in rows:
+        samples = sorted({r[2] for r in rows[mode]})
+        same = all(r[3] for r in rows[mode])
+        print(f"{mode}: samples per run {samples} (1501 = every t_k from 0 to 30 s); "
+              f"bit-identical to the ROS-free loop in every run: {same}.")
     return 0
 
 

@@ -27,6 +27,7 @@ setup(
             "record = ballplate_bringup.bag_record:main",
             "inspect = ballplate_bringup.bag_inspect:main",
             "play = ballplate_bringup.bag_play:main",
+            "compose = ballplate_bringup.compose:main",
         ],
     },
 )

@@ -61,6 +61,27 @@ class Diagnostics:
 
 # ------------------------------------------------------------------ bad values
 
+def test_compose_refuses_a_bad_value_of_one_node_naming_that_node(graph):
+    import subprocess
+
+    from conftest import CONFIG, INSTALL
+
+    compose = INSTALL / "ballplate_bringup" / "lib" / "ballplate_bringup" / "compose"
+    argv = [str(compose),
+            "ballplate_control/reference", "--ros-args", "--params-file", str(CONFIG), "--",
+            "ballplate_control/controller", "--ros-args", "--params-file", str(CONFIG),
+            "-p", "h:=0.0", "--"]
+    proc = subprocess.run(argv, env=graph.env, capture_output=True, text=True, timeout=60)
+    lines = [line for line in proc.stderr.splitlines() if "invalid parameters" in line]
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout
+    assert len(lines) == 1 and lines[0].startswith("ballplate_control/controller:"), lines
+    assert "Parameter h out of range" in lines[0], lines[0]
+    bogus = subprocess.run([str(compose), "ballplate_sim/nothing"], env=graph.env,
+                           capture_output=True, text=True, timeout=60)
+    assert bogus.returncode == 2 and "unknown node 'ballplate_sim/nothing'" in bogus.stderr
+
+
 def test_bad_start_up_values_exit_2_with_one_line_naming_the_parameter(graph, probe, tmp_path):
     bad_yaml = tmp_path / "kappa.yaml"
     bad_yaml.write_text("/**/controller:\n  ros__parameters:\n    consecutive:\n"

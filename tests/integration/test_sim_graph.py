@@ -59,8 +59,9 @@ def cpu_hog():
 
 
 def test_paper_circle_closed_loop_meets_the_tracking_goal(graph, tmp_path, cpu_hog):
-    """Under load too: lockstep never depends on wall time, so it stays bit-exact."""
-    report, folder = run_demo(tmp_path, graph.domain_id)
+    """Under load too: lockstep never depends on wall time, so it stays bit-exact.
+    One process per node, as `ros2 run` starts them (the demo composes by default)."""
+    report, folder = run_demo(tmp_path, graph.domain_id, "--processes")
     assert report["scenario"] == "circle" and report["controller"] == "consecutive"
     assert report["duration_s"] >= 30.0 - 1e-9 and report["transient_s"] == 5.0
     assert report["rms_error_mm"] <= 2.0, report
@@ -75,6 +76,36 @@ def test_paper_circle_closed_loop_meets_the_tracking_goal(graph, tmp_path, cpu_h
     assert np.array_equal(recorded["t_meas"], offline.t_meas)
     assert np.array_equal(recorded["y"], offline.y)
     assert np.array_equal(recorded["u"], offline.u)
+    assert report["bit_identical_to_ros_free_loop"] is True  # and the demo says so
+    assert report["processes"] == "one per node"
+
+
+def test_the_composed_graph_is_bit_identical_to_the_ros_free_loop_under_load(
+        graph, tmp_path, cpu_hog):
+    """`make demo` (composed): reference, controller and plant in one `compose` process."""
+    report, folder = run_demo(tmp_path, graph.domain_id, "--duration", "10",
+                              "--transient", "1")
+    assert report["processes"] == "composed"
+    assert set(report["exit_codes"]) == {"compose", "record"}, report["exit_codes"]
+    assert all(code == 0 for code in report["exit_codes"].values()), report["exit_codes"]
+    recorded = np.load(folder / "series.npz")
+    offline = simulate(demo_setup("circle", "consecutive", seed=1), 10.0)
+    assert recorded["t_meas"].size == 501  # t_0 … t_500: the bag starts at t_0
+    for key, value in (("t_meas", offline.t_meas), ("y", offline.y), ("u", offline.u)):
+        assert np.array_equal(recorded[key], value), key
+    assert report["bit_identical_to_ros_free_loop"] is True
+
+
+def test_the_bit_identity_check_tells_a_different_run_apart(tmp_path):
+    from types import SimpleNamespace
+
+    from ballplate_bringup.demo import DEFAULT_GRAPH, same_as_ros_free_loop
+
+    run = simulate(demo_setup("circle", "consecutive", seed=1), 4.0)
+    args = SimpleNamespace(scenario="circle", controller="consecutive", seed=1,
+                           graph=DEFAULT_GRAPH)
+    assert same_as_ros_free_loop(run, args, 4.0)
+    assert not same_as_ros_free_loop(run, SimpleNamespace(**{**vars(args), "seed": 7}), 4.0)
 
 
 def test_same_seed_gives_bit_identical_measurements(graph, tmp_path):
@@ -198,7 +229,7 @@ def test_ctrl_c_stops_the_demo_cleanly_and_keeps_what_was_recorded(graph, tmp_pa
         env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"),
     )
     deadline = time.monotonic() + 60
-    while not list(out.glob("*/logs/plant.log")) and time.monotonic() < deadline:
+    while not list(out.glob("*/logs/compose.log")) and time.monotonic() < deadline:
         time.sleep(0.1)
     time.sleep(6.0)  # let the loop run for a while
     os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole group

@@ -1,8 +1,10 @@
 """`make demo`: the simulated rig tracks a scenario; metrics and a plot come out.
 
 Starts the graph of ``config/sim_graph.yaml`` (plant in lockstep, reference,
-controller) as separate processes exactly as ``ros2 run`` would, runs it for
-``--duration`` seconds of simulated time with progress on the terminal, then writes
+controller) in one ``compose`` process, or with ``--processes`` as separate
+processes exactly as ``ros2 run`` would (the recorder is a process of its own
+either way), runs it for ``--duration`` seconds of simulated time with progress on
+the terminal, checks the run against the ROS-free loop, then writes
 ``runs/<timestamp>/`` with ``bag/`` (every topic of the graph, recorded by the
 ``record`` executable), ``report.json`` and ``plot.png`` (both from ``inspect`` of
 that bag), ``series.npz`` (the samples the metrics use) and each node's log.
@@ -27,7 +29,14 @@ from ballplate_bringup import bag_inspect
 from ballplate_bringup.bag_io import BagError, open_bag, write_metadata
 from ballplate_bringup.bag_record import CONTRACT_TYPES
 from ballplate_bringup.closed_loop import LoopSetup
-from ballplate_bringup.graph import GraphSpec, Processes, command, find_executable, load_graph
+from ballplate_bringup.graph import (
+    GraphSpec,
+    Processes,
+    command,
+    find_executable,
+    load_graph,
+    ros_args,
+)
 from ballplate_bringup.plots import plot_run
 from ballplate_common import params as params_mod
 from ballplate_control.algorithms import ALGORITHMS, build_config
@@ -108,6 +117,17 @@ class _Progress:
             if time.monotonic() > end:
                 raise ValueError(f"{what} after {timeout_s} s")
             self.spin_once(0.05)
+
+    def start_held_node(self, procs: Processes, stop) -> None:
+        """Call ``/compose/start_last``: the composed graph creates its plant now."""
+        from std_srvs.srv import Trigger
+
+        client = self.node.create_client(Trigger, "/compose/start_last")
+        self.wait_for(client.service_is_ready, procs, stop,
+                      "the composed graph offered no /compose/start_last")
+        future = client.call_async(Trigger.Request())
+        self.wait_for(future.done, procs, stop, "/compose/start_last did not answer")
+        self.node.destroy_client(client)
 
     def recorder_matched(self, topics) -> bool:
         """Whether the recorder reports a matched publisher on every topic."""
@@ -232,9 +252,24 @@ def run(args: argparse.Namespace) -> int:
         # nodes are up: discovery can take seconds, and what the bag missed before
         # t_0 would be lost.
         plants = [n for n in graph.nodes if n.executable == "plant"]
-        for spec in graph.nodes:
-            if spec not in plants:
-                start(spec)
+        if args.composed:
+            # One process for the whole graph (`compose`), its plant held back until
+            # it is told to start, like the plant process below.
+            if len(plants) != 1:
+                raise ValueError("a composed graph needs exactly one plant (or use --processes)")
+            log = open(out / "logs" / "compose.log", "wb")
+            logs.append(log)
+            blocks = []
+            for spec in [n for n in graph.nodes if n not in plants] + plants:
+                params = {**spec.parameters, **overrides.get(spec.executable, {})}
+                blocks += [f"{spec.package}/{spec.executable}",
+                           *ros_args(params_file, spec.namespace, params), "--"]
+            procs.start("compose", [str(find_executable("ballplate_bringup", "compose")),
+                                    "--hold-last", *blocks], env, log)
+        else:
+            for spec in graph.nodes:
+                if spec not in plants:
+                    start(spec)
         both = Processes()
         both.procs = procs.procs + recorder.procs
         # Matched, not only discovered: what the controller and the reference publish
@@ -248,8 +283,11 @@ def run(args: argparse.Namespace) -> int:
             rec.wait_for(lambda: all(rec.node.count_publishers(t) > 0
                                      for t in ("reference", "servo/command")),
                          both, stop, "the controller and the reference were not up")
-        for spec in plants:
-            start(spec)
+        if args.composed:
+            rec.start_held_node(both, stop)
+        else:
+            for spec in plants:
+                start(spec)
         os.nice(19)  # this runner only shows progress
         tty = sys.stdout.isatty()
         last_print, last_progress_ns, last_progress_wall = 0.0, -1, time.monotonic()
@@ -319,7 +357,9 @@ def run(args: argparse.Namespace) -> int:
             no_metrics = "nothing recorded (--no-record)"
     except (BagError, OSError) as exc:
         no_metrics = f"the bag could not be read: {exc}"
+    identical = None
     if series is not None:
+        identical = same_as_ros_free_loop(series, args, duration)
         np.savez(out / "series.npz", t_meas=series.t_meas, y=series.y, t_ref=series.t_ref,
                  y_m=series.y_m, t_cmd=series.t_cmd, u=series.u)
     report = {
@@ -329,7 +369,9 @@ def run(args: argparse.Namespace) -> int:
         "transient_s": args.transient,
         **(m.as_dict() if m else {"metrics": None, "no_metrics_because": no_metrics}),
         "sim_speedup": speedup,
+        "bit_identical_to_ros_free_loop": identical,
         "wall_time_s": wall,
+        "processes": "composed" if args.composed else "one per node",
         "seed": args.seed,
         "ros_domain_id": domain,
         "interrupted": interrupted,
@@ -389,7 +431,21 @@ def _summary(r: dict, out: Path) -> None:
     print(f"  saturation          {f(r['saturation_share'] * 100, ' %', '{:.1f}')}")
     print(f"  lost contact        {f(r['lost_contact_s'], ' s')}")
     print(f"  sim speed-up        {f(r['sim_speedup'], '× real time', '{:.1f}')}")
+    same = {True: "yes", False: "no"}.get(r.get("bit_identical_to_ros_free_loop"), "–")
+    print(f"  bit-identical to the ROS-free loop: {same}")
     print(f"results: {out}")
+
+
+def same_as_ros_free_loop(series, args: argparse.Namespace, duration: float) -> bool:
+    """Whether every recorded measurement and command equals, bit for bit, those of
+    ``closed_loop.simulate`` with the same parameters (the lockstep protocol's promise).
+    """
+    from ballplate_bringup.closed_loop import simulate
+
+    offline = simulate(demo_setup(args.scenario, args.controller, args.seed, args.graph),
+                       duration)
+    return all(np.array_equal(a, b) for a, b in (
+        (series.t_meas, offline.t_meas), (series.y, offline.y), (series.u, offline.u)))
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -404,6 +460,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run the graph without the recorder (no bag, no metrics): "
                              "for measuring what recording costs")
     parser.add_argument("--graph", type=Path, default=DEFAULT_GRAPH)
+
     parser.add_argument("--out", type=Path, default=ROOT / "runs")
     parser.add_argument("--domain-id", type=int, default=None,
                         help="ROS_DOMAIN_ID for the graph (default: $ROS_DOMAIN_ID, else random)")
@@ -413,6 +470,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ballplate-demo", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(parser)
+    parser.add_argument("--processes", dest="composed", action="store_false",
+                        help="one process per node, as `ros2 run` starts them, instead of "
+                             "the whole graph in one `compose` process (the default)")
     args = parser.parse_args(argv)
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         parser.error("--domain-id must be in 0..232 (DDS port range)")

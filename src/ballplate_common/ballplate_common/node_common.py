@@ -334,16 +334,18 @@ EXECUTOR_ENV = "BALLPLATE_EXECUTOR"
 EXECUTORS = ("single", "events")
 
 
-def make_executor():
-    """The executor every node spins in (docs/interfaces.md, "Executor").
+def make_executor(default: str = "events"):
+    """The executor the nodes spin in (docs/interfaces.md, "Executor").
 
-    ``BALLPLATE_EXECUTOR=events`` selects rclpy's EventsExecutor, which takes a
-    callback about twice as fast; only its ``spin_once(timeout_sec=…)`` is used,
-    since in this Jazzy build its ``spin()`` busy-spins and delivers nothing.  It is
-    not the default: after a plant restart the loop took ~2.4 s instead of < 1 s to
-    resume in half the runs under it, and that is not understood yet.
+    rclpy's EventsExecutor by default: it takes a callback about twice as fast as
+    the SingleThreadedExecutor, which makes the lockstep graph ~1.5× faster, ~2.5×
+    when composed in one process.  Only its ``spin_once(timeout_sec=…)`` is used,
+    since in this Jazzy build its ``spin()`` busy-spins and delivers nothing.  A
+    node that needs a guard condition (the driver's serial reader thread wakes its
+    executor through one, which the EventsExecutor refuses) passes
+    ``default="single"``.  ``BALLPLATE_EXECUTOR=single|events`` overrides both.
     """
-    choice = os.environ.get(EXECUTOR_ENV, "single")
+    choice = os.environ.get(EXECUTOR_ENV, default)
     if choice not in EXECUTORS:
         raise ConfigError(f"{EXECUTOR_ENV}={choice!r} must be one of {', '.join(EXECUTORS)}")
     if choice == "single":
@@ -372,29 +374,46 @@ def use_project_dds_profile() -> None:
         os.environ[DDS_PROFILE_VARIABLE] = path
 
 
-def run(node_class: type[Node], args: list[str] | None = None) -> int:
+def run(node_class: type[Node], args: list[str] | None = None,
+        executor: str = "events") -> int:
     """Spin one node; Ctrl-C (SIGINT) or SIGTERM exits 0 without a traceback.
 
-    Invalid start-up parameters exit 2 with the reason.
+    Invalid start-up parameters exit 2 with the reason.  ``executor``: see
+    ``make_executor``.
+    """
+    name = os.path.basename(sys.argv[0]) or node_class.__name__
+    return run_nodes([(name, node_class)], args, executor)
+
+
+def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
+              args: list[str] | None = None, executor: str = "events") -> int:
+    """Create the nodes in this order and spin them all under one executor.
+
+    ``factories`` pairs a name for messages with what makes the node. Ctrl-C
+    (SIGINT) or SIGTERM exits 0 without a traceback; a bad start-up parameter of any
+    node exits 2 with one line naming that node and the parameter.
     """
     use_project_dds_profile()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
-    node = None
+    nodes: list[Node] = []
     code = 0
+    name = factories[0][0] if factories else ""
     try:
-        node = node_class()
-        executor = make_executor()
-        executor.add_node(node)
+        spinner = make_executor(executor)
+        for node_name, factory in factories:
+            name = node_name  # the one whose parameters a ConfigError is about
+            node = factory()
+            nodes.append(node)
+            spinner.add_node(node)
         while rclpy.ok() and not stop.requested:
             # A bounded wait, so a signal is acted on within 0.2 s even when idle.
-            executor.spin_once(timeout_sec=0.2)
+            spinner.spin_once(timeout_sec=0.2)
     except ExternalShutdownException:
         pass
     except (ConfigError, ParameterException) as exc:
         # rclpy's own checks (type, range, read-only) raise ParameterException
         # subclasses at declare time; both kinds are a bad value, not a crash.
-        name = os.path.basename(sys.argv[0]) or node_class.__name__
         reason = " ".join(str(exc).split())
         print(f"{name}: invalid parameters: {reason}", file=sys.stderr)
         code = 2
@@ -404,7 +423,7 @@ def run(node_class: type[Node], args: list[str] | None = None) -> int:
         # default handlers back, under which it would kill the process.
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown(uninstall_handlers=False)

@@ -47,8 +47,9 @@ _PERIOD_HISTORY = 25  # stamps kept per input to check its period against h
 
 
 class ControllerNode(Node):
-    def __init__(self) -> None:
-        super().__init__("controller")
+    def __init__(self, **node_options) -> None:
+        # node_options: rclpy Node keywords (cli_args …), as `compose` passes them.
+        super().__init__("controller", **node_options)
         try:
             self._config = build_config(nc.declare(self, SPECS))
         except ValueError as exc:

@@ -69,8 +69,9 @@ def build_config(values: dict) -> ReferenceConfig:
 
 
 class ReferenceNode(Node):
-    def __init__(self) -> None:
-        super().__init__("reference")
+    def __init__(self, **node_options) -> None:
+        # node_options: rclpy Node keywords (cli_args …), as `compose` passes them.
+        super().__init__("reference", **node_options)
         try:
             self._config = build_config(nc.declare(self, SPECS))
         except ValueError as exc:

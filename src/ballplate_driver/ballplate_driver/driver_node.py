@@ -93,8 +93,9 @@ SPECS = (
 
 
 class DriverNode(Node):
-    def __init__(self) -> None:
-        super().__init__("driver")
+    def __init__(self, **node_options) -> None:
+        # node_options: rclpy Node keywords (cli_args …), as `compose` passes them.
+        super().__init__("driver", **node_options)
         v = nc.declare(self, SPECS)
         try:
             flat = float_tuple("calibration.matrix", v["calibration.matrix"], 6)
@@ -334,7 +335,7 @@ def _percentiles_ms(name: str, values_ns) -> dict[str, str]:
 
 def main(args: list[str] | None = None) -> int:
     try:
-        return nc.run(DriverNode, args)
+        return nc.run(DriverNode, args, executor="single")  # its reader thread wakes it
     except LinkError as exc:
         print(f"driver: {exc}", file=sys.stderr)
         return 1

@@ -135,8 +135,9 @@ def build_live_settings(values: dict, plate_half_size_m) -> LiveSettings:
 
 
 class PlantNode(Node):
-    def __init__(self) -> None:
-        super().__init__("plant")
+    def __init__(self, **node_options) -> None:
+        # node_options: rclpy Node keywords (cli_args …), as `compose` passes them.
+        super().__init__("plant", **node_options)
         values = nc.declare(self, SPECS)
         try:
             plant_params = PlantParams(**nc.dataclass_values(PlantParams, values))

@@ -1,0 +1,153 @@
+"""``compose``: several of this project's nodes in one process, under one executor.
+
+What a component container does in rclcpp: each node keeps its own name, namespace
+and parameters (its own ``--ros-args … --`` block, exactly what ``ros2 run`` would
+get), and the nodes themselves are the same classes ``ros2 run`` starts::
+
+    ros2 run ballplate_bringup compose \\
+        ballplate_control/reference --ros-args -p use_sim_time:=true -- \\
+        ballplate_control/controller --ros-args --params-file config/ballplate.yaml \\
+            -p use_sim_time:=true -- \\
+        ballplate_sim/plant --ros-args -p mode:=lockstep --
+
+or a whole graph description (``config/sim_graph.yaml``, as ``make demo`` reads)::
+
+    ros2 run ballplate_bringup compose --graph config/sim_graph.yaml
+
+Nodes are created in the order given (a graph's clock owner, the plant, last).  In
+one process the messages between them skip the transport; they still go through
+DDS, so every other process (a recorder, ``ros2 topic echo``) sees the same topics.
+
+``--hold-last`` (before the blocks) creates the last node only when the service
+``/compose/start_last`` (std_srvs/Trigger) is called: ``make demo`` holds the
+lockstep plant back until its recorder has matched the other nodes' publishers, so
+the bag starts at t_0::
+
+    ros2 service call /compose/start_last std_srvs/srv/Trigger
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from ballplate_bringup.graph import GraphSpec, load_graph, ros_args
+
+# package/executable → the node class that executable runs.
+NODE_CLASSES = {
+    "ballplate_sim/plant": "ballplate_sim.plant_node:PlantNode",
+    "ballplate_control/reference": "ballplate_control.reference_node:ReferenceNode",
+    "ballplate_control/controller": "ballplate_control.controller_node:ControllerNode",
+    "ballplate_driver/driver": "ballplate_driver.driver_node:DriverNode",
+}
+
+
+class UsageError(ValueError):
+    pass
+
+
+def parse_node_blocks(argv: list[str]) -> list[tuple[str, list[str]]]:
+    """``pkg/exe [--ros-args … --]`` blocks → [(pkg/exe, its ROS arguments)]."""
+    blocks: list[tuple[str, list[str]]] = []
+    i = 0
+    while i < len(argv):
+        key = argv[i]
+        if key not in NODE_CLASSES:
+            raise UsageError(f"unknown node {key!r}: one of {', '.join(NODE_CLASSES)}")
+        i += 1
+        args: list[str] = []
+        if i < len(argv) and argv[i] == "--ros-args":
+            end = argv.index("--", i) if "--" in argv[i:] else len(argv)
+            args = argv[i:end]
+            i = end + 1
+        blocks.append((key, args))
+    if not blocks:
+        raise UsageError("no node given")
+    return blocks
+
+
+def graph_blocks(graph: GraphSpec) -> list[tuple[str, list[str]]]:
+    """A graph description's nodes as blocks, its clock owner (plant) last."""
+    nodes = sorted(graph.nodes, key=lambda n: n.executable == "plant")
+    return [(f"{n.package}/{n.executable}", ros_args(graph.params_file, n.namespace,
+                                                     n.parameters)) for n in nodes]
+
+
+def factories(blocks: list[tuple[str, list[str]]]) -> list[tuple[str, Callable]]:
+    out = []
+    for key, args in blocks:
+        module, cls = NODE_CLASSES[key].split(":")
+        node_class = getattr(importlib.import_module(module), cls)
+        # use_global_arguments=False: the process's own --ros-args (none, normally)
+        # must not reach every node; each gets exactly its block.
+        out.append((key, lambda c=node_class, a=args: c(cli_args=a or None,
+                                                        use_global_arguments=False)))
+    return out
+
+
+def held_last(made: list[tuple[str, Callable]]) -> list[tuple[str, Callable]]:
+    """The factories with the last one behind a ``/compose/start_last`` service."""
+    from rclpy.node import Node
+    from std_srvs.srv import Trigger
+
+    *first, (last_name, last) = made
+
+    class ComposeNode(Node):
+        """Holds the last node back; its executor is the one this process spins."""
+
+        def __init__(self):
+            super().__init__("compose", use_global_arguments=False)
+            self.started = None
+            self.create_service(Trigger, "~/start_last", self._on_start_last)
+
+        def _on_start_last(self, _request, response):
+            if self.started is None:
+                self.started = last()
+                self.executor.add_node(self.started)
+            response.success = True
+            response.message = f"{last_name} started"
+            return response
+
+        def destroy_node(self):
+            if self.started is not None:
+                self.started.destroy_node()
+            super().destroy_node()
+
+    return [*first, ("compose", ComposeNode)]
+
+
+def main(argv: list[str] | None = None) -> int:
+    from ballplate_common.node_common import run_nodes
+
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(
+        prog="compose", description=__doc__.split("\n\n")[0],
+        epilog="Nodes: " + ", ".join(NODE_CLASSES) + ". See the module docstring for "
+               "the block syntax.")
+    ap.add_argument("--graph", type=Path, help="a graph description (config/sim_graph.yaml)")
+    if argv and argv[0] in ("-h", "--help"):
+        ap.print_help()
+        return 0
+    hold_last = bool(argv) and argv[0] == "--hold-last"
+    argv = argv[1:] if hold_last else argv
+    try:
+        if argv and argv[0] == "--graph":
+            if len(argv) != 2:
+                raise UsageError("--graph takes one file and nothing else")
+            blocks = graph_blocks(load_graph(argv[1]))
+        else:
+            blocks = parse_node_blocks(argv)
+    except (UsageError, ValueError) as exc:
+        print(f"compose: {exc}", file=sys.stderr)
+        return 2
+    made = factories(blocks)
+    # The driver needs the SingleThreadedExecutor (node_common.make_executor).
+    executor = "single" if any(k == "ballplate_driver/driver" for k, _ in blocks) else "events"
+    return run_nodes(held_last(made) if hold_last else made, args=None, executor=executor)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
