@@ -7,8 +7,8 @@ in another) and with ``--processes`` (one process per node), N runs each, 30 s o
 sim time each; the sim speed-up is sim seconds per wall second, measured by the
 runner between the first and last sample.  In the same run it times
 ``closed_loop.simulate`` (the same loop without ROS), the limit both approach.
-Every run must be bit-identical to that loop.  Goals (issue "Runtime"): composed
-≥ 40×, separate processes ≥ 20×.
+Every run must be bit-identical to that loop.  Goals: composed ≥ 40×, separate
+processes ≥ 20×.  The medians go into bench/results.json.
 """
 
 from __future__ import annotations
@@ -86,6 +86,18 @@ def main(argv: list[str] | None = None) -> int:
     ratio = statistics.median(r[0] for r in rows["composed"]) / statistics.median(
         r[0] for r in rows["processes"])
     print(f"\nComposed / separate processes (medians): {ratio:.2f}×.")
+    results = {}
+    for mode in rows:
+        med = statistics.median(r[0] for r in rows[mode])
+        results[f"lockstep_{mode}_speedup"] = {
+            "value": med, "unit": "× real time", "goal": f"≥ {GOALS[mode]:g}",
+            "met": med >= GOALS[mode]}
+    results["lockstep_ros_free_speedup"] = {
+        "value": statistics.median(free), "unit": "× real time", "goal": None, "met": None}
+    identical = all(r[3] for mode in rows for r in rows[mode])
+    results["lockstep_bit_identical_every_run"] = {
+        "value": identical, "unit": "bool", "goal": "every run", "met": identical}
+    machine.update_results(results)
     for mode in rows:
         samples = sorted({r[2] for r in rows[mode]})
         same = all(r[3] for r in rows[mode])

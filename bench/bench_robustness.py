@@ -10,7 +10,6 @@ and the figures are ``ballplate_bringup.robustness``.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -220,7 +219,7 @@ def write_outputs(results, rows, nominal, text: str, out_dir: Path, docs: Path |
         for key, v in s.items():
             data[f"{_slug(name)}.{key}"] = {"value": v if math.isfinite(v) else None,
                                             "unit": UNITS[key], "goal": None, "met": None}
-    (out_dir / "results.json").write_text(json.dumps(data, indent=1, ensure_ascii=False) + "\n")
+    machine.update_results(data, out_dir / "results.json")
     img = (docs.parent / "img") if docs is not None else out_dir
     img.mkdir(parents=True, exist_ok=True)
     for res in results:

@@ -1,10 +1,13 @@
-"""The machine line every benchmark prints above its table."""
+"""The machine line every benchmark prints above its table; bench/results.json."""
 
 from __future__ import annotations
 
+import json
 import os
 import platform
 from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parent / "results.json"
 
 
 def cpu_model() -> str:
@@ -27,3 +30,11 @@ def describe() -> str:
         f"CPUs\n- Python {platform.python_version()} ({platform.python_implementation()}), "
         f"load average at start {load}"
     )
+
+
+def update_results(entries: dict, path: Path = RESULTS) -> None:
+    """Merge ``{key: {value, unit, goal, met}}`` into results.json; other benches'
+    keys stay."""
+    data = json.loads(path.read_text()) if path.exists() else {}
+    data.update(entries)
+    path.write_text(json.dumps(data, indent=1, ensure_ascii=False) + "\n")
