@@ -92,5 +92,17 @@ def test_launch_file_arguments_and_graph_parameters_are_real():
         for exe, name, default in arguments.values():
             if exe == node.executable:
                 assert name in values, (exe, name)
-                build[exe](values_from_file(specs[exe], graph.params_file, exe,
-                                            {**overrides, name: default}))
+                # The launch file offers the parameter's own choices: each is valid.
+                (spec,) = [s for s in specs[exe] if s.name == name]
+                assert default in spec.choices, (exe, name, spec.choices)
+                for choice in spec.choices:
+                    build[exe](values_from_file(specs[exe], graph.params_file, exe,
+                                                {**overrides, name: choice}))
+    assert arguments["mode"] == ("plant", "mode", "lockstep")
+    # Every launch argument is declared with a description (and ARGUMENTS' with their
+    # choices), as `ros2 launch … --show-args` shows them.
+    declared = [c for c in ast.walk(tree) if isinstance(c, ast.Call)
+                and getattr(c.func, "id", None) == "DeclareLaunchArgument"]
+    assert declared and all({"description", "default_value"} <= {k.arg for k in c.keywords}
+                            for c in declared)
+    assert any("choices" in {k.arg for k in c.keywords} for c in declared)

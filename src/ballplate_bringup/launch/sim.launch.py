@@ -2,7 +2,9 @@
 
 Reads the same graph description as `make demo` (config/sim_graph.yaml), so the
 launch file and the demo runner start the same nodes with the same parameters.
-Arguments: `trajectory:=figure8`, `algorithm:=pid`, `namespace:=/plate2`.
+Arguments (`ros2 launch ballplate_bringup sim.launch.py --show-args` lists them with
+their choices): `trajectory:=figure8`, `algorithm:=pid`, `mode:=realtime`,
+`namespace:=/plate2`.
 """
 
 from pathlib import Path
@@ -10,28 +12,52 @@ from pathlib import Path
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
 from ballplate_bringup.graph import load_graph
 
-# Launch arguments → (executable, parameter) they override.
+# Launch arguments → (executable, parameter) they override, and the default.
 ARGUMENTS = {
     "trajectory": ("reference", "trajectory", "circle"),
     "algorithm": ("controller", "algorithm", "consecutive"),
+    "mode": ("plant", "mode", "lockstep"),
 }
+
+
+def _declared_parameter(executable: str, name: str):
+    """The node's own ParamSpec of that parameter: its description and choices."""
+    from ballplate_control import algorithms, reference_node
+    from ballplate_sim import plant_node
+
+    specs = {"reference": reference_node.SPECS, "controller": algorithms.SPECS,
+             "plant": plant_node.SPECS}[executable]
+    (spec,) = [s for s in specs if s.name == name]
+    return spec
 
 
 def generate_launch_description() -> LaunchDescription:
     share = Path(get_package_share_directory("ballplate_bringup"))
     graph = load_graph(share / "config" / "sim_graph.yaml")
-    actions = [DeclareLaunchArgument("namespace", default_value="")]
-    actions += [DeclareLaunchArgument(a, default_value=d) for a, (_, _, d) in ARGUMENTS.items()]
+    actions = [DeclareLaunchArgument(
+        "namespace", default_value="",
+        description="namespace of every node and topic (e.g. /plate2 for a second rig, "
+                    "which must then run mode:=realtime: one lockstep plant per domain)")]
+    for arg, (exe, name, default) in ARGUMENTS.items():
+        spec = _declared_parameter(exe, name)
+        actions.append(DeclareLaunchArgument(
+            arg, default_value=default, choices=list(spec.choices),
+            description=f"{exe} parameter {name}: {spec.description}"))
+    # In lockstep the plant owns /clock and the others follow it; in realtime every
+    # node runs on the wall clock.
+    lockstep = PythonExpression(["'", LaunchConfiguration("mode"), "' == 'lockstep'"])
     for spec in graph.nodes:
         params = [str(graph.params_file), dict(spec.parameters)]
         for arg, (exe, name, _) in ARGUMENTS.items():
             if exe == spec.executable:
                 params[1][name] = LaunchConfiguration(arg)
+        if spec.executable != "plant" and "use_sim_time" in spec.parameters:
+            params[1]["use_sim_time"] = lockstep
         actions.append(
             Node(
                 package=spec.package,
