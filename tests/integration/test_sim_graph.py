@@ -46,9 +46,9 @@ def run_demo(tmp_path: Path, domain: int, *extra: str) -> tuple[dict, Path]:
 def cpu_hog():
     """Both cores busy, as on a shared CI machine, for the length of a test.
 
-    The hogs run at the demo recorder's niceness (19): at 0 they left that
-    recorder ~1 % of a core, and it could not even match the graph in 30 s.  They
-    still take every cycle the graph leaves idle.
+    The hogs run at nice 19: they take every cycle the graph leaves idle, and keep
+    these tests' run time near a minute. (At normal priority the same tests pass too,
+    the demo's recorder at nice 10 keeping up, but take four times as long.)
     """
     hogs = [subprocess.Popen([sys.executable, "-c", "import os; os.nice(19)\nwhile True: pass"])
             for _ in range(os.cpu_count() or 2)]

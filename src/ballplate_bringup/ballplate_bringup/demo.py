@@ -55,6 +55,10 @@ SCENARIOS: dict[str, dict] = {
 }
 CONTROLLERS = tuple(ALGORITHMS)
 STALL_TIMEOUT_S = 15.0  # no sim-time progress this long (wall) → abort, never hang
+# The recorder yields to the loop, but not so far that a machine busy with other work
+# at normal priority starves it: at 19 it got ~1 % of a core next to two busy loops
+# and did not even match the graph in 30 s.
+RECORDER_NICENESS = 10
 
 
 class _Progress:
@@ -238,13 +242,14 @@ def run(args: argparse.Namespace) -> int:
 
         # The recorder first; it subscribes to every topic of the contract at once.
         # The loop's nodes come first on these 2 cores: the recorder only has to
-        # keep up on average (its queues are deep), so it runs at the lowest priority.
+        # keep up on average (its queues are deep), so it runs at a lower priority.
         if args.record:
             log = open(out / "logs" / "record.log", "wb")
             logs.append(log)
-            recorder.start("record", ["nice", "-n", "19", str(find_executable(
-                "ballplate_bringup", "record")), *CONTRACT_TYPES, "--all", "-o", str(bag_dir),
-                "--custom-data",
+            record = str(find_executable("ballplate_bringup", "record"))
+            recorder.start("record", [
+                "nice", "-n", str(RECORDER_NICENESS), record, *CONTRACT_TYPES, "--all",
+                "-o", str(bag_dir), "--custom-data",
                 f"{bag_inspect.KEY_H}={h!r}", f"{bag_inspect.KEY_U_LIMIT}={u_limit!r}",
                 f"{bag_inspect.KEY_TITLE}={title}", "--ros-args", "-r",
                 "__node:=demo_recorder"], env, log)
@@ -323,7 +328,7 @@ def run(args: argparse.Namespace) -> int:
         print("\ninterrupted: stopping the graph and saving what was recorded")
     finally:
         codes = procs.stop()
-        # The recorder finalises the bag now. At nice 19 on a saturated machine it
+        # The recorder finalises the bag now. Niced on a saturated machine it
         # gets almost no CPU, so it gets its priority back where the system allows
         # that, and time: killed, it would leave a bag that needs --repair.
         for _name, p in recorder.procs:
