@@ -43,3 +43,16 @@ def test_rig_launch_file_offers_the_arguments_of_the_checked_sim_launch_file():
     # the nodes' parameters by the workspace test, and rig.launch.py must offer the same.
     launch = ROOT / "src" / "ballplate_bringup" / "launch"
     assert _arguments(launch / "rig.launch.py") == _arguments(launch / "sim.launch.py")
+
+
+def test_launch_arguments_offer_their_parameters_own_choices():
+    from ballplate_bringup.rigs import argument_declarations, parameter_spec
+
+    launch = ROOT / "src" / "ballplate_bringup" / "launch"
+    for exe, name, default in _arguments(launch / "rig.launch.py").values():
+        spec = parameter_spec(exe, name)
+        assert spec.name == name and default in spec.choices, (exe, name, spec.choices)
+    assert parameter_spec("plant", "mode").choices == ("lockstep", "realtime")
+    for arg, default, choices, description in argument_declarations(
+            _arguments(launch / "sim.launch.py")):
+        assert default in choices and description, arg

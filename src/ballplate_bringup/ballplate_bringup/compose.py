@@ -124,9 +124,12 @@ def main(argv: list[str] | None = None) -> int:
 
     argv = sys.argv[1:] if argv is None else argv
     ap = argparse.ArgumentParser(
-        prog="compose", description=__doc__.split("\n\n")[0],
-        epilog="Nodes: " + ", ".join(NODE_CLASSES) + ". See the module docstring for "
-               "the block syntax.")
+        prog="compose", usage="compose [--hold-last] (--graph FILE | "
+                              "PKG/EXE [--ros-args … --] …)",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Nodes: " + ", ".join(NODE_CLASSES) + ".")
+    ap.add_argument("--hold-last", action="store_true",
+                    help="create the last node on /compose/start_last (std_srvs/Trigger)")
     ap.add_argument("--graph", type=Path, help="a graph description (config/sim_graph.yaml)")
     if argv and argv[0] in ("-h", "--help"):
         ap.print_help()

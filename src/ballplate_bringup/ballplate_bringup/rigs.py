@@ -47,3 +47,26 @@ def emulated_graph(sim: GraphSpec, link: Path, seed: int) -> GraphSpec:
                         parameters={"link": str(link), "seed": seed})
     driven = device_graph(sim, link)
     return GraphSpec((emulator, *driven.nodes), sim.params_file)
+
+
+def parameter_spec(executable: str, name: str):
+    """The simulated graph's node ``executable``'s own ParamSpec of ``name``: its
+    description and choices, which the launch files offer as their arguments'."""
+    from ballplate_control import algorithms, reference_node
+    from ballplate_sim import plant_node
+
+    specs = {"reference": reference_node.SPECS, "controller": algorithms.SPECS,
+             "plant": plant_node.SPECS}[executable]
+    (spec,) = [s for s in specs if s.name == name]
+    return spec
+
+
+def argument_declarations(arguments: dict) -> list[tuple[str, str, list[str], str]]:
+    """A launch file's ``ARGUMENTS`` ({argument: (executable, parameter, default)}) as
+    (name, default, choices, description), from each parameter's own spec."""
+    out = []
+    for arg, (exe, name, default) in arguments.items():
+        spec = parameter_spec(exe, name)
+        out.append((arg, default, list(spec.choices),
+                    f"{exe} parameter {name}: {spec.description}"))
+    return out

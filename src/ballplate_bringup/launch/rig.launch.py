@@ -7,7 +7,10 @@
 ``rig:=sim`` starts config/sim_graph.yaml as sim.launch.py does; ``rig:=hardware``
 swaps its plant for the driver on ``port`` (``ballplate_bringup.rigs.hardware_graph``),
 everything on the wall clock, with the calibration file written by ``calibrate``.
-Arguments: ``trajectory:=…``, ``algorithm:=…``, ``namespace:=/plate2``.
+Arguments (``--show-args`` lists them with their choices): ``trajectory:=…``,
+``algorithm:=…``, ``mode:=realtime`` (the simulated plant's; realtime also puts the
+reference and controller on the wall clock; the hardware rig is always realtime),
+``namespace:=/plate2``.
 """
 
 from pathlib import Path
@@ -19,13 +22,14 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from ballplate_bringup.graph import load_graph
-from ballplate_bringup.rigs import hardware_graph
+from ballplate_bringup.rigs import argument_declarations, hardware_graph
 
 RIGS = ("sim", "hardware")
 # Launch arguments → (executable, parameter) they override.
 ARGUMENTS = {
     "trajectory": ("reference", "trajectory", "circle"),
     "algorithm": ("controller", "algorithm", "consecutive"),
+    "mode": ("plant", "mode", "lockstep"),
 }
 
 
@@ -41,12 +45,15 @@ def _nodes(context):
         calibration = LaunchConfiguration("calibration").perform(context)
         if calibration:
             extra_files.append(str(Path(calibration).resolve()))
+    lockstep = LaunchConfiguration("mode").perform(context) == "lockstep"
     actions = []
     for spec in graph.nodes:
         overrides = dict(spec.parameters)
         for arg, (exe, name, _) in ARGUMENTS.items():
             if exe == spec.executable:
                 overrides[name] = LaunchConfiguration(arg).perform(context)
+        if rig == "sim" and spec.executable != "plant" and "use_sim_time" in overrides:
+            overrides["use_sim_time"] = lockstep  # nobody owns /clock in realtime
         files = [str(graph.params_file)] + (extra_files if spec.executable == "driver" else [])
         actions.append(Node(package=spec.package, executable=spec.executable,
                             namespace=LaunchConfiguration("namespace"),
@@ -56,10 +63,17 @@ def _nodes(context):
 
 
 def generate_launch_description() -> LaunchDescription:
-    args = [DeclareLaunchArgument("rig", default_value="sim", choices=list(RIGS)),
-            DeclareLaunchArgument("port", default_value="/dev/ttyACM0"),
+    args = [DeclareLaunchArgument("rig", default_value="sim", choices=list(RIGS),
+                                  description="sim: the simulated plant; hardware: the "
+                                              "driver on port, the real rig"),
+            DeclareLaunchArgument("port", default_value="/dev/ttyACM0",
+                                  description="rig:=hardware: the Arduino's serial port"),
             DeclareLaunchArgument("calibration", default_value="",
                                   description="driver parameters file from calibrate"),
-            DeclareLaunchArgument("namespace", default_value="")]
-    args += [DeclareLaunchArgument(a, default_value=d) for a, (_, _, d) in ARGUMENTS.items()]
+            DeclareLaunchArgument("namespace", default_value="",
+                                  description="namespace of every node and topic (a "
+                                              "second rig: /plate2, with mode:=realtime)")]
+    args += [DeclareLaunchArgument(arg, default_value=default, choices=choices,
+                                    description=description)
+             for arg, default, choices, description in argument_declarations(ARGUMENTS)]
     return LaunchDescription([*args, OpaqueFunction(function=_nodes)])

@@ -16,6 +16,7 @@ from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
 from ballplate_bringup.graph import load_graph
+from ballplate_bringup.rigs import argument_declarations
 
 # Launch arguments → (executable, parameter) they override, and the default.
 ARGUMENTS = {
@@ -25,17 +26,6 @@ ARGUMENTS = {
 }
 
 
-def _declared_parameter(executable: str, name: str):
-    """The node's own ParamSpec of that parameter: its description and choices."""
-    from ballplate_control import algorithms, reference_node
-    from ballplate_sim import plant_node
-
-    specs = {"reference": reference_node.SPECS, "controller": algorithms.SPECS,
-             "plant": plant_node.SPECS}[executable]
-    (spec,) = [s for s in specs if s.name == name]
-    return spec
-
-
 def generate_launch_description() -> LaunchDescription:
     share = Path(get_package_share_directory("ballplate_bringup"))
     graph = load_graph(share / "config" / "sim_graph.yaml")
@@ -43,11 +33,9 @@ def generate_launch_description() -> LaunchDescription:
         "namespace", default_value="",
         description="namespace of every node and topic (e.g. /plate2 for a second rig, "
                     "which must then run mode:=realtime: one lockstep plant per domain)")]
-    for arg, (exe, name, default) in ARGUMENTS.items():
-        spec = _declared_parameter(exe, name)
-        actions.append(DeclareLaunchArgument(
-            arg, default_value=default, choices=list(spec.choices),
-            description=f"{exe} parameter {name}: {spec.description}"))
+    actions += [DeclareLaunchArgument(arg, default_value=default, choices=choices,
+                                    description=description)
+             for arg, default, choices, description in argument_declarations(ARGUMENTS)]
     # In lockstep the plant owns /clock and the others follow it; in realtime every
     # node runs on the wall clock.
     lockstep = PythonExpression(["'", LaunchConfiguration("mode"), "' == 'lockstep'"])
