@@ -98,6 +98,7 @@ class _Topic:
     last_seq: int | None = None
     dropped: int = 0
     single_publisher: bool = False
+    offers_looked_up: bool = False  # at its first message (see _record)
 
 
 class Recorder:
@@ -194,6 +195,14 @@ class Recorder:
         if seq is not None:
             t.last_seq = seq if t.last_seq is None else max(seq, t.last_seq)
         stamp = header_stamp_ns(data) if t.stamped else None
+        if not t.offers_looked_up and not self.writer.topics[t.index].offered_qos:
+            t.offers_looked_up = True
+            # Subscribed before any publisher was known, and the first message came
+            # before the next discovery pass: the channel is written with this write,
+            # so take the offered QoS from the graph now (the writer is known to it,
+            # or its message could not have arrived).
+            offers = self.node.get_publishers_info_by_topic(t.name)
+            self.writer.set_offered_qos(t.index, [qos_of(o.qos_profile) for o in offers])
         self.writer.write(t.index, data, info["received_timestamp"], stamp)
         self.received += 1
 
