@@ -223,7 +223,7 @@ def test_demo_report_comes_from_its_bag_and_inspect_gives_it_again(graph, tmp_pa
     assert r.returncode == 0, r.stderr
     again = json.loads(r.stdout)["metrics"]
     for key in ("rms_error_mm", "max_error_mm", "rms_error_mm_x", "rms_error_mm_y",
-                "saturation_share", "lost_contact_s", "samples"):
+                "saturation_share", "command_jitter_mrad", "lost_contact_s", "samples"):
         assert again[key] == report[key], key  # the same figures to the last digit
     assert (tmp_path / "again.png").stat().st_size > 10_000
 

@@ -31,6 +31,15 @@ def test_metrics_of_a_known_constant_error():
     assert m.saturation_share == 1.0  # θ_y sits on the limit throughout
     assert m.control_effort_rms_rad == pytest.approx(math.sqrt((0.1**2 + 0.35**2) / 2))
     assert m.lost_contact_s == 0.0 and m.samples == 1501
+    assert m.command_jitter_mrad == 0.0  # a constant command does not jitter
+
+
+def test_command_jitter_is_the_rms_of_the_sample_to_sample_command_change():
+    s = _series(0.0)
+    u = s.u.copy()
+    u[1::2, 0] += 0.004  # x steps by 4 mrad at every sample, up and down
+    jittery = RunSeries(s.t_meas, s.y, s.t_ref, s.y_m, s.t_cmd, u, H, s.duration_s, 0.35)
+    assert compute(jittery, transient_s=5.0).command_jitter_mrad == pytest.approx(4.0)
 
 
 def test_lost_contact_counts_the_gaps_in_the_measurements():

@@ -196,6 +196,7 @@ def print_facts(f: dict) -> None:
               f"y {m['rms_error_mm_y']:.4f})")
         print(f"  max error        {m['max_error_mm']:.4f} mm")
         print(f"  saturation       {'n/a' if sat is None else f'{sat:.1%}'}")
+        print(f"  command jitter   {m['command_jitter_mrad']:.2f} mrad")
         print(f"  lost contact     {m['lost_contact_s']:.3f} s")
 
 

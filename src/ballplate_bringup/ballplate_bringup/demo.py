@@ -434,6 +434,7 @@ def _summary(r: dict, out: Path) -> None:
           f"(x {f(r['rms_error_mm_x'], ' mm')}, y {f(r['rms_error_mm_y'], ' mm')})")
     print(f"  max error           {f(r['max_error_mm'], ' mm')}")
     print(f"  saturation          {f(r['saturation_share'] * 100, ' %', '{:.1f}')}")
+    print(f"  command jitter      {f(r['command_jitter_mrad'], ' mrad', '{:.1f}')}")
     print(f"  lost contact        {f(r['lost_contact_s'], ' s')}")
     print(f"  sim speed-up        {f(r['sim_speedup'], '× real time', '{:.1f}')}")
     same = {True: "yes", False: "no"}.get(r.get("bit_identical_to_ros_free_loop"), "–")

@@ -40,6 +40,9 @@ class Metrics:
     rms_error_mm_y: float
     settling_time_s: float | None
     control_effort_rms_rad: float
+    # RMS of the sample-to-sample change of the command vector, as the robustness
+    # bench defines it: what screen noise does to the servos.
+    command_jitter_mrad: float
     saturation_share: float
     lost_contact_s: float
     samples: int
@@ -77,10 +80,19 @@ def compute(series: RunSeries, transient_s: float = 5.0, settle_band_m: float = 
         rms_error_mm_y=float(np.sqrt(np.mean(ek[:, 1] ** 2)) * 1e3),
         settling_time_s=settling_time(series.t_meas, norm, settle_band_m),
         control_effort_rms_rad=float(np.sqrt(np.mean(uk**2))) if uk.size else 0.0,
+        command_jitter_mrad=command_jitter_mrad(uk),
         saturation_share=float(saturated.mean()) if saturated.size else 0.0,
         lost_contact_s=lost_contact(series.t_meas, series.h, series.duration_s),
         samples=int(series.t_meas.size),
     )
+
+
+def command_jitter_mrad(u: np.ndarray) -> float:
+    """RMS over samples of |u_k − u_{k−1}| (mrad); 0 with fewer than two commands."""
+    if len(u) < 2:
+        return 0.0
+    du = np.diff(np.asarray(u, dtype=float), axis=0)
+    return float(np.sqrt(np.mean(np.sum(du**2, axis=1))) * 1e3)
 
 
 def lost_contact(t_meas: np.ndarray, h: float, duration_s: float) -> float:
