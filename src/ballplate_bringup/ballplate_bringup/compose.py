@@ -69,11 +69,20 @@ def parse_node_blocks(argv: list[str]) -> list[tuple[str, list[str]]]:
     return blocks
 
 
-def graph_blocks(graph: GraphSpec) -> list[tuple[str, list[str]]]:
-    """A graph description's nodes as blocks, its clock owner (plant) last."""
+def graph_blocks(graph: GraphSpec, overrides: dict[str, dict] | None = None
+                 ) -> list[tuple[str, list[str]]]:
+    """A graph description's nodes as blocks, its clock owner (plant) last;
+    ``overrides`` maps an executable to parameters set on top of the graph's."""
     nodes = sorted(graph.nodes, key=lambda n: n.executable == "plant")
-    return [(f"{n.package}/{n.executable}", ros_args(graph.params_file, n.namespace,
-                                                     n.parameters)) for n in nodes]
+    return [(f"{n.package}/{n.executable}",
+             ros_args(graph.params_file, n.namespace,
+                      {**n.parameters, **(overrides or {}).get(n.executable, {})}))
+            for n in nodes]
+
+
+def block_argv(blocks: list[tuple[str, list[str]]]) -> list[str]:
+    """Blocks as compose's command line: ``pkg/exe --ros-args … --`` each."""
+    return [arg for key, args in blocks for arg in (key, *args, "--")]
 
 
 def factories(blocks: list[tuple[str, list[str]]]) -> list[tuple[str, Callable]]:

@@ -25,18 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ballplate_bringup import bag_inspect
+from ballplate_bringup import bag_inspect, compose
 from ballplate_bringup.bag_io import BagError, open_bag, write_metadata
 from ballplate_bringup.bag_record import CONTRACT_TYPES
 from ballplate_bringup.closed_loop import LoopSetup
-from ballplate_bringup.graph import (
-    GraphSpec,
-    Processes,
-    command,
-    find_executable,
-    load_graph,
-    ros_args,
-)
+from ballplate_bringup.graph import GraphSpec, Processes, command, find_executable, load_graph
 from ballplate_bringup.plots import plot_run
 from ballplate_common import params as params_mod
 from ballplate_control.algorithms import ALGORITHMS, build_config
@@ -264,11 +257,7 @@ def run(args: argparse.Namespace) -> int:
                 raise ValueError("a composed graph needs exactly one plant (or use --processes)")
             log = open(out / "logs" / "compose.log", "wb")
             logs.append(log)
-            blocks = []
-            for spec in [n for n in graph.nodes if n not in plants] + plants:
-                params = {**spec.parameters, **overrides.get(spec.executable, {})}
-                blocks += [f"{spec.package}/{spec.executable}",
-                           *ros_args(params_file, spec.namespace, params), "--"]
+            blocks = compose.block_argv(compose.graph_blocks(graph, overrides))
             procs.start("compose", [str(find_executable("ballplate_bringup", "compose")),
                                     "--hold-last", *blocks], env, log)
         else:
