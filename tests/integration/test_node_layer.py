@@ -363,6 +363,8 @@ def test_off_plate_and_non_finite_inputs_are_dropped_counted_and_logged(graph, p
     feed.answer(0, (0.01, 0.0))
     feed.publish(1, (1.7e308, 0.0))  # far off the plate: no command may answer it
     feed.publish(2, (0.01, 0.0), y_m=(math.nan, 0.0))  # NaN reference
+    # Bytes that are no PointStamped (a raw publisher can send anything): dropped.
+    feed.meas.publish(b"\x00\x01\x00\x00" + bytes(6))
     u3 = feed.answer(3, (0.01, 0.0))
     assert all(math.isfinite(v) for v in u3)
     assert not any(s == feed.t0 + 20_000_000 for s, _ in feed.commands)
@@ -370,10 +372,12 @@ def test_off_plate_and_non_finite_inputs_are_dropped_counted_and_logged(graph, p
     def counted():
         values = diag.latest.get("controller", ("", "", {}))[2]
         return (values.get("dropped_off_plate_measurement") == "1"
-                and values.get("dropped_non_finite_reference") == "1")
+                and values.get("dropped_non_finite_reference") == "1"
+                and values.get("dropped_undecodable") == "1")
 
     probe.spin_until(counted, 10.0, "the drops in diagnostics")
     assert "off the plate" in ctrl.output() and "non-finite reference" in ctrl.output()
+    assert "undecodable ball/position dropped" in ctrl.output()
 
 
 def _paper_law_x(errors: list[float]) -> list[float]:

@@ -23,6 +23,7 @@ from pathlib import Path
 import yaml
 
 from ballplate_bringup.bag_schema import Qos, parse_qos_yaml, qos_yaml
+from ballplate_common import cdr
 
 MAGIC = b"\x89MCAP0\r\n"
 METADATA_VERSION = 9
@@ -45,10 +46,10 @@ class BagError(Exception):
 
 def header_stamp_ns(data: bytes) -> int | None:
     """header.stamp of a CDR message that starts with std_msgs/Header, else None."""
-    if len(data) < 12:
+    try:
+        return cdr.read_stamp(data)
+    except cdr.CdrError:
         return None
-    sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 # Types whose first field is a std_msgs/Header (publish_time = header stamp).

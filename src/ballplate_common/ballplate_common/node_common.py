@@ -32,6 +32,7 @@ import time
 from collections.abc import Callable, Iterable
 from typing import Any
 
+import numpy as np
 import rclpy
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -48,6 +49,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from ballplate_common import cdr
 from ballplate_common.params import (  # noqa: F401 (re-exported for the nodes)
     ParamSpec,
     check_value,
@@ -309,6 +311,36 @@ def period_mismatch(name: str, stamps_ns: list[int], h: float) -> str | None:
 
 
 # ------------------------------------------------------------------------ main
+
+
+def decoded(node: Node, topic: str, read: Callable[[bytes], Any],
+            callback: Callable[[Any], None],
+            on_undecodable: Callable[[], None] | None = None) -> Callable[[bytes], None]:
+    """A raw subscription's callback: ``callback(read(data))``.  Bytes that do not
+    decode (``cdr.CdrError``) are dropped, logged (throttled) and counted through
+    ``on_undecodable``: a bad message must not end the node."""
+    def on_data(data: bytes) -> None:
+        try:
+            fields = read(data)
+        except cdr.CdrError as exc:
+            if on_undecodable is not None:
+                on_undecodable()
+            node.get_logger().error(f"undecodable {topic} dropped: {exc}",
+                                    throttle_duration_sec=5.0)
+            return
+        callback(fields)
+    return on_data
+
+
+LATENCY_WINDOW = 10_000  # latency percentiles cover the last this many samples
+
+
+def percentiles_ms(name: str, values_ns) -> dict[str, str]:
+    """``<name>_p50_ms`` and ``<name>_p99_ms`` of delays in ns, as diagnostics values."""
+    if not values_ns:
+        return {f"{name}_p50_ms": "n/a", f"{name}_p99_ms": "n/a"}
+    p50, p99 = np.percentile(np.fromiter(values_ns, dtype=float), [50, 99]) * 1e-6
+    return {f"{name}_p50_ms": f"{p50:.2f}", f"{name}_p99_ms": f"{p99:.2f}"}
 
 
 class StopRequest:

@@ -4,7 +4,7 @@ On each ``ball/position`` it pairs the measurement with the reference of the sam
 stamp (exact-time sync; only past the generous ``sync_timeout_s`` the latest one,
 logged as an ERROR and counted; docs/interfaces.md, "Lockstep timing"), computes u
 and publishes ``servo/command`` stamped with the measurement's stamp, plus
-``controller/error``.  With no measurement for
+``controller/error`` while something subscribes to it.  With no measurement for
 longer than ``lost_timeout_s`` it levels the plate (the algorithm's lost-ball
 handling).
 
@@ -32,6 +32,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from ballplate_common import cdr
 from ballplate_common import node_common as nc
 from ballplate_control.algorithms import (
     ALGORITHMS,
@@ -68,7 +69,7 @@ class ControllerNode(Node):
         self._latest_accel: tuple[float, float] = (0.0, 0.0)
         self._meas: tuple[int, tuple[float, float]] | None = None  # waiting: t_ns, y
         self._last_answered_ns = -1
-        self._last_answer: JointState | None = None
+        self._last_answer: bytes | None = None
         self._last_meas_ns: int | None = None
         self._last_u = (0.0, 0.0)
         self._lost_reported = False
@@ -77,7 +78,7 @@ class ControllerNode(Node):
         self._window_dt: list[float] = []
         self._fallbacks = self._duplicates = self._commands = 0
         self._dropped = {"non_finite_measurement": 0, "off_plate_measurement": 0,
-                         "non_finite_reference": 0}
+                         "non_finite_reference": 0, "undecodable": 0}
         self._restarts = 0
         self._meas_stamps: deque[int] = deque(maxlen=_PERIOD_HISTORY)
         self._ref_stamps: deque[int] = deque(maxlen=_PERIOD_HISTORY)
@@ -90,8 +91,11 @@ class ControllerNode(Node):
         self._diag_pub = self.create_publisher(
             nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS
         )
-        self.create_subscription(PointStamped, nc.BALL_POSITION, self._on_measurement, q)
-        self.create_subscription(PointStamped, nc.REFERENCE, self._on_reference, q)
+        # Raw subscriptions: the per-step messages are read by layout (ballplate_common.cdr).
+        self.create_subscription(PointStamped, nc.BALL_POSITION,
+                                 self._decoded(nc.BALL_POSITION, self._on_measurement), q, raw=True)
+        self.create_subscription(PointStamped, nc.REFERENCE,
+                                 self._decoded(nc.REFERENCE, self._on_reference), q, raw=True)
         self._accel_sub = None
         self._update_accel_subscription()
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -164,7 +168,8 @@ class ControllerNode(Node):
         fewer per sample otherwise, which the lockstep speed feels."""
         if self._needs_accel() and self._accel_sub is None:
             self._accel_sub = self.create_subscription(
-                Vector3Stamped, nc.REFERENCE_ACCEL, self._on_accel, nc.CONTROL_QOS
+                Vector3Stamped, nc.REFERENCE_ACCEL,
+                self._decoded(nc.REFERENCE_ACCEL, self._on_accel), nc.CONTROL_QOS, raw=True
             )
         elif not self._needs_accel() and self._accel_sub is not None:
             self.destroy_subscription(self._accel_sub)
@@ -188,9 +193,16 @@ class ControllerNode(Node):
         self._meas_stamps.clear()
         self._ref_stamps.clear()
 
-    def _on_reference(self, msg: PointStamped) -> None:
-        t_ns = nc.stamp_to_ns(msg.header.stamp)
-        y_m = (msg.point.x, msg.point.y)
+    def _decoded(self, topic: str, callback):
+        """A raw PointStamped/Vector3Stamped subscription's callback (node_common.decoded)."""
+        return nc.decoded(self, topic, cdr.read_stamped3, callback, self._count_undecodable)
+
+    def _count_undecodable(self) -> None:
+        self._dropped["undecodable"] += 1
+
+    def _on_reference(self, msg: cdr.Stamped3) -> None:
+        t_ns = msg.stamp_ns
+        y_m = (msg.x, msg.y)
         if not all(math.isfinite(v) for v in y_m):
             self._dropped["non_finite_reference"] += 1
             self.get_logger().error(
@@ -206,15 +218,15 @@ class ControllerNode(Node):
         if len(self._refs) > _REF_HISTORY:
             del self._refs[min(self._refs)]
         if self._latest_ref is None or t_ns >= self._latest_ref[0]:
-            self._latest_ref = (t_ns, (msg.point.x, msg.point.y))
+            self._latest_ref = (t_ns, y_m)
         self._try_answer()
 
-    def _on_accel(self, msg: Vector3Stamped) -> None:
-        t_ns = nc.stamp_to_ns(msg.header.stamp)
-        self._accels[t_ns] = (msg.vector.x, msg.vector.y)
+    def _on_accel(self, msg: cdr.Stamped3) -> None:
+        t_ns = msg.stamp_ns
+        self._accels[t_ns] = (msg.x, msg.y)
         if len(self._accels) > _REF_HISTORY:
             del self._accels[min(self._accels)]
-        self._latest_accel = (msg.vector.x, msg.vector.y)
+        self._latest_accel = (msg.x, msg.y)
         self._try_answer()
 
     def _restart(self, t_ns: int) -> None:
@@ -234,9 +246,9 @@ class ControllerNode(Node):
         self._last_u = (0.0, 0.0)
         self._window_dt = []
 
-    def _on_measurement(self, msg: PointStamped) -> None:
-        t_ns = nc.stamp_to_ns(msg.header.stamp)
-        y = (msg.point.x, msg.point.y)
+    def _on_measurement(self, msg: cdr.Stamped3) -> None:
+        t_ns = msg.stamp_ns
+        y = (msg.x, msg.y)
         if t_ns < self._last_answered_ns:
             self._restart(t_ns)
         if t_ns <= self._last_answered_ns:
@@ -313,16 +325,14 @@ class ControllerNode(Node):
         u = ctrl.step(t, y, y_m, ydd_m)
         self._last_answered_ns = t_ns
         self._last_answer = self._publish_command(t_ns, u, ctrl.saturated)
-        err = Vector3Stamped()
-        nc.ns_to_stamp(t_ns, err.header.stamp)
-        err.header.frame_id = nc.FRAME_ID
-        err.vector.x, err.vector.y = y[0] - y_m[0], y[1] - y_m[1]
-        self._err_pub.publish(err)
+        # controller/error only while someone listens (a recorder, a plot).
+        if self._err_pub.get_subscription_count():
+            self._err_pub.publish(cdr.stamped3(t_ns, nc.FRAME_ID, y[0] - y_m[0], y[1] - y_m[1]))
         self._lost_reported = False
 
-    def _publish_command(self, t_ns: int, u, saturated) -> JointState:
-        msg = JointState(name=list(nc.SERVO_JOINTS), position=[float(u[0]), float(u[1])])
-        nc.ns_to_stamp(t_ns, msg.header.stamp)
+    def _publish_command(self, t_ns: int, u, saturated) -> bytes:
+        """servo/command as pre-serialised CDR (returned: a repeat sends it again)."""
+        msg = cdr.joint_state(t_ns, nc.SERVO_JOINTS, (float(u[0]), float(u[1])))
         self._cmd_pub.publish(msg)
         self._last_u = (float(u[0]), float(u[1]))
         self._commands += 1

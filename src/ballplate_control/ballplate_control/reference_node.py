@@ -5,6 +5,8 @@ clock reaches t_k, stamped exactly t_k, with the trajectory's time origin at t =
 on the wall clock it runs a timer at h and the first sample is the origin.  A
 ``/clock`` that goes backwards is a restarted simulation: the reference starts
 again from t = 0.  ``plate_half_extent`` is the physical plate and read-only.
+``reference/accel`` is published only while something subscribes to it (a
+controller whose law uses ÿ_m, a recorder).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
+from ballplate_common import cdr
 from ballplate_common import node_common as nc
 from ballplate_control.trajectories import (
     REFERENCE_MODELS,
@@ -98,7 +101,9 @@ class ReferenceNode(Node):
         self._timer = None
         if self._sim_time:
             # Every /clock tick matters in lockstep, so keep a queue of them.
-            self.create_subscription(ClockMsg, nc.CLOCK, self._on_clock, nc.CONTROL_QOS)
+            self.create_subscription(
+                ClockMsg, nc.CLOCK, nc.decoded(self, nc.CLOCK, cdr.read_clock, self._on_clock),
+                nc.CONTROL_QOS, raw=True)
         else:
             self._timer = self.create_timer(self._config.h, self._on_timer)
         # Diagnostics on the steady clock: they keep coming while sim time is paused.
@@ -119,8 +124,7 @@ class ReferenceNode(Node):
     def _on_timer(self) -> None:
         self._publish(self.get_clock().now().nanoseconds)
 
-    def _on_clock(self, msg: ClockMsg) -> None:
-        t_ns = nc.stamp_to_ns(msg.clock)
+    def _on_clock(self, t_ns: int) -> None:
         self._clock_fresh.touch()
         if self._clock_stamps and t_ns < self._clock_stamps[-1]:
             self._clock_stamps.clear()
@@ -163,15 +167,11 @@ class ReferenceNode(Node):
                 self.destroy_timer(self._timer)
                 self._timer = self.create_timer(new.h, self._on_timer)
         k: Kinematics = self._generator.sample(t)
-        msg = PointStamped()
-        nc.ns_to_stamp(t_ns, msg.header.stamp)
-        msg.header.frame_id = nc.FRAME_ID
-        msg.point.x, msg.point.y = k.position
-        accel = Vector3Stamped()
-        accel.header = msg.header
-        accel.vector.x, accel.vector.y = k.acceleration
-        self._pub.publish(msg)
-        self._accel_pub.publish(accel)
+        # Pre-serialised CDR (ballplate_common.cdr): no message objects per sample.
+        self._pub.publish(cdr.stamped3(t_ns, nc.FRAME_ID, *k.position))
+        # ÿ_m only while someone listens (a controller with feed-forward, a recorder).
+        if self._accel_pub.get_subscription_count():
+            self._accel_pub.publish(cdr.stamped3(t_ns, nc.FRAME_ID, *k.acceleration))
         self._published += 1
         self._last_ns = t_ns
 

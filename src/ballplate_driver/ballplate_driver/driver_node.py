@@ -26,7 +26,6 @@ import math
 import sys
 import time
 
-import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -46,7 +45,6 @@ from ballplate_driver.servo_map import ServoMap
 # AST-150C (2750 / 3600 counts per metre, 512 at the centre).
 DEFAULT_CALIBRATION = AffineCalibration.from_axes((2750.0, 3600.0), (512.0, 512.0))
 _SERVO = ServoMap()
-LATENCY_WINDOW = 10_000  # latency percentiles cover the last this many commands
 
 SPECS = (
     nc.ParamSpec("port", "/dev/ttyACM0", "serial port of the bridge", read_only=True),
@@ -139,8 +137,8 @@ class DriverNode(Node):
         self._pulses: tuple[int, int] | None = None
         self._sent_ns: dict[int, int] = {}
         # The most recent round trips and sample → command delays (ns), for percentiles.
-        self._round_trips_ns: collections.deque[int] = collections.deque(maxlen=LATENCY_WINDOW)
-        self._answer_ns: collections.deque[int] = collections.deque(maxlen=LATENCY_WINDOW)
+        self._round_trips_ns: collections.deque[int] = collections.deque(maxlen=nc.LATENCY_WINDOW)
+        self._answer_ns: collections.deque[int] = collections.deque(maxlen=nc.LATENCY_WINDOW)
         # Stamps of the last measurements published: a command answers one of them (a
         # levelling command after a lost ball answers none and is not timed).
         self._published_ns: collections.deque[int] = collections.deque(maxlen=64)
@@ -289,8 +287,8 @@ class DriverNode(Node):
             "commands_sent": self._commands,
             "commands_rejected": self._rejected,
             "frames_not_sent": self._unsent,
-            **_percentiles_ms("round_trip", self._round_trips_ns),
-            **_percentiles_ms("sample_to_command", self._answer_ns),
+            **nc.percentiles_ms("round_trip", self._round_trips_ns),
+            **nc.percentiles_ms("sample_to_command", self._answer_ns),
             "contact": self._contact,
             "watchdog": watchdog,
             "device_watchdog_trips": status.watchdog_trips if status else 0,
@@ -324,13 +322,6 @@ class DriverNode(Node):
             self._last_report = key
         nc.publish_diagnostics(self, self._diag_pub, [
             nc.diagnostic_status(self, "serial bridge", level, message, values)])
-
-
-def _percentiles_ms(name: str, values_ns) -> dict[str, str]:
-    if not values_ns:
-        return {f"{name}_p50_ms": "n/a", f"{name}_p99_ms": "n/a"}
-    p50, p99 = np.percentile(np.fromiter(values_ns, dtype=float), [50, 99]) * 1e-6
-    return {f"{name}_p50_ms": f"{p50:.2f}", f"{name}_p99_ms": f"{p99:.2f}"}
 
 
 def main(args: list[str] | None = None) -> int:

@@ -17,6 +17,12 @@ Modes (docs/interfaces.md, "Lockstep timing"):
   exchange does not depend on discovery order.  Without contact there is nothing to
   answer, so it does not wait.
 * ``realtime`` — a wall timer at h with zero-order hold of the latest command.
+  ``/diagnostics`` reports the sample → command delay (p50, p99 over the last
+  10 000 samples: publish of the measurement to arrival of the command stamped with
+  it) and ``deadline_misses``, the samples whose command had not come by the next
+  sample.
+
+``servo/state`` is published only while something subscribes to it.
 
 Live parameters (validated as a set, applied at the next sample): ``initial_position``
 (used by ``~/reset``; must lie on the plate), ``markers_rate_hz`` and
@@ -30,6 +36,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass
 
 from geometry_msgs.msg import PointStamped
@@ -40,6 +47,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from ballplate_common import cdr
 from ballplate_common import node_common as nc
 from ballplate_common.markers import plate_and_ball
 from ballplate_common.validation import in_range, vec2
@@ -169,6 +177,11 @@ class PlantNode(Node):
         self._misses = self._late = self._steps = self._reoffers = 0
         self._step_wall_start = time.monotonic()
         self._window_misses = 0
+        # Realtime: the sample awaiting its command (stamp, ns), sample → command
+        # delays, and the samples whose command had not come by the next sample.
+        self._unanswered_ns: int | None = None
+        self._answer_ns: deque[int] = deque(maxlen=nc.LATENCY_WINDOW)
+        self._deadline_misses = 0
         self._wall_start: float | None = None
         # Lockstep: when sim time last advanced; realtime: when a command last came.
         self._progress = nc.Freshness()
@@ -185,7 +198,9 @@ class PlantNode(Node):
             self.create_publisher(ClockMsg, nc.CLOCK, nc.CLOCK_PUB_QOS) if self._lockstep else None
         )
         self._cmd_sub = self.create_subscription(
-            JointState, nc.SERVO_COMMAND, self._on_command, q
+            JointState, nc.SERVO_COMMAND,
+            nc.decoded(self, nc.SERVO_COMMAND, cdr.read_joint_state, self._on_command), q,
+            raw=True,
         )
         self.create_service(Trigger, "~/reset", self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -239,25 +254,22 @@ class PlantNode(Node):
     def _t_ns(self) -> int:
         return self._k * self._h_ns
 
+    # The per-step topics go out as pre-serialised CDR (ballplate_common.cdr): no
+    # message objects per sample.
     def _publish_measurement(self, t_ns: int) -> None:
-        msg = PointStamped()
-        nc.ns_to_stamp(t_ns, msg.header.stamp)
-        msg.header.frame_id = nc.FRAME_ID
-        msg.point.x, msg.point.y = self._sample.position_m
-        self._meas_pub.publish(msg)
+        self._meas_pub.publish(cdr.stamped3(t_ns, nc.FRAME_ID, *self._sample.position_m))
 
     def _publish_sample(self, t_ns: int) -> None:
         s = self._sample
         if s.contact:
             self._publish_measurement(t_ns)
-        st = JointState(name=list(nc.SERVO_JOINTS), position=list(s.servo_angle_rad))
-        nc.ns_to_stamp(t_ns, st.header.stamp)
-        self._state_pub.publish(st)
+        # servo/state only while someone listens (a recorder, a plot).
+        if self._state_pub.get_subscription_count():
+            self._state_pub.publish(cdr.joint_state(
+                t_ns, nc.SERVO_JOINTS, tuple(float(a) for a in s.servo_angle_rad)))
 
     def _publish_clock(self, t_ns: int) -> None:
-        clock = ClockMsg()
-        nc.ns_to_stamp(t_ns, clock.clock)
-        self._clock_pub.publish(clock)
+        self._clock_pub.publish(cdr.clock(t_ns))
 
     def _begin_step(self, announce: bool = True) -> None:
         """Lockstep: announce t_k, publish its measurement, wait for its command."""
@@ -361,19 +373,29 @@ class PlantNode(Node):
             self._wall_start = time.monotonic()
         if self._pending is not None:
             self._apply_pending()
+        if self._unanswered_ns is not None:
+            # The command for the last sample did not come within h: the servo held
+            # the one before for a whole period.
+            self._deadline_misses += 1
+            self._window_misses += 1
         self._advance()
-        self._publish_sample(self.get_clock().now().nanoseconds)
+        now_ns = self.get_clock().now().nanoseconds
+        self._publish_sample(now_ns)
+        self._unanswered_ns = now_ns if self._sample.contact else None
 
     # -------------------------------------------------------------- commands
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, msg: cdr.JointStateFields) -> None:
         command = self._parse_command(msg)
         if command is None:
             return
+        stamp = msg.stamp_ns
         if not self._lockstep:
             self._command = command
             self._progress.touch()
+            if stamp == self._unanswered_ns:
+                self._answer_ns.append(self.get_clock().now().nanoseconds - stamp)
+                self._unanswered_ns = None
             return
-        stamp = nc.stamp_to_ns(msg.header.stamp)
         if self._awaiting and stamp == self._t_ns:
             self._command = command
             self._awaiting = False
@@ -385,10 +407,10 @@ class PlantNode(Node):
             # levelling the plate after losing the ball): hold it from now on.
             self._command = command
 
-    def _parse_command(self, msg: JointState) -> tuple[float, float] | None:
+    def _parse_command(self, msg: cdr.JointStateFields) -> tuple[float, float] | None:
         try:
-            idx = [msg.name.index(j) for j in nc.SERVO_JOINTS] if msg.name else [0, 1]
-            cmd = (float(msg.position[idx[0]]), float(msg.position[idx[1]]))
+            idx = [msg.names.index(j) for j in nc.SERVO_JOINTS] if msg.names else [0, 1]
+            cmd = (float(msg.positions[idx[0]]), float(msg.positions[idx[1]]))
         except (ValueError, IndexError):
             self.get_logger().warning(
                 f"servo/command needs positions for {list(nc.SERVO_JOINTS)}; dropped",
@@ -458,6 +480,9 @@ class PlantNode(Node):
         }
         if self._lockstep:
             values["speedup"] = f"{speed:.2f}"
+        else:
+            values["deadline_misses"] = self._deadline_misses
+            values.update(nc.percentiles_ms("sample_to_command", self._answer_ns))
         self._health.report(level, message, values)
         self._window_misses = 0
 

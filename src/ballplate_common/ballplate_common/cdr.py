@@ -1,0 +1,176 @@
+"""CDR of the per-step messages, written and read by layout (pure Python).
+
+The lockstep loop moves five small messages per sample (``/clock``,
+``ball/position``, ``reference``, ``reference/accel``, ``servo/command``).  Building
+an rclpy message object for each, and having rclpy convert it to and from CDR, is
+most of the per-message cost; these functions write the serialized bytes directly
+(``Publisher.publish(bytes)``) and read the fields out of a raw subscription's bytes.
+
+The layout is plain XCDR1 as ROS 2 uses it: a 4-byte encapsulation header (0x00
+0x01 = little-endian, 0x00 0x00 = big-endian, then two option bytes), then the
+fields in order, each aligned to its own size counted from the end of that header;
+a string is a uint32 length including its NUL, then the bytes and the NUL; a
+sequence is a uint32 count, then its elements.
+
+Reading goes by offsets computed from the lengths in the data, never by comparing
+with template bytes: padding and option bytes are undefined (Fast DDS leaves
+whatever its buffer held there).  Anything that does not fit raises
+:class:`CdrError` with the reason.
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import NamedTuple
+
+_ENCAPSULATION_LE = b"\x00\x01\x00\x00"
+_BODY = 4  # alignment counts from here
+_NS_PER_S = 1_000_000_000
+
+
+class CdrError(ValueError):
+    """The bytes are not the message asked for."""
+
+
+class Stamped3(NamedTuple):
+    """A PointStamped or Vector3Stamped: the header and the three components."""
+
+    stamp_ns: int
+    frame_id: str
+    x: float
+    y: float
+    z: float
+
+
+class JointStateFields(NamedTuple):
+    stamp_ns: int
+    frame_id: str
+    names: tuple[str, ...]
+    positions: tuple[float, ...]
+
+
+def _pad(offset: int, size: int) -> int:
+    """Padding bytes before a field of ``size`` bytes at ``offset``."""
+    return -(offset - _BODY) % size
+
+
+def _split_stamp(stamp_ns: int) -> tuple[int, int]:
+    # builtin_interfaces/Time: int32 sec, uint32 nanosec in [0, 1e9), also for t < 0.
+    return divmod(int(stamp_ns), _NS_PER_S)
+
+
+def _string(text: bytes) -> bytes:
+    """A CDR string (at a 4-aligned offset): length with the NUL, bytes, NUL."""
+    return struct.pack("<I", len(text) + 1) + text + b"\x00"
+
+
+def _header(stamp_ns: int, frame_id: bytes) -> bytes:
+    sec, nanosec = _split_stamp(stamp_ns)
+    return _ENCAPSULATION_LE + struct.pack("<iI", sec, nanosec) + _string(frame_id)
+
+
+def _aligned_doubles(head: bytes, values) -> bytes:
+    return head + b"\x00" * _pad(len(head), 8) + struct.pack(f"<{len(values)}d", *values)
+
+
+# ------------------------------------------------------------------- writing
+
+
+def clock(stamp_ns: int) -> bytes:
+    """rosgraph_msgs/msg/Clock."""
+    return _ENCAPSULATION_LE + struct.pack("<iI", *_split_stamp(stamp_ns))
+
+
+def stamped3(stamp_ns: int, frame_id: str, x: float, y: float, z: float = 0.0) -> bytes:
+    """geometry_msgs/msg/PointStamped or Vector3Stamped (the same layout)."""
+    return _aligned_doubles(_header(stamp_ns, frame_id.encode()), (x, y, z))
+
+
+def joint_state(stamp_ns: int, names, positions, frame_id: str = "") -> bytes:
+    """sensor_msgs/msg/JointState with names and positions; no velocity or effort."""
+    out = bytearray(_header(stamp_ns, frame_id.encode()))
+    out += b"\x00" * _pad(len(out), 4) + struct.pack("<I", len(names))
+    for name in names:
+        out += b"\x00" * _pad(len(out), 4) + _string(name.encode())
+    out += b"\x00" * _pad(len(out), 4) + struct.pack("<I", len(positions))
+    if positions:
+        out += b"\x00" * _pad(len(out), 8) + struct.pack(f"<{len(positions)}d", *positions)
+    # velocity and effort: empty sequences.
+    out += b"\x00" * _pad(len(out), 4) + struct.pack("<II", 0, 0)
+    return bytes(out)
+
+
+# ------------------------------------------------------------------- reading
+
+
+class _Reader:
+    """Walks a CDR buffer field by field, aligning as the writer did."""
+
+    __slots__ = ("data", "endian", "offset")
+
+    def __init__(self, data: bytes) -> None:
+        if len(data) < _BODY or data[0] != 0 or data[1] not in (0, 1):
+            raise CdrError(f"not a CDR buffer (encapsulation {bytes(data[:4])!r})")
+        self.data = data
+        self.offset = _BODY
+        self.endian = "<" if data[1] == 1 else ">"
+
+    def take(self, fmt: str, size: int, count: int = 1) -> tuple:
+        """``count`` items of struct format ``fmt``, each ``size`` bytes, aligned."""
+        start = self.offset + (_pad(self.offset, size) if count else 0)
+        end = start + size * count
+        if end > len(self.data):
+            raise CdrError(f"{len(self.data)} bytes end inside a field at byte {start}")
+        self.offset = end
+        return struct.unpack_from(f"{self.endian}{count}{fmt}", self.data, start)
+
+    def string(self) -> str:
+        (length,) = self.take("I", 4)
+        start, end = self.offset, self.offset + length
+        if length == 0 or end > len(self.data) or self.data[end - 1] != 0:
+            raise CdrError(f"bad string of length {length} at byte {start - 4}")
+        self.offset = end
+        try:
+            return bytes(self.data[start:end - 1]).decode()
+        except UnicodeDecodeError as exc:
+            raise CdrError(f"string at byte {start} is not UTF-8") from exc
+
+    def header(self) -> tuple[int, str]:
+        sec, nanosec = self.take("i", 4, 1) + self.take("I", 4, 1)
+        return sec * _NS_PER_S + nanosec, self.string()
+
+    def sequence_count(self, element_size: int) -> int:
+        (count,) = self.take("I", 4)
+        if count * element_size > len(self.data) - self.offset:
+            raise CdrError(f"sequence of {count} does not fit in {len(self.data)} bytes")
+        return count
+
+
+def read_clock(data: bytes) -> int:
+    """rosgraph_msgs/msg/Clock → its time (ns)."""
+    r = _Reader(data)
+    sec, nanosec = r.take("i", 4) + r.take("I", 4)
+    return sec * _NS_PER_S + nanosec
+
+
+def read_stamp(data: bytes) -> int:
+    """header.stamp (ns) of a message whose first field is a std_msgs/Header; also
+    a Clock's time, which sits at the same place."""
+    return read_clock(data)
+
+
+def read_stamped3(data: bytes) -> Stamped3:
+    """geometry_msgs/msg/PointStamped or Vector3Stamped → its fields."""
+    r = _Reader(data)
+    stamp_ns, frame_id = r.header()
+    return Stamped3(stamp_ns, frame_id, *r.take("d", 8, 3))
+
+
+def read_joint_state(data: bytes) -> JointStateFields:
+    """sensor_msgs/msg/JointState → header, names and positions (velocity and
+    effort are not read)."""
+    r = _Reader(data)
+    stamp_ns, frame_id = r.header()
+    names = tuple(r.string() for _ in range(r.sequence_count(5)))
+    positions = r.take("d", 8, r.sequence_count(8))
+    return JointStateFields(stamp_ns, frame_id, names, positions)
