@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ROOT
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rosgraph_msgs.msg import Clock
@@ -218,6 +219,59 @@ def test_realtime_mode_ticks_on_the_wall_clock(graph, probe):
     # these machines are shared and timers jitter).
     assert all(b > a for a, b in itertools.pairwise(stamps))
     assert abs(stamps[-1] - time.time_ns()) < 5_000_000_000
+
+
+class PlantReports:
+    """The latest diagnostics values of each plant, by status name."""
+
+    def __init__(self, probe):
+        self.latest: dict[str, dict] = {}
+        probe.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag,
+                                       nc.DIAGNOSTICS_QOS)
+
+    def _on_diag(self, m):
+        for s in m.status:
+            self.latest[s.name] = {kv.key: kv.value for kv in s.values}
+
+    def value(self, name: str, key: str, default=None):
+        return self.latest.get(name, {}).get(key, default)
+
+
+def test_a_realtime_plant_counts_every_unanswered_sample_as_a_deadline_miss(graph, probe):
+    reports = PlantReports(probe)
+    graph.start("ballplate_sim", "plant", params={"mode": "realtime"})
+    name = "/plant: simulated rig"
+    probe.spin_until(lambda: int(reports.value(name, "steps", 0)) >= 20, 30.0, "20 steps")
+    # No controller: no sample is answered (the ball starts on the plate, in contact).
+    first = dict(reports.latest[name])
+    probe.spin_until(lambda: int(reports.value(name, "steps")) >= int(first["steps"]) + 20,
+                     30.0, "20 more steps")
+    last = reports.latest[name]
+    assert int(last["deadline_misses"]) - int(first["deadline_misses"]) >= 19, (first, last)
+    assert last["sample_to_command_p50_ms"] == "n/a"
+
+
+def test_the_launch_files_default_runs_a_composed_realtime_rig_in_its_namespace(graph, probe):
+    """launch is not installable here: start what sim.launch.py starts by default
+    (one compose process) for `mode:=realtime namespace:=/plate2`, as launch would."""
+    from ballplate_bringup.graph import load_graph
+    from ballplate_bringup.rigs import launch_processes, launched_graph
+
+    sim = launched_graph(load_graph(ROOT / "config" / "sim_graph.yaml"), {"mode": "realtime"},
+                         {"mode": ("plant", "mode", "lockstep")}, "/plate2")
+    (process,) = launch_processes(sim, composed=True)
+    graph.start(process.package, process.executable, arguments=list(process.arguments))
+    reports = PlantReports(probe)
+    plant, controller = "/plate2/plant: simulated rig", "/plate2/controller: controller"
+    probe.spin_until(lambda: int(reports.value(controller, "commands", 0)) > 50
+                     and reports.value(plant, "sample_to_command_p50_ms", "n/a") != "n/a",
+                     60.0, "the composed rig in /plate2 to answer its samples")
+    assert reports.value(plant, "mode") == "realtime"
+    assert reports.value(controller, "reference_sync") == "latest"  # on the wall clock
+    # The delay from publishing a sample to its command arriving is positive, and
+    # most samples are answered before the next one (h = 20 ms).
+    assert 0.0 < float(reports.value(plant, "sample_to_command_p50_ms")) < 20.0
+    assert int(reports.value(plant, "deadline_misses")) < int(reports.value(plant, "steps"))
 
 
 def test_ctrl_c_stops_the_demo_cleanly_and_keeps_what_was_recorded(graph, tmp_path):

@@ -14,7 +14,9 @@ or a whole graph description (``config/sim_graph.yaml``, as ``make demo`` reads)
 
     ros2 run ballplate_bringup compose --graph config/sim_graph.yaml
 
-Nodes are created in the order given (a graph's clock owner, the plant, last).  In
+A ``--ros-args … --`` block of the process itself (``ros2 launch`` adds one) applies
+to every node; each node's own block wins over it.  Nodes are created in the order
+given (a graph's clock owner, the plant, last).  In
 one process the messages between them skip the transport; they still go through
 DDS, so every other process (a recorder, ``ros2 topic echo``) sees the same topics.
 
@@ -49,6 +51,40 @@ class UsageError(ValueError):
     pass
 
 
+def _ros_args_block(argv: list[str], i: int) -> tuple[list[str], int]:
+    """The ``--ros-args … [--]`` block at ``argv[i]`` and the index after it."""
+    end = argv.index("--", i) if "--" in argv[i:] else len(argv)
+    return argv[i:end], end + 1
+
+
+def split_process_args(argv: list[str]) -> tuple[list[str], list[str]]:
+    """(ROS arguments of the whole process, the node blocks).
+
+    A ``--ros-args … --`` block that does not follow a node (``ros2 launch`` or a
+    wrapper adds one for the process) applies to every node in it, as a component
+    container's global arguments do; each node's own block wins over it.  A block
+    right after a node is that node's, so a process block after the last node needs
+    that node's block closed with ``--`` first (``block_argv`` always closes them).
+    """
+    process: list[str] = []
+    rest: list[str] = []
+    i = 0
+    while i < len(argv):
+        if argv[i] == "--ros-args":
+            block, i = _ros_args_block(argv, i)
+            process += block[1:]
+        elif argv[i] in NODE_CLASSES:
+            rest.append(argv[i])
+            i += 1
+            if i < len(argv) and argv[i] == "--ros-args":
+                block, i = _ros_args_block(argv, i)
+                rest += [*block, "--"]
+        else:
+            rest.append(argv[i])
+            i += 1
+    return (["--ros-args", *process] if process else []), rest
+
+
 def parse_node_blocks(argv: list[str]) -> list[tuple[str, list[str]]]:
     """``pkg/exe [--ros-args … --]`` blocks → [(pkg/exe, its ROS arguments)]."""
     blocks: list[tuple[str, list[str]]] = []
@@ -60,9 +96,9 @@ def parse_node_blocks(argv: list[str]) -> list[tuple[str, list[str]]]:
         i += 1
         args: list[str] = []
         if i < len(argv) and argv[i] == "--ros-args":
-            end = argv.index("--", i) if "--" in argv[i:] else len(argv)
-            args = argv[i:end]
-            i = end + 1
+            args, i = _ros_args_block(argv, i)
+        elif i < len(argv) and argv[i] == "--":
+            i += 1  # an empty block, as block_argv writes one
         blocks.append((key, args))
     if not blocks:
         raise UsageError("no node given")
@@ -90,10 +126,9 @@ def factories(blocks: list[tuple[str, list[str]]]) -> list[tuple[str, Callable]]
     for key, args in blocks:
         module, cls = NODE_CLASSES[key].split(":")
         node_class = getattr(importlib.import_module(module), cls)
-        # use_global_arguments=False: the process's own --ros-args (none, normally)
-        # must not reach every node; each gets exactly its block.
-        out.append((key, lambda c=node_class, a=args: c(cli_args=a or None,
-                                                        use_global_arguments=False)))
+        # The process's own ROS arguments (split_process_args) are rclpy's global
+        # ones and reach every node; the node's block comes on top.
+        out.append((key, lambda c=node_class, a=args: c(cli_args=a or None)))
     return out
 
 
@@ -108,7 +143,7 @@ def held_last(made: list[tuple[str, Callable]]) -> list[tuple[str, Callable]]:
         """Holds the last node back; its executor is the one this process spins."""
 
         def __init__(self):
-            super().__init__("compose", use_global_arguments=False)
+            super().__init__("compose")
             self.started = None
             self.create_service(Trigger, "~/start_last", self._on_start_last)
 
@@ -145,6 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     hold_last = bool(argv) and argv[0] == "--hold-last"
     argv = argv[1:] if hold_last else argv
+    process_args, argv = split_process_args(argv)
     try:
         if argv and argv[0] == "--graph":
             if len(argv) != 2:
@@ -158,7 +194,10 @@ def main(argv: list[str] | None = None) -> int:
     made = factories(blocks)
     # The driver needs the SingleThreadedExecutor (node_common.make_executor).
     executor = "single" if any(k == "ballplate_driver/driver" for k, _ in blocks) else "events"
-    return run_nodes(held_last(made) if hold_last else made, args=None, executor=executor)
+    # rclpy.init gets the process's own ROS arguments only (args=None would read them
+    # from sys.argv, where the first node's block would pass for them).
+    return run_nodes(held_last(made) if hold_last else made, args=["compose", *process_args],
+                     executor=executor)
 
 
 if __name__ == "__main__":

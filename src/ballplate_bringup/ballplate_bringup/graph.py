@@ -85,11 +85,15 @@ def ros_value(v: Any) -> str:
 
 
 def ros_args(
-    params_file: Path | None, namespace: str = "", parameters: dict[str, Any] | None = None
+    params_file: Path | None, namespace: str = "", parameters: dict[str, Any] | None = None,
+    extra_params_files: tuple[str, ...] = (),
 ) -> list[str]:
+    """``--ros-args`` for a node: its parameter files (later ones win), namespace and
+    ``-p`` overrides (which win over every file)."""
     args = ["--ros-args"]
-    if params_file is not None:
-        args += ["--params-file", str(params_file)]
+    for path in (params_file, *extra_params_files):
+        if path is not None:
+            args += ["--params-file", str(path)]
     if namespace:
         args += ["-r", f"__ns:={namespace}"]
     for k, v in (parameters or {}).items():

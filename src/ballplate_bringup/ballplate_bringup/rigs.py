@@ -1,4 +1,5 @@
-"""The simulated graph with its plant swapped for the serial path (pure Python).
+"""The simulated graph with its plant swapped for the serial path, and what the
+launch files start (pure Python).
 
 "Swapping the sim for the hardware means stopping the plant and starting the
 driver: nothing else changes" — these functions do exactly that to a graph
@@ -12,7 +13,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from ballplate_bringup.graph import GraphSpec, NodeSpec
+from ballplate_bringup.compose import block_argv, graph_blocks
+from ballplate_bringup.graph import GraphSpec, NodeSpec, ros_args
 
 
 def _wall_clock(sim: GraphSpec, keep_parameters: bool) -> list[NodeSpec]:
@@ -70,3 +72,52 @@ def argument_declarations(arguments: dict) -> list[tuple[str, str, list[str], st
         out.append((arg, default, list(spec.choices),
                     f"{exe} parameter {name}: {spec.description}"))
     return out
+
+
+@dataclasses.dataclass(frozen=True)
+class LaunchedProcess:
+    """One process a launch file starts: ``ros2 run <package> <executable> <arguments>``."""
+
+    package: str
+    executable: str
+    arguments: tuple[str, ...]
+
+
+def launched_graph(graph: GraphSpec, values: dict[str, str], arguments: dict,
+                   namespace: str = "") -> GraphSpec:
+    """``graph`` with a launch file's argument ``values`` applied (``arguments`` as in
+    ``argument_declarations``) and every node in ``namespace``.  With a plant in the
+    graph, ``mode`` decides the clock: in lockstep the plant owns /clock and the
+    others follow it (use_sim_time); in realtime everyone runs on the wall clock."""
+    lockstep = values.get("mode", "lockstep") == "lockstep"
+    has_plant = any(n.executable == "plant" for n in graph.nodes)
+    nodes = []
+    for n in graph.nodes:
+        params = dict(n.parameters)
+        for arg, (exe, name, _) in arguments.items():
+            if exe == n.executable:
+                params[name] = values[arg]
+        if has_plant and n.executable != "plant" and "use_sim_time" in params:
+            params["use_sim_time"] = lockstep
+        nodes.append(dataclasses.replace(n, namespace=namespace or n.namespace,
+                                         parameters=params))
+    return GraphSpec(tuple(nodes), graph.params_file)
+
+
+def launch_processes(graph: GraphSpec, composed: bool,
+                     extra_params_files: dict[str, tuple[str, ...]] | None = None
+                     ) -> list[LaunchedProcess]:
+    """The processes that run ``graph``: one ``compose`` process holding every node
+    (``composed``), or one process per node as ``ros2 run`` starts them.
+    ``extra_params_files`` maps an executable to parameter files loaded on top of
+    the graph's (the driver's calibration)."""
+    extra = extra_params_files or {}
+    if composed:
+        if extra:
+            raise ValueError("extra parameter files are for separate processes only")
+        return [LaunchedProcess("ballplate_bringup", "compose",
+                                tuple(block_argv(graph_blocks(graph))))]
+    return [LaunchedProcess(n.package, n.executable,
+                            tuple(ros_args(graph.params_file, n.namespace, n.parameters,
+                                           extra.get(n.executable, ()))))
+            for n in graph.nodes]

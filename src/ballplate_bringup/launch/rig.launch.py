@@ -4,13 +4,14 @@
     ros2 launch ballplate_bringup rig.launch.py rig:=hardware port:=/dev/ttyACM0 \
         calibration:=config/calibration.yaml
 
-``rig:=sim`` starts config/sim_graph.yaml as sim.launch.py does; ``rig:=hardware``
+``rig:=sim`` starts config/sim_graph.yaml as sim.launch.py does (composed in one
+process unless ``processes:=true``); ``rig:=hardware``
 swaps its plant for the driver on ``port`` (``ballplate_bringup.rigs.hardware_graph``),
 everything on the wall clock, with the calibration file written by ``calibrate``.
 Arguments (``--show-args`` lists them with their choices): ``trajectory:=…``,
 ``algorithm:=…``, ``mode:=realtime`` (the simulated plant's; realtime also puts the
 reference and controller on the wall clock; the hardware rig is always realtime),
-``namespace:=/plate2``.
+``namespace:=/plate2``, ``processes:=true``.
 """
 
 from pathlib import Path
@@ -22,7 +23,12 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from ballplate_bringup.graph import load_graph
-from ballplate_bringup.rigs import argument_declarations, hardware_graph
+from ballplate_bringup.rigs import (
+    argument_declarations,
+    hardware_graph,
+    launch_processes,
+    launched_graph,
+)
 
 RIGS = ("sim", "hardware")
 # Launch arguments → (executable, parameter) they override.
@@ -33,33 +39,27 @@ ARGUMENTS = {
 }
 
 
-def _nodes(context):
+def _processes(context):
     rig = LaunchConfiguration("rig").perform(context)
     if rig not in RIGS:
         raise ValueError(f"rig:={rig!r}: must be one of {', '.join(RIGS)}")
     share = Path(get_package_share_directory("ballplate_bringup"))
     graph = load_graph(share / "config" / "sim_graph.yaml")
-    extra_files = []
+    extra = {}
     if rig == "hardware":
         graph = hardware_graph(graph, LaunchConfiguration("port").perform(context))
         calibration = LaunchConfiguration("calibration").perform(context)
         if calibration:
-            extra_files.append(str(Path(calibration).resolve()))
-    lockstep = LaunchConfiguration("mode").perform(context) == "lockstep"
-    actions = []
-    for spec in graph.nodes:
-        overrides = dict(spec.parameters)
-        for arg, (exe, name, _) in ARGUMENTS.items():
-            if exe == spec.executable:
-                overrides[name] = LaunchConfiguration(arg).perform(context)
-        if rig == "sim" and spec.executable != "plant" and "use_sim_time" in overrides:
-            overrides["use_sim_time"] = lockstep  # nobody owns /clock in realtime
-        files = [str(graph.params_file)] + (extra_files if spec.executable == "driver" else [])
-        actions.append(Node(package=spec.package, executable=spec.executable,
-                            namespace=LaunchConfiguration("namespace"),
-                            parameters=[*files, overrides], output="screen",
-                            emulate_tty=True))
-    return actions
+            extra["driver"] = (str(Path(calibration).resolve()),)
+    values = {arg: LaunchConfiguration(arg).perform(context) for arg in ARGUMENTS}
+    graph = launched_graph(graph, values, ARGUMENTS,
+                           LaunchConfiguration("namespace").perform(context))
+    # The simulated rig composed in one process unless processes:=true; the real rig
+    # one process per node (its driver has a serial reader thread of its own).
+    composed = rig == "sim" and LaunchConfiguration("processes").perform(context) == "false"
+    return [Node(package=p.package, executable=p.executable, arguments=list(p.arguments),
+                 output="screen", emulate_tty=True)
+            for p in launch_processes(graph, composed, extra)]
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -70,10 +70,16 @@ def generate_launch_description() -> LaunchDescription:
                                   description="rig:=hardware: the Arduino's serial port"),
             DeclareLaunchArgument("calibration", default_value="",
                                   description="driver parameters file from calibrate"),
+            DeclareLaunchArgument("processes", default_value="false",
+                                  choices=["false", "true"],
+                                  description="rig:=sim: false composes the nodes in one "
+                                              "process (compose), true starts one process "
+                                              "per node; the hardware rig is always one "
+                                              "process per node"),
             DeclareLaunchArgument("namespace", default_value="",
                                   description="namespace of every node and topic (a "
                                               "second rig: /plate2, with mode:=realtime)")]
     args += [DeclareLaunchArgument(arg, default_value=default, choices=choices,
                                     description=description)
              for arg, default, choices, description in argument_declarations(ARGUMENTS)]
-    return LaunchDescription([*args, OpaqueFunction(function=_nodes)])
+    return LaunchDescription([*args, OpaqueFunction(function=_processes)])
