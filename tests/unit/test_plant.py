@@ -205,6 +205,42 @@ def test_rk4_converges_at_fourth_order(params):
     assert all(12 < r < 22 for r in ratios), (errors, ratios)
 
 
+def _textbook_rk4(params, state, target, contact, duration):
+    """Classical RK4 on derivatives() with whole (N, 8) states, one substep at a time."""
+    n_sub = math.ceil(duration / params.substep_s - 1e-9)
+    h = duration / n_sub
+    half = np.array(params.plate_half_size_m)
+    for _ in range(n_sub):
+        k1 = derivatives(state, target, params, contact)
+        k2 = derivatives(state + 0.5 * h * k1, target, params, contact)
+        k3 = derivatives(state + 0.5 * h * k2, target, params, contact)
+        k4 = derivatives(state + h * k3, target, params, contact)
+        state = state + h / 6.0 * (k1 + 2.0 * (k2 + k3) + k4)
+        contact = contact & np.all(np.abs(state[:, :2]) <= half, axis=1)
+    return state, contact
+
+
+@pytest.mark.parametrize("params", [FULL, LINEAR], ids=["full", "linear"])
+def test_step_is_textbook_rk4_on_derivatives_bit_for_bit(params):
+    # Plant.step writes RK4 out per component (floats for one rig, arrays for a batch);
+    # it must be the textbook scheme on the pure derivatives(), a falling ball included.
+    positions = [(0.0, 0.0), (0.148, -0.05), (-0.02, 0.1)]
+    velocities = [(0.05, -0.1), (0.4, 0.0), (0.0, -0.3)]
+    commands = np.random.default_rng(3).uniform(-0.3, 0.3, (5, 3, 2))
+    batch = Plant(params, batch=3)
+    batch.reset(ball_position=positions, ball_velocity=velocities)
+    ref, contact = batch.state, batch.contact
+    for cmd in commands:
+        batch.step(cmd, 0.02)  # servo_target: the command after limits, pulse, deadband
+        ref, contact = _textbook_rk4(params, ref, batch.servo_target, contact, 0.02)
+    np.testing.assert_array_equal(batch.state, ref)
+    np.testing.assert_array_equal(batch.contact, contact)
+    assert list(contact) == [True, False, True]
+    for k in range(3):
+        single = _drive(Plant(params), positions[k], velocities[k], commands[:, k])
+        np.testing.assert_array_equal(single.state[0], ref[k])
+
+
 def test_step_hits_any_duration_exactly_with_held_command():
     plant = Plant(FULL)
     plant.step((0.1, 0.1), 0.0137)

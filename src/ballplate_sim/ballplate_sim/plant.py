@@ -275,6 +275,7 @@ class Ops(NamedTuple):
     where: Callable[[Any, Any, Any], Any]  # where(condition, if_true, if_false)
     clip: Callable[[Any, Any, Any], Any]
     rint: Callable[[Any], Any]  # round half to even
+    all: Callable[[Any], Any]  # all(condition): true if it holds for every plant
 
 
 def _float_tanh(z: float) -> float:
@@ -298,8 +299,9 @@ def _float_rint(value: float) -> float:
 
 
 FLOAT_OPS = Ops(math.sin, math.cos, math.sqrt, _float_tanh, _float_arcsin, _float_where,
-                _float_clip, _float_rint)
-ARRAY_OPS = Ops(np.sin, np.cos, np.sqrt, np.tanh, np.arcsin, np.where, np.clip, np.rint)
+                _float_clip, _float_rint, bool)
+ARRAY_OPS = Ops(np.sin, np.cos, np.sqrt, np.tanh, np.arcsin, np.where, np.clip, np.rint,
+                np.all)
 
 # One plant's state, servo target, …: a tuple of components, each a float (batch 1) or
 # an (N,) array. Plant.state and the other accessors build the documented arrays.
@@ -385,27 +387,50 @@ def _coefficients(params: PlantParams | Sequence[PlantParams]) -> _Coefficients:
                          substep_s=min(p.substep_s for p in plist), **values)
 
 
-def _rhs(s: Components, target: Components, c: _Coefficients, contact: Any,
-         ops: Ops) -> Components:
-    """Time derivative of the state ``s`` = (x, y, ẋ, ẏ, θx, θy, θ̇x, θ̇y) for servo
-    targets (θx*, θy*), ``contact`` per plant; each a float or an (N,) array, with
-    ``ops`` to match. Returns the eight derivative components."""
-    x, y, vx, vy, tx, ty, wx, wy = s
+def _ode(c: _Coefficients, ops: Ops, target: Components,
+         contact: Any) -> Callable[..., Components]:
+    """The ODE for servo targets (θx*, θy*) and ``contact`` per plant (each a float or
+    an (N,) array, with ``ops`` to match), as a function
+    ``accelerations(x, y, ẋ, ẏ, θx, θy, θ̇x, θ̇y) -> (ẍ, ÿ, θ̈x, θ̈y)``.
+
+    The other four derivatives are state components (ẋ, ẏ, θ̇x, θ̇y); freezing the row
+    of a ball off its plate is the caller's job. Everything that stays constant while
+    the targets and the contact do is bound here once, as closure variables, instead of
+    being read off ``c`` and ``ops`` on each of the 80 calls per 20 ms step (for one
+    rig on floats that is a cost comparable to the arithmetic's; see ``_rk4``). The
+    expressions, in the order Python evaluates them (left to right),
+    are those of the module docstring's equations term for term, so the results do not
+    change in the last bit: the only rewrites are a shared subexpression (m x) and
+    left operands computed ahead (I_p + I_b, −b, k g sin α₀).
+    """
     gx, gy = target
+    imperfect, friction, tanh = c.imperfect, c.friction, ops.tanh
     if c.linear:
-        ax = -c.b * tx
-        ay = -c.b * ty
-        if c.imperfect:
-            ax = ax - c.k * c.g * c.sin_a0
-            ay = ay - c.k * c.g * c.sin_b0
-        wn2, c1 = c.wn2, c.c1
-        ddx = wn2 * (gx - tx) - c1 * wx
-        ddy = wn2 * (gy - ty) - c1 * wy
-    else:
-        sin, cos, sqrt, tanh = ops.sin, ops.cos, ops.sqrt, ops.tanh
-        G, g, k = c.G, c.g, c.k
-        m = c.m * contact                       # a fallen ball loads nothing
-        Ib = c.Ib * contact
+        neg_b, wn2, c1 = -c.b, c.wn2, c.c1
+        level_pull_x = c.k * c.g * c.sin_a0  # k g sin α₀: the level error's pull
+        level_pull_y = c.k * c.g * c.sin_b0
+
+        def accelerations(x: Any, y: Any, vx: Any, vy: Any, tx: Any, ty: Any,
+                          wx: Any, wy: Any) -> Components:
+            ax = neg_b * tx
+            ay = neg_b * ty
+            if imperfect:
+                ax = ax - level_pull_x - friction * tanh(vx / ROLLING_SMOOTHING_M_S)
+                ay = ay - level_pull_y - friction * tanh(vy / ROLLING_SMOOTHING_M_S)
+            return (ax, ay, wn2 * (gx - tx) - c1 * wx, wn2 * (gy - ty) - c1 * wy)
+
+        return accelerations
+
+    sin, cos, sqrt = ops.sin, ops.cos, ops.sqrt
+    G, g, k = c.G, c.g, c.k
+    m = c.m * contact                           # a fallen ball loads nothing
+    Ma0 = c.Ip_a + c.Ib * contact               # I_p,α + I_b: the part of M without x, y
+    Mb0 = c.Ip_b + c.Ib * contact
+    K, D, tau, inv_wnl, Js = c.K, c.D, c.tau, c.inv_wnl, c.Js
+    sin_a0, cos_a0, sin_b0, cos_b0 = c.sin_a0, c.cos_a0, c.sin_b0, c.cos_b0
+
+    def accelerations(x: Any, y: Any, vx: Any, vy: Any, tx: Any, ty: Any,
+                      wx: Any, wy: Any) -> Components:
         sa = G * sin(tx)                        # linkage: sin α = G sin θx, sin β = G sin θy
         sb = G * sin(ty)
         ca = sqrt(1.0 - sa * sa)
@@ -417,23 +442,26 @@ def _rhs(s: Components, target: Components, c: _Coefficients, contact: Any,
         qa = sa * (ra * ra - wx * wx) / ca      # α̈ = Ja θ̈x + qa: velocity part of the linkage
         qb = sb * (rb * rb - wy * wy) / cb
         lam = x * ra + y * rb                   # x α̇ + y β̇
-        if c.imperfect:                         # α = α_linkage + α₀: sin, cos of the sum
-            sa, ca = sa * c.cos_a0 + ca * c.sin_a0, ca * c.cos_a0 - sa * c.sin_a0
-            sb, cb = sb * c.cos_b0 + cb * c.sin_b0, cb * c.cos_b0 - sb * c.sin_b0
+        if imperfect:                           # α = α_linkage + α₀: sin, cos of the sum
+            sa, ca = sa * cos_a0 + ca * sin_a0, ca * cos_a0 - sa * sin_a0
+            sb, cb = sb * cos_b0 + cb * sin_b0, cb * cos_b0 - sb * sin_b0
         # (30a), (30b): ẍ = k (α̇ (x α̇ + y β̇) − g sin α), likewise ÿ
         ax = k * (ra * lam - g * sa)
         ay = k * (rb * lam - g * sb)
+        if imperfect:
+            ax = ax - friction * tanh(vx / ROLLING_SMOOTHING_M_S)
+            ay = ay - friction * tanh(vy / ROLLING_SMOOTHING_M_S)
         # (30c), (30d): τ = M [α̈, β̈]ᵀ + h, with h's velocity terms regrouped as
         # m (ẋ (x α̇ + y β̇) + x (ẋ α̇ + ẏ β̇)) plus the ball's weight m g x cos α
-        Ma = c.Ip_a + Ib + m * x * x
-        Mb = c.Ip_b + Ib + m * y * y
-        M12 = m * x * y
+        mx = m * x
+        Ma = Ma0 + mx * x
+        Mb = Mb0 + m * y * y
+        M12 = mx * y
         mu = vx * ra + vy * rb
         ha = m * (vx * lam + x * mu + g * x * ca)
         hb = m * (vy * lam + y * mu + g * y * cb)
         # Servo motors: drive u saturates smoothly; back-EMF caps the speed. Each servo
         # carries its plate axis through the linkage (virtual work: τ_servo = J τ).
-        K, D, tau, inv_wnl, Js = c.K, c.D, c.tau, c.inv_wnl, c.Js
         ua = tanh(K * (gx - tx) - D * wx)
         ub = tanh(K * (gy - ty) - D * wy)
         r_a = tau * (ua - wx * inv_wnl) - Ja * (Ma * qa + M12 * qb + ha)
@@ -442,14 +470,67 @@ def _rhs(s: Components, target: Components, c: _Coefficients, contact: Any,
         Ab = Js + Jb * Jb * Mb
         A12 = Ja * Jb * M12
         det = Aa * Ab - A12 * A12
-        ddx = (Ab * r_a - A12 * r_b) / det
-        ddy = (Aa * r_b - A12 * r_a) / det
-    if c.imperfect:
-        ax = ax - c.friction * ops.tanh(vx / ROLLING_SMOOTHING_M_S)
-        ay = ay - c.friction * ops.tanh(vy / ROLLING_SMOOTHING_M_S)
-    where = ops.where                           # a fallen ball's row freezes
-    return (where(contact, vx, 0.0), where(contact, vy, 0.0),
-            where(contact, ax, 0.0), where(contact, ay, 0.0), wx, wy, ddx, ddy)
+        return (ax, ay, (Ab * r_a - A12 * r_b) / det, (Aa * r_b - A12 * r_a) / det)
+
+    return accelerations
+
+
+def _rk4(s: Components, target: Components, contact: Any, c: _Coefficients, ops: Ops,
+         n_sub: int, h: float) -> tuple[Components, Any]:
+    """``n_sub`` classical RK4 substeps of length ``h`` from the state components ``s``;
+    returns the new state and contact.
+
+    Per substep: k1..k4 at s, s + h/2·k1, s + h/2·k2, s + h·k3, then
+    s + h/6·(k1 + 2 (k2 + k3) + k4), written out per component on local variables
+    rather than as tuples of eight per stage: for one rig on floats, such tuples and
+    per-call attribute look-ups (which ``_ode`` binds away) would cost about a fifth of
+    a step. What is left is the arithmetic of the 80 evaluations and their 160 tanh
+    calls (through numpy, to match the batch bit for bit; see ``Ops``). The derivatives of
+    x, y, θx, θy are the stage point's own ẋ, ẏ, θ̇x, θ̇y, so only the accelerations
+    are evaluated. Contact is checked after every substep; a ball that has left its
+    plate keeps its row of the state from then on, and stops loading its servos.
+    """
+    x, y, vx, vy, tx, ty, wx, wy = s
+    hh, h6 = 0.5 * h, h / 6.0
+    half_x, half_y, where, all_ = c.half_x, c.half_y, ops.where, ops.all
+    accelerations = _ode(c, ops, target, contact)
+    every_ball_on = all_(contact)
+    for _ in range(n_sub):
+        ax1, ay1, dwx1, dwy1 = accelerations(x, y, vx, vy, tx, ty, wx, wy)
+        x2, vx2 = x + hh * vx, vx + hh * ax1
+        y2, vy2 = y + hh * vy, vy + hh * ay1
+        tx2, wx2 = tx + hh * wx, wx + hh * dwx1
+        ty2, wy2 = ty + hh * wy, wy + hh * dwy1
+        ax2, ay2, dwx2, dwy2 = accelerations(x2, y2, vx2, vy2, tx2, ty2, wx2, wy2)
+        x3, vx3 = x + hh * vx2, vx + hh * ax2
+        y3, vy3 = y + hh * vy2, vy + hh * ay2
+        tx3, wx3 = tx + hh * wx2, wx + hh * dwx2
+        ty3, wy3 = ty + hh * wy2, wy + hh * dwy2
+        ax3, ay3, dwx3, dwy3 = accelerations(x3, y3, vx3, vy3, tx3, ty3, wx3, wy3)
+        x4, vx4 = x + h * vx3, vx + h * ax3
+        y4, vy4 = y + h * vy3, vy + h * ay3
+        tx4, wx4 = tx + h * wx3, wx + h * dwx3
+        ty4, wy4 = ty + h * wy3, wy + h * dwy3
+        ax4, ay4, dwx4, dwy4 = accelerations(x4, y4, vx4, vy4, tx4, ty4, wx4, wy4)
+        tx, wx = (tx + h6 * (wx + 2.0 * (wx2 + wx3) + wx4),
+                  wx + h6 * (dwx1 + 2.0 * (dwx2 + dwx3) + dwx4))
+        ty, wy = (ty + h6 * (wy + 2.0 * (wy2 + wy3) + wy4),
+                  wy + h6 * (dwy1 + 2.0 * (dwy2 + dwy3) + dwy4))
+        x_new = x + h6 * (vx + 2.0 * (vx2 + vx3) + vx4)
+        y_new = y + h6 * (vy + 2.0 * (vy2 + vy3) + vy4)
+        vx_new = vx + h6 * (ax1 + 2.0 * (ax2 + ax3) + ax4)
+        vy_new = vy + h6 * (ay1 + 2.0 * (ay2 + ay3) + ay4)
+        if every_ball_on:
+            x, y, vx, vy = x_new, y_new, vx_new, vy_new
+        else:                                   # a fallen ball's row freezes
+            x, y = where(contact, x_new, x), where(contact, y_new, y)
+            vx, vy = where(contact, vx_new, vx), where(contact, vy_new, vy)
+        still_on = contact & (abs(x) <= half_x) & (abs(y) <= half_y)
+        if not all_(still_on == contact):       # a ball has just left its plate
+            contact = still_on
+            every_ball_on = all_(contact)
+            accelerations = _ode(c, ops, target, contact)
+    return (x, y, vx, vy, tx, ty, wx, wy), contact
 
 
 def _on_plate(x: Any, y: Any, c: _Coefficients) -> Any:
@@ -471,7 +552,11 @@ def derivatives(state: ArrayLike, command: ArrayLike,
     n = s2.shape[0]
     cmd = np.broadcast_to(np.asarray(command, dtype=float), (n, 2))
     cont = np.broadcast_to(np.asarray(True if contact is None else contact, dtype=bool), (n,))
-    d = np.array(_rhs(tuple(s2.T), tuple(cmd.T), _coefficients(params), cont, ARRAY_OPS)).T
+    vx, vy, wx, wy = s2[:, 2], s2[:, 3], s2[:, 6], s2[:, 7]
+    ax, ay, dwx, dwy = _ode(_coefficients(params), ARRAY_OPS, tuple(cmd.T), cont)(*s2.T)
+    where = np.where                            # a fallen ball's row freezes
+    d = np.array((where(cont, vx, 0.0), where(cont, vy, 0.0), where(cont, ax, 0.0),
+                  where(cont, ay, 0.0), wx, wy, dwx, dwy)).T
     return d[0].copy() if single else d.copy()
 
 
@@ -524,18 +609,8 @@ class Plant:
         n_sub = math.ceil(duration_s / self._c.substep_s - 1e-9)
         if n_sub == 0:
             return
-        h = duration_s / n_sub
-        hh, h6 = 0.5 * h, h / 6.0
-        s, tgt, c, ops, cont = self._s, self._target, self._c, self._ops, self._contact
-        for _ in range(n_sub):
-            k1 = _rhs(s, tgt, c, cont, ops)
-            k2 = _rhs(_axpy(s, hh, k1), tgt, c, cont, ops)
-            k3 = _rhs(_axpy(s, hh, k2), tgt, c, cont, ops)
-            k4 = _rhs(_axpy(s, h, k3), tgt, c, cont, ops)
-            s = _rk4_update(s, h6, k1, k2, k3, k4)
-            cont = cont & _on_plate(s[0], s[1], c)
-        self._s = s
-        self._contact = cont
+        self._s, self._contact = _rk4(self._s, self._target, self._contact, self._c,
+                                      self._ops, n_sub, duration_s / n_sub)
         self._time += duration_s
 
     # --------------------------------------------------------------- read-outs
@@ -671,24 +746,3 @@ class Plant:
         self._pulse = tuple(pulses)
         return tuple([p / c.us_per_rad for p in pulses])
 
-
-def _axpy(s: Components, h: float, d: Components) -> Components:
-    """s + h·d, component by component (one RK4 stage point)."""
-    s0, s1, s2, s3, s4, s5, s6, s7 = s
-    d0, d1, d2, d3, d4, d5, d6, d7 = d
-    return (s0 + h * d0, s1 + h * d1, s2 + h * d2, s3 + h * d3,
-            s4 + h * d4, s5 + h * d5, s6 + h * d6, s7 + h * d7)
-
-
-def _rk4_update(s: Components, h6: float, k1: Components, k2: Components, k3: Components,
-                k4: Components) -> Components:
-    """s + h/6·(k1 + 2 (k2 + k3) + k4), component by component (``h6`` = h/6)."""
-    s0, s1, s2, s3, s4, s5, s6, s7 = s
-    a0, a1, a2, a3, a4, a5, a6, a7 = k1
-    b0, b1, b2, b3, b4, b5, b6, b7 = k2
-    c0, c1, c2, c3, c4, c5, c6, c7 = k3
-    d0, d1, d2, d3, d4, d5, d6, d7 = k4
-    return (s0 + h6 * (a0 + 2.0 * (b0 + c0) + d0), s1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
-            s2 + h6 * (a2 + 2.0 * (b2 + c2) + d2), s3 + h6 * (a3 + 2.0 * (b3 + c3) + d3),
-            s4 + h6 * (a4 + 2.0 * (b4 + c4) + d4), s5 + h6 * (a5 + 2.0 * (b5 + c5) + d5),
-            s6 + h6 * (a6 + 2.0 * (b6 + c6) + d6), s7 + h6 * (a7 + 2.0 * (b7 + c7) + d7))
