@@ -4,8 +4,8 @@ Run: ``python bench/bench_lockstep.py [--runs N]`` in a shell where ``env.sh`` i
 sourced (``make bench`` does it).  Alternates ``make demo``'s runner composed (the
 default: plant, reference and controller in one ``compose`` process, the recorder
 in another) and with ``--processes`` (one process per node), N runs each, 30 s of
-sim time each; the sim speed-up is sim seconds per wall second, measured by the
-runner between the first and last sample.  In the same run it times
+sim time each; the sim speed-up is sim seconds per wall second since t_0, as the
+plant reports it (its last ``/diagnostics`` report of the run).  In the same run it times
 ``closed_loop.simulate`` (the same loop without ROS), the limit both approach.
 Every run must be bit-identical to that loop.  Goals: composed ≥ 40×, separate
 processes ≥ 20×.  The medians go into bench/results.json.

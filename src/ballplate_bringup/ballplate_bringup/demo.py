@@ -17,7 +17,6 @@ import json
 import math
 import os
 import random
-import struct
 import sys
 import time
 from datetime import datetime
@@ -55,7 +54,14 @@ RECORDER_NICENESS = 10
 
 
 class _Progress:
-    """The runner's own node: follows /clock for progress; the bag holds the data."""
+    """The runner's own node: follows the plant's diagnostics for progress and the
+    speed-up; the bag holds the data.
+
+    It does not follow ``/clock``: a callback per tick (over a thousand a second)
+    would cost the loop a share of the machine, and a runner starved by other work
+    would fall behind the graph it has to stop.  The plant reports its sim time and
+    speed-up (sim seconds per wall second since t_0) four times a second.
+    """
 
     def __init__(self, domain_id: int):
         import rclpy
@@ -63,7 +69,6 @@ class _Progress:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.signals import SignalHandlerOptions
-        from rosgraph_msgs.msg import Clock
 
         from ballplate_common import node_common as nc
 
@@ -75,27 +80,20 @@ class _Progress:
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node("demo_progress", context=self.context)
-        self.clock_ns = 0
-        self.first_clock_wall: float | None = None
-        self.last_clock_wall: float | None = None
-
-        def on_clock(data: bytes):
-            now = time.monotonic()
-            if self.first_clock_wall is None:
-                self.first_clock_wall = now
-            self.last_clock_wall = now
-            # builtin_interfaces/Time right after the 4-byte CDR header.
-            sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
-            self.clock_ns = max(self.clock_ns, sec * 1_000_000_000 + nanosec)
-
-        self.node.create_subscription(Clock, nc.CLOCK, on_clock, nc.RECORDER_QOS, raw=True)
+        self.clock_ns = 0  # the plant's sim time at its latest report
+        self.speedup: float | None = None  # the plant's figure at that report
         # The recorder's reports: which of its subscriptions have matched a publisher.
         self.recorder_report: dict[str, str] = {}
 
         def on_diagnostics(msg):
             for status in msg.status:
+                values = {kv.key: kv.value for kv in status.values}
                 if status.name.endswith(": recorder"):
-                    self.recorder_report = {kv.key: kv.value for kv in status.values}
+                    self.recorder_report = values
+                elif status.name.endswith(": simulated rig") and "speedup" in values:
+                    t_ns = round(float(values["sim_time_s"]) * 1e9)
+                    if t_ns > self.clock_ns:  # from t_1 on: the speed-up is measured
+                        self.clock_ns, self.speedup = t_ns, float(values["speedup"])
 
         from diagnostic_msgs.msg import DiagnosticArray
 
@@ -282,7 +280,6 @@ def run(args: argparse.Namespace) -> int:
         else:
             for spec in plants:
                 start(spec)
-        os.nice(19)  # this runner only shows progress
         tty = sys.stdout.isatty()
         last_print, last_progress_ns, last_progress_wall = 0.0, -1, time.monotonic()
         total_ns = int(args.duration * 1e9)
@@ -300,13 +297,12 @@ def run(args: argparse.Namespace) -> int:
             if dead:
                 failure = ", ".join(f"{n} exited with code {c}" for n, c in dead)
                 break
-            if now - last_print > (0.5 if tty else 5.0) and rec.first_clock_wall is not None:
-                elapsed = max(now - rec.first_clock_wall, 1e-9)
-                _progress(rec.clock_ns * 1e-9, args.duration, rec.clock_ns * 1e-9 / elapsed, tty)
+            if now - last_print > (0.5 if tty else 5.0) and rec.speedup is not None:
+                _progress(rec.clock_ns * 1e-9, args.duration, rec.speedup, tty)
                 last_print = now
         # Before the graph stops, let the recorder take every step: it runs at nice
-        # 19 and may lag. Wait (at most 10 s) until it reports a servo/state for each
-        # step up to the last /clock (t_0 … t_k while /clock shows t_{k+1}).
+        # 10 and may lag. Wait (at most 10 s) until it reports a servo/state for each
+        # step up to the plant's last report.
         steps = rec.clock_ns // round(h * 1e9)
         end = time.monotonic() + 10.0
         while (time.monotonic() < end and not stop.requested and args.record
@@ -330,10 +326,7 @@ def run(args: argparse.Namespace) -> int:
             log.close()
     wall = time.monotonic() - t_wall0
     sim_s = rec.clock_ns * 1e-9
-    if rec.first_clock_wall is not None and rec.last_clock_wall is not None:
-        speedup = sim_s / max(rec.last_clock_wall - rec.first_clock_wall, 1e-9)
-    else:
-        speedup = 0.0
+    speedup = rec.speedup or 0.0
     print()
     if failure:
         print(f"demo failed: {failure}; node logs are in {out / 'logs'}", file=sys.stderr)

@@ -53,7 +53,7 @@ class _Recorder:
     """The runner's node: measurements, references and commands, in memory.
 
     It is the demo's own progress node (``demo._Progress``) with three more
-    subscriptions; its ``/clock`` one stays silent here (nothing owns a clock).
+    subscriptions; the lockstep plant it follows there is not in this graph.
     """
 
     def __init__(self, domain_id: int):
