@@ -124,6 +124,30 @@ MUTANTS = [
     ("the hardware graph keeps the simulated rig's gains", "src/ballplate_bringup/"
      "ballplate_bringup/rigs.py", "*_wall_clock(sim, keep_parameters=False)",
      "*_wall_clock(sim, keep_parameters=True)", ["tests/unit/test_rigs.py"]),
+    ("CDR fields are read without alignment", COMMON + "cdr.py",
+     "start = self.offset + (_pad(self.offset, size) if count else 0)",
+     "start = self.offset", ["tests/unit/test_cdr.py"]),
+    ("a CDR string is taken without checking its NUL", COMMON + "cdr.py",
+     "if length == 0 or end > len(self.data) or self.data[end - 1] != 0:",
+     "if end > len(self.data):", ["tests/unit/test_cdr.py"]),
+    ("undecodable bytes are not counted", COMMON + "node_common.py",
+     "            if on_undecodable is not None:\n                on_undecodable()\n", "",
+     [NODE_LAYER + "test_off_plate_and_non_finite_inputs_are_dropped_counted_and_logged"]),
+    ("a realtime sample never answered is not a deadline miss", SIM + "plant_node.py",
+     "            self._deadline_misses += 1\n", "",
+     ["tests/integration/test_sim_graph.py::"
+      "test_a_realtime_plant_counts_every_unanswered_sample_as_a_deadline_miss"]),
+    ("the sample -> command delay is timed from the wrong end", SIM + "plant_node.py",
+     "self._answer_ns.append(self.get_clock().now().nanoseconds - stamp)",
+     "self._answer_ns.append(stamp - self.get_clock().now().nanoseconds)",
+     ["tests/integration/test_sim_graph.py::"
+      "test_the_launch_files_default_runs_a_composed_realtime_rig_in_its_namespace"]),
+    ("launch mode:=lockstep puts a hardware rig on sim time", "src/ballplate_bringup/"
+     "ballplate_bringup/rigs.py", "if has_plant and n.executable != \"plant\"",
+     "if n.executable != \"plant\"", ["tests/unit/test_rigs.py"]),
+    ("compose gives a node's own --ros-args block to the process", "src/ballplate_bringup/"
+     "ballplate_bringup/compose.py", "        elif argv[i] in NODE_CLASSES:",
+     "        elif False:", ["tests/unit/test_rigs.py"]),
 ]
 
 
