@@ -148,8 +148,12 @@ class _Reader:
 
 def read_clock(data: bytes) -> int:
     """rosgraph_msgs/msg/Clock → its time (ns)."""
-    r = _Reader(data)
-    sec, nanosec = r.take("i", 4) + r.take("I", 4)
+    # The two fields sit right after the encapsulation, aligned; no reader object:
+    # the recorder and the player call this for every stamped message.
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
+        raise CdrError(f"not a Clock or a stamped message ({len(data)} bytes, "
+                       f"encapsulation {bytes(data[:4])!r})")
+    sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, _BODY)
     return sec * _NS_PER_S + nanosec
 
 
