@@ -67,3 +67,11 @@ def test_the_yaml_sets_real_controller_parameters(controller):
     assert params["algorithm"] == cs.algorithm
     for name in (n for n, *_ in SPACES[controller] if n != "d1"):
         assert params[f"{cs.algorithm}.x.{name}"] == pytest.approx(result.best[name], rel=1e-5)
+
+
+def test_progress_is_reported_after_every_evaluation_with_the_best_so_far():
+    seen = []
+    result = tune("pid", 5, seed=2, train=[], evaluate=_fake_costs([]),
+                  progress=lambda done, cost, best: seen.append((done, cost, best)))
+    costs = [c for _, c in result.history]
+    assert seen == [(i + 1, costs[i], min(costs[:i + 1])) for i in range(5)]

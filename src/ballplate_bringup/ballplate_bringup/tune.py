@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -116,8 +117,10 @@ class TuneResult:
 
 def tune(controller: str, budget: int, seed: int, train: Sequence[RigVariant],
          feedforward: bool = True, objective: Objective | None = None,
-         evaluate: Callable[[ControllerSet], np.ndarray] | None = None) -> TuneResult:
-    """Seeded random search with exactly ``budget`` evaluations on ``train``."""
+         evaluate: Callable[[ControllerSet], np.ndarray] | None = None,
+         progress: Callable[[int, float, float], None] | None = None) -> TuneResult:
+    """Seeded random search with exactly ``budget`` evaluations on ``train``;
+    ``progress(evaluations done, its cost, best cost so far)`` after each."""
     if budget < 1:
         raise ValueError(f"budget must be ≥ 1, got {budget}")
     obj = objective or Objective()
@@ -138,6 +141,8 @@ def tune(controller: str, budget: int, seed: int, train: Sequence[RigVariant],
         except ValueError:
             cost = math.inf  # an invalid set (e.g. Euler unstable) spends its evaluation
         history.append((candidate, cost))
+        if progress is not None:
+            progress(i + 1, cost, min(c for _, c in history))
     best, best_cost = min(history, key=lambda hc: hc[1])
     return TuneResult(controller, feedforward, best, best_cost, history[0][1], history)
 
@@ -209,8 +214,14 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("the training and test samples need different seeds")
     obj = Objective(duration_s=args.duration)
     train = sample_xi(args.train_seed, args.train_plants)
+    def show(done: int, cost: float, best: float) -> None:
+        print(f"tune {args.controller}: evaluation {done}/{args.budget}, CVaR {cost:.4g} "
+              f"(best {best:.4g})", file=sys.stderr, flush=True)
+
     result = tune(args.controller, args.budget, args.seed, train,
-                  feedforward=not args.no_feedforward, objective=obj)
+                  feedforward=not args.no_feedforward, objective=obj, progress=show)
+    print(f"tune {args.controller}: validating on {args.test_plants} test plants",
+          file=sys.stderr, flush=True)
     validate(result, sample_xi(args.test_seed, args.test_plants), obj)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"{args.controller}.yaml").write_text(to_yaml(result))
