@@ -3,12 +3,14 @@
 Run: ``python bench/bench_lockstep.py [--runs N]`` in a shell where ``env.sh`` is
 sourced (``make bench`` does it).  Alternates ``make demo``'s runner composed (the
 default: plant, reference and controller in one ``compose`` process, the recorder
-in another) and with ``--processes`` (one process per node), N runs each, 30 s of
+in another) and with ``--processes`` (one process per node), each recorded (as
+``make demo`` runs) and with ``--no-record`` (the graph alone), N runs each, 30 s of
 sim time each; the sim speed-up is sim seconds per wall second since t_0, as the
 plant reports it (its last ``/diagnostics`` report of the run).  In the same run it times
 ``closed_loop.simulate`` (the same loop without ROS), the limit both approach.
-Every run must be bit-identical to that loop.  Goals: composed ≥ 40×, separate
-processes ≥ 20×.  The medians go into bench/results.json.
+Every recorded run must be bit-identical to that loop (an unrecorded one has no
+bag to compare).  Goals: composed ≥ 40×, separate processes ≥ 20×, with and
+without the recorder.  The medians go into bench/results.json.
 """
 
 from __future__ import annotations
@@ -53,55 +55,65 @@ def ros_free_speedup(seconds: float = 30.0) -> float:
     return seconds / (time.perf_counter() - t0)
 
 
+# (key, the runner's extra arguments, label, goal key)
+VARIANTS = (
+    ("composed", (), "composed graph (1 process + recorder)", "composed"),
+    ("processes", ("--processes",), "separate processes (3 + recorder)", "processes"),
+    ("composed_unrecorded", ("--no-record",), "composed graph, no recorder", "composed"),
+    ("processes_unrecorded", ("--processes", "--no-record"),
+     "separate processes, no recorder", "processes"),
+)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
     args = ap.parse_args(argv)
-    rows: dict[str, list] = {"composed": [], "processes": []}
+    rows: dict[str, list] = {key: [] for key, *_ in VARIANTS}
     free = []
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.runs):
-            for mode, extra in (("composed", ()), ("processes", ("--processes",))):
-                r, wall = demo(Path(tmp) / f"{mode}{i}", 150 + 2 * i + (mode == "processes"),
-                               *extra)
-                rows[mode].append((r["sim_speedup"], wall, r["samples"],
-                                   r["bit_identical_to_ros_free_loop"]))
-                print(f"run {i + 1}/{args.runs} {mode}: {r['sim_speedup']:.1f}× real time, "
+            for j, (key, extra, _, _) in enumerate(VARIANTS):
+                r, wall = demo(Path(tmp) / f"{key}{i}", 150 + len(VARIANTS) * i + j, *extra)
+                rows[key].append((r["sim_speedup"], wall, r.get("samples"),
+                                  r["bit_identical_to_ros_free_loop"]))
+                print(f"run {i + 1}/{args.runs} {key}: {r['sim_speedup']:.1f}× real time, "
                       f"{wall:.1f} s wall", file=sys.stderr, flush=True)
             free.append(ros_free_speedup())
     print("### Lockstep speed-up (make demo, 30 s of sim time)\n")
     print(machine.describe())
     print(f"- {args.runs} runs of each, alternating: `python -m ballplate_bringup.demo` "
-          "(composed) and `… --processes`; the recorder is a process of its own in both\n")
+          "(composed) and `… --processes`, each recorded (the recorder a process of its "
+          "own) and with `--no-record`\n")
     print("| | median | min | max | goal | met |")
     print("|---|---:|---:|---:|---:|---|")
-    for mode, label in (("composed", "composed graph (1 process + recorder)"),
-                        ("processes", "separate processes (3 + recorder)")):
-        speed = [r[0] for r in rows[mode]]
-        med = statistics.median(speed)
+    medians = {}
+    for key, _, label, goal in VARIANTS:
+        speed = [r[0] for r in rows[key]]
+        medians[key] = med = statistics.median(speed)
         print(f"| {label}, × real time | {med:.1f} | {min(speed):.1f} | {max(speed):.1f} "
-              f"| ≥ {GOALS[mode]:g} | {'yes' if med >= GOALS[mode] else 'no'} |")
+              f"| ≥ {GOALS[goal]:g} | {'yes' if med >= GOALS[goal] else 'no'} |")
     print(f"| ROS-free loop (`closed_loop.simulate`), × real time | "
           f"{statistics.median(free):.1f} | {min(free):.1f} | {max(free):.1f} | limit | |")
-    ratio = statistics.median(r[0] for r in rows["composed"]) / statistics.median(
-        r[0] for r in rows["processes"])
-    print(f"\nComposed / separate processes (medians): {ratio:.2f}×.")
+    print(f"\nComposed / separate processes (medians): recorded "
+          f"{medians['composed'] / medians['processes']:.2f}×, without the recorder "
+          f"{medians['composed_unrecorded'] / medians['processes_unrecorded']:.2f}×.")
     results = {}
-    for mode in rows:
-        med = statistics.median(r[0] for r in rows[mode])
-        results[f"lockstep_{mode}_speedup"] = {
-            "value": med, "unit": "× real time", "goal": f"≥ {GOALS[mode]:g}",
-            "met": med >= GOALS[mode]}
+    for key, _, _, goal in VARIANTS:
+        results[f"lockstep_{key}_speedup"] = {
+            "value": medians[key], "unit": "× real time", "goal": f"≥ {GOALS[goal]:g}",
+            "met": medians[key] >= GOALS[goal]}
     results["lockstep_ros_free_speedup"] = {
         "value": statistics.median(free), "unit": "× real time", "goal": None, "met": None}
-    identical = all(r[3] for mode in rows for r in rows[mode])
+    recorded = [r for key in ("composed", "processes") for r in rows[key]]
+    identical = all(r[3] for r in recorded)
     results["lockstep_bit_identical_every_run"] = {
         "value": identical, "unit": "bool", "goal": "every run", "met": identical}
     machine.update_results(results)
-    for mode in rows:
-        samples = sorted({r[2] for r in rows[mode]})
-        same = all(r[3] for r in rows[mode])
-        print(f"{mode}: samples per run {samples} (1501 = every t_k from 0 to 30 s); "
+    for key in ("composed", "processes"):
+        samples = sorted({r[2] for r in rows[key]})
+        same = all(r[3] for r in rows[key])
+        print(f"{key}: samples per run {samples} (1501 = every t_k from 0 to 30 s); "
               f"bit-identical to the ROS-free loop in every run: {same}.")
     return 0
 
