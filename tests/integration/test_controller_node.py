@@ -8,6 +8,7 @@ before and after a live change, and the absence of a jump on an algorithm switch
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 
 from geometry_msgs.msg import PointStamped, Vector3Stamped
@@ -70,11 +71,20 @@ class Feeder:
         ref.point.x, ref.point.y = y_m
         acc.vector.x, acc.vector.y = accel
         meas.point.x, meas.point.y = y
-        self.ref_pub.publish(ref)
-        self.acc_pub.publish(acc)
-        self.meas_pub.publish(meas)
-        self.probe.spin_until(lambda: t_ns in self.commands, 5.0, f"command for {t_ns}")
-        return t_ns, self.commands[t_ns]
+        # As the lockstep plant does: an unanswered step is offered again every 0.25 s.
+        # A subscription the controller has just created (reference/accel after a
+        # switch to a law that uses it) may not have matched in time for the first.
+        end = time.monotonic() + 5.0
+        while True:
+            self.ref_pub.publish(ref)
+            self.acc_pub.publish(acc)
+            self.meas_pub.publish(meas)
+            try:
+                self.probe.spin_until(lambda: t_ns in self.commands, 0.25)
+                return t_ns, self.commands[t_ns]
+            except AssertionError:
+                if time.monotonic() > end:
+                    raise AssertionError(f"no command for {t_ns} within 5 s") from None
 
     def expected(self, t_ns: int, y, y_m=(0.0, 0.0), accel=(0.0, 0.0)):
         return self.replicas[self.active].step(t_ns * 1e-9, y, y_m, accel)
