@@ -59,3 +59,21 @@ def test_affine_fit_recovers_a_known_map_and_reports_the_residual():
         fit_affine(np.column_stack([xc, yc])[:3], pos[:3])
     with pytest.raises(ValueError, match="collinear"):
         fit_affine([(1, 1), (2, 2), (3, 3), (4, 4)], [(0, 0), (1, 1), (2, 2), (3, 3)])
+
+
+def test_device_clock_slews_instead_of_stepping_once_settled():
+    # A steady 1 ms delay; at sample 100 one sample arrives 0.8 ms faster (a new
+    # minimum), and 50 samples later it leaves the window again.  The mapped sample
+    # times must not jump: each mapped period stays within 1000 ppm of the device's.
+    clock = DeviceClock(window=50, settle=20, max_slew_ppm=1000.0)
+    h_us = 20_000
+    mapped = []
+    for k in range(300):
+        delay_ns = 200_000 if k == 100 else 1_000_000
+        mapped.append(clock.to_host_ns(k * h_us, k * h_us * 1000 + delay_ns))
+    periods = np.diff(mapped)
+    assert np.all(np.abs(periods - h_us * 1000) <= 20_000 + 1), periods.min()
+    error = np.array(mapped) - np.arange(300) * h_us * 1000  # mapped − true instant
+    assert error[99] == 1_000_000
+    assert error[100 + 40] == 200_000    # down to the new minimum at 20 µs per sample
+    assert error[150 + 40] == 1_000_000  # and back up once it has left the window

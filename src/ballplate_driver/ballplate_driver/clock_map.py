@@ -1,9 +1,18 @@
 """Device clock (u32 µs, wrapping) → host time (ns); pure Python.
 
 Each sample arrives some transport delay after its instant; the least-delayed sample
-in a recent window bounds the offset best, so offset = min(receive − device) over the
-window (a sliding minimum), and a sample instant maps to device time + offset.  The
-window follows slow drift between the two crystals; a device reset starts afresh.
+in a recent window bounds the offset best, so the target offset = min(receive −
+device) over the window (a sliding minimum), and a sample instant maps to device time
++ offset.  The window follows slow drift between the two crystals; a device reset
+starts afresh.
+
+The target steps whenever a less-delayed sample arrives or the least-delayed one
+leaves the window; on a loaded host such a step can be a tenth of a millisecond or
+more, and the mapped sample times would jump by it.  So after the first ``settle``
+samples (while the estimate is still settling it follows the target at once) the
+offset in use moves towards the target by at most ``max_slew_ppm`` of the device time
+between samples: mapped periods then stay within that of the device's own, which
+covers the drift of two crystals (≤ 100 ppm) several times over.
 """
 
 from __future__ import annotations
@@ -14,8 +23,11 @@ WRAP_US = 1 << 32
 
 
 class DeviceClock:
-    def __init__(self, window: int = 500) -> None:
+    def __init__(self, window: int = 500, settle: int = 50,
+                 max_slew_ppm: float = 1000.0) -> None:
         self.window = window
+        self.settle = settle
+        self.max_slew_ppm = max_slew_ppm
         self.restart()
 
     def restart(self) -> None:
@@ -23,6 +35,8 @@ class DeviceClock:
         self._wraps = 0
         self._n = 0
         self._mins: deque[tuple[int, int]] = deque()  # (index, offset), increasing offset
+        self._offset_ns: float | None = None  # the offset in use
+        self._last_device_ns: int | None = None
 
     def device_ns(self, t_us: int) -> int:
         """Unwrapped device time of ``t_us`` (call in arrival order)."""
@@ -41,5 +55,12 @@ class DeviceClock:
         mins.append((self._n, offset))
         while mins[0][0] <= self._n - self.window:
             mins.popleft()
+        target = mins[0][1]
+        if self._offset_ns is None or self._n < self.settle:
+            self._offset_ns = target
+        else:
+            step = self.max_slew_ppm * 1e-6 * max(device - self._last_device_ns, 0)
+            self._offset_ns = min(max(target, self._offset_ns - step), self._offset_ns + step)
+        self._last_device_ns = device
         self._n += 1
-        return device + mins[0][1]
+        return device + round(self._offset_ns)
