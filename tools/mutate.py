@@ -148,6 +148,9 @@ MUTANTS = [
     ("compose gives a node's own --ros-args block to the process", "src/ballplate_bringup/"
      "ballplate_bringup/compose.py", "        elif argv[i] in NODE_CLASSES:",
      "        elif False:", ["tests/unit/test_rigs.py"]),
+    ("the device clock map steps instead of slewing", DRIVER + "clock_map.py",
+     "if self._offset_ns is None or self._n < self.settle:", "if True:",
+     ["tests/unit/test_driver_math.py"]),
 ]
 
 
