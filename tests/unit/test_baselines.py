@@ -9,7 +9,7 @@ import math
 import linear_loop
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from linear_loop import circle, rms_after, still
 
@@ -309,6 +309,9 @@ _anything = st.one_of(
                          "direction", "u_limit_rad", "b_hat", "feedforward"]),
         _anything, max_size=4),
 )
+# Noise levels whose squares overflow a float (found by this test).
+@example(which="lqr", fields={"q_pos": 1, "meas_noise_m": 1.3407807929942597e154})
+@example(which="lqr", fields={"q_pos": 1, "accel_noise": 1.3407807929942597e154})
 def test_validation_only_ever_raises_value_error(which, fields):
     build = validate_pid_params if which == "pid" else validate_lqr_params
     try:

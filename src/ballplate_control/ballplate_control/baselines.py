@@ -400,17 +400,19 @@ def _lqr_design(
     Bm = B.reshape(-1, 1)
     C = np.zeros((1, n))
     C[0, 0] = 1.0
-    Qw = accel_noise**2 * np.outer(E, E)
-    if n == 3:
-        Qw[2, 2] += servo_noise_rad**2
-    Rv = np.array([[meas_noise_m**2]])
     try:
+        # Squares of absurd noise levels overflow a float (OverflowError): a bad
+        # parameter set like any other, not a crash.
+        Qw = accel_noise**2 * np.outer(E, E)
+        if n == 3:
+            Qw[2, 2] += servo_noise_rad**2
+        Rv = np.array([[meas_noise_m**2]])
         with np.errstate(all="raise"):
             P = scipy.linalg.solve_discrete_are(A, Bm, Q, R)
             K = np.linalg.solve(R + Bm.T @ P @ Bm, Bm.T @ P @ A).ravel()
             S = scipy.linalg.solve_discrete_are(A.T, C.T, Qw, Rv)
             L = (S @ C.T / (C @ S @ C.T + Rv)).ravel()
-    except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+    except (np.linalg.LinAlgError, ValueError, FloatingPointError, OverflowError) as exc:
         raise ValueError(f"LQR design failed for this parameter set: {exc}") from None
     if not (np.all(np.isfinite(K)) and np.all(np.isfinite(L))):
         raise ValueError("LQR design produced non-finite gains")
