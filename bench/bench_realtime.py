@@ -30,6 +30,7 @@ import argparse
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import rclpy
@@ -52,17 +53,11 @@ GOAL_P99_MS = 2.0
 RIG_COUNTS = (1, 2, 4, 8)
 
 
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def rig_graph(h: float, namespace: str):
     """The demo's graph in realtime at sample time h, in ``namespace``."""
     graph = launched_graph(load_graph(SIM_GRAPH), {"mode": "realtime"}, ARGUMENTS, namespace)
-    nodes = tuple(n.__class__(n.package, n.executable, n.namespace, {**n.parameters, "h": h})
-                  for n in graph.nodes)
-    return graph.__class__(nodes, graph.params_file)
+    nodes = tuple(replace(n, parameters={**n.parameters, "h": h}) for n in graph.nodes)
+    return replace(graph, nodes=nodes)
 
 
 class PlantReports:
@@ -124,10 +119,10 @@ def measure(h: float, rigs: int, composed: bool, seconds: float, domain: int) ->
         reports.wait_answered(namespaces)
         reports.spin_for(1.0)  # past the start-up
         before = {ns: dict(reports.latest[ns]) for ns in namespaces}
-        cpu0, t0 = sum(cpu_seconds(pid) for pid in pids), time.monotonic()
+        cpu0, t0 = sum(machine.cpu_seconds(pid) for pid in pids), time.monotonic()
         reports.spin_for(seconds)
         wall = time.monotonic() - t0
-        cpu = (sum(cpu_seconds(pid) for pid in pids) - cpu0) / wall / os.cpu_count()
+        cpu = (sum(machine.cpu_seconds(pid) for pid in pids) - cpu0) / wall / os.cpu_count()
         after = {ns: dict(reports.latest[ns]) for ns in namespaces}
     finally:
         reports.close()

@@ -48,11 +48,6 @@ ROOT = Path(__file__).resolve().parents[1]
 PARAMS = ROOT / "config" / "ballplate.yaml"
 
 
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def controller_params(h: float) -> dict:
     graph = yaml.safe_load((ROOT / "config" / "sim_graph.yaml").read_text())
     (ctrl,) = [n for n in graph["nodes"] if n["executable"] == "controller"]
@@ -107,12 +102,12 @@ def run(h: float, seconds: float, domain: int) -> dict:
                 if time.monotonic() > end:
                     raise RuntimeError(f"the loop did not start: {latest}")
                 ex.spin_once(timeout_sec=0.1)
-            cpu0, t0 = cpu_seconds(pids["driver"]), time.monotonic()
+            cpu0, t0 = machine.cpu_seconds(pids["driver"]), time.monotonic()
             commands0 = int(latest["commands_sent"])
             end = t0 + seconds
             while time.monotonic() < end:
                 ex.spin_once(timeout_sec=0.1)
-            cpu = (cpu_seconds(pids["driver"]) - cpu0) / (time.monotonic() - t0)
+            cpu = (machine.cpu_seconds(pids["driver"]) - cpu0) / (time.monotonic() - t0)
             result = dict(latest, cpu_share=cpu, commands=int(latest["commands_sent"]) - commands0)
         finally:
             ex.shutdown()

@@ -32,6 +32,12 @@ def describe() -> str:
     )
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time (s) a process has used so far, from /proc."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def update_results(entries: dict, path: Path = RESULTS) -> None:
     """Merge ``{key: {value, unit, goal, met}}`` into results.json; other benches'
     keys stay."""
