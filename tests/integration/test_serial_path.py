@@ -155,6 +155,11 @@ def test_injected_faults_are_counted_and_the_loop_recovers(graph, probe, tmp_pat
     before = codec_drops()
     dev.ctl("garbage", bytes=300)
     probe.spin_until(lambda: codec_drops() > before, 10.0, "garbage to be counted")
+    # The garbage's tail after its last zero byte has no delimiter: it merges with the
+    # next frame, which is lost with it. Let good frames through before corrupting any,
+    # so no corrupted frame is the one swallowed (it would count as a framing error).
+    n_meas = len(w.meas)
+    probe.spin_until(lambda: len(w.meas) > n_meas + 5, 10.0, "frames after the garbage")
     crc = w.count("crc_errors")
     dev.ctl("corrupt", frames=5)
     probe.spin_until(lambda: w.count("crc_errors") >= crc + 5, 10.0, "5 CRC errors")
