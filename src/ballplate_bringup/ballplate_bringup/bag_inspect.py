@@ -122,6 +122,9 @@ def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
     if not all(n in bag.topics for n in names.values()):
         return None
     custom = (bag.metadata or {}).get("custom_data") or {}
+    truth = ns + "ball/true_position"  # simulated runs only
+    if truth in bag.topics:
+        names["ball/true_position"] = truth
     rows: dict[str, list] = {k: [] for k in names}
     wanted = {v: k for k, v in names.items()}
     for m in bag.messages(set(wanted)):
@@ -145,6 +148,7 @@ def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
     tm, y = arr(rows["ball/position"])
     tr, ym = arr(rows["reference"])
     tc, u = arr(rows["servo/command"])
+    tt, yt = arr(rows.get("ball/true_position", []))
     if KEY_H in custom:
         h = float(custom[KEY_H])
     else:
@@ -154,7 +158,7 @@ def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
     else:
         duration = float(max(tm.max(initial=0), tr.max(initial=0)))
     u_limit = float(custom.get(KEY_U_LIMIT, "inf"))
-    return metrics_mod.RunSeries(tm, y, tr, ym, tc, u, h, duration, u_limit)
+    return metrics_mod.RunSeries(tm, y, tr, ym, tc, u, h, duration, u_limit, tt, yt)
 
 
 def report(bag: Bag, transient_s: float, namespace: str = "/"):
@@ -195,6 +199,9 @@ def print_facts(f: dict) -> None:
         print(f"  RMS error        {m['rms_error_mm']:.4f} mm  (x {m['rms_error_mm_x']:.4f}, "
               f"y {m['rms_error_mm_y']:.4f})")
         print(f"  max error        {m['max_error_mm']:.4f} mm")
+        if m.get("true_rms_error_mm") is not None:
+            print(f"  true ball: RMS   {m['true_rms_error_mm']:.4f} mm, max "
+                  f"{m['true_max_error_mm']:.4f} mm  (ball/true_position)")
         print(f"  saturation       {'n/a' if sat is None else f'{sat:.1%}'}")
         print(f"  command jitter   {m['command_jitter_mrad']:.2f} mrad")
         print(f"  lost contact     {m['lost_contact_s']:.3f} s")

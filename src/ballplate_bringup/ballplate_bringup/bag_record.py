@@ -43,6 +43,7 @@ from ballplate_bringup.bag_schema import (
 # exists, so nothing a node publishes right after it starts is missed.
 CONTRACT_TYPES = {
     "ball/position": "geometry_msgs/msg/PointStamped",
+    "ball/true_position": "geometry_msgs/msg/PointStamped",
     "reference": "geometry_msgs/msg/PointStamped",
     "reference/accel": "geometry_msgs/msg/Vector3Stamped",
     "servo/command": "sensor_msgs/msg/JointState",

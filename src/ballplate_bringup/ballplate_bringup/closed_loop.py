@@ -43,13 +43,14 @@ def simulate(setup: LoopSetup, duration_s: float) -> RunSeries:
     rig.reset(setup.initial_position)
     sample = rig.measure_now()
     steps = round(duration_s * 1e9 / setup.h_ns)
-    t_meas, ys, t_ref, yms, t_cmd, us = [], [], [], [], [], []
+    t_meas, ys, t_ref, yms, t_cmd, us, trues = [], [], [], [], [], [], []
     command = (0.0, 0.0)
     for k in range(steps + 1):
         t = k * setup.h_ns * 1e-9
         ref = reference.sample(t)
         t_ref.append(t)
         yms.append(ref.position)
+        trues.append(sample.true_position_m)
         if sample.contact:
             t_meas.append(t)
             ys.append(sample.position_m)
@@ -66,4 +67,5 @@ def simulate(setup: LoopSetup, duration_s: float) -> RunSeries:
     return RunSeries(
         np.array(t_meas), arr(ys, 2), np.array(t_ref), arr(yms, 2), np.array(t_cmd),
         arr(us, 2), setup.h_ns * 1e-9, steps * setup.h_ns * 1e-9, limit,
+        np.array(t_ref), arr(trues, 2),
     )

@@ -414,7 +414,10 @@ def _summary(r: dict, out: Path) -> None:
           f"(metrics after {r['transient_s']:.0f} s)")
     print(f"  RMS error           {f(r['rms_error_mm'], ' mm')}   "
           f"(x {f(r['rms_error_mm_x'], ' mm')}, y {f(r['rms_error_mm_y'], ' mm')})")
-    print(f"  max error           {f(r['max_error_mm'], ' mm')}")
+    print(f"  max error           {f(r['max_error_mm'], ' mm')}   (measured position)")
+    if r.get("true_rms_error_mm") is not None:
+        print(f"  true ball           RMS {f(r['true_rms_error_mm'], ' mm')}, "
+              f"max {f(r['true_max_error_mm'], ' mm')}")
     print(f"  saturation          {f(r['saturation_share'] * 100, ' %', '{:.1f}')}")
     print(f"  command jitter      {f(r['command_jitter_mrad'], ' mrad', '{:.1f}')}")
     print(f"  lost contact        {f(r['lost_contact_s'], ' s')}")

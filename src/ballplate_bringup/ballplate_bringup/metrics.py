@@ -7,7 +7,7 @@ the stamps coincide exactly, so nothing is interpolated).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -25,6 +25,9 @@ class RunSeries:
     h: float                 # sample period
     duration_s: float        # sim time covered by the run
     u_limit_rad: float       # servo command limit, for the saturation share
+    # The ball's true position (simulated runs only; empty where unknown).
+    t_true: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    y_true: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
     def errors(self) -> np.ndarray:
         """(n, 2) e = y − y_m at the measurement stamps."""
@@ -46,6 +49,10 @@ class Metrics:
     saturation_share: float
     lost_contact_s: float
     samples: int
+    # The same two figures from the ball's true position (what the robustness bench
+    # scores); None for a run without it (the rig: only the screen knows the ball).
+    true_rms_error_mm: float | None = None
+    true_max_error_mm: float | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -73,6 +80,15 @@ def compute(series: RunSeries, transient_s: float = 5.0, settle_band_m: float = 
     cmd_keep = series.t_cmd >= transient_s
     uk = series.u[cmd_keep] if cmd_keep.any() else series.u
     saturated = np.any(np.abs(uk) >= series.u_limit_rad * (1 - 1e-9), axis=1)
+    true_rms = true_max = None
+    true_keep = series.t_true >= transient_s
+    if true_keep.any():
+        ref = np.column_stack([np.interp(series.t_true[true_keep], series.t_ref,
+                                         series.y_m[:, i]) for i in (0, 1)])
+        e_true = series.y_true[true_keep] - ref
+        n_true = np.hypot(e_true[:, 0], e_true[:, 1])
+        true_rms = float(np.sqrt(np.mean(n_true**2)) * 1e3)
+        true_max = float(n_true.max() * 1e3)
     return Metrics(
         rms_error_mm=float(np.sqrt(np.mean(nk**2)) * 1e3),
         max_error_mm=float(nk.max() * 1e3),
@@ -84,6 +100,8 @@ def compute(series: RunSeries, transient_s: float = 5.0, settle_band_m: float = 
         saturation_share=float(saturated.mean()) if saturated.size else 0.0,
         lost_contact_s=lost_contact(series.t_meas, series.h, series.duration_s),
         samples=int(series.t_meas.size),
+        true_rms_error_mm=true_rms,
+        true_max_error_mm=true_max,
     )
 
 

@@ -35,35 +35,53 @@ import numpy as np
 from ballplate_bringup.robustness import ControllerSet, run_batch
 from ballplate_control.baselines import LQRParams, PIDParams
 from ballplate_control.compensator import default_params
-from ballplate_sim.uncertainty import RigVariant, sample_xi
+from ballplate_sim.uncertainty import RigVariant, nominal_variant, sample_xi
 
 FALL_COST = 1000.0
 
 # (name, low, high, log scale) per free parameter.
 Space = tuple[tuple[str, float, float, bool], ...]
-_CONSECUTIVE: Space = (("sigma", 8.0, 45.0, True), ("kappa", 5.0, 40.0, True),
-                       ("d1", 0.15, 0.6, False))
+_CONSECUTIVE: Space = (("sigma", 4.0, 45.0, True), ("kappa", 4.0, 40.0, True),
+                       ("d1", 0.15, 0.8, False))
 SPACES: dict[str, Space] = {
     "consecutive": _CONSECUTIVE,
     "consecutive_integral": (*_CONSECUTIVE, ("integral_rate", 0.2, 2.5, False)),
-    "pid": (("kp", 4.0, 40.0, True), ("ki", 0.0, 10.0, False), ("kd", 1.0, 10.0, True)),
-    "lqr": (("q_pos", 50.0, 5000.0, True), ("q_vel", 1.0, 100.0, True)),
+    # Each law's noise filter is free too: the PID's derivative filter, the Kalman
+    # filter's assumed acceleration noise (a smaller one trusts the model more).
+    "pid": (("kp", 4.0, 40.0, True), ("ki", 0.0, 10.0, False), ("kd", 1.0, 10.0, True),
+            ("tf_s", 0.02, 0.3, True)),
+    "lqr": (("q_pos", 50.0, 5000.0, True), ("q_vel", 1.0, 100.0, True),
+            ("accel_noise", 0.02, 2.0, True)),
 }
 
 
-def build(controller: str, values: dict[str, float], feedforward: bool) -> ControllerSet:
+@dataclass(frozen=True)
+class Shaping:
+    """The measurement options every controller gets alike (ballplate_control.shaping);
+    the defaults are the shipped ones (config/ballplate.yaml)."""
+
+    outlier_gate_m: float = 0.008
+    approach_accel: float = 0.3
+
+
+NO_SHAPING = Shaping(0.0, 0.0)
+
+
+def build(controller: str, values: dict[str, float], feedforward: bool,
+          shaping: Shaping = NO_SHAPING) -> ControllerSet:
     """The gain set of ``controller`` with the free ``values`` (ValueError if invalid)."""
+    common = {"feedforward": feedforward, "outlier_gate_m": shaping.outlier_gate_m,
+              "approach_accel": shaping.approach_accel}
     if controller.startswith("consecutive"):
         v = dict(values)
         d1 = v.pop("d1", None)
-        p = default_params(2, feedforward=feedforward, **v,
-                           **({} if d1 is None else {"d": (1.0, d1)}))
+        p = default_params(2, **common, **v, **({} if d1 is None else {"d": (1.0, d1)}))
         return ControllerSet(controller, "consecutive", p, p)
     if controller == "pid":
-        p = PIDParams(feedforward=feedforward, **values)
+        p = PIDParams(**common, **values)
         return ControllerSet(controller, "pid", p, p)
     if controller == "lqr":
-        p = LQRParams(feedforward=feedforward, **values)
+        p = LQRParams(**common, **values)
         return ControllerSet(controller, "lqr", p, p)
     raise ValueError(f"controller must be one of {sorted(SPACES)}, got {controller!r}")
 
@@ -89,9 +107,22 @@ class Objective:
     cvar_alpha: float = 0.2
     jitter_weight: float = 0.02      # mm of cost per mrad of jitter
     saturation_weight: float = 10.0  # mm of cost for always saturated
+    #: A constraint, not a cost: a candidate commanding more jitter than this (mrad) on
+    #: the nominal rig at 0.5 mm screen noise is rejected (cost inf); None = no limit.
+    nominal_jitter_limit_mrad: float | None = None
+
+
+def nominal_jitter_mrad(cset: ControllerSet, duration_s: float) -> float:
+    """Command jitter (mrad) of ``cset`` on the nominal rig at 0.5 mm screen noise,
+    paper circle, ball starting at the centre."""
+    res = run_batch(cset, [nominal_variant(seed=1, noise_std_m=0.0005)], duration_s)
+    return float(res.jitter_mrad[0])
 
 
 def plant_costs(cset: ControllerSet, plants: Sequence[RigVariant], obj: Objective) -> np.ndarray:
+    if (obj.nominal_jitter_limit_mrad is not None
+            and nominal_jitter_mrad(cset, obj.duration_s) > obj.nominal_jitter_limit_mrad):
+        return np.full(len(plants), math.inf)
     res = run_batch(cset, plants, obj.duration_s)
     cost = (res.rms_mm + obj.jitter_weight * res.jitter_mrad
             + obj.saturation_weight * res.saturation_share)
@@ -113,10 +144,12 @@ class TuneResult:
     default_cost: float
     history: list[tuple[dict[str, float], float]] = field(default_factory=list)
     test: dict[str, dict[str, float]] = field(default_factory=dict)
+    shaping: Shaping = NO_SHAPING
 
 
 def tune(controller: str, budget: int, seed: int, train: Sequence[RigVariant],
          feedforward: bool = True, objective: Objective | None = None,
+         shaping: Shaping = NO_SHAPING,
          evaluate: Callable[[ControllerSet], np.ndarray] | None = None,
          progress: Callable[[int, float, float], None] | None = None) -> TuneResult:
     """Seeded random search with exactly ``budget`` evaluations on ``train``;
@@ -137,21 +170,23 @@ def tune(controller: str, budget: int, seed: int, train: Sequence[RigVariant],
                 candidate[name] = (math.exp(math.log(lo) + u * (math.log(hi) - math.log(lo)))
                                    if log else lo + u * (hi - lo))
         try:
-            cost = cvar(evaluate(build(controller, candidate, feedforward)), obj.cvar_alpha)
+            cost = cvar(evaluate(build(controller, candidate, feedforward, shaping)),
+                        obj.cvar_alpha)
         except ValueError:
             cost = math.inf  # an invalid set (e.g. Euler unstable) spends its evaluation
         history.append((candidate, cost))
         if progress is not None:
             progress(i + 1, cost, min(c for _, c in history))
     best, best_cost = min(history, key=lambda hc: hc[1])
-    return TuneResult(controller, feedforward, best, best_cost, history[0][1], history)
+    return TuneResult(controller, feedforward, best, best_cost, history[0][1], history,
+                      shaping=shaping)
 
 
 def validate(result: TuneResult, test: Sequence[RigVariant], obj: Objective) -> None:
     """Run the best and the default set on the test sample; figures into result.test."""
     for label, values in (("default", default_values(result.controller)),
                           ("tuned", result.best)):
-        cs = build(result.controller, values, result.feedforward)
+        cs = build(result.controller, values, result.feedforward, result.shaping)
         res = run_batch(cs, test, obj.duration_s)
         costs = np.where(res.on_plate, res.rms_mm + obj.jitter_weight * res.jitter_mrad
                          + obj.saturation_weight * res.saturation_share, FALL_COST)
@@ -165,10 +200,12 @@ def validate(result: TuneResult, test: Sequence[RigVariant], obj: Objective) -> 
 
 def to_yaml(result: TuneResult) -> str:
     """The tuned set as a `ros2 param load` / --params-file YAML for the controller."""
-    cs = build(result.controller, result.best, result.feedforward)
+    cs = build(result.controller, result.best, result.feedforward, result.shaping)
     algo = cs.algorithm
     lines = ["/**/controller:", "  ros__parameters:", f"    algorithm: {algo}",
-             f"    feedforward: {str(result.feedforward).lower()}"]
+             f"    feedforward: {str(result.feedforward).lower()}",
+             f"    outlier_gate_m: {result.shaping.outlier_gate_m:.6g}",
+             f"    approach_accel: {result.shaping.approach_accel:.6g}"]
     names = [n for n, *_ in SPACES[result.controller]]
     for axis in ("x", "y"):
         for name in names:
@@ -191,7 +228,9 @@ def report(result: TuneResult, train_seed: int, test_seed: int, n_train: int,
              f"- budget: {len(result.history)} evaluations",
              f"- training CVaR: default {result.default_cost:.4g}, tuned "
              f"{result.best_cost:.4g}",
-             f"- tuned values: {fmt(result.best)}", ""]
+             f"- tuned values: {fmt(result.best)}",
+             f"- every candidate: outlier gate {result.shaping.outlier_gate_m:g} m, approach "
+             f"{result.shaping.approach_accel:g} m/s²", ""]
     for label, figs in result.test.items():
         lines.append(f"- test, {label}: {fmt(figs)}")
     return "\n".join(lines) + "\n"
@@ -208,18 +247,32 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--test-plants", type=int, default=100)
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--no-feedforward", action="store_true")
+    ap.add_argument("--outlier-gate-m", type=float, default=Shaping.outlier_gate_m,
+                    help="outlier gate of every candidate (m); 0 = off")
+    ap.add_argument("--approach-accel", type=float, default=Shaping.approach_accel,
+                    help="approach path's peak acceleration of every candidate (m/s²); 0 = off")
+    ap.add_argument("--nominal-jitter-limit", type=float, default=None, metavar="MRAD",
+                    help="reject candidates commanding more jitter than this on the nominal "
+                         "rig at 0.5 mm screen noise")
     ap.add_argument("--out", type=Path, default=Path("tuned"))
     args = ap.parse_args(argv)
     if args.train_seed == args.test_seed:
         ap.error("the training and test samples need different seeds")
-    obj = Objective(duration_s=args.duration)
+    obj = Objective(duration_s=args.duration,
+                    nominal_jitter_limit_mrad=args.nominal_jitter_limit)
+    shaping = Shaping(args.outlier_gate_m, args.approach_accel)
+    try:
+        build(args.controller, {}, True, shaping)
+    except ValueError as exc:
+        ap.error(str(exc))
     train = sample_xi(args.train_seed, args.train_plants)
     def show(done: int, cost: float, best: float) -> None:
         print(f"tune {args.controller}: evaluation {done}/{args.budget}, CVaR {cost:.4g} "
               f"(best {best:.4g})", file=sys.stderr, flush=True)
 
     result = tune(args.controller, args.budget, args.seed, train,
-                  feedforward=not args.no_feedforward, objective=obj, progress=show)
+                  feedforward=not args.no_feedforward, objective=obj, shaping=shaping,
+                  progress=show)
     print(f"tune {args.controller}: validating on {args.test_plants} test plants",
           file=sys.stderr, flush=True)
     validate(result, sample_xi(args.test_seed, args.test_plants), obj)
@@ -227,7 +280,9 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / f"{args.controller}.yaml").write_text(to_yaml(result))
     text = report(result, args.train_seed, args.test_seed, args.train_plants,
                   args.test_plants)
-    (args.out / f"{args.controller}.md").write_text(text)
+    command = "python -m ballplate_bringup.tune " + " ".join(argv if argv is not None
+                                                             else sys.argv[1:])
+    (args.out / f"{args.controller}.md").write_text(f"{text}\nCommand: `{command}`\n")
     print(text)
     return 0
 

@@ -58,6 +58,7 @@ from ballplate_common.params import (  # noqa: F401 (re-exported for the nodes)
 )
 from ballplate_common.topics import (  # noqa: F401 (re-exported for the nodes)
     BALL_POSITION,
+    BALL_TRUE_POSITION,
     CLOCK,
     CONTROLLER_ERROR,
     DIAGNOSTICS,

@@ -7,6 +7,9 @@ Every name except ``/diagnostics`` and ``/clock`` is relative, so
 FRAME_ID = "plate"
 
 BALL_POSITION = "ball/position"
+#: Simulator only: the ball's true position (no screen noise, quantisation or
+#: dropouts), so a simulated run can be scored against the truth.
+BALL_TRUE_POSITION = "ball/true_position"
 REFERENCE = "reference"
 REFERENCE_ACCEL = "reference/accel"
 SERVO_COMMAND = "servo/command"

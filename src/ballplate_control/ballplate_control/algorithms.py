@@ -34,7 +34,8 @@ ALGORITHMS: dict[str, tuple[type, type]] = {
     "lqr": (LQRParams, LQRController),
 }
 
-_SHARED_CANDIDATES = ("h", "direction", "u_limit_rad", "lost_timeout_s", "feedforward", "b_hat")
+_SHARED_CANDIDATES = ("h", "direction", "u_limit_rad", "lost_timeout_s", "feedforward", "b_hat",
+                      "outlier_gate_m", "approach_accel")
 #: Fields present in every law's parameters: one top-level parameter each.
 COMMON_FIELDS = tuple(
     name for name in _SHARED_CANDIDATES
@@ -49,6 +50,11 @@ FIELD_DESCRIPTIONS = {
     "lost_timeout_s": "no measurement this long → level the plate and hold (s)",
     "feedforward": "add u_ff = ÿ_m / b̂ (off reproduces the paper's law)",
     "b_hat": "nominal ball acceleration per servo angle (m/s² per rad)",
+    "outlier_gate_m": "a reading further than this from the tracked ball is dropped like a "
+                      "contact dropout, at most 3 in a row (m); 0 = off",
+    "approach_accel": "on acquisition the law's target starts at the ball and joins the "
+                      "reference along a minimum-jerk path of this peak acceleration "
+                      "(m/s²); 0 = off",
     # consecutive compensator (seed §II)
     "rho": "design relative degree ρ ∈ {2, 3, 4}",
     "sigma": "observer speed σ (1/s), eq. (5); σ > α + β",
@@ -79,7 +85,7 @@ FIELD_DESCRIPTIONS = {
 #: parameter dataclasses do the precise checks (Hurwitz, Euler region, …).
 FIELD_RANGES: dict[str, tuple[float, float]] = {
     "h": (1e-4, 1.0), "u_limit_rad": (1e-3, math.pi / 2), "lost_timeout_s": (1e-3, 60.0),
-    "b_hat": (1e-3, 100.0),
+    "b_hat": (1e-3, 100.0), "outlier_gate_m": (0.0, 1.0), "approach_accel": (0.0, 100.0),
     "rho": (2, 4), "sigma": (1e-3, 1e4), "kappa": (1e-6, 1e4),
     "integral_rate": (0.0, 1e3),
     "kp": (1e-6, 1e4), "ki": (0.0, 1e4), "kd": (0.0, 1e4), "tf_s": (1e-4, 10.0),

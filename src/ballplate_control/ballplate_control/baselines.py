@@ -47,6 +47,7 @@ from ballplate_common.validation import non_negative as _non_negative
 from ballplate_common.validation import positive as _positive
 
 from .compensator import NOMINAL_B_HAT, AxisPairController
+from .shaping import shaping_fields
 
 __all__ = [
     "ANTI_WINDUP",
@@ -75,6 +76,7 @@ def _common(obj: Any) -> dict[str, Any]:
         "lost_timeout_s": _positive("lost_timeout_s", obj.lost_timeout_s, "s"),
         "feedforward": _boolean("feedforward", obj.feedforward),
         "b_hat": _positive("b_hat", obj.b_hat, "m/s² per rad"),
+        **shaping_fields(obj),
     }
 
 
@@ -114,6 +116,8 @@ class PIDParams:
     lost_timeout_s: float = 0.2
     feedforward: bool = False
     b_hat: float = NOMINAL_B_HAT
+    outlier_gate_m: float = 0.0  # m; ballplate_control.shaping
+    approach_accel: float = 0.0  # m/s²; ballplate_control.shaping
 
     def __post_init__(self) -> None:
         values = {
@@ -311,6 +315,8 @@ class LQRParams:
     lost_timeout_s: float = 0.2
     feedforward: bool = False
     b_hat: float = NOMINAL_B_HAT
+    outlier_gate_m: float = 0.0  # m; ballplate_control.shaping
+    approach_accel: float = 0.0  # m/s²; ballplate_control.shaping
 
     def __post_init__(self) -> None:
         values = {

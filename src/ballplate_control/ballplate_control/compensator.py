@@ -63,6 +63,7 @@ from ballplate_common.validation import finite as _finite
 from ballplate_common.validation import float_tuple as _float_tuple
 from ballplate_common.validation import non_negative as _non_negative
 from ballplate_common.validation import positive as _positive
+from ballplate_control.shaping import Approach, MeasurementGate, shaping_fields
 
 __all__ = [
     "ARM_TO_LINK_RATIO",
@@ -244,6 +245,8 @@ class CompensatorParams:
     feedforward         –           add u_ff = ÿ_m / b̂ (off reproduces the paper)
     b_hat               m/s²/rad    nominal |ball acceleration| per servo angle
     integral_rate       1/s         ω_I of the integral term (extension); 0 = off
+    outlier_gate_m      m           drop readings this far from the track; 0 = off
+    approach_accel      m/s²        acquire along a path of this peak accel.; 0 = off
     ==================  ==========  ==================================================
     """
 
@@ -260,6 +263,8 @@ class CompensatorParams:
     feedforward: bool = False
     b_hat: float = NOMINAL_B_HAT
     integral_rate: float = 0.0
+    outlier_gate_m: float = 0.0
+    approach_accel: float = 0.0
 
     def __post_init__(self) -> None:
         rho_f = _finite("rho", self.rho)
@@ -282,6 +287,7 @@ class CompensatorParams:
         feedforward = _boolean("feedforward", self.feedforward)
         b_hat = _positive("b_hat", self.b_hat, "m/s² per rad")
         integral_rate = _non_negative("integral_rate", self.integral_rate)
+        shaping = shaping_fields(self)
         # hω_I < 1 keeps the Euler update of q a slow accumulation, not a second
         # proportional path acting within one sample.
         if integral_rate * h >= 1.0:
@@ -332,6 +338,7 @@ class CompensatorParams:
             ("rho", rho), ("sigma", sigma), ("kappa", kappa), ("h", h), ("c", c), ("d", d),
             ("direction", direction), ("u_limit_rad", u_limit), ("lost_timeout_s", timeout),
             ("feedforward", feedforward), ("b_hat", b_hat), ("integral_rate", integral_rate),
+            *shaping.items(),
         ):
             object.__setattr__(self, name, value)
 
@@ -618,8 +625,19 @@ class AxisPairController:
 
     def __init__(self, params_x: Any = None, params_y: Any = None) -> None:
         px = params_x if params_x is not None else self.params_type()
+        py = params_y if params_y is not None else px
         self.x = self.axis_type(px)
-        self.y = self.axis_type(params_y if params_y is not None else px)
+        self.y = self.axis_type(py)
+        # The measurement's path to each law (ballplate_control.shaping): outlier gate
+        # and approach path, per axis, from the fields every law's parameter set has.
+        self._gates = (MeasurementGate(px.outlier_gate_m, px.h),
+                       MeasurementGate(py.outlier_gate_m, py.h))
+        self._approaches = (Approach(px.approach_accel), Approach(py.approach_accel))
+
+    @property
+    def outliers_rejected(self) -> int:
+        """Readings the outlier gates dropped so far (both axes)."""
+        return self._gates[0].total_rejected + self._gates[1].total_rejected
 
     @property
     def params(self) -> tuple[Any, Any]:
@@ -646,14 +664,31 @@ class AxisPairController:
         if y is None:
             return (self.x.step(t, None, ydd_m[0]), self.y.step(t, None, ydd_m[1]))
         return (
-            self.x.step(t, y[0] - y_m[0], ydd_m[0]),
-            self.y.step(t, y[1] - y_m[1], ydd_m[1]),
+            self._axis_step(0, self.x, t, y[0], y_m[0], ydd_m[0]),
+            self._axis_step(1, self.y, t, y[1], y_m[1], ydd_m[1]),
         )
+
+    def _axis_step(self, i: int, axis: Any, t: float, y: float, y_m: float,
+                   ydd_m: float) -> float:
+        gate, approach = self._gates[i], self._approaches[i]
+        if not (math.isfinite(y) and gate.accept(y)):
+            theta = axis.step(t, None, ydd_m)  # an outlier is handled as a dropout
+        else:
+            e = y - y_m
+            if axis.lost:  # this sample (re)acquires the ball: the path starts here
+                approach.start(t, e)
+            e, ydd_m = approach.shape(t, e, ydd_m)
+            theta = axis.step(t, e, ydd_m)
+        if axis.lost:
+            gate.reset()
+        return theta
 
     def reset(self) -> None:
         """Start state: both axes lost (plate level) until the next measurement."""
         self.x.reset()
         self.y.reset()
+        for gate in self._gates:
+            gate.reset()
 
     def bumpless_from(
         self,
@@ -664,9 +699,13 @@ class AxisPairController:
         ydd_m: tuple[float, float] = (0.0, 0.0),
     ) -> None:
         """Initialise the state so that a step at this sample (same t, y, y_m, ydd_m)
-        outputs u_prev (servo angles, rad; clipped to the limits) — live switch."""
-        self.x.bumpless_from(u_prev[0], t, y[0] - y_m[0], ydd_m[0])
-        self.y.bumpless_from(u_prev[1], t, y[1] - y_m[1], ydd_m[1])
+        outputs u_prev (servo angles, rad; clipped to the limits) — live switch.
+        With ``approach_accel`` on, the approach path starts at this sample."""
+        for i, axis in enumerate((self.x, self.y)):
+            self._gates[i].reset()
+            self._approaches[i].start(t, y[i] - y_m[i])
+            e, ydd = self._approaches[i].shape(t, y[i] - y_m[i], ydd_m[i])
+            axis.bumpless_from(u_prev[i], t, e, ydd)
 
     def set_params(self, params_x: Any, params_y: Any = None) -> None:
         """Accepted (already validated) sets take effect at the next step; params_y
@@ -679,6 +718,9 @@ class AxisPairController:
                 )
         self.x.set_params(params_x)
         self.y.set_params(py)
+        for gate, approach, p in zip(self._gates, self._approaches, (params_x, py)):  # noqa: B905
+            gate.gate_m, gate.h = p.outlier_gate_m, p.h
+            approach.accel = p.approach_accel
 
     def with_params(self, params_x: Any, params_y: Any = None) -> AxisPairController:
         """:meth:`set_params`, returning self for chaining."""

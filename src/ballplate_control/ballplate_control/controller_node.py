@@ -389,6 +389,7 @@ class ControllerNode(Node):
             "sync_fallbacks": self._fallbacks,
             "duplicate_measurements": self._duplicates,
             "restarts": self._restarts,
+            "outliers_rejected": sum(c.outliers_rejected for c in self._controllers.values()),
             **{f"dropped_{k}": v for k, v in self._dropped.items()},
             "reference_sync": "exact" if self._exact else "latest",
         })

@@ -190,6 +190,7 @@ class PlantNode(Node):
         pq = nc.CONTROL_PUB_QOS
         self._meas_pub = self.create_publisher(PointStamped, nc.BALL_POSITION, pq)
         self._state_pub = self.create_publisher(JointState, nc.SERVO_STATE, pq)
+        self._true_pub = self.create_publisher(PointStamped, nc.BALL_TRUE_POSITION, pq)
         self._marker_pub = self.create_publisher(MarkerArray, nc.PLATE_MARKERS, 1)
         self._diag_pub = self.create_publisher(
             nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS
@@ -267,6 +268,10 @@ class PlantNode(Node):
         if self._state_pub.get_subscription_count():
             self._state_pub.publish(cdr.joint_state(
                 t_ns, nc.SERVO_JOINTS, tuple(float(a) for a in s.servo_angle_rad)))
+        # The truth too, on or off the plate, for scoring a run (docs/interfaces.md).
+        if self._true_pub.get_subscription_count():
+            x, y = s.true_position_m
+            self._true_pub.publish(cdr.stamped3(t_ns, nc.FRAME_ID, float(x), float(y)))
 
     def _publish_clock(self, t_ns: int) -> None:
         self._clock_pub.publish(cdr.clock(t_ns))

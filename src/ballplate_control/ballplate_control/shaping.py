@@ -1,0 +1,120 @@
+"""What every law does with a measurement before it sees an error (pure Python).
+
+Two options shared by the compensator and both baselines (fields of each law's
+parameter set, so one setting treats every law alike), both extensions beyond the
+paper and both off (0) by default, which leaves every law exactly as it was:
+
+- **Outlier gate** (``outlier_gate_m``). A 4-wire screen under a light ball reads
+  with little pressure and then jumps by centimetres for a sample (contact
+  resistance; ``ballplate_sim.touchscreen``). A linear law turns such a jump straight
+  into a servo kick. The gate tracks the ball per axis with an α-β filter and treats a
+  reading further than the gate from the filter's one-step prediction as missing
+  (the law holds its command and freezes its observer, exactly as for a contact
+  dropout). At most ``MAX_REJECTED`` readings in a row are dropped; the next one is
+  believed and restarts the filter, so a ball that really moved (a hand) is followed.
+- **Approach** (``approach_accel``, m/s²). A ball picked up anywhere on the plate
+  starts with an error of up to a plate's width; a law tuned for low noise gain then
+  saturates and overshoots off the edge. On acquisition (the first measurement, the
+  first after the ball was lost, or a live switch of law) the error the law sees is
+  measured from a moving target that starts at the ball and joins the reference along
+  a minimum-jerk path, e' = e − o·s(τ), with o the error at acquisition, s going from
+  1 to 0 over a duration D chosen so the path's peak acceleration is
+  ``approach_accel`` (D = √(10/√3 · |o| / a)); the path's acceleration o·s̈ is added to
+  ÿ_m, so the feed-forward, where on, carries it too. Once τ ≥ 1 the law sees e itself.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from ballplate_common.validation import non_negative
+
+__all__ = ["MAX_REJECTED", "Approach", "MeasurementGate", "shaping_fields"]
+
+#: Readings dropped in a row before the gate believes the next one (60 ms at 20 ms,
+#: well inside every law's 0.2 s lost timeout).
+MAX_REJECTED = 3
+#: α-β gains of the gate's tracker, a Benedict–Bordner pair (β = α²/(2 − α)): it
+#: follows the ball's accelerations (≤ 0.5 m/s²: a lag of well under 1 mm at 20 ms)
+#: and smooths the reading noise in the prediction.
+GATE_ALPHA = 0.5
+GATE_BETA = GATE_ALPHA**2 / (2.0 - GATE_ALPHA)
+#: Peak acceleration of the minimum-jerk path 10τ³ − 15τ⁴ + 6τ⁵ is this × o / D².
+_MIN_JERK_PEAK = 10.0 / math.sqrt(3.0)
+
+
+def shaping_fields(params: Any) -> dict[str, float]:
+    """Validate a parameter set's two shaping fields; returns them normalised."""
+    return {"outlier_gate_m": non_negative("outlier_gate_m", params.outlier_gate_m),
+            "approach_accel": non_negative("approach_accel", params.approach_accel)}
+
+
+class MeasurementGate:
+    """One axis' outlier gate; ``gate_m`` = 0 passes every reading."""
+
+    def __init__(self, gate_m: float, h: float) -> None:
+        self.gate_m = gate_m
+        self.h = h
+        self.rejected = 0       # readings dropped in a row
+        self.total_rejected = 0
+        self._x: float | None = None
+        self._v = 0.0
+
+    def reset(self) -> None:
+        """Forget the track (the ball was lost): the next reading is believed."""
+        self._x = None
+        self.rejected = 0
+
+    def accept(self, y: float) -> bool:
+        """True if the reading y (m) is to be used; False if it is an outlier."""
+        if not self.gate_m:
+            return True
+        if self._x is None:
+            self._x, self._v, self.rejected = y, 0.0, 0
+            return True
+        predicted = self._x + self._v * self.h
+        residual = y - predicted
+        if abs(residual) > self.gate_m:
+            if self.rejected < MAX_REJECTED:
+                self.rejected += 1
+                self.total_rejected += 1
+                self._x = predicted  # coast on the prediction
+                return False
+            self._x, self._v, self.rejected = y, 0.0, 0  # it really moved: start again
+            return True
+        self.rejected = 0
+        self._x = predicted + GATE_ALPHA * residual
+        self._v += GATE_BETA * residual / self.h
+        return True
+
+
+class Approach:
+    """One axis' approach path; ``accel`` = 0 (off) leaves the error as it is."""
+
+    def __init__(self, accel: float) -> None:
+        self.accel = accel
+        self._offset = 0.0
+        self._t0 = 0.0
+        self._duration = 0.0
+
+    def start(self, t: float, e: float) -> None:
+        """Acquisition at time t (s) with error e (m): the path starts at the ball."""
+        if not self.accel or not math.isfinite(e) or e == 0.0:
+            self._duration = 0.0
+            return
+        self._offset, self._t0 = e, t
+        self._duration = math.sqrt(_MIN_JERK_PEAK * abs(e) / self.accel)
+
+    def shape(self, t: float, e: float, ydd_m: float) -> tuple[float, float]:
+        """(e', ÿ_m') at time t: the error from the path and the path's acceleration."""
+        if not self._duration:
+            return e, ydd_m
+        tau = (t - self._t0) / self._duration
+        if tau >= 1.0:
+            self._duration = 0.0
+            return e, ydd_m
+        tau = max(tau, 0.0)
+        s = 1.0 - tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+        s_dd = -tau * (60.0 - 180.0 * tau + 120.0 * tau**2) / self._duration**2
+        return e - self._offset * s, ydd_m + self._offset * s_dd
