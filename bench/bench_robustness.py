@@ -22,6 +22,8 @@ import machine
 import numpy as np
 import yaml
 
+from ballplate_bringup.demo import DEFAULT_GRAPH, node_values
+from ballplate_bringup.graph import load_graph
 from ballplate_bringup.robustness import (
     DELTA_M,
     TRANSIENT_S,
@@ -30,8 +32,7 @@ from ballplate_bringup.robustness import (
     summarise,
     worst,
 )
-from ballplate_control.baselines import LQRParams, PIDParams
-from ballplate_control.compensator import default_params
+from ballplate_control.algorithms import build_config
 from ballplate_control.trajectories import ReferenceConfig
 from ballplate_sim.uncertainty import nominal_variant, sample_xi
 
@@ -46,31 +47,30 @@ BEGIN, END = "<!-- robustness:begin -->", "<!-- robustness:end -->"
 TILT_RAD = math.radians(2.0)
 
 
-def demo_gains() -> dict:
-    """The consecutive gains `make demo` runs, read from config/sim_graph.yaml."""
-    graph = yaml.safe_load((ROOT / "config" / "sim_graph.yaml").read_text())
-    for node in graph["nodes"]:
-        if node["executable"] == "controller":
-            p = node.get("parameters", {})
-            return {f: (tuple(v) if isinstance(v, list) else v)
-                    for k, v in p.items() if k.startswith("consecutive.x.")
-                    for f in [k.split(".")[-1]]}
-    raise RuntimeError("config/sim_graph.yaml has no controller node")
+def configured_pair(algorithm: str, over: Path | None = None) -> tuple:
+    """The (x, y) parameter sets of ``algorithm`` exactly as the controller node runs
+    them from config/ballplate.yaml (as `make demo` starts it), with the values of the
+    params file ``over`` on top."""
+    extra = {}
+    if over is not None:
+        extra = yaml.safe_load(over.read_text())["/**/controller"]["ros__parameters"]
+    values = node_values(load_graph(DEFAULT_GRAPH), "controller",
+                         {"controller": {**extra, "algorithm": algorithm}})
+    return build_config(values).params[algorithm]
 
 
 def controller_sets() -> list[ControllerSet]:
-    def pair(name, algo, p):
-        return ControllerSet(name, algo, p, p)
+    def pair(name, algo, over=None):
+        return ControllerSet(name, algo, *configured_pair(algo, over))
 
     return [
-        pair("consecutive, demo set (make demo), FF off", "consecutive",
-             default_params(2, **demo_gains())),
-        pair("consecutive, module defaults, FF on", "consecutive",
-             default_params(2, feedforward=True)),
-        pair("consecutive, module defaults, FF on, ω_I = 1/s", "consecutive",
-             default_params(2, feedforward=True, integral_rate=1.0)),
-        pair("PID defaults, FF on", "pid", PIDParams(feedforward=True)),
-        pair("LQR + Kalman defaults, FF on", "lqr", LQRParams(feedforward=True)),
+        pair("consecutive, shipped default", "consecutive"),
+        pair("consecutive, tuner's pick", "consecutive",
+             ROOT / "config" / "tuned" / "consecutive_integral.yaml"),
+        pair("PID, tuned", "pid"),
+        pair("LQR + Kalman, tuned", "lqr"),
+        pair("consecutive, nominal-plant profile, FF off", "consecutive",
+             ROOT / "config" / "profiles" / "nominal_sim.yaml"),
     ]
 
 
@@ -80,11 +80,11 @@ def goal(value: float, unit: str, goal_text: str, met: bool) -> dict:
 
 
 def nominal_figures(duration_s: float) -> dict:
-    """The nominal-rig rows of the goals: the demo set, with FF, with the integral."""
+    """The nominal-rig rows of the goals, all for the shipped default."""
     out = {}
-    demo = controller_sets()[0]
+    shipped = controller_sets()[0]
     nominal = [nominal_variant(seed=1, noise_std_m=0.0005)]
-    r = run_batch(demo, nominal, duration_s)
+    r = run_batch(shipped, nominal, duration_s)
     s = summarise(r)
     out["nominal_circle_rms_mm"] = goal(s["rms_worst_mm"], "mm", "≤ 0.5",
                                         s["rms_worst_mm"] <= 0.5)
@@ -92,15 +92,13 @@ def nominal_figures(duration_s: float) -> dict:
                                         s["max_worst_mm"] <= 1.5)
     out["nominal_jitter_mrad"] = goal(s["jitter_median_mrad"], "mrad", "≤ 30",
                                       s["jitter_median_mrad"] <= 30.0)
-    fb = ControllerSet("demo set + ω_I = 1/s, FF off", "consecutive",
-                       demo.params_x.replace(integral_rate=1.0),
-                       demo.params_x.replace(integral_rate=1.0))
+    no_ff = [p.replace(feedforward=False) for p in (shipped.params_x, shipped.params_y)]
+    fb = ControllerSet("shipped default, FF off", "consecutive", *no_ff)
     s_fb = summarise(run_batch(fb, nominal, duration_s))
     out["nominal_circle_feedback_only_integral_rms_mm"] = goal(
         s_fb["rms_worst_mm"], "mm", "≤ 1.5", s_fb["rms_worst_mm"] <= 1.5)
     tilted = [replace(nominal[0], level_error_rad=(TILT_RAD, -TILT_RAD))]
-    integ = controller_sets()[2]
-    rt = run_batch(integ, tilted, 12.0, reference=ReferenceConfig(trajectory="setpoint"),
+    rt = run_batch(shipped, tilted, 12.0, reference=ReferenceConfig(trajectory="setpoint"),
                    trace=True)
     settle = float(rt.settled_after(0.001)[0])
     out["tilt_2deg_setpoint_settle_s"] = goal(settle, "s", "≤ 5 (within 1 mm)", settle <= 5.0)
@@ -156,9 +154,11 @@ def markdown(results, rows, nominal, plants, duration_s, seed, wall_s, command) 
         "command delay, screen noise 0.5–2 mm, quantisation from the native 0.36 mm to 1 mm, "
         "contact dropouts (0–5 % of samples start one, 1–3 samples long), rolling "
         "resistance c_rr 0–0.004, ball starting at rest anywhere within 70 % of the plate's "
-        "half sizes; cross-axis coupling (30a)–(30d) always on. None of the gain sets was "
-        "tuned on Ξ: they are the documented sets of docs/tuning.md (the tuner of its §12 "
-        "has not been run at this scale).",
+        "half sizes; cross-axis coupling (30a)–(30d) always on. The sets are those of "
+        "config/ (docs/tuning.md, \"The shipped default\"): chosen on Ξ samples drawn "
+        "with other seeds (the tuner's training seed 101 and validation seed 202), never "
+        "on this one. Every set but the nominal-plant profile has feed-forward, the "
+        "outlier gate and the approach path on.",
         "",
         "| gain set | stable | RMS median / p90 / worst (mm) | worst max (mm) "
         "| jitter median (mrad) | saturated | plant-s per wall-s |",
@@ -198,15 +198,15 @@ def _slug(name: str) -> str:
 
 def goals(rows: dict, nominal: dict) -> dict:
     names = list(rows)
-    best = rows[names[2]]  # consecutive, FF on, integral on
-    pid = rows[names[3]]
+    shipped = rows[names[0]]
+    pid = rows[names[2]]
     out = dict(nominal)
-    out["xi_stable_share_consecutive"] = goal(best["stable_share"] * 100, "%", "100 %",
-                                              best["stable_share"] == 1.0)
-    ratio = best["rms_worst_mm"] / pid["rms_worst_mm"] if math.isfinite(
+    out["xi_stable_share_consecutive"] = goal(shipped["stable_share"] * 100, "%", "100 %",
+                                              shipped["stable_share"] == 1.0)
+    ratio = shipped["rms_worst_mm"] / pid["rms_worst_mm"] if math.isfinite(
         pid["rms_worst_mm"]) else math.nan
     out["xi_worst_rms_consecutive_over_pid"] = goal(
-        ratio, "ratio", "≤ 0.5 (vs the PID defaults, neither tuned on Ξ)",
+        ratio, "ratio", "≤ 0.5 (shipped default vs the tuned PID)",
         math.isfinite(ratio) and ratio <= 0.5)
     return out
 

@@ -59,7 +59,34 @@
     direction: [-1, -1]         # +θ tilts the plate so the ball accelerates to −x / −y
     u_limit_rad: 0.35
     lost_timeout_s: 0.2
-    feedforward: false          # the paper's law as published
-    # Per-axis gains of each law: <algorithm>.<x|y>.<name>; defaults come from the
-    # pure modules (see docs/tuning.md), e.g.
-    # consecutive.x.sigma: 20.0
+    # The shipped set: one for the simulator and the rig, chosen for Ξ, the rigs a
+    # build may turn out to be (docs/tuning.md, "The shipped default"). The modules'
+    # own defaults are the paper's law as published (no feed-forward, no integral,
+    # no shaping); config/profiles/ holds the others.
+    feedforward: true           # u_ff = ÿ_m / b̂
+    outlier_gate_m: 0.008       # drop screen readings 8 mm off the tracked ball
+    approach_accel: 0.3         # pick the ball up along a path of ≤ 0.3 m/s²
+    consecutive.x.sigma: 7.0    # 1/s
+    consecutive.y.sigma: 7.0
+    consecutive.x.kappa: 8.0    # rad/m
+    consecutive.y.kappa: 8.0
+    consecutive.x.d: [1.0, 0.5]
+    consecutive.y.d: [1.0, 0.5]
+    consecutive.x.integral_rate: 1.0  # 1/s: removes a plate level error
+    consecutive.y.integral_rate: 1.0
+    # The baselines at the sets the tuner found for them under the same procedure
+    # (config/tuned/), so a live switch compares like with like.
+    pid.x.kp: 7.95192           # rad/m
+    pid.y.kp: 7.95192
+    pid.x.ki: 9.66977           # rad/(m·s)
+    pid.y.ki: 9.66977
+    pid.x.kd: 2.91855           # rad·s/m
+    pid.y.kd: 2.91855
+    pid.x.tf_s: 0.137351        # s
+    pid.y.tf_s: 0.137351
+    lqr.x.q_pos: 2977.98        # 1/m²
+    lqr.y.q_pos: 2977.98
+    lqr.x.q_vel: 4.62752        # s²/m²
+    lqr.y.q_vel: 4.62752
+    lqr.x.accel_noise: 0.0468568  # m/s²
+    lqr.y.accel_noise: 0.0468568

@@ -16,12 +16,3 @@ nodes:
     executable: controller
     parameters:
       use_sim_time: true
-      # The paper's law (feed-forward off), tuned for the simulated rig, which is
-      # exactly the nominal plant: stiffer than the robust defaults meant for the
-      # real rig (docs/tuning.md, "Gains for the simulated rig").
-      consecutive.x.sigma: 14.0
-      consecutive.y.sigma: 14.0
-      consecutive.x.kappa: 38.0
-      consecutive.y.kappa: 38.0
-      consecutive.x.d: [1.0, 0.28]
-      consecutive.y.d: [1.0, 0.28]

@@ -21,6 +21,7 @@ setup(
         "console_scripts": [
             "driver = ballplate_driver.driver_node:main",
             "calibrate = ballplate_driver.calibrate:main",
+            "level = ballplate_driver.level:main",
         ],
     },
 )

@@ -295,3 +295,43 @@ def test_measurements_stop_while_the_screen_reports_no_contact(graph, probe, tmp
     probe.spin_until(lambda: len(w.state) > n_state + 50, 20.0, "servo/state to go on")
     assert len(w.meas) == n_meas
     probe.spin_until(lambda: w.diag.get("contact") == "False", 10.0, "no contact reported")
+
+
+def test_level_measures_the_plate_tilt_and_its_trims_level_the_plate(graph, probe, tmp_path):
+    """`level` on a rig built 1.5° and −1° off level, then again with its trims."""
+    dev = Device(graph, tmp_path, level_error_deg=[1.5, -1.0])
+    driver = graph.start("ballplate_driver", "driver", params={"port": str(dev.link)})
+    graph.start("ballplate_control", "reference", params={"trajectory": "setpoint"})
+    graph.start("ballplate_control", "controller", params=controller_gains())
+    w = Watch(probe)
+
+    def put_the_ball_down():
+        # Held until the loop runs (on a tilted plate it would roll off the levelled
+        # plate of the device watchdog), then let go at rest.
+        dev.ctl("place", position_m=[0.0, 0.0], hold=True)
+        n = len(w.state)
+        probe.spin_until(lambda: len(w.state) > n + 25, 60.0, "the loop")
+        dev.ctl("place", position_m=[0.0, 0.0])
+
+    put_the_ball_down()
+
+    def level(out: Path) -> tuple[float, float]:
+        lv = graph.start("ballplate_driver", "level",
+                         arguments=["--out", str(out), "--timeout", "120"])
+        assert lv.proc.wait(timeout=150) == 0, lv.output()
+        assert "Traceback" not in lv.output()
+        assert "servo.trim_us" in lv.output()
+        doc = yaml.safe_load(out.read_text())
+        return tuple(doc["/**/driver"]["ros__parameters"]["servo.trim_us"])
+
+    first = level(tmp_path / "level.yaml")
+    # 1.5° of plate through a 0.2 linkage is ≈ 7.5° of servo, ≈ 80 µs at 637 µs/rad.
+    assert 50 < abs(first[0]) < 120 and 30 < abs(first[1]) < 85, first
+    assert graph.stop(driver) == 0
+    graph.start("ballplate_driver", "driver", params={"port": str(dev.link)},
+                extra=["--params-file", str(tmp_path / "level.yaml")])
+    put_the_ball_down()
+    # Levelled: what the controller still holds the ball with is a small remainder.
+    second = level(tmp_path / "level2.yaml")
+    for axis in (0, 1):
+        assert abs(second[axis] - first[axis]) < 0.15 * abs(first[axis]), (first, second)

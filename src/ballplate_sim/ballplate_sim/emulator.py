@@ -17,6 +17,7 @@ calibration tool.
 from __future__ import annotations
 
 import argparse
+import math
 import contextlib
 import itertools
 import json
@@ -350,6 +351,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--counts-offset", type=float, nargs=2, metavar=("OX", "OY"),
                     help="screen counts at the plate centre; default: the screen model's")
     ap.add_argument("--noise-std-m", type=float, help="screen position noise (m)")
+    ap.add_argument("--level-error-deg", type=float, nargs=2, default=(0.0, 0.0),
+                    metavar=("X_DEG", "Y_DEG"),
+                    help="plate tilt with both servos at their level pulse (°), as built")
     ap.add_argument("--protocol-version", type=int, default=p.PROTOCOL_VERSION,
                     help="protocol version to speak (a wrong one tests the host's check)")
     return ap.parse_args(argv)
@@ -366,7 +370,9 @@ def main(argv: list[str] | None = None) -> int:
         screen["noise_std_m"] = args.noise_std_m
     try:
         plant_params = PlantParams()
-        rig = SimulatedRig(plant_params, TouchScreenParams(**screen), seed=args.seed)
+        rig = SimulatedRig(plant_params, TouchScreenParams(**screen), seed=args.seed,
+                           level_error_rad=tuple(math.radians(v)
+                                                 for v in args.level_error_deg))
         rig.reset(tuple(args.initial_position))
     except ValueError as exc:
         print(f"emulator: {exc}", file=sys.stderr)
