@@ -128,10 +128,16 @@ def cdf_plot(res, path: Path) -> None:
 def run(plants: int, duration_s: float, seed: int) -> tuple[list, dict, dict]:
     xi = sample_xi(seed, plants)
     results, rows = [], {}
-    for cset in controller_sets():
+    sets = controller_sets()
+    for i, cset in enumerate(sets, 1):
+        print(f"bench_robustness: {i}/{len(sets)} {cset.name} on {plants} plants …",
+              file=sys.stderr, flush=True)
         res = run_batch(cset, xi, duration_s)
         results.append(res)
         rows[cset.name] = summarise(res)
+        print(f"bench_robustness: {cset.name}: stable {rows[cset.name]['stable_share']:.1%}, "
+              f"{res.wall_s:.0f} s", file=sys.stderr, flush=True)
+    print("bench_robustness: the nominal rows", file=sys.stderr, flush=True)
     return results, rows, nominal_figures(duration_s)
 
 

@@ -151,6 +151,25 @@ MUTANTS = [
     ("the device clock map steps instead of slewing", DRIVER + "clock_map.py",
      "if self._offset_ns is None or self._n < self.settle:", "if True:",
      ["tests/unit/test_driver_math.py"]),
+    ("the outlier gate believes every reading", CONTROL + "shaping.py",
+     "        if abs(residual) > self.gate_m:\n", "        if False:\n",
+     ["tests/unit/test_shaping.py"]),
+    ("the approach path is ignored", CONTROL + "compensator.py",
+     "            e, ydd_m = approach.shape(t, e, ydd_m)\n", "",
+     ["tests/unit/test_shaping.py"]),
+    ("the approach path's acceleration is not fed forward", CONTROL + "shaping.py",
+     "return e - self._offset * s, ydd_m + self._offset * s_dd",
+     "return e - self._offset * s, ydd_m", ["tests/unit/test_shaping.py"]),
+    ("level trims move the pulse the wrong way", DRIVER + "leveling.py",
+     "servo.trim_us[a] + servo.direction[a]", "servo.trim_us[a] - servo.direction[a]",
+     ["tests/unit/test_leveling.py"]),
+    ("level averages a ball that is not held", DRIVER + "leveling.py",
+     "        if math.hypot(self._smoothed[1], self._smoothed[2]) > self.band_m:\n",
+     "        if False:\n", ["tests/unit/test_leveling.py"]),
+    ("the simulator's true position is the measured one", SIM + "plant_node.py",
+     "            x, y = s.true_position_m\n", "            x, y = s.position_m\n",
+     ["tests/integration/test_sim_graph.py::"
+      "test_paper_circle_closed_loop_meets_the_tracking_goal"]),
 ]
 
 

@@ -65,8 +65,13 @@ def test_paper_circle_closed_loop_meets_the_tracking_goal(graph, tmp_path, cpu_h
     report, folder = run_demo(tmp_path, graph.domain_id, "--processes")
     assert report["scenario"] == "circle" and report["controller"] == "consecutive"
     assert report["duration_s"] >= 30.0 - 1e-9 and report["transient_s"] == 5.0
-    assert report["rms_error_mm"] <= 2.0, report
-    assert report["max_error_mm"] <= 5.0, report
+    # The nominal-rig goals of the shipped default, on the true ball (what the plant
+    # publishes on ball/true_position); the screen's own 0.5 mm noise is on top of the
+    # measured figures.
+    assert report["true_rms_error_mm"] <= 0.5, report
+    assert report["true_max_error_mm"] <= 1.5, report
+    assert report["command_jitter_mrad"] <= 30.0, report
+    assert report["rms_error_mm"] <= 1.5, report
     assert report["lost_contact_s"] == 0.0
     assert all(code == 0 for code in report["exit_codes"].values()), report["exit_codes"]
     assert (folder / "plot.png").stat().st_size > 10_000

@@ -65,8 +65,10 @@ def test_a_law_without_integral_has_no_standing_error_once_levelled():
         rig = SimulatedRig(PlantParams(), seed=4, level_error_rad=tilt)
         rig.reset((0.0, 0.0))
         s = rig.measure_now()
+        u = (0.0, 0.0)
         for k in range(round(10.0 / H)):
-            u = ctrl.step(k * H, s.position_m, (0.0, 0.0)) if s.contact else u
+            if s.contact:
+                u = ctrl.step(k * H, s.position_m, (0.0, 0.0))
             s = rig.advance((u[0] + offset[0], u[1] + offset[1]), H)
         rig_err.append(abs(s.true_position_m[0]))
     assert rig_err[0] > 0.01          # 14 mm of standing error (docs/tuning.md §11)

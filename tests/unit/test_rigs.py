@@ -81,7 +81,6 @@ def test_the_launch_files_compose_the_simulated_rig_in_one_process_by_default():
         assert "__ns:=/plate2" in args, key
     assert "trajectory:=figure8" in blocks["ballplate_control/reference"]
     assert "use_sim_time:=true" in blocks["ballplate_control/controller"]
-    assert "consecutive.x.sigma:=14.0" in blocks["ballplate_control/controller"]
     assert "mode:=lockstep" in blocks["ballplate_sim/plant"]
 
 

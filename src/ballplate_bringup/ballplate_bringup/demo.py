@@ -348,7 +348,8 @@ def run(args: argparse.Namespace) -> int:
     if series is not None:
         identical = same_as_ros_free_loop(series, args, duration)
         np.savez(out / "series.npz", t_meas=series.t_meas, y=series.y, t_ref=series.t_ref,
-                 y_m=series.y_m, t_cmd=series.t_cmd, u=series.u)
+                 y_m=series.y_m, t_cmd=series.t_cmd, u=series.u, t_true=series.t_true,
+                 y_true=series.y_true)
     report = {
         "scenario": args.scenario,
         "controller": args.controller,

@@ -27,8 +27,11 @@ def plot_run(series: RunSeries, metrics: Metrics, title: str, path: Path) -> Pat
     ax_e = fig.add_subplot(grid[0, 1])
     ax_e.plot(series.t_meas, e[:, 0] * 1e3, "C0", lw=0.8, label="$e_x$")
     ax_e.plot(series.t_meas, e[:, 1] * 1e3, "C1", lw=0.8, label="$e_y$")
-    ax_e.set(ylabel="error (mm)", title=f"tracking error  (RMS {metrics.rms_error_mm:.2f} mm, "
-             f"max {metrics.max_error_mm:.2f} mm after the transient)")
+    truth = "" if metrics.true_rms_error_mm is None else (
+        f"\ntrue ball: RMS {metrics.true_rms_error_mm:.2f} mm, "
+        f"max {metrics.true_max_error_mm:.2f} mm")
+    ax_e.set(ylabel="error (mm)", title=f"measured error  (RMS {metrics.rms_error_mm:.2f} mm, "
+             f"max {metrics.max_error_mm:.2f} mm after the transient{truth})")
     ax_e.legend(loc="upper right")
     ax_e.grid(alpha=0.3)
 
@@ -46,7 +49,8 @@ def plot_run(series: RunSeries, metrics: Metrics, title: str, path: Path) -> Pat
     for s in (-1, 1):
         ax_u.axhline(s * series.u_limit_rad, color="0.5", lw=0.6, ls=":")
     ax_u.set(xlabel="time (s)", ylabel="servo command (rad)",
-             title=f"servo commands  (saturated {metrics.saturation_share:.1%})")
+             title=f"servo commands  (saturated {metrics.saturation_share:.1%}, jitter "
+                   f"{metrics.command_jitter_mrad:.0f} mrad RMS sample to sample)")
     ax_u.legend(loc="upper right")
     ax_u.grid(alpha=0.3)
     fig.suptitle(title)

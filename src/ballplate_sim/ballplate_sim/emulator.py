@@ -17,10 +17,10 @@ calibration tool.
 from __future__ import annotations
 
 import argparse
-import math
 import contextlib
 import itertools
 import json
+import math
 import os
 import select
 import signal
