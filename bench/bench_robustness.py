@@ -11,8 +11,11 @@ from __future__ import annotations
 
 import argparse
 import math
+import multiprocessing
+import os
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import replace
 from pathlib import Path
 
@@ -125,18 +128,30 @@ def cdf_plot(res, path: Path) -> None:
     plt.close(fig)
 
 
+def _run_set(job: tuple[int, int, float, int]):
+    index, plants, duration_s, seed = job
+    return run_batch(controller_sets()[index], sample_xi(seed, plants), duration_s)
+
+
 def run(plants: int, duration_s: float, seed: int) -> tuple[list, dict, dict]:
-    xi = sample_xi(seed, plants)
-    results, rows = [], {}
+    """Every gain set on the same sample, one process per core (the sets are
+    independent and each batch is deterministic, so the result is the same)."""
     sets = controller_sets()
-    for i, cset in enumerate(sets, 1):
-        print(f"bench_robustness: {i}/{len(sets)} {cset.name} on {plants} plants …",
-              file=sys.stderr, flush=True)
-        res = run_batch(cset, xi, duration_s)
-        results.append(res)
+    jobs = [(i, plants, duration_s, seed) for i in range(len(sets))]
+    workers = min(len(sets), os.cpu_count() or 1)
+    print(f"bench_robustness: {len(sets)} gain sets × {plants} plants × {duration_s:g} s, "
+          f"{workers} at a time", file=sys.stderr, flush=True)
+    results, rows = [None] * len(sets), {}
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(_run_set, job): job[0] for job in jobs}
+        for done in as_completed(futures):
+            i = futures[done]
+            results[i] = done.result()
+            print(f"bench_robustness: {sets[i].name}: stable "
+                  f"{results[i].stable.mean():.1%} ({results[i].wall_s:.0f} s)",
+                  file=sys.stderr, flush=True)
+    for cset, res in zip(sets, results, strict=True):
         rows[cset.name] = summarise(res)
-        print(f"bench_robustness: {cset.name}: stable {rows[cset.name]['stable_share']:.1%}, "
-              f"{res.wall_s:.0f} s", file=sys.stderr, flush=True)
     print("bench_robustness: the nominal rows", file=sys.stderr, flush=True)
     return results, rows, nominal_figures(duration_s)
 
