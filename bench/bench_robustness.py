@@ -240,9 +240,11 @@ def write_outputs(results, rows, nominal, text: str, out_dir: Path, docs: Path |
         for key, v in s.items():
             data[f"{_slug(name)}.{key}"] = {"value": v if math.isfinite(v) else None,
                                             "unit": UNITS[key], "goal": None, "met": None}
-    machine.update_results(data, out_dir / "results.json")
+    machine.update_results(data, out_dir / "results.json", replace_prefix="robustness_")
     img = (docs.parent / "img") if docs is not None else out_dir
     img.mkdir(parents=True, exist_ok=True)
+    for old in img.glob("robustness_*.png"):  # sets no longer in the table
+        old.unlink()
     for res in results:
         cdf_plot(res, img / f"{_slug(res.name)}.png")
     if docs is not None:

@@ -38,9 +38,12 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def update_results(entries: dict, path: Path = RESULTS) -> None:
+def update_results(entries: dict, path: Path = RESULTS, replace_prefix: str = "") -> None:
     """Merge ``{key: {value, unit, goal, met}}`` into results.json; other benches'
-    keys stay."""
+    keys stay, except those starting with ``replace_prefix`` (a bench's own, which
+    ``entries`` replaces as a whole)."""
     data = json.loads(path.read_text()) if path.exists() else {}
+    if replace_prefix:
+        data = {k: v for k, v in data.items() if not k.startswith(replace_prefix)}
     data.update(entries)
     path.write_text(json.dumps(data, indent=1, ensure_ascii=False) + "\n")
