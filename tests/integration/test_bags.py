@@ -250,8 +250,8 @@ def _replay(graph, probe, bag: Path, controller_params: dict) -> dict[int, tuple
         # Lockstep replay: a controller fed at the bag's pace (10× real time) without
         # waiting for its answers would have measurements overtaken by the next.
         "--", str(bag), "--clock", "--wait-for-subscribers", "--await-answer", "servo/command",
-        # The demo's law runs without feed-forward: reference/accel has no subscriber.
-        "--topics", "ball/position", "reference"])
+        # The demo's law has feed-forward: ÿ_m comes from reference/accel.
+        "--topics", "ball/position", "reference", "reference/accel"])
     probe.spin_until(lambda: play.proc.poll() is not None, 120.0, "play to finish")
     assert play.proc.returncode == 0, play.output()
     n = len(got)

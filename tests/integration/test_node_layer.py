@@ -381,7 +381,8 @@ def test_off_plate_and_non_finite_inputs_are_dropped_counted_and_logged(graph, p
 
 
 def _paper_law_x(errors: list[float]) -> list[float]:
-    """The shipped default law on x, written out independently of the package:
+    """The paper's law on x at the module defaults (a controller started without
+    config/ballplate.yaml), written out independently of the package:
     ρ = 2, Euler observer (10) ξ(k+1) = ξ + hσc_1(e − ξ), law (12)
     u = −κ(d_0 ξ + d_1 σ c_1 (e − ξ)), θ = −u clipped to ±0.35 rad, ξ(0) = e(0)."""
     sigma, kappa, c1, d0, d1, h = 25.0, 12.0, 1.0, 1.0, 0.35, 0.02
@@ -395,7 +396,8 @@ def _paper_law_x(errors: list[float]) -> list[float]:
 
 
 def test_controller_answers_with_the_paper_law_and_repeats_a_re_offered_answer(graph, probe):
-    graph.start("ballplate_control", "controller", params={"reference_sync": "exact"})
+    graph.start("ballplate_control", "controller", params_file=None,
+                params={"reference_sync": "exact"})
     feed = Feed(probe)
     xs = [0.02, 0.019, 0.017, 0.016]
     expected = _paper_law_x(xs)
@@ -457,7 +459,8 @@ def test_both_executors_deliver_across_processes_and_a_bad_choice_exits_2(graph,
     bad = graph.start("ballplate_control", "controller")
     assert _wait_exit(probe, bad) == 2 and nc.EXECUTOR_ENV in bad.output()
     graph.env[nc.EXECUTOR_ENV] = "events"
-    graph.start("ballplate_control", "controller", params={"reference_sync": "exact"})
+    graph.start("ballplate_control", "controller", params_file=None,
+                params={"reference_sync": "exact"})
     feed = Feed(probe)
     xs = [0.02, 0.019, 0.017]
     got = [feed.answer(k, (x, 0.0))[0] for k, x in enumerate(xs)]
