@@ -16,6 +16,7 @@ from ballplate_bringup.tune import (
     tune,
 )
 from ballplate_control.algorithms import NAMES
+from ballplate_control.compensator import default_params
 from ballplate_sim.uncertainty import sample_xi
 
 
@@ -63,10 +64,24 @@ def test_the_yaml_sets_real_controller_parameters(controller):
     doc = yaml.safe_load(to_yaml(result))
     params = doc["/**/controller"]["ros__parameters"]
     assert set(params) <= set(NAMES)
+    floats = {k: v for k, v in params.items() if k.rsplit(".", 1)[-1] not in ("rho", "algorithm")
+              and not isinstance(v, bool)}
+    for k, v in floats.items():  # a double parameter must not be written as an integer
+        assert all(isinstance(x, float) for x in (v if isinstance(v, list) else [v])), (k, v)
     cs = build(controller, result.best, True)
     assert params["algorithm"] == cs.algorithm
-    for name in (n for n, *_ in SPACES[controller] if n != "d1"):
+    for name in (n for n, *_ in SPACES[controller] if hasattr(cs.params_x, n)):
         assert params[f"{cs.algorithm}.x.{name}"] == pytest.approx(result.best[name], rel=1e-5)
+    if cs.algorithm == "consecutive":  # the whole law, ρ with its c and d
+        assert params["consecutive.x.rho"] == cs.params_x.rho
+        assert params["consecutive.y.d"] == pytest.approx(list(cs.params_x.d), rel=1e-5)
+
+
+@pytest.mark.parametrize("rho", [3, 4])
+def test_the_higher_relative_degrees_start_from_their_documented_defaults(rho):
+    cs = build(f"consecutive_rho{rho}", default_values(f"consecutive_rho{rho}"), False)
+    assert cs.params_x.rho == rho
+    assert cs.params_x.d == pytest.approx(default_params(rho).d)
 
 
 def test_progress_is_reported_after_every_evaluation_with_the_best_so_far():

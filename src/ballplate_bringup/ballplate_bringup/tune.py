@@ -43,9 +43,20 @@ FALL_COST = 1000.0
 Space = tuple[tuple[str, float, float, bool], ...]
 _CONSECUTIVE: Space = (("sigma", 4.0, 45.0, True), ("kappa", 4.0, 40.0, True),
                        ("d1", 0.15, 0.8, False))
+_INTEGRAL = (("integral_rate", 0.2, 2.5, False),)
+# ρ = 3, 4: D(λ) = (1 + lead_s·λ)(1 + lag_s·λ)^(ρ−2), its zeros' time constants free
+# (docs/tuning.md §6: the documented defaults have this shape).
+_HIGHER: Space = (("sigma", 8.0, 60.0, True), ("kappa", 4.0, 40.0, True),
+                  ("lead_s", 0.15, 0.8, False), ("lag_s", 0.002, 0.05, True))
+#: The documented D factors (lead_s, lag_s) of default_params(3) and (4).
+DEFAULT_FACTORS = {3: (0.4, 0.01), 4: (0.35, 0.02)}
 SPACES: dict[str, Space] = {
     "consecutive": _CONSECUTIVE,
-    "consecutive_integral": (*_CONSECUTIVE, ("integral_rate", 0.2, 2.5, False)),
+    "consecutive_integral": (*_CONSECUTIVE, *_INTEGRAL),
+    "consecutive_rho3": _HIGHER,
+    "consecutive_rho3_integral": (*_HIGHER, *_INTEGRAL),
+    "consecutive_rho4": _HIGHER,
+    "consecutive_rho4_integral": (*_HIGHER, *_INTEGRAL),
     # Each law's noise filter is free too: the PID's derivative filter, the Kalman
     # filter's assumed acceleration noise (a smaller one trusts the model more).
     "pid": (("kp", 4.0, 40.0, True), ("ki", 0.0, 10.0, False), ("kd", 1.0, 10.0, True),
@@ -72,10 +83,20 @@ def build(controller: str, values: dict[str, float], feedforward: bool,
     """The gain set of ``controller`` with the free ``values`` (ValueError if invalid)."""
     common = {"feedforward": feedforward, "outlier_gate_m": shaping.outlier_gate_m,
               "approach_accel": shaping.approach_accel}
-    if controller.startswith("consecutive"):
+    if controller in SPACES and controller.startswith("consecutive"):
         v = dict(values)
+        rho = _rho(controller)
         d1 = v.pop("d1", None)
-        p = default_params(2, **common, **v, **({} if d1 is None else {"d": (1.0, d1)}))
+        lead, lag = v.pop("lead_s", None), v.pop("lag_s", None)
+        if d1 is not None:
+            v["d"] = (1.0, d1)
+        elif lead is not None:
+            # (1 + aλ)(1 + bλ)^(ρ−2), ascending coefficients.
+            coeffs = np.polynomial.polynomial.polymul([1.0, lead], [1.0, lag])
+            if rho == 4:
+                coeffs = np.polynomial.polynomial.polymul(coeffs, [1.0, lag])
+            v["d"] = tuple(float(c) for c in coeffs)
+        p = default_params(rho, **common, **v)
         return ControllerSet(controller, "consecutive", p, p)
     if controller == "pid":
         p = PIDParams(**common, **values)
@@ -86,6 +107,10 @@ def build(controller: str, values: dict[str, float], feedforward: bool,
     raise ValueError(f"controller must be one of {sorted(SPACES)}, got {controller!r}")
 
 
+def _rho(controller: str) -> int:
+    return 3 if "rho3" in controller else 4 if "rho4" in controller else 2
+
+
 def default_values(controller: str) -> dict[str, float]:
     """The documented defaults of the free parameters (evaluation 0)."""
     cs = build(controller, {}, False)
@@ -93,6 +118,8 @@ def default_values(controller: str) -> dict[str, float]:
     for name, lo, hi, _ in SPACES[controller]:
         if name == "d1":
             out[name] = float(cs.params_x.d[1])
+        elif name in ("lead_s", "lag_s"):
+            out[name] = DEFAULT_FACTORS[_rho(controller)][name == "lag_s"]
         elif name == "integral_rate":
             out[name] = 1.0  # the documented recommendation (docs/tuning.md §11)
         else:
@@ -198,21 +225,31 @@ def validate(result: TuneResult, test: Sequence[RigVariant], obj: Objective) -> 
         }
 
 
+def _double(value: float) -> str:
+    """A YAML double that stays one: ROS refuses an integer for a double parameter."""
+    text = f"{value:.6g}"
+    return text if any(c in text for c in ".en") else text + ".0"
+
+
 def to_yaml(result: TuneResult) -> str:
     """The tuned set as a `ros2 param load` / --params-file YAML for the controller."""
     cs = build(result.controller, result.best, result.feedforward, result.shaping)
     algo = cs.algorithm
     lines = ["/**/controller:", "  ros__parameters:", f"    algorithm: {algo}",
              f"    feedforward: {str(result.feedforward).lower()}",
-             f"    outlier_gate_m: {result.shaping.outlier_gate_m:.6g}",
-             f"    approach_accel: {result.shaping.approach_accel:.6g}"]
-    names = [n for n, *_ in SPACES[result.controller]]
+             f"    outlier_gate_m: {_double(result.shaping.outlier_gate_m)}",
+             f"    approach_accel: {_double(result.shaping.approach_accel)}"]
+    p = cs.params_x
+    if algo == "consecutive":  # the whole law: ρ, c and d belong together
+        names = ["rho", "sigma", "kappa", "c", "d", "integral_rate"]
+    else:
+        names = [n for n, *_ in SPACES[result.controller]]
     for axis in ("x", "y"):
         for name in names:
-            if name == "d1":
-                lines.append(f"    {algo}.{axis}.d: [1.0, {result.best['d1']:.6g}]")
-            else:
-                lines.append(f"    {algo}.{axis}.{name}: {result.best[name]:.6g}")
+            value = getattr(p, name)
+            text = (f"[{', '.join(_double(v) for v in value)}]" if isinstance(value, tuple)
+                    else str(value) if isinstance(value, int) else _double(value))
+            lines.append(f"    {algo}.{axis}.{name}: {text}")
     return "\n".join(lines) + "\n"
 
 
