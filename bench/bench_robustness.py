@@ -50,6 +50,9 @@ BEGIN, END = "<!-- robustness:begin -->", "<!-- robustness:end -->"
 TILT_RAD = math.radians(2.0)
 
 
+SHIPPED, PID = "consecutive ρ = 4, shipped default (tuner's pick)", "PID, tuned"
+
+
 def configured_pair(algorithm: str, over: Path | None = None) -> tuple:
     """The (x, y) parameter sets of ``algorithm`` exactly as the controller node runs
     them from config/ballplate.yaml (as `make demo` starts it), with the values of the
@@ -66,14 +69,18 @@ def controller_sets() -> list[ControllerSet]:
     def pair(name, algo, over=None):
         return ControllerSet(name, algo, *configured_pair(algo, over))
 
+    tuned = ROOT / "config" / "tuned"
+    profiles = ROOT / "config" / "profiles"
     return [
-        pair("consecutive, shipped default", "consecutive"),
-        pair("consecutive, tuner's pick", "consecutive",
-             ROOT / "config" / "tuned" / "consecutive_integral.yaml"),
-        pair("PID, tuned", "pid"),
+        pair(SHIPPED, "consecutive"),
+        pair("consecutive ρ = 3, tuner's pick", "consecutive",
+             tuned / "consecutive_rho3_integral.yaml"),
+        pair("consecutive ρ = 2, hand-picked profile", "consecutive",
+             profiles / "rho2_soft.yaml"),
+        pair(PID, "pid"),
         pair("LQR + Kalman, tuned", "lqr"),
         pair("consecutive, nominal-plant profile, FF off", "consecutive",
-             ROOT / "config" / "profiles" / "nominal_sim.yaml"),
+             profiles / "nominal_sim.yaml"),
     ]
 
 
@@ -138,18 +145,26 @@ def run(plants: int, duration_s: float, seed: int) -> tuple[list, dict, dict]:
     independent and each batch is deterministic, so the result is the same)."""
     sets = controller_sets()
     jobs = [(i, plants, duration_s, seed) for i in range(len(sets))]
-    workers = min(len(sets), os.cpu_count() or 1)
+    # A new process costs seconds of imports: worth it only for real work.
+    workers = min(len(sets), os.cpu_count() or 1) if plants * duration_s >= 1000 else 1
     print(f"bench_robustness: {len(sets)} gain sets × {plants} plants × {duration_s:g} s, "
           f"{workers} at a time", file=sys.stderr, flush=True)
     results, rows = [None] * len(sets), {}
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(_run_set, job): job[0] for job in jobs}
-        for done in as_completed(futures):
-            i = futures[done]
-            results[i] = done.result()
-            print(f"bench_robustness: {sets[i].name}: stable "
-                  f"{results[i].stable.mean():.1%} ({results[i].wall_s:.0f} s)",
-                  file=sys.stderr, flush=True)
+
+    def done(i, res):
+        results[i] = res
+        print(f"bench_robustness: {sets[i].name}: stable {res.stable.mean():.1%} "
+              f"({res.wall_s:.0f} s)", file=sys.stderr, flush=True)
+
+    if workers == 1:
+        for job in jobs:
+            done(job[0], _run_set(job))
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+            futures = {pool.submit(_run_set, job): job[0] for job in jobs}
+            for future in as_completed(futures):
+                done(futures[future], future.result())
     for cset, res in zip(sets, results, strict=True):
         rows[cset.name] = summarise(res)
     print("bench_robustness: the nominal rows", file=sys.stderr, flush=True)
@@ -218,9 +233,8 @@ def _slug(name: str) -> str:
 
 
 def goals(rows: dict, nominal: dict) -> dict:
-    names = list(rows)
-    shipped = rows[names[0]]
-    pid = rows[names[2]]
+    shipped = rows[SHIPPED]
+    pid = rows[PID]
     out = dict(nominal)
     out["xi_stable_share_consecutive"] = goal(shipped["stable_share"] * 100, "%", "100 %",
                                               shipped["stable_share"] == 1.0)

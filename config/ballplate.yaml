@@ -66,24 +66,32 @@
     feedforward: true           # u_ff = ÿ_m / b̂
     outlier_gate_m: 0.008       # drop screen readings 8 mm off the tracked ball
     approach_accel: 0.3         # pick the ball up along a path of ≤ 0.3 m/s²
-    consecutive.x.sigma: 7.0    # 1/s
-    consecutive.y.sigma: 7.0
-    consecutive.x.kappa: 8.0    # rad/m
-    consecutive.y.kappa: 8.0
-    consecutive.x.d: [1.0, 0.5]
-    consecutive.y.d: [1.0, 0.5]
-    consecutive.x.integral_rate: 1.0  # 1/s: removes a plate level error
-    consecutive.y.integral_rate: 1.0
+    # The tuner's pick for ρ = 4 under the goals' constraints (config/tuned/
+    # consecutive_rho4_integral.md): D(λ) = (1 + 0.589λ)(1 + 0.00662λ)², observer
+    # (λ + 1)³ scaled by σ.
+    consecutive.x.rho: 4
+    consecutive.y.rho: 4
+    consecutive.x.sigma: 24.51  # 1/s
+    consecutive.y.sigma: 24.51
+    consecutive.x.kappa: 7.301  # rad/m
+    consecutive.y.kappa: 7.301
+    consecutive.x.c: [1.0, 3.0, 3.0]
+    consecutive.y.c: [1.0, 3.0, 3.0]
+    consecutive.x.d: [1.0, 0.602637, 0.00785049, 2.58501e-05]
+    consecutive.y.d: [1.0, 0.602637, 0.00785049, 2.58501e-05]
+    consecutive.x.integral_rate: 1.40888  # 1/s: removes a plate level error
+    consecutive.y.integral_rate: 1.40888
     # The baselines at the sets the tuner found for them under the same procedure
-    # (config/tuned/), so a live switch compares like with like.
-    pid.x.kp: 7.95192           # rad/m
-    pid.y.kp: 7.95192
-    pid.x.ki: 9.66977           # rad/(m·s)
-    pid.y.ki: 9.66977
-    pid.x.kd: 2.91855           # rad·s/m
-    pid.y.kd: 2.91855
-    pid.x.tf_s: 0.137351        # s
-    pid.y.tf_s: 0.137351
+    # (config/tuned/), so a live switch compares like with like; the LQR has no
+    # integral, so it was tuned without the tilt constraint.
+    pid.x.kp: 5.73264           # rad/m
+    pid.y.kp: 5.73264
+    pid.x.ki: 5.45139           # rad/(m·s)
+    pid.y.ki: 5.45139
+    pid.x.kd: 3.14087           # rad·s/m
+    pid.y.kd: 3.14087
+    pid.x.tf_s: 0.168078        # s
+    pid.y.tf_s: 0.168078
     lqr.x.q_pos: 2977.98        # 1/m²
     lqr.y.q_pos: 2977.98
     lqr.x.q_vel: 4.62752        # s²/m²

@@ -11,6 +11,10 @@
     feedforward: false
     outlier_gate_m: 0.0
     approach_accel: 0.0
+    consecutive.x.rho: 2        # first: a live load sets one parameter at a time
+    consecutive.y.rho: 2
+    consecutive.x.c: [1.0]
+    consecutive.y.c: [1.0]
     consecutive.x.sigma: 14.0
     consecutive.y.sigma: 14.0
     consecutive.x.kappa: 38.0

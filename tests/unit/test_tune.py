@@ -12,6 +12,7 @@ from ballplate_bringup.tune import (
     Objective,
     build,
     default_values,
+    plant_costs,
     to_yaml,
     tune,
 )
@@ -90,3 +91,18 @@ def test_progress_is_reported_after_every_evaluation_with_the_best_so_far():
                   progress=lambda done, cost, best: seen.append((done, cost, best)))
     costs = [c for _, c in result.history]
     assert seen == [(i + 1, costs[i], min(costs[:i + 1])) for i in range(5)]
+
+
+def test_a_candidate_that_fails_a_constraint_costs_infinity():
+    plants = sample_xi(101, 1)
+    loose = Objective(duration_s=6.0)
+    tilt = Objective(duration_s=6.0, tilt_settle_limit_s=5.0)
+    jitter = Objective(duration_s=6.0, nominal_jitter_limit_mrad=30.0)
+    paper = build("consecutive", {}, True)  # no integral: a 2° tilt stays as an error
+    soft = build("consecutive_integral", {"sigma": 7.0, "kappa": 8.0, "d1": 0.5,
+                                          "integral_rate": 1.0}, True)
+    assert np.isfinite(plant_costs(paper, plants, loose)).all()
+    assert np.isinf(plant_costs(paper, plants, tilt)).all()
+    assert np.isfinite(plant_costs(soft, plants, tilt)).all()
+    assert np.isinf(plant_costs(paper, plants, jitter)).all()  # σκd_1 = 105 rad/m
+    assert np.isfinite(plant_costs(soft, plants, jitter)).all()  # 28 rad/m

@@ -26,7 +26,7 @@ import argparse
 import math
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +35,7 @@ import numpy as np
 from ballplate_bringup.robustness import ControllerSet, run_batch
 from ballplate_control.baselines import LQRParams, PIDParams
 from ballplate_control.compensator import default_params
+from ballplate_control.trajectories import ReferenceConfig
 from ballplate_sim.uncertainty import RigVariant, nominal_variant, sample_xi
 
 FALL_COST = 1000.0
@@ -137,6 +138,19 @@ class Objective:
     #: A constraint, not a cost: a candidate commanding more jitter than this (mrad) on
     #: the nominal rig at 0.5 mm screen noise is rejected (cost inf); None = no limit.
     nominal_jitter_limit_mrad: float | None = None
+    #: Likewise: a candidate that does not bring the ball back within 1 mm of a
+    #: setpoint within this long (s) on the nominal rig tilted 2° per axis is rejected.
+    tilt_settle_limit_s: float | None = None
+
+
+def tilt_settle_s(cset: ControllerSet) -> float:
+    """Seconds until the ball stays within 1 mm of a setpoint on the nominal rig with
+    the plate 2° off level on both axes (inf if not within 12 s)."""
+    tilt = math.radians(2.0)
+    rig = replace(nominal_variant(seed=1, noise_std_m=0.0005), level_error_rad=(tilt, -tilt))
+    res = run_batch(cset, [rig], 12.0, reference=ReferenceConfig(trajectory="setpoint"),
+                    trace=True)
+    return float(res.settled_after(0.001)[0])
 
 
 def nominal_jitter_mrad(cset: ControllerSet, duration_s: float) -> float:
@@ -147,8 +161,10 @@ def nominal_jitter_mrad(cset: ControllerSet, duration_s: float) -> float:
 
 
 def plant_costs(cset: ControllerSet, plants: Sequence[RigVariant], obj: Objective) -> np.ndarray:
-    if (obj.nominal_jitter_limit_mrad is not None
-            and nominal_jitter_mrad(cset, obj.duration_s) > obj.nominal_jitter_limit_mrad):
+    if ((obj.nominal_jitter_limit_mrad is not None
+         and nominal_jitter_mrad(cset, obj.duration_s) > obj.nominal_jitter_limit_mrad)
+            or (obj.tilt_settle_limit_s is not None
+                and tilt_settle_s(cset) > obj.tilt_settle_limit_s)):
         return np.full(len(plants), math.inf)
     res = run_batch(cset, plants, obj.duration_s)
     cost = (res.rms_mm + obj.jitter_weight * res.jitter_mrad
@@ -228,7 +244,10 @@ def validate(result: TuneResult, test: Sequence[RigVariant], obj: Objective) -> 
 def _double(value: float) -> str:
     """A YAML double that stays one: ROS refuses an integer for a double parameter."""
     text = f"{value:.6g}"
-    return text if any(c in text for c in ".en") else text + ".0"
+    if "e" in text and "." not in text.split("e")[0]:  # 1e-05: YAML 1.1 reads a string
+        mantissa, exponent = text.split("e")
+        return f"{mantissa}.0e{exponent}"
+    return text if any(c in text for c in ".n") else text + ".0"
 
 
 def to_yaml(result: TuneResult) -> str:
@@ -291,12 +310,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--nominal-jitter-limit", type=float, default=None, metavar="MRAD",
                     help="reject candidates commanding more jitter than this on the nominal "
                          "rig at 0.5 mm screen noise")
+    ap.add_argument("--tilt-settle-limit", type=float, default=None, metavar="S",
+                    help="reject candidates that take longer than this to hold the ball "
+                         "within 1 mm of a setpoint on the nominal rig tilted 2°")
     ap.add_argument("--out", type=Path, default=Path("tuned"))
     args = ap.parse_args(argv)
     if args.train_seed == args.test_seed:
         ap.error("the training and test samples need different seeds")
     obj = Objective(duration_s=args.duration,
-                    nominal_jitter_limit_mrad=args.nominal_jitter_limit)
+                    nominal_jitter_limit_mrad=args.nominal_jitter_limit,
+                    tilt_settle_limit_s=args.tilt_settle_limit)
     shaping = Shaping(args.outlier_gate_m, args.approach_accel)
     try:
         build(args.controller, {}, True, shaping)
