@@ -17,7 +17,7 @@ def test_make_bench_quick_prints_the_robustness_table():
     out = proc.stdout
     assert "Traceback" not in out + proc.stderr
     assert "100 plants of Ξ" in out
-    rows = [line for line in out.splitlines() if line.startswith("| consecutive, shipped")
+    rows = [line for line in out.splitlines() if line.startswith("| consecutive ρ = 4, shipped")
             or line.startswith("| PID, tuned") or line.startswith("| LQR + Kalman, tuned")]
     assert len(rows) == 3, out
     for key in ("nominal_circle_rms_mm", "xi_stable_share_consecutive",
