@@ -128,7 +128,9 @@ def test_rejected_change_keeps_old_gains_and_accepted_change_is_immediate(graph,
         t_ns, u = feed.step(_ball(k))
         assert u == feed.expected(t_ns, _ball(k))
 
-    bad = feed.set(**{"consecutive.x.d": [1.0, -0.5]})[0]
+    # A D(λ) of the configured ρ with a right-half-plane zero.
+    not_hurwitz = [1.0, -0.5, *[1e-3] * (params["consecutive.x.rho"] - 2)]
+    bad = feed.set(**{"consecutive.x.d": not_hurwitz})[0]
     assert not bad.successful and "D(λ)" in bad.reason, bad.reason
     bad = feed.set(**{"consecutive.y.sigma": -3.0})[0]
     assert not bad.successful and "sigma" in bad.reason, bad.reason

@@ -335,3 +335,11 @@ def test_level_measures_the_plate_tilt_and_its_trims_level_the_plate(graph, prob
     second = level(tmp_path / "level2.yaml")
     for axis in (0, 1):
         assert abs(second[axis] - first[axis]) < 0.15 * abs(first[axis]), (first, second)
+
+
+def test_level_without_a_driver_says_so_and_writes_nothing(graph, tmp_path):
+    out = tmp_path / "level.yaml"
+    lv = graph.start("ballplate_driver", "level", arguments=["--out", str(out)])
+    assert lv.proc.wait(timeout=60) == 1
+    assert "no driver" in lv.output() and "Traceback" not in lv.output(), lv.output()
+    assert not out.exists()

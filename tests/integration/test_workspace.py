@@ -33,7 +33,8 @@ def test_colcon_lists_every_package_as_ament_python():
 def test_invalid_start_up_parameters_exit_2_with_the_reason(graph):
     cases = [
         ("ballplate_control", "reference", {"radius": 0.5}, "leaves the plate"),
-        ("ballplate_control", "controller", {"consecutive.x.d": [1.0, -1.0]}, "D(λ)"),
+        ("ballplate_control", "controller", {"consecutive.x.rho": 2, "consecutive.x.c": [1.0],
+                                             "consecutive.x.d": [1.0, -1.0]}, "D(λ)"),
         ("ballplate_sim", "plant", {"ball_mass_kg": -1.0}, "ball_mass_kg"),
     ]
     procs = [(graph.start(pkg, exe, params=p), words) for pkg, exe, p, words in cases]

@@ -133,9 +133,9 @@ class ControllerNode(Node):
                 defaults = default_params(int(p.value))
             except (TypeError, ValueError):
                 continue  # the validation rejects it with the reason
-            for name in ("c", "d"):
+            for name, length in (("c", p.value - 1), ("d", p.value)):
                 full = f"{prefix}.{name}"
-                if full not in names and len(self.get_parameter(full).value) != p.value:
+                if full not in names and len(self.get_parameter(full).value) != length:
                     extra.append(Parameter(full, value=[float(v) for v in getattr(defaults, name)]))
         if extra:
             self.get_logger().info(
