@@ -170,6 +170,10 @@ MUTANTS = [
      "            x, y = s.true_position_m\n", "            x, y = s.position_m\n",
      ["tests/integration/test_sim_graph.py::"
       "test_paper_circle_closed_loop_meets_the_tracking_goal"]),
+    ("a ρ change alone keeps a c of the wrong length", CONTROL + "controller_node.py",
+     'for name, length in (("c", p.value - 1), ("d", p.value)):',
+     'for name, length in (("c", p.value), ("d", p.value)):',
+     [NODE_LAYER + "test_rho_change_through_set_parameters_applies_a_valid_set"]),
 ]
 
 
