@@ -16,7 +16,7 @@ def test_hardware_graph_swaps_the_plant_for_the_driver_and_nothing_else():
     hw = hardware_graph(SIM, "/dev/ttyACM3")
     assert [n.executable for n in hw.nodes] == ["driver", "reference", "controller"]
     assert hw.node("driver").parameters == {"port": "/dev/ttyACM3"}
-    # The simulated rig's stiff demo gains stay behind; everyone runs on the wall clock.
+    # The sim graph's own parameters stay behind; everyone runs on the wall clock.
     assert all(n.parameters == {"use_sim_time": False} for n in hw.nodes[1:])
     assert hw.params_file == SIM.params_file
 

@@ -29,8 +29,8 @@ def _wall_clock(sim: GraphSpec, keep_parameters: bool) -> list[NodeSpec]:
 
 def hardware_graph(sim: GraphSpec, port: str) -> GraphSpec:
     """The real rig: the driver on ``port``; the other nodes with config/ballplate.yaml's
-    parameters (the sim graph's gains are tuned for the simulated plant, so they stay
-    behind)."""
+    parameters only (whatever the sim graph sets for the simulation stays behind; the
+    gains are the same shipped set for both)."""
     driver = NodeSpec("ballplate_driver", "driver", parameters={"port": port})
     return GraphSpec((driver, *_wall_clock(sim, keep_parameters=False)), sim.params_file)
 
