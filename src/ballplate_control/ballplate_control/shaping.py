@@ -21,6 +21,8 @@ paper and both off (0) by default, which leaves every law exactly as it was:
   1 to 0 over a duration D chosen so the path's peak acceleration is
   ``approach_accel`` (D = √(10/√3 · |o| / a)); the path's acceleration o·s̈ is added to
   ÿ_m, so the feed-forward, where on, carries it too. Once τ ≥ 1 the law sees e itself.
+  Each axis has its own path (the laws are per axis): on a diagonal pick-up the axis
+  with the larger error takes longer, so the path is not a straight line.
 """
 
 from __future__ import annotations
