@@ -16,7 +16,6 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -35,8 +34,8 @@ from ballplate_bringup.robustness import (
     summarise,
     worst,
 )
+from ballplate_bringup.tune import tilt_settle_s
 from ballplate_control.algorithms import build_config
-from ballplate_control.trajectories import ReferenceConfig
 from ballplate_sim.uncertainty import nominal_variant, sample_xi
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,7 +46,6 @@ UNITS = {"plants": "plants", "stable_share": "share", "rms_median_mm": "mm",
          "jitter_median_mrad": "mrad", "saturation_share": "share",
          "plant_s_per_wall_s": "plant-s/wall-s"}
 BEGIN, END = "<!-- robustness:begin -->", "<!-- robustness:end -->"
-TILT_RAD = math.radians(2.0)
 
 
 SHIPPED, PID = "consecutive ρ = 4, shipped default (tuner's pick)", "PID, tuned"
@@ -107,10 +105,7 @@ def nominal_figures(duration_s: float) -> dict:
     s_fb = summarise(run_batch(fb, nominal, duration_s))
     out["nominal_circle_feedback_only_integral_rms_mm"] = goal(
         s_fb["rms_worst_mm"], "mm", "≤ 1.5", s_fb["rms_worst_mm"] <= 1.5)
-    tilted = [replace(nominal[0], level_error_rad=(TILT_RAD, -TILT_RAD))]
-    rt = run_batch(shipped, tilted, 12.0, reference=ReferenceConfig(trajectory="setpoint"),
-                   trace=True)
-    settle = float(rt.settled_after(0.001)[0])
+    settle = tilt_settle_s(shipped)  # the tuner's own tilt check, the same definition
     out["tilt_2deg_setpoint_settle_s"] = goal(settle, "s", "≤ 5 (within 1 mm)", settle <= 5.0)
     return out
 
