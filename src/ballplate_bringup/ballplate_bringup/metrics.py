@@ -29,10 +29,13 @@ class RunSeries:
     t_true: np.ndarray = field(default_factory=lambda: np.zeros(0))
     y_true: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
+    def reference_at(self, t: np.ndarray) -> np.ndarray:
+        """(len(t), 2) y_m interpolated at the times t."""
+        return np.column_stack([np.interp(t, self.t_ref, self.y_m[:, i]) for i in (0, 1)])
+
     def errors(self) -> np.ndarray:
         """(n, 2) e = y − y_m at the measurement stamps."""
-        ref = np.column_stack([np.interp(self.t_meas, self.t_ref, self.y_m[:, i]) for i in (0, 1)])
-        return self.y - ref
+        return self.y - self.reference_at(self.t_meas)
 
 
 @dataclass(frozen=True)
@@ -83,9 +86,7 @@ def compute(series: RunSeries, transient_s: float = 5.0, settle_band_m: float = 
     true_rms = true_max = None
     true_keep = series.t_true >= transient_s
     if true_keep.any():
-        ref = np.column_stack([np.interp(series.t_true[true_keep], series.t_ref,
-                                         series.y_m[:, i]) for i in (0, 1)])
-        e_true = series.y_true[true_keep] - ref
+        e_true = series.y_true[true_keep] - series.reference_at(series.t_true[true_keep])
         n_true = np.hypot(e_true[:, 0], e_true[:, 1])
         true_rms = float(np.sqrt(np.mean(n_true**2)) * 1e3)
         true_max = float(n_true.max() * 1e3)
