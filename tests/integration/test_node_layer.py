@@ -293,12 +293,16 @@ def test_a_stopped_clock_goes_warn_then_stale_and_recovers(graph, probe):
     plant = graph.processes[0]
     os.kill(plant.proc.pid, signal.SIGSTOP)  # sim time stops; the others keep reporting
     try:
-        for node in ("controller", "reference"):
-            diag.history[node] = []
+        stopped_at = {node: len(diag.history[node]) for node in ("controller", "reference")}
         probe.spin_until(lambda: diag.level("controller") == "STALE"
                          and diag.level("reference") == "STALE", 2.0 + 3.0, "STALE")
-        for node in ("controller", "reference"):
-            assert "WARN" in diag.history[node], diag.history[node]  # WARN came first
+        for node, start in stopped_at.items():
+            # WARN came first: the report just before the first STALE one.  Looked for
+            # in the whole history, since under load the loop itself can pause for
+            # half a second just before the stop, and then its WARN came before it.
+            history = diag.history[node]
+            first_stale = history.index("STALE", start)
+            assert first_stale > 0 and history[first_stale - 1] == "WARN", history
     finally:
         os.kill(plant.proc.pid, signal.SIGCONT)
     # The plant's first report after SIGCONT still says STALE (its timer fired late,
