@@ -64,6 +64,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"| speed-up, not recorded (× real time) | {b:.2f} | {min(without):.2f} | "
           f"{max(without):.2f} |")
     print(f"\nMedian speed-up with the recorder: {100 * (a / b - 1):+.1f} % of the one without.")
+    # The machine's own speed drifts by more than the effect (the same run varies by
+    # ±20 % from minute to minute here), so the ratio within each pair, whose two
+    # runs are seconds apart, says more than the ratio of the medians.
+    ratios = [r / n for r, n in zip(with_rec, without)]
+    print(f"Per pair, recorded / not recorded: median {100 * (statistics.median(ratios) - 1):+.1f} %"
+          f" (pairs from {100 * (min(ratios) - 1):+.1f} % to {100 * (max(ratios) - 1):+.1f} %).")
     same = rms == {(offline.rms_error_mm, offline.max_error_mm, offline.samples)}
     print(f"RMS / max error / samples of every recorded run equal the ROS-free loop's "
           f"({offline.rms_error_mm!r} mm, {offline.max_error_mm!r} mm, {offline.samples}): "

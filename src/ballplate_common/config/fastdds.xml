@@ -29,6 +29,15 @@
       <!-- A reliable writer re-announces what it holds every 100 ms (default 3 s),
            so a sample a newly matched reader missed is repaired within 0.1 s. -->
       <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+      <!-- After a sample goes to a reliable reader in another process, NACKs for it
+           are ignored for this long (default 0). With 0, every such send re-arms a
+           timer and wakes the writer's event thread: one extra thread wake-up per
+           message on the publishing thread, which a recorder beside the lockstep
+           loop multiplied by every message of every step (docs/benchmarks.md,
+           "What recording costs the demo"). With 10 ms the timer is still pending
+           at the next send, so it wakes nothing; a lost sample is still repaired
+           at the next heartbeat, 10 ms later at most. -->
+      <nackSupressionDuration><sec>0</sec><nanosec>10000000</nanosec></nackSupressionDuration>
     </times>
   </data_writer>
 </profiles>
