@@ -67,9 +67,10 @@ def main(argv: list[str] | None = None) -> int:
     # The machine's own speed drifts by more than the effect (the same run varies by
     # ±20 % from minute to minute here), so the ratio within each pair, whose two
     # runs are seconds apart, says more than the ratio of the medians.
-    ratios = [r / n for r, n in zip(with_rec, without)]
-    print(f"Per pair, recorded / not recorded: median {100 * (statistics.median(ratios) - 1):+.1f} %"
-          f" (pairs from {100 * (min(ratios) - 1):+.1f} % to {100 * (max(ratios) - 1):+.1f} %).")
+    ratios = [r / n for r, n in zip(with_rec, without, strict=True)]
+    print(f"Per pair, recorded / not recorded: median "
+          f"{100 * (statistics.median(ratios) - 1):+.1f} % (pairs from "
+          f"{100 * (min(ratios) - 1):+.1f} % to {100 * (max(ratios) - 1):+.1f} %).")
     same = rms == {(offline.rms_error_mm, offline.max_error_mm, offline.samples)}
     print(f"RMS / max error / samples of every recorded run equal the ROS-free loop's "
           f"({offline.rms_error_mm!r} mm, {offline.max_error_mm!r} mm, {offline.samples}): "
