@@ -30,13 +30,15 @@
            so a sample a newly matched reader missed is repaired within 0.1 s. -->
       <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
       <!-- After a sample goes to a reliable reader in another process, NACKs for it
-           are ignored for this long (default 0). With 0, every such send re-arms a
-           timer and wakes the writer's event thread: one extra thread wake-up per
-           message on the publishing thread, which a recorder beside the lockstep
-           loop multiplied by every message of every step (docs/benchmarks.md,
-           "What recording costs the demo"). With 10 ms the timer is still pending
-           at the next send, so it wakes nothing; a lost sample is still repaired
-           at the next heartbeat, 10 ms later at most. -->
+           are ignored for this long (default 0). Every such send starts this timer
+           unless it is already pending; with 0 it never is, so every send woke the
+           writer's event thread from the publishing thread, for every message of
+           every step when a recorder runs beside the lockstep loop
+           (docs/benchmarks.md, "What recording costs the demo"). With 10 ms most
+           sends find it pending. A sample the reader lost is resent on its next
+           NACK after the 10 ms (the 100 ms heartbeat asks for one). The
+           integration tests' graph fixture fails any node whose output shows that
+           Fast DDS refused this file. -->
       <nackSupressionDuration><sec>0</sec><nanosec>10000000</nanosec></nackSupressionDuration>
     </times>
   </data_writer>
