@@ -304,13 +304,23 @@ def test_level_measures_the_plate_tilt_and_its_trims_level_the_plate(graph, prob
     graph.start("ballplate_control", "reference", params={"trajectory": "setpoint"})
     graph.start("ballplate_control", "controller", params=controller_gains())
     w = Watch(probe)
+    commands: list[int] = []  # their stamps
+    probe.node.create_subscription(
+        JointState, nc.SERVO_COMMAND,
+        lambda m: commands.append(nc.stamp_to_ns(m.header.stamp)), nc.CONTROL_QOS)
+
+    def answered_since(n_meas: int) -> int:
+        measured = {t for t, _, _ in w.meas[n_meas:]}
+        return sum(t in measured for t in commands)
 
     def put_the_ball_down():
-        # Held until the loop runs (on a tilted plate it would roll off the levelled
-        # plate of the device watchdog), then let go at rest.
+        # Held until the controller answers its measurements (not the levelling
+        # commands of its lost-ball watchdog), then let go at rest: on a tilted plate
+        # it would roll off the device watchdog's levelled plate, and on a loaded
+        # machine the controller can come up seconds after the driver.
         dev.ctl("place", position_m=[0.0, 0.0], hold=True)
-        n = len(w.state)
-        probe.spin_until(lambda: len(w.state) > n + 25, 60.0, "the loop")
+        n = len(w.meas)
+        probe.spin_until(lambda: answered_since(n) > 25, 60.0, "answered measurements")
         dev.ctl("place", position_m=[0.0, 0.0])
 
     put_the_ball_down()
