@@ -93,8 +93,8 @@ def build(controller: str, values: dict[str, float], feedforward: bool,
             v["d"] = (1.0, d1)
         elif lead is not None:
             # (1 + aλ)(1 + bλ)^(ρ−2), ascending coefficients.
-            coeffs = np.polynomial.polynomial.polymul([1.0, lead], [1.0, lag])
-            if rho == 4:
+            coeffs = np.array([1.0, lead])
+            for _ in range(rho - 2):
                 coeffs = np.polynomial.polynomial.polymul(coeffs, [1.0, lag])
             v["d"] = tuple(float(c) for c in coeffs)
         p = default_params(rho, **common, **v)
