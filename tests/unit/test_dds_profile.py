@@ -35,4 +35,3 @@ def test_a_profile_of_the_users_own_wins(monkeypatch, tmp_path):
     monkeypatch.setenv(nc.DDS_PROFILE_VARIABLE, str(own))
     nc.use_project_dds_profile()
     assert os.environ[nc.DDS_PROFILE_VARIABLE] == str(own)
-
