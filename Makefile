@@ -83,9 +83,13 @@ demo: setup $(if $(filter simavr,$(RIG)),firmware)
 lint: setup
 	@$(ENV) && ruff check .
 
+# Unit tests keep no wall-clock pace, so they share every core (pytest-xdist); the
+# integration tests run one at a time: the rig emulators and simavr must keep up
+# with the wall clock.
 test: setup firmware
 	@$(MAKE) --no-print-directory -C firmware check
-	@$(ENV) && ruff check . && python -m pytest tests
+	@$(ENV) && ruff check . && python -m pytest -n auto tests/unit \
+	    && python -m pytest tests/integration
 
 # The bridge firmware: toolchain, ELF + HEX with its size check, the simavr harness.
 firmware:
