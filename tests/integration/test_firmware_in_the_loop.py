@@ -190,10 +190,15 @@ def test_firmware_counts_injected_faults_and_its_watchdog_levels_the_plate(graph
     assert after["framing_errors"] == before["framing_errors"] + 1
     assert after["unknown_frames"] == before["unknown_frames"]
     # ...and the loop goes on: commands keep arriving, the plate is still steered.
+    # (The firmware counts them in a status frame once a second of AVR time, which a
+    # busy host may see before or after the measurements of that second: wait for the
+    # frame, not for a number of measurements.)
     n = len(w.meas)
     probe.spin_until(lambda: len(w.meas) > n + 50, 20.0, "1 s more of the loop")
-    assert rig.status()["commands"] > after["commands"]
-    assert not rig.status()["flags"] & p.FLAG_WATCHDOG
+    later = _wait_status(probe, rig, lambda s: s["uptime_ms"] > after["uptime_ms"],
+                         "the next status frame")
+    assert later["commands"] > after["commands"]
+    assert not later["flags"] & p.FLAG_WATCHDOG
 
     # Stop the controller: the firmware's command watchdog levels the plate.
     trips = rig.status()["watchdog_trips"]
