@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -45,6 +46,7 @@ class Diagnostics:
     def __init__(self, probe):
         self.latest: dict[str, tuple[str, str, dict]] = {}
         self.history: dict[str, list[str]] = {}
+        self.arrived: dict[str, list[float]] = {}  # time.monotonic() of each report
         probe.node.create_subscription(DiagnosticArray, "/diagnostics", self._on,
                                        nc.DIAGNOSTICS_QOS)
 
@@ -54,6 +56,7 @@ class Diagnostics:
             level = LEVELS[s.level[0] if isinstance(s.level, bytes) else s.level]
             self.latest[node] = (level, s.message, {kv.key: kv.value for kv in s.values})
             self.history.setdefault(node, []).append(level)
+            self.arrived.setdefault(node, []).append(time.monotonic())
 
     def level(self, node: str) -> str | None:
         return self.latest.get(node, (None,))[0]
@@ -302,7 +305,15 @@ def test_a_stopped_clock_goes_warn_then_stale_and_recovers(graph, probe):
             # half a second just before the stop, and then its WARN came before it.
             history = diag.history[node]
             first_stale = history.index("STALE", start)
-            assert first_stale > 0 and history[first_stale - 1] == "WARN", history
+            before = history[first_stale - 1] if first_stale > 0 else None
+            if before != "WARN":
+                # Reports come every 0.25 s and WARN holds from 0.5 s to 1 s without
+                # input, so OK can only be followed by STALE if no report came for
+                # over 0.5 s (a paused machine; the report times say so). Levels
+                # that skip WARN go from OK to STALE in one period.
+                arrived = diag.arrived[node]
+                gap_s = arrived[first_stale] - arrived[first_stale - 1]
+                assert before == "OK" and gap_s > 0.4, (node, history, gap_s)
     finally:
         os.kill(plant.proc.pid, signal.SIGCONT)
     # The plant's first report after SIGCONT still says STALE (its timer fired late,
