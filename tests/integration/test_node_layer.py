@@ -307,13 +307,16 @@ def test_a_stopped_clock_goes_warn_then_stale_and_recovers(graph, probe):
             first_stale = history.index("STALE", start)
             before = history[first_stale - 1] if first_stale > 0 else None
             if before != "WARN":
-                # Reports come every 0.25 s and WARN holds from 0.5 s to 1 s without
-                # input, so OK can only be followed by STALE if no report came for
-                # over 0.5 s (a paused machine; the report times say so). Levels
-                # that skip WARN go from OK to STALE in one period.
+                # Reports come every DIAGNOSTICS_PERIOD_S (0.25 s) and WARN holds for
+                # an input STALL_WARN_S to STALL_STALE_S old (0.5 s to 1 s), so OK can
+                # only be followed by STALE if no report came for longer than that
+                # window (a paused machine; the report times say so). Levels that
+                # skip WARN go from OK to STALE in one period.  0.1 s of slack for
+                # delivery.
+                warn_window_s = nc.STALL_STALE_S - nc.STALL_WARN_S
                 arrived = diag.arrived[node]
                 gap_s = arrived[first_stale] - arrived[first_stale - 1]
-                assert before == "OK" and gap_s > 0.4, (node, history, gap_s)
+                assert before == "OK" and gap_s > warn_window_s - 0.1, (node, history, gap_s)
     finally:
         os.kill(plant.proc.pid, signal.SIGCONT)
     # The plant's first report after SIGCONT still says STALE (its timer fired late,
