@@ -213,6 +213,7 @@ def test_demo_report_comes_from_its_bag_and_inspect_gives_it_again(graph, tmp_pa
     report, folder = run_demo(tmp_path, graph.domain_id, "--duration", "8", "--transient", "1")
     bag = folder / "bag"
     assert report["source"] == f"inspect of {bag}"
+    assert 0 < report["plant_process_cpu_per_sim_s"] < 10  # the graph's CPU s per sim s
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     names = {t["topic_metadata"]["name"] for t in meta["topics_with_message_count"]}
     assert {"/ball/position", "/reference", "/reference/accel", "/servo/command", "/servo/state",
@@ -336,3 +337,78 @@ def test_dropped_messages_are_counted_in_diagnostics_and_the_summary(graph, prob
     assert stamps == sorted(set(stamps)) and stamps[:10] == list(range(10))
     assert dropped > 0 and int(seen["dropped"]) == dropped
     assert f", {dropped} dropped," in rec.output().strip().splitlines()[-1]
+
+
+def _compose_reference_tapped(graph, pipe: Path, topics: str):
+    """The reference node on its own wall-clock timer, composed, its topics tapped."""
+    from ballplate_bringup.graph import ros_args
+
+    return graph.start("ballplate_bringup", "compose", arguments=[
+        "--tap", str(pipe), topics, "ballplate_control/reference",
+        *ros_args(HERE.parents[1] / "config" / "ballplate.yaml", "",
+                  {"use_sim_time": False}), "--"])
+
+
+def test_a_composed_process_hands_its_tapped_topics_to_the_recorder_not_over_dds(
+        graph, probe, tmp_path):
+    from rosbags.rosbag2 import Reader
+
+    from ballplate_bringup.bag_io import open_bag
+    from ballplate_bringup.bag_record import qos_of
+    from ballplate_bringup.bag_schema import type_hash
+
+    pipe, bag = tmp_path / "tap", tmp_path / "bag"
+    seen: dict = {}
+    _recorder_counts(probe, seen)
+    got: list[bytes] = []
+    probe.node.create_subscription(PointStamped, "reference", got.append,
+                                   QoSProfile(depth=5000), raw=True)
+    rec = start_recorder(graph, bag, "--all", "--tap", str(pipe))
+    probe.spin_until(lambda: "waiting for `compose --tap" in rec.output(), 30.0,
+                     "the recorder to open its tap")
+    comp = _compose_reference_tapped(graph, pipe, "/reference,/reference/accel")
+    probe.spin_until(lambda: int(seen.get("count /reference", 0)) >= 100 and len(got) >= 50,
+                     60.0, "100 references in the bag and 50 at the probe")
+    # The recorder has them from the tap: it never subscribed to them over DDS, and
+    # the publisher still counts it as a listener (so /reference/accel is published
+    # although only the tap wants it).
+    assert seen["publishers /reference"] == "1"
+    for topic in ("/reference", "/reference/accel"):
+        subscribers = {i.node_name for i in probe.node.get_subscriptions_info_by_topic(topic)}
+        assert not subscribers & {"recorder"}, (topic, subscribers)
+    assert int(seen.get("count /reference/accel", 0)) > 0
+    offered = [qos_of(i.qos_profile) for i in probe.node.get_publishers_info_by_topic("/reference")]
+    assert graph.stop(comp) == 0
+    assert "--tap" not in comp.output()  # no complaint: everything reached the recorder
+    probe.spin_until(lambda: "closed the tap" in rec.output(), 30.0, "the tap's end")
+    probe.spin_for(0.5)
+    assert graph.stop(rec) == 0
+    with Reader(bag) as reader:  # an independent reader
+        conns = [c for c in reader.connections if c.topic == "/reference"]
+        recorded = [data for _c, _t, data in reader.messages(connections=conns)]
+    # The bytes every DDS subscriber got, in the same order, with none missing between.
+    start = recorded.index(got[0])
+    assert recorded[start:start + len(got)] == got
+    info = open_bag(bag).topics
+    assert info["/reference"].offered_qos == offered
+    assert info["/reference"].type_hash == type_hash("geometry_msgs/msg/PointStamped")
+    assert "/rosout" in info  # what is not tapped still comes over DDS
+    assert ", 0 dropped," in rec.output().strip().splitlines()[-1]
+
+
+def test_a_recorder_that_dies_does_not_stop_the_tapped_process(graph, probe, tmp_path):
+    pipe = tmp_path / "tap"
+    got: list[bytes] = []
+    probe.node.create_subscription(PointStamped, "reference", got.append,
+                                   QoSProfile(depth=5000), raw=True)
+    rec = start_recorder(graph, tmp_path / "bag", "--all", "--tap", str(pipe))
+    probe.spin_until(lambda: "waiting for `compose --tap" in rec.output(), 30.0,
+                     "the recorder to open its tap")
+    comp = _compose_reference_tapped(graph, pipe, "/reference")
+    probe.spin_until(lambda: "taking /reference" in rec.output(), 60.0, "the tap")
+    rec.kill()
+    graph.processes.remove(rec)
+    n = len(got)
+    probe.spin_until(lambda: len(got) >= n + 50, 60.0, "50 more references after the kill")
+    assert graph.stop(comp) == 0
+    assert "the recorder did not take everything (it closed the pipe)" in comp.output()

@@ -10,6 +10,12 @@ and again if later publishers need something else.  The bag is flushed at least
 every ``--flush-interval`` seconds, so a crash loses at most about that much;
 SIGINT or SIGTERM finalise it.  Gaps in a single publisher's sequence numbers are
 counted as drops, on ``/diagnostics`` and in the final summary.
+
+``--tap PIPE`` also takes the messages a ``compose --tap PIPE TOPICS`` process
+publishes on TOPICS straight from that process, over a named pipe (``bag_tap``),
+and subscribes to none of those topics over DDS: their only source is that
+process.  The recorder creates the pipe if it is missing and subscribes to nothing
+until the composed process has said which topics it taps.
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ from ballplate_bringup.bag_schema import (
     message_definition,
     type_hash,
 )
+from ballplate_bringup.bag_tap import TapError, TapReader
 
 # The topic contract: a topic of it is subscribed at once, before any publisher
 # exists, so nothing a node publishes right after it starts is missed.
@@ -100,12 +107,15 @@ class _Topic:
     dropped: int = 0
     single_publisher: bool = False
     offers_looked_up: bool = False  # at its first message (see _record)
+    tap_publishers: int = 0  # publishers declared over the tap (then never subscribed)
 
 
 class Recorder:
     def __init__(self, node, writer: BagWriter, names: list[str], record_all: bool,
-                 depth: int):
+                 depth: int, tapped: list[str] = ()):
         self.node = node
+        self.tapped = frozenset(tapped)  # topics that come over the tap only
+        self._tap_index: dict[int, _Topic] = {}
         self.writer = writer
         self.record_all = record_all
         self.depth = depth
@@ -119,7 +129,7 @@ class Recorder:
 
         self._diag = node.create_publisher(DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS)
         contract = {node.resolve_topic_name(k): v for k, v in CONTRACT_TYPES.items()}
-        for name in sorted(self.wanted):
+        for name in sorted(self.wanted - self.tapped):
             if name in contract:
                 self._add(name, contract[name], [])
         self.discover()
@@ -129,7 +139,8 @@ class Recorder:
     def discover(self) -> None:
         names = dict(self.node.get_topic_names_and_types())
         for name, types in names.items():
-            if not (self.record_all or name in self.wanted) or not types:
+            if not (self.record_all or name in self.wanted) or not types \
+                    or name in self.tapped:
                 continue
             offers = self.node.get_publishers_info_by_topic(name)
             if name not in self.topics:
@@ -139,22 +150,68 @@ class Recorder:
             else:
                 self._adapt(self.topics[name], offers)
 
-    def _add(self, name: str, type_name: str, offers) -> None:
+    def _new_topic(self, name: str, type_name: str, offered: list[Qos],
+                   offered_hash: str = "") -> _Topic | None:
         try:
             definition = message_definition(type_name)
         except (DefinitionNotFoundError, ValueError) as exc:
             if name not in self.warned:
                 self.warned.add(name)
                 print(f"record: not recording {name}: {exc}", file=sys.stderr, flush=True)
-            return
+            return None
         index = self.writer.add_topic(TopicInfo(
-            name, type_name, [qos_of(o.qos_profile) for o in offers],
-            type_hash(type_name) or (str(offers[0].topic_type_hash) if offers else ""),
-            definition))
+            name, type_name, offered, type_hash(type_name) or offered_hash, definition))
         t = _Topic(name, type_name, index, type_name in STAMPED_TYPES)
         self.topics[name] = t
-        self._adapt(t, offers)
-        print(f"record: subscribed to {name} [{type_name}]", flush=True)
+        return t
+
+    def _add(self, name: str, type_name: str, offers) -> None:
+        t = self._new_topic(name, type_name, [qos_of(o.qos_profile) for o in offers],
+                            str(offers[0].topic_type_hash) if offers else "")
+        if t is not None:
+            self._adapt(t, offers)
+            print(f"record: subscribed to {name} [{type_name}]", flush=True)
+
+    # ------------------------------------------------------------- the tap
+
+    def take_tap(self, frames: list[tuple]) -> int:
+        """Frames from ``TapReader.read``; returns how many messages were written."""
+        n = 0
+        for frame in frames:
+            if frame[0] == "message":
+                t = self._tap_index.get(frame[1])
+                if t is not None:
+                    data = frame[3]
+                    self.writer.write(t.index, data, frame[2],
+                                      header_stamp_ns(data) if t.stamped else None)
+                    self.received += 1
+                    n += 1
+            elif frame[0] == "dropped":
+                t = self._tap_index.get(frame[1])
+                if t is not None:
+                    t.dropped += frame[2]
+            elif frame[0] == "topic":
+                self._declared(frame[1])
+        return n
+
+    def _declared(self, d) -> None:
+        if d.name not in self.tapped:
+            print(f"record: the tap declared {d.name}, which its HELLO did not list; "
+                  "not recording it", file=sys.stderr, flush=True)
+            return
+        if not (self.record_all or d.name in self.wanted):
+            return  # tapped, but not asked for
+        t = self.topics.get(d.name)
+        if t is None:
+            t = self._new_topic(d.name, d.type, list(d.offered_qos))
+            if t is None:
+                return
+            print(f"record: taking {d.name} [{d.type}] from the tap", flush=True)
+        else:  # a second publisher of it in the tapped process
+            self.writer.set_offered_qos(
+                t.index, self.writer.topics[t.index].offered_qos + list(d.offered_qos))
+        t.tap_publishers += 1
+        self._tap_index[d.index] = t
 
     def _adapt(self, t: _Topic, offers) -> None:
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -217,7 +274,7 @@ class Recorder:
         return n
 
     def drain_all(self) -> int:
-        return sum(self._drain(t) for t in self.topics.values())
+        return sum(self._drain(t) for t in self.topics.values() if t.sub is not None)
 
     @property
     def dropped(self) -> int:
@@ -230,7 +287,8 @@ class Recorder:
                   "topics": len(self.topics), "bag": str(self.writer.directory)}
         for t in self.topics.values():
             values[f"count {t.name}"] = self.writer.topics[t.index].count
-            values[f"publishers {t.name}"] = t.sub.get_publisher_count()  # matched
+            values[f"publishers {t.name}"] = (  # matched, or declared over the tap
+                t.sub.get_publisher_count() if t.sub is not None else t.tap_publishers)
             if t.dropped:
                 values[f"dropped {t.name}"] = t.dropped
         level = nc.WARN if self.dropped else nc.OK
@@ -259,6 +317,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                    help="write to disk at least this often (default 1 s)")
     p.add_argument("--queue-depth", type=int, default=5000,
                    help="subscription queue depth per topic (default 5000)")
+    p.add_argument("--tap", type=Path, metavar="PIPE",
+                   help="also take what `compose --tap PIPE TOPICS` publishes on TOPICS, "
+                        "from that process over this named pipe (created if missing)")
     p.add_argument("--custom-data", nargs="*", default=[], metavar="KEY=VALUE",
                    help="strings stored in metadata.yaml's custom_data")
     args = p.parse_args(argv)
@@ -296,6 +357,14 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError) as exc:
         print(f"record: {exc}", file=sys.stderr)
         return 2
+    tap = None
+    if args.tap is not None:
+        try:
+            tap = TapReader(args.tap)
+        except TapError as exc:
+            print(f"record: --tap: {exc}", file=sys.stderr)
+            writer.close()
+            return 2
     use_project_dds_profile()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
@@ -303,15 +372,35 @@ def main(argv: list[str] | None = None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     rec = None
+    code = 0
     try:
-        rec = Recorder(node, writer, args.topics, args.all, args.queue_depth)
-        print(f"record: writing {args.output}", flush=True)
+        frames: list[tuple] = []
+        if tap is not None:
+            # Which topics come over the tap decides what is subscribed over DDS.
+            print(f"record: waiting for `compose --tap {args.tap}`", flush=True)
+            while not stop.requested and not tap.connected:
+                frames += tap.read()
+                time.sleep(POLL_S)
+            if tap.connected:
+                print(f"record: the tap carries {', '.join(tap.topics)}", flush=True)
+        if not stop.requested:
+            rec = Recorder(node, writer, args.topics, args.all, args.queue_depth,
+                           tap.topics if tap is not None else ())
+            rec.take_tap(frames)
+            print(f"record: writing {args.output}", flush=True)
         now = time.monotonic()
         next_discovery = now + DISCOVERY_PERIOD_S
         next_flush = now + args.flush_interval
         next_diag = now + DIAGNOSTICS_PERIOD_S
+        tap_open = tap is not None
         while not stop.requested and rclpy.ok():
-            if rec.drain_all() < BURST:
+            taken = rec.drain_all()
+            if tap_open:
+                taken += rec.take_tap(tap.read())
+                if tap.closed:
+                    tap_open = False
+                    print("record: the tapped process closed the tap", flush=True)
+            if taken < BURST:
                 time.sleep(POLL_S)
             now = time.monotonic()
             if now >= next_discovery:
@@ -324,6 +413,9 @@ def main(argv: list[str] | None = None) -> int:
             if now >= next_diag:
                 rec.publish_diagnostics()
                 next_diag = now + DIAGNOSTICS_PERIOD_S
+    except TapError as exc:  # a malformed tap stream: the bag so far is kept
+        print(f"record: --tap: {exc}; stopping", file=sys.stderr, flush=True)
+        code = 1
     finally:
         import signal
 
@@ -331,6 +423,14 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(sig, signal.SIG_IGN)
         if rec is not None:
             rec.drain_all()
+            if tap is not None and code == 0:
+                # What the tapped process sent before it stopped is still in the
+                # pipe (bounded: it may still be running and sending).
+                end = time.monotonic() + 5.0
+                while (frames := tap.read()) and time.monotonic() < end:
+                    rec.take_tap(frames)
+        if tap is not None:
+            tap.close()
         meta = writer.close()
         node.destroy_node()
         if rclpy.ok():
@@ -339,7 +439,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"record: {meta['message_count']} messages on {len(meta['topics_with_message_count'])}"
           f" topics, {dropped} dropped, {meta['duration']['nanoseconds'] * 1e-9:.1f} s, "
           f"in {args.output}; {time.process_time():.2f} s of CPU", flush=True)
-    return 0
+    return code
 
 
 if __name__ == "__main__":

@@ -26,6 +26,16 @@ lockstep plant back until its recorder has matched the other nodes' publishers, 
 the bag starts at t_0::
 
     ros2 service call /compose/start_last std_srvs/srv/Trigger
+
+``--tap PIPE TOPICS`` (before the blocks; TOPICS fully qualified, comma-separated)
+hands every message the nodes publish on those topics to ``record --tap PIPE`` as
+well, without DDS (``bag_tap``): a recorder in another process would otherwise cost
+the publishing thread, the lockstep loop, a transport send per message.  Start the
+recorder first; ``make demo`` taps the topics published every step and the markers::
+
+    ros2 run ballplate_bringup record --all --tap /tmp/tap -o runs/today &
+    ros2 run ballplate_bringup compose --tap /tmp/tap /clock,/ball/position \\
+        --graph config/sim_graph.yaml
 """
 
 from __future__ import annotations
@@ -33,6 +43,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -132,6 +143,82 @@ def factories(blocks: list[tuple[str, list[str]]]) -> list[tuple[str, Callable]]
     return out
 
 
+def message_type_name(msg_class) -> str:
+    """``geometry_msgs/msg/PointStamped`` of a generated message class."""
+    package, namespace = msg_class.__module__.split(".")[:2]
+    return f"{package}/{namespace}/{msg_class.__name__}"
+
+
+class Tap:
+    """Hands what the nodes publish on the tapped topics to a ``TapWriter`` too."""
+
+    def __init__(self, writer):
+        self.writer = writer
+        self.topics = frozenset(writer.topics)
+
+    def attach(self, node):
+        """Tap the node's publishers of tapped topics, and those it creates later.
+
+        The tap counts as one more subscriber of each tapped topic, to the node as
+        to its publishers: nodes publish some topics only while someone listens
+        (``get_subscription_count``), and the lockstep plant compares what its
+        publishers have matched with what the graph holds (``count_subscribers``).
+        """
+        for pub in list(node.publishers):
+            self._wrap(node, pub)
+        create, count = node.create_publisher, node.count_subscribers
+
+        def create_publisher(*args, **kwargs):
+            return self._wrap(node, create(*args, **kwargs))
+
+        def count_subscribers(topic):
+            return count(topic) + (node.resolve_topic_name(topic) in self.topics)
+
+        node.create_publisher = create_publisher
+        node.count_subscribers = count_subscribers
+        return node
+
+    @staticmethod
+    def _offered(node, pub) -> list:
+        """The QoS the graph shows for this publisher, as a recorder over DDS would
+        store it (the middleware's values, not the profile asked for)."""
+        from ballplate_bringup.bag_record import qos_of
+
+        mine = [i for i in node.get_publishers_info_by_topic(pub.topic_name)
+                if i.node_name == node.get_name() and i.node_namespace == node.get_namespace()]
+        return [qos_of(mine[0].qos_profile if len(mine) == 1 else pub.qos_profile)]
+
+    def _wrap(self, node, pub):
+        from rclpy.qos import DurabilityPolicy
+        from rclpy.serialization import serialize_message
+
+        if pub.topic_name not in self.topics:
+            return pub
+        index = self.writer.declare(pub.topic_name, message_type_name(pub.msg_type),
+                                    self._offered(node, pub))
+        publish, message, clock = pub.publish, self.writer.message, time.time_ns
+        # The handle's own call: rclpy's method around it costs three times as much,
+        # and this runs for every message (nothing destroys the publisher meanwhile:
+        # it is destroyed with its node, after the executor has stopped).
+        matched = pub.handle.get_subscription_count
+        latched = pub.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+
+        def tapped(msg):
+            raw = isinstance(msg, bytes)
+            # DDS first: the loop's own subscribers wait for it.  A volatile sample no
+            # DDS reader has matched goes nowhere, so serialised ones (every per-step
+            # topic) skip Fast DDS's write then; the rest go through rclpy's
+            # publish, which also checks the message's type.
+            if not raw or latched or matched():
+                publish(msg)
+            message(index, msg if raw else serialize_message(msg), clock())
+
+        # Both shadow the methods for this publisher only.
+        pub.publish = tapped
+        pub.get_subscription_count = lambda: matched() + 1
+        return pub
+
+
 def held_last(made: list[tuple[str, Callable]]) -> list[tuple[str, Callable]]:
     """The factories with the last one behind a ``/compose/start_last`` service."""
     from rclpy.node import Node
@@ -172,14 +259,25 @@ def main(argv: list[str] | None = None) -> int:
                               "PKG/EXE [--ros-args … --] …)",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Nodes: " + ", ".join(NODE_CLASSES) + ".")
+    ap.add_argument("--tap", nargs=2, metavar=("PIPE", "TOPICS"),
+                    help="hand what is published on TOPICS (fully qualified, "
+                         "comma-separated) to `record --tap PIPE` too")
     ap.add_argument("--hold-last", action="store_true",
                     help="create the last node on /compose/start_last (std_srvs/Trigger)")
     ap.add_argument("--graph", type=Path, help="a graph description (config/sim_graph.yaml)")
     if argv and argv[0] in ("-h", "--help"):
         ap.print_help()
         return 0
-    hold_last = bool(argv) and argv[0] == "--hold-last"
-    argv = argv[1:] if hold_last else argv
+    hold_last, tap_args = False, None
+    while argv and argv[0] in ("--hold-last", "--tap"):
+        if argv[0] == "--hold-last":
+            hold_last, argv = True, argv[1:]
+        elif len(argv) < 3:
+            print("compose: --tap takes a pipe and a comma-separated topic list",
+                  file=sys.stderr)
+            return 2
+        else:
+            tap_args, argv = (argv[1], argv[2]), argv[3:]
     process_args, argv = split_process_args(argv)
     try:
         if argv and argv[0] == "--graph":
@@ -192,12 +290,38 @@ def main(argv: list[str] | None = None) -> int:
         print(f"compose: {exc}", file=sys.stderr)
         return 2
     made = factories(blocks)
+    tap = None
+    if tap_args is not None:
+        from ballplate_bringup.bag_tap import TapError, TapWriter
+
+        topics = [t for t in tap_args[1].split(",") if t]
+        if not topics or not all(t.startswith("/") for t in topics):
+            print(f"compose: --tap needs fully qualified topic names (/ball/position), "
+                  f"not {tap_args[1]!r}", file=sys.stderr)
+            return 2
+        try:
+            tap = Tap(TapWriter(tap_args[0], topics))
+        except TapError as exc:
+            print(f"compose: --tap: {exc}", file=sys.stderr)
+            return 2
+        made = [(key, lambda f=f: tap.attach(f())) for key, f in made]
     # The driver needs the SingleThreadedExecutor (node_common.make_executor).
     executor = "single" if any(k == "ballplate_driver/driver" for k, _ in blocks) else "events"
     # rclpy.init gets the process's own ROS arguments only (args=None would read them
     # from sys.argv, where the first node's block would pass for them).
-    return run_nodes(held_last(made) if hold_last else made, args=["compose", *process_args],
-                     executor=executor)
+    try:
+        return run_nodes(held_last(made) if hold_last else made,
+                         args=["compose", *process_args], executor=executor)
+    finally:
+        if tap is not None:
+            w = tap.writer
+            if not w.close():
+                print(f"compose: --tap: the recorder did not take everything "
+                      f"({'it closed the pipe' if w.broken else 'it stopped reading'})",
+                      file=sys.stderr)
+            if w.dropped:
+                print(f"compose: --tap: {w.dropped} messages dropped (the recorder fell "
+                      "behind)", file=sys.stderr)
 
 
 if __name__ == "__main__":

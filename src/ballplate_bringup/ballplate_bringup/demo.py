@@ -3,11 +3,13 @@
 Starts the graph of ``config/sim_graph.yaml`` (plant in lockstep, reference,
 controller) in one ``compose`` process, or with ``--processes`` as separate
 processes exactly as ``ros2 run`` would (the recorder is a process of its own
-either way), runs it for ``--duration`` seconds of simulated time with progress on
-the terminal, checks the run against the ROS-free loop, then writes
-``runs/<timestamp>/`` with ``bag/`` (every topic of the graph, recorded by the
-``record`` executable), ``report.json`` and ``plot.png`` (both from ``inspect`` of
-that bag), ``series.npz`` (the samples the metrics use) and each node's log.
+either way; composed, it takes the topics published every step and the markers
+from the graph's process over a tap, ``bag_tap``), runs it for ``--duration``
+seconds of simulated time with progress on the terminal, checks the run against
+the ROS-free loop, then writes ``runs/<timestamp>/`` with ``bag/`` (every topic of
+the graph, recorded by the ``record`` executable), ``report.json`` and ``plot.png``
+(both from ``inspect`` of that bag), ``series.npz`` (the samples the metrics use)
+and each node's log.
 """
 
 from __future__ import annotations
@@ -17,7 +19,9 @@ import json
 import math
 import os
 import random
+import shutil
 import sys
+import tempfile
 import time
 from datetime import datetime
 from pathlib import Path
@@ -51,6 +55,14 @@ STALL_TIMEOUT_S = 15.0  # no sim-time progress this long (wall) → abort, never
 # at normal priority starves it: at 19 it got ~1 % of a core next to two busy loops
 # and did not even match the graph in 30 s.
 RECORDER_NICENESS = 10
+# What the composed graph hands its recorder over the tap instead of DDS: every
+# topic published each step (a subscriber in another process would cost the loop
+# a transport send per message), and the markers; relative names are in the graph's
+# namespaces.  /diagnostics, /rosout and /parameter_events, which other processes
+# publish too, stay on DDS.
+TAPPED_TOPICS = ("/clock", "ball/position", "ball/true_position", "servo/state",
+                 "servo/command", "reference", "reference/accel", "controller/error",
+                 "plate/markers")
 
 
 class _Progress:
@@ -82,6 +94,7 @@ class _Progress:
         self.node = Node("demo_progress", context=self.context)
         self.clock_ns = 0  # the plant's sim time at its latest report
         self.speedup: float | None = None  # the plant's figure at that report
+        self.cpu_per_sim_s: float | None = None  # CPU s of the plant's process per sim s
         # The recorder's reports: which of its subscriptions have matched a publisher.
         self.recorder_report: dict[str, str] = {}
 
@@ -94,6 +107,8 @@ class _Progress:
                     t_ns = round(float(values["sim_time_s"]) * 1e9)
                     if t_ns > self.clock_ns:  # from t_1 on: the speed-up is measured
                         self.clock_ns, self.speedup = t_ns, float(values["speedup"])
+                        cpu = values.get("process_cpu_per_sim_s")
+                        self.cpu_per_sim_s = None if cpu is None else float(cpu)
 
         from diagnostic_msgs.msg import DiagnosticArray
 
@@ -148,14 +163,23 @@ def _progress(sim_s: float, total: float, speed: float, tty: bool) -> None:
 
 
 def scenario_overrides(scenario: str, controller: str, seed: int,
-                       record: bool = True) -> dict[str, dict]:
+                       record_over_dds: bool = True) -> dict[str, dict]:
     """Per-executable parameter overrides (`-p`) that select a scenario and a law."""
     return {
         "reference": SCENARIOS[scenario],
         "controller": {"algorithm": controller},
-        # Controller + the recorder must both hear t_0.
-        "plant": {"seed": seed, "lockstep_subscribers": 2 if record else 1},
+        # Controller + the recorder must both hear t_0 (over the tap, the recorder
+        # has every message from the first one on).
+        "plant": {"seed": seed, "lockstep_subscribers": 2 if record_over_dds else 1},
     }
+
+
+def tapped_topics(graph: GraphSpec) -> list[str]:
+    """``TAPPED_TOPICS`` fully qualified, in every namespace of the graph's nodes."""
+    spaces = sorted({"/" + n.namespace.strip("/") if n.namespace.strip("/") else ""
+                     for n in graph.nodes})
+    return sorted({t if t.startswith("/") else f"{ns}/{t}"
+                   for t in TAPPED_TOPICS for ns in spaces})
 
 
 def node_values(graph: GraphSpec, executable: str, overrides: dict[str, dict]) -> dict:
@@ -198,7 +222,9 @@ def demo_setup(scenario: str, controller: str, seed: int = 1,
 def run(args: argparse.Namespace) -> int:
     graph = load_graph(args.graph)
     params_file = graph.params_file
-    overrides = scenario_overrides(args.scenario, args.controller, args.seed, args.record)
+    tap = args.record and args.composed
+    overrides = scenario_overrides(args.scenario, args.controller, args.seed,
+                                   args.record and not tap)
     h = float(node_values(graph, "plant", overrides)["h"])
     u_limit = float(node_values(graph, "controller", overrides)["u_limit_rad"])
     domain = args.domain_id
@@ -219,6 +245,9 @@ def run(args: argparse.Namespace) -> int:
     procs = Processes()
     recorder = Processes()  # stopped after the graph, so it hears the last samples
     bag_dir = out / "bag"
+    tap_dir = Path(tempfile.mkdtemp(prefix="ballplate-tap-")) if tap else None
+    tap_pipe = tap_dir / "tap" if tap_dir else None
+    tap_hold = None
     title = f"{args.scenario} — {args.controller} controller (simulated rig)"
     logs = []
     t_wall0 = time.monotonic()
@@ -238,9 +267,15 @@ def run(args: argparse.Namespace) -> int:
             log = open(out / "logs" / "record.log", "wb")
             logs.append(log)
             record = str(find_executable("ballplate_bringup", "record"))
+            if tap_pipe is not None:
+                # Made and held open for reading here, never read: compose's end
+                # opens whether or not the recorder has got that far yet.
+                os.mkfifo(tap_pipe)
+                tap_hold = os.open(tap_pipe, os.O_RDONLY | os.O_NONBLOCK)
             recorder.start("record", [
                 "nice", "-n", str(RECORDER_NICENESS), record, *CONTRACT_TYPES, "--all",
-                "-o", str(bag_dir), "--custom-data",
+                "-o", str(bag_dir), *(["--tap", str(tap_pipe)] if tap_pipe else []),
+                "--custom-data",
                 f"{bag_inspect.KEY_H}={h!r}", f"{bag_inspect.KEY_U_LIMIT}={u_limit!r}",
                 f"{bag_inspect.KEY_TITLE}={title}", "--ros-args", "-r",
                 "__node:=demo_recorder"], env, log)
@@ -256,8 +291,9 @@ def run(args: argparse.Namespace) -> int:
             log = open(out / "logs" / "compose.log", "wb")
             logs.append(log)
             blocks = compose.block_argv(compose.graph_blocks(graph, overrides))
+            tap_argv = ["--tap", str(tap_pipe), ",".join(tapped_topics(graph))] if tap else []
             procs.start("compose", [str(find_executable("ballplate_bringup", "compose")),
-                                    "--hold-last", *blocks], env, log)
+                                    *tap_argv, "--hold-last", *blocks], env, log)
         else:
             for spec in graph.nodes:
                 if spec not in plants:
@@ -322,6 +358,10 @@ def run(args: argparse.Namespace) -> int:
             except OSError:
                 pass
         codes.update(recorder.stop(timeout_s=120.0))
+        if tap_hold is not None:
+            os.close(tap_hold)
+        if tap_dir is not None:
+            shutil.rmtree(tap_dir, ignore_errors=True)
         for log in logs:
             log.close()
     wall = time.monotonic() - t_wall0
@@ -357,6 +397,8 @@ def run(args: argparse.Namespace) -> int:
         "transient_s": args.transient,
         **(m.as_dict() if m else {"metrics": None, "no_metrics_because": no_metrics}),
         "sim_speedup": speedup,
+        # CPU seconds of the plant's process per sim second (the whole graph composed).
+        "plant_process_cpu_per_sim_s": rec.cpu_per_sim_s,
         "bit_identical_to_ros_free_loop": identical,
         "wall_time_s": wall,
         "processes": "composed" if args.composed else "one per node",

@@ -346,6 +346,7 @@ class PlantNode(Node):
         self._start_timer.cancel()
         self._started = True
         self._wall_start = now
+        self._cpu_start = time.process_time()
         self._progress.touch()
         if not connected:
             self.get_logger().warning(
@@ -485,6 +486,12 @@ class PlantNode(Node):
         }
         if self._lockstep:
             values["speedup"] = f"{speed:.2f}"
+            if self._wall_start is not None and sim_s > 0:
+                # CPU seconds of this whole process (every node and thread in it, if
+                # composed) per simulated second: what the loop costs, less exposed
+                # than the speed-up to what else the machine does.
+                values["process_cpu_per_sim_s"] = \
+                    f"{(time.process_time() - self._cpu_start) / sim_s:.6f}"
         else:
             values["deadline_misses"] = self._deadline_misses
             values.update(nc.percentiles_ms("sample_to_command", self._answer_ns))
