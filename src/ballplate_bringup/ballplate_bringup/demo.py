@@ -348,7 +348,9 @@ def run(args: argparse.Namespace) -> int:
         interrupted = True
         print("\ninterrupted: stopping the graph and saving what was recorded")
     finally:
-        codes = procs.stop()
+        # Tapped, the composed process hands the recorder what it still holds
+        # before it exits (bag_tap.TapWriter.close waits up to 10 s for it).
+        codes = procs.stop(timeout_s=30.0 if tap else 5.0)
         # The recorder finalises the bag now. Niced on a saturated machine it
         # gets almost no CPU, so it gets its priority back where the system allows
         # that, and time: killed, it would leave a bag that needs --repair.
