@@ -104,7 +104,6 @@ class TapWriter:
         self._flush_ns = round(flush_s * 1e9)
         self._last_flush_ns = time.time_ns()  # the messages' own clock (log times)
         self.broken = False  # the reader went away: nothing more is sent
-        self.sent = 0
         self._frame(HELLO, json.dumps({"version": VERSION, "topics": self.topics}).encode())
         self.flush()
 
@@ -137,7 +136,6 @@ class TapWriter:
             pending += _MESSAGE_FRAME.pack(MESSAGE, _MESSAGE.size + len(data), index,
                                            log_time_ns)
             pending += data
-            self.sent += 1
         since = log_time_ns - self._last_flush_ns
         # (A clock set back by more than a period must not hold the batch back.)
         if len(pending) >= self.flush_bytes or not -self._flush_ns < since < self._flush_ns:

@@ -301,8 +301,10 @@ def run(args: argparse.Namespace) -> int:
         both = Processes()
         both.procs = procs.procs + recorder.procs
         # Matched, not only discovered: what the controller and the reference publish
-        # from t_0 on must reach the bag.  (The plant's own topics are matched before
-        # it steps: it waits for the recorder on ball/position.)
+        # from t_0 on must reach the bag.  (Over DDS the plant's own topics are
+        # matched before it steps: it waits for the recorder on ball/position.
+        # Tapped, these topics count as matched once the tap has declared them, and
+        # the tap has every message from the first one on.)
         if args.record:
             rec.wait_for(lambda: rec.recorder_matched((
                 "/reference", "/reference/accel", "/servo/command", "/controller/error")),
