@@ -427,8 +427,10 @@ def main(argv: list[str] | None = None) -> int:
                 # What the tapped process sent before it stopped is still in the
                 # pipe (bounded: it may still be running and sending).
                 end = time.monotonic() + 5.0
-                while (frames := tap.read()) and time.monotonic() < end:
-                    rec.take_tap(frames)
+                while frames := tap.read():
+                    rec.take_tap(frames)  # what was read is written, even at the bound
+                    if time.monotonic() > end:
+                        break
         if tap is not None:
             tap.close()
         meta = writer.close()

@@ -69,7 +69,6 @@ def _set_pipe_size(fd: int) -> None:
 
 @dataclass
 class _Tapped:
-    name: str
     dropped: int = 0     # since the last DROPPED frame
     total_dropped: int = 0
 
@@ -82,7 +81,6 @@ class TapWriter:
         self.path = Path(path)
         self.topics = list(topics)
         self.flush_bytes = flush_bytes
-        self.flush_s = flush_s
         self.max_pending_bytes = max_pending_bytes
         try:
             # Non-blocking: ENXIO at once when no recorder has the pipe open.
@@ -114,7 +112,7 @@ class TapWriter:
     def declare(self, name: str, type_name: str, offered_qos: list[Qos]) -> int:
         """A tapped publisher; returns the index ``message`` takes."""
         index = len(self._tapped)
-        self._tapped.append(_Tapped(name))
+        self._tapped.append(_Tapped())
         self._frame(TOPIC, json.dumps({
             "index": index, "name": name, "type": type_name,
             "offered_qos": [asdict(q) for q in offered_qos]}).encode())
@@ -253,16 +251,19 @@ class TapReader:
             kind, length = _FRAME.unpack_from(buf, pos)
             if len(buf) - pos - _FRAME.size < length:
                 break
-            body = bytes(buf[pos + _FRAME.size:pos + _FRAME.size + length])
-            pos += _FRAME.size + length
-            frames.append(self._frame(kind, body))
+            start = pos + _FRAME.size
+            pos = start + length
+            if kind == MESSAGE and length >= _MESSAGE.size:
+                # The message's bytes are copied out of the buffer once, not twice.
+                index, log_time_ns = _MESSAGE.unpack_from(buf, start)
+                frames.append(("message", index, log_time_ns,
+                               bytes(buf[start + _MESSAGE.size:pos])))
+            else:
+                frames.append(self._frame(kind, bytes(buf[start:pos])))
         del buf[:pos]
         return frames
 
     def _frame(self, kind: int, body: bytes) -> tuple:
-        if kind == MESSAGE and len(body) >= _MESSAGE.size:
-            index, log_time_ns = _MESSAGE.unpack_from(body)
-            return ("message", index, log_time_ns, body[_MESSAGE.size:])
         if kind == DROPPED and len(body) == _DROPPED.size:
             return ("dropped", *_DROPPED.unpack(body))
         try:
