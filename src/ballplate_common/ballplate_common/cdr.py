@@ -20,12 +20,14 @@ whatever its buffer held there).  Anything that does not fit raises
 
 from __future__ import annotations
 
+import functools
 import struct
 from typing import NamedTuple
 
 _ENCAPSULATION_LE = b"\x00\x01\x00\x00"
 _BODY = 4  # alignment counts from here
 _NS_PER_S = 1_000_000_000
+_CLOCK = struct.Struct("<4siI")
 
 
 class CdrError(ValueError):
@@ -59,18 +61,61 @@ def _split_stamp(stamp_ns: int) -> tuple[int, int]:
     return divmod(int(stamp_ns), _NS_PER_S)
 
 
-def _string(text: bytes) -> bytes:
-    """A CDR string (at a 4-aligned offset): length with the NUL, bytes, NUL."""
-    return struct.pack("<I", len(text) + 1) + text + b"\x00"
+class _Layout:
+    """One ``struct.Struct`` for a message whose strings and sequence lengths are
+    fixed: only the stamp and one run of doubles change from message to message.
+
+    The per-step messages keep their frame and joint names, so the layout is worked
+    out once (cached by its fixed parts) and a message is one ``pack`` call, where
+    writing it field by field took four to six times as long.
+    """
+
+    def __init__(self) -> None:
+        self._format = ["<4siI"]  # encapsulation, builtin_interfaces/Time
+        self._offset = _BODY + 8
+        self.before: list = []  # the fixed values before the doubles
+        self.after: list = []  # and after them
+        self._values = self.before
+
+    def _put(self, code: str, size: int, align: int, *values) -> None:
+        pad = _pad(self._offset, align)
+        self._format.append(f"{pad}x{code}")
+        self._offset += pad + size
+        self._values.extend(values)
+
+    def uint32(self, value: int) -> _Layout:
+        self._put("I", 4, 4, value)
+        return self
+
+    def string(self, text: str) -> _Layout:
+        data = text.encode()
+        self.uint32(len(data) + 1)
+        # (``s`` pads with the NUL; strings align to nothing of their own.)
+        self._put(f"{len(data) + 1}s", len(data) + 1, 1, data)
+        return self
+
+    def doubles(self, count: int) -> _Layout:
+        self._put(f"{count}d", 8 * count, 8 if count else 1)
+        self._values = self.after
+        return self
+
+    def done(self) -> tuple[struct.Struct, tuple, tuple]:
+        return struct.Struct("".join(self._format)), tuple(self.before), tuple(self.after)
 
 
-def _header(stamp_ns: int, frame_id: bytes) -> bytes:
-    sec, nanosec = _split_stamp(stamp_ns)
-    return _ENCAPSULATION_LE + struct.pack("<iI", sec, nanosec) + _string(frame_id)
+@functools.lru_cache(maxsize=64)
+def _stamped3_layout(frame_id: str) -> tuple[struct.Struct, tuple, tuple]:
+    return _Layout().string(frame_id).doubles(3).done()
 
 
-def _aligned_doubles(head: bytes, values) -> bytes:
-    return head + b"\x00" * _pad(len(head), 8) + struct.pack(f"<{len(values)}d", *values)
+@functools.lru_cache(maxsize=64)
+def _joint_state_layout(frame_id: str, names: tuple[str, ...],
+                        count: int) -> tuple[struct.Struct, tuple, tuple]:
+    layout = _Layout().string(frame_id).uint32(len(names))
+    for name in names:
+        layout.string(name)
+    # positions, then velocity and effort: empty sequences.
+    return layout.uint32(count).doubles(count).uint32(0).uint32(0).done()
 
 
 # ------------------------------------------------------------------- writing
@@ -78,26 +123,21 @@ def _aligned_doubles(head: bytes, values) -> bytes:
 
 def clock(stamp_ns: int) -> bytes:
     """rosgraph_msgs/msg/Clock."""
-    return _ENCAPSULATION_LE + struct.pack("<iI", *_split_stamp(stamp_ns))
+    return _CLOCK.pack(_ENCAPSULATION_LE, *_split_stamp(stamp_ns))
 
 
 def stamped3(stamp_ns: int, frame_id: str, x: float, y: float, z: float = 0.0) -> bytes:
     """geometry_msgs/msg/PointStamped or Vector3Stamped (the same layout)."""
-    return _aligned_doubles(_header(stamp_ns, frame_id.encode()), (x, y, z))
+    layout, before, _ = _stamped3_layout(frame_id)
+    sec, nanosec = _split_stamp(stamp_ns)
+    return layout.pack(_ENCAPSULATION_LE, sec, nanosec, *before, x, y, z)
 
 
 def joint_state(stamp_ns: int, names, positions, frame_id: str = "") -> bytes:
     """sensor_msgs/msg/JointState with names and positions; no velocity or effort."""
-    out = bytearray(_header(stamp_ns, frame_id.encode()))
-    out += b"\x00" * _pad(len(out), 4) + struct.pack("<I", len(names))
-    for name in names:
-        out += b"\x00" * _pad(len(out), 4) + _string(name.encode())
-    out += b"\x00" * _pad(len(out), 4) + struct.pack("<I", len(positions))
-    if positions:
-        out += b"\x00" * _pad(len(out), 8) + struct.pack(f"<{len(positions)}d", *positions)
-    # velocity and effort: empty sequences.
-    out += b"\x00" * _pad(len(out), 4) + struct.pack("<II", 0, 0)
-    return bytes(out)
+    layout, before, after = _joint_state_layout(frame_id, tuple(names), len(positions))
+    sec, nanosec = _split_stamp(stamp_ns)
+    return layout.pack(_ENCAPSULATION_LE, sec, nanosec, *before, *positions, *after)
 
 
 # ------------------------------------------------------------------- reading
