@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
@@ -214,6 +215,7 @@ def test_demo_report_comes_from_its_bag_and_inspect_gives_it_again(graph, tmp_pa
     bag = folder / "bag"
     assert report["source"] == f"inspect of {bag}"
     assert 0 < report["plant_process_cpu_per_sim_s"] < 10  # the graph's CPU s per sim s
+    assert 0 < report["plant_physics_share"] < 1  # of the loop's wall time
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     names = {t["topic_metadata"]["name"] for t in meta["topics_with_message_count"]}
     assert {"/ball/position", "/reference", "/reference/accel", "/servo/command", "/servo/state",
@@ -412,3 +414,31 @@ def test_a_recorder_that_dies_does_not_stop_the_tapped_process(graph, probe, tmp
     probe.spin_until(lambda: len(got) >= n + 50, 60.0, "50 more references after the kill")
     assert graph.stop(comp) == 0
     assert "the recorder did not take everything (it closed the pipe)" in comp.output()
+
+
+def test_the_tap_takes_message_objects_serialised_once_and_refuses_another_type(
+        probe, tmp_path):
+    """In this process: ``Tap`` on a node, read back from the pipe by ``TapReader``."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    from ballplate_bringup.bag_tap import TapReader, TapWriter
+    from ballplate_bringup.compose import Tap
+
+    reader = TapReader(tmp_path / "tap")
+    writer = TapWriter(tmp_path / "tap", ["/tapped/point"], flush_bytes=1)
+    node = Tap(writer).attach(probe.node)
+    pub = node.create_publisher(PointStamped, "/tapped/point", 10)
+    assert pub.get_subscription_count() == 1  # the tap, no DDS reader yet
+    assert node.count_subscribers("/tapped/point") == 1
+    point = PointStamped()
+    point.point.x = 1.5
+    pub.publish(point)
+    pub.publish(serialize_message(point))
+    with pytest.raises(TypeError):
+        pub.publish(String(data="not a point"))
+    writer.close()
+    frames = []
+    while not reader.closed:
+        frames += reader.read()
+    assert [f[3] for f in frames if f[0] == "message"] == [serialize_message(point)] * 2

@@ -31,6 +31,7 @@ import os
 import stat
 import struct
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -99,6 +100,7 @@ class TapWriter:
         _set_pipe_size(self._fd)
         self._pending = bytearray()
         self._tapped: list[_Tapped] = []
+        self._senders: list[Callable[[bytes, int], None]] = []
         self._flush_ns = round(flush_s * 1e9)
         self._last_flush_ns = time.time_ns()  # the messages' own clock (log times)
         self.broken = False  # the reader went away: nothing more is sent
@@ -113,6 +115,7 @@ class TapWriter:
         """A tapped publisher; returns the index ``message`` takes."""
         index = len(self._tapped)
         self._tapped.append(_Tapped())
+        self._senders.append(self._sender(index, self._tapped[index]))
         self._frame(TOPIC, json.dumps({
             "index": index, "name": name, "type": type_name,
             "offered_qos": [asdict(q) for q in offered_qos]}).encode())
@@ -120,24 +123,38 @@ class TapWriter:
         return index
 
     def message(self, index: int, data: bytes, log_time_ns: int) -> None:
-        # Called for every tapped message on the publishing thread: kept lean (one
-        # pack, no clock read of its own: the log time says how long since the
-        # last flush).
-        if self.broken:
-            return
-        pending = self._pending
-        if len(pending) > self.max_pending_bytes:
-            t = self._tapped[index]
-            t.dropped += 1
-            t.total_dropped += 1
-        else:
-            pending += _MESSAGE_FRAME.pack(MESSAGE, _MESSAGE.size + len(data), index,
-                                           log_time_ns)
-            pending += data
-        since = log_time_ns - self._last_flush_ns
-        # (A clock set back by more than a period must not hold the batch back.)
-        if len(pending) >= self.flush_bytes or not -self._flush_ns < since < self._flush_ns:
-            self.flush()
+        """Hand one message of the publisher ``index`` to the tap."""
+        self._senders[index](data, log_time_ns)
+
+    def sender(self, index: int) -> Callable[[bytes, int], None]:
+        """``message`` for one publisher, without looking it up each time."""
+        return self._senders[index]
+
+    def _sender(self, index: int, tapped: _Tapped) -> Callable[[bytes, int], None]:
+        # Runs for every tapped message on the publishing thread, which is the
+        # lockstep loop: everything it needs is bound here once, and a message is one
+        # pack and two appends (no clock read of its own: its log time says how long
+        # it has been since the last batch).
+        pending = self._pending  # the same bytearray for the writer's lifetime
+        cap, full, period = self.max_pending_bytes, self.flush_bytes, self._flush_ns
+        head, size = _MESSAGE_FRAME.pack, _MESSAGE.size
+
+        def send(data: bytes, log_time_ns: int) -> None:
+            nonlocal pending
+            if self.broken:
+                return
+            if len(pending) > cap:
+                tapped.dropped += 1
+                tapped.total_dropped += 1
+            else:
+                pending += head(MESSAGE, size + len(data), index, log_time_ns)
+                pending += data
+            since = log_time_ns - self._last_flush_ns
+            # (A clock set back by more than a period must not hold the batch back.)
+            if len(pending) >= full or not -period < since < period:
+                self.flush()
+
+        return send
 
     @property
     def dropped(self) -> int:

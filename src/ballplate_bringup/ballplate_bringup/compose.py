@@ -194,9 +194,9 @@ class Tap:
 
         if pub.topic_name not in self.topics:
             return pub
-        index = self.writer.declare(pub.topic_name, message_type_name(pub.msg_type),
-                                    self._offered(node, pub))
-        publish, message, clock = pub.publish, self.writer.message, time.time_ns
+        send = self.writer.sender(self.writer.declare(
+            pub.topic_name, message_type_name(pub.msg_type), self._offered(node, pub)))
+        publish, msg_type, clock = pub.publish, pub.msg_type, time.time_ns
         # The handle's own call: rclpy's method around it costs three times as much,
         # and this runs for every message (nothing destroys the publisher meanwhile:
         # it is destroyed with its node, after the executor has stopped).
@@ -204,14 +204,18 @@ class Tap:
         latched = pub.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
 
         def tapped(msg):
-            raw = isinstance(msg, bytes)
-            # DDS first: the loop's own subscribers wait for it.  A volatile sample no
-            # DDS reader has matched goes nowhere, so serialised ones (every per-step
-            # topic) skip Fast DDS's write then; the rest go through rclpy's
-            # publish, which also checks the message's type.
-            if not raw or latched or matched():
-                publish(msg)
-            message(index, msg if raw else serialize_message(msg), clock())
+            if isinstance(msg, bytes):
+                data = msg
+            elif isinstance(msg, msg_type):
+                data = serialize_message(msg)  # once, for DDS and the tap alike
+            else:
+                publish(msg)  # rclpy's own error for a message of another type
+                return
+            # DDS first: the loop's own subscribers wait for it.  A volatile sample
+            # no DDS reader has matched goes nowhere, so it skips Fast DDS's write.
+            if latched or matched():
+                publish(data)
+            send(data, clock())
 
         # Both shadow the methods for this publisher only.
         pub.publish = tapped
