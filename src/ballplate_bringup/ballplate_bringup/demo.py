@@ -95,6 +95,7 @@ class _Progress:
         self.clock_ns = 0  # the plant's sim time at its latest report
         self.speedup: float | None = None  # the plant's figure at that report
         self.cpu_per_sim_s: float | None = None  # CPU s of the plant's process per sim s
+        self.physics_share: float | None = None  # of the loop's wall time
         # The recorder's reports: which of its subscriptions have matched a publisher.
         self.recorder_report: dict[str, str] = {}
 
@@ -109,6 +110,8 @@ class _Progress:
                         self.clock_ns, self.speedup = t_ns, float(values["speedup"])
                         cpu = values.get("process_cpu_per_sim_s")
                         self.cpu_per_sim_s = None if cpu is None else float(cpu)
+                        share = values.get("physics_share")
+                        self.physics_share = None if share is None else float(share)
 
         from diagnostic_msgs.msg import DiagnosticArray
 
@@ -403,6 +406,7 @@ def run(args: argparse.Namespace) -> int:
         "sim_speedup": speedup,
         # CPU seconds of the plant's process per sim second (the whole graph composed).
         "plant_process_cpu_per_sim_s": rec.cpu_per_sim_s,
+        "plant_physics_share": rec.physics_share,
         "bit_identical_to_ros_free_loop": identical,
         "wall_time_s": wall,
         "processes": "composed" if args.composed else "one per node",

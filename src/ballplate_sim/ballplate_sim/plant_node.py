@@ -183,6 +183,7 @@ class PlantNode(Node):
         self._answer_ns: deque[int] = deque(maxlen=nc.LATENCY_WINDOW)
         self._deadline_misses = 0
         self._wall_start: float | None = None
+        self._physics_ns = 0  # wall time inside the rig's step since t_0
         # Lockstep: when sim time last advanced; realtime: when a command last came.
         self._progress = nc.Freshness()
 
@@ -306,7 +307,9 @@ class PlantNode(Node):
         self._publish_measurement(self._t_ns)
 
     def _advance(self) -> None:
+        start_ns = time.perf_counter_ns()
         self._sample = self._rig.advance(self._command, self._h_ns * 1e-9)
+        self._physics_ns += time.perf_counter_ns() - start_ns
         self._k += 1
         self._steps += 1
         if self._lockstep:
@@ -455,9 +458,10 @@ class PlantNode(Node):
 
     def _on_diagnostics(self) -> None:
         sim_s = self._t_ns * 1e-9
-        speed = 0.0
+        speed = physics_share = 0.0
         if self._wall_start is not None:
-            speed = sim_s / max(time.monotonic() - self._wall_start, 1e-9)
+            wall_s = max(time.monotonic() - self._wall_start, 1e-9)
+            speed, physics_share = sim_s / wall_s, self._physics_ns * 1e-9 / wall_s
         contact = bool(self._sample.contact)
         stall = self._progress.level()
         age = self._progress.age_s()
@@ -492,6 +496,11 @@ class PlantNode(Node):
                 # than the speed-up to what else the machine does.
                 values["process_cpu_per_sim_s"] = \
                     f"{(time.process_time() - self._cpu_start) / sim_s:.6f}"
+                # The share of the loop's time the physics takes: the same work in
+                # every run of a scenario, so what else the loop does (recording,
+                # say) shows as a smaller share even when the machine's own speed
+                # moves it and the speed-up by ±25 %.
+                values["physics_share"] = f"{physics_share:.6f}"
         else:
             values["deadline_misses"] = self._deadline_misses
             values.update(nc.percentiles_ms("sample_to_command", self._answer_ns))
