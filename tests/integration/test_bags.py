@@ -437,8 +437,9 @@ def test_the_tap_takes_message_objects_serialised_once_and_refuses_another_type(
     pub.publish(serialize_message(point))
     with pytest.raises(TypeError):
         pub.publish(String(data="not a point"))
-    writer.close()
-    frames = []
-    while not reader.closed:
+    assert writer.close()
+    frames, end = [], time.monotonic() + 10.0
+    while not reader.closed and time.monotonic() < end:
         frames += reader.read()
+    reader.close()
     assert [f[3] for f in frames if f[0] == "message"] == [serialize_message(point)] * 2

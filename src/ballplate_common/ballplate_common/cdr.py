@@ -66,8 +66,9 @@ class _Layout:
     fixed: only the stamp and one run of doubles change from message to message.
 
     The per-step messages keep their frame and joint names, so the layout is worked
-    out once (cached by its fixed parts) and a message is one ``pack`` call, where
-    writing it field by field took four to six times as long.
+    out once (cached by its fixed parts) and a message is one ``pack`` call: half the
+    time or less of writing it field by field (a JointState 2.8 µs against 6.5 µs,
+    ``timeit`` on the benchmark machine of docs/benchmarks.md).
     """
 
     def __init__(self) -> None:
