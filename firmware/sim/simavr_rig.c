@@ -11,7 +11,8 @@
  * - The servo pulses: at each rising edge of OC1A (PB1) and OC1B (PB2), the start
  *   of a 20 ms period, the width that period's pulse gets from OCR1x.
  * - AVR time is paced to the wall clock: the simulation never runs ahead of real
- *   time, so the host sees a real-time device.
+ *   time, so the host sees a real-time device. It waits for a stalled host: see
+ *   "Waiting for a stalled host" below.
  *
  * The plant lives in the parent process (ballplate_sim.simavr_rig, Python), which
  * talks to this program over its stdin/stdout. Every message is one type byte and
@@ -25,6 +26,9 @@
  *                   'T' t:u64 byte:u8                the firmware wrote a byte to UDR0
  *                   'R' t:u64 byte:u8                a byte reached the UART's input
  *                   'B' t:u64                        the host opened the port: reset
+ *                   'W' t:u64 wait_us:u32 gone:u8    the AVR waited this long (wall
+ *                                                    time) for a stalled host;
+ *                                                    gone = 1: it fell silent
  *   from the plant  'V' x:u16 y:u16 z:u16            screen counts (x, y, pressure)
  *                   'I' n:u8 bytes                   bytes to put on the UART's input
  *                                                    line, after the host's (faults)
@@ -77,6 +81,51 @@ static size_t rxq_len;
 static uint64_t next_feed;
 
 static unsigned long tx_lost; /* device → host bytes the pty did not take */
+
+/* Waiting for a stalled host. Here the host shares the machine's CPUs with this
+ * simulation, and a busy machine can stop it for hundreds of ms, which no real host
+ * on its own computer sees: the firmware's 200 ms command watchdog would level the
+ * plate and the ball roll off. So the AVR does not run more than HOST_STALL_CYCLES
+ * past the last frame that came from a commanding host; past that it waits, AVR
+ * time (the plant's time too) standing still, until the next host frame comes in.
+ * Shorter delays are left as they are: an answer that misses its servo frame drives
+ * the next one, as on a rig. A host silent for HOST_GONE_NS of wall time (stopped)
+ * is not waited for until it commands again, so the firmware's own watchdog still
+ * sees a host stop; nor is a host that has not commanded since the reset (the
+ * driver configures the device before any controller is up). */
+#define COMMAND_TYPE 0x03
+#define HOST_STALL_CYCLES (100ull * F_CPU / 1000ull)
+#define HOST_GONE_NS 1000000000ull
+#define STEP_CYCLES (F_CPU / 1000ull) /* 1 ms */
+static uint64_t gate_cycle = UINT64_MAX; /* waiting for the host from this cycle on */
+static int host_gone = 1;                 /* not waited for until it commands */
+static uint64_t wait_since_ns;            /* wall time the wait began; 0: none */
+
+/* Which frame a byte stream carries: COBS(version | type | …) 0x00, and with a code
+ * byte of 3 or more the two bytes after it are the body's first two, so the type is
+ * the third byte on the wire. */
+struct frame_type {
+    unsigned pos;          /* bytes of this frame so far */
+    uint8_t code, type;
+};
+
+/* Feeds one byte; returns the type of the frame it ends (0: none, or not a frame). */
+static uint8_t frame_type_feed(struct frame_type *f, uint8_t b)
+{
+    if (b != 0) {
+        if (f->pos == 0)
+            f->code = b;
+        else if (f->pos == 2)
+            f->type = b;
+        f->pos++;
+        return 0;
+    }
+    uint8_t type = f->pos >= 3 && f->code >= 3 ? f->type : 0;
+    f->pos = 0;
+    return type;
+}
+
+static struct frame_type rx_frame; /* host → device */
 
 static uint64_t sim_cycles(void) { return cycle_base + avr->cycle; }
 static uint64_t sim_ns(void) { return sim_cycles() * 1000ull / (F_CPU / 1000000ull); }
@@ -290,6 +339,9 @@ static void reset_device(void)
     cycle_base += before - avr->cycle;
     rxq_len = 0;
     drive_key = -1;
+    rx_frame.pos = 0;
+    gate_cycle = UINT64_MAX;
+    host_gone = 1;
     msg_head('B');
 }
 
@@ -340,6 +392,23 @@ static void no_sleep(avr_t *a, avr_cycle_count_t how_long)
     (void)how_long;
 }
 
+/* The AVR runs on: a host frame came in (gone = 0) or the host fell silent (1). */
+static void end_wait(int gone)
+{
+    gate_cycle = UINT64_MAX;
+    if (gone)
+        host_gone = 1;
+    if (!wait_since_ns)
+        return;
+    uint64_t us = (wall_ns() - wait_since_ns) / 1000ull;
+    uint32_t wait_us = us > UINT32_MAX ? UINT32_MAX : (uint32_t)us;
+    uint8_t g = (uint8_t)gone;
+    msg_head('W');
+    put(&wait_us, 4);
+    put(&g, 1);
+    wait_since_ns = 0;
+}
+
 static void on_signal(int sig)
 {
     (void)sig;
@@ -382,8 +451,13 @@ int main(int argc, char **argv)
 
     uint64_t wall0 = wall_ns(), sim0 = 0;
     while (!stop) {
-        uint64_t target = sim0 + (wall_ns() - wall0) * (F_CPU / 1000000ull) / 1000ull;
-        while (sim_cycles() < target) {
+        /* At most STEP_CYCLES at a time, so that the host's bytes are read within that
+         * much AVR time of their arrival also while the AVR catches up after a wait. */
+        uint64_t now_cycle = sim0 + (wall_ns() - wall0) * (F_CPU / 1000000ull) / 1000ull;
+        uint64_t target = now_cycle;
+        if (target > sim_cycles() + STEP_CYCLES)
+            target = sim_cycles() + STEP_CYCLES;
+        while (sim_cycles() < target && sim_cycles() < gate_cycle) {
             if (rxq_len && sim_cycles() >= next_feed) {
                 avr_raise_irq(uart_irq + UART_IRQ_INPUT, rxq[0]);
                 msg_head('R');
@@ -398,11 +472,14 @@ int main(int argc, char **argv)
                 return 1;
             }
         }
+        if (gate_cycle != UINT64_MAX && sim_cycles() >= gate_cycle && !wait_since_ns)
+            wait_since_ns = wall_ns(); /* the host is late */
         fflush(chan);
 
         struct pollfd fds[2] = {{STDIN_FILENO, POLLIN, 0}, {master, POLLIN, 0}};
         int nfds = host_open ? 2 : 1;
-        poll(fds, (nfds_t)nfds, 1);
+        int behind = sim_cycles() < now_cycle && sim_cycles() < gate_cycle;
+        poll(fds, (nfds_t)nfds, behind ? 0 : 1); /* behind the wall clock: do not wait */
         if (fds[0].revents & (POLLIN | POLLHUP)) {
             uint16_t v[3];
             if (read_plant() && parse_plant(v)) {
@@ -417,12 +494,25 @@ int main(int argc, char **argv)
                 if (rxq_len == 0 && next_feed < sim_cycles())
                     next_feed = sim_cycles();
                 queue_rx(buf, (size_t)n);
+                for (ssize_t k = 0; k < n; k++) {
+                    if (frame_type_feed(&rx_frame, buf[k]) == COMMAND_TYPE)
+                        host_gone = 0;
+                    if (buf[k] == 0) { /* a host frame is complete */
+                        end_wait(0);
+                        if (!host_gone)
+                            gate_cycle = sim_cycles() + HOST_STALL_CYCLES;
+                    }
+                }
             }
         }
+        if (wait_since_ns && wall_ns() - wait_since_ns > HOST_GONE_NS)
+            end_wait(1);
         int is_open = slave_is_open();
         if (is_open && !host_open)
             reset_device(); /* DTR: opening the port resets the board */
         host_open = is_open;
+        if (!host_open)
+            end_wait(0);
     }
     unlink(argv[2]);
     if (tx_lost)

@@ -200,6 +200,24 @@ def test_firmware_counts_injected_faults_and_its_watchdog_levels_the_plate(graph
     assert later["commands"] > after["commands"]
     assert not later["flags"] & p.FLAG_WATCHDOG
 
+    # The driver stopped for longer than the firmware's 200 ms command watchdog, as a
+    # busy machine can stop a process: the harness holds AVR time until the host is
+    # back, so the firmware does not level the plate and the ball stays on it.
+    trips = later["watchdog_trips"]
+    driver = next(q for q in graph.processes if q.name == "driver")
+    driver.proc.send_signal(signal.SIGSTOP)
+    try:
+        probe.spin_for(0.6)  # the stall itself, not a wait for something
+    finally:
+        driver.proc.send_signal(signal.SIGCONT)
+    n = len(w.meas)
+    probe.spin_until(lambda: len(w.meas) > n + 50, 20.0, "1 s of the loop after the stall")
+    resumed = _wait_status(probe, rig, lambda s: s["uptime_ms"] > later["uptime_ms"] + 1000,
+                           "a status frame after the stall")
+    assert resumed["watchdog_trips"] == trips and not resumed["flags"] & p.FLAG_WATCHDOG
+    assert rig.ctl("status")["contact"]
+    assert rig.ctl("timing")["host_waits"]["n"] >= 1
+
     # Stop the controller: the firmware's command watchdog levels the plate.
     trips = rig.status()["watchdog_trips"]
     assert graph.stop(ctrl) == 0

@@ -16,7 +16,8 @@ and in docs/firmware.md. The harness asks for a screen reading at each drive cha
 of the screen and reports each servo pulse as it ends; the plant integrates to
 that AVR instant with the pulse widths last measured (a servo holds the last pulse
 it saw), so plant time and AVR time are one clock, paced to the wall clock by the
-harness.
+harness. A host that stalls for more than 100 ms makes the harness hold AVR time
+until it is back (docs/firmware.md, "A stalled host"); the waits are counted here.
 
 The control socket (``--control``, JSON lines) reads the firmware's own status
 frames as it sent them (its receive counters, watchdog), the timing the harness saw
@@ -55,8 +56,9 @@ BYTE_S = 10 / BAUD  # start, 8 data, stop
 _HEAD = struct.Struct("<cQ")
 _PULSE = struct.Struct("<BI")
 _COUNTS = struct.Struct("<cHHH")
+_WAIT = struct.Struct("<IB")
 _SIZES = {b"P": _HEAD.size + _PULSE.size, b"S": _HEAD.size, b"T": _HEAD.size + 1,
-          b"R": _HEAD.size + 1, b"B": _HEAD.size}
+          b"R": _HEAD.size + 1, b"B": _HEAD.size, b"W": _HEAD.size + _WAIT.size}
 
 
 class FirmwarePlant:
@@ -87,6 +89,10 @@ class FirmwarePlant:
         self.sample_t_us: list[int] = []     # device timestamps, in order
         self.frame_s: dict[str, list[float]] = {}  # UART time per frame, by type
         self._frame_start_ns: int | None = None
+        # The harness's waits for a stalled host (wall time, s), and how often it gave
+        # up on a silent one ("Waiting for a stalled host" in firmware/sim/simavr_rig.c).
+        self.host_waits_s: list[float] = []
+        self.host_silences = 0
         self._buf = b""
 
     def angles_rad(self) -> tuple[float, float]:
@@ -125,6 +131,12 @@ class FirmwarePlant:
                 self._on_tx(buf[i + _HEAD.size], t_ns)
             elif kind == b"R":
                 self._on_rx(buf[i + _HEAD.size], t_ns)
+            elif kind == b"W":
+                wait_us, gone = _WAIT.unpack_from(buf, i + _HEAD.size)
+                if gone:
+                    self.host_silences += 1
+                else:
+                    self.host_waits_s.append(wait_us * 1e-6)
             else:
                 self.boots += 1  # the host opened the port: the AVR was reset
                 self.boot_ns = t_ns
@@ -189,7 +201,17 @@ class FirmwarePlant:
                                      "max": float(lag.max())}
         out["frame_ms"] = {k: {"n": len(v), "mean": 1e3 * float(np.mean(v)),
                                "max": 1e3 * float(np.max(v))} for k, v in self.frame_s.items()}
+        out["host_waits"] = {"n": len(self.host_waits_s),
+                             "total_s": float(sum(self.host_waits_s)),
+                             "max_ms": 1e3 * max(self.host_waits_s, default=0.0),
+                             "silences": self.host_silences}
         return out
+
+    def waits_summary(self) -> str:
+        w = self.timing()["host_waits"]
+        return (f"simavr_rig: the AVR waited for a stalled host {w['n']} times, "
+                f"{w['total_s']:.2f} s in all (longest {w['max_ms']:.0f} ms), in "
+                f"{self.samples} samples; the host fell silent {w['silences']} times")
 
 
 def _s(t_ns: int | None) -> float | None:
@@ -288,6 +310,7 @@ def main(argv: list[str] | None = None) -> int:
             if control:
                 control.handle([r for r in ready if r is not from_harness], on_request)
     finally:
+        print(plant.waits_summary(), file=sys.stderr)
         if control:
             control.close()
         if harness.poll() is None:
