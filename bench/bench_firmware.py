@@ -139,8 +139,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{args.seconds:g} s after the first measurement\n")
     print("| RMS error (mm) | samples | period mean (µs) | period std (µs) | min…max (µs) "
           "| sample frame on the UART (ms) | status frame (ms) | command lag p50 / p90 / max (ms) "
-          "| commands | firmware CRC / framing errors |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "| commands | firmware CRC / framing errors | waits for a stalled host (n, s) |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     fr = t["frame_ms"]
     st = r["status"]
     rms = "ball lost" if r["rms_mm"] != r["rms_mm"] else f"{r['rms_mm']:.2f}"
@@ -148,7 +148,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{per['min']:.0f}…{per['max']:.0f} | {fr['Sample']['mean']:.3f} | "
           f"{fr['Status']['mean']:.3f} | {lag.get('p50', float('nan')):.1f} / "
           f"{lag.get('p90', float('nan')):.1f} / {lag.get('max', float('nan')):.1f} | "
-          f"{st['commands']} | {st['crc_errors']} / {st['framing_errors']} |")
+          f"{st['commands']} | {st['crc_errors']} / {st['framing_errors']} | "
+          f"{t['host_waits']['n']}, {t['host_waits']['total_s']:.2f} |")
     if any(c != 0 for c in r["exit_codes"].values()):
         print(f"\nnon-zero exit codes: {r['exit_codes']}", file=sys.stderr)
         return 1
