@@ -95,7 +95,7 @@ static unsigned long tx_lost; /* device → host bytes the pty did not take */
  * driver configures the device before any controller is up). */
 #define COMMAND_TYPE 0x03
 #define HOST_STALL_CYCLES (100ull * F_CPU / 1000ull)
-#define HOST_GONE_NS 1000000000ull
+#define HOST_GONE_NS 2000000000ull
 #define STEP_CYCLES (F_CPU / 1000ull) /* 1 ms */
 static uint64_t gate_cycle = UINT64_MAX; /* waiting for the host from this cycle on */
 static int host_gone = 1;                 /* not waited for until it commands */

@@ -207,7 +207,7 @@ def test_firmware_counts_injected_faults_and_its_watchdog_levels_the_plate(graph
     driver = next(q for q in graph.processes if q.name == "driver")
     driver.proc.send_signal(signal.SIGSTOP)
     try:
-        probe.spin_for(0.6)  # the stall itself, not a wait for something
+        probe.spin_for(0.4)  # the stall itself, not a wait for something
     finally:
         driver.proc.send_signal(signal.SIGCONT)
     n = len(w.meas)
