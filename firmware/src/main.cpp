@@ -328,10 +328,11 @@ static void sample_y(void)
         next_y_us += config.sample_period_us;
 }
 
+static uint32_t next_read_us(void) { return x_done ? next_y_us : next_y_us - X_TO_Y_US; }
+
 static uint8_t read_is_near(void)
 {
-    uint32_t next = x_done ? next_y_us : next_y_us - X_TO_Y_US;
-    return (int32_t)(next - micros_now()) < READ_GUARD_US;
+    return (int32_t)(next_read_us() - micros_now()) < READ_GUARD_US;
 }
 
 static void poll_schedule(void)
@@ -403,11 +404,21 @@ int main(void)
         while (!read_is_near() && (b = uart_read()) >= 0)
             if (bp_deframer_feed(&rx, (uint8_t)b))
                 on_frame();
+        /* A read that is near is waited for here, not asleep: woken by whichever
+         * interrupt came first after it fell due (the 100 us tick, or a received
+         * byte), it would begin up to 100 us late and jitter the sample's timestamp
+         * by as much. */
+        if (read_is_near()) {
+            uint32_t due = next_read_us();
+            while ((int32_t)(micros_now() - due) < 0) {
+            }
+        }
         poll_schedule();
         /* Sleep until the next interrupt (the 100 us tick at the latest); checking
          * for input with interrupts off closes the race with the RX interrupt. */
+        uint8_t near = read_is_near();
         cli();
-        if (rx_head == rx_tail) {
+        if (rx_head == rx_tail && !near) {
             sleep_enable();
             sei();
             sleep_cpu();
