@@ -53,6 +53,11 @@ LEVEL_PULSE_US = 1500.0
 BAUD = 115200
 BYTE_S = 10 / BAUD  # start, 8 data, stop
 
+# A command that reaches the UART later than this after its sample's Y read misses
+# the servo frame that starts 17 ms after it (docs/firmware.md, "Servo frame phase"),
+# less the ~0.2 ms the firmware takes to decode and apply it: it drives the next one.
+LATE_COMMAND_S = 0.0168
+
 _HEAD = struct.Struct("<cQ")
 _PULSE = struct.Struct("<BI")
 _COUNTS = struct.Struct("<cHHH")
@@ -201,6 +206,8 @@ class FirmwarePlant:
                                      "max": float(lag.max())}
         out["frame_ms"] = {k: {"n": len(v), "mean": 1e3 * float(np.mean(v)),
                                "max": 1e3 * float(np.max(v))} for k, v in self.frame_s.items()}
+        out["late_commands"] = {"n": sum(lag > LATE_COMMAND_S for lag in self.command_lag_s),
+                                "of": len(self.command_lag_s)}
         out["host_waits"] = {"n": len(self.host_waits_s),
                              "total_s": float(sum(self.host_waits_s)),
                              "max_ms": 1e3 * max(self.host_waits_s, default=0.0),
@@ -208,10 +215,12 @@ class FirmwarePlant:
         return out
 
     def waits_summary(self) -> str:
-        w = self.timing()["host_waits"]
+        t = self.timing()
+        w, late = t["host_waits"], t["late_commands"]
         return (f"simavr_rig: the AVR waited for a stalled host {w['n']} times, "
                 f"{w['total_s']:.2f} s in all (longest {w['max_ms']:.0f} ms), in "
-                f"{self.samples} samples; the host fell silent {w['silences']} times")
+                f"{self.samples} samples; the host fell silent {w['silences']} times; "
+                f"{late['n']} of {late['of']} commands came too late for their servo frame")
 
 
 def _s(t_ns: int | None) -> float | None:
