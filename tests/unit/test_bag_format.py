@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import struct
+import zlib
 from pathlib import Path
 
 import pytest
@@ -177,3 +178,75 @@ def test_bare_mcap_file_reads_without_metadata(tmp_path):
     assert {t.name: t.count for t in bag.topics.values() if t.count} == {"/topic": 10,
                                                                          "/rosout": 10}
     assert bag.topics["/topic"].offered_qos[0].durability == "volatile"  # from an integer
+
+
+@pytest.mark.parametrize("compression", ["none", "zstd", "lz4"])
+def test_single_and_batched_writes_read_back_with_the_mcap_reader_crcs_checked(
+        tmp_path, compression):
+    """``write`` and ``write_batch`` in one file, read by the ``mcap`` package: in
+    file order and through its indexes, its summary, every CRC checked."""
+    import numpy as np
+    from mcap.reader import make_reader
+
+    w = bag_io.BagWriter(tmp_path / "b", compression=compression, chunk_bytes=700)
+    point = w.add_topic(bag_io.TopicInfo("/p", "geometry_msgs/msg/PointStamped", [],
+                                         "RIHS01_p", "text p"))
+    other = w.add_topic(bag_io.TopicInfo("/q", "rosgraph_msgs/msg/Clock", [], "", "text q"))
+    want = []  # (topic, log, publish, data, sequence)
+    for k in range(30):
+        w.write(point, _point_cdr(k), 1_000 + k, 7 * k)
+        want.append(("/p", 1_000 + k, 7 * k, _point_cdr(k), k))
+    rng = np.random.default_rng(1)
+    datas = [bytes(rng.integers(0, 256, rng.integers(0, 90), dtype=np.uint8))
+             for _ in range(120)]
+    topics = rng.integers(0, 2, 120)
+    logs = 2_000 + np.arange(120) * 3
+    seq = {point: 30, other: 0}
+    for k, (t, d) in enumerate(zip(topics.tolist(), datas, strict=True)):
+        want.append((["/p", "/q"][t], int(logs[k]), int(logs[k]) + 1, d, seq[t]))
+        seq[t] += 1
+    w.write_batch(topics, logs, logs + 1, [len(d) for d in datas], b"".join(datas))
+    w.write(other, b"last", 9_000, 9_000)
+    want.append(("/q", 9_000, 9_000, b"last", seq[other]))
+    meta = w.close()
+    assert meta["message_count"] == len(want) == 151
+    path = tmp_path / "b" / "b_0.mcap"
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        assert summary.statistics.message_count == 151
+        assert summary.statistics.chunk_count == len(summary.chunk_indexes) > 3
+        assert {c.topic: c.metadata["topic_type_hash"] for c in summary.channels.values()} \
+            == {"/p": "RIHS01_p", "/q": ""}
+        assert {s.name: s.data for s in summary.schemas.values()} == {
+            "geometry_msgs/msg/PointStamped": b"text p", "rosgraph_msgs/msg/Clock": b"text q"}
+        assert reader.get_header().profile == "ros2"
+        assert [m.name for m in reader.iter_metadata()] == ["rosbag2"]
+        indexed = [(c.topic, m.log_time, m.publish_time, m.data, m.sequence)
+                   for _s, c, m in reader.iter_messages(log_time_order=True)]
+    assert indexed == sorted(want, key=lambda m: m[1])
+    with open(path, "rb") as f:
+        from mcap.stream_reader import StreamReader
+
+        records = list(StreamReader(f, skip_magic=False, emit_chunks=False,
+                                    validate_crcs=True).records)
+    in_file_order = [r for r in records if type(r).__name__ == "Message"]
+    assert [(m.log_time, m.data) for m in in_file_order] == [(m[1], m[3]) for m in want]
+    # Each message index entry points at its Message record inside its chunk.
+    with open(path, "rb") as f:
+        records = list(StreamReader(f, skip_magic=False, emit_chunks=True).records)
+    checked, chunk = 0, None
+    for r in records:
+        kind = type(r).__name__
+        if kind == "Chunk":
+            chunk = bag_io._decompress(r.compression, r.data, r.uncompressed_size)
+        elif kind == "MessageIndex":
+            for log_time, offset in r.records:
+                op, _n, channel, _seq, logged = struct.unpack_from("<BQHIQ", chunk, offset)
+                assert (op, channel, logged) == (5, r.channel_id, log_time)
+                checked += 1
+    assert checked == 151
+    # The footer's CRC covers the summary and the footer up to the CRC (the spec).
+    data = path.read_bytes()
+    summary_start, _offsets, crc = struct.unpack_from("<QQI", data, len(data) - 8 - 20)
+    assert zlib.crc32(data[summary_start:len(data) - 8 - 4]) == crc

@@ -20,12 +20,22 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from ballplate_bringup.bag_schema import Qos, parse_qos_yaml, qos_yaml
+from ballplate_bringup.mcap_file import (
+    MAGIC,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_MESSAGE,
+    OP_SCHEMA,
+    McapFile,
+)
 from ballplate_common import cdr
 
-MAGIC = b"\x89MCAP0\r\n"
 METADATA_VERSION = 9
 ROS_DISTRO = "jazzy"
 COMPRESSIONS = ("none", "zstd", "lz4")
@@ -33,8 +43,6 @@ COMPRESSIONS = ("none", "zstd", "lz4")
 # what a crash can lose is bounded by both.
 CHUNK_BYTES = 1 << 20
 
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
-OP_METADATA, OP_DATA_END = 0x0C, 0x0F
 
 
 class BagError(Exception):
@@ -50,6 +58,24 @@ def header_stamp_ns(data: bytes) -> int | None:
         return cdr.read_stamp(data)
     except cdr.CdrError:
         return None
+
+
+def header_stamps_ns(data: bytes, lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``header_stamp_ns`` of messages whose bytes lie back to back in ``data``
+    (``lengths`` each), all at once: (stamps, found).  Little-endian CDR is read here;
+    for anything else ``found`` is False and ``header_stamp_ns`` decides."""
+    lengths = np.asarray(lengths, np.int64)
+    starts = np.cumsum(lengths) - lengths
+    raw = np.frombuffer(data, np.uint8)
+    found = lengths >= 12
+    found[found] = (raw[starts[found]] == 0) & (raw[starts[found] + 1] == 1)
+    stamps = np.zeros(len(lengths), np.int64)
+    if found.any():
+        fields = raw[starts[found, None] + np.arange(4, 12)]  # sec: int32, nanosec: uint32
+        sec = fields[:, :4].copy().view("<i4").ravel().astype(np.int64)
+        nanosec = fields[:, 4:].copy().view("<u4").ravel().astype(np.int64)
+        stamps[found] = sec * 1_000_000_000 + nanosec
+    return stamps, found
 
 
 # Types whose first field is a std_msgs/Header (publish_time = header stamp).
@@ -88,8 +114,6 @@ class BagWriter:
     def __init__(self, directory: Path, compression: str = "none", max_bytes: int = 0,
                  max_duration_ns: int = 0, custom_data: dict[str, str] | None = None,
                  chunk_bytes: int = CHUNK_BYTES):
-        from mcap.writer import CompressionType
-
         if compression not in COMPRESSIONS:
             raise ValueError(f"compression must be one of {', '.join(COMPRESSIONS)}")
         self.directory = Path(directory)
@@ -98,28 +122,23 @@ class BagWriter:
         self.directory.mkdir(parents=True)
         self.name = self.directory.name
         self.compression = compression
-        self._ctype = {"none": CompressionType.NONE, "zstd": CompressionType.ZSTD,
-                       "lz4": CompressionType.LZ4}[compression]
         self.max_bytes = max_bytes
         self.max_duration_ns = max_duration_ns
         self.custom_data = dict(custom_data or {})
         self.chunk_bytes = chunk_bytes
         self.topics: list[TopicInfo] = []
         self.files: list[_FileStats] = []
-        self._writer = None
+        self._writer: McapFile | None = None
         self._stream = None
         self._channels: dict[int, int] = {}  # topic index → channel id in the open file
         self._open_file()
 
     # One MCAP file of the bag.
     def _open_file(self) -> None:
-        from mcap.writer import Writer
-
         path = self.directory / f"{self.name}_{len(self.files)}.mcap"
         self._stream = open(path, "wb")  # closed in _close_file
-        self._writer = Writer(self._stream, chunk_size=self.chunk_bytes,
-                              compression=self._ctype)
-        self._writer.start(profile="ros2", library="ballplate_bringup.bag_io")
+        self._writer = McapFile(self._stream, self.compression, self.chunk_bytes,
+                                profile="ros2", library="ballplate_bringup.bag_io")
         self.files.append(_FileStats(path.name))
         self._channels = {}
 
@@ -158,31 +177,85 @@ class BagWriter:
         t.offered_qos = offered
         return True
 
+    def _split_due(self, log_time_ns: int) -> bool:
+        f = self.files[-1]
+        return bool(f.count) and (
+            bool(self.max_bytes and self._stream.tell() >= self.max_bytes)
+            or bool(self.max_duration_ns and log_time_ns - f.start_ns >= self.max_duration_ns))
+
+    def _next_file(self) -> None:
+        self._close_file()
+        self._open_file()
+
     def write(self, index: int, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
+        if self._split_due(log_time_ns):
+            self._next_file()
         f = self.files[-1]
-        if f.count and (
-            (self.max_bytes and self._stream.tell() >= self.max_bytes)
-            or (self.max_duration_ns and log_time_ns - f.start_ns >= self.max_duration_ns)
-        ):
-            self._close_file()
-            self._open_file()
-            f = self.files[-1]
         t = self.topics[index]
         if index not in self._channels:
             self._register(index)
         if publish_time_ns is None:
             publish_time_ns = log_time_ns
         self._writer.add_message(self._channels[index], log_time_ns, data, publish_time_ns,
-                                 sequence=t.count)
+                                 t.count)
         t.count += 1
         f.count += 1
         f.start_ns = log_time_ns if f.start_ns is None else min(f.start_ns, log_time_ns)
         f.end_ns = log_time_ns if f.end_ns is None else max(f.end_ns, log_time_ns)
 
+    def write_batch(self, indices: np.ndarray, log_times: np.ndarray,
+                    publish_times: np.ndarray, lengths: np.ndarray, blob: bytes) -> None:
+        """Messages of the topics ``indices`` whose bytes lie back to back in ``blob``
+        (``lengths`` each), as ``write`` would write them one by one."""
+        indices = np.asarray(indices, np.int64)
+        log_times = np.asarray(log_times, np.int64)
+        lengths = np.asarray(lengths, np.int64)
+        publish_times = np.asarray(publish_times, np.int64)
+        ends = np.cumsum(lengths)
+        begin = 0
+        while begin < len(indices):
+            # Split as ``write`` would before each message: by size, this is checked
+            # at the start of each run only (a file may end one batch past the
+            # limit); by duration, at the first message that is due.
+            if self._split_due(int(log_times[begin])):
+                self._next_file()
+            stop = len(indices)
+            if self.max_duration_ns:
+                f = self.files[-1]
+                first = int(log_times[begin]) if f.start_ns is None else f.start_ns
+                due = np.flatnonzero(log_times[begin + 1:] - first >= self.max_duration_ns)
+                if len(due):
+                    stop = begin + 1 + int(due[0])
+            self._write_run(indices[begin:stop], log_times[begin:stop],
+                            publish_times[begin:stop], lengths[begin:stop],
+                            blob[int(ends[begin] - lengths[begin]):int(ends[stop - 1])])
+            begin = stop
+
+    def _write_run(self, indices, log_times, publish_times, lengths, blob) -> None:
+        f = self.files[-1]
+        channels = np.empty(len(indices), np.uint16)
+        sequences = np.empty(len(indices), np.uint32)
+        for index in np.unique(indices).tolist():
+            if index not in self._channels:
+                self._register(index)
+            mine = indices == index
+            n = int(mine.sum())
+            t = self.topics[index]
+            channels[mine] = self._channels[index]
+            sequences[mine] = np.arange(t.count, t.count + n)
+            t.count += n
+        self._writer.add_batch(channels, sequences, log_times.astype(np.uint64),
+                               publish_times.astype(np.uint64), lengths, blob)
+        f.count += len(indices)
+        low, high = int(log_times.min()), int(log_times.max())
+        f.start_ns = low if f.start_ns is None else min(f.start_ns, low)
+        f.end_ns = high if f.end_ns is None else max(f.end_ns, high)
+
     def flush(self) -> None:
         """Close the open chunk and hand it to the OS: a crash now loses nothing before."""
-        self._writer.flush()
+        self._writer.flush_chunk()
+        self._stream.flush()
 
     def close(self) -> dict:
         """Finish the open file and write metadata.yaml; returns the metadata."""
@@ -539,21 +612,19 @@ def repair(path: Path) -> tuple[int, list[str]]:
 
 
 def _rewrite(path: Path, c: McapContent) -> None:
-    from mcap.writer import CompressionType, Writer
-
     tmp = path.with_suffix(".mcap.tmp")
     with open(tmp, "wb") as stream:
-        w = Writer(stream, compression=CompressionType.ZSTD)
-        w.start(profile="ros2", library="ballplate_bringup.bag_io (repaired)")
-        schema_ids, channel_ids = {}, {}
+        w = McapFile(stream, "zstd", CHUNK_BYTES, profile="ros2",
+                     library="ballplate_bringup.bag_io (repaired)")
+        schema_ids, channel_ids, counts = {}, {}, {}
         for sid, (name, enc, text) in sorted(c.schemas.items()):
             schema_ids[sid] = w.register_schema(name, enc, text.encode())
         for cid, (topic, sid, enc, meta) in sorted(c.channels.items()):
             channel_ids[cid] = w.register_channel(topic, enc, schema_ids.get(sid, 0), meta)
         for cid, log_t, pub_t, data in c.messages:
-            w.add_message(channel_ids[cid], log_t, data, pub_t)
+            counts[cid] = counts.get(cid, -1) + 1
+            w.add_message(channel_ids[cid], log_t, data, pub_t, counts[cid])
         w.add_metadata("rosbag2", {"serialized_metadata": "", "ROS_DISTRO": ROS_DISTRO})
         w.finish()
     path.replace(path.with_suffix(".mcap.damaged"))
     tmp.replace(path)
-
