@@ -442,4 +442,44 @@ def test_the_tap_takes_message_objects_serialised_once_and_refuses_another_type(
     while not reader.closed and time.monotonic() < end:
         frames += reader.read()
     reader.close()
-    assert [f[3] for f in frames if f[0] == "message"] == [serialize_message(point)] * 2
+    batches = [f[4] for f in frames if f[0] == "batch"]  # flush_bytes=1: one each
+    assert batches == [serialize_message(point)] * 2
+
+
+def test_a_tapped_publisher_reaches_a_dds_reader_that_matches_later(probe, tmp_path):
+    """The tap asks the middleware whether a DDS reader has matched only when its
+    answer is ``MATCH_RECHECK_NS`` old, or when the node asks (get_subscription_count):
+    a reader that matches later still gets the messages."""
+    from ballplate_bringup.bag_tap import TapReader, TapWriter
+    from ballplate_bringup.compose import MATCH_RECHECK_NS, Tap
+
+    now = [10**18]  # the tap's clock, frozen unless the test moves it
+    reader = TapReader(tmp_path / "tap")
+    writer = TapWriter(tmp_path / "tap", ["/tapped/asked", "/tapped/aged"])
+    node = Tap(writer, clock=lambda: now[0]).attach(probe.node)
+    asked = node.create_publisher(PointStamped, "/tapped/asked", 10)
+    aged = node.create_publisher(PointStamped, "/tapped/aged", 10)
+    point = PointStamped()
+    asked.publish(point)  # no DDS reader yet: the answer "none" is cached
+    aged.publish(point)
+    got = {"asked": [], "aged": []}
+    for name, box in got.items():
+        probe.node.create_subscription(PointStamped, f"/tapped/{name}", box.append, 10)
+    probe.spin_until(lambda: asked.handle.get_subscription_count() == 1
+                     and aged.handle.get_subscription_count() == 1, 20.0, "the readers")
+
+    def asked_then_published():
+        assert asked.get_subscription_count() == 2  # the reader and the tap
+        asked.publish(point)
+        return bool(got["asked"])
+
+    probe.spin_until(asked_then_published, 20.0, "a message after the node asked")
+    now[0] += MATCH_RECHECK_NS  # the cached answer for the other one is now old
+
+    def published():
+        aged.publish(point)
+        return bool(got["aged"])
+
+    probe.spin_until(published, 20.0, "a message once the cached answer was old")
+    writer.close(timeout_s=0.0)  # (nothing reads the pipe here)
+    reader.close()

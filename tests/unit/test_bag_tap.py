@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import signal
+import struct
 
 import pytest
 
@@ -45,7 +46,17 @@ def close_while_reading(writer: TapWriter, reader: TapReader) -> tuple[bool, lis
 
 
 def messages(frames):
-    return [f[1:] for f in frames if f[0] == "message"]
+    """(index, log time, bytes) of every message in the batches, in order."""
+    out = []
+    for f in frames:
+        if f[0] == "batch":
+            _kind, indices, stamps, lengths, data = f
+            assert len(indices) == len(stamps) == len(lengths) and sum(lengths) == len(data)
+            pos = 0
+            for index, stamp, length in zip(indices, stamps, lengths, strict=True):
+                out.append((index, stamp, data[pos:pos + length]))
+                pos += length
+    return out
 
 
 def test_what_is_tapped_arrives_in_order_byte_identical(tmp_path, alarm):
@@ -130,6 +141,27 @@ def test_a_garbled_stream_names_the_pipe(tmp_path, alarm):
     os.write(fd, b"\x09\x02\x00\x00\x00{}")  # an unknown kind before any HELLO
     os.close(fd)
     with pytest.raises(TapError, match=f"{pipe}: unexpected frame of kind 9"):
+        read_all(reader, lambda f: False)
+    reader.close()
+
+
+@pytest.mark.parametrize("body, complaint", [
+    (b"\x01", "a batch frame of 1 bytes"),
+    # Two messages announced, the columns of one.
+    (struct.pack("=I", 2) + struct.pack("=H", 0) + struct.pack("=q", 5)
+     + struct.pack("=I", 0), "too short for the 2 messages"),
+    # One message of 4 bytes announced, 3 there.
+    (struct.pack("=IHqI", 1, 0, 5, 4) + b"abc", "does not hold the 1 messages"),
+])
+def test_a_garbled_batch_names_the_pipe_and_what_is_wrong(tmp_path, alarm, body, complaint):
+    from ballplate_bringup.bag_tap import BATCH
+
+    pipe = tmp_path / "tap"
+    reader = TapReader(pipe)
+    fd = os.open(pipe, os.O_WRONLY | os.O_NONBLOCK)
+    os.write(fd, struct.pack("<BI", BATCH, len(body)) + body)
+    os.close(fd)
+    with pytest.raises(TapError, match=f"{pipe}: .*{complaint}"):
         read_all(reader, lambda f: False)
     reader.close()
 

@@ -27,12 +27,15 @@ from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
+import numpy as np
+
 from ballplate_bringup.bag_io import (
     COMPRESSIONS,
     STAMPED_TYPES,
     BagWriter,
     TopicInfo,
     header_stamp_ns,
+    header_stamps_ns,
 )
 from ballplate_bringup.bag_schema import (
     DURABILITY,
@@ -61,6 +64,9 @@ CONTRACT_TYPES = {
     "/clock": "rosgraph_msgs/msg/Clock",
 }
 DISCOVERY_PERIOD_S = 0.25
+# Every this many discovery passes, each topic's publishers are looked at in full
+# even if their count has not changed (one may have gone and another come).
+FULL_DISCOVERY_EVERY = 8
 DIAGNOSTICS_PERIOD_S = 1.0
 # The loop drains every queue, then sleeps this long unless it found a burst: taking
 # messages in batches costs the machine (and the loop's nodes on it) far less than
@@ -108,6 +114,7 @@ class _Topic:
     single_publisher: bool = False
     offers_looked_up: bool = False  # at its first message (see _record)
     tap_publishers: int = 0  # publishers declared over the tap (then never subscribed)
+    publishers_seen: int = -1  # at the last full look (discover)
 
 
 class Recorder:
@@ -136,13 +143,22 @@ class Recorder:
 
     # ------------------------------------------------------------- discovery
 
-    def discover(self) -> None:
+    def discover(self, full: bool = True) -> None:
+        """Subscribe to new topics and follow the QoS of their publishers.  Not
+        ``full``, a known topic is looked at again only when its publisher count has
+        changed (looking at every publisher's QoS costs the machine far more)."""
         names = dict(self.node.get_topic_names_and_types())
         for name, types in names.items():
             if not (self.record_all or name in self.wanted) or not types \
                     or name in self.tapped:
                 continue
+            known = self.topics.get(name)
+            if known is not None and not full and known.sub is not None \
+                    and self.node.count_publishers(name) == known.publishers_seen:
+                continue
             offers = self.node.get_publishers_info_by_topic(name)
+            if known is not None:
+                known.publishers_seen = len(offers)
             if name not in self.topics:
                 if not offers and not self.record_all and name not in self.wanted:
                     continue
@@ -178,14 +194,8 @@ class Recorder:
         """Frames from ``TapReader.read``; returns how many messages were written."""
         n = 0
         for frame in frames:
-            if frame[0] == "message":
-                t = self._tap_index.get(frame[1])
-                if t is not None:
-                    data = frame[3]
-                    self.writer.write(t.index, data, frame[2],
-                                      header_stamp_ns(data) if t.stamped else None)
-                    self.received += 1
-                    n += 1
+            if frame[0] == "batch":
+                n += self._take_batch(*frame[1:])
             elif frame[0] == "dropped":
                 t = self._tap_index.get(frame[1])
                 if t is not None:
@@ -193,6 +203,40 @@ class Recorder:
             elif frame[0] == "topic":
                 self._declared(frame[1])
         return n
+
+    def _take_batch(self, tap_indices, log_times, lengths, data: bytes) -> int:
+        # The whole batch at once (numpy), not message by message: the recorder
+        # shares the machine with the loop it records.
+        tap_indices = np.frombuffer(tap_indices, np.uint16)
+        log_times = np.frombuffer(log_times, np.int64)
+        lengths = np.frombuffer(lengths, np.uint32).astype(np.int64)
+        known = max(self._tap_index, default=-1) + 1
+        topic_of = np.full(max(known, int(tap_indices.max(initial=0)) + 1), -1, np.int64)
+        stamped = np.zeros(len(topic_of), bool)
+        for i, t in self._tap_index.items():
+            topic_of[i], stamped[i] = t.index, t.stamped
+        topics = topic_of[tap_indices]
+        wanted = topics >= 0
+        if not wanted.all():  # publishers declared but not recorded: leave them out
+            ends = np.cumsum(lengths)
+            data = b"".join(data[end - size:end] for end, size, keep in zip(
+                ends.tolist(), lengths.tolist(), wanted.tolist(), strict=True) if keep)
+            tap_indices, topics = tap_indices[wanted], topics[wanted]
+            log_times, lengths = log_times[wanted], lengths[wanted]
+        if not len(topics):
+            return 0
+        publish_times = log_times.copy()
+        stamps, found = header_stamps_ns(data, lengths)
+        use = stamped[tap_indices] & found
+        publish_times[use] = stamps[use]
+        for k in np.flatnonzero(stamped[tap_indices] & ~found).tolist():
+            start = int(lengths[:k].sum())
+            stamp = header_stamp_ns(data[start:start + int(lengths[k])])
+            if stamp is not None:
+                publish_times[k] = stamp
+        self.writer.write_batch(topics, log_times, publish_times, lengths, data)
+        self.received += len(topics)
+        return len(topics)
 
     def _declared(self, d) -> None:
         if d.name not in self.tapped:
@@ -390,6 +434,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"record: writing {args.output}", flush=True)
         now = time.monotonic()
         next_discovery = now + DISCOVERY_PERIOD_S
+        discoveries = 0
         next_flush = now + args.flush_interval
         next_diag = now + DIAGNOSTICS_PERIOD_S
         tap_open = tap is not None
@@ -405,7 +450,8 @@ def main(argv: list[str] | None = None) -> int:
             now = time.monotonic()
             if now >= next_discovery:
                 executor.spin_once(timeout_sec=0)  # the node's parameter services
-                rec.discover()
+                discoveries += 1
+                rec.discover(full=discoveries % FULL_DISCOVERY_EVERY == 0)
                 next_discovery = now + DISCOVERY_PERIOD_S
             if now >= next_flush:
                 writer.flush()

@@ -8,14 +8,18 @@ to DDS, to a buffer, and writes the buffer to a named pipe in batches without ev
 blocking; ``record --tap`` reads the pipe and writes those messages to the bag with
 the rest.  The other processes still get every message over DDS.
 
-Frames on the pipe, little-endian: ``kind: u8, length: u32``, then ``length`` bytes.
+Frames on the pipe: ``kind: u8, length: u32`` (little-endian), then ``length`` bytes.
 
-- HELLO, first: JSON ``{"version": 1, "topics": [fully qualified names]}``: the
+- HELLO, first: JSON ``{"version": 2, "topics": [fully qualified names]}``: the
   recorder subscribes to none of these over DDS (their messages come from the tap).
 - TOPIC: JSON ``{"index", "name", "type", "offered_qos": [Qos fields]}`` for each
   tapped publisher, before its first message.
-- MESSAGE: ``index: u16, log_time_ns: i64`` then the serialized message.  The log
-  time is the system clock when the message was published.
+- BATCH: the messages published since the previous batch, in columns: ``count: u32``,
+  then ``count`` publisher indices (u16), ``count`` log times (i64, ns), ``count``
+  lengths (u32), then the serialized messages one after the other.  The columns are in
+  the machine's own byte order (both ends of a pipe are on one machine): the
+  publishing side appends to arrays and packs nothing per message.  The log time is
+  the system clock when the message was published.
 - DROPPED: ``index: u16, count: u32``: messages the tap had to drop because the
   reader fell so far behind that the buffer reached ``max_pending_bytes``.
 
@@ -31,23 +35,26 @@ import os
 import stat
 import struct
 import time
+from array import array
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ballplate_bringup.bag_schema import Qos
 
-VERSION = 1
-HELLO, TOPIC, MESSAGE, DROPPED = 1, 2, 3, 4
+VERSION = 2
+HELLO, TOPIC, DROPPED, BATCH = 1, 2, 4, 5
 _FRAME = struct.Struct("<BI")
-_MESSAGE = struct.Struct("<Hq")
-_MESSAGE_FRAME = struct.Struct("<BIHq")  # _FRAME + _MESSAGE in one pack
+_COUNT = struct.Struct("=I")
 _DROPPED = struct.Struct("<HI")
+# The BATCH columns' array types: publisher index, log time, length.
+_INDEX, _STAMP, _LENGTH = "H", "q", "I"
+assert array(_STAMP).itemsize == 8 and array(_LENGTH).itemsize == 4
 # A batch goes to the pipe at this size or this long after the previous one,
 # whichever comes first (checked when a message is published): one write
-# system call for dozens of messages, and the bag at most this far behind.
-FLUSH_BYTES = 32 * 1024
-FLUSH_S = 0.02
+# system call for hundreds of messages, and the bag at most this far behind.
+FLUSH_BYTES = 64 * 1024
+FLUSH_S = 0.1
 # What the publishing side keeps when the reader falls behind (minutes of the
 # demo's traffic); beyond it, messages are dropped and counted, never waited for.
 MAX_PENDING_BYTES = 64 * 1024 * 1024
@@ -98,7 +105,13 @@ class TapWriter:
             os.close(self._fd)
             raise TapError(f"{self.path} is not a named pipe")
         _set_pipe_size(self._fd)
-        self._pending = bytearray()
+        self._pending = bytearray()  # framed, not yet taken by the pipe
+        # The batch being gathered, one column each; the same objects for the
+        # writer's lifetime (the senders hold their append methods).
+        self._datas: list[bytes] = []
+        self._indices = array(_INDEX)
+        self._stamps = array(_STAMP)
+        self._batch_bytes = [0]
         self._tapped: list[_Tapped] = []
         self._senders: list[Callable[[bytes, int], None]] = []
         self._flush_ns = round(flush_s * 1e9)
@@ -113,9 +126,10 @@ class TapWriter:
 
     def declare(self, name: str, type_name: str, offered_qos: list[Qos]) -> int:
         """A tapped publisher; returns the index ``message`` takes."""
+        self._batch()  # what came before goes first, then the declaration
         index = len(self._tapped)
         self._tapped.append(_Tapped())
-        self._senders.append(self._sender(index, self._tapped[index]))
+        self._senders.append(self._sender(index))
         self._frame(TOPIC, json.dumps({
             "index": index, "name": name, "type": type_name,
             "offered_qos": [asdict(q) for q in offered_qos]}).encode())
@@ -130,28 +144,24 @@ class TapWriter:
         """``message`` for one publisher, without looking it up each time."""
         return self._senders[index]
 
-    def _sender(self, index: int, tapped: _Tapped) -> Callable[[bytes, int], None]:
+    def _sender(self, index: int) -> Callable[[bytes, int], None]:
         # Runs for every tapped message on the publishing thread, which is the
-        # lockstep loop: everything it needs is bound here once, and a message is one
-        # pack and two appends (no clock read of its own: its log time says how long
-        # it has been since the last batch).
-        pending = self._pending  # the same bytearray for the writer's lifetime
-        cap, full, period = self.max_pending_bytes, self.flush_bytes, self._flush_ns
-        head, size = _MESSAGE_FRAME.pack, _MESSAGE.size
+        # lockstep loop: everything it needs is bound here once, and a message is
+        # three appends to the batch's columns (no clock read of its own: its log
+        # time says how long it has been since the last batch).  The packing is
+        # done once per batch, in ``_batch``.
+        put_data, put_index, put_stamp = (self._datas.append, self._indices.append,
+                                          self._stamps.append)
+        batch_bytes, full, period = self._batch_bytes, self.flush_bytes, self._flush_ns
 
         def send(data: bytes, log_time_ns: int) -> None:
-            nonlocal pending
-            if self.broken:
-                return
-            if len(pending) > cap:
-                tapped.dropped += 1
-                tapped.total_dropped += 1
-            else:
-                pending += head(MESSAGE, size + len(data), index, log_time_ns)
-                pending += data
+            put_data(data)  # (once the reader is gone, flush discards the batch)
+            put_index(index)
+            put_stamp(log_time_ns)
+            batch_bytes[0] += len(data)
             since = log_time_ns - self._last_flush_ns
             # (A clock set back by more than a period must not hold the batch back.)
-            if len(pending) >= full or not -period < since < period:
+            if batch_bytes[0] >= full or not -period < since < period:
                 self.flush()
 
         return send
@@ -160,11 +170,37 @@ class TapWriter:
     def dropped(self) -> int:
         return sum(t.total_dropped for t in self._tapped)
 
+    def _batch(self) -> None:
+        """Frame the gathered messages as one BATCH, or drop and count them all when
+        the pipe has fallen ``max_pending_bytes`` behind (the oldest are kept)."""
+        datas = self._datas
+        if not datas:
+            return
+        if len(self._pending) > self.max_pending_bytes:
+            for i in self._indices:
+                self._tapped[i].dropped += 1
+                self._tapped[i].total_dropped += 1
+        else:
+            columns = (_COUNT.pack(len(datas)) + self._indices.tobytes()
+                       + self._stamps.tobytes() + array(_LENGTH, map(len, datas)).tobytes())
+            self._pending += _FRAME.pack(BATCH, len(columns) + self._batch_bytes[0])
+            self._pending += columns
+            self._pending += b"".join(datas)
+        self._clear_batch()
+
+    def _clear_batch(self) -> None:
+        self._datas.clear()
+        del self._indices[:]
+        del self._stamps[:]
+        self._batch_bytes[0] = 0
+
     def flush(self) -> None:
         """Write what the pipe takes now; the rest waits for the next flush."""
         self._last_flush_ns = time.time_ns()
         if self.broken:
+            self._clear_batch()
             return
+        self._batch()
         self._write()
         # Drops are reported once the backlog is below the cap again, after the
         # messages that came before them.
@@ -243,8 +279,9 @@ class TapReader:
 
     def read(self, max_bytes: int = 4 << 20) -> list[tuple]:
         """Frames available now, parsed: ``("hello", [names])``, ``("topic",
-        TopicDeclaration)``, ``("message", index, log_time_ns, data)``,
-        ``("dropped", index, count)``.  Raises TapError on a malformed stream."""
+        TopicDeclaration)``, ``("batch", indices, log_times_ns, lengths, data)`` (see
+        ``_batch``), ``("dropped", index, count)``.  Raises TapError on a malformed
+        stream."""
         got = 0
         while got < max_bytes and not self.closed:
             try:
@@ -270,15 +307,33 @@ class TapReader:
                 break
             start = pos + _FRAME.size
             pos = start + length
-            if kind == MESSAGE and length >= _MESSAGE.size:
-                # The message's bytes are copied out of the buffer once, not twice.
-                index, log_time_ns = _MESSAGE.unpack_from(buf, start)
-                frames.append(("message", index, log_time_ns,
-                               bytes(buf[start + _MESSAGE.size:pos])))
+            if kind == BATCH:
+                frames.append(self._batch(buf, start, pos))
             else:
                 frames.append(self._frame(kind, bytes(buf[start:pos])))
         del buf[:pos]
         return frames
+
+    def _batch(self, buf: bytearray, start: int, end: int) -> tuple:
+        """A BATCH frame as ``("batch", indices, log_times_ns, lengths, data)``: three
+        arrays and the messages' bytes back to back, nothing done per message."""
+        if end - start < _COUNT.size:
+            raise TapError(f"{self.path}: a batch frame of {end - start} bytes")
+        (count,) = _COUNT.unpack_from(buf, start)
+        columns = [array(code) for code in (_INDEX, _STAMP, _LENGTH)]
+        pos = start + _COUNT.size
+        if pos + count * sum(c.itemsize for c in columns) > end:
+            raise TapError(f"{self.path}: a batch frame of {end - start} bytes is too "
+                           f"short for the {count} messages it announces")
+        for column in columns:
+            size = count * column.itemsize
+            column.frombytes(buf[pos:pos + size])
+            pos += size
+        indices, stamps, lengths = columns
+        if pos + sum(lengths) != end:
+            raise TapError(f"{self.path}: a batch frame of {end - start} bytes does not "
+                           f"hold the {count} messages it announces")
+        return ("batch", indices, stamps, lengths, bytes(buf[pos:end]))
 
     def _frame(self, kind: int, body: bytes) -> tuple:
         if kind == DROPPED and len(body) == _DROPPED.size:

@@ -56,6 +56,8 @@ NODE_CLASSES = {
     "ballplate_control/controller": "ballplate_control.controller_node:ControllerNode",
     "ballplate_driver/driver": "ballplate_driver.driver_node:DriverNode",
 }
+# How old (wall) a tapped publisher's "has a DDS reader matched?" may be (Tap._wrap).
+MATCH_RECHECK_NS = 50_000_000
 
 
 class UsageError(ValueError):
@@ -152,9 +154,10 @@ def message_type_name(msg_class) -> str:
 class Tap:
     """Hands what the nodes publish on the tapped topics to a ``TapWriter`` too."""
 
-    def __init__(self, writer):
+    def __init__(self, writer, clock: Callable[[], int] = time.time_ns):
         self.writer = writer
         self.topics = frozenset(writer.topics)
+        self.clock = clock  # the system clock, ns: log times, and when to ask again
 
     def attach(self, node):
         """Tap the node's publishers of tapped topics, and those it creates later.
@@ -196,14 +199,27 @@ class Tap:
             return pub
         send = self.writer.sender(self.writer.declare(
             pub.topic_name, message_type_name(pub.msg_type), self._offered(node, pub)))
-        publish, msg_type, clock = pub.publish, pub.msg_type, time.time_ns
-        # The handle's own call: rclpy's method around it costs three times as much,
-        # and this runs for every message (nothing destroys the publisher meanwhile:
-        # it is destroyed with its node, after the executor has stopped).
+        publish, msg_type, clock = pub.publish, pub.msg_type, self.clock
+        # The handle's own call: rclpy's method around it costs three times as much.
+        # (Nothing destroys the publisher meanwhile: it is destroyed with its node,
+        # after the executor has stopped.)
         matched = pub.handle.get_subscription_count
         latched = pub.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        # Whether a DDS reader has matched, as last asked.  Asking costs the loop a
+        # few µs per message in the middleware, so a message asks only when the
+        # answer is MATCH_RECHECK_NS old; the node asking through
+        # get_subscription_count (as nodes do before they build a message only a
+        # listener reads) refreshes it too.  A reader that matched since then gets
+        # the messages from at most that much later, well within DDS discovery time.
+        readers, asked_ns = 0, 0
+
+        def subscription_count() -> int:
+            nonlocal readers, asked_ns
+            readers, asked_ns = matched(), clock()
+            return readers + 1  # the tap
 
         def tapped(msg):
+            nonlocal readers, asked_ns
             if isinstance(msg, bytes):
                 data = msg
             elif isinstance(msg, msg_type):
@@ -211,15 +227,18 @@ class Tap:
             else:
                 publish(msg)  # rclpy's own error for a message of another type
                 return
+            now = clock()
+            if not 0 <= now - asked_ns < MATCH_RECHECK_NS:  # (or the clock went back)
+                readers, asked_ns = matched(), now
             # DDS first: the loop's own subscribers wait for it.  A volatile sample
             # no DDS reader has matched goes nowhere, so it skips Fast DDS's write.
-            if latched or matched():
+            if latched or readers:
                 publish(data)
-            send(data, clock())
+            send(data, now)
 
         # Both shadow the methods for this publisher only.
         pub.publish = tapped
-        pub.get_subscription_count = lambda: matched() + 1
+        pub.get_subscription_count = subscription_count
         return pub
 
 
