@@ -39,10 +39,21 @@ def demo(out: Path, domain: int, *extra: str) -> dict:
     return json.loads((folder / "report.json").read_text())
 
 
+def _median_interval(ratios: list[float], level: float = 0.95) -> tuple[float, float]:
+    """Bootstrap interval of the median of ``ratios`` (10 000 resamples, fixed seed)."""
+    import numpy as np
+
+    draws = np.random.default_rng(0).choice(np.asarray(ratios), (10_000, len(ratios)))
+    low, high = np.quantile(np.median(draws, axis=1), [(1 - level) / 2, (1 + level) / 2])
+    return float(low), float(high)
+
+
 def _within_pairs(label: str, recorded: list[float], unrecorded: list[float]) -> str:
     ratios = [r / n for r, n in zip(recorded, unrecorded, strict=True)]
+    low, high = _median_interval(ratios)
     return (f"{label}, per pair, recorded / not recorded: median "
-            f"{100 * (statistics.median(ratios) - 1):+.1f} % (pairs from "
+            f"{100 * (statistics.median(ratios) - 1):+.1f} % (95 % interval of the median "
+            f"{100 * (low - 1):+.1f} % … {100 * (high - 1):+.1f} %; pairs from "
             f"{100 * (min(ratios) - 1):+.1f} % to {100 * (max(ratios) - 1):+.1f} %).")
 
 
@@ -103,6 +114,15 @@ def main(argv: list[str] | None = None) -> int:
                         unrecorded["plant_process_cpu_per_sim_s"]))
     print(_within_pairs("Physics share", recorded["plant_physics_share"],
                         unrecorded["plant_physics_share"]))
+    # speed-up / share = sim seconds per second of the physics step: how fast the
+    # machine ran the same code in each run.  Recording slows the physics itself only
+    # through the machine (the recorder's process beside it); within pairs it
+    # mostly measures the machine's own drift.
+    def physics_speed(runs):
+        return [v / s for v, s in zip(runs["sim_speedup"], runs["plant_physics_share"],
+                                      strict=True)]
+    print(_within_pairs("Physics step speed (speed-up / share)", physics_speed(recorded),
+                        physics_speed(unrecorded)))
     same = rms == {(offline.rms_error_mm, offline.max_error_mm, offline.samples)}
     print(f"RMS / max error / samples of every recorded run equal the ROS-free loop's "
           f"({offline.rms_error_mm!r} mm, {offline.max_error_mm!r} mm, {offline.samples}): "

@@ -14,6 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rclpy.qos import QoSProfile
 
+from ballplate_common import cdr
 from ballplate_common import node_common as nc
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -391,6 +392,13 @@ def test_a_composed_process_hands_its_tapped_topics_to_the_recorder_not_over_dds
     # The bytes every DDS subscriber got, in the same order, with none missing between.
     start = recorded.index(got[0])
     assert recorded[start:start + len(got)] == got
+    # A tapped batch is written whole; its publish times are still the header stamps.
+    from mcap.reader import make_reader
+
+    with open(bag / "bag_0.mcap", "rb") as f:
+        times = [(m.publish_time, cdr.read_stamp(m.data))
+                 for _s, _c, m in make_reader(f).iter_messages(topics=["/reference"])]
+    assert len(times) == len(recorded) and all(p == s for p, s in times)
     info = open_bag(bag).topics
     assert info["/reference"].offered_qos == offered
     assert info["/reference"].type_hash == type_hash("geometry_msgs/msg/PointStamped")

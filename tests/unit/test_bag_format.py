@@ -250,3 +250,21 @@ def test_single_and_batched_writes_read_back_with_the_mcap_reader_crcs_checked(
     data = path.read_bytes()
     summary_start, _offsets, crc = struct.unpack_from("<QQI", data, len(data) - 8 - 20)
     assert zlib.crc32(data[summary_start:len(data) - 8 - 4]) == crc
+
+
+def test_header_stamps_of_a_batch_equal_those_read_one_by_one():
+    """``header_stamps_ns`` (a batch, numpy) agrees with ``header_stamp_ns`` where it
+    finds a stamp, and leaves to it what it cannot read (big-endian, too short)."""
+    import numpy as np
+
+    big_endian = b"\x00\x00\x00\x00" + struct.pack(">iI", 7, 9) + b"\x00" * 8
+    datas = [_point_cdr(3), _joint_cdr(4), b"", b"\x00\x01\x00\x00abc", big_endian,
+             b"\x00\x01\x00\x00" + struct.pack("<iI", -2, 999_999_999)]
+    stamps, found = bag_io.header_stamps_ns(b"".join(datas), [len(d) for d in datas])
+    assert found.tolist() == [True, True, False, False, False, True]
+    for data, stamp, ok in zip(datas, stamps.tolist(), found.tolist(), strict=True):
+        if ok:
+            assert stamp == bag_io.header_stamp_ns(data)
+    assert bag_io.header_stamp_ns(big_endian) == 7_000_000_009  # the one-by-one reader's
+    assert stamps[-1] == -2 * 1_000_000_000 + 999_999_999
+    assert np.asarray(stamps).dtype == np.int64
