@@ -21,7 +21,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- record / inspect / play: the message packages of the topic contract, whose
-       .msg files become the bags' schemas, and the MCAP writer with its codecs. -->
+       .msg files become the bags' schemas, and the chunk codecs of the MCAP writer
+       (ballplate_bringup.mcap_file). -->
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
