@@ -252,7 +252,7 @@ def test_single_and_batched_writes_read_back_with_the_mcap_reader_crcs_checked(
     assert zlib.crc32(data[summary_start:len(data) - 8 - 4]) == crc
 
 
-def test_header_stamps_of_a_batch_equal_those_read_one_by_one():
+def test_header_stamps_and_publish_times_of_a_batch_equal_those_read_one_by_one():
     """``header_stamps_ns`` (a batch, numpy) agrees with ``header_stamp_ns`` where it
     finds a stamp, and leaves to it what it cannot read (big-endian, too short)."""
     import numpy as np
@@ -268,3 +268,11 @@ def test_header_stamps_of_a_batch_equal_those_read_one_by_one():
     assert bag_io.header_stamp_ns(big_endian) == 7_000_000_009  # the one-by-one reader's
     assert stamps[-1] == -2 * 1_000_000_000 + 999_999_999
     assert np.asarray(stamps).dtype == np.int64
+    # Publish times: the stamp of a stamped type (read one by one where the batch
+    # reader cannot), the log time otherwise.
+    logs = [100, 200, 300, 400, 500, 600]
+    stamped = [True, False, True, True, True, True]
+    assert bag_io.publish_times_ns(b"".join(datas), [len(d) for d in datas], logs,
+                                   stamped).tolist() == [
+        bag_io.header_stamp_ns(datas[0]), 200, 300, 400, 7_000_000_009,
+        -2 * 1_000_000_000 + 999_999_999]

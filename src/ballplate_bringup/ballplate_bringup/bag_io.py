@@ -78,6 +78,25 @@ def header_stamps_ns(data: bytes, lengths: np.ndarray) -> tuple[np.ndarray, np.n
     return stamps, found
 
 
+def publish_times_ns(data: bytes, lengths: np.ndarray, log_times: np.ndarray,
+                     stamped: np.ndarray) -> np.ndarray:
+    """The publish times of messages back to back in ``data``: the header stamp where
+    ``stamped`` (a type that starts with a std_msgs/Header) and one can be read, the
+    log time otherwise; as ``header_stamp_ns`` message by message would give them."""
+    publish_times = np.array(log_times, np.int64)
+    stamps, found = header_stamps_ns(data, lengths)
+    stamped = np.asarray(stamped, bool)
+    publish_times[stamped & found] = stamps[stamped & found]
+    unread = np.flatnonzero(stamped & ~found)
+    if len(unread):  # not little-endian CDR: one by one
+        starts = np.cumsum(lengths) - np.asarray(lengths)
+        for k in unread.tolist():
+            stamp = header_stamp_ns(data[int(starts[k]):int(starts[k] + lengths[k])])
+            if stamp is not None:
+                publish_times[k] = stamp
+    return publish_times
+
+
 # Types whose first field is a std_msgs/Header (publish_time = header stamp).
 STAMPED_TYPES = frozenset({
     "geometry_msgs/msg/PointStamped", "geometry_msgs/msg/Vector3Stamped",

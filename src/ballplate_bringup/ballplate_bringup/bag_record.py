@@ -35,7 +35,7 @@ from ballplate_bringup.bag_io import (
     BagWriter,
     TopicInfo,
     header_stamp_ns,
-    header_stamps_ns,
+    publish_times_ns,
 )
 from ballplate_bringup.bag_schema import (
     DURABILITY,
@@ -225,15 +225,7 @@ class Recorder:
             log_times, lengths = log_times[wanted], lengths[wanted]
         if not len(topics):
             return 0
-        publish_times = log_times.copy()
-        stamps, found = header_stamps_ns(data, lengths)
-        use = stamped[tap_indices] & found
-        publish_times[use] = stamps[use]
-        for k in np.flatnonzero(stamped[tap_indices] & ~found).tolist():
-            start = int(lengths[:k].sum())
-            stamp = header_stamp_ns(data[start:start + int(lengths[k])])
-            if stamp is not None:
-                publish_times[k] = stamp
+        publish_times = publish_times_ns(data, lengths, log_times, stamped[tap_indices])
         self.writer.write_batch(topics, log_times, publish_times, lengths, data)
         self.received += len(topics)
         return len(topics)

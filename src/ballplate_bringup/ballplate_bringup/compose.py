@@ -200,10 +200,11 @@ class Tap:
         send = self.writer.sender(self.writer.declare(
             pub.topic_name, message_type_name(pub.msg_type), self._offered(node, pub)))
         publish, msg_type, clock = pub.publish, pub.msg_type, self.clock
-        # The handle's own call: rclpy's method around it costs three times as much.
-        # (Nothing destroys the publisher meanwhile: it is destroyed with its node,
-        # after the executor has stopped.)
-        matched = pub.handle.get_subscription_count
+        # The handle's own calls: rclpy's methods around them (a context manager on
+        # the handle, type checks) cost more than the calls, and these run for every
+        # message.  (Nothing destroys the publisher meanwhile: it is destroyed with
+        # its node, after the executor has stopped.)
+        matched, publish_raw = pub.handle.get_subscription_count, pub.handle.publish_raw
         latched = pub.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
         # Whether a DDS reader has matched, as last asked.  Asking costs the loop a
         # few µs per message in the middleware, so a message asks only when the
@@ -233,7 +234,7 @@ class Tap:
             # DDS first: the loop's own subscribers wait for it.  A volatile sample
             # no DDS reader has matched goes nowhere, so it skips Fast DDS's write.
             if latched or readers:
-                publish(data)
+                publish_raw(data)
             send(data, now)
 
         # Both shadow the methods for this publisher only.

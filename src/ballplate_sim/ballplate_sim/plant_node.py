@@ -267,8 +267,9 @@ class PlantNode(Node):
             self._publish_measurement(t_ns)
         # servo/state only while someone listens (a recorder, a plot).
         if self._state_pub.get_subscription_count():
+            servo_x, servo_y = s.servo_angle_rad  # (in nc.SERVO_JOINTS order)
             self._state_pub.publish(cdr.joint_state(
-                t_ns, nc.SERVO_JOINTS, tuple(float(a) for a in s.servo_angle_rad)))
+                t_ns, nc.SERVO_JOINTS, (float(servo_x), float(servo_y))))
         # The truth too, on or off the plate, for scoring a run (docs/interfaces.md).
         if self._true_pub.get_subscription_count():
             x, y = s.true_position_m
