@@ -276,3 +276,19 @@ def test_header_stamps_and_publish_times_of_a_batch_equal_those_read_one_by_one(
                                    stamped).tolist() == [
         bag_io.header_stamp_ns(datas[0]), 200, 300, 400, 7_000_000_009,
         -2 * 1_000_000_000 + 999_999_999]
+
+
+def test_single_and_batched_messages_keep_their_order_within_a_chunk(tmp_path):
+    from mcap.stream_reader import StreamReader
+
+    w = bag_io.BagWriter(tmp_path / "o")  # one chunk for everything
+    t = w.add_topic(bag_io.TopicInfo("/p", "geometry_msgs/msg/PointStamped", [], "", "x"))
+    w.write(t, b"a", 1)
+    w.write_batch([t, t], [2, 3], [2, 3], [1, 1], b"bc")
+    w.write(t, b"d", 4)
+    w.write_batch([t], [5], [5], [1], b"e")
+    w.close()
+    with open(tmp_path / "o" / "o_0.mcap", "rb") as f:
+        records = list(StreamReader(f, validate_crcs=True).records)
+    got = [(r.log_time, r.data, r.sequence) for r in records if type(r).__name__ == "Message"]
+    assert got == [(1, b"a", 0), (2, b"b", 1), (3, b"c", 2), (4, b"d", 3), (5, b"e", 4)]

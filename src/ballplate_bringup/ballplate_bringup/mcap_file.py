@@ -70,7 +70,8 @@ def _compress(kind: str, data: bytes) -> bytes:
 
 
 class _Columns:
-    """Messages of the open chunk: single ones in lists, batches as arrays + bytes."""
+    """Messages of the open chunk, in the order they came: segments of arrays + bytes,
+    the single messages since the last segment in lists."""
 
     def __init__(self) -> None:
         self.channels: list[int] = []
@@ -78,21 +79,33 @@ class _Columns:
         self.log_times: list[int] = []
         self.publish_times: list[int] = []
         self.datas: list[bytes] = []
-        self.batches: list[tuple] = []  # (channels, sequences, log, publish, lengths, blob)
+        self.segments: list[tuple] = []  # (channels, sequences, log, publish, lengths, blob)
         self.size = 0  # bytes of message data
 
     def __len__(self) -> int:
-        return len(self.datas) + sum(len(b[0]) for b in self.batches)
+        return len(self.datas) + sum(len(b[0]) for b in self.segments)
 
-    def arrays(self) -> tuple[np.ndarray, ...]:
+    def add_segment(self, segment: tuple) -> None:
+        self._seal()
+        self.segments.append(segment)
+
+    def _seal(self) -> None:
+        """The single messages so far become a segment, so what comes next follows them."""
+        if self.datas:
+            self.segments.append((
+                np.asarray(self.channels, np.uint16), np.asarray(self.sequences, np.uint32),
+                np.asarray(self.log_times, np.uint64), np.asarray(self.publish_times, np.uint64),
+                np.fromiter(map(len, self.datas), np.int64, len(self.datas)),
+                b"".join(self.datas)))
+            for column in (self.channels, self.sequences, self.log_times,
+                           self.publish_times, self.datas):
+                column.clear()
+
+    def arrays(self) -> tuple:
         """(channels, sequences, log times, publish times, lengths), and the bytes."""
-        single = (np.asarray(self.channels, np.uint16), np.asarray(self.sequences, np.uint32),
-                  np.asarray(self.log_times, np.uint64),
-                  np.asarray(self.publish_times, np.uint64),
-                  np.fromiter(map(len, self.datas), np.int64, len(self.datas)))
-        parts = [single] + [b[:5] for b in self.batches]
-        columns = tuple(np.concatenate([p[i] for p in parts]) for i in range(5))
-        return (*columns, b"".join(self.datas) + b"".join(b[5] for b in self.batches))
+        self._seal()
+        columns = tuple(np.concatenate([p[i] for p in self.segments]) for i in range(5))
+        return (*columns, b"".join(p[5] for p in self.segments))
 
 
 class McapFile:
@@ -173,8 +186,8 @@ class McapFile:
         """Messages whose bytes lie back to back in ``blob`` (``lengths`` each)."""
         if len(lengths) == 0:
             return
-        self._open.batches.append((channels, sequences, log_times, publish_times,
-                                   np.asarray(lengths, np.int64), blob))
+        self._open.add_segment((channels, sequences, log_times, publish_times,
+                                np.asarray(lengths, np.int64), blob))
         self._open.size += len(blob)
         if self._open.size >= self.chunk_bytes:
             self.flush_chunk()
