@@ -25,6 +25,8 @@ import yaml
 
 from ballplate_bringup.bag_schema import Qos, parse_qos_yaml, qos_yaml
 from ballplate_bringup.mcap_file import (
+    CHUNK_BYTES,
+    COMPRESSIONS,
     MAGIC,
     OP_CHANNEL,
     OP_CHUNK,
@@ -38,10 +40,6 @@ from ballplate_common import cdr
 
 METADATA_VERSION = 9
 ROS_DISTRO = "jazzy"
-COMPRESSIONS = ("none", "zstd", "lz4")
-# Chunks close at this size or at the flush interval, whichever comes first:
-# what a crash can lose is bounded by both.
-CHUNK_BYTES = 1 << 20
 
 
 
@@ -125,6 +123,12 @@ class _FileStats:
     start_ns: int | None = None
     end_ns: int | None = None
     count: int = 0
+
+    def took(self, count: int, first_ns: int, last_ns: int) -> None:
+        """``count`` more messages, logged from ``first_ns`` to ``last_ns``."""
+        self.count += count
+        self.start_ns = first_ns if self.start_ns is None else min(self.start_ns, first_ns)
+        self.end_ns = last_ns if self.end_ns is None else max(self.end_ns, last_ns)
 
 
 class BagWriter:
@@ -219,9 +223,7 @@ class BagWriter:
         self._writer.add_message(self._channels[index], log_time_ns, data, publish_time_ns,
                                  t.count)
         t.count += 1
-        f.count += 1
-        f.start_ns = log_time_ns if f.start_ns is None else min(f.start_ns, log_time_ns)
-        f.end_ns = log_time_ns if f.end_ns is None else max(f.end_ns, log_time_ns)
+        f.took(1, log_time_ns, log_time_ns)
 
     def write_batch(self, indices: np.ndarray, log_times: np.ndarray,
                     publish_times: np.ndarray, lengths: np.ndarray, blob: bytes) -> None:
@@ -266,10 +268,7 @@ class BagWriter:
             t.count += n
         self._writer.add_batch(channels, sequences, log_times.astype(np.uint64),
                                publish_times.astype(np.uint64), lengths, blob)
-        f.count += len(indices)
-        low, high = int(log_times.min()), int(log_times.max())
-        f.start_ns = low if f.start_ns is None else min(f.start_ns, low)
-        f.end_ns = high if f.end_ns is None else max(f.end_ns, high)
+        f.took(len(indices), int(log_times.min()), int(log_times.max()))
 
     def flush(self) -> None:
         """Close the open chunk and hand it to the OS: a crash now loses nothing before."""
@@ -602,9 +601,7 @@ def repair(path: Path) -> tuple[int, list[str]]:
                 topics_by_name[topic] = t
                 order.append(t)
             topics_by_name[topic].count += 1
-            fs.count += 1
-            fs.start_ns = log_t if fs.start_ns is None else min(fs.start_ns, log_t)
-            fs.end_ns = log_t if fs.end_ns is None else max(fs.end_ns, log_t)
+            fs.took(1, log_t, log_t)
         kept += fs.count
         stats.append(fs)
     # Topics registered but never written still belong in the metadata.

@@ -28,6 +28,10 @@ from typing import BinaryIO
 import numpy as np
 
 MAGIC = b"\x89MCAP0\r\n"
+COMPRESSIONS = ("none", "zstd", "lz4")
+# Chunks close at this size (or when flushed): what a crash can lose is bounded by
+# it and by how often the writer's user flushes.
+CHUNK_BYTES = 1 << 20
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
 OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA = 7, 8, 0x0B, 0x0C
 OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 0x0D, 0x0E, 0x0F
@@ -118,8 +122,8 @@ class McapFile:
     """
 
     def __init__(self, stream: BinaryIO, compression: str = "none",
-                 chunk_bytes: int = 1 << 20, profile: str = "ros2", library: str = ""):
-        if compression not in ("none", "zstd", "lz4"):
+                 chunk_bytes: int = CHUNK_BYTES, profile: str = "ros2", library: str = ""):
+        if compression not in COMPRESSIONS:
             raise ValueError(f"unknown chunk compression {compression!r}")
         self._stream = stream
         self._compression = "" if compression == "none" else compression
