@@ -54,6 +54,25 @@ def test_commands_are_clipped_and_slew_limited_and_reported():
     assert (s.pulse_x_us, s.pulse_y_us, s.command_seq) == (c.pulse_max_x_us, 1450, 17)
 
 
+def test_each_servo_is_clipped_to_its_own_pulse_range():
+    fw, _, host = firmware()
+    # Two servos trimmed differently, and a slew rate that lets a command land at once.
+    own = dataclasses.replace(DEFAULT_CONFIG, pulse_min_x_us=1100, pulse_max_x_us=1800,
+                              pulse_min_y_us=1300, pulse_max_y_us=1950,
+                              slew_us_per_s=1_000_000)
+    assert not own.problems()
+    reply = host.feed(fw.receive(p.encode(own, 1), 0.001))
+    assert reply[0].message.config_seq == 1
+    fw.receive(p.encode(p.ServoCommand(900, 900), 2), 0.002)
+    assert fw.pulses == (1100, 1300)  # each at its own lower limit
+    fw.receive(p.encode(p.ServoCommand(2400, 2400), 3), 0.003)
+    assert fw.pulses == (1800, 1950)  # each at its own upper limit
+    fw.receive(p.encode(p.ServoCommand(1250, 1850), 4), 0.004)
+    assert fw.pulses == (1250, 1850)  # inside one range, outside the other's
+    s = [f.message for f in run(fw, host, 0.03) if isinstance(f.message, p.Sample)][-1]
+    assert (s.pulse_x_us, s.pulse_y_us) == (1250, 1850)
+
+
 def test_watchdog_levels_the_plate_within_its_timeout():
     fw, _, host = firmware()
     fw.receive(p.encode(p.ServoCommand(1600, 1400), 1), 0.010)

@@ -42,6 +42,32 @@ def test_command_jitter_is_the_rms_of_the_sample_to_sample_command_change():
     assert compute(jittery, transient_s=5.0).command_jitter_mrad == pytest.approx(4.0)
 
 
+def test_command_jitter_is_an_rms_so_a_rare_large_step_weighs_more_than_its_mean():
+    s = _series(0.0)
+    u = s.u.copy()
+    # Every other step is 8 mrad and the rest are still: the RMS is 8/√2 = 5.66 mrad,
+    # the mean step only 4 mrad (the servos feel the large steps).
+    u[0::4, 0] += 0.008
+    u[1::4, 0] += 0.008
+    jittery = RunSeries(s.t_meas, s.y, s.t_ref, s.y_m, s.t_cmd, u, H, s.duration_s, 0.35)
+    assert compute(jittery, transient_s=5.0).command_jitter_mrad == pytest.approx(
+        8.0 / math.sqrt(2), rel=1e-3)
+
+
+def test_commands_of_the_transient_count_in_no_command_figure():
+    s = _series(0.0)
+    u = s.u.copy()
+    # Before T the servos swing from limit to limit; after it they hold one command.
+    before = s.t_cmd < 5.0
+    u[before] = np.where(np.arange(before.sum())[:, None] % 2 == 0, 0.35, -0.35)
+    u[~before] = [0.05, -0.02]
+    swung = RunSeries(s.t_meas, s.y, s.t_ref, s.y_m, s.t_cmd, u, H, s.duration_s, 0.35)
+    m = compute(swung, transient_s=5.0)
+    assert m.command_jitter_mrad == 0.0
+    assert m.saturation_share == 0.0
+    assert m.control_effort_rms_rad == pytest.approx(math.sqrt((0.05**2 + 0.02**2) / 2))
+
+
 def test_lost_contact_counts_the_gaps_in_the_measurements():
     assert compute(_series(1.0, drop=range(500, 600))).lost_contact_s == pytest.approx(100 * H)
     assert lost_contact(np.array([]), H, 3.0) == 3.0

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ballplate_bringup.robustness import ControllerSet, run_batch, summarise
+from ballplate_bringup.robustness import DELTA_M, ControllerSet, run_batch, summarise
 from ballplate_control.compensator import default_params
 from ballplate_control.trajectories import ReferenceConfig
 from ballplate_sim.uncertainty import nominal_variant, sample_xi
@@ -28,6 +28,17 @@ def test_a_working_set_is_stable_on_the_nominal_rig_and_a_sign_error_is_not():
     wrong = GOOD.replace(direction=1)  # pushes the ball away: it must fall off
     bad = run_batch(ControllerSet("bad", "consecutive", wrong, wrong), nominal, 8.0)
     assert not bad.stable[0] and not bad.on_plate[0] and math.isinf(bad.rms_mm[0])
+
+
+def test_a_ball_held_on_the_plate_far_from_its_reference_is_not_stable():
+    # A 3° level error with no integral action: the ball rests ~23 mm off its setpoint.
+    # It never falls, but a loop that far from its reference has not done its job.
+    tilted = [replace(nominal_variant(seed=2), level_error_rad=(math.radians(3.0), 0.0))]
+    p0 = GOOD.replace(integral_rate=0.0)
+    res = run_batch(ControllerSet("p", "consecutive", p0, p0), tilted, 6.0,
+                    reference=ReferenceConfig(trajectory="setpoint"))
+    assert res.on_plate[0] and res.max_mm[0] > 1e3 * DELTA_M
+    assert not res.stable[0] and summarise(res)["stable_share"] == 0.0
 
 
 def test_rows_of_the_loop_do_not_depend_on_the_batch_size():

@@ -11,9 +11,11 @@ from ballplate_bringup.tune import (
     SPACES,
     Objective,
     build,
+    cvar,
     default_values,
     plant_costs,
     to_yaml,
+    training_and_test_samples,
     tune,
 )
 from ballplate_control.algorithms import NAMES
@@ -106,3 +108,24 @@ def test_a_candidate_that_fails_a_constraint_costs_infinity():
     assert np.isfinite(plant_costs(soft, plants, tilt)).all()
     assert np.isinf(plant_costs(paper, plants, jitter)).all()  # σκd_1 = 105 rad/m
     assert np.isfinite(plant_costs(soft, plants, jitter)).all()  # 28 rad/m
+
+
+def test_cvar_is_the_mean_of_the_worst_tail_of_the_costs():
+    costs = np.array([7.0, 1.0, 10.0, 3.0, 9.0, 2.0, 8.0, 4.0, 6.0, 5.0])
+    assert cvar(costs, 0.2) == pytest.approx(9.5)     # the worst 2 of 10: 9 and 10
+    assert cvar(costs, 0.25) == pytest.approx(9.0)    # ⌈2.5⌉ = 3: 8, 9, 10
+    assert cvar(costs, 1.0) == pytest.approx(5.5)     # the whole sample: the mean
+    assert cvar(costs, 0.01) == 10.0                  # at least one: the worst
+    assert cvar(np.append(costs, np.inf), 0.1) == np.inf  # a lost ball dominates
+
+
+def test_the_test_plants_are_not_the_training_plants():
+    train, test = training_and_test_samples(101, 202, 24, 30)
+    assert (len(train), len(test)) == (24, 30)
+
+    def drawn(v):
+        return (v.plant, v.level_error_rad, v.initial_position_m, v.screen_seed)
+
+    assert not {drawn(v) for v in train} & {drawn(v) for v in test}
+    with pytest.raises(ValueError, match="different seeds"):
+        training_and_test_samples(7, 7, 4, 4)

@@ -292,6 +292,16 @@ def report(result: TuneResult, train_seed: int, test_seed: int, n_train: int,
     return "\n".join(lines) + "\n"
 
 
+def training_and_test_samples(train_seed: int, test_seed: int, n_train: int,
+                              n_test: int) -> tuple[list[RigVariant], list[RigVariant]]:
+    """The training plants and the held-out test plants of Ξ. Different seeds give
+    different plants, so the test figures say how a pick does on rigs it was not
+    chosen on (a pick can over-fit its training plants: docs/tuning.md)."""
+    if train_seed == test_seed:
+        raise ValueError("the training and test samples need different seeds")
+    return sample_xi(train_seed, n_train), sample_xi(test_seed, n_test)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--controller", choices=sorted(SPACES), required=True)
@@ -315,8 +325,11 @@ def main(argv: list[str] | None = None) -> int:
                          "within 1 mm of a setpoint on the nominal rig tilted 2°")
     ap.add_argument("--out", type=Path, default=Path("tuned"))
     args = ap.parse_args(argv)
-    if args.train_seed == args.test_seed:
-        ap.error("the training and test samples need different seeds")
+    try:
+        train, test = training_and_test_samples(args.train_seed, args.test_seed,
+                                                args.train_plants, args.test_plants)
+    except ValueError as exc:
+        ap.error(str(exc))
     obj = Objective(duration_s=args.duration,
                     nominal_jitter_limit_mrad=args.nominal_jitter_limit,
                     tilt_settle_limit_s=args.tilt_settle_limit)
@@ -325,7 +338,6 @@ def main(argv: list[str] | None = None) -> int:
         build(args.controller, {}, True, shaping)
     except ValueError as exc:
         ap.error(str(exc))
-    train = sample_xi(args.train_seed, args.train_plants)
     def show(done: int, cost: float, best: float) -> None:
         print(f"tune {args.controller}: evaluation {done}/{args.budget}, CVaR {cost:.4g} "
               f"(best {best:.4g})", file=sys.stderr, flush=True)
@@ -335,7 +347,7 @@ def main(argv: list[str] | None = None) -> int:
                   progress=show)
     print(f"tune {args.controller}: validating on {args.test_plants} test plants",
           file=sys.stderr, flush=True)
-    validate(result, sample_xi(args.test_seed, args.test_plants), obj)
+    validate(result, test, obj)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"{args.controller}.yaml").write_text(to_yaml(result))
     text = report(result, args.train_seed, args.test_seed, args.train_plants,
