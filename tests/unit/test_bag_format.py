@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 import struct
 import zlib
@@ -292,3 +293,81 @@ def test_single_and_batched_messages_keep_their_order_within_a_chunk(tmp_path):
         records = list(StreamReader(f, validate_crcs=True).records)
     got = [(r.log_time, r.data, r.sequence) for r in records if type(r).__name__ == "Message"]
     assert got == [(1, b"a", 0), (2, b"b", 1), (3, b"c", 2), (4, b"d", 3), (5, b"e", 4)]
+
+
+def _split_fixture() -> tuple[list[int], list[int], list[bytes], list[int]]:
+    """75 messages on two topics, 50 ms apart up to 2 s (a message falls exactly on
+    the first two 1 s boundaries), 70 ms apart after (boundaries fall between
+    messages); and batch sizes that line up with no split but the last."""
+    log_ms = [50 * k if k < 40 else 2000 + 70 * (k - 40) for k in range(75)]
+    logs = [1_000 + 1_000_000 * ms for ms in log_ms]
+    topics = [k % 3 % 2 for k in range(75)]
+    datas = [_point_cdr(k) if t == 0 else b"q%d" % k for k, t in enumerate(topics)]
+    return logs, topics, datas, [4, 9, 2, 23, 11, 1, 25]
+
+
+def _two_topic_writer(path: Path) -> bag_io.BagWriter:
+    w = bag_io.BagWriter(path, max_duration_ns=1_000_000_000, chunk_bytes=300)
+    w.add_topic(bag_io.TopicInfo("/p", "geometry_msgs/msg/PointStamped", [], "", "p"))
+    w.add_topic(bag_io.TopicInfo("/q", "rosgraph_msgs/msg/Clock", [], "", "q"))
+    return w
+
+
+def _files_as_seen(bag: Path) -> list[tuple]:
+    """Per file, as the ``mcap`` package reads it: name, summary (count, start, end)
+    and messages (topic, log, publish, data, sequence)."""
+    from mcap.reader import make_reader
+
+    seen = []
+    for path in sorted(bag.glob("*.mcap"), key=bag_io._split_index):
+        with open(path, "rb") as f:
+            reader = make_reader(f, validate_crcs=True)
+            stats = reader.get_summary().statistics
+            messages = [(c.topic, m.log_time, m.publish_time, m.data, m.sequence)
+                        for _s, c, m in reader.iter_messages(log_time_order=False)]
+        seen.append((path.name, (stats.message_count, stats.message_start_time,
+                                 stats.message_end_time), messages))
+    return seen
+
+
+def test_batched_writes_split_by_duration_from_each_files_start_as_single_writes_do(
+        tmp_path):
+    """A batch that begins in a file an earlier batch started must end that file 1 s
+    after the file's first message, not 1 s after the batch's first message."""
+    import numpy as np
+
+    logs, topics, datas, batch_sizes = _split_fixture()
+    single = _two_topic_writer(tmp_path / "single")
+    for t, log, d in zip(topics, logs, datas, strict=True):
+        single.write(t, d, log, log + 3)
+    single_meta = single.close()
+    batched = _two_topic_writer(tmp_path / "batched")
+    begin = 0
+    for n in batch_sizes:
+        part = slice(begin, begin + n)
+        batched.write_batch(np.array(topics[part]), np.array(logs[part]),
+                            np.array(logs[part]) + 3, [len(d) for d in datas[part]],
+                            b"".join(datas[part]))
+        begin += n
+    assert begin == len(logs)
+    batched_meta = batched.close()
+
+    # Each file starts at the first message ≥ 1 s after the previous file's start:
+    # k = 20 and 40 exactly on a boundary, 55 and 70 the first after one.
+    firsts = [0, 20, 40, 55, 70, 75]
+    sequence = [topics[:k].count(t) for k, t in enumerate(topics)]  # per topic, 0, 1, …
+    want = [(f"single_{i}.mcap", (b - a, logs[a], logs[b - 1]),
+             [(("/p", "/q")[topics[k]], logs[k], logs[k] + 3, datas[k], sequence[k])
+              for k in range(a, b)])
+            for i, (a, b) in enumerate(itertools.pairwise(firsts))]
+    assert _files_as_seen(tmp_path / "single") == want, "the one-by-one reference moved"
+    got = _files_as_seen(tmp_path / "batched")
+    assert [g[:2] for g in got] == [(n.replace("single", "batched"), s) for n, s, _m in want], \
+        "batched files' names, counts or start/end times differ from one-by-one writes"
+    assert [g[2] for g in got] == [m for _n, _s, m in want], \
+        "batched files hold other messages than one-by-one writes"
+    assert batched_meta["files"] == [dict(f, path=f["path"].replace("single", "batched"))
+                                     for f in single_meta["files"]]
+    bag = bag_io.open_bag(tmp_path / "batched")  # the project's reader, via metadata.yaml
+    assert [p.name for p in bag.files] == [g[0] for g in got]
+    assert [(m.log_time_ns, m.data) for m in bag.messages()] == list(zip(logs, datas, strict=True))

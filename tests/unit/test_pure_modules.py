@@ -20,6 +20,7 @@ PURE = [
     "ballplate_bringup.rigs",
     "ballplate_bringup.metrics", "ballplate_bringup.graph", "ballplate_bringup.closed_loop",
     "ballplate_bringup.bag_schema", "ballplate_bringup.bag_io", "ballplate_bringup.bag_inspect",
+    "ballplate_bringup.bag_schedule",
     "ballplate_sim.uncertainty", "ballplate_bringup.robustness", "ballplate_bringup.tune",
 ]
 

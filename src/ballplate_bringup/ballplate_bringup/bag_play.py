@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 from ballplate_bringup.bag_io import STAMPED_TYPES, BagError, header_stamp_ns, open_bag
+from ballplate_bringup.bag_schedule import PassClock, from_start_offset
 
 CLOCK = "/clock"
 
@@ -93,129 +94,169 @@ def in_step_order(messages: list, topics: dict) -> list:
     return out
 
 
+def _absolute(topic: str) -> str:
+    return topic if topic.startswith("/") else "/" + topic
+
+
+def messages_to_play(bag, args: argparse.Namespace) -> list:
+    """The messages ``args`` select from ``bag``, in play order; a BagError says why
+    there is nothing to play."""
+    wanted = None
+    if args.topics:
+        wanted = {_absolute(t) for t in args.topics}
+        unknown = sorted(wanted - set(bag.topics))
+        if unknown:
+            raise BagError(f"{args.bag} has no topic {', '.join(unknown)}")
+        if args.clock and CLOCK in bag.topics:
+            wanted.add(CLOCK)
+    messages = bag.messages(wanted)
+    if not args.clock:
+        messages = [m for m in messages if m.topic != CLOCK or (wanted and CLOCK in wanted)]
+    messages = from_start_offset(messages, bag.start_ns, args.start_offset)
+    if args.await_answer:
+        messages = in_step_order(messages, bag.topics)
+    if not messages:
+        raise BagError(f"nothing to play in {args.bag}")
+    return messages
+
+
+def pass_clock(messages: list, args: argparse.Namespace) -> PassClock:
+    """The timing ``--rate`` and ``--loop`` give the messages ``messages_to_play`` chose."""
+    return PassClock([m.log_time_ns for m in messages], args.rate, args.loop)
+
+
+class _Player:
+    """The ROS side of play: a publisher per topic, a synthetic /clock, the lockstep
+    answers; when each message is due comes from a ``PassClock``."""
+
+    def __init__(self, node, bag, messages: list, args: argparse.Namespace, stop) -> None:
+        from rosgraph_msgs.msg import Clock
+
+        from ballplate_bringup.bag_record import message_class
+
+        self.node, self.messages, self.args, self.stop = node, messages, args, stop
+        self.pubs = {}
+        for name in sorted({m.topic for m in messages}):
+            t = bag.topics[name]
+            self.pubs[name] = node.create_publisher(message_class(t.type), name,
+                                                    _qos(t.offered_qos))
+        synth_clock = args.clock and CLOCK not in bag.topics
+        self.clock_type = Clock
+        self.clock_pub = node.create_publisher(Clock, CLOCK, 10) if synth_clock else None
+        self.clock_period_ns = round(1e9 / args.clock_rate)
+        self.next_clock_ns = 0
+        self.answered: set[int] = set()
+        self.await_after = _absolute(args.await_after) if args.await_answer else None
+        self.pending: int | None = None
+        self.missed = 0
+        self.played = 0
+        if args.await_answer:
+            answer = _absolute(args.await_answer)
+            answer_type = bag.topics[answer].type if answer in bag.topics \
+                else "sensor_msgs/msg/JointState"
+            node.create_subscription(
+                message_class(answer_type), answer,
+                lambda data: self.answered.add(header_stamp_ns(data)), 1000, raw=True)
+
+    def wait_for_subscribers(self) -> None:
+        import rclpy
+
+        # Give subscribers a moment to match (later ones miss the start, as with
+        # ros2 bag play), or wait for all of them when asked to.
+        end = time.monotonic() + 1.0
+        while not self.stop.requested and (
+                time.monotonic() < end if not self.args.wait_for_subscribers
+                else any(p.get_subscription_count() == 0 for p in self.pubs.values())):
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+
+    def play(self, clock: PassClock) -> None:
+        while not self.stop.requested and clock.start(time.monotonic_ns()):
+            self.next_clock_ns = clock.t0_bag_ns  # a looped /clock goes back too
+            for i, m in enumerate(self.messages):
+                self._wait_until(clock, clock.due_ns(i))
+                if self.stop.requested:
+                    break
+                self._send(clock, m)
+            if self.pending is not None and not self.stop.requested:
+                self.missed += not self._wait_answer(self.pending)
+                self.pending = None
+
+    def _wait_until(self, clock: PassClock, due_ns: int) -> None:
+        while not self.stop.requested:
+            now = time.monotonic_ns()
+            if self.clock_pub is not None and self.next_clock_ns <= clock.bag_time_ns(now):
+                c = self.clock_type()
+                c.clock.sec, c.clock.nanosec = divmod(self.next_clock_ns, 1_000_000_000)
+                self.clock_pub.publish(c)
+                self.next_clock_ns += self.clock_period_ns
+            if now >= due_ns:
+                return
+            time.sleep(min((due_ns - now) * 1e-9, 0.01))
+
+    def _send(self, clock: PassClock, m) -> None:
+        if m.topic == self.await_after:
+            # The previous sample must be answered before the next goes out;
+            # what else the bag holds in between (its reference) is sent
+            # meanwhile: the receive order of two topics is not their order.
+            if self.pending is not None:
+                waited_from = time.monotonic_ns()
+                self.missed += not self._wait_answer(self.pending)
+                # The bag's spacing resumes from here, not from before the wait.
+                clock.hold(time.monotonic_ns() - waited_from)
+            self.pending = header_stamp_ns(m.data)
+        self.pubs[m.topic].publish(m.data)
+        self.played += 1
+
+    def _wait_answer(self, stamp: int) -> bool:
+        import rclpy
+
+        end = time.monotonic() + self.args.answer_timeout
+        while stamp not in self.answered and not self.stop.requested:
+            if time.monotonic() > end:
+                return False
+            rclpy.spin_once(self.node, timeout_sec=0.01)
+        return True
+
+    def linger(self) -> None:
+        import rclpy
+
+        # Reliable delivery of the last messages needs the writers a little longer.
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end and not self.stop.requested:
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+
+
 def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
-    from rosgraph_msgs.msg import Clock
 
-    from ballplate_bringup.bag_record import message_class
     from ballplate_common.node_common import StopRequest, use_project_dds_profile
 
     argv = sys.argv if argv is None else argv
     args = parse_args(remove_ros_args(argv)[1:])
     try:
         bag = open_bag(args.bag)
+        messages = messages_to_play(bag, args)
     except BagError as exc:
         print(f"play: {exc}", file=sys.stderr)
-        return 2
-    wanted = None
-    if args.topics:
-        wanted = {t if t.startswith("/") else "/" + t for t in args.topics}
-        unknown = sorted(wanted - set(bag.topics))
-        if unknown:
-            print(f"play: {args.bag} has no topic {', '.join(unknown)}", file=sys.stderr)
-            return 2
-        if args.clock and CLOCK in bag.topics:
-            wanted.add(CLOCK)
-    messages = bag.messages(wanted)
-    if not args.clock:
-        messages = [m for m in messages if m.topic != CLOCK or (wanted and CLOCK in wanted)]
-    t_first = bag.start_ns + round(args.start_offset * 1e9)
-    messages = [m for m in messages if m.log_time_ns >= t_first]
-    if args.await_answer:
-        messages = in_step_order(messages, bag.topics)
-    if not messages:
-        print(f"play: nothing to play in {args.bag}", file=sys.stderr)
         return 2
     use_project_dds_profile()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
     node = Node("player")
     try:
-        pubs = {}
-        for name in sorted({m.topic for m in messages}):
-            t = bag.topics[name]
-            pubs[name] = node.create_publisher(message_class(t.type), name, _qos(t.offered_qos))
-        synth_clock = args.clock and CLOCK not in bag.topics
-        clock_pub = node.create_publisher(Clock, CLOCK, 10) if synth_clock else None
-        clock_period_ns = round(1e9 / args.clock_rate)
-        answered: set[int] = set()
-        await_after, pending = None, None
-        missed = 0
-
-        def wait_answer(stamp: int) -> bool:
-            end = time.monotonic() + args.answer_timeout
-            while stamp not in answered and not stop.requested:
-                if time.monotonic() > end:
-                    return False
-                rclpy.spin_once(node, timeout_sec=0.01)
-            return True
-
-        if args.await_answer:
-            await_after = args.await_after if args.await_after.startswith("/") \
-                else "/" + args.await_after
-            answer = args.await_answer if args.await_answer.startswith("/") \
-                else "/" + args.await_answer
-            answer_type = bag.topics[answer].type if answer in bag.topics \
-                else "sensor_msgs/msg/JointState"
-            node.create_subscription(
-                message_class(answer_type), answer,
-                lambda data: answered.add(header_stamp_ns(data)), 1000, raw=True)
-        print(f"play: {len(messages)} messages on {len(pubs)} topics from {args.bag}, "
+        player = _Player(node, bag, messages, args, stop)
+        print(f"play: {len(messages)} messages on {len(player.pubs)} topics from {args.bag}, "
               f"{(messages[-1].log_time_ns - messages[0].log_time_ns) * 1e-9:.1f} s of bag "
               f"time at ×{args.rate:g}", flush=True)
-        # Give subscribers a moment to match (later ones miss the start, as with
-        # ros2 bag play), or wait for all of them when asked to.
-        end = time.monotonic() + 1.0
-        while not stop.requested and (
-                time.monotonic() < end if not args.wait_for_subscribers
-                else any(p.get_subscription_count() == 0 for p in pubs.values())):
-            rclpy.spin_once(node, timeout_sec=0.05)
-        played = 0
-        while not stop.requested:
-            t0_bag, t0_wall = messages[0].log_time_ns, time.monotonic_ns()
-            next_clock = t0_bag
-            for m in messages:
-                due = t0_wall + round((m.log_time_ns - t0_bag) / args.rate)
-                while not stop.requested:
-                    now = time.monotonic_ns()
-                    if clock_pub is not None and next_clock <= t0_bag + (now - t0_wall) * \
-                            args.rate:
-                        c = Clock()
-                        c.clock.sec, c.clock.nanosec = divmod(next_clock, 1_000_000_000)
-                        clock_pub.publish(c)
-                        next_clock += clock_period_ns
-                    if now >= due:
-                        break
-                    time.sleep(min((due - now) * 1e-9, 0.01))
-                if stop.requested:
-                    break
-                if m.topic == await_after:
-                    # The previous sample must be answered before the next goes out;
-                    # what else the bag holds in between (its reference) is sent
-                    # meanwhile: the receive order of two topics is not their order.
-                    if pending is not None:
-                        waited_from = time.monotonic_ns()
-                        missed += not wait_answer(pending)
-                        # The bag's spacing resumes from here, not from before the wait.
-                        t0_wall += time.monotonic_ns() - waited_from
-                    pending = header_stamp_ns(m.data)
-                pubs[m.topic].publish(m.data)
-                played += 1
-            if pending is not None and not stop.requested:
-                missed += not wait_answer(pending)
-                pending = None
-            if not args.loop:
-                break
-        # Reliable delivery of the last messages needs the writers a little longer.
-        end = time.monotonic() + 0.5
-        while time.monotonic() < end and not stop.requested:
-            rclpy.spin_once(node, timeout_sec=0.05)
-        print(f"play: published {played} messages"
-              + (f", {missed} unanswered on {args.await_answer}" if args.await_answer else ""),
-              flush=True)
+        player.wait_for_subscribers()
+        player.play(pass_clock(messages, args))
+        player.linger()
+        print(f"play: published {player.played} messages"
+              + (f", {player.missed} unanswered on {args.await_answer}"
+                 if args.await_answer else ""), flush=True)
     finally:
         import signal
 
