@@ -136,3 +136,91 @@ def test_params_file_reader_refuses_what_the_node_refuses(tmp_path):
     good.write_text("controller:\n  ros__parameters:\n    consecutive:\n"
                     "      x:\n        kappa: 30.0\n")
     assert values_from_file(SPECS, good, "controller")["consecutive.x.kappa"] == 30.0
+
+
+def _run(t_meas, y, t_cmd=(), u=(), t_true=(), y_true=(), duration_s=None, limit=0.35,
+         at=(0.0, 0.0)):
+    """A run whose reference stays at ``at``; y and y_true are given relative to it."""
+    t_meas = np.asarray(t_meas, dtype=float)
+    end = float(t_meas[-1]) if duration_s is None else duration_s
+    return RunSeries(t_meas, np.asarray(y, dtype=float).reshape(-1, 2) + at,
+                     np.array([0.0, end]), np.tile(at, (2, 1)),
+                     np.asarray(t_cmd, dtype=float), np.asarray(u, dtype=float).reshape(-1, 2),
+                     H, end, limit, np.asarray(t_true, dtype=float),
+                     np.asarray(y_true, dtype=float).reshape(-1, 2) + at)
+
+
+def test_each_axis_and_the_true_ball_have_their_own_figures():
+    t = [5.0, 5.02, 5.04, 5.06]
+    measured = [(0.003, 0.004)] * 4               # 3 mm in x, 4 mm in y: 5 mm
+    true = [(0.0, 0.001), (0.0, -0.001), (0.002, 0.0), (0.0, 0.0)]
+    m = compute(_run(t, measured, t_true=t, y_true=true, at=(0.04, -0.03)), transient_s=5.0)
+    assert (m.rms_error_mm_x, m.rms_error_mm_y) == (pytest.approx(3.0), pytest.approx(4.0))
+    assert m.rms_error_mm == pytest.approx(5.0) and m.max_error_mm == pytest.approx(5.0)
+    assert m.true_rms_error_mm == pytest.approx(math.sqrt((1 + 1 + 4 + 0) / 4))
+    assert m.true_max_error_mm == pytest.approx(2.0)
+    assert compute(_run(t, measured), settle_band_m=0.0051).settling_time_s == 5.0
+    assert compute(_run(t, measured), settle_band_m=0.0049).settling_time_s is None
+    plain = compute(_run(t, measured), transient_s=5.0)
+    assert plain.true_rms_error_mm is None and plain.true_max_error_mm is None
+
+
+def test_the_transient_ends_at_t_and_a_sample_at_t_counts():
+    t = [4.98, 5.0, 5.02]
+    y = [(0.050, 0.0), (0.002, 0.0), (0.0, 0.0)]
+    u = [(0.35, 0.0), (0.1, 0.0), (0.1, 0.0)]
+    m = compute(_run(t, y, t_cmd=t, u=u, t_true=t, y_true=y), transient_s=5.0)
+    assert m.samples == 3 and m.max_error_mm == pytest.approx(2.0)
+    assert m.rms_error_mm == pytest.approx(math.sqrt(4 / 2))
+    assert m.true_max_error_mm == pytest.approx(2.0)
+    assert m.saturation_share == 0.0 and m.control_effort_rms_rad == pytest.approx(0.1 / 2**0.5)
+
+
+def test_saturation_is_the_share_of_samples_with_either_servo_on_its_limit():
+    t = [5.0, 5.02, 5.04, 5.06]
+    u = [(0.35, 0.0), (0.0, 0.0), (0.0, -0.35), (0.1, 0.1)]
+    m = compute(_run(t, [(0.0, 0.0)] * 4, t_cmd=t, u=u), transient_s=5.0)
+    assert m.saturation_share == 0.5
+
+
+def test_commands_only_in_the_transient_still_give_figures_and_none_give_zeros():
+    t = [5.0, 5.02]
+    early = compute(_run(t, [(0.0, 0.0)] * 2, t_cmd=[1.0, 1.02], u=[(0.3, 0.0), (0.2, 0.0)]),
+                    transient_s=5.0)
+    assert early.control_effort_rms_rad == pytest.approx(math.sqrt((0.09 + 0.04) / 4))
+    assert early.command_jitter_mrad == pytest.approx(100.0)
+    none = compute(_run(t, [(0.0, 0.0)] * 2), transient_s=5.0)
+    assert none.control_effort_rms_rad == 0.0 and none.saturation_share == 0.0
+    assert none.command_jitter_mrad == 0.0
+
+
+def test_jitter_needs_two_commands_and_takes_the_one_step_of_two():
+    from ballplate_bringup.metrics import command_jitter_mrad
+    assert command_jitter_mrad(np.array([[0.1, 0.2]])) == 0.0
+    assert command_jitter_mrad(np.array([[0.0, 0.0], [0.003, 0.004]])) == pytest.approx(5.0)
+    assert command_jitter_mrad(np.zeros((3, 2))) == 0.0
+
+
+def test_a_run_without_a_reference_or_with_one_sample_after_t():
+    no_ref = RunSeries(np.array([5.0]), np.zeros((1, 2)), np.zeros(0), np.zeros((0, 2)),
+                       np.zeros(0), np.zeros((0, 2)), H, 5.0, 0.35)
+    with pytest.raises(ValueError, match="no reference"):
+        compute(no_ref)
+    one = compute(_run([5.0], [(0.001, 0.0)]), transient_s=5.0)
+    assert one.samples == 1 and one.rms_error_mm == pytest.approx(1.0)
+
+
+def test_lost_contact_counts_a_late_start_and_one_missing_sample():
+    late = np.arange(25, 51) * H               # nothing before 0.5 s, all after
+    assert lost_contact(late, H, 1.0) == pytest.approx(0.5)
+    one_missing = np.delete(np.arange(51) * H, 20)
+    assert lost_contact(one_missing, H, 1.0) == pytest.approx(H)
+
+
+def test_settling_time_edges():
+    t = np.arange(5) * 1.0
+    assert settling_time(t, np.zeros(5), 5e-3) == 0.0          # inside from the start
+    assert settling_time(t + 2.0, np.zeros(5), 5e-3) == 2.0    # …from the first sample
+    assert settling_time(t, np.array([9, 9, 9, 9, 1]) * 1e-3, 5e-3) == 4.0  # the last one
+    assert settling_time(t, np.full(5, 5e-3), 5e-3) == 0.0     # on the band is inside
+    assert settling_time(np.zeros(0), np.zeros(0), 5e-3) is None
