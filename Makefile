@@ -34,13 +34,15 @@ DEMO_MODULE_sim := demo
 DEMO_MODULE_emulated := emulated_demo --device emulator
 DEMO_MODULE_simavr := emulated_demo --device simavr
 
-.PHONY: help setup build demo test lint bench clean lock firmware flash
+.PHONY: help setup build demo test lint bench clean lock firmware flash mutation mutation-report
 
 help:
 	@echo "make demo   - simulated rig tracks the paper's circle; writes runs/<timestamp>/"
 	@echo "make test   - lint + unit + integration tests"
 	@echo "make bench  - benchmarks (results go to docs/benchmarks.md by hand)"
 	@echo "make bench QUICK=1 - the robustness table on 100 plants of Ξ"
+	@echo "make mutation - mutation testing of the pure modules and the firmware's C (resumes)"
+	@echo "make mutation-report - the mutation scores and the live mutants"
 	@echo "make firmware - Arduino Uno firmware (installs gcc-avr, simavr when missing)"
 	@echo "make flash PORT=/dev/ttyACM0 - upload the firmware with avrdude"
 	@echo "make setup  - venv + colcon build (run automatically by demo/test)"
@@ -103,6 +105,24 @@ flash:
 bench: setup
 	@$(ENV) && if [ -n "$(QUICK)" ]; then python bench/bench_robustness.py --quick; \
 	    else for b in bench/bench_*.py; do echo "== $$b"; python $$b; done; fi
+
+# Mutation testing (docs/testing.md): mutmut on the pure modules with the unit tests,
+# tools/mutate_c.py on the firmware's host-tested C. Hours on 2 cores the first time;
+# both keep their results under build/ and firmware/build/, so a run that was stopped
+# resumes. MODULE=metrics limits the Python part to the modules whose name matches.
+MUTATION_STAMP := $(VENV)/.mutation-stamp
+$(MUTATION_STAMP): requirements-mutation.txt constraints.txt $(VENV_STAMP)
+	@$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check \
+	    -r requirements-mutation.txt -c constraints.txt
+	@touch $@
+
+mutation: setup firmware $(MUTATION_STAMP)
+	@$(ENV) && python tools/mutation.py run $(addprefix --module ,$(MODULE)) \
+	    && python tools/mutate_c.py && $(MAKE) --no-print-directory mutation-report
+
+mutation-report: $(MUTATION_STAMP)
+	@$(ENV) && status=0 && { python tools/mutation.py report --survivors || status=$$?; } \
+	    && python tools/mutate_c.py --summary && exit $$status
 
 # Re-pin the transitive set after changing requirements*.txt (wheel install only).
 lock: $(VENV_STAMP)

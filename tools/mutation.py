@@ -1,0 +1,261 @@
+"""Mutation testing of the pure modules with mutmut: `make mutation`, then `make mutation-report`.
+
+mutmut (pinned in requirements.txt) rewrites every function of a module into many
+one-change mutants and runs, for each, the unit tests that reach that function. It
+expects each importable package directly under ``src/``; here a package lives one
+level deeper (``src/<pkg>/<pkg>/``, as colcon wants it). So this script keeps a
+staging folder, ``build/mutation/``, whose ``src/<pkg>`` are links to the real
+packages, and runs mutmut there. The staging folder, with mutmut's ``mutants/`` and
+its results, persists: a second run resumes where the first stopped and retests only
+the functions that changed since.
+
+    python tools/mutation.py run                       # every pure module
+    python tools/mutation.py run --module metrics      # modules whose name matches
+    python tools/mutation.py report                    # the score, per package
+    python tools/mutation.py report --survivors        # and every live mutant
+    python tools/mutation.py show NAME                 # one mutant's diff
+
+Pure means: no import of ROS anywhere in the module (the node modules need
+processes; their mutants stay in tools/mutate.py with the integration tests).
+``tools/mutation_equivalent.yaml`` lists the surviving mutants that cannot change
+behaviour, each with its reason; the report counts them apart. docs/testing.md
+holds the scores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import os
+import re
+import signal
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+STAGE = ROOT / "build" / "mutation"
+EQUIVALENT = ROOT / "tools" / "mutation_equivalent.yaml"
+PACKAGES = ("ballplate_common", "ballplate_control", "ballplate_sim", "ballplate_driver",
+            "ballplate_bringup")
+# Import roots that make a module a ROS adapter rather than a pure module.
+ROS_ROOTS = {"rclpy", "launch", "launch_ros", "rcl_interfaces", "ament_index_python",
+             "rosidl_runtime_py", "builtin_interfaces"}
+# Folders the unit tests read beside the sources (vectors, configs, bench scripts).
+DATA = ("config", "bench", "docs")
+# Unit tests that look at the repository's layout or run `make`, not at a module:
+# in the staging folder they cannot pass, and they test no pure function.
+NOT_IN_STAGE = ("tests/unit/test_bench_quick.py", "tests/unit/test_pure_modules.py")
+DESELECT = ("launch",)  # test_rigs.py's tests of the launch files (-k)
+# The wording of messages: "XXtextXX" and case swaps. What a user reads is checked
+# where it matters (exit-2 one-liners, the docs' tables) by the integration tests;
+# a unit test per sentence would pin prose, not behaviour. Keys and names that the
+# code looks up fail loudly on their own (KeyError, a missing file).
+DISABLED_TYPES = ("string.wrap", "string.lower", "string.upper", "string.method.swap")
+STATUS_RE = re.compile(r"^\s*(\S+): (.+)$")
+
+
+def is_pure(path: Path) -> bool:
+    """True when nothing in the module imports ROS (a node or launch file does)."""
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            roots = {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            roots = {node.module.split(".")[0]}
+        else:
+            continue
+        if any(r in ROS_ROOTS or r.endswith(("_msgs", "_srvs")) for r in roots):
+            return False
+    return True
+
+
+def pure_modules() -> list[str]:
+    """The pure modules as mutmut sees them in the staging folder: src/<pkg>/<mod>.py."""
+    out = []
+    for pkg in PACKAGES:
+        for f in sorted((ROOT / "src" / pkg / pkg).glob("*.py")):
+            if f.name != "__init__.py" and is_pure(f):
+                out.append(f"src/{pkg}/{f.name}")
+    return out
+
+
+def _link(at: Path, to: Path) -> None:
+    if at.is_symlink() and at.resolve() == to.resolve():
+        return
+    if at.is_symlink() or at.exists():
+        at.unlink()
+    at.parent.mkdir(parents=True, exist_ok=True)
+    at.symlink_to(os.path.relpath(to, at.parent))
+
+
+def _toml_list(items) -> str:
+    return "[" + ", ".join(f'"{i}"' for i in items) + "]"
+
+
+def stage(modules: list[str]) -> None:
+    """Links to the packages, tests and data, and mutmut's configuration."""
+    for pkg in PACKAGES:
+        _link(STAGE / "src" / pkg, ROOT / "src" / pkg / pkg)
+    for name in ("tests", *DATA):
+        _link(STAGE / name, ROOT / name)
+    ignores = [f"--ignore={t}" for t in NOT_IN_STAGE]
+    deselect = ["-k", " and ".join(f"not {k}" for k in DESELECT)]
+    (STAGE / "pyproject.toml").write_text(
+        "# Written by tools/mutation.py on every run: edit it there.\n"
+        "[tool.pytest.ini_options]\n"
+        'markers = ["integration: starts real node processes over DDS"]\n'
+        "[tool.mutmut]\n"
+        f"source_paths = {_toml_list(f'src/{p}' for p in PACKAGES)}\n"
+        f"only_mutate = {_toml_list(modules)}\n"
+        f"pytest_add_cli_args = {_toml_list(['-p', 'no:cacheprovider', '-p', 'no:randomly'])}\n"
+        f"pytest_add_cli_args_test_selection = {_toml_list(['tests/unit', *ignores, *deselect])}\n"
+        f"also_copy = {_toml_list(DATA)}\n"
+        f"disable_mutation_types = {_toml_list(DISABLED_TYPES)}\n")
+
+
+def mutmut(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "mutmut", *args], cwd=STAGE,
+                          capture_output=True, text=True)
+
+
+def run(modules: list[str], jobs: int, names: list[str]) -> int:
+    """mutmut over ``modules``; only the mutants ``names`` when given."""
+    stage(modules)
+    print(f"mutation: {len(modules)} modules in {STAGE.relative_to(ROOT)}; mutmut prints "
+          "its progress (killed 🎉, timeout ⏰, suspicious 🤔, survived 🙁, no tests 🫥)",
+          flush=True)
+    proc = subprocess.Popen([sys.executable, "-m", "mutmut", "run", "--max-children",
+                             str(jobs), *names], cwd=STAGE, start_new_session=True)
+    try:
+        return proc.wait()
+    except KeyboardInterrupt:
+        # mutmut keeps what it finished; the next run resumes from there.
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait()
+        print("\nmutation: stopped; `make mutation` resumes", file=sys.stderr)
+        return 130
+
+
+def results() -> dict[str, str]:
+    """Every mutant's status, by name, from mutmut's own records."""
+    proc = mutmut("results", "--all", "true")
+    if proc.returncode:
+        sys.exit(f"mutation: `mutmut results` failed (run `make mutation` first):\n"
+                 f"{proc.stderr}")
+    out = {}
+    for line in proc.stdout.splitlines():
+        m = STATUS_RE.match(line)
+        if m:
+            out[m.group(1)] = m.group(2).strip()
+    return out
+
+
+def equivalents() -> dict[str, str]:
+    """Surviving mutants argued equivalent: name → one-line reason."""
+    if not EQUIVALENT.exists():
+        return {}
+    data = yaml.safe_load(EQUIVALENT.read_text()) or {}
+    return {str(k): str(v) for k, v in data.items()}
+
+
+def _package(name: str) -> str:
+    return name.split(".")[0]
+
+
+def _module_file(name: str) -> str:
+    """ballplate_pkg.module.x_func__mutmut_3 → src/ballplate_pkg/module.py"""
+    pkg, module = name.split(".")[:2]
+    return f"src/{pkg}/{module}.py"
+
+
+def live_mutants(status: dict[str, str], equivalent: dict[str, str]) -> list[str]:
+    """Mutants the tests let through that nobody argued equivalent."""
+    return sorted(n for n, s in status.items()
+                  if s in ("survived", "no tests") and n not in equivalent)
+
+
+def score(status: dict[str, str], equivalent: dict[str, str]) -> dict[str, Counter]:
+    """Per package: killed, survived, timeout, no tests, equivalent, and the rest."""
+    table: dict[str, Counter] = {}
+    for name, st in status.items():
+        row = table.setdefault(_package(name), Counter())
+        if st in ("survived", "no tests") and name in equivalent:
+            st = "equivalent"
+        row[st] += 1
+    return table
+
+
+def report(show_survivors: bool) -> int:
+    status, equivalent = results(), equivalents()
+    stale = sorted(set(equivalent) - set(status))
+    table = score(status, equivalent)
+    cols = ("killed", "survived", "no tests", "timeout", "equivalent")
+    print(f"| package | mutants | {' | '.join(cols)} | other | score |")
+    print("|---|---:|" + "---:|" * (len(cols) + 2))
+    total = Counter()
+    for pkg in sorted(table):
+        total.update(table[pkg])
+        print(_row(pkg, table[pkg], cols))
+    print(_row("**all**", total, cols))
+    live = live_mutants(status, equivalent)
+    if show_survivors:
+        for name in live:
+            print(f"{status[name]:9s} {name}")
+    for name in stale:
+        print(f"mutation: {EQUIVALENT.name} names {name}, which no longer exists",
+              file=sys.stderr)
+    return 1 if live or stale else 0
+
+
+def _row(label: str, row: Counter, cols) -> str:
+    n = sum(row.values())
+    other = n - sum(row[c] for c in cols)
+    # Killed share of the mutants that can change behaviour (timeouts count as killed:
+    # the tests did not pass).
+    live_total = n - row["equivalent"]
+    killed = row["killed"] + row["timeout"]
+    pct = f"{100 * killed / live_total:.1f} %" if live_total else "–"
+    return f"| {label} | {n} | " + " | ".join(str(row[c]) for c in cols) + \
+        f" | {other} | {pct} |"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="mutate and test (resumes)")
+    r.add_argument("--module", action="append", default=[],
+                   help="only modules whose file name contains this (repeatable)")
+    r.add_argument("--jobs", type=int, default=os.cpu_count() or 2)
+    r.add_argument("--retest", action="store_true",
+                   help="run the live mutants again (after adding tests): mutmut only "
+                        "notices changed source, not changed tests")
+    rep = sub.add_parser("report", help="the score per package")
+    rep.add_argument("--survivors", action="store_true", help="list the live mutants")
+    sh = sub.add_parser("show", help="one mutant's diff")
+    sh.add_argument("name")
+    args = ap.parse_args(argv)
+    if args.command == "run":
+        modules = [m for m in pure_modules()
+                   if not args.module or any(k in Path(m).name for k in args.module)]
+        if not modules:
+            ap.error(f"no pure module matches {args.module}")
+        names = []
+        if args.retest:
+            names = sorted(n for n in live_mutants(results(), equivalents())
+                           if any(_module_file(n) == m for m in modules))
+            if not names:
+                print("mutation: no live mutant to retest")
+                return 0
+        return run(modules, args.jobs, names)
+    if args.command == "report":
+        return report(args.survivors)
+    proc = mutmut("show", args.name)
+    print(proc.stdout or proc.stderr, end="")
+    return proc.returncode
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
