@@ -17,8 +17,9 @@ the functions that changed since.
 
 Pure means: no import of ROS anywhere in the module (the node modules need
 processes; their mutants stay in tools/mutate.py with the integration tests).
-``tools/mutation_equivalent.yaml`` lists the surviving mutants that cannot change
-behaviour, each with its reason; the report counts them apart. docs/testing.md
+``tools/mutation_equivalent/*.yaml`` list the live mutants that cannot change
+behaviour (``equivalent``) or that the unit tests cannot run (``out_of_reach``), each
+with its reason; the report counts them apart. docs/testing.md
 holds the scores.
 """
 
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import fnmatch
 import os
 import re
 import signal
@@ -37,8 +39,10 @@ from pathlib import Path
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-STAGE = ROOT / "build" / "mutation"
-EQUIVALENT = ROOT / "tools" / "mutation_equivalent.yaml"
+# BALLPLATE_MUTATION_STAGE: another staging folder (a copy of this one), so that two
+# people can retest their own modules at once without sharing mutmut's state.
+STAGE = Path(os.environ.get("BALLPLATE_MUTATION_STAGE", ROOT / "build" / "mutation")).resolve()
+EQUIVALENT = ROOT / "tools" / "mutation_equivalent"  # <package>.yaml: name → reason
 PACKAGES = ("ballplate_common", "ballplate_control", "ballplate_sim", "ballplate_driver",
             "ballplate_bringup")
 # Import roots that make a module a ROS adapter rather than a pure module.
@@ -55,6 +59,8 @@ DESELECT = ("launch",)  # test_rigs.py's tests of the launch files (-k)
 # a unit test per sentence would pin prose, not behaviour. Keys and names that the
 # code looks up fail loudly on their own (KeyError, a missing file).
 DISABLED_TYPES = ("string.wrap", "string.lower", "string.upper", "string.method.swap")
+LIVE = ("survived", "no tests")
+ARGUED_KINDS = ("equivalent", "out_of_reach")
 STATUS_RE = re.compile(r"^\s*(\S+): (.+)$")
 
 
@@ -116,6 +122,22 @@ def stage(modules: list[str]) -> None:
         f"disable_mutation_types = {_toml_list(DISABLED_TYPES)}\n")
 
 
+def forget_unmutated_copies(modules: list[str]) -> None:
+    """mutmut copies every source file into mutants/ and mutates only those it is
+    asked to; it takes a copy as up to date while its mtime is the source's. A module
+    added to ``modules`` since an earlier run has such a plain copy and no results:
+    remove the copy, so that mutmut mutates it this time, and mutmut's record of which
+    tests reach which function, which knows nothing of the new module's functions."""
+    added = False
+    for module in modules:
+        copy = STAGE / "mutants" / module
+        if copy.exists() and not copy.with_name(copy.name + ".meta").exists():
+            copy.unlink()
+            added = True
+    if added:
+        (STAGE / "mutants" / "mutmut-stats.json").unlink(missing_ok=True)
+
+
 def mutmut(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "mutmut", *args], cwd=STAGE,
                           capture_output=True, text=True)
@@ -124,7 +146,8 @@ def mutmut(*args: str) -> subprocess.CompletedProcess:
 def run(modules: list[str], jobs: int, names: list[str]) -> int:
     """mutmut over ``modules``; only the mutants ``names`` when given."""
     stage(modules)
-    print(f"mutation: {len(modules)} modules in {STAGE.relative_to(ROOT)}; mutmut prints "
+    forget_unmutated_copies(modules)
+    print(f"mutation: {len(modules)} modules in {STAGE}; mutmut prints "
           "its progress (killed 🎉, timeout ⏰, suspicious 🤔, survived 🙁, no tests 🫥)",
           flush=True)
     proc = subprocess.Popen([sys.executable, "-m", "mutmut", "run", "--max-children",
@@ -153,12 +176,27 @@ def results() -> dict[str, str]:
     return out
 
 
-def equivalents() -> dict[str, str]:
-    """Surviving mutants argued equivalent: name → one-line reason."""
-    if not EQUIVALENT.exists():
-        return {}
-    data = yaml.safe_load(EQUIVALENT.read_text()) or {}
-    return {str(k): str(v) for k, v in data.items()}
+def argued() -> dict[str, dict[str, str]]:
+    """The live mutants somebody argued about, per kind: ``equivalent`` (the mutant
+    cannot change behaviour) and ``out_of_reach`` (the unit tests cannot run it:
+    import-time code, a CLI's main or a serial port, which tests/integration runs as
+    processes). Keys are mutant names or fnmatch patterns; values the one-line reason."""
+    out: dict[str, dict[str, str]] = {kind: {} for kind in ARGUED_KINDS}
+    for f in sorted(EQUIVALENT.glob("*.yaml")):
+        data = yaml.safe_load(f.read_text()) or {}
+        unknown = set(data) - set(ARGUED_KINDS)
+        if unknown:
+            sys.exit(f"mutation: {f.relative_to(ROOT)}: unknown sections {sorted(unknown)}")
+        for kind in ARGUED_KINDS:
+            out[kind].update({str(k): str(v) for k, v in (data.get(kind) or {}).items()})
+    return out
+
+
+def _kind_of(name: str, claims: dict[str, dict[str, str]]) -> str | None:
+    for kind in ARGUED_KINDS:
+        if any(fnmatch.fnmatchcase(name, pattern) for pattern in claims[kind]):
+            return kind
+    return None
 
 
 def _package(name: str) -> str:
@@ -171,41 +209,44 @@ def _module_file(name: str) -> str:
     return f"src/{pkg}/{module}.py"
 
 
-def live_mutants(status: dict[str, str], equivalent: dict[str, str]) -> list[str]:
-    """Mutants the tests let through that nobody argued equivalent."""
-    return sorted(n for n, s in status.items()
-                  if s in ("survived", "no tests") and n not in equivalent)
-
-
-def score(status: dict[str, str], equivalent: dict[str, str]) -> dict[str, Counter]:
-    """Per package: killed, survived, timeout, no tests, equivalent, and the rest."""
-    table: dict[str, Counter] = {}
+def classify(status: dict[str, str], claims: dict[str, dict[str, str]]) -> dict[str, str]:
+    """Each mutant's final status: mutmut's, or the argued kind for a live one."""
+    out = {}
     for name, st in status.items():
-        row = table.setdefault(_package(name), Counter())
-        if st in ("survived", "no tests") and name in equivalent:
-            st = "equivalent"
-        row[st] += 1
-    return table
+        if st in LIVE:
+            st = _kind_of(name, claims) or st
+        out[name] = st
+    return out
+
+
+def live_mutants(status: dict[str, str], claims: dict[str, dict[str, str]]) -> list[str]:
+    """Mutants the tests let through that nobody argued about."""
+    return sorted(n for n, s in classify(status, claims).items() if s in LIVE)
 
 
 def report(show_survivors: bool) -> int:
-    status, equivalent = results(), equivalents()
-    stale = sorted(set(equivalent) - set(status))
-    table = score(status, equivalent)
-    cols = ("killed", "survived", "no tests", "timeout", "equivalent")
-    print(f"| package | mutants | {' | '.join(cols)} | other | score |")
+    status, claims = results(), argued()
+    final = classify(status, claims)
+    table: dict[str, Counter] = {}
+    for name, st in final.items():
+        table.setdefault(_package(name), Counter())[st] += 1
+    cols = ("killed", "timeout", "survived", "no tests", *ARGUED_KINDS)
+    print(f"| package | mutants | {' | '.join(c.replace('_', ' ') for c in cols)} | other "
+          "| killed of the rest |")
     print("|---|---:|" + "---:|" * (len(cols) + 2))
     total = Counter()
     for pkg in sorted(table):
         total.update(table[pkg])
         print(_row(pkg, table[pkg], cols))
     print(_row("**all**", total, cols))
-    live = live_mutants(status, equivalent)
+    live = [n for n, s in sorted(final.items()) if s in LIVE]
     if show_survivors:
         for name in live:
-            print(f"{status[name]:9s} {name}")
-    for name in stale:
-        print(f"mutation: {EQUIVALENT.name} names {name}, which no longer exists",
+            print(f"{final[name]:9s} {name}")
+    stale = [p for kind in ARGUED_KINDS for p in claims[kind]
+             if not any(fnmatch.fnmatchcase(n, p) for n in status)]
+    for pattern in stale:
+        print(f"mutation: {EQUIVALENT.name}/ names {pattern}, which matches no mutant",
               file=sys.stderr)
     return 1 if live or stale else 0
 
@@ -213,11 +254,11 @@ def report(show_survivors: bool) -> int:
 def _row(label: str, row: Counter, cols) -> str:
     n = sum(row.values())
     other = n - sum(row[c] for c in cols)
-    # Killed share of the mutants that can change behaviour (timeouts count as killed:
-    # the tests did not pass).
-    live_total = n - row["equivalent"]
+    # Killed share of the mutants that could change behaviour where the unit tests
+    # reach (a timeout counts as killed: the tests did not pass).
+    rest = n - sum(row[k] for k in ARGUED_KINDS)
     killed = row["killed"] + row["timeout"]
-    pct = f"{100 * killed / live_total:.1f} %" if live_total else "–"
+    pct = f"{100 * killed / rest:.1f} %" if rest else "–"
     return f"| {label} | {n} | " + " | ".join(str(row[c]) for c in cols) + \
         f" | {other} | {pct} |"
 
@@ -244,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"no pure module matches {args.module}")
         names = []
         if args.retest:
-            names = sorted(n for n in live_mutants(results(), equivalents())
+            names = sorted(n for n in live_mutants(results(), argued())
                            if any(_module_file(n) == m for m in modules))
             if not names:
                 print("mutation: no live mutant to retest")

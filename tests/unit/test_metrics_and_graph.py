@@ -224,3 +224,11 @@ def test_settling_time_edges():
     assert settling_time(t, np.array([9, 9, 9, 9, 1]) * 1e-3, 5e-3) == 4.0  # the last one
     assert settling_time(t, np.full(5, 5e-3), 5e-3) == 0.0     # on the band is inside
     assert settling_time(np.zeros(0), np.zeros(0), 5e-3) is None
+
+
+def test_the_default_settling_band_is_5_mm_and_the_figures_go_to_a_dict():
+    t = [5.0, 5.02, 5.04]
+    assert compute(_run(t, [(0.006, 0.0)] * 3)).settling_time_s is None
+    assert compute(_run(t, [(0.004, 0.0)] * 3)).settling_time_s == 5.0
+    figures = compute(_run(t, [(0.004, 0.0)] * 3)).as_dict()  # what metrics.json holds
+    assert figures["rms_error_mm"] == pytest.approx(4.0) and figures["samples"] == 3
