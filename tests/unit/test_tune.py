@@ -129,3 +129,51 @@ def test_the_test_plants_are_not_the_training_plants():
     assert not {drawn(v) for v in train} & {drawn(v) for v in test}
     with pytest.raises(ValueError, match="different seeds"):
         training_and_test_samples(7, 7, 4, 4)
+
+
+def test_the_command_line_tunes_validates_on_held_out_plants_and_writes_both_files(
+        tmp_path, capsys):
+    from ballplate_bringup.robustness import run_batch
+    from ballplate_bringup.tune import Shaping, costs_of, cvar, main
+
+    out = tmp_path / "tuned"
+    assert main(["--controller", "pid", "--budget", "2", "--train-plants", "1",
+                 "--test-plants", "2", "--duration", "6", "--out", str(out)]) == 0
+    report = (out / "pid.md").read_text()
+    assert "training sample: 1 plants of Ξ, seed 101; test sample: 2 plants, seed 202" \
+        in report and "budget: 2 evaluations" in report
+    assert "Command: `python -m ballplate_bringup.tune --controller pid --budget 2" in report
+    params = yaml.safe_load((out / "pid.yaml").read_text())["/**/controller"]["ros__parameters"]
+    assert params["algorithm"] == "pid"
+    # The default's test figures are its run, with the command line's default shaping,
+    # on the two held-out plants and nothing else.
+    test = sample_xi(202, 2)
+    res = run_batch(build("pid", default_values("pid"), True, Shaping()), test, 6.0)
+    line = next(x for x in report.splitlines() if x.startswith("- test, default:"))
+    assert f"cvar {cvar(costs_of(res, Objective(duration_s=6.0)), 0.2):.4g}," in line
+    assert f"stable_share {res.stable.mean():.4g}," in line
+    assert f"rms_worst_mm {res.rms_mm.max():.4g}," in line
+    assert any(x.startswith("- test, tuned:") for x in report.splitlines())
+    err = capsys.readouterr().err
+    assert "tune pid: evaluation 2/2" in err and "validating on 2 test plants" in err
+
+
+def test_the_command_line_refuses_one_seed_for_both_samples(capsys):
+    from ballplate_bringup.tune import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["--controller", "pid", "--train-seed", "5", "--test-seed", "5"])
+    assert stop.value.code == 2
+    assert "the training and test samples need different seeds" in capsys.readouterr().err
+
+
+def test_a_fallen_ball_costs_the_fall_cost_and_the_rest_weigh_jitter_and_saturation():
+    from ballplate_bringup.robustness import BatchResult
+    from ballplate_bringup.tune import FALL_COST, costs_of
+
+    res = BatchResult(name="x", variants=[], stable=np.array([True, False]),
+                      rms_mm=np.array([2.0, np.inf]), max_mm=np.array([3.0, np.inf]),
+                      jitter_mrad=np.array([5.0, 1.0]), saturation_share=np.array([0.5, 0.0]),
+                      on_plate=np.array([True, False]), plant_seconds=1.0, wall_s=1.0)
+    obj = Objective(jitter_weight=0.1, saturation_weight=4.0)
+    np.testing.assert_array_equal(costs_of(res, obj), [2.0 + 0.5 + 2.0, FALL_COST])

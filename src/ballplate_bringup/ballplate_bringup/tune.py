@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from ballplate_bringup.robustness import ControllerSet, run_batch
+from ballplate_bringup.robustness import BatchResult, ControllerSet, run_batch
 from ballplate_control.baselines import LQRParams, PIDParams
 from ballplate_control.compensator import default_params
 from ballplate_control.trajectories import ReferenceConfig
@@ -166,7 +166,12 @@ def plant_costs(cset: ControllerSet, plants: Sequence[RigVariant], obj: Objectiv
             or (obj.tilt_settle_limit_s is not None
                 and tilt_settle_s(cset) > obj.tilt_settle_limit_s)):
         return np.full(len(plants), math.inf)
-    res = run_batch(cset, plants, obj.duration_s)
+    return costs_of(run_batch(cset, plants, obj.duration_s), obj)
+
+
+def costs_of(res: BatchResult, obj: Objective) -> np.ndarray:
+    """The per-plant cost of the objective: RMS error (mm) + weighted jitter and
+    saturation, ``FALL_COST`` for a ball that left the plate."""
     cost = (res.rms_mm + obj.jitter_weight * res.jitter_mrad
             + obj.saturation_weight * res.saturation_share)
     return np.where(res.on_plate, cost, FALL_COST)
@@ -231,10 +236,9 @@ def validate(result: TuneResult, test: Sequence[RigVariant], obj: Objective) -> 
                           ("tuned", result.best)):
         cs = build(result.controller, values, result.feedforward, result.shaping)
         res = run_batch(cs, test, obj.duration_s)
-        costs = np.where(res.on_plate, res.rms_mm + obj.jitter_weight * res.jitter_mrad
-                         + obj.saturation_weight * res.saturation_share, FALL_COST)
         result.test[label] = {
-            "cvar": cvar(costs, obj.cvar_alpha), "stable_share": float(res.stable.mean()),
+            "cvar": cvar(costs_of(res, obj), obj.cvar_alpha),
+            "stable_share": float(res.stable.mean()),
             "rms_median_mm": float(np.median(res.rms_mm)),
             "rms_worst_mm": float(res.rms_mm.max()),
             "jitter_median_mrad": float(np.median(res.jitter_mrad)),
