@@ -31,6 +31,55 @@ def test_servo_map_rejects_limits_a_servo_cannot_take():
         ServoMap(angle_limit_rad=2.0)
 
 
+
+def test_servo_map_reads_back_each_servo_angle_on_its_own():
+    m = ServoMap(trim_us=(10.0, -20.0), direction=(1, -1), pulse_us_per_rad=(600.0, 600.0),
+                 angle_limit_rad=0.5)
+    pulses = m.to_pulses((0.25, -0.1), None, 0.02)
+    assert pulses == (1660, 1540)
+    assert m.to_angles(pulses) == pytest.approx((0.25, -0.1))
+
+
+def test_servo_map_level_pulse_and_slew_rate_for_the_device_config():
+    m = ServoMap(trim_us=(10.4, -20.0))
+    assert (m.level_pulse_us(0), m.level_pulse_us(1)) == (1510, 1480)
+    assert ServoMap().slew_us_per_s(0) == 8276  # 13 rad/s · 2000/π µs/rad
+    # However slow the slew limit, the device is asked for at least 1 µs/s.
+    slow = ServoMap(slew_rad_s=1e-3)
+    assert slow.slew_us_per_s(0) == 1
+    assert slow.to_pulses((0.5, -0.5), (1500, 1500), 1.0) == (1501, 1499)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"center_pulse_us": (1500.0,)}, r"center_pulse_us must have 2 entries"),
+    ({"trim_us": (0.0, math.nan)}, r"trim_us\[1\] must be finite"),
+    ({"direction": (1, 0)}, r"direction\[1\] must be -1 or \+1"),
+    ({"direction": (1, 1, 1)}, r"direction must have 2 entries, got \[1, 1, 1\]"),
+    ({"pulse_us_per_rad": (600.0, 0.0)}, r"pulse_us_per_rad\[1\] must be > 0"),
+    ({"angle_limit_rad": 0.0}, r"angle_limit_rad must be > 0"),
+    ({"slew_rad_s": -1.0}, r"slew_rad_s must be > 0"),
+    ({"center_pulse_us": (2200.0, 1500.0)}, r"servo x: .* 1700\.\.2700 µs"),
+])
+def test_servo_map_rejections_name_the_offending_value(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        ServoMap(**kwargs)
+
+
+def test_servo_map_command_rejection_names_the_servo():
+    with pytest.raises(ValueError, match="servo y angle is nan"):
+        ServoMap().to_pulses((0.0, math.nan), None, 0.02)
+
+
+def test_servo_map_limits_may_reach_500_and_2500_us_but_not_beyond_or_collapse():
+    full = ServoMap(pulse_us_per_rad=(2000.0, 2000.0), angle_limit_rad=0.5)
+    assert (full.limits_us(0), full.limits_us(1)) == ((500, 2500), (500, 2500))
+    with pytest.raises(ValueError, match=r"501\.\.2501"):
+        ServoMap(center_pulse_us=(1501.0, 1500.0), pulse_us_per_rad=(2000.0, 2000.0),
+                 angle_limit_rad=0.5)
+    # A limit so small that it leaves a single pulse width is no range to steer in.
+    with pytest.raises(ValueError, match=r"1500\.\.1500"):
+        ServoMap(angle_limit_rad=1e-4)
+
 def test_device_clock_takes_the_least_delayed_sample_and_unwraps():
     clock = DeviceClock(window=50)
     rng = np.random.default_rng(0)
@@ -77,3 +126,50 @@ def test_device_clock_slews_instead_of_stepping_once_settled():
     assert error[99] == 1_000_000
     assert error[100 + 40] == 200_000    # down to the new minimum at 20 µs per sample
     assert error[150 + 40] == 1_000_000  # and back up once it has left the window
+
+
+def test_device_clock_unwraps_every_wrap_and_only_past_half_a_wrap():
+    clock = DeviceClock()
+    assert clock.device_ns(WRAP_US - 10) == (WRAP_US - 10) * 1000
+    assert clock.device_ns(5) == (WRAP_US + 5) * 1000
+    assert clock.device_ns(WRAP_US // 2) == (WRAP_US + WRAP_US // 2) * 1000
+    assert clock.device_ns(WRAP_US - 10) == (2 * WRAP_US - 10) * 1000
+    assert clock.device_ns(3) == (2 * WRAP_US + 3) * 1000  # the second wrap
+    # A reading up to half a wrap behind the last one is behind it, not a wrap later
+    # (exactly half a wrap is the tie, read as behind).
+    for back_us in (int(0.4 * WRAP_US), WRAP_US // 2):
+        clock = DeviceClock()
+        clock.device_ns(WRAP_US - 1)
+        assert clock.device_ns(WRAP_US - 1 - back_us) == (WRAP_US - 1 - back_us) * 1000
+
+
+def test_device_clock_defaults_settle_50_samples_window_500_slew_1000_ppm():
+    # Every sample 1 ms late, except new minima at samples 49 (0.5 ms) and 50
+    # (0.2 ms).  At 1000 ppm of 20 ms the offset slews by 20 µs per sample.
+    clock = DeviceClock()
+    h_us = 20_000
+    delays_ns = {49: 500_000, 50: 200_000}
+    error = []
+    for k in range(600):
+        true_ns = k * h_us * 1000
+        error.append(clock.to_host_ns(k * h_us, true_ns + delays_ns.get(k, 1_000_000))
+                     - true_ns)
+    assert error[48:53] == [1_000_000, 500_000, 480_000, 460_000, 440_000]
+    assert error[549] == 200_000  # sample 50 is still among the last 500 …
+    assert error[550] == 220_000  # … and then it is not
+
+
+def test_device_clock_without_settling_slews_from_the_second_sample():
+    clock = DeviceClock(settle=0)
+    assert clock.to_host_ns(0, 1_000_000) == 1_000_000
+    assert clock.to_host_ns(20_000, 20_200_000) == 20_980_000
+
+
+def test_device_clock_moves_the_offset_only_as_device_time_passes():
+    # At 10⁶ ppm the offset in use may move 1 ns per ns of device time: the same
+    # device instant seen again, or an older one, must map without any slew.
+    clock = DeviceClock(settle=1, max_slew_ppm=1e6)
+    assert clock.to_host_ns(1000, 3_000_000) == 3_000_000
+    assert clock.to_host_ns(1000, 1_500_000) == 3_000_000
+    assert clock.to_host_ns(999, 1_500_000) == 2_999_000
+    assert clock.to_host_ns(1001, 3_001_000) == 2_999_000  # 2 µs passed: 2 µs of slew
