@@ -118,7 +118,8 @@ $(MUTATION_STAMP): requirements-mutation.txt constraints.txt $(VENV_STAMP)
 
 mutation: setup firmware $(MUTATION_STAMP)
 	@$(ENV) && python tools/mutation.py run $(addprefix --module ,$(MODULE)) \
-	    && python tools/mutate_c.py && $(MAKE) --no-print-directory mutation-report
+	    && { python tools/mutate_c.py || [ $$? = 1 ]; } \
+	    && $(MAKE) --no-print-directory mutation-report
 
 mutation-report: $(MUTATION_STAMP)
 	@$(ENV) && status=0 && { python tools/mutation.py report --survivors || status=$$?; } \

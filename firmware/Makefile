@@ -25,8 +25,10 @@ SIM_NEEDED := /usr/include/simavr/sim_avr.h /usr/include/libelf.h /usr/bin/pkg-c
 AVR_CFLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -Wall -Wextra -Werror -ffunction-sections \
               -fdata-sections -Isrc
 AVR_LDFLAGS := -mmcu=$(MCU) -Wl,--gc-sections
+# -fno-sanitize-recover: undefined behaviour fails the tests. By default the sanitizer
+# reports it and goes on, and a read past an array that finds the right value passes.
 HOST_CFLAGS := -std=c11 -O1 -g -Wall -Wextra -Werror -Isrc -fsanitize=address,undefined \
-               -fno-omit-frame-pointer
+               -fno-sanitize-recover=undefined -fno-omit-frame-pointer
 VECTORS := ../docs/protocol_vectors.json
 
 C_SRC := src/bp_protocol.c src/bp_device.c

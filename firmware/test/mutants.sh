@@ -38,7 +38,7 @@ PY
         echo "SURVIVED $name"
         survived=1
     else
-        echo "killed   $name: $(grep -m1 -E '^(E  |FAIL)' "$log" | cut -c1-110)"
+        echo "killed   $name: $(grep -m1 -E '^(E  |FAIL)|runtime error' "$log" | cut -c1-110)"
     fi
 }
 
@@ -48,11 +48,15 @@ mutant overrun_off_by_one src/bp_protocol.c host "if (d->len == BP_MAX_ENCODED) 
 mutant config_field_swapped src/bp_protocol.c host "put16(p + 12 + 2 * i, m->pulse_max_us[i]);" "put16(p + 12 + 2 * i, m->pulse_min_us[i]);"
 mutant version_counted_as_type src/bp_protocol.c host "d->stats.version_mismatches++;" "d->stats.unknown_types++;"
 mutant slew_step_plus_one src/bp_device.c host "if (want > prev && want - prev > step)" "if (want > prev && want - prev > step + 1)"
+mutant pulse_min_of_servo_x src/bp_device.c host "uint16_t lo = c->pulse_min_us[axis]," "uint16_t lo = c->pulse_min_us[0],"
+mutant pressure_unclamped src/bp_device.c host "return p < 0 ? 0u : (p > (int32_t)BP_ADC_MAX ? BP_ADC_MAX : (uint16_t)p);" "return (uint16_t)p;"
 mutant watchdog_never_trips src/main.cpp faults "        watchdog = 1;
         trips++;" "        trips += 0;"
 mutant watchdog_timeout_x5 src/main.cpp faults "(uint32_t)config.watchdog_timeout_ms * 1000u" "(uint32_t)config.watchdog_timeout_ms * 5000u"
 mutant crc_errors_not_reported src/main.cpp faults "    s.crc_errors = st->crc_errors;" "    s.crc_errors = 0;"
 mutant framing_errors_not_reported src/main.cpp faults "    s.framing_errors = (uint16_t)(st->framing + st->overruns);" "    s.framing_errors = (uint16_t)(st->overruns);"
+mutant command_seq_not_echoed src/main.cpp echo "    s.command_seq = command_seq;" "    s.command_seq = 0;"
+mutant command_seq_echoed_a_sample_late src/main.cpp echo "    s.command_seq = command_seq;" "    static uint16_t stale_seq; s.command_seq = stale_seq; stale_seq = command_seq;"
 mutant sample_period_from_loop src/main.cpp tracks "    next_y_us += config.sample_period_us;
     /* Late" "    next_y_us = micros_now() + config.sample_period_us;
     /* Late"

@@ -8,8 +8,10 @@ from the firmware's code: its sampling, limits, watchdog and receive counters.
 
 from __future__ import annotations
 
+import collections
 import json
 import os
+import random
 import re
 import signal
 import subprocess
@@ -19,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import serial
 from sensor_msgs.msg import JointState
 from test_serial_path import Device, Watch, controller_gains
 
@@ -33,6 +36,7 @@ BUILD = ROOT / "firmware" / "build"
 HARNESS = BUILD / "simavr_rig"
 # Another ELF for the same tests: how the mutants in docs/testing.md are run.
 FIRMWARE = Path(os.environ.get("BALLPLATE_FIRMWARE_ELF", BUILD / "firmware.elf"))
+BAUD = 115200
 
 pytestmark = pytest.mark.skipif(
     not HARNESS.exists(),
@@ -77,14 +81,68 @@ class FirmwareRig(Device):
             self.log.close()
 
 
-@pytest.fixture
-def rig(graph):
-    r = FirmwareRig(graph.log_dir, graph.env)
+def _running_rig(folder: Path, env: dict):
+    r = FirmwareRig(folder, env)
     yield r
     code = r.stop()
     out = r.output()
     print(f"===== simavr_rig\n{out}")
     assert code == 0 and "Traceback" not in out, f"simavr_rig exited {code}"
+
+
+@pytest.fixture
+def rig(graph):
+    yield from _running_rig(graph.log_dir, graph.env)
+
+
+@pytest.fixture
+def bare_rig(tmp_path):
+    """The rig without a ROS graph: the test itself is the host on its pty."""
+    yield from _running_rig(tmp_path, dict(os.environ, PYTHONUNBUFFERED="1"))
+
+
+class HostPort:
+    """The rig's pty opened with pyserial as the driver opens it, read with the
+    project's codec. Each frame comes with how many frames this side had sent when its
+    first byte arrived: a frame already on its way cannot answer a later one."""
+
+    def __init__(self, link: Path):
+        # Opening the port resets the AVR (the Uno's DTR); the 0x00 ends whatever the
+        # device had half-received, as the driver's open does.
+        self.ser = serial.Serial(str(link), BAUD, timeout=0.1, exclusive=True)
+        self.deframer = p.Deframer()
+        self.frames: collections.deque[tuple[int, p.Frame]] = collections.deque()
+        self.writes = 0
+        self._mid_frame = False  # the last byte read was not a delimiter
+        self._frame_after = 0    # writes before the first byte of the frame being read
+        self.ser.write(b"\x00")
+
+    def close(self) -> None:
+        self.ser.close()
+
+    def send(self, message: p.Message, seq: int) -> None:
+        self._read(block=False)  # whatever has begun to arrive began before this write
+        self.ser.write(p.encode(message, seq))
+        self.writes += 1
+
+    def next_frame(self, timeout_s: float = 5.0) -> tuple[int, p.Frame]:
+        end = time.monotonic() + timeout_s
+        while not self.frames:
+            assert time.monotonic() < end, f"no frame from the firmware in {timeout_s} s"
+            self._read(block=True)
+        return self.frames.popleft()
+
+    def _read(self, block: bool) -> None:
+        waiting = self.ser.in_waiting
+        if not waiting and not block:
+            return
+        data = self.ser.read(max(1, waiting))
+        # Up to each delimiter, so that every frame is tagged from its own first byte.
+        for piece in re.findall(rb"[^\x00]*\x00|[^\x00]+$", data):
+            if not self._mid_frame:
+                self._frame_after = self.writes
+            self._mid_frame = piece[-1] != 0
+            self.frames.extend((self._frame_after, f) for f in self.deframer.feed(piece))
 
 
 def start_loop(graph, probe, rig, w: Watch):
@@ -268,3 +326,83 @@ def test_firmware_counts_injected_faults_and_its_watchdog_levels_the_plate(graph
                       "the WATCHDOG flag in the firmware's status")
     assert st["watchdog_trips"] == trips + 1
     probe.spin_until(lambda: w.diag.get("watchdog") == "True", 10.0, "watchdog in diagnostics")
+
+
+# Commands in the echo test: a second of samples, each answered at once.
+ECHO_COMMANDS = 50
+
+
+def _next_sample(port: HostPort) -> tuple[int, p.Sample]:
+    """The next sample frame, with its tag (HostPort.next_frame); status frames skipped
+    (one a second, right after a sample: never two frames between samples)."""
+    for _ in range(3):
+        after, frame = port.next_frame()
+        if isinstance(frame.message, p.Sample):
+            return after, frame.message
+    raise AssertionError("three frames from the firmware without a sample")
+
+
+def _await_hello(port: HostPort) -> None:
+    # Bytes the pty held from before the reset come first; the firmware's 0x00 ends them.
+    for _ in range(500):
+        _, frame = port.next_frame()
+        if isinstance(frame.message, p.Status) and frame.message.boot:
+            return
+    raise AssertionError("500 frames from the firmware and no hello")
+
+
+def test_each_sample_echoes_the_last_command_by_the_next_sample(bare_rig):
+    """The firmware's half of the driver's round-trip latency (protocol.md, "Host
+    behaviour" 4): each sample carries the seq of the last servo command applied, from
+    the next sample after the command on. This test is the host, on the pty itself."""
+    port = HostPort(bare_rig.link)
+    try:
+        _await_hello(port)
+        dropped = port.deframer.stats.dropped
+        # Distinct and in no order, none 0 (the boot value): an echo cannot be right
+        # by counting, nor by repeating the sample's own numbering.
+        seqs = random.Random(1).sample(range(1, p.SEQ_MODULO), ECHO_COMMANDS)
+        _next_sample(port)  # a command answers a sample at once, as the driver's do
+        samples_to_echo = []
+        previous = None
+        for seq in seqs:
+            port.send(p.ServoCommand(1500, 1500), seq)
+            samples_to_echo.append(_samples_until_echo(port, seq, previous))
+            previous = seq
+        assert port.deframer.stats.dropped == dropped, port.deframer.stats
+    finally:
+        port.close()
+    # The bound, in samples. The device applies a command at once and "the next sample
+    # reports the pulses and the command's seq" (protocol.md, "Device behaviour" 3).
+    # Answered at once, a command reaches the firmware with ~14 ms to spare: the sample
+    # is on the wire ~4.5 ms after its Y read, the command takes ~1 ms back
+    # (firmware.md, "Servo frame phase"), and it is decoded at once except within
+    # 0.4 ms of a read ("Clock and schedule"), so it is echoed by the next sample. Only
+    # a command that reached the UART after that next Y read (this process held up on
+    # a busy machine) is echoed one sample later; the harness counts every command
+    # that reached the UART later than 16.8 ms after the last Y read as late (timing's
+    # late_commands), so there are at most as many echoes a sample late. None can be
+    # later still: the harness takes the host's bytes within 1 ms of AVR time and the
+    # 12 bytes take 1 ms, and in those ~2 ms at most one sample can begin.
+    late = bare_rig.ctl("timing")["late_commands"]
+    print(f"samples from a command to its echo: {collections.Counter(samples_to_echo)}; "
+          f"{late['n']} of {late['of']} commands too late for their servo frame")
+    assert late["of"] == ECHO_COMMANDS
+    assert samples_to_echo.count(2) <= late["n"], (samples_to_echo, late)
+
+
+def _samples_until_echo(port: HostPort, seq: int, previous: int | None) -> int:
+    """Samples begun after command seq was written, up to the one that echoes it
+    (a sample begun before the write was on its way already: not counted); fails at
+    a second one without the echo."""
+    counted = 0
+    for _ in range(3):  # one on its way, then at most two counted
+        after, s = _next_sample(port)
+        counted += after == port.writes
+        if s.command_seq == seq:
+            assert counted >= 1, f"seq {seq} echoed by a sample sent before the command"
+            return counted
+        # Until then the sample reports the command in force before it.
+        assert previous is None or s.command_seq == previous, (seq, previous, s)
+        assert counted < 2, f"command seq {seq} not echoed by the 2 samples after it: {s}"
+    raise AssertionError(f"command seq {seq}: three samples without the echo")
