@@ -102,3 +102,78 @@ def test_bench_writes_the_table_and_one_entry_per_figure(tmp_path, capsys):
 def test_a_run_must_outlast_the_transient(duration):
     with pytest.raises(ValueError, match="must exceed the transient"):
         run_batch(GOOD_SET, [nominal_variant()], duration)
+
+
+def _result(rms, max_mm=None, stable=None, jitter=None, sat=None, trace=None, wall_s=2.0):
+    from ballplate_bringup.robustness import BatchResult
+
+    rms = np.asarray(rms, dtype=float)
+    on = np.isfinite(rms)
+    return BatchResult(
+        name="x", variants=tuple(sample_xi(1, rms.size)),
+        stable=on if stable is None else np.asarray(stable),
+        rms_mm=rms, max_mm=rms * 2 if max_mm is None else np.asarray(max_mm, dtype=float),
+        jitter_mrad=np.arange(rms.size, dtype=float) if jitter is None else np.asarray(jitter),
+        saturation_share=np.zeros(rms.size) if sat is None else np.asarray(sat),
+        on_plate=on, plant_seconds=40.0, wall_s=wall_s, error_trace=trace)
+
+
+def test_the_table_row_of_a_batch_takes_upper_quantiles_and_counts_lost_balls_as_worst():
+    res = _result([1.0, 2.0, 3.0, 4.0, np.inf], stable=[True, True, True, False, False],
+                  jitter=[5.0, 1.0, 2.0, 4.0, 3.0], sat=[0.0, 0.5, 0.0, 0.0, 1.0])
+    row = summarise(res)
+    assert row["plants"] == 5.0 and row["stable_share"] == pytest.approx(0.6)
+    # method="higher": a quantile is a plant's own figure, the worse of two at a tie.
+    assert row["rms_median_mm"] == 3.0 and row["rms_p90_mm"] == math.inf
+    assert row["rms_worst_mm"] == math.inf and row["max_worst_mm"] == math.inf
+    assert row["jitter_median_mrad"] == 3.0 and row["saturation_share"] == pytest.approx(0.3)
+    assert row["plant_s_per_wall_s"] == 20.0
+    assert summarise(_result([1.0], wall_s=0.0))["plant_s_per_wall_s"] == 0.0
+    assert summarise(_result([1.0, 2.0, 3.0, 4.0]))["rms_median_mm"] == 3.0
+
+
+def test_the_worst_plants_come_lost_balls_first_then_by_rms():
+    from ballplate_bringup.robustness import worst
+
+    res = _result([2.0, np.inf, 7.0, 1.0, 5.0])
+    picked = worst(res, count=3)
+    assert [v.index for v, _, _ in picked] == [1, 2, 4]
+    assert [(rms, mx) for _, rms, mx in picked] == [(math.inf, math.inf), (7.0, 14.0),
+                                                     (5.0, 10.0)]
+    assert len(worst(res)) == 5
+
+
+def test_settling_is_the_sample_after_the_last_one_outside_the_band():
+    trace = np.array([[5, 5, 0, 0, 0], [0, 0, 0, 0, 0], [0, 5, 0, 0, 5], [5, 0, 5, 0, 0]])
+    res = _result([1.0] * 4, trace=trace * 1e-3)
+    np.testing.assert_array_equal(res.settled_after(1e-3), [0.04, 0.0, math.inf, 0.06])
+    np.testing.assert_array_equal(res.settled_after(5e-3), [0.0] * 4)  # on the band is in
+    with pytest.raises(ValueError, match="trace=True"):
+        _result([1.0]).settled_after(1e-3)
+
+
+def test_a_batch_needs_plants_and_reports_what_it_ran():
+    with pytest.raises(ValueError, match="no plants"):
+        run_batch(GOOD_SET, [], 6.0)
+    xi = sample_xi(6, 2)
+    res = run_batch(GOOD_SET, xi, 6.0, trace=True)
+    assert res.plant_seconds == pytest.approx(2 * 6.0) and res.wall_s > 0
+    assert res.error_trace.shape == (2, 301) and res.h == 0.02 and res.variants == tuple(xi)
+    assert res.name == "good"
+
+
+def test_each_sample_of_extra_delay_costs_more_tracking_error():
+    base = nominal_variant(seed=3)
+    res = run_batch(GOOD_SET, [replace(base, extra_delay_samples=d) for d in (0, 1, 2)], 8.0)
+    assert res.rms_mm[0] < res.rms_mm[1] < res.rms_mm[2]
+
+
+def test_a_ball_that_falls_has_an_infinite_error_from_then_on():
+    wrong = GOOD.replace(direction=1)
+    res = run_batch(ControllerSet("bad", "consecutive", wrong, wrong),
+                    [nominal_variant(seed=3, initial_position_m=(0.03, -0.02))], 8.0,
+                    trace=True)
+    fell = np.flatnonzero(np.isinf(res.error_trace[0]))
+    assert fell.size and np.all(np.isinf(res.error_trace[0, fell[0]:]))
+    assert np.all(np.isfinite(res.error_trace[0, :fell[0]]))
+    assert math.isinf(res.max_mm[0]) and math.isinf(res.rms_mm[0])
