@@ -43,6 +43,17 @@ def test_cobs_vectors(v):
     assert p.cobs_decode(enc) == raw
 
 
+@pytest.mark.parametrize("encoded, figure", [
+    (b"\x00\x01", "0x00"),            # a zero code byte
+    (b"\x03\x01\x00", "0x00"),        # a zero inside a block
+    (b"\x05\x01", "5 > 2"),           # a block longer than what is left
+])
+def test_cobs_decode_refuses_malformed_blocks_as_framing_errors(encoded, figure):
+    with pytest.raises(p.DecodeError) as caught:
+        p.cobs_decode(encoded)
+    assert caught.value.kind == "framing" and figure in str(caught.value), str(caught.value)
+
+
 @pytest.mark.parametrize("v", VECTORS["frames"], ids=lambda v: v["name"])
 def test_frame_vectors(v):
     cls = getattr(p, v["type"])
@@ -60,6 +71,59 @@ def test_fault_streams_are_counted_and_dropped(v):
     assert len(frames) == v["frames"]
     counters = {k: val for k, val in dataclasses.asdict(d.stats).items() if val and k != "frames"}
     assert counters == v["counters"]
+
+
+def _sealed(head: bytes) -> bytes:
+    """A COBS chunk (no delimiter) whose CRC is right, whatever the head holds."""
+    return p.cobs_encode(head + crc_bitwise(head).to_bytes(2, "little"))
+
+
+def _flip_last_payload_byte(wire: bytes) -> bytes:
+    body = bytearray(p.cobs_decode(wire[:-1]))
+    body[-3] ^= 0x01
+    return p.cobs_encode(bytes(body))
+
+
+_SERVO = p.ServoCommand(1500, 1500)
+REJECTED = [  # name, chunk without its delimiter, Deframer counter, figure the error names
+    ("longer_than_max_encoded", bytes([0x01]) * 66, "overruns", "66 bytes"),
+    ("shorter_than_a_header", _sealed(b"\x01"), "framing", "3 bytes"),
+    ("bad_crc", _flip_last_payload_byte(p.encode(_SERVO, 1)), "crc_errors", "CRC"),
+    ("version_2", p.encode(_SERVO, 1, version=2)[:-1], "version_mismatches", "version 2"),
+    ("unknown_type", _sealed(p.HEADER.pack(1, 0x7F, 0) + b"\x01\x02"), "unknown_types", "0x7f"),
+    ("no_payload", _sealed(p.HEADER.pack(1, p.ServoCommand.TYPE, 0)), "bad_lengths", "0 bytes"),
+]
+
+
+@pytest.mark.parametrize("chunk, kind, figure", [r[1:] for r in REJECTED],
+                         ids=[r[0] for r in REJECTED])
+def test_decode_rejects_an_unusable_frame_saying_why(chunk, kind, figure):
+    with pytest.raises(p.DecodeError) as caught:
+        p.decode(chunk)
+    assert caught.value.kind == kind and figure in str(caught.value), str(caught.value)
+    d = p.Deframer()
+    assert d.feed(chunk + b"\x00") == []
+    assert getattr(d.stats, kind) == 1 and d.stats.dropped == 1
+
+
+def test_max_encoded_bytes_without_a_delimiter_are_a_frame_one_more_an_overrun():
+    """docs/protocol.md: only *more than* 65 bytes without a delimiter are a lost delimiter."""
+    longest = _sealed(p.HEADER.pack(1, p.Status.TYPE, 0) + bytes([0x01]) * 58)
+    assert len(longest) == p.MAX_ENCODED == 65
+    d = p.Deframer()
+    d.feed(longest + b"\x00")            # read, then refused: no status is 58 bytes long
+    assert d.stats.bad_lengths == 1 and d.stats.overruns == 0
+    d.feed(bytes([0x01]) * 66 + b"\x00")
+    assert d.stats.overruns == 1 and d.stats.dropped == 2
+    d.feed(bytes([0x01]) * 100 + b"\x00")
+    assert d.stats.overruns == 2 and d.stats.dropped == 3
+
+
+def test_a_field_that_does_not_fit_its_wire_type_is_a_value_error_naming_the_message():
+    with pytest.raises(ValueError) as caught:
+        p.encode(p.ServoCommand(70_000, 1500), 1)
+    assert str(caught.value).startswith("ServoCommand:")
+    assert "pulse_x_us=70000" in str(caught.value)
 
 
 def test_the_worked_examples_in_the_spec_are_the_vectors():
@@ -84,6 +148,37 @@ def test_config_problems_name_the_field():
     assert "sample_period_us" in text and "y:" in text and "x:" not in text
 
 
+ACCEPTED_CONFIG = p.Config(20000, 4, 0, 200, 1000, 1000, 2000, 2000, 1500, 1500, 8000)
+
+
+@pytest.mark.parametrize("changes", [
+    {"sample_period_us": 2_000}, {"sample_period_us": 1_000_000},
+    {"oversampling": 1}, {"oversampling": 16},
+    {"watchdog_timeout_ms": 10}, {"watchdog_timeout_ms": 10_000},
+    {"pulse_min_x_us": 500, "pulse_max_x_us": 2500},
+    {"pulse_min_y_us": 1500, "pulse_max_y_us": 1500},  # min = level = max
+    {"slew_us_per_s": 1},
+], ids=repr)
+def test_config_limits_of_the_spec_are_inclusive(changes):
+    """docs/protocol.md §0x04: each end of an accepted range is itself accepted."""
+    assert dataclasses.replace(ACCEPTED_CONFIG, **changes).problems() == []
+
+
+@pytest.mark.parametrize("changes, field", [
+    ({"sample_period_us": 1_999}, "sample_period_us"),
+    ({"sample_period_us": 1_000_001}, "sample_period_us"),
+    ({"oversampling": 0}, "oversampling"), ({"oversampling": 17}, "oversampling"),
+    ({"watchdog_timeout_ms": 9}, "watchdog_timeout_ms"),
+    ({"watchdog_timeout_ms": 10_001}, "watchdog_timeout_ms"),
+    ({"pulse_min_x_us": 499}, "x:"), ({"pulse_max_x_us": 2501}, "x:"),
+    ({"level_pulse_y_us": 999}, "y:"), ({"level_pulse_y_us": 2001}, "y:"),
+    ({"slew_us_per_s": 0}, "slew_us_per_s"),
+], ids=repr)
+def test_config_one_past_a_limit_is_refused_naming_the_field(changes, field):
+    problems = dataclasses.replace(ACCEPTED_CONFIG, **changes).problems()
+    assert len(problems) == 1 and field in problems[0], problems
+
+
 def test_sequence_tracker_counts_gaps_across_the_wrap_and_restarts():
     t = p.SequenceTracker()
     for seq in (65533, 65534, 65535, 0, 3):
@@ -93,6 +188,26 @@ def test_sequence_tracker_counts_gaps_across_the_wrap_and_restarts():
     assert t.repeats == 1
     t.restart()
     assert t.update(100) == 0 and t.gaps == 2
+
+
+def test_sequence_tracker_counts_every_repeat_and_a_jump_back_as_a_repeat():
+    t = p.SequenceTracker()
+    for seq in (10, 10, 10, 5):
+        t.update(seq)
+    assert t.repeats == 3 and t.gaps == 0
+
+
+@pytest.mark.parametrize("step, missed, repeats", [
+    (30_000, 29_999, 0),   # far ahead but within half the range: frames lost
+    (32_767, 32_766, 0),   # the longest forward gap
+    (32_768, 0, 1),        # half the range: ambiguous, read as a stale frame
+])
+def test_sequence_tracker_reads_half_the_range_as_the_edge_between_gap_and_repeat(
+        step, missed, repeats):
+    t = p.SequenceTracker()
+    t.update(65_000)
+    assert t.update((65_000 + step) % 65_536) == missed
+    assert t.gaps == missed and t.repeats == repeats
 
 
 # ------------------------------------------------------------------ properties
@@ -173,3 +288,16 @@ def test_an_overlong_run_fed_in_pieces_is_one_overrun_and_skipped_to_the_delimit
     frames = [f for i in range(0, len(stream), 7) for f in d.feed(stream[i:i + 7])]
     assert frames == [p.Frame(1, p.ServoCommand(1500, 1500))]
     assert d.stats.overruns == 1 and d.stats.dropped == 1
+
+
+def test_after_discard_partial_the_next_frame_comes_through_whole():
+    """The link reopened mid-frame: the half frame before is forgotten, not glued on."""
+    good = p.encode(p.ServoCommand(1500, 1500), 7)
+    d = p.Deframer()
+    d.feed(good[:5])                      # half a frame, then the port is reopened
+    d.discard_partial()
+    assert d.feed(good) == [p.Frame(7, p.ServoCommand(1500, 1500))]
+    d.feed(bytes([0x05]) * 100)           # inside an overlong run when the port reopens
+    d.discard_partial()
+    assert d.feed(good) == [p.Frame(7, p.ServoCommand(1500, 1500))]
+    assert d.stats.overruns == 1 and d.stats.dropped == 1   # counters stay
