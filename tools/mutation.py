@@ -50,10 +50,9 @@ ROS_ROOTS = {"rclpy", "launch", "launch_ros", "rcl_interfaces", "ament_index_pyt
              "rosidl_runtime_py", "builtin_interfaces"}
 # Folders the unit tests read beside the sources (vectors, configs, bench scripts).
 DATA = ("config", "bench", "docs")
-# Unit tests that look at the repository's layout, run `make` or test this tool, not
-# a module: in the staging folder they cannot pass, and they test no pure function.
-NOT_IN_STAGE = ("tests/unit/test_bench_quick.py", "tests/unit/test_pure_modules.py",
-                "tests/unit/test_mutation_tool.py")
+# Unit tests that look at the repository's layout or run `make`, not at a module:
+# in the staging folder they cannot pass, and they test no pure function.
+NOT_IN_STAGE = ("tests/unit/test_bench_quick.py", "tests/unit/test_pure_modules.py")
 DESELECT = ("launch",)  # test_rigs.py's tests of the launch files (-k)
 # The wording of messages: "XXtextXX" and case swaps. What a user reads is checked
 # where it matters (exit-2 one-liners, the docs' tables) by the integration tests;
