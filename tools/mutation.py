@@ -163,7 +163,9 @@ def run(modules: list[str], jobs: int, names: list[str]) -> int:
 
 
 def results() -> dict[str, str]:
-    """Every mutant's status, by name, from mutmut's own records."""
+    """Every mutant's status, by name, from mutmut's own records: of every pure module,
+    whatever subset the last run was limited to (mutmut lists only its configured ones)."""
+    stage(pure_modules())
     proc = mutmut("results", "--all", "true")
     if proc.returncode:
         sys.exit(f"mutation: `mutmut results` failed (run `make mutation` first):\n"
@@ -224,15 +226,17 @@ def live_mutants(status: dict[str, str], claims: dict[str, dict[str, str]]) -> l
     return sorted(n for n, s in classify(status, claims).items() if s in LIVE)
 
 
-def report(show_survivors: bool) -> int:
+def report(show_survivors: bool, by_module: bool = False) -> int:
     status, claims = results(), argued()
     final = classify(status, claims)
     table: dict[str, Counter] = {}
     for name, st in final.items():
-        table.setdefault(_package(name), Counter())[st] += 1
-    cols = ("killed", "timeout", "survived", "no tests", *ARGUED_KINDS)
-    print(f"| package | mutants | {' | '.join(c.replace('_', ' ') for c in cols)} | other "
-          "| killed of the rest |")
+        group = ".".join(name.split(".")[:2]) if by_module else _package(name)
+        table.setdefault(group, Counter())[st] += 1
+    cols = ("killed", "timeout", "survived", "no tests", *ARGUED_KINDS, "not checked")
+    print(f"| {'module' if by_module else 'package'} | mutants | "
+          f"{' | '.join(c.replace('_', ' ') for c in cols)} | other "
+          "| score |")
     print("|---|---:|" + "---:|" * (len(cols) + 2))
     total = Counter()
     for pkg in sorted(table):
@@ -254,11 +258,11 @@ def report(show_survivors: bool) -> int:
 def _row(label: str, row: Counter, cols) -> str:
     n = sum(row.values())
     other = n - sum(row[c] for c in cols)
-    # Killed share of the mutants that could change behaviour where the unit tests
-    # reach (a timeout counts as killed: the tests did not pass).
-    rest = n - sum(row[k] for k in ARGUED_KINDS)
+    # The score: the killed share of the mutants tested and not argued about (a
+    # timeout counts as killed: the tests did not pass).
     killed = row["killed"] + row["timeout"]
-    pct = f"{100 * killed / rest:.1f} %" if rest else "–"
+    tested = killed + sum(row[c] for c in LIVE)
+    pct = f"{100 * killed / tested:.1f} %" if tested else "–"
     return f"| {label} | {n} | " + " | ".join(str(row[c]) for c in cols) + \
         f" | {other} | {pct} |"
 
@@ -275,6 +279,7 @@ def main(argv: list[str] | None = None) -> int:
                         "notices changed source, not changed tests")
     rep = sub.add_parser("report", help="the score per package")
     rep.add_argument("--survivors", action="store_true", help="list the live mutants")
+    rep.add_argument("--modules", action="store_true", help="a row per module")
     sh = sub.add_parser("show", help="one mutant's diff")
     sh.add_argument("name")
     args = ap.parse_args(argv)
@@ -292,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
                 return 0
         return run(modules, args.jobs, names)
     if args.command == "report":
-        return report(args.survivors)
+        return report(args.survivors, args.modules)
     proc = mutmut("show", args.name)
     print(proc.stdout or proc.stderr, end="")
     return proc.returncode
