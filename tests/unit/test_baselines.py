@@ -50,6 +50,13 @@ CONTROLLERS = {
 }
 
 
+# One axis of each baseline: (class, a parameter set, a different one).
+AXES = {
+    "pid": (PIDAxis, PIDParams(), PIDParams(kp=20.0)),
+    "lqr": (LQRAxis, LQRParams(), LQRParams(q_pos=300.0)),
+}
+
+
 # --------------------------------------------------------------------------- closed loop
 
 
@@ -162,6 +169,52 @@ def test_bumpless_from_continues_the_previous_output(name, ff):
     assert ctrl.step(t, y, ym, ydd) == pytest.approx(u_prev, abs=1e-12)
 
 
+@pytest.mark.parametrize("name", ["pid", "lqr"])
+def test_bumpless_from_without_ydd_means_no_reference_acceleration(name):
+    ax = AXES[name][0](AXES[name][1].replace(feedforward=True))
+    ax.bumpless_from(0.1, 0.0, 0.01)
+    assert ax.step(0.0, 0.01) == pytest.approx(0.1, abs=1e-12)
+
+
+@pytest.mark.parametrize("name", ["pid", "lqr"])
+def test_bumpless_from_applies_a_pending_set_first(name):
+    axis, old, new = AXES[name]
+    ax = axis(old)
+    for k in range(10):
+        ax.step(0.02 * k, 0.01)
+    ax.set_params(new)
+    ax.bumpless_from(0.1, 0.2, 0.012)
+    assert ax.params is new
+    assert ax.step(0.2, 0.012) == pytest.approx(0.1, abs=1e-12)
+    assert ax.step(0.22, 0.012) == pytest.approx(0.1, abs=0.05)  # and it runs on
+
+
+def test_lqr_bumpless_from_with_weak_gains():
+    # Cheap state, dear control, a noisy screen: |K(I − LC)| < 1, and the shift that
+    # reaches the target is still taken in full.
+    p = LQRParams(q_pos=1.0, q_vel=0.0, r_u=1e4, meas_noise_m=0.005)
+    ax = LQRAxis(p)
+    K, L = ax.design.K, ax.design.L
+    m = K - (K @ L) * np.array([1.0, 0.0, 0.0])
+    assert float(m @ m) < 1.0
+    ax.bumpless_from(0.1, 0.0, 0.01)
+    assert ax.step(0.0, 0.01) == pytest.approx(0.1, abs=1e-12)
+
+
+@pytest.mark.parametrize("name", ["pid", "lqr"])
+def test_a_dropout_right_after_a_switch_holds_for_the_timeout_then_levels(name):
+    ctrl = CONTROLLERS[name]()
+    ctrl.step(0.0, (0.5, -0.5), (0.0, 0.0))
+    assert ctrl.saturated == (True, True)
+    u_prev = (0.1, -0.05)
+    ctrl.bumpless_from(u_prev, 0.0, (0.01, 0.0), (0.0, 0.0))
+    assert ctrl.lost is False
+    assert ctrl.x.output == 0.1
+    assert ctrl.step(0.2, None, (0.0, 0.0)) == u_prev  # exactly lost_timeout_s: still held
+    assert ctrl.step(0.21, None, (0.0, 0.0)) == (0.0, 0.0)
+    assert ctrl.lost is True and ctrl.saturated == (False, False)
+
+
 def test_switching_between_all_three_is_bumpless():
     """The node's live switch: compensator → PID → LQR → compensator, mid-circle."""
     ctrls = [ConsecutiveCompensator(), PIDController(), LQRController()]
@@ -224,14 +277,68 @@ def test_set_params_applies_at_next_step(name):
         ctrl.set_params(default_params(2))
 
 
-def test_lqr_model_size_change_is_bumpless():
-    ctrl = LQRController(LQRParams(servo_tau_s=0.0))
+@pytest.mark.parametrize("ff", [False, True])
+def test_lqr_model_size_change_is_bumpless(ff):
+    ydd = (0.3, -0.2)  # a moving reference: with feed-forward it is part of the output
+    ctrl = LQRController(LQRParams(servo_tau_s=0.0, feedforward=ff))
     for k in range(30):
-        last = ctrl.step(0.02 * k, (0.01, 0.004), (0.0, 0.0), (0.0, 0.0))
-    ctrl.set_params(LQRParams())
-    u = ctrl.step(0.6, (0.01, 0.004), (0.0, 0.0), (0.0, 0.0))
+        last = ctrl.step(0.02 * k, (0.01, 0.004), (0.0, 0.0), ydd)
+    ctrl.set_params(LQRParams(feedforward=ff))
+    u = ctrl.step(0.6, (0.01, 0.004), (0.0, 0.0), ydd)
     assert len(ctrl.x.estimate) == 3
     assert u == pytest.approx(last, abs=1e-12)
+
+
+def test_lqr_retuning_keeps_the_estimate_and_applies_the_new_gains():
+    ax = LQRAxis(LQRParams())
+    for k in range(30):
+        ax.step(0.02 * k, 0.01 - 0.0002 * k)
+    prior = np.array(ax.estimate)
+    new = LQRParams(q_pos=300.0)
+    ax.set_params(new)
+    e = 0.004
+    theta = ax.step(0.6, e)
+    d = lqr_design(new)
+    posterior = prior + d.L * (e - prior[0])  # the current estimator's update
+    assert theta == pytest.approx(-float(d.K @ posterior), rel=1e-9)  # θ = −K x̂
+    assert not ax.saturated
+
+
+def test_lqr_model_size_change_while_lost_starts_like_a_new_axis():
+    ax = LQRAxis(LQRParams(servo_tau_s=0.0))  # lost: no ball yet
+    ax.set_params(LQRParams())
+    fresh = LQRAxis(LQRParams())
+    for k, e in enumerate((0.01, 0.012, 0.011)):
+        assert ax.step(0.02 * k, e) == pytest.approx(fresh.step(0.02 * k, e), rel=1e-12)
+    assert ax.estimate == pytest.approx(fresh.estimate, rel=1e-12)
+    assert ax.step(0.06, 0.01) != 0.0  # it really commands something
+
+
+@pytest.mark.parametrize("name", sorted(AXES))
+def test_reset_returns_to_the_start_state_with_a_pending_set(name):
+    axis, old, new = AXES[name]
+    ax = axis(old)
+    for k in range(30):
+        ax.step(0.02 * k, 0.01)
+    ax.step(0.6, 0.5)  # clipped
+    assert ax.saturated
+    ax.set_params(new)
+    ax.reset()
+    assert ax.params is new
+    assert ax.lost is True and ax.saturated is False and ax.output == 0.0
+    assert ax.step(0.62, None) == 0.0
+    fresh = axis(new)  # from here on the axis is a new one: nothing of the past is left
+    for k, e in enumerate((0.01, 0.012, 0.011)):
+        assert ax.step(1.0 + 0.02 * k, e) == pytest.approx(fresh.step(1.0 + 0.02 * k, e),
+                                                           rel=1e-12)
+    ax.reset()  # nothing pending: the set in force stays
+    assert ax.params is new and ax.lost is True
+
+
+@pytest.mark.parametrize(("name", "expected"), [("pid", "PIDParams"), ("lqr", "LQRParams")])
+def test_set_params_names_the_wrong_type(name, expected):
+    with pytest.raises(TypeError, match=f"expected {expected}, got CompensatorParams"):
+        AXES[name][0]().set_params(default_params(2))
 
 
 def test_all_controllers_satisfy_the_protocol():

@@ -17,6 +17,7 @@ from ballplate_control.compensator import (
     CompensatorParams,
     ConsecutiveCompensator,
     PlateController,
+    _format_root,
     default_params,
     euler_max_h_sigma,
     observer_matrices,
@@ -314,6 +315,36 @@ def test_bumpless_from_clips_to_the_limit():
     assert ctrl.step(0.0, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0)) == (0.35, -0.35)
 
 
+def test_bumpless_from_without_ydd_means_no_reference_acceleration():
+    ax = AxisCompensator(default_params(2, feedforward=True))
+    ax.bumpless_from(0.1, 0.0, 0.01)
+    assert ax.step(0.0, 0.01) == pytest.approx(0.1, abs=1e-12)
+
+
+def test_bumpless_from_applies_a_pending_set_first():
+    ax = AxisCompensator(default_params(2))
+    for k in range(10):
+        ax.step(k * 0.02, 0.01)
+    new = default_params(3, kappa=8.0)
+    ax.set_params(new)
+    ax.bumpless_from(0.1, 0.2, 0.012)
+    assert ax.params is new
+    assert ax.step(0.2, 0.012) == pytest.approx(0.1, abs=1e-12)
+    assert ax.step(0.22, 0.012) == pytest.approx(0.1, abs=0.02)  # and it runs on
+
+
+def test_bumpless_from_with_a_weak_or_no_observer_gain():
+    # ρ = 2: K_1 = −κ(d_0 − d_1σc_1). Small: the state still takes the whole difference.
+    weak = AxisCompensator(default_params(2, kappa=1.0, sigma=2.2, d=(1.0, 0.5)))
+    weak.bumpless_from(0.1, 0.0, 0.01)
+    assert weak.step(0.0, 0.01) == pytest.approx(0.1, abs=1e-12)
+    # d_0 = d_1σc_1 exactly: u = K_e e whatever ξ, so ξ keeps the natural init.
+    blind = AxisCompensator(default_params(2, kappa=2.0, sigma=2.0, d=(1.0, 0.5)))
+    blind.bumpless_from(0.1, 0.0, 0.01)
+    assert blind.xi == (0.01,)
+    assert blind.step(0.0, 0.01) == pytest.approx(2.0 * 0.01)  # θ = κ d_1σc_1 e
+
+
 def test_set_params_applies_at_next_step_and_keeps_derivative_estimates():
     ax = AxisCompensator(default_params(3))
     for k in range(30):
@@ -328,14 +359,124 @@ def test_set_params_applies_at_next_step_and_keeps_derivative_estimates():
     assert after[0] == pytest.approx(before[0]) and after[1] == pytest.approx(before[1])
 
 
-def test_changing_rho_reinitialises_bumplessly():
-    ctrl = ConsecutiveCompensator(default_params(2))
+@pytest.mark.parametrize("discretization", ["zoh", "euler"])
+@pytest.mark.parametrize("ff", [False, True])
+def test_changing_rho_reinitialises_bumplessly(discretization, ff):
+    ydd = (0.3, -0.2)  # a moving reference: with feed-forward it is part of the output
+    ctrl = ConsecutiveCompensator(default_params(2, feedforward=ff))
     for k in range(30):
-        last = ctrl.step(k * 0.02, (0.01, 0.004), (0.0, 0.0), (0.0, 0.0))
-    ctrl.set_params(default_params(3, discretization="zoh"))
-    u = ctrl.step(0.6, (0.01, 0.004), (0.0, 0.0), (0.0, 0.0))
+        last = ctrl.step(k * 0.02, (0.01, 0.004), (0.0, 0.0), ydd)
+    ctrl.set_params(default_params(3, discretization=discretization, feedforward=ff))
+    u = ctrl.step(0.6, (0.01, 0.004), (0.0, 0.0), ydd)
     assert ctrl.params[0].rho == 3 and len(ctrl.x.xi) == 2
     assert u == pytest.approx(last, abs=1e-12)
+
+
+def test_a_set_accepted_while_lost_starts_from_a_clean_state():
+    ax = AxisCompensator(default_params(2, integral_rate=1.0))  # lost: no ball yet
+    new = default_params(3, kappa=10.0, integral_rate=1.0)
+    ax.set_params(new)
+    assert ax.step(0.0, None) == 0.0  # still no ball: the new set applies, plate level
+    assert ax.params is new and ax.xi == (0.0, 0.0) and ax.integral == 0.0
+    e = 0.01
+    assert ax.step(0.02, e) == pytest.approx(new.kappa * new.d[0] * e)  # ξ_1 = e, q = 0
+    assert ax.integral == pytest.approx(new.h * new.kappa * new.d[0] * new.integral_rate * e)
+
+
+def test_retuning_live_keeps_the_integral_and_the_observer_state():
+    """Same ρ and discretization, integral on: q carries over in rad (inside the new,
+    tighter limit) and the new gains act on ξ at once — no bumpless re-initialisation."""
+    ax = AxisCompensator(default_params(2, integral_rate=1.0))
+
+    def error(k):
+        return 0.001 + 0.01 * k * 0.02  # a ramp, so ξ_1 lags e
+
+    for k in range(40):
+        ax.step(k * 0.02, error(k))
+    q, xi = ax.integral, ax.xi[0]
+    assert 0.01 < q < 0.3 and not ax.saturated
+    new = default_params(2, integral_rate=1.0, sigma=20.0, kappa=10.0, u_limit_rad=0.3)
+    ax.set_params(new)
+    e = error(40)
+    theta = ax.step(40 * 0.02, e)
+    # (12) for ρ = 2 with the new κ, σ on the kept ξ_1, minus the kept q; θ = −u.
+    u = -new.kappa * (new.d[0] * xi + new.d[1] * new.sigma * new.c[0] * (e - xi)) - q
+    assert theta == pytest.approx(-u, rel=1e-12)
+    assert ax.integral == pytest.approx(q + new.h * new.kappa * new.d[0] * e, rel=1e-12)
+
+
+def test_set_params_names_the_wrong_type():
+    with pytest.raises(TypeError, match="expected CompensatorParams, got dict"):
+        AxisCompensator().set_params({"sigma": 30.0})
+
+
+def test_with_params_sets_each_axis_and_chains():
+    px, py = default_params(2), default_params(3)
+    ctrl = ConsecutiveCompensator()
+    assert ctrl.with_params(px, py) is ctrl
+    ctrl.step(0.0, (0.01, 0.01), (0.0, 0.0))
+    assert ctrl.params == (px, py)
+
+
+def test_reset_returns_to_the_start_state_with_a_pending_set():
+    ax = AxisCompensator(default_params(2, integral_rate=1.0))
+    for k in range(30):
+        ax.step(k * 0.02, 0.01)
+    ax.step(0.6, 0.5)  # clipped
+    assert ax.saturated and ax.integral != 0.0
+    new = default_params(3, kappa=10.0, integral_rate=1.0)
+    ax.set_params(new)
+    ax.reset()
+    fresh = AxisCompensator(new)
+    assert ax.params is new
+    assert ax.lost is True and ax.saturated is False
+    assert ax.output == 0.0 and ax.integral == 0.0 and ax.xi == fresh.xi
+    assert ax.step(0.62, None) == 0.0
+    for k, e in enumerate((0.01, 0.012, 0.011)):
+        assert ax.step(1.0 + k * 0.02, e) == pytest.approx(fresh.step(1.0 + k * 0.02, e))
+    assert ax.integral == pytest.approx(fresh.integral)
+
+
+def test_a_dropout_right_after_a_switch_holds_for_the_timeout_then_levels():
+    ctrl = ConsecutiveCompensator()
+    ctrl.step(0.0, (0.5, -0.5), (0.0, 0.0))
+    assert ctrl.saturated == (True, True)
+    u_prev = (0.1, -0.05)
+    ctrl.bumpless_from(u_prev, 0.0, (0.01, 0.0), (0.0, 0.0))
+    assert ctrl.lost is False
+    assert ctrl.x.output == 0.1
+    assert ctrl.step(0.2, None, (0.0, 0.0)) == u_prev  # exactly lost_timeout_s: still held
+    assert ctrl.step(0.21, None, (0.0, 0.0)) == (0.0, 0.0)
+    assert ctrl.lost is True and ctrl.saturated == (False, False)
+
+
+def test_set_params_switches_the_shaping_and_names_a_wrong_type():
+    ctrl = ConsecutiveCompensator()
+    with pytest.raises(TypeError, match="expected CompensatorParams, got dict"):
+        ctrl.set_params({"sigma": 30.0})
+    ctrl.set_params(default_params(2, approach_accel=0.3))
+    assert ctrl.step(0.0, (0.1, -0.05), (0.0, 0.0)) == (0.0, 0.0)  # the path starts at the ball
+
+
+def test_bumpless_switch_starts_the_approach_path_at_the_ball():
+    """With approach_accel on, a live switch starts the path at this sample: the law sees
+    e' = e − o·s(τ), ÿ_m' = ÿ_m + o·s̈(τ), o = y − y_m, s the minimum-jerk blend."""
+    p = default_params(2, approach_accel=0.3, feedforward=True)
+    ctrl = ConsecutiveCompensator(p)
+    t0, y, ym, ydd = 1.0, (0.05, -0.03), (0.01, 0.02), (0.2, 0.1)
+    ctrl.bumpless_from((0.1, -0.05), t0, y, ym, ydd)
+    ref = AxisCompensator(p)  # the x law alone, fed the path written out here
+    o = y[0] - ym[0]
+    duration = math.sqrt(10.0 / math.sqrt(3.0) * abs(o) / p.approach_accel)
+    ref.bumpless_from(0.1, t0, 0.0, ydd[0])
+    for k in range(60):  # 1.2 s: past the end of the 0.88 s path
+        t = t0 + k * p.h
+        tau = (t - t0) / duration
+        e, a = o, ydd[0]
+        if tau < 1.0:
+            e -= o * (1.0 - 10.0 * tau**3 + 15.0 * tau**4 - 6.0 * tau**5)
+            a += o * (-60.0 * tau + 180.0 * tau**2 - 120.0 * tau**3) / duration**2
+        assert ctrl.step(t, y, ym, ydd)[0] == pytest.approx(ref.step(t, e, a), abs=1e-12)
 
 
 def test_x_and_y_may_differ():
@@ -381,6 +522,13 @@ def test_x_and_y_may_differ():
 def test_validation_rejects_with_reason(fields, message):
     with pytest.raises(ValueError, match=message):
         validate_compensator_params(**fields)
+
+
+def test_roots_in_a_rejection_are_real_within_a_relative_tolerance():
+    # What the rejection reason shows: an imaginary part below 1e-12·max(1, |r|) is
+    # rounding (np.roots), one above it is a complex pair.
+    assert _format_root(complex(-10.0, 5e-12)) == "-10"
+    assert _format_root(complex(0.5, 1.5e-12)) == "0.5+1.5e-12j"
 
 
 def test_validation_accepts_what_the_node_sends_and_normalises():

@@ -40,6 +40,19 @@ def test_gate_follows_a_ball_that_really_moved_after_max_rejected():
     assert verdicts == [False] * MAX_REJECTED + [True] * 3
 
 
+def test_gate_reset_forgets_the_track():
+    gate = MeasurementGate(0.008, H)
+    for _ in range(10):
+        assert gate.accept(0.0)
+    assert not gate.accept(0.05) and gate.rejected == 1
+    gate.reset()
+    assert gate.rejected == 0
+    assert gate.accept(0.05)        # believed at once: a new track starts here
+    assert gate.accept(0.051)
+    assert not gate.accept(0.0)     # now the old position is the outlier
+    assert gate.total_rejected == 2
+
+
 def test_gate_off_passes_everything():
     gate = MeasurementGate(0.0, H)
     assert all(gate.accept(y) for y in (0.0, 1.0, -1.0, 0.0))
