@@ -110,19 +110,22 @@ def test_affine_fit_recovers_a_known_map_and_reports_the_residual():
         fit_affine([(1, 1), (2, 2), (3, 3), (4, 4)], [(0, 0), (1, 1), (2, 2), (3, 3)])
 
 
-def test_device_clock_slews_instead_of_stepping_once_settled():
+@pytest.mark.parametrize("epoch_ns", [0, 1_766_000_000_000_000_000])  # and time.time_ns()
+def test_device_clock_slews_instead_of_stepping_once_settled(epoch_ns):
     # A steady 1 ms delay; at sample 100 one sample arrives 0.8 ms faster (a new
     # minimum), and 50 samples later it leaves the window again.  The mapped sample
-    # times must not jump: each mapped period stays within 1000 ppm of the device's.
+    # times must not jump: each mapped period stays within 1000 ppm of the device's,
+    # also at the wall-clock epoch the driver's host times count from (where a float
+    # offset would resolve only 256 ns).
     clock = DeviceClock(window=50, settle=20, max_slew_ppm=1000.0)
     h_us = 20_000
     mapped = []
     for k in range(300):
         delay_ns = 200_000 if k == 100 else 1_000_000
-        mapped.append(clock.to_host_ns(k * h_us, k * h_us * 1000 + delay_ns))
+        mapped.append(clock.to_host_ns(k * h_us, epoch_ns + k * h_us * 1000 + delay_ns))
     periods = np.diff(mapped)
-    assert np.all(np.abs(periods - h_us * 1000) <= 20_000 + 1), periods.min()
-    error = np.array(mapped) - np.arange(300) * h_us * 1000  # mapped − true instant
+    assert np.all(np.abs(periods - h_us * 1000) <= 20_000), periods.min()
+    error = np.array(mapped) - epoch_ns - np.arange(300) * h_us * 1000  # mapped − true
     assert error[99] == 1_000_000
     assert error[100 + 40] == 200_000    # down to the new minimum at 20 µs per sample
     assert error[150 + 40] == 1_000_000  # and back up once it has left the window

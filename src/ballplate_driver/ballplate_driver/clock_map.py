@@ -35,7 +35,9 @@ class DeviceClock:
         self._wraps = 0
         self._n = 0
         self._mins: deque[tuple[int, int]] = deque()  # (index, offset), increasing offset
-        self._offset_ns: float | None = None  # the offset in use
+        # The offset in use, in integer ns: host times count from the epoch (~1.8e18
+        # ns), where a float resolves only 256 ns and would break the slew bound.
+        self._offset_ns: int | None = None
         self._last_device_ns: int | None = None
 
     def device_ns(self, t_us: int) -> int:
@@ -59,8 +61,8 @@ class DeviceClock:
         if self._offset_ns is None or self._n < self.settle:
             self._offset_ns = target
         else:
-            step = self.max_slew_ppm * 1e-6 * max(device - self._last_device_ns, 0)
+            step = int(self.max_slew_ppm * 1e-6 * max(device - self._last_device_ns, 0))
             self._offset_ns = min(max(target, self._offset_ns - step), self._offset_ns + step)
         self._last_device_ns = device
         self._n += 1
-        return device + round(self._offset_ns)
+        return device + self._offset_ns
