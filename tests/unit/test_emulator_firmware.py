@@ -4,13 +4,32 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import json
+import math
+import os
+import select
+import signal
+import socket
+import sys
+import types
 
 import pytest
 
 from ballplate_driver import protocol as p
-from ballplate_sim.emulator import DEFAULT_CONFIG, Firmware
+from ballplate_sim.emulator import (
+    CONTROL_HELP,
+    DEFAULT_CONFIG,
+    Control,
+    Firmware,
+    Pty,
+    _parse,
+    _ros_overrides,
+    _write,
+    main,
+)
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.rig import SimulatedRig
+from ballplate_sim.touchscreen import TouchScreenParams
 
 
 def firmware(position=(0.02, -0.01)) -> tuple[Firmware, list[p.Frame], p.Deframer]:
@@ -124,6 +143,529 @@ def test_place_and_hold_keeps_the_ball_where_the_hand_put_it():
     fw.place_ball((0.05, 0.04), 0.0, hold=True)
     run(fw, host, 1.0)
     assert tuple(fw.rig.plant.ball_position[0]) == pytest.approx((0.05, 0.04))
-    fw.place_ball((0.05, 0.04), 1.0, hold=False)
+    fw.place_ball((0.05, 0.04), 1.0)  # without hold: the hand lets go
     run(fw, host, 3.0)  # the servos sag under the ball: left alone, it rolls
     assert tuple(fw.rig.plant.ball_position[0]) != pytest.approx((0.05, 0.04), abs=1e-4)
+
+
+# ---------------------------------------------------------------- status and samples
+
+
+def statuses(frames) -> list[p.Status]:
+    return [f.message for f in frames if isinstance(f.message, p.Status)]
+
+
+def samples_of(frames) -> list[p.Sample]:
+    return [f.message for f in frames if isinstance(f.message, p.Sample)]
+
+
+def status(flags: int, uptime_ms: int = 0, config_seq: int = 0, **counters) -> p.Status:
+    """A status frame of this firmware (1.0, 20 ms) with the given flags and counters."""
+    fields = dict(crc_errors=0, framing_errors=0, unknown_frames=0, rejected_frames=0,
+                  watchdog_trips=0, commands=0, tx_dropped=0)
+    return p.Status(1, 0, flags, 0, uptime_ms, 20_000, config_seq, **{**fields, **counters})
+
+
+def test_hello_and_status_every_second_carry_the_documented_fields():
+    rig = SimulatedRig(seed=1)
+    fw = Firmware(rig, PlantParams().pulse_us_per_rad, now_s=0.0)
+    host = p.Deframer()
+    wire = fw.boot(0.0)
+    assert wire[:1] == b"\x00"  # the lone delimiter before the first frame
+    (hello,) = host.feed(wire)
+    # No command yet: the plate is held level, so WATCHDOG is set from the start.
+    assert hello.seq == 0 and hello.message == status(p.FLAG_BOOT | p.FLAG_WATCHDOG)
+    frames = run(fw, host, 2.05)
+    assert statuses(frames) == [status(p.FLAG_WATCHDOG, 1000), status(p.FLAG_WATCHDOG, 2000)]
+    samples = samples_of(frames)
+    # The device clock counts from boot, µs exact; before any command seq 0 is reported.
+    assert [s.t_us for s in samples] == [20_000 * k for k in range(1, 103)]
+    assert {(s.pulse_x_us, s.pulse_y_us, s.command_seq) for s in samples} == {(1500, 1500, 0)}
+    fw.receive(p.encode(p.ServoCommand(1500, 1500), 1), 2.06)
+    assert fw.watchdog is False  # the control socket reports it as JSON false
+    (reply,) = host.feed(fw.receive(p.encode(DEFAULT_CONFIG, 2), 2.06))
+    assert reply.message == status(p.FLAG_CONFIGURED, 2060, config_seq=2, commands=1)
+
+
+def test_a_reboot_starts_the_device_clock_and_the_numbering_again():
+    fw, _, host = firmware()
+    run(fw, host, 1.5)
+    (hello,) = host.feed(fw.boot(1.5))  # the host opened the port: DTR resets the board
+    assert hello.seq == 0 and hello.message == status(p.FLAG_BOOT | p.FLAG_WATCHDOG)
+    frames = run(fw, host, 2.55)
+    assert [s.t_us for s in samples_of(frames)][:3] == [20_000, 40_000, 60_000]
+    assert statuses(frames) == [status(p.FLAG_WATCHDOG, 1000)]
+    assert frames[0].seq == 1
+
+
+class StillRig:
+    """A rig without physics (the ball never moves): the device clock's tests run
+    hours of device time, which the plant would take minutes to integrate."""
+
+    read_offset_s = 0.002
+
+    def hold(self, servo_command_rad, duration_s: float) -> None:
+        pass
+
+    def read_x(self):
+        return "x read"
+
+    def read_y(self, x_read):
+        return types.SimpleNamespace(counts=(600, 455, 429))
+
+
+def test_the_sample_clock_wraps_at_two_to_the_32_microseconds_like_micros():
+    fw = Firmware(StillRig(), PlantParams().pulse_us_per_rad, now_s=0.0)
+    host = p.Deframer()
+    host.feed(fw.boot(0.0))
+    slow = dataclasses.replace(DEFAULT_CONFIG, sample_period_us=1_000_000)
+    host.feed(fw.receive(p.encode(slow, 1), 0.0))
+    fw.faults.stall_until_s = 4294.5  # silent until just before the wrap (71.6 min)
+    frames = host.feed(fw.due(4297.0))
+    assert [s.t_us for s in samples_of(frames)] == [4_295_000_000 - 2**32,
+                                                    4_296_000_000 - 2**32,
+                                                    4_297_000_000 - 2**32]
+
+
+def test_pressure_is_reported_as_two_reads_and_no_touch_reads_zero_everywhere():
+    fw, _, host = firmware(position=(0.3, 0.0))  # off the screen's active area
+    samples = samples_of(run(fw, host, 0.1))
+    assert samples and all((s.x_counts, s.y_counts) == (0, 0) for s in samples)
+    assert {p.pressure_counts(s.z1_counts, s.z2_counts) for s in samples} == {0}
+
+
+def test_x_is_read_two_milliseconds_before_y():
+    # A ball rolling along x at 1 m/s on the level plate, read by a noise-free screen:
+    # its x count is where it was 2 ms before the sample instant, 5.5 counts behind.
+    screen = TouchScreenParams(noise_std_m=0.0)
+    rig = SimulatedRig(screen_params=screen, seed=1)
+    x0_m, v_m_s = -0.1, 1.0
+    rig.reset((x0_m, 0.0), (v_m_s, 0.0))
+    fw = Firmware(rig, PlantParams().pulse_us_per_rad, now_s=0.0)
+    host = p.Deframer()
+    host.feed(fw.boot(0.0))
+    (gx, _), (ox, oy) = screen.counts_per_m, screen.counts_offset
+    for s in samples_of(run(fw, host, 0.1)):
+        x_at_x_read = x0_m + v_m_s * (s.t_us * 1e-6 - screen.x_to_y_read_offset_s)
+        assert abs(s.x_counts - (ox + gx * x_at_x_read)) <= 1.0
+        assert s.y_counts == oy
+
+
+# ------------------------------------------------------------------- host input
+
+
+def test_every_kind_of_bad_input_is_counted_in_its_own_status_field():
+    fw, _, host = firmware()
+    head = p.HEADER.pack(p.PROTOCOL_VERSION, 0x09, 5)  # a type nobody defined
+    unknown_type = p.cobs_encode(head + p.CRC.pack(p.crc16_ccitt_false(head))) + b"\x00"
+    head = p.HEADER.pack(p.PROTOCOL_VERSION, p.ServoCommand.TYPE, 6) + b"\xdc\x05"
+    short_command = p.cobs_encode(head + p.CRC.pack(p.crc16_ccitt_false(head))) + b"\x00"
+    bad_crc = bytearray(p.encode(p.ServoCommand(1500, 1500), 7))
+    bad_crc[3] ^= 0x10
+    rejected = dataclasses.replace(DEFAULT_CONFIG, oversampling=0)
+    inputs = [
+        p.encode(p.Sample(0, 0, 0, 0, 0, 1500, 1500, 0), 1),  # device → host frames
+        p.encode(fw._status(), 2),
+        p.encode(p.ServoCommand(1500, 1500), 3, version=2),
+        unknown_type, short_command, bytes(bad_crc),
+        bytes([0x05, 0x01]) + b"\x00",  # a COBS block that runs past the frame
+        b"\x01" * 100 + b"\x00",        # no delimiter in time: an overrun
+        p.encode(rejected, 8), p.encode(rejected, 9),
+    ]
+    for k, data in enumerate(inputs):
+        assert not host.feed(fw.receive(data, 0.001 * (k + 1)))[1:]
+    for k in range(3):
+        fw.receive(p.encode(p.ServoCommand(1500, 1500), 10 + k), 0.02 + 0.001 * k)
+    (reply,) = host.feed(fw.receive(p.encode(DEFAULT_CONFIG, 13), 0.022))
+    assert reply.message == status(p.FLAG_CONFIGURED, 22, config_seq=13, crc_errors=1,
+                                   framing_errors=2, unknown_frames=5, rejected_frames=2,
+                                   commands=3)
+
+
+def test_configs_in_one_read_are_answered_each_and_apply_from_the_next_sample():
+    fw, _, host = firmware()
+    fast = dataclasses.replace(DEFAULT_CONFIG, sample_period_us=5000)
+    both = p.encode(DEFAULT_CONFIG, 1) + p.encode(fast, 2)
+    replies = host.feed(fw.receive(both, 0.001))
+    assert [r.message.config_seq for r in replies] == [1, 2]
+    # From the last sample (boot), so the first sample at once follows the new period.
+    assert [s.t_us for s in samples_of(run(fw, host, 0.02))] == [5000, 10_000, 15_000, 20_000]
+
+
+def test_a_config_between_the_x_and_the_y_read_leaves_that_sample_on_time():
+    fw, _, host = firmware()
+    run(fw, host, 0.019)  # X of the first sample was read at 18 ms
+    fast = dataclasses.replace(DEFAULT_CONFIG, sample_period_us=5000)
+    host.feed(fw.receive(p.encode(fast, 1), 0.019))
+    assert [s.t_us for s in samples_of(run(fw, host, 0.031))] == [20_000, 25_000, 30_000]
+
+
+def test_the_watchdog_trips_at_its_deadline_each_time_and_counts_each_trip():
+    fw, _, host = firmware()
+    fw.receive(p.encode(p.ServoCommand(1600, 1400), 1), 0.010)
+    deadline_s = 0.010 + DEFAULT_CONFIG.watchdog_timeout_ms * 1e-3
+    # No sample event lies between the deadline (210 ms) and the next X read (218 ms):
+    # the flag rises at the deadline itself, as the status a config gets in reply shows.
+    run(fw, host, deadline_s + 0.0005)
+    (reply,) = host.feed(fw.receive(p.encode(DEFAULT_CONFIG, 2), deadline_s + 0.0005))
+    assert reply.message.flags & p.FLAG_WATCHDOG and reply.message.watchdog_trips == 1
+    fw.receive(p.encode(p.ServoCommand(1600, 1400), 3), 0.3)
+    run(fw, host, 0.6)
+    (reply,) = host.feed(fw.receive(p.encode(DEFAULT_CONFIG, 4), 0.6))
+    assert reply.message.watchdog_trips == 2 and reply.message.commands == 2
+
+
+def test_one_late_call_returns_every_frame_that_fell_due_in_order():
+    fw, _, host = firmware()
+    stepped = run(firmware()[0], p.Deframer(), 1.11)
+    at_once = host.feed(fw.due(1.11))
+    assert at_once == stepped and len(samples_of(at_once)) == 55 and statuses(at_once)
+
+
+# ----------------------------------------------------------------------- faults
+
+
+def test_a_stall_drops_what_falls_in_it_and_the_status_counts_it():
+    fw, _, host = firmware()
+    fw.faults.stall_until_s = 0.09  # the samples at 20, 40, 60 and 80 ms
+    frames = run(fw, host, 1.0)
+    assert frames[0].seq == 5 and samples_of(frames)[0].t_us == 100_000
+    assert statuses(frames) == [status(p.FLAG_WATCHDOG, 1000, tx_dropped=4)]
+
+
+def test_a_corrupted_frame_always_fails_the_crc_whatever_its_crc_was():
+    # The reply to config seq k at boot: find a k whose frame's last CRC byte is 0xA5,
+    # the very value the corruption XORs in.
+    def reply(k):
+        return status(p.FLAG_WATCHDOG | p.FLAG_CONFIGURED, config_seq=k)
+    k = next(k for k in range(1, 1 << 16) if p.frame_body(reply(k), 1)[-1] == 0xA5)
+    fw, _, host = firmware()
+    assert host.feed(fw.receive(p.encode(DEFAULT_CONFIG, k), 0.0))[0].message == reply(k)
+    fw, _, host = firmware()
+    fw.faults.corrupt_frames = 1
+    assert host.feed(fw.receive(p.encode(DEFAULT_CONFIG, k), 0.0)) == []
+    assert host.stats.crc_errors == 1
+
+
+def test_a_firmware_speaking_another_version_is_dropped_and_named_by_the_host():
+    rig = SimulatedRig(seed=1)
+    fw = Firmware(rig, PlantParams().pulse_us_per_rad, now_s=0.0, version=2)
+    host = p.Deframer()
+    assert host.feed(fw.boot(0.0)) == [] and run(fw, host, 0.1) == []
+    assert host.stats.version_mismatches == 6 and host.stats.last_foreign_version == 2
+
+
+# ------------------------------------------------------------------ the plant
+
+
+def test_a_level_plate_keeps_a_ball_at_its_centre_at_rest():
+    fw, _, host = firmware(position=(0.0, 0.0))
+    run(fw, host, 1.0)
+    assert fw.angles_rad == (0.0, 0.0)
+    assert tuple(fw.rig.plant.ball_position[0]) == pytest.approx((0.0, 0.0), abs=1e-9)
+
+
+def tilted(fw: Firmware, host: p.Deframer, until_s: float, pulses=(2000, 1000)) -> list:
+    """Answer every sample with ``pulses`` until ``until_s``; the samples heard."""
+    out, t, seq = [], 0.0, 0
+    while t < until_s:
+        t = min(until_s, fw.next_event_s())
+        for s in samples_of(host.feed(fw.due(t))):
+            out.append(s)
+            seq += 1
+            fw.receive(p.encode(p.ServoCommand(*pulses), seq), t)
+    return out
+
+
+def test_a_held_ball_still_feels_the_plate_tilt_in_its_pressure():
+    pressures = {}
+    for pulses in ((1500, 1500), (2000, 1000)):
+        fw, _, host = firmware()
+        fw.place_ball((0.03, 0.02), 0.0, hold=True)
+        pressures[pulses] = [p.pressure_counts(s.z1_counts, s.z2_counts)
+                             for s in tilted(fw, host, 0.4, pulses)][-10:]
+    alpha, beta = fw.rig.plant.plate_angle[0]
+    assert tuple(fw.rig.plant.ball_position[0]) == pytest.approx((0.03, 0.02))
+    # Same noise draws on both runs: the difference is the weight's cos α cos β share.
+    drop = fw.rig.screen.params.z_counts_per_newton * PlantParams().ball_mass_kg \
+        * PlantParams().gravity_m_s2 * (1 - math.cos(alpha) * math.cos(beta))
+    diffs = [a - b for a, b in zip(pressures[(1500, 1500)], pressures[(2000, 1000)],
+                                   strict=True)]
+    assert drop > 5 and abs(sum(diffs) / len(diffs) - drop) < 1.5
+
+
+def test_a_command_moves_the_plate_through_the_servos_not_at_the_instant_it_arrives():
+    # The ball held still, so only the plate's tilt (in the pressure) can differ; a slew
+    # limit that lets the whole step through at once.
+    quick = dataclasses.replace(DEFAULT_CONFIG, slew_us_per_s=1_000_000)
+    heard = {}
+    for command in (None, (2000, 1000)):
+        fw, _, host = firmware()
+        fw.place_ball((0.03, 0.02), 0.0, hold=True)
+        host.feed(fw.receive(p.encode(quick, 1), 0.0))
+        run(fw, host, 0.099)  # the X read of the sample at 100 ms is done
+        t = fw.next_event_s()
+        if command:
+            fw.receive(p.encode(p.ServoCommand(*command), 2), t)
+        (s,) = samples_of(host.feed(fw.due(t)))
+        heard[command] = (s.pulse_x_us, p.pressure_counts(s.z1_counts, s.z2_counts))
+    # In force at once, but the plate has not moved yet when Y is read at that instant.
+    assert heard[(2000, 1000)][0] == 2000 and heard[None][0] == 1500
+    assert heard[(2000, 1000)][1] == heard[None][1]
+
+
+def test_a_ball_placed_on_a_tilted_plate_starts_from_rest_on_that_tilt():
+    fw, _, host = firmware()
+    tilted(fw, host, 0.1)
+    fw.place_ball((-0.02, 0.03), 0.1)  # let go at once
+    reference = SimulatedRig(seed=1)
+    reference.reset((-0.02, 0.03), (0.0, 0.0), fw.angles_rad)
+    reference.hold(fw.angles_rad, 0.05)
+    tilted(fw, host, 0.15)
+    fw.receive(p.encode(p.ServoCommand(2000, 1000), 99), 0.15)  # the rig up to 150 ms
+    assert fw.angles_rad == pytest.approx((math.pi / 4, -math.pi / 4))
+    assert tuple(fw.rig.plant.ball_position[0]) == pytest.approx(
+        tuple(reference.plant.ball_position[0]), abs=1e-6)
+    assert tuple(fw.rig.plant.ball_position[0]) != pytest.approx((-0.02, 0.03), abs=1e-3)
+
+
+# ------------------------------------------------------------- the command line
+
+
+def test_options_and_their_defaults():
+    args = _parse([])
+    assert (args.link, args.control, args.seed, args.counts_per_m, args.counts_offset,
+            args.noise_std_m) == (None, None, 1, None, None, None)
+    assert tuple(args.initial_position) == (0.0, 0.0)
+    assert tuple(args.level_error_deg) == (0.0, 0.0)
+    assert args.protocol_version == p.PROTOCOL_VERSION
+    args = _parse(["--link", "/tmp/tty", "--control", "/tmp/ctl", "--seed", "7",
+                   "--initial-position", "0.01", "-0.02", "--counts-per-m", "2800", "3500",
+                   "--counts-offset", "500", "520", "--noise-std-m", "0.001",
+                   "--level-error-deg", "0.5", "-0.25", "--protocol-version", "2"])
+    assert (args.link, args.control, args.seed, args.noise_std_m, args.protocol_version) \
+        == ("/tmp/tty", "/tmp/ctl", 7, 0.001, 2)
+    assert [args.initial_position, args.counts_per_m, args.counts_offset,
+            args.level_error_deg] == [[0.01, -0.02], [2800.0, 3500.0], [500.0, 520.0],
+                                      [0.5, -0.25]]
+
+
+def test_without_argv_the_process_arguments_are_parsed(monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["emulator", "--seed", "5"])
+    assert _parse(None).seed == 5
+
+
+def test_ros_style_parameters_set_the_options_of_the_same_name():
+    assert _ros_overrides(["-p", "initial_position:=[0.01, -0.02]", "-p", "seed:=3",
+                           "-p", "link:=/tmp/a:=b"]) \
+        == ["--initial-position", "0.01", "-0.02", "--seed", "3", "--link", "/tmp/a:=b"]
+    # Remaps, parameter files and the rest of what a launch file adds are not options.
+    assert _ros_overrides(["-r", "__node:=emulator", "--params-file", "x.yaml"]) == []
+    args = _parse(["--ros-args", "-r", "__node:=emulator", "-p", "seed:=3",
+                   "-p", "protocol_version:=2"])
+    assert (args.seed, args.protocol_version) == (3, 2)
+    args = _parse(["--control", "/tmp/ctl", "--ros-args", "-p", "link:=/tmp/tty"])
+    assert (args.control, args.link) == ("/tmp/ctl", "/tmp/tty")
+
+
+def test_help_documents_every_option_and_the_control_socket(capsys):
+    with pytest.raises(SystemExit) as stop:
+        _parse(["--help"])
+    assert stop.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: emulator ")
+    assert "a virtual Arduino bridge on a pseudo-terminal, backed by the simulated rig." in out
+    assert CONTROL_HELP in out  # as written: one op a line
+    for usage in ("--initial-position X_M Y_M", "--counts-per-m GX GY",
+                  "--counts-offset OX OY", "--level-error-deg X_DEG Y_DEG"):
+        assert usage in out
+    options = " ".join(out.split("options:")[1].split())
+    for option, words in (("--link LINK", "symlink to the current pty"),
+                          ("--control CONTROL", "control socket"),
+                          ("--seed SEED", "noise seed"),
+                          ("--counts-per-m GX GY", "screen gain"),
+                          ("--counts-offset OX OY", "at the plate centre"),
+                          ("--noise-std-m NOISE_STD_M", "position noise"),
+                          ("--level-error-deg X_DEG Y_DEG", "at their level pulse"),
+                          ("--protocol-version PROTOCOL_VERSION", "protocol version to speak")):
+        assert words in options.split(option, 1)[1].split(" --")[0], option
+
+
+@pytest.fixture
+def signals_kept():
+    """``main`` installs its SIGINT/SIGTERM handlers: give pytest its own back."""
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    for s, handler in saved.items():
+        signal.signal(s, handler)
+
+
+def nowhere(tmp_path) -> list[str]:
+    # A link and a socket in a folder that does not exist: a run that got past the rig's
+    # checks fails there at once instead of serving forever.
+    return ["--link", str(tmp_path / "none" / "tty"), "--control", str(tmp_path / "none" / "c")]
+
+
+@pytest.mark.parametrize(("options", "words"), [
+    (["--counts-per-m", "5000", "3600"], "outside the ADC"),
+    (["--counts-offset", "900", "512"], "outside the ADC"),
+    (["--noise-std-m", "-0.001"], "noise_std_m must be a finite number >= 0 (got -0.001)"),
+    (["--level-error-deg", "12", "0"], "level_error_rad must be within"),
+    (["--initial-position", "nan", "0"], "ball_position"),
+])
+def test_a_rig_that_cannot_be_built_exits_2_with_one_line(options, words, tmp_path, capsys,
+                                                           signals_kept):
+    assert main([*options, *nowhere(tmp_path)]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.startswith("emulator: ") and words in err
+    assert len(err.splitlines()) == 1
+
+
+def test_a_rig_that_can_be_built_gets_as_far_as_opening_the_port(tmp_path, signals_kept):
+    options = ["--seed", "3", "--counts-per-m", "2700", "3500", "--counts-offset", "510", "515",
+               "--noise-std-m", "0.001", "--level-error-deg", "1", "-1",
+               "--initial-position", "0.01", "0.02", "--protocol-version", "2"]
+    with pytest.raises(FileNotFoundError):
+        main([*options, *nowhere(tmp_path)])
+
+
+# -------------------------------------------------------- the pty and the socket
+
+
+def wait_readable(fd, timeout_s: float = 2.0) -> None:
+    ready, _, _ = select.select([fd], [], [], timeout_s)
+    assert ready, "nothing to read"
+
+
+def test_the_pty_passes_bytes_untouched_both_ways_and_knows_when_the_host_has_it():
+    pty = Pty(None)
+    fw = Firmware(SimulatedRig(seed=1), PlantParams().pulse_us_per_rad, now_s=0.0)
+    try:
+        assert not pty.host_has_it_open()  # nobody opened the slave yet
+        host = os.open(pty.path, os.O_RDWR | os.O_NOCTTY)
+        try:
+            _write(pty, b"\x00\n\r\x03\x11frame\x00", fw)
+            wait_readable(host)
+            assert os.read(host, 100) == b"\x00\n\r\x03\x11frame\x00"  # raw: no translation
+            os.write(host, b"\r\n\x00cmd")
+            wait_readable(pty.master)
+            assert pty.host_has_it_open()  # with the host's bytes waiting too
+            assert os.read(pty.master, 100) == b"\r\n\x00cmd"  # and no echo of ours
+            _write(pty, b"", fw)
+            assert pty.host_has_it_open() and fw.tx_dropped == 0
+        finally:
+            os.close(host)
+        assert not pty.host_has_it_open()
+    finally:
+        pty.close()
+    with pytest.raises(OSError):
+        os.fstat(pty.master)
+
+
+def test_a_full_pty_buffer_drops_and_counts_instead_of_blocking():
+    pty = Pty(None)
+    fw = Firmware(SimulatedRig(seed=1), PlantParams().pulse_us_per_rad, now_s=0.0)
+    host = os.open(pty.path, os.O_RDWR | os.O_NOCTTY)  # open, but never read
+    try:
+        assert not os.get_blocking(pty.master)  # a full buffer must not stall the loop
+        for _ in range(1000):
+            _write(pty, b"\x55" * 1024, fw)
+            if fw.tx_dropped:
+                break
+        assert fw.tx_dropped == 1
+        _write(pty, b"\x55" * 1024, fw)
+        assert fw.tx_dropped == 2
+    finally:
+        os.close(host)
+        pty.close()
+
+
+def test_the_link_follows_each_new_pty_and_the_host_opens_it_there(tmp_path):
+    link = tmp_path / "tty"
+    first = Pty(str(link))
+    try:
+        assert os.readlink(link) == first.path
+        second = Pty(str(link))  # plugged in again: a new device node
+        try:
+            assert os.readlink(link) == second.path != first.path
+            assert sorted(os.listdir(tmp_path)) == ["tty"]  # no temporary link left
+            host = os.open(link, os.O_RDWR | os.O_NOCTTY)
+            assert second.host_has_it_open() and not first.host_has_it_open()
+            os.close(host)
+        finally:
+            second.close()
+    finally:
+        first.close()
+
+
+def echo(request: dict) -> dict:
+    return {"ok": True, "op": request["op"]}
+
+
+def serve(control: Control, on_request=echo) -> None:
+    ready, _, _ = select.select(control.sockets(), [], [], 2.0)
+    assert ready, "the control socket saw nothing"
+    control.handle(ready, on_request)
+
+
+def reply(client: socket.socket) -> dict:
+    line = b""
+    while not line.endswith(b"\n"):  # a byte at a time: one reply, not the next one too
+        byte = client.recv(1)
+        assert byte, "the control socket hung up"
+        line += byte
+    return json.loads(line)
+
+
+def connect(path) -> socket.socket:
+    client = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    client.settimeout(2.0)
+    client.connect(str(path))
+    return client
+
+
+def test_the_control_socket_answers_each_line_and_reports_bad_requests(tmp_path):
+    path = tmp_path / "ctl"
+    path.write_text("a socket a crashed emulator left behind")
+    control = Control(str(path))
+    try:
+        with connect(path) as client:
+            serve(control)  # accepts
+            client.sendall(b'{"op": "status"}\n{"op": "pla')
+            serve(control)
+            assert reply(client) == {"ok": True, "op": "status"}
+            client.sendall(b'ce"}\nnot json\n{"no": "op"}\n')
+            serve(control)
+            assert reply(client) == {"ok": True, "op": "place"}
+            bad = [reply(client), reply(client)]
+            assert [r["ok"] for r in bad] == [False, False]
+            assert "Expecting value" in bad[0]["error"] and bad[1]["error"] == "'op'"
+    finally:
+        control.close()
+    assert not path.exists()
+    control.close()  # a second close finds the socket file gone, and says nothing
+
+
+def test_one_pass_serves_every_ready_client_whatever_comes_before_it(tmp_path):
+    path = tmp_path / "ctl"
+    control = Control(str(path))
+    first, second = connect(path), connect(path)
+    outsider, other_end = socket.socketpair()
+    try:
+        while len(control.clients) < 2:
+            serve(control)
+        first.close()  # a hang-up ahead of a request (clients in the order they came)
+        second.sendall(b'{"op": "status"}\n')
+        late = connect(path)  # and a new connection ahead of both
+        mine = [control.server, *control.clients]
+        other_end.sendall(b"x")
+        ready, _, _ = select.select([outsider, *mine], [], [], 2.0)
+        assert len(ready) == 4
+        control.handle(ready, echo)  # the outsider is not one of its sockets: ignored
+        second.settimeout(0.0)  # answered in this very pass
+        assert reply(second) == {"ok": True, "op": "status"} and len(control.clients) == 2
+        late.close()
+    finally:
+        for s in (second, outsider, other_end):
+            s.close()
+        control.close()
