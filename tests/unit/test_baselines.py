@@ -201,9 +201,11 @@ def test_lqr_bumpless_from_with_weak_gains():
     assert ax.step(0.0, 0.01) == pytest.approx(0.1, abs=1e-12)
 
 
-@pytest.mark.parametrize("name", ["pid", "lqr"])
-def test_a_dropout_right_after_a_switch_holds_for_the_timeout_then_levels(name):
-    ctrl = CONTROLLERS[name]()
+# Every law, the compensator included: the node switches between all three.
+@pytest.mark.parametrize("make", [CONTROLLERS["pid"], CONTROLLERS["lqr"],
+                                  ConsecutiveCompensator], ids=["pid", "lqr", "consecutive"])
+def test_a_dropout_right_after_a_switch_holds_for_the_timeout_then_levels(make):
+    ctrl = make()
     ctrl.step(0.0, (0.5, -0.5), (0.0, 0.0))
     assert ctrl.saturated == (True, True)
     u_prev = (0.1, -0.05)

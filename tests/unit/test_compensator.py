@@ -437,19 +437,6 @@ def test_reset_returns_to_the_start_state_with_a_pending_set():
     assert ax.integral == pytest.approx(fresh.integral)
 
 
-def test_a_dropout_right_after_a_switch_holds_for_the_timeout_then_levels():
-    ctrl = ConsecutiveCompensator()
-    ctrl.step(0.0, (0.5, -0.5), (0.0, 0.0))
-    assert ctrl.saturated == (True, True)
-    u_prev = (0.1, -0.05)
-    ctrl.bumpless_from(u_prev, 0.0, (0.01, 0.0), (0.0, 0.0))
-    assert ctrl.lost is False
-    assert ctrl.x.output == 0.1
-    assert ctrl.step(0.2, None, (0.0, 0.0)) == u_prev  # exactly lost_timeout_s: still held
-    assert ctrl.step(0.21, None, (0.0, 0.0)) == (0.0, 0.0)
-    assert ctrl.lost is True and ctrl.saturated == (False, False)
-
-
 def test_set_params_switches_the_shaping_and_names_a_wrong_type():
     ctrl = ConsecutiveCompensator()
     with pytest.raises(TypeError, match="expected CompensatorParams, got dict"):
