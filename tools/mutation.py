@@ -6,11 +6,13 @@ expects each importable package directly under ``src/``; here a package lives on
 level deeper (``src/<pkg>/<pkg>/``, as colcon wants it). So this script keeps a
 staging folder, ``build/mutation/``, whose ``src/<pkg>`` are links to the real
 packages, and runs mutmut there. The staging folder, with mutmut's ``mutants/`` and
-its results, persists: a second run resumes where the first stopped and retests only
-the functions that changed since.
+its results, persists: a second run resumes where the first stopped and retests the
+functions that changed since (``--retest`` for the live mutants after new tests).
 
     python tools/mutation.py run                       # every pure module
     python tools/mutation.py run --module metrics      # modules whose name matches
+    python tools/mutation.py run --retest              # the live mutants, after new tests
+    python tools/mutation.py run --fresh --module cdr  # forget cdr's results, test anew
     python tools/mutation.py report                    # the score, per package
     python tools/mutation.py report --survivors        # and every live mutant
     python tools/mutation.py show NAME                 # one mutant's diff
@@ -122,20 +124,23 @@ def stage(modules: list[str]) -> None:
         f"disable_mutation_types = {_toml_list(DISABLED_TYPES)}\n")
 
 
+def forget_results(modules: list[str]) -> None:
+    """Start ``modules`` afresh: their mutants are made and tested again."""
+    for module in modules:
+        copy = STAGE / "mutants" / module
+        copy.unlink(missing_ok=True)
+        copy.with_name(copy.name + ".meta").unlink(missing_ok=True)
+
+
 def forget_unmutated_copies(modules: list[str]) -> None:
     """mutmut copies every source file into mutants/ and mutates only those it is
     asked to; it takes a copy as up to date while its mtime is the source's. A module
     added to ``modules`` since an earlier run has such a plain copy and no results:
-    remove the copy, so that mutmut mutates it this time, and mutmut's record of which
-    tests reach which function, which knows nothing of the new module's functions."""
-    added = False
+    remove the copy, so that mutmut mutates it this time."""
     for module in modules:
         copy = STAGE / "mutants" / module
         if copy.exists() and not copy.with_name(copy.name + ".meta").exists():
             copy.unlink()
-            added = True
-    if added:
-        (STAGE / "mutants" / "mutmut-stats.json").unlink(missing_ok=True)
 
 
 def mutmut(*args: str) -> subprocess.CompletedProcess:
@@ -147,6 +152,10 @@ def run(modules: list[str], jobs: int, names: list[str]) -> int:
     """mutmut over ``modules``; only the mutants ``names`` when given."""
     stage(modules)
     forget_unmutated_copies(modules)
+    # mutmut's record of which tests reach which function: made anew on every run
+    # (minutes, against the hours of a run). Its own update for changed tests was
+    # seen to drop the record of every unchanged one, leaving mutants "no tests".
+    (STAGE / "mutants" / "mutmut-stats.json").unlink(missing_ok=True)
     print(f"mutation: {len(modules)} modules in {STAGE}; mutmut prints "
           "its progress (killed 🎉, timeout ⏰, suspicious 🤔, survived 🙁, no tests 🫥)",
           flush=True)
@@ -274,6 +283,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--module", action="append", default=[],
                    help="only modules whose file name contains this (repeatable)")
     r.add_argument("--jobs", type=int, default=os.cpu_count() or 2)
+    r.add_argument("--fresh", action="store_true",
+                   help="forget the results of the chosen modules and test them all again")
     r.add_argument("--retest", action="store_true",
                    help="run the live mutants again (after adding tests): mutmut only "
                         "notices changed source, not changed tests")
@@ -288,6 +299,8 @@ def main(argv: list[str] | None = None) -> int:
                    if not args.module or any(k in Path(m).name for k in args.module)]
         if not modules:
             ap.error(f"no pure module matches {args.module}")
+        if args.fresh:
+            forget_results(modules)
         names = []
         if args.retest:
             names = sorted(n for n in live_mutants(results(), argued())
