@@ -63,6 +63,7 @@ DESELECT = ("launch",)  # test_rigs.py's tests of the launch files (-k)
 DISABLED_TYPES = ("string.wrap", "string.lower", "string.upper", "string.method.swap")
 LIVE = ("survived", "no tests")
 ARGUED_KINDS = ("equivalent", "out_of_reach")
+TRAMPOLINE_MARK = "__mutmut_"  # in every function mutmut has rewritten
 STATUS_RE = re.compile(r"^\s*(\S+): (.+)$")
 
 
@@ -132,14 +133,15 @@ def forget_results(modules: list[str]) -> None:
         copy.with_name(copy.name + ".meta").unlink(missing_ok=True)
 
 
-def forget_unmutated_copies(modules: list[str]) -> None:
-    """mutmut copies every source file into mutants/ and mutates only those it is
-    asked to; it takes a copy as up to date while its mtime is the source's. A module
-    added to ``modules`` since an earlier run has such a plain copy and no results:
-    remove the copy, so that mutmut mutates it this time."""
+def restore_mutated_copies(modules: list[str]) -> None:
+    """Remove the copies in mutants/ that hold no mutants, so that mutmut makes them
+    again. mutmut takes a copy newer than its source as mutated; a plain copy (a
+    module not yet mutated, or one overwritten while mutmut was told to leave it out)
+    would never be mutated, and all its mutants would read "no tests". Results of
+    unchanged functions are kept when mutmut makes a file again."""
     for module in modules:
         copy = STAGE / "mutants" / module
-        if copy.exists() and not copy.with_name(copy.name + ".meta").exists():
+        if copy.exists() and TRAMPOLINE_MARK not in copy.read_text():
             copy.unlink()
 
 
@@ -148,16 +150,20 @@ def mutmut(*args: str) -> subprocess.CompletedProcess:
                           capture_output=True, text=True)
 
 
-def run(modules: list[str], jobs: int, names: list[str]) -> int:
-    """mutmut over ``modules``; only the mutants ``names`` when given."""
+def run(names: list[str], jobs: int) -> int:
+    """mutmut over every pure module; only the mutants ``names`` (fnmatch patterns)
+    when given. mutmut is always configured with all of them: told to leave a module
+    out, it overwrites that module's mutated copy with the plain source."""
+    modules = pure_modules()
     stage(modules)
-    forget_unmutated_copies(modules)
+    restore_mutated_copies(modules)
     # mutmut's record of which tests reach which function: made anew on every run
     # (minutes, against the hours of a run). Its own update for changed tests was
     # seen to drop the record of every unchanged one, leaving mutants "no tests".
     (STAGE / "mutants" / "mutmut-stats.json").unlink(missing_ok=True)
-    print(f"mutation: {len(modules)} modules in {STAGE}; mutmut prints "
-          "its progress (killed 🎉, timeout ⏰, suspicious 🤔, survived 🙁, no tests 🫥)",
+    chosen = f", {len(names)} mutant names or patterns" if names else ""
+    print(f"mutation: {len(modules)} modules in {STAGE}{chosen}; mutmut prints its "
+          "progress (killed 🎉, timeout ⏰, suspicious 🤔, survived 🙁, no tests 🫥)",
           flush=True)
     proc = subprocess.Popen([sys.executable, "-m", "mutmut", "run", "--max-children",
                              str(jobs), *names], cwd=STAGE, start_new_session=True)
@@ -212,6 +218,11 @@ def _kind_of(name: str, claims: dict[str, dict[str, str]]) -> str | None:
 
 def _package(name: str) -> str:
     return name.split(".")[0]
+
+
+def _module_name(module: str) -> str:
+    """src/ballplate_pkg/module.py → ballplate_pkg.module"""
+    return ".".join(Path(module).with_suffix("").parts[1:])
 
 
 def _module_file(name: str) -> str:
@@ -301,14 +312,14 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"no pure module matches {args.module}")
         if args.fresh:
             forget_results(modules)
-        names = []
+        names = [f"{_module_name(m)}.*" for m in modules] if args.module else []
         if args.retest:
             names = sorted(n for n in live_mutants(results(), argued())
                            if any(_module_file(n) == m for m in modules))
             if not names:
                 print("mutation: no live mutant to retest")
                 return 0
-        return run(modules, args.jobs, names)
+        return run(names, args.jobs)
     if args.command == "report":
         return report(args.survivors, args.modules)
     proc = mutmut("show", args.name)
