@@ -158,8 +158,8 @@ def run(names: list[str], jobs: int) -> int:
     stage(modules)
     restore_mutated_copies(modules)
     # mutmut's record of which tests reach which function: made anew on every run
-    # (minutes, against the hours of a run). Its own update for changed tests was
-    # seen to drop the record of every unchanged one, leaving mutants "no tests".
+    # (a minute or two, against the hours of a run), so that it always matches the
+    # tests and the mutated copies as they are now.
     (STAGE / "mutants" / "mutmut-stats.json").unlink(missing_ok=True)
     chosen = f", {len(names)} mutant names or patterns" if names else ""
     print(f"mutation: {len(modules)} modules in {STAGE}{chosen}; mutmut prints its "
