@@ -141,6 +141,10 @@ def test_the_worst_plants_come_lost_balls_first_then_by_rms():
     assert [(rms, mx) for _, rms, mx in picked] == [(math.inf, math.inf), (7.0, 14.0),
                                                      (5.0, 10.0)]
     assert len(worst(res)) == 5
+    # Plants that tie keep their order in the sample, however many there are, so a
+    # report names the same plants on every run.
+    ties = _result([5.0, 2.0] * 60)
+    assert [v.index for v, _, _ in worst(ties, count=60)] == list(range(0, 120, 2))
 
 
 def test_settling_is_the_sample_after_the_last_one_outside_the_band():
