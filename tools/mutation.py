@@ -1,6 +1,6 @@
 """Mutation testing of the pure modules with mutmut: `make mutation`, then `make mutation-report`.
 
-mutmut (pinned in requirements.txt) rewrites every function of a module into many
+mutmut (pinned in requirements-mutation.txt) rewrites every function of a module into many
 one-change mutants and runs, for each, the unit tests that reach that function. It
 expects each importable package directly under ``src/``; here a package lives one
 level deeper (``src/<pkg>/<pkg>/``, as colcon wants it). So this script keeps a
@@ -41,10 +41,8 @@ from pathlib import Path
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-# BALLPLATE_MUTATION_STAGE: another staging folder (a copy of this one), so that two
-# people can retest their own modules at once without sharing mutmut's state.
-STAGE = Path(os.environ.get("BALLPLATE_MUTATION_STAGE", ROOT / "build" / "mutation")).resolve()
-EQUIVALENT = ROOT / "tools" / "mutation_equivalent"  # <package>.yaml: name → reason
+STAGE = ROOT / "build" / "mutation"
+EQUIVALENT = ROOT / "tools" / "mutation_equivalent"  # <module>.yaml: name → reason
 PACKAGES = ("ballplate_common", "ballplate_control", "ballplate_sim", "ballplate_driver",
             "ballplate_bringup")
 # Import roots that make a module a ROS adapter rather than a pure module.
@@ -263,7 +261,7 @@ def report(show_survivors: bool, by_module: bool = False) -> int:
         total.update(table[pkg])
         print(_row(pkg, table[pkg], cols))
     print(_row("**all**", total, cols))
-    live = [n for n, s in sorted(final.items()) if s in LIVE]
+    live = live_mutants(status, claims)
     if show_survivors:
         for name in live:
             print(f"{final[name]:9s} {name}")
@@ -297,8 +295,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--fresh", action="store_true",
                    help="forget the results of the chosen modules and test them all again")
     r.add_argument("--retest", action="store_true",
-                   help="run the live mutants again (after adding tests): mutmut only "
-                        "notices changed source, not changed tests")
+                   help="run the live mutants again (after adding tests): a run retests "
+                        "changed functions, not mutants that older tests let through")
     rep = sub.add_parser("report", help="the score per package")
     rep.add_argument("--survivors", action="store_true", help="list the live mutants")
     rep.add_argument("--modules", action="store_true", help="a row per module")
