@@ -69,7 +69,7 @@ FIELD_DESCRIPTIONS = {
     "ki": "integral gain (rad/(m·s))",
     "kd": "derivative gain (rad·s/m)",
     "tf_s": "derivative filter time constant (s)",
-    "anti_windup": "conditional | back_calculation",
+    "anti_windup": "integrator clamp: conditional | back_calculation | none",
     "tt_s": "back-calculation tracking time (s)",
     # LQR + observer baseline
     "q_pos": "LQR weight on e² (1/m²)",
