@@ -110,6 +110,73 @@ def test_affine_fit_recovers_a_known_map_and_reports_the_residual():
         fit_affine([(1, 1), (2, 2), (3, 3), (4, 4)], [(0, 0), (1, 1), (2, 2), (3, 3)])
 
 
+def test_affine_fit_gives_each_points_residual_and_their_rms():
+    true = AffineCalibration(((3.6e-4, 0.0, -0.18), (0.0, 2.8e-4, -0.14)))
+    pos = np.array([(-0.1, -0.08), (0.1, -0.08), (0.1, 0.08), (-0.1, 0.08), (0.0, 0.0)])
+    xc, yc = true.to_counts(pos[:, 0], pos[:, 1])
+    counts = np.column_stack([xc, yc])
+    counts[4] += (10.0, 0.0)  # the centre point read 10 counts off in x
+    fit = fit_affine(counts.tolist(), pos.tolist())
+    assert len(fit.residuals_m) == 5 and all(type(r) is float for r in fit.residuals_m)
+    assert fit.residual_rms_m == pytest.approx(np.sqrt(np.mean(np.square(fit.residuals_m))))
+    assert max(fit.residuals_m) == fit.residuals_m[4]  # the bad point stands out
+
+
+@pytest.mark.parametrize("counts, positions", [
+    (np.zeros((4, 3)), np.zeros((4, 3))),          # three columns, matching
+    (np.zeros(8), np.zeros(8)),                     # flat
+    (np.zeros((4, 2)), np.zeros((5, 2))),           # one position too many
+    (np.zeros((4, 2)), np.zeros((4, 3))),
+])
+def test_affine_fit_refuses_arrays_that_are_not_matching_point_lists(counts, positions):
+    with pytest.raises(ValueError, match=r"need matching \(N, 2\) arrays of counts and "
+                                         r"positions, got \("):
+        fit_affine(counts, positions)
+
+
+def test_the_calibration_file_is_the_drivers_parameters_and_reads_back(tmp_path):
+    from ballplate_common.calibration import read_parameters_file, write_parameters_file
+    from ballplate_common.params import ParamSpec, values_from_file
+
+    true = AffineCalibration(((3.6e-4, 2e-5, -0.18), (-1e-5, 2.8e-4, -0.14)))
+    pos = np.array([(-0.1, -0.08), (0.1, -0.08), (0.1, 0.08), (-0.1, 0.08), (0.0, 0.0)])
+    xc, yc = true.to_counts(pos[:, 0], pos[:, 1])
+    off_by_half_a_count = np.array([[0.5, 0], [0, 0], [0, 0], [0, 0], [0, 0]])
+    fit = fit_affine(np.column_stack([xc, yc]) + off_by_half_a_count, pos)
+    path = tmp_path / "calibration.yaml"
+    write_parameters_file(path, fit, comment="rig 2, new screen")
+    text = path.read_text()
+    assert text.splitlines()[0].startswith("# Touch-screen calibration")
+    assert f"residual RMS {fit.residual_rms_m * 1e3:.3f} mm over 5 points" in text
+    assert "# rig 2, new screen" in text
+    # The driver reads it as a parameters file: a double array of the six entries.
+    spec = ParamSpec("calibration.matrix", [0.0] * 6, "M, row-major")
+    flat = values_from_file([spec], path, "driver")["calibration.matrix"]
+    assert flat == [v for row in fit.calibration.matrix for v in row]
+    assert read_parameters_file(path) == fit.calibration
+    other = tmp_path / "other.yaml"
+    write_parameters_file(other, fit, node_name="rig2_driver")
+    assert [x for x in other.read_text().splitlines() if x.startswith("#")] == \
+        text.splitlines()[:2]  # no comment given, none written
+    assert read_parameters_file(other, "rig2_driver") == fit.calibration
+    with pytest.raises(ValueError, match=r"other\.yaml: no section for node 'driver'"):
+        read_parameters_file(other)
+
+
+def test_the_calibration_file_is_found_under_a_namespaced_section(tmp_path):
+    from ballplate_common.calibration import read_parameters_file
+
+    path = tmp_path / "c.yaml"
+    path.write_text("/rig2/driver:\n  ros__parameters:\n"
+                    "    calibration.matrix: [0.001, 0.0, -0.5, 0.0, 0.002, -1.0]\n")
+    cal = read_parameters_file(path)
+    assert cal.matrix == ((0.001, 0.0, -0.5), (0.0, 0.002, -1.0))
+    empty = tmp_path / "e.yaml"
+    empty.write_text("")
+    with pytest.raises(ValueError, match="no section for node 'driver'"):
+        read_parameters_file(empty)
+
+
 @pytest.mark.parametrize("epoch_ns", [0, 1_766_000_000_000_000_000])  # and time.time_ns()
 def test_device_clock_slews_instead_of_stepping_once_settled(epoch_ns):
     # A steady 1 ms delay; at sample 100 one sample arrives 0.8 ms faster (a new
