@@ -37,9 +37,9 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from ballplate_bringup import metrics
 from ballplate_bringup.graph import Processes, find_executable, ros_args
 from ballplate_common import node_common as nc
+from ballplate_studies import metrics
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import machine

@@ -46,8 +46,8 @@ def demo(out: Path, domain: int, *extra: str) -> tuple[dict, float]:
 
 
 def ros_free_speedup(seconds: float = 30.0) -> float:
-    from ballplate_bringup.closed_loop import simulate
     from ballplate_bringup.demo import demo_setup
+    from ballplate_studies.closed_loop import simulate
 
     setup = demo_setup("circle", "consecutive", seed=1)
     t0 = time.perf_counter()

@@ -1,6 +1,6 @@
 """Recorder throughput with zero loss, and bytes per message on disk.
 
-Starts the installed ``record`` executable as ``ros2 run ballplate_bringup record``
+Starts the installed ``record`` executable as ``ros2 run ballplate_bag record``
 would, publishes small messages (geometry_msgs/PointStamped, 52 bytes of CDR) on
 N topics at a fixed total rate from this process, stops the recorder with SIGINT
 and counts, from the bag, which messages arrived.  Each message carries its
@@ -23,11 +23,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
-sys.path.insert(0, str(ROOT / "src" / "ballplate_bringup"))
+sys.path.insert(0, str(ROOT / "src" / "ballplate_bag"))
 
 from machine import describe  # noqa: E402
 
-RECORD = ROOT / "ros2_ws" / "install" / "ballplate_bringup" / "lib" / "ballplate_bringup" / "record"
+RECORD = ROOT / "ros2_ws" / "install" / "ballplate_bag" / "lib" / "ballplate_bag" / "record"
 
 
 def run_once(rate: int, seconds: float, n_topics: int, compression: str, domain: int) -> dict:
@@ -38,8 +38,8 @@ def run_once(rate: int, seconds: float, n_topics: int, compression: str, domain:
     from rclpy.qos import QoSProfile
     from rclpy.serialization import serialize_message
 
-    from ballplate_bringup.bag_inspect import stamp_ns
-    from ballplate_bringup.bag_io import open_bag
+    from ballplate_bag.bag_inspect import stamp_ns
+    from ballplate_bag.bag_io import open_bag
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     topics = [f"/load/t{i}" for i in range(n_topics)]

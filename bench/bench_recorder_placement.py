@@ -33,8 +33,8 @@ from pathlib import Path
 import rclpy
 from rclpy.node import Node
 
+from ballplate_bag.bag_record import BURST, DISCOVERY_PERIOD_S, POLL_S, BagWriter, Recorder
 from ballplate_bringup import compose
-from ballplate_bringup.bag_record import BURST, DISCOVERY_PERIOD_S, POLL_S, BagWriter, Recorder
 from ballplate_bringup.demo import RECORDER_NICENESS, scenario_overrides
 from ballplate_bringup.graph import find_executable, load_graph
 from ballplate_common import node_common as nc
@@ -87,7 +87,7 @@ class ProcessRecorder:
         self.bag = bag
         self.proc = subprocess.Popen(
             ["nice", "-n", str(RECORDER_NICENESS),
-             str(find_executable("ballplate_bringup", "record")), "--all", "-o", str(bag)],
+             str(find_executable("ballplate_bag", "record")), "--all", "-o", str(bag)],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
         self.subscribed = 0
         self.lines: list[str] = []
@@ -102,7 +102,7 @@ class ProcessRecorder:
         return self.subscribed >= TOPICS
 
     def close(self) -> int:
-        from ballplate_bringup.bag_io import open_bag
+        from ballplate_bag.bag_io import open_bag
 
         self.proc.send_signal(signal.SIGINT)
         if self.proc.wait(timeout=60) != 0:

@@ -61,9 +61,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pairs", type=int, default=5)
     args = ap.parse_args(argv)
-    from ballplate_bringup.closed_loop import simulate
     from ballplate_bringup.demo import demo_setup
-    from ballplate_bringup.metrics import compute
+    from ballplate_studies.closed_loop import simulate
+    from ballplate_studies.metrics import compute
 
     offline = compute(simulate(demo_setup("circle", "consecutive", seed=1), 30.0), 5.0)
     figures = ("sim_speedup", "plant_process_cpu_per_sim_s", "plant_physics_share")

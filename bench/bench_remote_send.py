@@ -52,7 +52,7 @@ def measure(rounds: int, spacing_us: float, domain: int) -> dict:
     unread = node.create_publisher(PointStamped, "/send_cost/unread", qos)
     with tempfile.TemporaryDirectory() as tmp:
         recorder = subprocess.Popen(
-            ["nice", "-n", "10", str(find_executable("ballplate_bringup", "record")),
+            ["nice", "-n", "10", str(find_executable("ballplate_bag", "record")),
              "/send_cost/read", "-o", str(Path(tmp) / "bag")],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             env=dict(os.environ, ROS_DOMAIN_ID=str(domain)))

@@ -4,7 +4,7 @@ Run: ``python bench/bench_robustness.py`` (1000 plants, 30 s each, writes
 bench/results.json, docs/img/robustness_*.png and the "Robustness over Ξ" section of
 docs/benchmarks.md) or ``--quick`` (100 plants; prints only, unless ``--out`` is given).
 ``make bench QUICK=1`` runs the quick one. Ξ is ``ballplate_sim.uncertainty``; the loop
-and the figures are ``ballplate_bringup.robustness``.
+and the figures are ``ballplate_studies.robustness``.
 """
 
 from __future__ import annotations
@@ -26,7 +26,9 @@ import yaml
 
 from ballplate_bringup.demo import DEFAULT_GRAPH, node_values
 from ballplate_bringup.graph import load_graph
-from ballplate_bringup.robustness import (
+from ballplate_control.algorithms import build_config
+from ballplate_sim.uncertainty import nominal_variant, sample_xi
+from ballplate_studies.robustness import (
     DELTA_M,
     TRANSIENT_S,
     ControllerSet,
@@ -34,9 +36,7 @@ from ballplate_bringup.robustness import (
     summarise,
     worst,
 )
-from ballplate_bringup.tune import tilt_settle_s
-from ballplate_control.algorithms import build_config
-from ballplate_sim.uncertainty import nominal_variant, sample_xi
+from ballplate_studies.tune import tilt_settle_s
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The Ξ test sample's seed (the tuner's training sample would use another).

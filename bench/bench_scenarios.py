@@ -1,7 +1,7 @@
 """Tracking metrics per scenario and controller (docs/benchmarks.md), on the simulated rig.
 
 Run: ``python bench/bench_scenarios.py``.  Uses the ROS-free lockstep loop
-(``ballplate_bringup.closed_loop``), which reproduces a ``make demo`` run bit for bit,
+(``ballplate_studies.closed_loop``), which reproduces a ``make demo`` run bit for bit,
 with the demo's parameter files: full nonlinear plant, default screen noise, seed 1,
 30 s per scenario, metrics after T = 5 s.  The compensator appears twice: with the
 gains the demo uses (tuned on the simulated rig) and with the module defaults (the
@@ -19,10 +19,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import machine
 
-from ballplate_bringup import metrics
-from ballplate_bringup.closed_loop import simulate
 from ballplate_bringup.demo import demo_setup
 from ballplate_control.compensator import CompensatorParams
+from ballplate_studies import metrics
+from ballplate_studies.closed_loop import simulate
 
 SCENARIOS = ("circle", "setpoint", "point_to_point", "figure8", "square")
 

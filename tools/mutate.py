@@ -29,7 +29,8 @@ COMMON = "src/ballplate_common/ballplate_common/"
 NODE_LAYER = "tests/integration/test_node_layer.py::"
 DRIVER = "src/ballplate_driver/ballplate_driver/"
 SERIAL = "tests/integration/test_serial_path.py::"
-BRINGUP = "src/ballplate_bringup/ballplate_bringup/"
+STUDIES = "src/ballplate_studies/ballplate_studies/"
+BAG = "src/ballplate_bag/ballplate_bag/"
 
 # (what the mutant breaks, file, original text, mutated text, tests that must fail)
 MUTANTS = [
@@ -177,28 +178,28 @@ MUTANTS = [
      [NODE_LAYER + "test_rho_change_through_set_parameters_applies_a_valid_set"]),
     # Plausible bugs beyond mutmut's operators (tools/mutation.py), each once seen to
     # survive, now caught by a unit test.
-    ("CVaR takes the best tail of the costs", BRINGUP + "tune.py",
+    ("CVaR takes the best tail of the costs", STUDIES + "tune.py",
      "return float(np.sort(costs)[-k:].mean())", "return float(np.sort(costs)[:k].mean())",
      ["tests/unit/test_tune.py::test_cvar_is_the_mean_of_the_worst_tail_of_the_costs"]),
-    ("the test plants are drawn with the training seed", BRINGUP + "tune.py",
+    ("the test plants are drawn with the training seed", STUDIES + "tune.py",
      "sample_xi(train_seed, n_train), sample_xi(test_seed, n_test)",
      "sample_xi(train_seed, n_train), sample_xi(train_seed, n_test)",
      ["tests/unit/test_tune.py::test_the_test_plants_are_not_the_training_plants"]),
-    ("stable means only on the plate", BRINGUP + "robustness.py",
+    ("stable means only on the plate", STUDIES + "robustness.py",
      "stable=on_plate & (max_err < DELTA_M),", "stable=on_plate,",
      ["tests/unit/test_robustness.py::"
       "test_a_ball_held_on_the_plate_far_from_its_reference_is_not_stable"]),
-    ("command jitter is the mean of |du|", BRINGUP + "metrics.py",
+    ("command jitter is the mean of |du|", STUDIES + "metrics.py",
      "return float(np.sqrt(np.mean(np.sum(du**2, axis=1))) * 1e3)",
      "return float(np.mean(np.sqrt(np.sum(du**2, axis=1))) * 1e3)",
      ["tests/unit/test_metrics_and_graph.py"]),
-    ("the transient is not cut from the commands", BRINGUP + "metrics.py",
+    ("the transient is not cut from the commands", STUDIES + "metrics.py",
      "uk = series.u[cmd_keep] if cmd_keep.any() else series.u", "uk = series.u",
      ["tests/unit/test_metrics_and_graph.py"]),
-    ("a batched write splits by duration from its batch's first message", BRINGUP + "bag_io.py",
+    ("a batched write splits by duration from its batch's first message", BAG + "bag_io.py",
      "first = int(log_times[begin]) if f.start_ns is None else f.start_ns",
      "first = int(log_times[begin])", ["tests/unit/test_bag_format.py"]),
-    ("play --rate multiplies the delays", BRINGUP + "bag_schedule.py",
+    ("play --rate multiplies the delays", BAG + "bag_schedule.py",
      "round((self.log_times_ns[index] - self.t0_bag_ns) / self.rate)",
      "round((self.log_times_ns[index] - self.t0_bag_ns) * self.rate)",
      ["tests/unit/test_bag_play_schedule.py"]),

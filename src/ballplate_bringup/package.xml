@@ -3,7 +3,7 @@
 <package format="3">
   <name>ballplate_bringup</name>
   <version>0.1.0</version>
-  <description>Launch files, the graph runner and demo, rosbag2-format MCAP record, inspect and play, the robustness study and the gain tuner for the ball-and-plate rig.</description>
+  <description>Orchestration of the ball-and-plate graph: launch files, the graph description and its runner, compose (any set of nodes in one process), the rig variants and the demos.</description>
   <maintainer email="maintainers@ballplate.dev">ballplate maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -19,16 +19,10 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <!-- record / inspect / play: the message packages of the topic contract, whose
-       .msg files become the bags' schemas, and the chunk codecs of the MCAP writer
-       (ballplate_bringup.mcap_file). -->
+  <exec_depend>ballplate_bag</exec_depend>
+  <exec_depend>ballplate_studies</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>visualization_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
-  <exec_depend>python3-zstandard</exec_depend>
-  <exec_depend>python3-lz4</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -24,9 +24,6 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "record = ballplate_bringup.bag_record:main",
-            "inspect = ballplate_bringup.bag_inspect:main",
-            "play = ballplate_bringup.bag_play:main",
             "compose = ballplate_bringup.compose:main",
         ],
     },

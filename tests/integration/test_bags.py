@@ -44,7 +44,7 @@ def _recorder_counts(probe, seen: dict) -> None:
 
 
 def start_recorder(graph, bag: Path, *args: str):
-    return graph.start("ballplate_bringup", "record", params_file=None,
+    return graph.start("ballplate_bag", "record", params_file=None,
                        extra=["--", "-o", str(bag), *args])
 
 
@@ -181,7 +181,7 @@ def test_killed_recorder_is_repaired_keeping_all_but_the_last_second(graph, prob
     t_kill = time.monotonic()
     graph.processes.remove(rec)
     assert not (bag / "metadata.yaml").exists()
-    r = subprocess.run([sys.executable, "-m", "ballplate_bringup.bag_inspect", "--repair",
+    r = subprocess.run([sys.executable, "-m", "ballplate_bag.bag_inspect", "--repair",
                         "--json", str(bag)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert "kept" in r.stdout
@@ -197,7 +197,7 @@ def test_killed_recorder_is_repaired_keeping_all_but_the_last_second(graph, prob
 def test_inspect_reads_rosbag2_fixtures_with_their_metadata_counts(tmp_path):
     fixtures = Path(__file__).resolve().parents[1] / "fixtures" / "rosbag2"
     for folder in sorted(p for p in fixtures.iterdir() if p.is_dir()):
-        r = subprocess.run([sys.executable, "-m", "ballplate_bringup.bag_inspect", "--json",
+        r = subprocess.run([sys.executable, "-m", "ballplate_bag.bag_inspect", "--json",
                             str(folder)], capture_output=True, text=True, timeout=60)
         assert r.returncode == 0, r.stderr
         facts = json.loads(r.stdout)
@@ -221,7 +221,7 @@ def test_demo_report_comes_from_its_bag_and_inspect_gives_it_again(graph, tmp_pa
     names = {t["topic_metadata"]["name"] for t in meta["topics_with_message_count"]}
     assert {"/ball/position", "/reference", "/reference/accel", "/servo/command", "/servo/state",
             "/controller/error", "/diagnostics", "/plate/markers", "/clock"} <= names
-    r = subprocess.run([sys.executable, "-m", "ballplate_bringup.bag_inspect", "--json",
+    r = subprocess.run([sys.executable, "-m", "ballplate_bag.bag_inspect", "--json",
                         "--transient", "1", "--plot", str(tmp_path / "again.png"), str(bag)],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
@@ -250,7 +250,7 @@ def _replay(graph, probe, bag: Path, controller_params: dict) -> dict[int, tuple
         QoSProfile(depth=1000))
     ctrl = graph.start("ballplate_control", "controller", params=controller_params)
     probe.spin_until(lambda: sub.get_publisher_count() >= 1, 30.0, "the controller")
-    play = graph.start("ballplate_bringup", "play", params_file=None, extra=[
+    play = graph.start("ballplate_bag", "play", params_file=None, extra=[
         # Lockstep replay: a controller fed at the bag's pace (10× real time) without
         # waiting for its answers would have measurements overtaken by the next.
         "--", str(bag), "--clock", "--wait-for-subscribers", "--await-answer", "servo/command",
@@ -270,8 +270,8 @@ def test_play_clock_drives_a_controller_to_the_recorded_commands_bit_exact(graph
                                                                            tmp_path):
     from test_sim_graph import run_demo
 
-    from ballplate_bringup.bag_inspect import joint_positions, stamp_ns
-    from ballplate_bringup.bag_io import open_bag
+    from ballplate_bag.bag_inspect import joint_positions, stamp_ns
+    from ballplate_bag.bag_io import open_bag
     from ballplate_bringup.demo import DEFAULT_GRAPH
     from ballplate_bringup.graph import load_graph
 
@@ -302,8 +302,8 @@ def test_dropped_messages_are_counted_in_diagnostics_and_the_summary(graph, prob
     import os
     import signal
 
-    from ballplate_bringup.bag_inspect import stamp_ns
-    from ballplate_bringup.bag_io import open_bag
+    from ballplate_bag.bag_inspect import stamp_ns
+    from ballplate_bag.bag_io import open_bag
 
     pub = probe.node.create_publisher(PointStamped, "burst", QoSProfile(depth=1000))
     seen: dict = {}
@@ -356,9 +356,9 @@ def test_a_composed_process_hands_its_tapped_topics_to_the_recorder_not_over_dds
         graph, probe, tmp_path):
     from rosbags.rosbag2 import Reader
 
-    from ballplate_bringup.bag_io import open_bag
-    from ballplate_bringup.bag_record import qos_of
-    from ballplate_bringup.bag_schema import type_hash
+    from ballplate_bag.bag_io import open_bag
+    from ballplate_bag.bag_record import qos_of
+    from ballplate_bag.bag_schema import type_hash
 
     pipe, bag = tmp_path / "tap", tmp_path / "bag"
     seen: dict = {}
@@ -430,7 +430,7 @@ def test_the_tap_takes_message_objects_serialised_once_and_refuses_another_type(
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
 
-    from ballplate_bringup.bag_tap import TapReader, TapWriter
+    from ballplate_bag.bag_tap import TapReader, TapWriter
     from ballplate_bringup.compose import Tap
 
     reader = TapReader(tmp_path / "tap")
@@ -458,7 +458,7 @@ def test_a_tapped_publisher_reaches_a_dds_reader_that_matches_later(probe, tmp_p
     """The tap asks the middleware whether a DDS reader has matched only when its
     answer is ``MATCH_RECHECK_NS`` old, or when the node asks (get_subscription_count):
     a reader that matches later still gets the messages."""
-    from ballplate_bringup.bag_tap import TapReader, TapWriter
+    from ballplate_bag.bag_tap import TapReader, TapWriter
     from ballplate_bringup.compose import MATCH_RECHECK_NS, Tap
 
     now = [10**18]  # the tap's clock, frozen unless the test moves it

@@ -25,11 +25,11 @@ import serial
 from sensor_msgs.msg import JointState
 from test_serial_path import Device, Watch, controller_gains
 
-from ballplate_bringup import metrics
-from ballplate_bringup.closed_loop import simulate
 from ballplate_bringup.demo import demo_setup
 from ballplate_common import node_common as nc
 from ballplate_driver import protocol as p
+from ballplate_studies import metrics
+from ballplate_studies.closed_loop import simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 BUILD = ROOT / "firmware" / "build"

@@ -22,11 +22,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from sensor_msgs.msg import JointState
 
-from ballplate_bringup import metrics
-from ballplate_bringup.closed_loop import simulate
 from ballplate_bringup.demo import demo_setup
 from ballplate_common import node_common as nc
 from ballplate_common.calibration import AffineCalibration, read_parameters_file
+from ballplate_studies import metrics
+from ballplate_studies.closed_loop import simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 INSTALL = ROOT / "ros2_ws" / "install"

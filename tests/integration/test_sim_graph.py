@@ -21,9 +21,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from ballplate_bringup.closed_loop import simulate
 from ballplate_bringup.demo import demo_setup
 from ballplate_common import node_common as nc
+from ballplate_studies.closed_loop import simulate
 
 
 def run_demo(tmp_path: Path, domain: int, *extra: str) -> tuple[dict, Path]:

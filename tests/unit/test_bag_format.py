@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ballplate_bringup import bag_io, bag_schema
-from ballplate_bringup.bag_inspect import joint_positions, point_xy, stamp_ns
+from ballplate_bag import bag_io, bag_schema
+from ballplate_bag.bag_inspect import joint_positions, point_xy, stamp_ns
 
 ROOT = Path(__file__).resolve().parents[2]
 FIXTURES = ROOT / "tests" / "fixtures" / "rosbag2"
@@ -485,7 +485,7 @@ def test_repair_after_a_kill_right_after_a_flush_keeps_every_flushed_message(tmp
         assert (bag / f"r_{i}.mcap").read_bytes() == before[f"r_{i}.mcap"]
     assert sorted(p.name for p in bag.glob("*.damaged")) == ["r_12.mcap.damaged"]
     library, channels, messages = _mcap_as_seen(bag / "r_12.mcap")
-    assert library == "ballplate_bringup.bag_io (repaired)"
+    assert library == "ballplate_bag.bag_io (repaired)"
     topics = [t["topic_metadata"]["name"] for t in meta["topics_with_message_count"]]
     assert {t: c[1] for t, c in channels.items()} == {
         t["topic_metadata"]["name"]: t["topic_metadata"]["type"]
@@ -517,7 +517,7 @@ def test_repair_keeps_schemaless_foreign_and_never_written_channels(tmp_path):
     schemaless JSON channel without ROS metadata, and one of each that never had a
     message.  All four keep their encoding, schema and metadata in the repaired file
     and in metadata.yaml; the messages of the first chunk are kept."""
-    from ballplate_bringup.mcap_file import McapFile
+    from ballplate_bag.mcap_file import McapFile
 
     bag = tmp_path / "h"
     bag.mkdir()
@@ -771,7 +771,7 @@ def test_a_bare_schemaless_json_file_opens_with_its_channels_as_they_are(tmp_pat
     named with and without a split number sort unnumbered first."""
     from mcap.reader import make_reader
 
-    from ballplate_bringup.mcap_file import McapFile
+    from ballplate_bag.mcap_file import McapFile
 
     path = tmp_path / "raw.mcap"
     with open(path, "wb") as stream:
@@ -895,7 +895,7 @@ def test_damaged_bags_raise_unless_asked_to_keep_what_precedes(tmp_path):
 def test_writer_refuses_an_unknown_compression_and_an_existing_bag(tmp_path):
     import io
 
-    from ballplate_bringup.mcap_file import McapFile
+    from ballplate_bag.mcap_file import McapFile
 
     nested = tmp_path / "runs" / "today" / "b"
     bag_io.BagWriter(nested).close()  # the folders above are made too
@@ -920,7 +920,7 @@ def test_each_split_file_has_the_channels_of_its_messages_and_the_last_all(tmp_p
     w.write(b, b"3", 110)
     w.close()
     seen = [_mcap_as_seen(tmp_path / "c" / f"c_{i}.mcap") for i in range(2)]
-    assert [s[0] for s in seen] == ["ballplate_bringup.bag_io"] * 2
+    assert [s[0] for s in seen] == ["ballplate_bag.bag_io"] * 2
     assert [sorted(s[1]) for s in seen] == [["/a"], ["/a", "/b", "/idle"]]
     assert bag_schema.parse_qos_yaml(seen[1][1]["/b"][2]["offered_qos_profiles"]) == [
         bag_schema.Qos(depth=3)]
@@ -940,7 +940,7 @@ def test_mcap_chunks_close_once_their_messages_reach_chunk_bytes(tmp_path):
     given one by one or as batches (lengths as the tap sends them, uint32)."""
     import numpy as np
 
-    from ballplate_bringup.mcap_file import McapFile
+    from ballplate_bag.mcap_file import McapFile
 
     sizes = [9, 1, 10, 3]
     for how, compression in (("single", "zstd"), ("batch", "lz4")):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import struct
 from types import SimpleNamespace
 
-from ballplate_bringup.bag_play import in_step_order
+from ballplate_bag.bag_play import in_step_order
 
 TOPICS = {
     "/clock": SimpleNamespace(type="rosgraph_msgs/msg/Clock"),

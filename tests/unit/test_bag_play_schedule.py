@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from ballplate_bringup import bag_io
-from ballplate_bringup.bag_play import messages_to_play, parse_args, pass_clock
-from ballplate_bringup.bag_schedule import PassClock, from_start_offset, timeline
+from ballplate_bag import bag_io
+from ballplate_bag.bag_play import messages_to_play, parse_args, pass_clock
+from ballplate_bag.bag_schedule import PassClock, from_start_offset, timeline
 
 T0 = 1_700_000_000_000_000_000  # an epoch receive time, as a recorder logs them
 S = 1_000_000_000

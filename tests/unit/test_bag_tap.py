@@ -9,8 +9,8 @@ import struct
 
 import pytest
 
-from ballplate_bringup.bag_schema import Qos
-from ballplate_bringup.bag_tap import TapError, TapReader, TapWriter
+from ballplate_bag.bag_schema import Qos
+from ballplate_bag.bag_tap import TapError, TapReader, TapWriter
 
 
 @pytest.fixture
@@ -154,7 +154,7 @@ def test_a_garbled_stream_names_the_pipe(tmp_path, alarm):
     (struct.pack("=IHqI", 1, 0, 5, 4) + b"abc", "does not hold the 1 messages"),
 ])
 def test_a_garbled_batch_names_the_pipe_and_what_is_wrong(tmp_path, alarm, body, complaint):
-    from ballplate_bringup.bag_tap import BATCH
+    from ballplate_bag.bag_tap import BATCH
 
     pipe = tmp_path / "tap"
     reader = TapReader(pipe)

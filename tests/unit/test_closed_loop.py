@@ -7,14 +7,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ballplate_bringup import metrics
-from ballplate_bringup.closed_loop import LoopSetup, simulate
-from ballplate_bringup.robustness import ControllerSet, run_batch
 from ballplate_control.algorithms import ALGORITHMS
 from ballplate_control.trajectories import ReferenceConfig, ReferenceGenerator
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.touchscreen import TouchScreenParams
 from ballplate_sim.uncertainty import RigVariant
+from ballplate_studies import metrics
+from ballplate_studies.closed_loop import LoopSetup, simulate
+from ballplate_studies.robustness import ControllerSet, run_batch
 
 CIRCLE = ReferenceConfig(trajectory="circle", h=0.02)
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from ballplate_bringup.graph import load_graph, ros_args
-from ballplate_bringup.metrics import RunSeries, compute, lost_contact, settling_time
 from ballplate_common.params import values_from_file
 from ballplate_control.algorithms import SPECS, build_config
+from ballplate_studies.metrics import RunSeries, compute, lost_contact, settling_time
 
 H = 0.02
 
@@ -195,7 +195,7 @@ def test_commands_only_in_the_transient_still_give_figures_and_none_give_zeros()
 
 
 def test_jitter_needs_two_commands_and_takes_the_one_step_of_two():
-    from ballplate_bringup.metrics import command_jitter_mrad
+    from ballplate_studies.metrics import command_jitter_mrad
     assert command_jitter_mrad(np.array([[0.1, 0.2]])) == 0.0
     assert command_jitter_mrad(np.array([[0.0, 0.0], [0.003, 0.004]])) == pytest.approx(5.0)
     assert command_jitter_mrad(np.zeros((3, 2))) == 0.0

@@ -9,11 +9,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from ballplate_bringup import metrics
-from ballplate_bringup.closed_loop import LoopSetup, simulate
-from ballplate_bringup.plots import DPI, FIGURE_SIZE_IN, plot_run, run_figure
 from ballplate_control.algorithms import ALGORITHMS
 from ballplate_control.trajectories import ReferenceConfig
+from ballplate_studies import metrics
+from ballplate_studies.closed_loop import LoopSetup, simulate
+from ballplate_studies.plots import DPI, FIGURE_SIZE_IN, plot_run, run_figure
 
 
 @pytest.fixture(scope="module")

@@ -18,10 +18,10 @@ PURE = [
     "ballplate_driver.servo_map", "ballplate_driver.clock_map", "ballplate_driver.link",
     "ballplate_driver.calibrate", "ballplate_common.calibration", "ballplate_sim.emulator",
     "ballplate_bringup.rigs",
-    "ballplate_bringup.metrics", "ballplate_bringup.graph", "ballplate_bringup.closed_loop",
-    "ballplate_bringup.bag_schema", "ballplate_bringup.bag_io", "ballplate_bringup.bag_inspect",
-    "ballplate_bringup.bag_schedule",
-    "ballplate_sim.uncertainty", "ballplate_bringup.robustness", "ballplate_bringup.tune",
+    "ballplate_studies.metrics", "ballplate_bringup.graph", "ballplate_studies.closed_loop",
+    "ballplate_bag.bag_schema", "ballplate_bag.bag_io", "ballplate_bag.bag_inspect",
+    "ballplate_bag.bag_schedule",
+    "ballplate_sim.uncertainty", "ballplate_studies.robustness", "ballplate_studies.tune",
 ]
 
 
@@ -34,7 +34,7 @@ def test_module_imports_without_ros(module):
         "sys.exit(', '.join(bad) if bad else 0)"
     )
     packages = ("ballplate_common", "ballplate_control", "ballplate_sim", "ballplate_driver",
-                "ballplate_bringup")
+                "ballplate_studies", "ballplate_bag", "ballplate_bringup")
     paths = [str(ROOT / "src" / p) for p in packages]
     env = {"PYTHONPATH": ":".join(paths), "PATH": "/usr/bin:/bin"}
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)

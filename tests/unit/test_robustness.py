@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ballplate_bringup.robustness import DELTA_M, ControllerSet, run_batch, summarise
 from ballplate_control.compensator import default_params
 from ballplate_control.trajectories import ReferenceConfig
 from ballplate_sim.uncertainty import nominal_variant, sample_xi
+from ballplate_studies.robustness import DELTA_M, ControllerSet, run_batch, summarise
 
 ROOT = Path(__file__).resolve().parents[2]
 GOOD = default_params(2, feedforward=True, integral_rate=1.0)
@@ -105,7 +105,7 @@ def test_a_run_must_outlast_the_transient(duration):
 
 
 def _result(rms, max_mm=None, stable=None, jitter=None, sat=None, trace=None, wall_s=2.0):
-    from ballplate_bringup.robustness import BatchResult
+    from ballplate_studies.robustness import BatchResult
 
     rms = np.asarray(rms, dtype=float)
     on = np.isfinite(rms)
@@ -133,7 +133,7 @@ def test_the_table_row_of_a_batch_takes_upper_quantiles_and_counts_lost_balls_as
 
 
 def test_the_worst_plants_come_lost_balls_first_then_by_rms():
-    from ballplate_bringup.robustness import worst
+    from ballplate_studies.robustness import worst
 
     res = _result([2.0, np.inf, 7.0, 1.0, 5.0])
     picked = worst(res, count=3)

@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from ballplate_bringup.robustness import ControllerSet, run_batch
 from ballplate_control.algorithms import ALGORITHMS
 from ballplate_control.baselines import LQRParams, PIDParams
 from ballplate_control.compensator import default_params
 from ballplate_control.shaping import MAX_REJECTED, Approach, MeasurementGate
 from ballplate_sim.uncertainty import nominal_variant
+from ballplate_studies.robustness import ControllerSet, run_batch
 
 H = 0.02
 LAWS = {"consecutive": default_params(2), "pid": PIDParams(), "lqr": LQRParams()}

@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ballplate_bringup.robustness import ControllerSet, run_batch
 from ballplate_control.trajectories import ReferenceConfig
 from ballplate_sim.uncertainty import nominal_variant
+from ballplate_studies.robustness import ControllerSet, run_batch
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "bench"))

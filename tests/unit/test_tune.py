@@ -7,7 +7,10 @@ import numpy as np
 import pytest
 import yaml
 
-from ballplate_bringup.tune import (
+from ballplate_control.algorithms import NAMES
+from ballplate_control.compensator import default_params
+from ballplate_sim.uncertainty import sample_xi
+from ballplate_studies.tune import (
     SPACES,
     Objective,
     build,
@@ -18,9 +21,6 @@ from ballplate_bringup.tune import (
     training_and_test_samples,
     tune,
 )
-from ballplate_control.algorithms import NAMES
-from ballplate_control.compensator import default_params
-from ballplate_sim.uncertainty import sample_xi
 
 
 def _fake_costs(calls):
@@ -133,8 +133,8 @@ def test_the_test_plants_are_not_the_training_plants():
 
 def test_the_command_line_tunes_validates_on_held_out_plants_and_writes_both_files(
         tmp_path, capsys):
-    from ballplate_bringup.robustness import run_batch
-    from ballplate_bringup.tune import Shaping, costs_of, cvar, main
+    from ballplate_studies.robustness import run_batch
+    from ballplate_studies.tune import Shaping, costs_of, cvar, main
 
     out = tmp_path / "tuned"
     assert main(["--controller", "pid", "--budget", "2", "--train-plants", "1",
@@ -142,7 +142,7 @@ def test_the_command_line_tunes_validates_on_held_out_plants_and_writes_both_fil
     report = (out / "pid.md").read_text()
     assert "training sample: 1 plants of Ξ, seed 101; test sample: 2 plants, seed 202" \
         in report and "budget: 2 evaluations" in report
-    assert "Command: `python -m ballplate_bringup.tune --controller pid --budget 2" in report
+    assert "Command: `python -m ballplate_studies.tune --controller pid --budget 2" in report
     params = yaml.safe_load((out / "pid.yaml").read_text())["/**/controller"]["ros__parameters"]
     assert params["algorithm"] == "pid"
     # The default's test figures are its run, with the command line's default shaping,
@@ -159,7 +159,7 @@ def test_the_command_line_tunes_validates_on_held_out_plants_and_writes_both_fil
 
 
 def test_the_command_line_refuses_one_seed_for_both_samples(capsys):
-    from ballplate_bringup.tune import main
+    from ballplate_studies.tune import main
 
     with pytest.raises(SystemExit) as stop:
         main(["--controller", "pid", "--train-seed", "5", "--test-seed", "5"])
@@ -168,8 +168,8 @@ def test_the_command_line_refuses_one_seed_for_both_samples(capsys):
 
 
 def test_a_fallen_ball_costs_the_fall_cost_and_the_rest_weigh_jitter_and_saturation():
-    from ballplate_bringup.robustness import BatchResult
-    from ballplate_bringup.tune import FALL_COST, costs_of
+    from ballplate_studies.robustness import BatchResult
+    from ballplate_studies.tune import FALL_COST, costs_of
 
     res = BatchResult(name="x", variants=[], stable=np.array([True, False]),
                       rms_mm=np.array([2.0, np.inf]), max_mm=np.array([3.0, np.inf]),

@@ -33,7 +33,7 @@ well, without DDS (``bag_tap``): a recorder in another process would otherwise c
 the publishing thread, the lockstep loop, a transport send per message.  Start the
 recorder first; ``make demo`` taps the topics published every step and the markers::
 
-    ros2 run ballplate_bringup record --all --tap /tmp/tap -o runs/today &
+    ros2 run ballplate_bag record --all --tap /tmp/tap -o runs/today &
     ros2 run ballplate_bringup compose --tap /tmp/tap /clock,/ball/position \\
         --graph config/sim_graph.yaml
 """
@@ -185,7 +185,7 @@ class Tap:
     def _offered(node, pub) -> list:
         """The QoS the graph shows for this publisher, as a recorder over DDS would
         store it (the middleware's values, not the profile asked for)."""
-        from ballplate_bringup.bag_record import qos_of
+        from ballplate_bag.bag_record import qos_of
 
         mine = [i for i in node.get_publishers_info_by_topic(pub.topic_name)
                 if i.node_name == node.get_name() and i.node_namespace == node.get_namespace()]
@@ -316,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     made = factories(blocks)
     tap = None
     if tap_args is not None:
-        from ballplate_bringup.bag_tap import TapError, TapWriter
+        from ballplate_bag.bag_tap import TapError, TapWriter
 
         topics = [t for t in tap_args[1].split(",") if t]
         if not topics or not all(t.startswith("/") for t in topics):

@@ -28,15 +28,16 @@ from pathlib import Path
 
 import numpy as np
 
-from ballplate_bringup import bag_inspect, compose
-from ballplate_bringup.bag_io import BagError, open_bag, write_metadata
-from ballplate_bringup.bag_record import CONTRACT_TYPES
-from ballplate_bringup.closed_loop import LoopSetup
+from ballplate_bag import bag_inspect
+from ballplate_bag.bag_io import BagError, open_bag, write_metadata
+from ballplate_bag.bag_record import CONTRACT_TYPES
+from ballplate_bringup import compose
 from ballplate_bringup.graph import GraphSpec, Processes, command, find_executable, load_graph
-from ballplate_bringup.plots import plot_run
 from ballplate_common import params as params_mod
 from ballplate_control.algorithms import ALGORITHMS, build_config
 from ballplate_control.algorithms import SPECS as CONTROLLER_SPECS
+from ballplate_studies.closed_loop import LoopSetup
+from ballplate_studies.plots import plot_run
 
 ROOT = Path(__file__).resolve().parents[3]
 DEFAULT_GRAPH = ROOT / "config" / "sim_graph.yaml"
@@ -269,7 +270,7 @@ def run(args: argparse.Namespace) -> int:
         if args.record:
             log = open(out / "logs" / "record.log", "wb")
             logs.append(log)
-            record = str(find_executable("ballplate_bringup", "record"))
+            record = str(find_executable("ballplate_bag", "record"))
             if tap_pipe is not None:
                 # Made and held open for reading here, never read: compose's end
                 # opens whether or not the recorder has got that far yet.
@@ -482,7 +483,7 @@ def same_as_ros_free_loop(series, args: argparse.Namespace, duration: float) -> 
     """Whether every recorded measurement and command equals, bit for bit, those of
     ``closed_loop.simulate`` with the same parameters (the lockstep protocol's promise).
     """
-    from ballplate_bringup.closed_loop import simulate
+    from ballplate_studies.closed_loop import simulate
 
     offline = simulate(demo_setup(args.scenario, args.controller, args.seed, args.graph),
                        duration)

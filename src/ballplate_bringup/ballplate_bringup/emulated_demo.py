@@ -32,15 +32,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ballplate_bringup import metrics as metrics_mod
 from ballplate_bringup.demo import (
     _Progress,
     add_arguments,
     scenario_overrides,
 )
 from ballplate_bringup.graph import Processes, command, load_graph
-from ballplate_bringup.plots import plot_run
 from ballplate_bringup.rigs import device_graph, emulated_graph
+from ballplate_studies import metrics as metrics_mod
+from ballplate_studies.plots import plot_run
 
 # The firmware in the loop must track within this factor of the simulated demo's RMS.
 SIMAVR_RMS_FACTOR = 2.0
@@ -250,8 +250,8 @@ def run(args: argparse.Namespace) -> int:
 
 def sim_rms_error_mm(args: argparse.Namespace, duration: float) -> float:
     """The RMS error of the simulated demo's loop (same graph, gains, seed) offline."""
-    from ballplate_bringup.closed_loop import simulate
     from ballplate_bringup.demo import demo_setup
+    from ballplate_studies.closed_loop import simulate
 
     series = simulate(demo_setup(args.scenario, args.controller, args.seed, args.graph),
                       duration)

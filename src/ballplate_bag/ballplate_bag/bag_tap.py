@@ -40,7 +40,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from ballplate_bringup.bag_schema import Qos
+from ballplate_bag.bag_schema import Qos
 
 VERSION = 2
 HELLO, TOPIC, DROPPED, BATCH = 1, 2, 4, 5

@@ -1,8 +1,8 @@
 """``inspect``: what a bag holds, as ``ros2 bag info`` prints it, plus the run's metrics.
 
-    ros2 run ballplate_bringup inspect runs/<timestamp>/bag
-    ros2 run ballplate_bringup inspect --json some_bag/
-    ros2 run ballplate_bringup inspect --repair killed_bag/
+    ros2 run ballplate_bag inspect runs/<timestamp>/bag
+    ros2 run ballplate_bag inspect --json some_bag/
+    ros2 run ballplate_bag inspect --repair killed_bag/
 
 Reads bags of this recorder and of ``ros2 bag record -s mcap`` (metadata versions
 4 to 9, split files, compressed chunks, QoS as integers or names) and bare
@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ballplate_bringup import metrics as metrics_mod
-from ballplate_bringup.bag_io import Bag, BagError, open_bag, repair
-from ballplate_bringup.bag_schema import qos_yaml
+from ballplate_bag.bag_io import Bag, BagError, open_bag, repair
+from ballplate_bag.bag_schema import qos_yaml
+from ballplate_studies import metrics as metrics_mod
 
 # custom_data keys the demo stores, so a bag alone gives the report's figures.
 KEY_H = "ballplate.h"
@@ -234,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     out, series, m, reason = report(bag, args.transient, args.namespace)
     out["size_bytes"] = sum(f.stat().st_size for f in bag.files)
     if m is not None and not args.no_plot:
-        from ballplate_bringup.plots import plot_run
+        from ballplate_studies.plots import plot_run
 
         path = args.plot or (args.bag / "plot.png" if args.bag.is_dir()
                              else args.bag.with_suffix(".png"))

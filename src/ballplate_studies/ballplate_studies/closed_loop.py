@@ -14,12 +14,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ballplate_bringup.metrics import RunSeries
 from ballplate_control.algorithms import ALGORITHMS
 from ballplate_control.trajectories import ReferenceConfig, ReferenceGenerator
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.rig import SimulatedRig
 from ballplate_sim.touchscreen import TouchScreenParams
+from ballplate_studies.metrics import RunSeries
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Tuner: one procedure for every controller, over a training sample of Ξ (pure, no ROS).
 
-``python -m ballplate_bringup.tune --controller consecutive --budget 40 --seed 1``
+``python -m ballplate_studies.tune --controller consecutive --budget 40 --seed 1``
 
 - **Search**: seeded random search in a box per controller (``SPACES``); evaluation 0
   is always the documented default set, so the result is never worse than it on the
@@ -32,11 +32,11 @@ from typing import Any
 
 import numpy as np
 
-from ballplate_bringup.robustness import BatchResult, ControllerSet, run_batch
 from ballplate_control.baselines import LQRParams, PIDParams
 from ballplate_control.compensator import default_params
 from ballplate_control.trajectories import ReferenceConfig
 from ballplate_sim.uncertainty import RigVariant, nominal_variant, sample_xi
+from ballplate_studies.robustness import BatchResult, ControllerSet, run_batch
 
 FALL_COST = 1000.0
 
@@ -356,7 +356,7 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / f"{args.controller}.yaml").write_text(to_yaml(result))
     text = report(result, args.train_seed, args.test_seed, args.train_plants,
                   args.test_plants)
-    command = "python -m ballplate_bringup.tune " + " ".join(argv if argv is not None
+    command = "python -m ballplate_studies.tune " + " ".join(argv if argv is not None
                                                              else sys.argv[1:])
     (args.out / f"{args.controller}.md").write_text(f"{text}\nCommand: `{command}`\n")
     print(text)

@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ballplate_bringup.bag_schema import Qos, parse_qos_yaml, qos_yaml
-from ballplate_bringup.mcap_file import (
+from ballplate_bag.bag_schema import Qos, parse_qos_yaml, qos_yaml
+from ballplate_bag.mcap_file import (
     CHUNK_BYTES,
     COMPRESSIONS,
     MAGIC,
@@ -161,7 +161,7 @@ class BagWriter:
         path = self.directory / f"{self.name}_{len(self.files)}.mcap"
         self._stream = open(path, "wb")  # closed in _close_file
         self._writer = McapFile(self._stream, self.compression, self.chunk_bytes,
-                                profile="ros2", library="ballplate_bringup.bag_io")
+                                profile="ros2", library="ballplate_bag.bag_io")
         self.files.append(_FileStats(path.name))
         self._channels = {}
 
@@ -631,7 +631,7 @@ def _rewrite(path: Path, c: McapContent) -> None:
     tmp = path.with_suffix(".mcap.tmp")
     with open(tmp, "wb") as stream:
         w = McapFile(stream, "zstd", CHUNK_BYTES, profile="ros2",
-                     library="ballplate_bringup.bag_io (repaired)")
+                     library="ballplate_bag.bag_io (repaired)")
         schema_ids, channel_ids, counts = {}, {}, {}
         for sid, (name, enc, text) in sorted(c.schemas.items()):
             schema_ids[sid] = w.register_schema(name, enc, text.encode())

@@ -10,7 +10,7 @@ matplotlib.use("Agg")  # files only: the demo also runs on machines without a sc
 import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
-from ballplate_bringup.metrics import Metrics, RunSeries
+from ballplate_studies.metrics import Metrics, RunSeries
 
 # The look, in one place: what the figure shows is built below from the run alone.
 FIGURE_SIZE_IN = (12, 7.5)

@@ -1,8 +1,8 @@
 """``play``: publish a bag's messages again with their original timing.
 
-    ros2 run ballplate_bringup play runs/<timestamp>/bag
-    ros2 run ballplate_bringup play BAG --rate 2 --loop --topics ball/position reference
-    ros2 run ballplate_bringup play BAG --clock --topics ball/position reference reference/accel
+    ros2 run ballplate_bag play runs/<timestamp>/bag
+    ros2 run ballplate_bag play BAG --rate 2 --loop --topics ball/position reference
+    ros2 run ballplate_bag play BAG --clock --topics ball/position reference reference/accel
 
 Messages go out as the raw CDR the bag holds, in receive-time order, spaced as they
 were recorded (divided by ``--rate``), each topic with the QoS its publishers
@@ -27,8 +27,8 @@ import sys
 import time
 from pathlib import Path
 
-from ballplate_bringup.bag_io import STAMPED_TYPES, BagError, header_stamp_ns, open_bag
-from ballplate_bringup.bag_schedule import PassClock, from_start_offset
+from ballplate_bag.bag_io import STAMPED_TYPES, BagError, header_stamp_ns, open_bag
+from ballplate_bag.bag_schedule import PassClock, from_start_offset
 
 CLOCK = "/clock"
 
@@ -132,7 +132,7 @@ class _Player:
     def __init__(self, node, bag, messages: list, args: argparse.Namespace, stop) -> None:
         from rosgraph_msgs.msg import Clock
 
-        from ballplate_bringup.bag_record import message_class
+        from ballplate_bag.bag_record import message_class
 
         self.node, self.messages, self.args, self.stop = node, messages, args, stop
         self.pubs = {}

@@ -1,7 +1,7 @@
 """``record``: topics to a rosbag2 MCAP bag, as ``ros2 bag record -s mcap`` would.
 
-    ros2 run ballplate_bringup record --all -o runs/today
-    ros2 run ballplate_bringup record ball/position servo/command --compression zstd
+    ros2 run ballplate_bag record --all -o runs/today
+    ros2 run ballplate_bag record ball/position servo/command --compression zstd
 
 Messages are taken as raw CDR (no decode, no re-encode) with their receive time.
 Each topic is subscribed with QoS its publishers' offers accept (rosbag2's rule:
@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ballplate_bringup.bag_io import (
+from ballplate_bag.bag_io import (
     COMPRESSIONS,
     STAMPED_TYPES,
     BagWriter,
@@ -37,7 +37,7 @@ from ballplate_bringup.bag_io import (
     header_stamp_ns,
     publish_times_ns,
 )
-from ballplate_bringup.bag_schema import (
+from ballplate_bag.bag_schema import (
     DURABILITY,
     HISTORY,
     LIVELINESS,
@@ -47,7 +47,7 @@ from ballplate_bringup.bag_schema import (
     message_definition,
     type_hash,
 )
-from ballplate_bringup.bag_tap import TapError, TapReader
+from ballplate_bag.bag_tap import TapError, TapReader
 
 # The topic contract: a topic of it is subscribed at once, before any publisher
 # exists, so nothing a node publishes right after it starts is missed.
