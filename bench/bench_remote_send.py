@@ -10,7 +10,7 @@ blocks of the difference per publish.  With ``--spacing-us`` the publisher spins
 that long between publishes, as the lockstep loop computes between its messages.
 
 Each variant is a Fast DDS profile, run in a process of its own (the profile is read
-once per process): the project's (config/fastdds.xml) and the same without its
+once per process): the project's (src/ballplate_common/config/fastdds.xml) and the same without its
 ``nackSupressionDuration`` (Fast DDS's default, 0).
 """
 

@@ -8,8 +8,8 @@
     h: 0.02                     # sample period (s); the paper's experiment
     center: [0.0, 0.0]          # (m)
     setpoint: [0.0, 0.0]        # (m)
-    radius: 0.06                # circle radius (m), seed eq. (31)
-    omega: 1.0                  # circle / figure8 rate (rad/s), seed eq. (31)
+    radius: 0.06                # circle radius (m), the paper's eq. (31)
+    omega: 1.0                  # circle / figure8 rate (rad/s), the paper's eq. (31)
     figure8_half_width: 0.06    # (m)
     square_half_side: 0.06      # (m)
     square_corner_radius: 0.015 # (m)

@@ -27,7 +27,7 @@ from test_serial_path import Device, Watch, controller_gains
 
 from ballplate_bringup.demo import demo_setup
 from ballplate_common import node_common as nc
-from ballplate_driver import protocol as p
+from ballplate_common import protocol as p
 from ballplate_studies import metrics
 from ballplate_studies.closed_loop import simulate
 

@@ -73,7 +73,7 @@ class SimClockDriver:
 
 
 def eq31(t: float) -> tuple[float, float]:
-    """Seed eq. (31) in the plate frame (centre at the origin), in metres."""
+    """The paper's eq. (31) in the plate frame (centre at the origin), in metres."""
     return RADIUS * math.sin(OMEGA * t), RADIUS * math.sin(OMEGA * t + math.pi / 2)
 
 

@@ -17,7 +17,7 @@ sys.path.pop(0)
 def test_every_pure_module_is_mutated_and_no_node_module_is():
     modules = mutation.pure_modules()
     assert "src/ballplate_studies/metrics.py" in modules
-    assert "src/ballplate_driver/protocol.py" in modules
+    assert "src/ballplate_common/protocol.py" in modules
     for node in ("src/ballplate_control/controller_node.py", "src/ballplate_sim/plant_node.py",
                  "src/ballplate_common/node_common.py", "src/ballplate_bag/bag_record.py"):
         assert node not in modules

@@ -410,10 +410,10 @@ def test_set_params_names_the_wrong_type():
         AxisCompensator().set_params({"sigma": 30.0})
 
 
-def test_with_params_sets_each_axis_and_chains():
+def test_set_params_sets_each_axis():
     px, py = default_params(2), default_params(3)
     ctrl = ConsecutiveCompensator()
-    assert ctrl.with_params(px, py) is ctrl
+    ctrl.set_params(px, py)
     ctrl.step(0.0, (0.01, 0.01), (0.0, 0.0))
     assert ctrl.params == (px, py)
 

@@ -15,7 +15,7 @@ import types
 
 import pytest
 
-from ballplate_driver import protocol as p
+from ballplate_common import protocol as p
 from ballplate_sim.emulator import (
     CONTROL_HELP,
     DEFAULT_CONFIG,

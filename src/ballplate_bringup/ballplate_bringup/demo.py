@@ -66,7 +66,7 @@ TAPPED_TOPICS = ("/clock", "ball/position", "ball/true_position", "servo/state",
                  "plate/markers")
 
 
-class _Progress:
+class Progress:
     """The runner's own node: follows the plant's diagnostics for progress and the
     speed-up; the bag holds the data.
 
@@ -242,7 +242,7 @@ def run(args: argparse.Namespace) -> int:
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     print(f"ballplate demo: {args.scenario} with the {args.controller} controller, "
           f"{args.duration:.0f} s of sim time (ROS_DOMAIN_ID={domain})")
-    rec = _Progress(domain)
+    rec = Progress(domain)
     from ballplate_common.node_common import StopRequest
 
     stop = StopRequest()  # Ctrl-C / SIGTERM, checked between callbacks

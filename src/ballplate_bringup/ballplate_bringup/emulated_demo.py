@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from ballplate_bringup.demo import (
-    _Progress,
+    Progress,
     add_arguments,
     scenario_overrides,
 )
@@ -52,7 +52,7 @@ ROOT = Path(__file__).resolve().parents[3]
 class _Recorder:
     """The runner's node: measurements, references and commands, in memory.
 
-    It is the demo's own progress node (``demo._Progress``) with three more
+    It is the demo's own progress node (``demo.Progress``) with three more
     subscriptions; the lockstep plant it follows there is not in this graph.
     """
 
@@ -62,7 +62,7 @@ class _Recorder:
 
         from ballplate_common import node_common as nc
 
-        self._base = _Progress(domain_id)
+        self._base = Progress(domain_id)
         self.executor = self._base.executor
         self.rows: dict[str, list] = {"meas": [], "ref": [], "cmd": []}
 

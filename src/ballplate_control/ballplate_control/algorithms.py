@@ -55,7 +55,7 @@ FIELD_DESCRIPTIONS = {
     "approach_accel": "on acquisition the law's target starts at the ball and joins the "
                       "reference along a minimum-jerk path of this peak acceleration "
                       "(m/s²); 0 = off",
-    # consecutive compensator (seed §II)
+    # consecutive compensator (the paper's §II)
     "rho": "design relative degree ρ ∈ {2, 3, 4}",
     "sigma": "observer speed σ (1/s), eq. (5); σ > α + β",
     "kappa": "gain κ = α + β (rad/m), eq. (12)",

@@ -1,4 +1,4 @@
-"""Consecutive compensator: the discrete robust output controller of the seed paper, §II.
+"""Consecutive compensator: the discrete robust output controller of the paper, §II.
 
 Decentralised (4): one independent compensator per plate axis i ∈ {x, y}; the MIMO
 wrapper :class:`ConsecutiveCompensator` only pairs two :class:`AxisCompensator`.
@@ -20,7 +20,7 @@ Equations (per axis, σ > 0, κ = α + β > 0):
 
 * observer (5): ξ̇ = σ(Γξ + G e), Γ companion with last row [−c_1 … −c_{ρ−1}],
   G = [0 … 0 c_1]ᵀ; for ρ = 2, Γ = [−c_1] and G = [c_1];
-* discrete observer (10), forward Euler (with the seed's last-row typo corrected):
+* discrete observer (10), forward Euler (with the paper's last-row typo corrected):
   ξ(k+1) = ξ(k) + hσ(Γξ(k) + G e(k)); or the exact zero-order-hold map
   ξ(k+1) = Φ ξ(k) + Γ_d e(k), [Φ Γ_d; 0 1] = expm(h[σΓ σG; 0 0]);
 * derivative estimates: ê^{(j)} = σ^j ξ_{j+1} (j ≤ ρ−2),
@@ -721,11 +721,6 @@ class AxisPairController:
         for gate, approach, p in zip(self._gates, self._approaches, (params_x, py)):  # noqa: B905
             gate.gate_m, gate.h = p.outlier_gate_m, p.h
             approach.accel = p.approach_accel
-
-    def with_params(self, params_x: Any, params_y: Any = None) -> AxisPairController:
-        """:meth:`set_params`, returning self for chaining."""
-        self.set_params(params_x, params_y)
-        return self
 
 
 class ConsecutiveCompensator(AxisPairController):

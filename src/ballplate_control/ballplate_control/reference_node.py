@@ -1,4 +1,4 @@
-"""``reference`` node: publishes y_m and ÿ_m every h (seed eqs. (2), (31)).
+"""``reference`` node: publishes y_m and ÿ_m every h (the paper's eqs. (2), (31)).
 
 With ``use_sim_time`` it follows ``/clock`` and publishes y_m(t_k) as soon as the
 clock reaches t_k, stamped exactly t_k, with the trajectory's time origin at t = 0;
@@ -35,7 +35,7 @@ SPECS = (
     nc.ParamSpec("h", _D.h, "sample period (s)", 1e-4, 1.0),
     nc.ParamSpec("center", list(_D.center), "centre of circle/figure8/square (m, plate frame)"),
     nc.ParamSpec("setpoint", list(_D.setpoint), "target of the setpoint trajectory (m)"),
-    nc.ParamSpec("radius", _D.radius, "circle radius (m); seed eq. (31): 0.06", 1e-4, 1.0),
+    nc.ParamSpec("radius", _D.radius, "circle radius (m); the paper's eq. (31): 0.06", 1e-4, 1.0),
     nc.ParamSpec("omega", _D.omega, "circle / figure8 angular rate (rad/s)", 1e-3, 50.0),
     nc.ParamSpec("figure8_half_width", _D.figure8_half_width, "figure8 half width (m)", 1e-4, 1.0),
     nc.ParamSpec("square_half_side", _D.square_half_side, "square half side (m)", 1e-4, 1.0),

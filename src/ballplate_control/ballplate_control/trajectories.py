@@ -1,4 +1,4 @@
-"""Reference trajectories r(t) and the reference model (2) of the seed paper.
+"""Reference trajectories r(t) and the reference model (2) of the paper.
 
 Everything here is pure Python (no rclpy): the ``reference`` node, the tests and the
 benchmarks share it.
@@ -12,7 +12,7 @@ all analytic.
 name           r(τ)
 =============  ==========================================================================
 setpoint       constant ``setpoint``
-circle         seed eq. (31): x = c_x + R sin(ωτ), y = c_y + R sin(ωτ + π/2) (y leads x)
+circle         the paper's eq. (31): x = c_x + R sin(ωτ), y = c_y + R sin(ωτ + π/2) (y leads x)
 figure8        x = c_x + A sin(ωτ), y = c_y + (A/2) sin(2ωτ)
 square         square of half side S with corner radius ρ_c, run at constant ``speed``
 min_jerk       minimum-jerk segments through ``waypoints``, at rest at each waypoint,
@@ -97,7 +97,7 @@ class Setpoint(Trajectory):
 
 @dataclass(frozen=True)
 class Circle(Trajectory):
-    """Seed eq. (31) in the ``plate`` frame: radius R, rate ω, y leading x by π/2."""
+    """The paper's eq. (31) in the ``plate`` frame: radius R, rate ω, y leading x by π/2."""
 
     center: Vec2
     radius: float

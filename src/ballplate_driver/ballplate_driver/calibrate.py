@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ballplate_common import protocol as p
 from ballplate_common.calibration import fit_affine, write_parameters_file
-from ballplate_driver import protocol as p
 from ballplate_driver.link import LinkError, SerialLink
 
 # Corners first (they fix the map), then the centre and the edge midpoints (m).

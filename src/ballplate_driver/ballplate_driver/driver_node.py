@@ -33,10 +33,10 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from ballplate_common import node_common as nc
+from ballplate_common import protocol as p
 from ballplate_common.calibration import AffineCalibration
 from ballplate_common.markers import plate_and_ball
 from ballplate_common.validation import float_tuple, vec2
-from ballplate_driver import protocol as p
 from ballplate_driver.clock_map import DeviceClock
 from ballplate_driver.link import LinkError, SerialLink
 from ballplate_driver.servo_map import ServoMap

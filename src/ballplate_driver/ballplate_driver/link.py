@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import serial
 
-from ballplate_driver import protocol as p
+from ballplate_common import protocol as p
 
 
 class LinkError(Exception):

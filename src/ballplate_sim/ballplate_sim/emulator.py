@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 import yaml
 
-from ballplate_driver import protocol as p
+from ballplate_common import protocol as p
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.rig import SimulatedRig
 from ballplate_sim.touchscreen import TouchScreenParams

@@ -1,6 +1,6 @@
 """Ball-and-plate plant: a ball rolling on a plate tilted by two hobby servos.
 
-Physics from section IV of the seed paper, eqs. (30a)–(30d), with its typos fixed
+Physics from section IV of the paper, eqs. (30a)–(30d), with its typos fixed
 (see "Equations" below). Frame ``plate`` (origin at the plate centre, x and y along
 the two tilt axes, z up), SI units throughout except where a name says otherwise.
 

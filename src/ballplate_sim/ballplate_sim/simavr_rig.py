@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ballplate_driver import protocol as p
+from ballplate_common import protocol as p
 from ballplate_sim.emulator import Control
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.rig import SimulatedRig
