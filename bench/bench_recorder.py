@@ -38,8 +38,8 @@ def run_once(rate: int, seconds: float, n_topics: int, compression: str, domain:
     from rclpy.qos import QoSProfile
     from rclpy.serialization import serialize_message
 
-    from ballplate_bag.bag_inspect import stamp_ns
     from ballplate_bag.bag_io import open_bag
+    from ballplate_common.cdr import read_stamp
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     topics = [f"/load/t{i}" for i in range(n_topics)]
@@ -85,7 +85,7 @@ def run_once(rate: int, seconds: float, n_topics: int, compression: str, domain:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
         b = open_bag(bag)
-        got = {stamp_ns(m.data) for m in b.messages(set(topics))}
+        got = {read_stamp(m.data) for m in b.messages(set(topics))}
         lost = sent - len(got & set(range(sent)))
         size = sum(f.stat().st_size for f in b.files)
         return {"rate": rate, "sent": sent, "lost": lost, "reported": reported,

@@ -270,7 +270,6 @@ def test_play_clock_drives_a_controller_to_the_recorded_commands_bit_exact(graph
                                                                            tmp_path):
     from test_sim_graph import run_demo
 
-    from ballplate_bag.bag_inspect import joint_positions, stamp_ns
     from ballplate_bag.bag_io import open_bag
     from ballplate_bringup.demo import DEFAULT_GRAPH
     from ballplate_bringup.graph import load_graph
@@ -282,7 +281,7 @@ def test_play_clock_drives_a_controller_to_the_recorded_commands_bit_exact(graph
     # exit one by one and the lockstep protocol no longer holds.
     end_ns = round(float(b.metadata["custom_data"]["ballplate.duration_s"]) * 1e9)
     recorded = {k: u for k, u in _commands([
-        (stamp_ns(m.data), tuple(joint_positions(m.data)))
+        (cdr.read_stamp(m.data), cdr.read_joint_state(m.data).positions)
         for m in b.messages({"/servo/command"})]).items() if k <= end_ns}
     assert len(recorded) == 301  # t_0 … t_300, every step of the run
     # The replayed controller waits for each step's reference as long as it takes:
@@ -302,7 +301,6 @@ def test_dropped_messages_are_counted_in_diagnostics_and_the_summary(graph, prob
     import os
     import signal
 
-    from ballplate_bag.bag_inspect import stamp_ns
     from ballplate_bag.bag_io import open_bag
 
     pub = probe.node.create_publisher(PointStamped, "burst", QoSProfile(depth=1000))
@@ -335,7 +333,7 @@ def test_dropped_messages_are_counted_in_diagnostics_and_the_summary(graph, prob
     # Every message is either in the bag or reported as dropped.
     probe.spin_until(lambda: counted() == 5010, 60.0, "recorded + dropped to reach 5010")
     assert graph.stop(rec) == 0
-    stamps = [stamp_ns(m.data) // 1_000_000_000 for m in open_bag(bag).messages({"/burst"})]
+    stamps = [cdr.read_stamp(m.data) // 1_000_000_000 for m in open_bag(bag).messages({"/burst"})]
     dropped = 5010 - len(stamps)
     assert stamps == sorted(set(stamps)) and stamps[:10] == list(range(10))
     assert dropped > 0 and int(seen["dropped"]) == dropped
@@ -357,8 +355,7 @@ def test_a_composed_process_hands_its_tapped_topics_to_the_recorder_not_over_dds
     from rosbags.rosbag2 import Reader
 
     from ballplate_bag.bag_io import open_bag
-    from ballplate_bag.bag_record import qos_of
-    from ballplate_bag.bag_schema import type_hash
+    from ballplate_bag.bag_schema import qos_of, type_hash
 
     pipe, bag = tmp_path / "tap", tmp_path / "bag"
     seen: dict = {}

@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from ballplate_bag import bag_io, bag_schema
-from ballplate_bag.bag_inspect import joint_positions, point_xy, stamp_ns
+from ballplate_common import cdr
 
 ROOT = Path(__file__).resolve().parents[2]
 FIXTURES = ROOT / "tests" / "fixtures" / "rosbag2"
@@ -98,11 +98,12 @@ def _joint_cdr(k: int, names=(b"servo_x", b"servo_y")) -> bytes:
 
 
 def test_cdr_fields_are_read_by_offset():
-    assert stamp_ns(_point_cdr(3)) == 3_000_000_015
-    assert point_xy(_point_cdr(3)) == (0.1 * 3, -0.2 * 3)
-    assert joint_positions(_joint_cdr(4)) == [0.04, -0.04]
-    assert joint_positions(_joint_cdr(5, names=(b"servo_x",))) == [0.05, -0.05]
-    assert joint_positions(_joint_cdr(6, names=(b"a", b"bcd", b"ef"))) == [0.06, -0.06]
+    assert cdr.read_stamp(_point_cdr(3)) == 3_000_000_015
+    assert cdr.read_stamped3(_point_cdr(3))[2:4] == (0.1 * 3, -0.2 * 3)
+    assert cdr.read_joint_state(_joint_cdr(4)).positions == (0.04, -0.04)
+    assert cdr.read_joint_state(_joint_cdr(5, names=(b"servo_x",))).positions == (0.05, -0.05)
+    assert cdr.read_joint_state(_joint_cdr(6, names=(b"a", b"bcd", b"ef"))).positions \
+        == (0.06, -0.06)
 
 
 def _write_bag(path: Path, n: int, **kw) -> bag_io.BagWriter:
@@ -142,7 +143,7 @@ def test_split_by_size_and_duration_gives_numbered_files(tmp_path):
     for b in ("s", "d"):
         with Reader(tmp_path / b) as r:
             assert r.message_count == 300
-            assert [int(stamp_ns(bytes(d))) for _c, _t, d in r.messages()] == [
+            assert [cdr.read_stamp(bytes(d)) for _c, _t, d in r.messages()] == [
                 k * 1_000_000_000 + 5 * k for k in range(300)]
 
 
@@ -254,19 +255,19 @@ def test_single_and_batched_writes_read_back_with_the_mcap_reader_crcs_checked(
 
 
 def test_header_stamps_and_publish_times_of_a_batch_equal_those_read_one_by_one():
-    """``header_stamps_ns`` (a batch, numpy) agrees with ``header_stamp_ns`` where it
+    """``cdr.read_stamps`` (a batch, numpy) agrees with ``read_stamp_or_none`` where it
     finds a stamp, and leaves to it what it cannot read (big-endian, too short)."""
     import numpy as np
 
     big_endian = b"\x00\x00\x00\x00" + struct.pack(">iI", 7, 9) + b"\x00" * 8
     datas = [_point_cdr(3), _joint_cdr(4), b"", b"\x00\x01\x00\x00abc", big_endian,
              b"\x00\x01\x00\x00" + struct.pack("<iI", -2, 999_999_999)]
-    stamps, found = bag_io.header_stamps_ns(b"".join(datas), [len(d) for d in datas])
+    stamps, found = cdr.read_stamps(b"".join(datas), [len(d) for d in datas])
     assert found.tolist() == [True, True, False, False, False, True]
     for data, stamp, ok in zip(datas, stamps.tolist(), found.tolist(), strict=True):
         if ok:
-            assert stamp == bag_io.header_stamp_ns(data)
-    assert bag_io.header_stamp_ns(big_endian) == 7_000_000_009  # the one-by-one reader's
+            assert stamp == cdr.read_stamp_or_none(data)
+    assert cdr.read_stamp_or_none(big_endian) == 7_000_000_009  # the one-by-one reader's
     assert stamps[-1] == -2 * 1_000_000_000 + 999_999_999
     assert np.asarray(stamps).dtype == np.int64
     # Publish times: the stamp of a stamped type (read one by one where the batch
@@ -275,7 +276,7 @@ def test_header_stamps_and_publish_times_of_a_batch_equal_those_read_one_by_one(
     stamped = [True, False, True, True, True, True]
     assert bag_io.publish_times_ns(b"".join(datas), [len(d) for d in datas], logs,
                                    stamped).tolist() == [
-        bag_io.header_stamp_ns(datas[0]), 200, 300, 400, 7_000_000_009,
+        cdr.read_stamp_or_none(datas[0]), 200, 300, 400, 7_000_000_009,
         -2 * 1_000_000_000 + 999_999_999]
 
 
@@ -406,7 +407,7 @@ def test_publish_times_of_epoch_stamps_and_raw_tap_columns_are_exact():
     datas = [epoch, big_endian, before_epoch, big_endian, b"\x00\x01"]
     blob = b"".join(datas)
     lengths = [len(d) for d in datas]
-    stamps, found = bag_io.header_stamps_ns(blob, np.array(lengths, np.uint32))
+    stamps, found = cdr.read_stamps(blob, np.array(lengths, np.uint32))
     assert found.tolist() == [True, False, True, False, False]
     assert stamps[0] == 1_734_955_200_123_456_789
     logs = [1_000, 2_000, 3_000, 4_000, 5_000]

@@ -23,6 +23,7 @@ import numpy as np
 
 from ballplate_bag.bag_io import Bag, BagError, open_bag, repair
 from ballplate_bag.bag_schema import qos_yaml
+from ballplate_common import cdr
 from ballplate_studies import metrics as metrics_mod
 
 # custom_data keys the demo stores, so a bag alone gives the report's figures.
@@ -30,54 +31,6 @@ KEY_H = "ballplate.h"
 KEY_U_LIMIT = "ballplate.u_limit_rad"
 KEY_DURATION = "ballplate.duration_s"
 KEY_TITLE = "ballplate.title"
-
-
-# --------------------------------------------------------------- CDR by offset
-
-
-def _align(off: int, n: int) -> int:
-    # CDR aligns relative to the end of the 4-byte encapsulation header.
-    return 4 + ((off - 4 + n - 1) // n) * n
-
-
-def _header_end(data: bytes) -> tuple[int, str]:
-    """Offset after std_msgs/Header (stamp + frame_id) and the struct byte order."""
-    e = "<" if data[1] == 1 else ">"
-    (n,) = np.frombuffer(data, dtype=e + "u4", count=1, offset=12)
-    return 16 + int(n), e
-
-
-def stamp_ns(data: bytes) -> int:
-    e = "<" if data[1] == 1 else ">"
-    sec = int(np.frombuffer(data, dtype=e + "i4", count=1, offset=4)[0])
-    nsec = int(np.frombuffer(data, dtype=e + "u4", count=1, offset=8)[0])
-    return sec * 1_000_000_000 + nsec
-
-
-def point_xy(data: bytes) -> tuple[float, float]:
-    """point.x, point.y of a PointStamped (also vector.x/y of a Vector3Stamped)."""
-    off, e = _header_end(data)
-    x, y = np.frombuffer(data, dtype=e + "f8", count=2, offset=_align(off, 8))
-    return float(x), float(y)
-
-
-def joint_positions(data: bytes) -> list[float]:
-    """position[] of a sensor_msgs/JointState."""
-    off, e = _header_end(data)
-    off = _align(off, 4)
-    (count,) = np.frombuffer(data, dtype=e + "u4", count=1, offset=off)
-    off += 4
-    for _ in range(int(count)):  # name[]: strings
-        off = _align(off, 4)
-        (n,) = np.frombuffer(data, dtype=e + "u4", count=1, offset=off)
-        off += 4 + int(n)
-    off = _align(off, 4)
-    (count,) = np.frombuffer(data, dtype=e + "u4", count=1, offset=off)
-    off += 4
-    if count == 0:
-        return []
-    return [float(v) for v in np.frombuffer(data, dtype=e + "f8", count=int(count),
-                                            offset=_align(off, 8))]
 
 
 # ---------------------------------------------------------------------- facts
@@ -115,6 +68,16 @@ def facts(bag: Bag) -> dict:
     }
 
 
+def _row(kind: str, data: bytes) -> tuple[int, float, float] | None:
+    """(stamp, x, y) of a recorded message: a servo command's two positions, or a
+    point's x and y; None for a command that does not name both servos."""
+    if kind == "servo/command":
+        m = cdr.read_joint_state(data)
+        return (m.stamp_ns, *m.positions[:2]) if len(m.positions) >= 2 else None
+    m = cdr.read_stamped3(data)
+    return m.stamp_ns, m.x, m.y
+
+
 def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
     """The run's series from a ballplate bag, or None if the topics are not there."""
     ns = namespace.rstrip("/") + "/"
@@ -129,12 +92,12 @@ def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
     wanted = {v: k for k, v in names.items()}
     for m in bag.messages(set(wanted)):
         kind = wanted[m.topic]
-        if kind == "servo/command":
-            p = joint_positions(m.data)
-            if len(p) >= 2:
-                rows[kind].append((stamp_ns(m.data), p[0], p[1]))
-        else:
-            rows[kind].append((stamp_ns(m.data), *point_xy(m.data)))
+        try:
+            row = _row(kind, m.data)
+        except cdr.CdrError as exc:
+            raise BagError(f"{m.topic} at log time {m.log_time_ns} ns: {exc}") from None
+        if row is not None:
+            rows[kind].append(row)
     end_ns = round(float(custom[KEY_DURATION]) * 1e9) if KEY_DURATION in custom else None
 
     def arr(r):
@@ -228,10 +191,10 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"inspect: {n}", flush=True)
             print(f"inspect: repaired {args.bag}: kept {kept} messages")
         bag = open_bag(args.bag)
+        out, series, m, reason = report(bag, args.transient, args.namespace)
     except BagError as exc:
         print(f"inspect: {exc}", file=sys.stderr)
         return 2
-    out, series, m, reason = report(bag, args.transient, args.namespace)
     out["size_bytes"] = sum(f.stat().st_size for f in bag.files)
     if m is not None and not args.no_plot:
         from ballplate_studies.plots import plot_run

@@ -50,46 +50,20 @@ class BagError(Exception):
 # ------------------------------------------------------------------------ CDR
 
 
-def header_stamp_ns(data: bytes) -> int | None:
-    """header.stamp of a CDR message that starts with std_msgs/Header, else None."""
-    try:
-        return cdr.read_stamp(data)
-    except cdr.CdrError:
-        return None
-
-
-def header_stamps_ns(data: bytes, lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``header_stamp_ns`` of messages whose bytes lie back to back in ``data``
-    (``lengths`` each), all at once: (stamps, found).  Little-endian CDR is read here;
-    for anything else ``found`` is False and ``header_stamp_ns`` decides."""
-    lengths = np.asarray(lengths, np.int64)
-    starts = np.cumsum(lengths) - lengths
-    raw = np.frombuffer(data, np.uint8)
-    found = lengths >= 12
-    found[found] = (raw[starts[found]] == 0) & (raw[starts[found] + 1] == 1)
-    stamps = np.zeros(len(lengths), np.int64)
-    if found.any():
-        fields = raw[starts[found, None] + np.arange(4, 12)]  # sec: int32, nanosec: uint32
-        sec = fields[:, :4].copy().view("<i4").ravel().astype(np.int64)
-        nanosec = fields[:, 4:].copy().view("<u4").ravel().astype(np.int64)
-        stamps[found] = sec * 1_000_000_000 + nanosec
-    return stamps, found
-
-
 def publish_times_ns(data: bytes, lengths: np.ndarray, log_times: np.ndarray,
                      stamped: np.ndarray) -> np.ndarray:
     """The publish times of messages back to back in ``data``: the header stamp where
     ``stamped`` (a type that starts with a std_msgs/Header) and one can be read, the
-    log time otherwise; as ``header_stamp_ns`` message by message would give them."""
+    log time otherwise; as ``cdr.read_stamp_or_none`` message by message would give them."""
     publish_times = np.array(log_times, np.int64)
-    stamps, found = header_stamps_ns(data, lengths)
+    stamps, found = cdr.read_stamps(data, lengths)
     stamped = np.asarray(stamped, bool)
     publish_times[stamped & found] = stamps[stamped & found]
     unread = np.flatnonzero(stamped & ~found)
     if len(unread):  # not little-endian CDR: one by one
         starts = np.cumsum(lengths) - np.asarray(lengths)
         for k in unread.tolist():
-            stamp = header_stamp_ns(data[int(starts[k]):int(starts[k] + lengths[k])])
+            stamp = cdr.read_stamp_or_none(data[int(starts[k]):int(starts[k] + lengths[k])])
             if stamp is not None:
                 publish_times[k] = stamp
     return publish_times

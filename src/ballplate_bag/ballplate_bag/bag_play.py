@@ -27,8 +27,10 @@ import sys
 import time
 from pathlib import Path
 
-from ballplate_bag.bag_io import STAMPED_TYPES, BagError, header_stamp_ns, open_bag
+from ballplate_bag.bag_io import STAMPED_TYPES, BagError, open_bag
 from ballplate_bag.bag_schedule import PassClock, from_start_offset
+from ballplate_bag.bag_schema import message_class
+from ballplate_common import cdr
 
 CLOCK = "/clock"
 
@@ -82,7 +84,7 @@ def in_step_order(messages: list, topics: dict) -> list:
     def stamp(m) -> int | None:
         kind = topics[m.topic].type
         if kind in STAMPED_TYPES or kind == "rosgraph_msgs/msg/Clock":
-            return header_stamp_ns(m.data)  # Clock's time sits where a header's stamp does
+            return cdr.read_stamp_or_none(m.data)  # Clock's time sits where a header's stamp does
         return None
 
     stamps = [stamp(m) for m in messages]
@@ -132,7 +134,6 @@ class _Player:
     def __init__(self, node, bag, messages: list, args: argparse.Namespace, stop) -> None:
         from rosgraph_msgs.msg import Clock
 
-        from ballplate_bag.bag_record import message_class
 
         self.node, self.messages, self.args, self.stop = node, messages, args, stop
         self.pubs = {}
@@ -156,7 +157,7 @@ class _Player:
                 else "sensor_msgs/msg/JointState"
             node.create_subscription(
                 message_class(answer_type), answer,
-                lambda data: self.answered.add(header_stamp_ns(data)), 1000, raw=True)
+                lambda data: self.answered.add(cdr.read_stamp_or_none(data)), 1000, raw=True)
 
     def wait_for_subscribers(self) -> None:
         import rclpy
@@ -203,7 +204,7 @@ class _Player:
                 self.missed += not self._wait_answer(self.pending)
                 # The bag's spacing resumes from here, not from before the wait.
                 clock.hold(time.monotonic_ns() - waited_from)
-            self.pending = header_stamp_ns(m.data)
+            self.pending = cdr.read_stamp_or_none(m.data)
         self.pubs[m.topic].publish(m.data)
         self.played += 1
 

@@ -34,20 +34,18 @@ from ballplate_bag.bag_io import (
     STAMPED_TYPES,
     BagWriter,
     TopicInfo,
-    header_stamp_ns,
     publish_times_ns,
 )
 from ballplate_bag.bag_schema import (
-    DURABILITY,
-    HISTORY,
-    LIVELINESS,
-    RELIABILITY,
     DefinitionNotFoundError,
     Qos,
+    message_class,
     message_definition,
+    qos_of,
     type_hash,
 )
 from ballplate_bag.bag_tap import TapError, TapReader
+from ballplate_common import cdr
 
 # The topic contract: a topic of it is subscribed at once, before any publisher
 # exists, so nothing a node publishes right after it starts is missed.
@@ -73,31 +71,6 @@ DIAGNOSTICS_PERIOD_S = 1.0
 # waking for each one, and the queues (--queue-depth) hold seconds of traffic.
 POLL_S = 0.01
 BURST = 200
-
-
-def _ns(d) -> int:
-    return int(d.nanoseconds)
-
-
-def qos_of(profile) -> Qos:
-    """rclpy QoSProfile → the bag's Qos record."""
-    return Qos(
-        history=HISTORY.get(int(profile.history), "unknown"), depth=int(profile.depth),
-        reliability=RELIABILITY.get(int(profile.reliability), "unknown"),
-        durability=DURABILITY.get(int(profile.durability), "unknown"),
-        deadline_ns=_ns(profile.deadline), lifespan_ns=_ns(profile.lifespan),
-        liveliness=LIVELINESS.get(int(profile.liveliness), "unknown"),
-        liveliness_lease_ns=_ns(profile.liveliness_lease_duration),
-        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
-    )
-
-
-def message_class(type_name: str):
-    """The Python class of ``pkg/msg/Type`` (rosidl_runtime_py is not always there)."""
-    import importlib
-
-    package, namespace, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{package}.{namespace}"), name)
 
 
 @dataclass
@@ -288,7 +261,7 @@ class Recorder:
             t.dropped += seq - t.last_seq - 1
         if seq is not None:
             t.last_seq = seq if t.last_seq is None else max(seq, t.last_seq)
-        stamp = header_stamp_ns(data) if t.stamped else None
+        stamp = cdr.read_stamp_or_none(data) if t.stamped else None
         if not t.offers_looked_up and not self.writer.topics[t.index].offered_qos:
             t.offers_looked_up = True
             # Subscribed before any publisher was known, and the first message came

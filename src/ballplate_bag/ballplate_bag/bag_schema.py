@@ -1,4 +1,4 @@
-"""What a rosbag2 MCAP file says about a topic: schema text, type hash, QoS; no ROS.
+"""What a rosbag2 MCAP file says about a topic: schema text, type hash, QoS; no rclpy.
 
 The schema text is built from the installed ``.msg`` files exactly as rosbag2's
 local message definition source builds it, so tools that decode from the embedded
@@ -16,6 +16,7 @@ that registers the package.
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import re
@@ -195,3 +196,26 @@ def qos_yaml(profiles: list[Qos]) -> str:
             f"{'true' if q.avoid_ros_namespace_conventions else 'false'}"
         )
     return "\n".join(items)
+
+
+def _ns(d) -> int:
+    return int(d.nanoseconds)
+
+
+def qos_of(profile) -> Qos:
+    """An rclpy QoSProfile (read by its attributes) → the bag's Qos record."""
+    return Qos(
+        history=HISTORY.get(int(profile.history), "unknown"), depth=int(profile.depth),
+        reliability=RELIABILITY.get(int(profile.reliability), "unknown"),
+        durability=DURABILITY.get(int(profile.durability), "unknown"),
+        deadline_ns=_ns(profile.deadline), lifespan_ns=_ns(profile.lifespan),
+        liveliness=LIVELINESS.get(int(profile.liveliness), "unknown"),
+        liveliness_lease_ns=_ns(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def message_class(type_name: str):
+    """The Python class of ``pkg/msg/Type`` (rosidl_runtime_py is not always there)."""
+    package, namespace, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.{namespace}"), name)

@@ -185,7 +185,7 @@ class Tap:
     def _offered(node, pub) -> list:
         """The QoS the graph shows for this publisher, as a recorder over DDS would
         store it (the middleware's values, not the profile asked for)."""
-        from ballplate_bag.bag_record import qos_of
+        from ballplate_bag.bag_schema import qos_of
 
         mine = [i for i in node.get_publishers_info_by_topic(pub.topic_name)
                 if i.node_name == node.get_name() and i.node_namespace == node.get_namespace()]

@@ -24,6 +24,8 @@ import functools
 import struct
 from typing import NamedTuple
 
+import numpy as np
+
 _ENCAPSULATION_LE = b"\x00\x01\x00\x00"
 _BODY = 4  # alignment counts from here
 _NS_PER_S = 1_000_000_000
@@ -202,6 +204,33 @@ def read_stamp(data: bytes) -> int:
     """header.stamp (ns) of a message whose first field is a std_msgs/Header; also
     a Clock's time, which sits at the same place."""
     return read_clock(data)
+
+
+def read_stamp_or_none(data: bytes) -> int | None:
+    """:func:`read_stamp`, or None for bytes that are not a stamped CDR message."""
+    try:
+        return read_clock(data)
+    except CdrError:
+        return None
+
+
+def read_stamps(data: bytes, lengths) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`read_stamp` of messages whose bytes lie back to back in ``data``
+    (``lengths`` each), all at once: (stamps, found). Little-endian CDR is read here,
+    the encoding every ROS 2 middleware writes; for anything else ``found`` is False
+    and :func:`read_stamp_or_none` decides, one message at a time."""
+    lengths = np.asarray(lengths, np.int64)
+    starts = np.cumsum(lengths) - lengths
+    raw = np.frombuffer(data, np.uint8)
+    found = lengths >= 12
+    found[found] = (raw[starts[found]] == 0) & (raw[starts[found] + 1] == 1)
+    stamps = np.zeros(len(lengths), np.int64)
+    if found.any():
+        fields = raw[starts[found, None] + np.arange(4, 12)]  # sec: int32, nanosec: uint32
+        sec = fields[:, :4].copy().view("<i4").ravel().astype(np.int64)
+        nanosec = fields[:, 4:].copy().view("<u4").ravel().astype(np.int64)
+        stamps[found] = sec * _NS_PER_S + nanosec
+    return stamps, found
 
 
 def read_stamped3(data: bytes) -> Stamped3:

@@ -1,0 +1,114 @@
+"""`inspect` on bags written here: the facts, a recorded run's metrics and plot, and a
+clear exit 2 for what it cannot read."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from ballplate_bag import bag_inspect, bag_io, bag_schema
+from ballplate_common import cdr
+
+H_NS = 20_000_000
+STEPS = 400  # 8 s
+TYPES = {"/ball/position": "geometry_msgs/msg/PointStamped",
+         "/reference": "geometry_msgs/msg/PointStamped",
+         "/servo/command": "sensor_msgs/msg/JointState",
+         "/ball/true_position": "geometry_msgs/msg/PointStamped"}
+
+
+def _reference(k: int) -> tuple[float, float]:
+    t = k * H_NS * 1e-9
+    return 0.06 * math.sin(t), 0.06 * math.cos(t)
+
+
+def _run_bag(path, *, error_m=0.002, true_error_m=0.001, topics=tuple(TYPES),
+             custom=None, corrupt_at=None):
+    """A recorded run: the ball ``error_m`` off the reference in x (the true ball
+    ``true_error_m``), commands of ±0.1 rad, one message per topic per step."""
+    custom = {"ballplate.h": "0.02", "ballplate.u_limit_rad": "0.35",
+              "ballplate.duration_s": str(STEPS * H_NS * 1e-9),
+              "ballplate.title": "a known run"} if custom is None else custom
+    w = bag_io.BagWriter(path, custom_data=custom)
+    index = {name: w.add_topic(bag_io.TopicInfo(
+        name, TYPES[name], [bag_schema.Qos()], "RIHS01_x",
+        bag_schema.message_definition(TYPES[name]))) for name in topics}
+    for k in range(STEPS + 1):
+        t_ns = k * H_NS
+        rx, ry = _reference(k)
+        data = {"/ball/position": cdr.stamped3(t_ns, "plate", rx + error_m, ry),
+                "/reference": cdr.stamped3(t_ns, "plate", rx, ry),
+                "/servo/command": cdr.joint_state(t_ns, ("servo_x", "servo_y"),
+                                                  (0.1, -0.1 if k % 2 else 0.1)),
+                "/ball/true_position": cdr.stamped3(t_ns, "plate", rx + true_error_m, ry)}
+        for name in topics:
+            payload = data[name]
+            if corrupt_at == (name, k):
+                payload = payload[:10]
+            w.write(index[name], payload, t_ns + 1_000, t_ns)
+    w.close()
+    return path
+
+
+def test_a_recorded_run_gives_its_metrics_and_a_plot(tmp_path, capsys):
+    bag = _run_bag(tmp_path / "run")
+    assert bag_inspect.main([str(bag), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    m = out["metrics"]
+    assert m["transient_s"] == 5.0 and m["duration_s"] == pytest.approx(8.0)
+    assert m["rms_error_mm"] == pytest.approx(2.0) and m["max_error_mm"] == pytest.approx(2.0)
+    assert m["true_rms_error_mm"] == pytest.approx(1.0)
+    assert m["saturation_share"] == 0.0
+    assert m["command_jitter_mrad"] == pytest.approx(200.0)  # y flips by 0.2 rad a step
+    assert out["plot"] == str(bag / "plot.png") and (bag / "plot.png").stat().st_size > 0
+    assert out["size_bytes"] == sum(f.stat().st_size for f in bag.glob("*.mcap"))
+    assert {t["name"]: t["count"] for t in out["topics"]} == {n: STEPS + 1 for n in TYPES}
+    assert all(t["rate_hz"] == pytest.approx(50.0) for t in out["topics"])
+
+
+def test_the_transient_and_the_plot_path_are_the_users(tmp_path, capsys):
+    bag = _run_bag(tmp_path / "run", custom={})
+    plot = tmp_path / "elsewhere.png"
+    assert bag_inspect.main([str(bag), "--json", "--transient", "7", "--plot", str(plot)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["metrics"]["transient_s"] == 7.0 and out["plot"] == str(plot) and plot.exists()
+    # Without the recorded servo limit there is no saturation share to give.
+    assert out["metrics"]["saturation_share"] is None
+    assert out["metrics"]["duration_s"] == pytest.approx(8.0)  # the last stamp
+
+
+def test_no_plot_and_the_text_report(tmp_path, capsys):
+    bag = _run_bag(tmp_path / "run")
+    assert bag_inspect.main([str(bag), "--no-plot"]) == 0
+    text = capsys.readouterr().out
+    assert not (bag / "plot.png").exists() and "Plot:" not in text
+    assert "/ball/position" in text and "2.0" in text
+
+
+def test_a_bag_of_other_topics_has_facts_but_no_metrics(tmp_path, capsys):
+    bag = _run_bag(tmp_path / "other", topics=("/reference", "/ball/true_position"))
+    assert bag_inspect.main([str(bag), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert "metrics" not in out and "plot" not in out
+    assert "ball/position, reference, servo/command" in out["no_metrics_because"]
+
+
+def test_a_run_in_a_namespace_is_found_there(tmp_path, capsys):
+    bag = _run_bag(tmp_path / "run")
+    assert bag_inspect.main([str(bag), "--json", "--no-plot", "--namespace", "/plate2"]) == 0
+    assert "metrics" not in json.loads(capsys.readouterr().out)
+
+
+def test_a_message_that_cannot_be_read_is_a_clear_error(tmp_path, capsys):
+    bag = _run_bag(tmp_path / "bad", corrupt_at=("/servo/command", 7))
+    assert bag_inspect.main([str(bag), "--no-plot"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("inspect: /servo/command at log time 140001000 ns: ")
+    assert "Traceback" not in err
+
+
+def test_a_missing_bag_is_a_clear_error(tmp_path, capsys):
+    assert bag_inspect.main([str(tmp_path / "nothing")]) == 2
+    assert capsys.readouterr().err.startswith("inspect: ")
