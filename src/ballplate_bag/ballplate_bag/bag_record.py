@@ -349,7 +349,88 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return args
 
 
+def _open_outputs(args: argparse.Namespace) -> tuple[BagWriter, TapReader | None]:
+    """The bag and the tap to read, or SystemExit(2) with one line naming the problem."""
+    try:
+        writer = BagWriter(args.output, args.compression, args.max_bag_size,
+                           round(args.max_bag_duration * 1e9), args.custom)
+    except (OSError, ValueError) as exc:
+        print(f"record: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    if args.tap is None:
+        return writer, None
+    try:
+        return writer, TapReader(args.tap)
+    except TapError as exc:
+        print(f"record: --tap: {exc}", file=sys.stderr)
+        writer.close()
+        raise SystemExit(2) from None
+
+
+def _wait_for_tap(tap: TapReader, path: Path, stop) -> list[tuple]:
+    """Which topics come over the tap decides what is subscribed over DDS: wait for
+    the tapped process to say (keeping what it already sent)."""
+    frames: list[tuple] = []
+    print(f"record: waiting for `compose --tap {path}`", flush=True)
+    while not stop.requested and not tap.connected:
+        frames += tap.read()
+        time.sleep(POLL_S)
+    if tap.connected:
+        print(f"record: the tap carries {', '.join(tap.topics)}", flush=True)
+    return frames
+
+
+def _record(rec: Recorder, writer: BagWriter, tap: TapReader | None, executor, stop,
+            flush_interval_s: float) -> None:
+    """Drain the subscriptions (and the tap) until asked to stop; between bursts look
+    for new topics, flush the bag and publish diagnostics, each on its own period."""
+    import rclpy
+
+    now = time.monotonic()
+    next_discovery, next_flush = now + DISCOVERY_PERIOD_S, now + flush_interval_s
+    next_diag = now + DIAGNOSTICS_PERIOD_S
+    discoveries = 0
+    tap_open = tap is not None
+    while not stop.requested and rclpy.ok():
+        taken = rec.drain_all()
+        if tap_open:
+            taken += rec.take_tap(tap.read())
+            if tap.closed:
+                tap_open = False
+                print("record: the tapped process closed the tap", flush=True)
+        if taken < BURST:
+            time.sleep(POLL_S)
+        now = time.monotonic()
+        if now >= next_discovery:
+            executor.spin_once(timeout_sec=0)  # the node's parameter services
+            discoveries += 1
+            rec.discover(full=discoveries % FULL_DISCOVERY_EVERY == 0)
+            next_discovery = now + DISCOVERY_PERIOD_S
+        if now >= next_flush:
+            writer.flush()
+            next_flush = now + flush_interval_s
+        if now >= next_diag:
+            rec.publish_diagnostics()
+            next_diag = now + DIAGNOSTICS_PERIOD_S
+
+
+def _take_the_rest(rec: Recorder | None, tap: TapReader | None, tap_ok: bool) -> None:
+    """What the subscriptions hold, and what the tapped process sent before it
+    stopped (still in the pipe; bounded: it may still be running and sending)."""
+    if rec is None:
+        return
+    rec.drain_all()
+    if tap is not None and tap_ok:
+        end = time.monotonic() + 5.0
+        while frames := tap.read():
+            rec.take_tap(frames)  # what was read is written, even at the bound
+            if time.monotonic() > end:
+                break
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
+
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
@@ -361,99 +442,42 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv if argv is None else argv
     args = parse_args(remove_ros_args(argv)[1:])
     try:
-        writer = BagWriter(args.output, args.compression, args.max_bag_size,
-                           round(args.max_bag_duration * 1e9), args.custom)
-    except (OSError, ValueError) as exc:
-        print(f"record: {exc}", file=sys.stderr)
-        return 2
-    tap = None
-    if args.tap is not None:
-        try:
-            tap = TapReader(args.tap)
-        except TapError as exc:
-            print(f"record: --tap: {exc}", file=sys.stderr)
-            writer.close()
-            return 2
+        writer, tap = _open_outputs(args)
+    except SystemExit as exc:
+        return int(exc.code)
     use_project_dds_profile()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
     node = Node("recorder")
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    rec = None
-    code = 0
+    rec, code = None, 0
     try:
-        frames: list[tuple] = []
-        if tap is not None:
-            # Which topics come over the tap decides what is subscribed over DDS.
-            print(f"record: waiting for `compose --tap {args.tap}`", flush=True)
-            while not stop.requested and not tap.connected:
-                frames += tap.read()
-                time.sleep(POLL_S)
-            if tap.connected:
-                print(f"record: the tap carries {', '.join(tap.topics)}", flush=True)
+        frames = _wait_for_tap(tap, args.tap, stop) if tap is not None else []
         if not stop.requested:
             rec = Recorder(node, writer, args.topics, args.all, args.queue_depth,
                            tap.topics if tap is not None else ())
             rec.take_tap(frames)
             print(f"record: writing {args.output}", flush=True)
-        now = time.monotonic()
-        next_discovery = now + DISCOVERY_PERIOD_S
-        discoveries = 0
-        next_flush = now + args.flush_interval
-        next_diag = now + DIAGNOSTICS_PERIOD_S
-        tap_open = tap is not None
-        while not stop.requested and rclpy.ok():
-            taken = rec.drain_all()
-            if tap_open:
-                taken += rec.take_tap(tap.read())
-                if tap.closed:
-                    tap_open = False
-                    print("record: the tapped process closed the tap", flush=True)
-            if taken < BURST:
-                time.sleep(POLL_S)
-            now = time.monotonic()
-            if now >= next_discovery:
-                executor.spin_once(timeout_sec=0)  # the node's parameter services
-                discoveries += 1
-                rec.discover(full=discoveries % FULL_DISCOVERY_EVERY == 0)
-                next_discovery = now + DISCOVERY_PERIOD_S
-            if now >= next_flush:
-                writer.flush()
-                next_flush = now + args.flush_interval
-            if now >= next_diag:
-                rec.publish_diagnostics()
-                next_diag = now + DIAGNOSTICS_PERIOD_S
+            _record(rec, writer, tap, executor, stop, args.flush_interval)
     except TapError as exc:  # a malformed tap stream: the bag so far is kept
         print(f"record: --tap: {exc}; stopping", file=sys.stderr, flush=True)
         code = 1
     finally:
-        import signal
-
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
-        if rec is not None:
-            rec.drain_all()
-            if tap is not None and code == 0:
-                # What the tapped process sent before it stopped is still in the
-                # pipe (bounded: it may still be running and sending).
-                end = time.monotonic() + 5.0
-                while frames := tap.read():
-                    rec.take_tap(frames)  # what was read is written, even at the bound
-                    if time.monotonic() > end:
-                        break
+        _take_the_rest(rec, tap, code == 0)
         if tap is not None:
             tap.close()
         meta = writer.close()
         node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown(uninstall_handlers=False)
-    dropped = rec.dropped if rec else 0
     print(f"record: {meta['message_count']} messages on {len(meta['topics_with_message_count'])}"
-          f" topics, {dropped} dropped, {meta['duration']['nanoseconds'] * 1e-9:.1f} s, "
+          f" topics, {rec.dropped if rec else 0} dropped, "
+          f"{meta['duration']['nanoseconds'] * 1e-9:.1f} s, "
           f"in {args.output}; {time.process_time():.2f} s of CPU", flush=True)
     return code
-
 
 if __name__ == "__main__":
     raise SystemExit(main())

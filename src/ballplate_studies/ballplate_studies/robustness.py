@@ -74,6 +74,80 @@ class BatchResult:
         return np.where(last + 1 >= outside.shape[1], np.inf, t)
 
 
+class _Dropouts:
+    """Ξ's contact dropouts, per plant: a dropout of 1 … MAX_DROPOUT_SAMPLES samples
+    starts with probability ``dropout_rate`` at each sample outside one."""
+
+    def __init__(self, variants: Sequence[RigVariant]) -> None:
+        self.rng = [np.random.default_rng(v.dropout_seed) for v in variants]
+        self.rate = [v.dropout_rate for v in variants]
+        self.left = [0] * len(variants)
+
+    def withheld(self, i: int) -> bool:
+        """True when plant i's measurement is withheld at this sample."""
+        if self.left[i] > 0:  # inside a dropout: no measurement, command held
+            self.left[i] -= 1
+            return True
+        if self.rate[i] and self.rng[i].random() < self.rate[i]:
+            self.left[i] = int(self.rng[i].integers(0, MAX_DROPOUT_SAMPLES))
+            return True
+        return False
+
+
+class _DelayLine:
+    """Ξ's extra transport delay: plant i's servos get the command of d_i samples ago."""
+
+    def __init__(self, variants: Sequence[RigVariant]) -> None:
+        self.delays = [v.extra_delay_samples for v in variants]
+        self.queues = [[(0.0, 0.0)] * d for d in self.delays]  # in flight, oldest first
+
+    def applied(self, held: list) -> np.ndarray:
+        out = []
+        for i, command in enumerate(held):
+            if self.delays[i]:
+                self.queues[i].append(command)
+                out.append(self.queues[i].pop(0))
+            else:
+                out.append(command)
+        return np.array(out)
+
+
+class _Tally:
+    """The per-plant sums the figures come from, over the samples after T."""
+
+    def __init__(self, n: int, limit: float) -> None:
+        self.sq_err, self.max_err = np.zeros(n), np.zeros(n)
+        self.sq_jit, self.sat = np.zeros(n), np.zeros(n)
+        self.count, self.limit = 0, limit
+        self.prev_cmd: np.ndarray | None = None
+
+    def add(self, e: np.ndarray, cmd: np.ndarray) -> None:
+        self.sq_err += e * e
+        np.maximum(self.max_err, e, out=self.max_err)
+        if self.prev_cmd is not None:
+            d = cmd - self.prev_cmd
+            self.sq_jit += np.einsum("ij,ij->i", d, d)
+        self.sat += np.any(np.abs(cmd) >= self.limit * (1 - 1e-9), axis=1)
+        self.count += 1
+
+
+def _batch_rig(variants: Sequence[RigVariant]) -> SimulatedRig:
+    n = len(variants)
+    rig = SimulatedRig([v.plant for v in variants], [v.screen for v in variants],
+                       seed=[v.screen_seed for v in variants], batch=n,
+                       level_error_rad=[v.level_error_rad for v in variants],
+                       rolling_resistance=[v.rolling_resistance for v in variants])
+    rig.reset(ball_position=[v.initial_position_m for v in variants])
+    return rig
+
+
+def _check_batch(variants: Sequence[RigVariant], duration_s: float) -> None:
+    if len(variants) == 0:
+        raise ValueError("no plants to run")
+    if duration_s <= TRANSIENT_S:
+        raise ValueError(f"duration_s = {duration_s} must exceed the transient {TRANSIENT_S} s")
+
+
 def run_batch(cset: ControllerSet, variants: Sequence[RigVariant], duration_s: float,
               reference: ReferenceConfig | None = None, h: float = 0.02,
               trace: bool = False) -> BatchResult:
@@ -82,36 +156,16 @@ def run_batch(cset: ControllerSet, variants: Sequence[RigVariant], duration_s: f
 
     t_wall = time.perf_counter()
     variants = tuple(variants)
+    _check_batch(variants, duration_s)
     n = len(variants)
-    if n == 0:
-        raise ValueError("no plants to run")
-    if duration_s <= TRANSIENT_S:
-        raise ValueError(f"duration_s = {duration_s} must exceed the transient {TRANSIENT_S} s")
-    rig = SimulatedRig([v.plant for v in variants], [v.screen for v in variants],
-                       seed=[v.screen_seed for v in variants], batch=n,
-                       level_error_rad=[v.level_error_rad for v in variants],
-                       rolling_resistance=[v.rolling_resistance for v in variants])
-    rig.reset(ball_position=[v.initial_position_m for v in variants])
-    ctrl_cls = ALGORITHMS[cset.algorithm][1]
-    ctrls = [ctrl_cls(cset.params_x, cset.params_y) for _ in range(n)]
-    limit = float(cset.params_x.u_limit_rad)
+    rig = _batch_rig(variants)
+    ctrls = [ALGORITHMS[cset.algorithm][1](cset.params_x, cset.params_y) for _ in range(n)]
     ref = ReferenceGenerator(reference or ReferenceConfig(trajectory="circle", h=h),
                              time_origin=0.0)
-    drop_rng = [np.random.default_rng(v.dropout_seed) for v in variants]
-    drop_rate = [v.dropout_rate for v in variants]
-    drop_left = [0] * n
-    delays = [v.extra_delay_samples for v in variants]
-    queues = [[(0.0, 0.0)] * d for d in delays]  # commands in flight, oldest first
+    dropouts, delay_line = _Dropouts(variants), _DelayLine(variants)
     held = [(0.0, 0.0)] * n
-
-    steps = round(duration_s / h)
-    k0 = round(TRANSIENT_S / h)
-    sq_err = np.zeros(n)
-    max_err = np.zeros(n)
-    sq_jit = np.zeros(n)
-    sat = np.zeros(n)
-    count = 0
-    prev_cmd: np.ndarray | None = None
+    steps, k0 = round(duration_s / h), round(TRANSIENT_S / h)
+    tally = _Tally(n, float(cset.params_x.u_limit_rad))
     on_plate = np.ones(n, dtype=bool)
     errors = np.empty((n, steps + 1)) if trace else None
     sample = rig.measure_now()
@@ -123,14 +177,7 @@ def run_batch(cset: ControllerSet, variants: Sequence[RigVariant], duration_s: f
         contact = np.atleast_1d(sample.contact)
         pos = np.atleast_2d(np.asarray(sample.position_m, dtype=float))
         for i in range(n):
-            if drop_left[i] > 0:  # inside a dropout: no measurement, command held
-                drop_left[i] -= 1
-                continue
-            if drop_rate[i] and drop_rng[i].random() < drop_rate[i]:
-                # A dropout of 1 … MAX_DROPOUT_SAMPLES samples starts with this one.
-                drop_left[i] = int(drop_rng[i].integers(0, MAX_DROPOUT_SAMPLES))
-                continue
-            if contact[i]:
+            if not dropouts.withheld(i) and contact[i]:
                 held[i] = ctrls[i].step(t, (float(pos[i, 0]), float(pos[i, 1])), ym, ydd)
         cmd = np.array(held)
         true = np.atleast_2d(np.asarray(sample.true_position_m, dtype=float))
@@ -139,32 +186,24 @@ def run_batch(cset: ControllerSet, variants: Sequence[RigVariant], duration_s: f
         if errors is not None:
             errors[:, k] = np.where(on_plate, e, np.inf)
         if k >= k0:
-            sq_err += e * e
-            np.maximum(max_err, e, out=max_err)
-            if prev_cmd is not None:
-                d = cmd - prev_cmd
-                sq_jit += np.einsum("ij,ij->i", d, d)
-            sat += np.any(np.abs(cmd) >= limit * (1 - 1e-9), axis=1)
-            count += 1
-        prev_cmd = cmd
+            tally.add(e, cmd)
+        tally.prev_cmd = cmd
         if k < steps:
-            applied = []
-            for i in range(n):
-                if delays[i]:
-                    queues[i].append(held[i])
-                    applied.append(queues[i].pop(0))
-                else:
-                    applied.append(held[i])
-            sample = rig.advance(np.array(applied), h)
-    max_err = np.where(on_plate, max_err, np.inf)
-    rms = np.where(on_plate, np.sqrt(sq_err / count), np.inf)
+            sample = rig.advance(delay_line.applied(held), h)
+    return _result(cset, variants, tally, on_plate, errors, n * steps * h,
+                   time.perf_counter() - t_wall, h)
+
+
+def _result(cset, variants, tally: _Tally, on_plate, errors, plant_seconds: float,
+            wall_s: float, h: float) -> BatchResult:
+    max_err = np.where(on_plate, tally.max_err, np.inf)
+    rms = np.where(on_plate, np.sqrt(tally.sq_err / tally.count), np.inf)
     return BatchResult(
         name=cset.name, variants=variants, stable=on_plate & (max_err < DELTA_M),
         rms_mm=rms * 1e3, max_mm=max_err * 1e3,
-        jitter_mrad=np.sqrt(sq_jit / max(count - 1, 1)) * 1e3,
-        saturation_share=sat / count, on_plate=on_plate,
-        plant_seconds=n * steps * h, wall_s=time.perf_counter() - t_wall,
-        error_trace=errors, h=h,
+        jitter_mrad=np.sqrt(tally.sq_jit / max(tally.count - 1, 1)) * 1e3,
+        saturation_share=tally.sat / tally.count, on_plate=on_plate,
+        plant_seconds=plant_seconds, wall_s=wall_s, error_trace=errors, h=h,
     )
 
 
