@@ -71,41 +71,27 @@ from ballplate_common.topics import (  # noqa: F401 (re-exported for the nodes)
     SERVO_STATE,
 )
 
-CONTROL_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-DIAGNOSTICS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE
-)
+def _reliable(depth: int) -> QoSProfile:
+    """Keep-last ``depth``, reliable, volatile: every profile of the graph but the
+    depth (a late joiner gets nothing old; docs/interfaces.md, "QoS")."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+CONTROL_QOS = _reliable(10)
+DIAGNOSTICS_QOS = _reliable(10)
 # Recorders keep a deep queue of their own: they may fall behind the loop for a
 # while (they run at lower priority) but must lose nothing.
-RECORDER_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=5000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-CLOCK_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE
-)
+RECORDER_QOS = _reliable(5000)
+CLOCK_QOS = _reliable(1)
 # Publishers of the per-step topics keep a deep history: a reliable writer drops
 # what a slow reader (a recorder) has not acknowledged once its history is full, so
 # with 10 a recorder lost hundreds of samples on a loaded machine.  Readers of the
 # loop keep 10 (CONTROL_QOS), so the loop never works through stale data.
 PUBLISHER_DEPTH = 1000
-CONTROL_PUB_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=PUBLISHER_DEPTH,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-CLOCK_PUB_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=PUBLISHER_DEPTH,
-    reliability=ReliabilityPolicy.RELIABLE,
-)
+CONTROL_PUB_QOS = _reliable(PUBLISHER_DEPTH)
+CLOCK_PUB_QOS = _reliable(PUBLISHER_DEPTH)
 
 
 # ----------------------------------------------------------------------- time
