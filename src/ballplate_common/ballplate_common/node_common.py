@@ -71,6 +71,7 @@ from ballplate_common.topics import (  # noqa: F401 (re-exported for the nodes)
     SERVO_STATE,
 )
 
+
 def _reliable(depth: int) -> QoSProfile:
     """Keep-last ``depth``, reliable, volatile: every profile of the graph but the
     depth (a late joiner gets nothing old; docs/interfaces.md, "QoS")."""
