@@ -147,6 +147,7 @@ class FirmwarePlant:
                 self.boot_ns = t_ns
                 self.command_lag_s.clear()
                 self.deframer.discard_partial()
+                self.rx_deframer.discard_partial()  # the harness empties its input line too
                 self._frame_start_ns = None
                 self.sample_t_us.clear()  # the device clock starts again
             i += size
