@@ -33,6 +33,7 @@ from ballplate_bag.bag_io import BagError, open_bag, write_metadata
 from ballplate_bag.bag_record import CONTRACT_TYPES
 from ballplate_bringup import compose
 from ballplate_bringup.graph import GraphSpec, Processes, command, find_executable, load_graph
+from ballplate_common import cdr
 from ballplate_common import params as params_mod
 from ballplate_control.algorithms import ALGORITHMS, build_config
 from ballplate_control.algorithms import SPECS as CONTROLLER_SPECS
@@ -443,7 +444,7 @@ def _finish_bag(bag_dir: Path, duration_s: float):
     Returns the bag and that length.
     """
     bag = open_bag(bag_dir)
-    stamps = [bag_inspect.stamp_ns(m.data) for m in bag.messages({"/servo/state"})]
+    stamps = [cdr.read_stamp(m.data) for m in bag.messages({"/servo/state"})]
     end_ns = round(duration_s * 1e9)
     inside = [s for s in stamps if s <= end_ns]
     if inside:
