@@ -1,0 +1,244 @@
+"""Which reference answers which measurement (pure Python; the ``controller`` node is
+the ROS side).
+
+docs/interfaces.md, "Lockstep timing": each measurement y(t_k) is answered with the
+reference y_m(t_k) of the same stamp, and ÿ_m(t_k) when the running law uses it.
+:class:`MeasurementPairing` holds what that takes: the references and accelerations
+received, the measurement waiting for its own, the stamp answered last.  Fed the
+inputs (stamps in integer ns, values as tuples), it says what to do with each
+(:class:`Action`); timers, logging and publishing stay with the node.
+
+* Exact pairing (lockstep): a measurement waits for its reference and acceleration;
+  only when the node's sync timeout fires does it take the latest ones, counted in
+  ``fallbacks``.  Latest pairing (the wall clock): the latest reference at once.
+* A re-offered stamp that was answered already is to be answered again with the same
+  command: the law never steps twice on one sample (``duplicates``).
+* A measurement stamp that goes back is a restart of the plant (``restarts``): the
+  references stored after it are forgotten and every law starts afresh.  A reference
+  stamp that goes back forgets them too (the reference restarted).
+* A non-finite or off-plate measurement and a non-finite reference are dropped,
+  counted per reason in ``dropped``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, replace
+from enum import Enum
+
+__all__ = [
+    "DROP_REASONS",
+    "NON_FINITE_MEASUREMENT",
+    "NON_FINITE_REFERENCE",
+    "OFF_PLATE_MEASUREMENT",
+    "PERIOD_HISTORY",
+    "REFERENCE_HISTORY",
+    "Action",
+    "Decision",
+    "MeasurementPairing",
+    "Sample",
+    "exact_sync",
+]
+
+REFERENCE_HISTORY = 200  # references (and accelerations) kept for exact pairing
+PERIOD_HISTORY = 25  # stamps kept per input to check its period against h
+
+NON_FINITE_MEASUREMENT = "non_finite_measurement"
+OFF_PLATE_MEASUREMENT = "off_plate_measurement"
+NON_FINITE_REFERENCE = "non_finite_reference"
+DROP_REASONS = (NON_FINITE_MEASUREMENT, OFF_PLATE_MEASUREMENT, NON_FINITE_REFERENCE)
+
+_NOTHING_ANSWERED_NS = -1
+
+Pair = tuple[float, float]
+
+
+def exact_sync(reference_sync: str, sim_time: bool) -> bool:
+    """Pair by stamp for ``exact``, and for ``auto`` on sim time (lockstep); on the
+    wall clock ``auto`` means the latest reference."""
+    return reference_sync == "exact" or (reference_sync == "auto" and sim_time)
+
+
+class Action(Enum):
+    READY = "ready"  # hand Decision.sample to the law and publish its answer
+    WAIT = "wait"  # a measurement waits for its reference: arm the sync timeout
+    NOTHING = "nothing"  # no measurement waiting, or no reference at all yet
+    REPEAT = "repeat"  # the stamp was answered already: publish that answer again
+    DROPPED = "dropped"  # the input was refused: Decision.reason says why
+
+
+@dataclass(frozen=True)
+class Sample:
+    """What the law steps on: the measurement and the reference paired with it."""
+
+    t_ns: int
+    y: Pair
+    y_m: Pair
+    ydd_m: Pair
+
+    @property
+    def t(self) -> float:
+        return self.t_ns * 1e-9
+
+
+@dataclass(frozen=True)
+class Decision:
+    action: Action
+    sample: Sample | None = None  # READY
+    reason: str | None = None  # DROPPED: one of DROP_REASONS
+    fell_back: bool = False  # READY with the latest reference, the exact one missing
+    # Set when a measurement's stamp went back: the plant restarted, and this is the
+    # stamp answered last in the old run.  Reset every law before acting on action.
+    restarted_from_ns: int | None = None
+
+
+_WAIT = Decision(Action.WAIT)
+_NOTHING = Decision(Action.NOTHING)
+
+
+class MeasurementPairing:
+    """Pairs ball/position with reference and reference/accel by stamp.
+
+    ``exact``: pair by stamp (else the latest reference); ``measurement_bound_m``: the
+    half extents (x, y) beyond which a measurement is off the plate;
+    ``uses_accel``: whether the running law takes ÿ_m (then exact pairing waits for
+    it too).  Counters: ``duplicates``, ``fallbacks``, ``restarts`` and ``dropped``
+    (per reason of DROP_REASONS), never reset.
+    """
+
+    def __init__(self, exact: bool, measurement_bound_m: Pair, uses_accel: bool) -> None:
+        self._exact = exact
+        self._bound_m = (float(measurement_bound_m[0]), float(measurement_bound_m[1]))
+        self._uses_accel = uses_accel
+        self._refs: dict[int, Pair] = {}
+        self._accels: dict[int, Pair] = {}
+        self._latest_ref: tuple[int, Pair] | None = None
+        self._latest_accel: Pair = (0.0, 0.0)
+        self._waiting: tuple[int, Pair] | None = None
+        self._last_answered_ns = _NOTHING_ANSWERED_NS
+        self._measurement_stamps: deque[int] = deque(maxlen=PERIOD_HISTORY)
+        self._reference_stamps: deque[int] = deque(maxlen=PERIOD_HISTORY)
+        self.duplicates = self.fallbacks = self.restarts = 0
+        self.dropped = dict.fromkeys(DROP_REASONS, 0)
+
+    @property
+    def exact(self) -> bool:
+        return self._exact
+
+    @property
+    def measurement_stamps_ns(self) -> list[int]:
+        """The last PERIOD_HISTORY accepted measurement stamps of this run."""
+        return list(self._measurement_stamps)
+
+    @property
+    def reference_stamps_ns(self) -> list[int]:
+        """The last PERIOD_HISTORY accepted reference stamps of this run."""
+        return list(self._reference_stamps)
+
+    def configure(self, exact: bool, measurement_bound_m: Pair, uses_accel: bool) -> None:
+        """New settings, in force from the next input on."""
+        if self._uses_accel and not uses_accel:
+            # No more ÿ_m arrives: what is stored would be stale if a law took it up again.
+            self._accels.clear()
+            self._latest_accel = (0.0, 0.0)
+        self._exact = exact
+        self._bound_m = (float(measurement_bound_m[0]), float(measurement_bound_m[1]))
+        self._uses_accel = uses_accel
+
+    # ------------------------------------------------------------------ inputs
+    def on_measurement(self, t_ns: int, y: Pair) -> Decision:
+        restarted_from_ns = None
+        if t_ns < self._last_answered_ns:
+            restarted_from_ns = self._last_answered_ns
+            self._restart(t_ns)
+        if t_ns <= self._last_answered_ns:
+            # Answered already: the lockstep plant re-offers a step while the graph
+            # connects (our answer may have reached it before it was listening).
+            self.duplicates += 1
+            return Decision(Action.REPEAT, restarted_from_ns=restarted_from_ns)
+        reason = self._measurement_fault(y)
+        if reason is not None:
+            self.dropped[reason] += 1
+            return Decision(Action.DROPPED, reason=reason, restarted_from_ns=restarted_from_ns)
+        self._measurement_stamps.append(t_ns)
+        self._waiting = (t_ns, (y[0], y[1]))
+        decision = self._try_answer(force=False)
+        if restarted_from_ns is None:
+            return decision
+        return replace(decision, restarted_from_ns=restarted_from_ns)
+
+    def on_reference(self, t_ns: int, y_m: Pair) -> Decision:
+        if not all(math.isfinite(v) for v in y_m):
+            self.dropped[NON_FINITE_REFERENCE] += 1
+            return Decision(Action.DROPPED, reason=NON_FINITE_REFERENCE)
+        if self._latest_ref is not None and t_ns < self._latest_ref[0]:
+            self._forget_after(t_ns)
+        self._reference_stamps.append(t_ns)
+        self._refs[t_ns] = (y_m[0], y_m[1])
+        _keep_latest(self._refs)
+        if self._latest_ref is None or t_ns >= self._latest_ref[0]:
+            self._latest_ref = (t_ns, (y_m[0], y_m[1]))
+        return self._try_answer(force=False)
+
+    def on_accel(self, t_ns: int, ydd_m: Pair) -> Decision:
+        self._accels[t_ns] = (ydd_m[0], ydd_m[1])
+        _keep_latest(self._accels)
+        self._latest_accel = (ydd_m[0], ydd_m[1])
+        return self._try_answer(force=False)
+
+    def on_sync_timeout(self) -> Decision:
+        """The waiting measurement has waited sync_timeout_s: answer it with what there is."""
+        return self._try_answer(force=True)
+
+    # ---------------------------------------------------------------- internals
+    def _measurement_fault(self, y: Pair) -> str | None:
+        if not all(math.isfinite(v) for v in y):
+            return NON_FINITE_MEASUREMENT
+        bound_x_m, bound_y_m = self._bound_m
+        if abs(y[0]) > bound_x_m or abs(y[1]) > bound_y_m:
+            return OFF_PLATE_MEASUREMENT
+        return None
+
+    def _try_answer(self, force: bool) -> Decision:
+        if self._waiting is None:
+            return _NOTHING
+        t_ns, y = self._waiting
+        ref = self._refs.get(t_ns) if self._exact else None
+        accel_missing = self._uses_accel and t_ns not in self._accels
+        if self._exact and not force and (ref is None or accel_missing):
+            return _WAIT  # for y_m(t_k) and ÿ_m(t_k), at most sync_timeout_s
+        fell_back = False
+        if ref is None:
+            if self._latest_ref is None:
+                return _NOTHING  # no reference at all yet: nothing sensible to track
+            if self._exact:
+                # Past the timeout the pairing depends on wall time: the node says so.
+                self.fallbacks += 1
+                fell_back = True
+            ref = self._latest_ref[1]
+        accel = self._accels.get(t_ns, self._latest_accel)
+        self._waiting = None
+        self._last_answered_ns = t_ns
+        return Decision(Action.READY, Sample(t_ns, y, ref, accel), fell_back=fell_back)
+
+    def _restart(self, t_ns: int) -> None:
+        self.restarts += 1
+        self._forget_after(t_ns)
+        self._waiting = None
+        self._last_answered_ns = _NOTHING_ANSWERED_NS
+
+    def _forget_after(self, t_ns: int) -> None:
+        """A stamp went back to t_ns: what is stored after it belongs to the old run."""
+        for store in (self._refs, self._accels):
+            for stamp in [s for s in store if s > t_ns]:
+                del store[stamp]
+        if self._latest_ref is not None and self._latest_ref[0] > t_ns:
+            self._latest_ref = None
+        self._measurement_stamps.clear()
+        self._reference_stamps.clear()
+
+
+def _keep_latest(store: dict[int, Pair]) -> None:
+    if len(store) > REFERENCE_HISTORY:
+        del store[min(store)]
