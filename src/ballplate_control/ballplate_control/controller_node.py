@@ -12,7 +12,9 @@ Inputs are checked at the boundary: a non-finite or off-plate measurement
 (beyond ``measurement_bound_m``) and a non-finite reference are dropped, counted
 and logged.  A stamp that goes backwards is a restart of the plant or the
 reference: the stored references after it are forgotten and, for a measurement,
-every law starts afresh, so a restarted plant is answered from its t_0 on.
+every law starts afresh, so a restarted plant is answered from its t_0 on.  Those
+decisions, and the pairing itself, are ``ballplate_control.pairing``'s: the node
+decodes, asks it, steps the law and encodes.
 
 Parameters: ``algorithm`` picks the law (switchable live, bumplessly); the settings
 shared by every law sit at the top level (``h``, ``direction``, ``u_limit_rad`` …)
@@ -22,9 +24,7 @@ Every change is validated as a whole set and applied at the next sample.
 
 from __future__ import annotations
 
-import math
 import statistics
-from collections import deque
 
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
@@ -42,9 +42,14 @@ from ballplate_control.algorithms import (
     build_config,
 )
 from ballplate_control.compensator import default_params
-
-_REF_HISTORY = 200  # reference samples kept for exact-time pairing
-_PERIOD_HISTORY = 25  # stamps kept per input to check its period against h
+from ballplate_control.pairing import (
+    NON_FINITE_MEASUREMENT,
+    Action,
+    Decision,
+    MeasurementPairing,
+    Sample,
+    exact_sync,
+)
 
 
 class ControllerNode(Node):
@@ -63,25 +68,14 @@ class ControllerNode(Node):
         }
         self._active = self._config.algorithm
         self._pending: ControllerConfig | None = None
-        self._refs: dict[int, tuple[float, float]] = {}
-        self._accels: dict[int, tuple[float, float]] = {}
-        self._latest_ref: tuple[int, tuple[float, float]] | None = None
-        self._latest_accel: tuple[float, float] = (0.0, 0.0)
-        self._meas: tuple[int, tuple[float, float]] | None = None  # waiting: t_ns, y
-        self._last_answered_ns = -1
-        self._last_answer: bytes | None = None
+        self._last_answer: bytes | None = None  # the last command's bytes, for a repeat
         self._last_meas_ns: int | None = None
         self._last_u = (0.0, 0.0)
         self._lost_reported = False
         # Diagnostic counters, reset every report.
         self._window_commands = self._window_saturated = 0
         self._window_dt: list[float] = []
-        self._fallbacks = self._duplicates = self._commands = 0
-        self._dropped = {"non_finite_measurement": 0, "off_plate_measurement": 0,
-                         "non_finite_reference": 0, "undecodable": 0}
-        self._restarts = 0
-        self._meas_stamps: deque[int] = deque(maxlen=_PERIOD_HISTORY)
-        self._ref_stamps: deque[int] = deque(maxlen=_PERIOD_HISTORY)
+        self._commands = self._undecodable = 0
         self._meas_fresh, self._ref_fresh = nc.Freshness(), nc.Freshness()
 
         q = nc.CONTROL_QOS
@@ -98,6 +92,9 @@ class ControllerNode(Node):
                                  self._decoded(nc.REFERENCE, self._on_reference), q, raw=True)
         self._accel_sub = None
         self._update_accel_subscription()
+        self._pairing = MeasurementPairing(
+            self._exact_sync(), self._config.measurement_bound_m, self._accel_sub is not None
+        )
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # Armed only while a measurement waits for its reference (no polling).
         self._sync_timer = self.create_timer(
@@ -156,6 +153,9 @@ class ControllerNode(Node):
             self._active = new.algorithm
         self._config = new
         self._update_accel_subscription()
+        self._pairing.configure(
+            self._exact_sync(), new.measurement_bound_m, self._accel_sub is not None
+        )
         self._sync_timer.timer_period_ns = round(max(new.sync_timeout_s, 1e-4) * 1e9)
         self._watchdog.timer_period_ns = round(self._lost_timeout_s() * 1e9)
 
@@ -174,160 +174,115 @@ class ControllerNode(Node):
         elif not self._needs_accel() and self._accel_sub is not None:
             self.destroy_subscription(self._accel_sub)
             self._accel_sub = None
-            self._accels.clear()
-            self._latest_accel = (0.0, 0.0)
 
-    @property
-    def _exact(self) -> bool:
-        mode = self._config.reference_sync
-        return mode == "exact" or (mode == "auto" and self._sim_time)
+    def _exact_sync(self) -> bool:
+        return exact_sync(self._config.reference_sync, self._sim_time)
 
     # ------------------------------------------------------------------ inputs
-    def _forget_after(self, t_ns: int) -> None:
-        """A stamp went back to t_ns: what is stored after it belongs to the old run."""
-        for store in (self._refs, self._accels):
-            for stamp in [s for s in store if s > t_ns]:
-                del store[stamp]
-        if self._latest_ref is not None and self._latest_ref[0] > t_ns:
-            self._latest_ref = None
-        self._meas_stamps.clear()
-        self._ref_stamps.clear()
-
     def _decoded(self, topic: str, callback):
         """A raw PointStamped/Vector3Stamped subscription's callback (node_common.decoded)."""
         return nc.decoded(self, topic, cdr.read_stamped3, callback, self._count_undecodable)
 
     def _count_undecodable(self) -> None:
-        self._dropped["undecodable"] += 1
+        self._undecodable += 1
 
     def _on_reference(self, msg: cdr.Stamped3) -> None:
-        t_ns = msg.stamp_ns
-        y_m = (msg.x, msg.y)
-        if not all(math.isfinite(v) for v in y_m):
-            self._dropped["non_finite_reference"] += 1
+        decision = self._pairing.on_reference(msg.stamp_ns, (msg.x, msg.y))
+        if decision.action is Action.DROPPED:
             self.get_logger().error(
-                f"non-finite reference {y_m} at t = {t_ns * 1e-9:.3f} s dropped",
-                throttle_duration_sec=5.0,
+                f"non-finite reference {(msg.x, msg.y)} at t = {msg.stamp_ns * 1e-9:.3f} s "
+                "dropped", throttle_duration_sec=5.0,
             )
             return
-        if self._latest_ref is not None and t_ns < self._latest_ref[0]:
-            self._forget_after(t_ns)
         self._ref_fresh.touch()
-        self._ref_stamps.append(t_ns)
-        self._refs[t_ns] = y_m
-        if len(self._refs) > _REF_HISTORY:
-            del self._refs[min(self._refs)]
-        if self._latest_ref is None or t_ns >= self._latest_ref[0]:
-            self._latest_ref = (t_ns, y_m)
-        self._try_answer()
+        self._act(decision)
 
     def _on_accel(self, msg: cdr.Stamped3) -> None:
-        t_ns = msg.stamp_ns
-        self._accels[t_ns] = (msg.x, msg.y)
-        if len(self._accels) > _REF_HISTORY:
-            del self._accels[min(self._accels)]
-        self._latest_accel = (msg.x, msg.y)
-        self._try_answer()
+        self._act(self._pairing.on_accel(msg.stamp_ns, (msg.x, msg.y)))
 
-    def _restart(self, t_ns: int) -> None:
+    def _restart(self, answered_ns: int, t_ns: int) -> None:
         """ball/position went back in time: the plant was restarted.  Start afresh."""
-        self._restarts += 1
         self.get_logger().warning(
-            f"ball/position went back from t = {self._last_answered_ns * 1e-9:.3f} s to "
+            f"ball/position went back from t = {answered_ns * 1e-9:.3f} s to "
             f"{t_ns * 1e-9:.3f} s: the plant restarted; resetting the controller"
         )
-        self._forget_after(t_ns)
         for ctrl in self._controllers.values():
             ctrl.reset()
-        self._meas = None
-        self._last_answered_ns = -1
         self._last_answer = None
         self._last_meas_ns = None
         self._last_u = (0.0, 0.0)
         self._window_dt = []
 
     def _on_measurement(self, msg: cdr.Stamped3) -> None:
-        t_ns = msg.stamp_ns
-        y = (msg.x, msg.y)
-        if t_ns < self._last_answered_ns:
-            self._restart(t_ns)
-        if t_ns <= self._last_answered_ns:
-            # Already answered: the lockstep plant re-offers t_0 while the graph
-            # connects, maybe because our first answer reached it before it was
-            # listening.  Repeat that answer; never step the law twice on one sample.
-            self._duplicates += 1
-            if t_ns == self._last_answered_ns:
+        t_ns, y = msg.stamp_ns, (msg.x, msg.y)
+        decision = self._pairing.on_measurement(t_ns, y)
+        if decision.restarted_from_ns is not None:
+            self._restart(decision.restarted_from_ns, t_ns)
+        if decision.action is Action.REPEAT:
+            # The lockstep plant re-offers a step while the graph connects, maybe
+            # because our answer reached it before it was listening: the same answer.
+            if self._last_answer is not None:
                 self._cmd_pub.publish(self._last_answer)
             return
-        if not all(math.isfinite(v) for v in y):
-            self._dropped["non_finite_measurement"] += 1
-            self.get_logger().warning("non-finite ball/position dropped", throttle_duration_sec=5)
-            return
-        bx, by = self._config.measurement_bound_m
-        if abs(y[0]) > bx or abs(y[1]) > by:
-            self._dropped["off_plate_measurement"] += 1
-            self.get_logger().warning(
-                f"ball/position ({y[0]:.4g}, {y[1]:.4g}) m is off the plate "
-                f"(measurement_bound_m = [{bx}, {by}]): dropped", throttle_duration_sec=5.0,
-            )
+        if decision.action is Action.DROPPED:
+            self._log_dropped_measurement(decision.reason, y)
             return
         self._meas_fresh.touch()
-        self._meas_stamps.append(t_ns)
         if self._last_meas_ns is not None:
             self._window_dt.append((t_ns - self._last_meas_ns) * 1e-9)
         self._last_meas_ns = t_ns
-        self._meas = (t_ns, y)
         self._watchdog.reset()
-        self._try_answer()
+        self._act(decision)
+
+    def _log_dropped_measurement(self, reason: str, y) -> None:
+        if reason == NON_FINITE_MEASUREMENT:
+            self.get_logger().warning("non-finite ball/position dropped", throttle_duration_sec=5)
+            return
+        bx, by = self._config.measurement_bound_m
+        self.get_logger().warning(
+            f"ball/position ({y[0]:.4g}, {y[1]:.4g}) m is off the plate "
+            f"(measurement_bound_m = [{bx}, {by}]): dropped", throttle_duration_sec=5.0,
+        )
 
     def _lost_timeout_s(self) -> float:
         return self._config.params[self._active][0].lost_timeout_s
 
     def _on_sync_timeout(self) -> None:
         self._sync_timer.cancel()
-        self._try_answer(force=True)
+        self._act(self._pairing.on_sync_timeout())
 
-    def _try_answer(self, force: bool = False) -> None:
-        if self._meas is None:
-            return
-        t_ns, y = self._meas
-        ref = self._refs.get(t_ns) if self._exact else None
-        accel_missing = self._accel_sub is not None and t_ns not in self._accels
-        if self._exact and not force and (ref is None or accel_missing):
-            # Wait for y_m(t_k) and ÿ_m(t_k), at most sync_timeout_s.
+    def _act(self, decision: Decision) -> None:
+        """Carry out what the pairing decided about a waiting measurement."""
+        if decision.action is Action.WAIT:
+            # For y_m(t_k) and ÿ_m(t_k), at most sync_timeout_s.
             if self._sync_timer.is_canceled():
                 self._sync_timer.reset()
-            return
-        if ref is None:
-            if self._latest_ref is None:
-                return  # no reference yet at all: nothing sensible to track
-            if self._exact:
+        elif decision.action is Action.READY:
+            sample = decision.sample
+            if decision.fell_back:
                 # Only after the generous timeout: the pairing now depends on wall
                 # time, so the run is no longer deterministic. Say so loudly.
-                self._fallbacks += 1
                 self.get_logger().error(
-                    f"no reference stamped t = {t_ns * 1e-9:.3f} s within "
+                    f"no reference stamped t = {sample.t:.3f} s within "
                     f"{self._config.sync_timeout_s} s: using the latest "
-                    f"({self._fallbacks} fallbacks so far)", throttle_duration_sec=5.0,
+                    f"({self._pairing.fallbacks} fallbacks so far)", throttle_duration_sec=5.0,
                 )
-            ref = self._latest_ref[1]
-        accel = self._accels.get(t_ns, self._latest_accel)
-        self._meas = None
-        self._sync_timer.cancel()
-        self._answer(t_ns, y, ref, accel)
+            self._sync_timer.cancel()
+            self._answer(sample)
 
     # ----------------------------------------------------------------- output
-    def _answer(self, t_ns: int, y, y_m, ydd_m) -> None:
-        t = t_ns * 1e-9
+    def _answer(self, sample: Sample) -> None:
+        t, y, y_m, ydd_m = sample.t, sample.y, sample.y_m, sample.ydd_m
         if self._pending is not None:
             self._apply_pending(t, y, y_m, ydd_m)
         ctrl = self._controllers[self._active]
         u = ctrl.step(t, y, y_m, ydd_m)
-        self._last_answered_ns = t_ns
-        self._last_answer = self._publish_command(t_ns, u, ctrl.saturated)
+        self._last_answer = self._publish_command(sample.t_ns, u, ctrl.saturated)
         # controller/error only while someone listens (a recorder, a plot).
         if self._err_pub.get_subscription_count():
-            self._err_pub.publish(cdr.stamped3(t_ns, nc.FRAME_ID, y[0] - y_m[0], y[1] - y_m[1]))
+            self._err_pub.publish(
+                cdr.stamped3(sample.t_ns, nc.FRAME_ID, y[0] - y_m[0], y[1] - y_m[1])
+            )
         self._lost_reported = False
 
     def _publish_command(self, t_ns: int, u, saturated) -> bytes:
@@ -365,8 +320,9 @@ class ControllerNode(Node):
         stale = [(name, fresh) for name, fresh in (("ball/position", self._meas_fresh),
                                                   ("reference", self._ref_fresh))
                  if fresh.level() != nc.OK]
-        mismatch = (nc.period_mismatch("ball/position", list(self._meas_stamps), h)
-                    or nc.period_mismatch("reference", list(self._ref_stamps), h))
+        pairing = self._pairing
+        mismatch = (nc.period_mismatch("ball/position", pairing.measurement_stamps_ns, h)
+                    or nc.period_mismatch("reference", pairing.reference_stamps_ns, h))
         level, message = nc.OK, f"{self._active} tracking"
         if self._last_meas_ns is None:
             level, message = nc.WARN, "waiting for ball/position"
@@ -386,12 +342,13 @@ class ControllerNode(Node):
             "dt_jitter_max_s": f"{jitter_max:.6f}",
             "dt_jitter_std_s": f"{jitter_std:.6f}",
             "commands": self._commands,
-            "sync_fallbacks": self._fallbacks,
-            "duplicate_measurements": self._duplicates,
-            "restarts": self._restarts,
+            "sync_fallbacks": pairing.fallbacks,
+            "duplicate_measurements": pairing.duplicates,
+            "restarts": pairing.restarts,
             "outliers_rejected": sum(c.outliers_rejected for c in self._controllers.values()),
-            **{f"dropped_{k}": v for k, v in self._dropped.items()},
-            "reference_sync": "exact" if self._exact else "latest",
+            **{f"dropped_{k}": v for k, v in pairing.dropped.items()},
+            "dropped_undecodable": self._undecodable,
+            "reference_sync": "exact" if pairing.exact else "latest",
         })
         self._window_commands = self._window_saturated = 0
         self._window_dt = []
