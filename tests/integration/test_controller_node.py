@@ -105,19 +105,21 @@ def _node_params() -> dict:
     return values_from_file(SPECS, CONFIG, "controller", {"reference_sync": "exact"})
 
 
-def test_commands_answer_each_measurement_with_its_stamp_and_the_law(graph, probe):
+def test_commands_follow_the_law_and_controller_error_is_y_minus_y_m(graph, probe):
+    """Which reference answers which measurement is the pairing's
+    (tests/unit/test_pairing.py); here the node steps the law on it, stamps the
+    command and publishes the error."""
     params = _node_params()
     graph.start("ballplate_control", "controller", params={"reference_sync": "exact"})
     feed = Feeder(probe, params)
-    for k in range(40):
-        y = _ball(k)
-        t_ns, u = feed.step(y)
-        ux, uy = feed.expected(t_ns, y)
+    for k in range(10):
+        y, y_m = _ball(k), (0.004, -0.003)
+        t_ns, u = feed.step(y, y_m)
+        ux, uy = feed.expected(t_ns, y, y_m)
         assert abs(u[0] - ux) < 1e-12 and abs(u[1] - uy) < 1e-12, (k, u, (ux, uy))
     probe.spin_until(lambda: t_ns in feed.errors, 5.0, "controller/error")
-    assert feed.errors[t_ns] == (y[0], y[1])
-    # Every command carries exactly the stamp of the measurement it answers.
-    assert sorted(feed.commands) == [feed.t0 + k * H_NS for k in range(40)]
+    assert feed.errors[t_ns] == (y[0] - y_m[0], y[1] - y_m[1])
+    assert sorted(feed.commands) == [feed.t0 + k * H_NS for k in range(10)]
 
 
 def test_rejected_change_keeps_old_gains_and_accepted_change_is_immediate(graph, probe):

@@ -375,17 +375,18 @@ class Feed:
 
 
 def test_off_plate_and_non_finite_inputs_are_dropped_counted_and_logged(graph, probe):
+    """Which inputs are dropped is the pairing's (tests/unit/test_pairing.py); here the
+    counts reach /diagnostics under their names and the log says why."""
     ctrl = graph.start("ballplate_control", "controller", params={"reference_sync": "exact"})
     diag = Diagnostics(probe)
     feed = Feed(probe)
     feed.answer(0, (0.01, 0.0))
-    feed.publish(1, (1.7e308, 0.0))  # far off the plate: no command may answer it
+    feed.publish(1, (1.7e308, 0.0))  # far off the plate
     feed.publish(2, (0.01, 0.0), y_m=(math.nan, 0.0))  # NaN reference
-    # Bytes that are no PointStamped (a raw publisher can send anything): dropped.
+    # Bytes that are no PointStamped (a raw publisher can send anything): dropped,
+    # and the node answers on.
     feed.meas.publish(b"\x00\x01\x00\x00" + bytes(6))
-    u3 = feed.answer(3, (0.01, 0.0))
-    assert all(math.isfinite(v) for v in u3)
-    assert not any(s == feed.t0 + 20_000_000 for s, _ in feed.commands)
+    feed.answer(3, (0.01, 0.0))
 
     def counted():
         values = diag.latest.get("controller", ("", "", {}))[2]
