@@ -22,6 +22,10 @@ from ballplate_control.algorithms import ALGORITHMS, SPECS, build_config
 
 H_NS = 20_000_000
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "ballplate.yaml"
+# The feed stamps on the wall clock and steps at the machine's pace: a stall longer
+# than the shipped lost_timeout_s (0.2 s) between two steps would level the plate
+# and restart the law, which the replica does not.
+OVERRIDES = {"reference_sync": "exact", "lost_timeout_s": 30.0}
 
 
 class Feeder:
@@ -102,7 +106,7 @@ def _ball(k: int) -> tuple[float, float]:
 
 def _node_params() -> dict:
     """The values the node runs with: declared defaults + config/ballplate.yaml."""
-    return values_from_file(SPECS, CONFIG, "controller", {"reference_sync": "exact"})
+    return values_from_file(SPECS, CONFIG, "controller", OVERRIDES)
 
 
 def test_commands_follow_the_law_and_controller_error_is_y_minus_y_m(graph, probe):
@@ -110,7 +114,7 @@ def test_commands_follow_the_law_and_controller_error_is_y_minus_y_m(graph, prob
     (tests/unit/test_pairing.py); here the node steps the law on it, stamps the
     command and publishes the error."""
     params = _node_params()
-    graph.start("ballplate_control", "controller", params={"reference_sync": "exact"})
+    graph.start("ballplate_control", "controller", params=OVERRIDES)
     feed = Feeder(probe, params)
     for k in range(10):
         y, y_m = _ball(k), (0.004, -0.003)
@@ -124,7 +128,7 @@ def test_commands_follow_the_law_and_controller_error_is_y_minus_y_m(graph, prob
 
 def test_rejected_change_keeps_old_gains_and_accepted_change_is_immediate(graph, probe):
     params = _node_params()
-    graph.start("ballplate_control", "controller", params={"reference_sync": "exact"})
+    graph.start("ballplate_control", "controller", params=OVERRIDES)
     feed = Feeder(probe, params)
     for k in range(10):
         t_ns, u = feed.step(_ball(k))
@@ -154,7 +158,7 @@ def test_rejected_change_keeps_old_gains_and_accepted_change_is_immediate(graph,
 
 def test_live_algorithm_switch_causes_no_jump(graph, probe):
     params = _node_params()
-    graph.start("ballplate_control", "controller", params={"reference_sync": "exact"})
+    graph.start("ballplate_control", "controller", params=OVERRIDES)
     feed = Feeder(probe, params)
     k, last = 0, None
     steps: list[float] = []
@@ -184,7 +188,7 @@ def test_live_algorithm_switch_causes_no_jump(graph, probe):
 
 def test_gains_set_for_an_inactive_law_apply_when_it_takes_over(graph, probe):
     params = _node_params()
-    graph.start("ballplate_control", "controller", params={"reference_sync": "exact"})
+    graph.start("ballplate_control", "controller", params=OVERRIDES)
     feed = Feeder(probe, params)
     for k in range(10):
         t_ns, u = feed.step(_ball(k))

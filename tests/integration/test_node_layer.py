@@ -399,6 +399,12 @@ def test_off_plate_and_non_finite_inputs_are_dropped_counted_and_logged(graph, p
     assert "undecodable ball/position dropped" in ctrl.output()
 
 
+# For the feeds that check every command against a law written out: they stamp on
+# the wall clock at the machine's pace, and a stall longer than lost_timeout_s
+# (0.2 s by default) between two steps would level the plate and restart the law.
+PAPER_LAW_PARAMS = {"reference_sync": "exact", "lost_timeout_s": 30.0}
+
+
 def _paper_law_x(errors: list[float]) -> list[float]:
     """The paper's law on x at the module defaults (a controller started without
     config/ballplate.yaml), written out independently of the package:
@@ -415,8 +421,7 @@ def _paper_law_x(errors: list[float]) -> list[float]:
 
 
 def test_controller_answers_with_the_paper_law_and_repeats_a_re_offered_answer(graph, probe):
-    graph.start("ballplate_control", "controller", params_file=None,
-                params={"reference_sync": "exact"})
+    graph.start("ballplate_control", "controller", params_file=None, params=PAPER_LAW_PARAMS)
     feed = Feed(probe)
     xs = [0.02, 0.019, 0.017, 0.016]
     expected = _paper_law_x(xs)
@@ -478,8 +483,7 @@ def test_both_executors_deliver_across_processes_and_a_bad_choice_exits_2(graph,
     bad = graph.start("ballplate_control", "controller")
     assert _wait_exit(probe, bad) == 2 and nc.EXECUTOR_ENV in bad.output()
     graph.env[nc.EXECUTOR_ENV] = "events"
-    graph.start("ballplate_control", "controller", params_file=None,
-                params={"reference_sync": "exact"})
+    graph.start("ballplate_control", "controller", params_file=None, params=PAPER_LAW_PARAMS)
     feed = Feed(probe)
     xs = [0.02, 0.019, 0.017]
     got = [feed.answer(k, (x, 0.0))[0] for k, x in enumerate(xs)]
