@@ -235,17 +235,21 @@ def test_a_re_offered_stamp_is_repeated_and_the_law_never_steps_twice():
 
 # ------------------------------------------------------------------ bad inputs
 
-@pytest.mark.parametrize("y", [(0.1501, 0.0), (-0.1501, 0.0), (0.0, 0.1101), (0.0, -0.1101),
-                               (1.7e308, 0.0)])
-def test_off_plate_measurements_are_dropped_and_counted(y):
+@pytest.mark.parametrize("y, reason", [
+    ((0.1501, 0.0), OFF_PLATE_MEASUREMENT), ((-0.1501, 0.0), OFF_PLATE_MEASUREMENT),
+    ((0.0, 0.1101), OFF_PLATE_MEASUREMENT), ((0.0, -0.1101), OFF_PLATE_MEASUREMENT),
+    ((1.7e308, 0.0), OFF_PLATE_MEASUREMENT),
+    ((math.nan, 0.0), NON_FINITE_MEASUREMENT), ((0.0, math.nan), NON_FINITE_MEASUREMENT),
+    ((math.inf, 0.0), NON_FINITE_MEASUREMENT), ((0.0, -math.inf), NON_FINITE_MEASUREMENT)])
+def test_off_plate_and_non_finite_measurements_are_dropped_and_counted_by_reason(y, reason):
     p = pairing()
     p.on_reference(stamp(1), ref_at(1))
     decision = p.on_measurement(stamp(1), y)
-    assert decision.action is Action.DROPPED and decision.reason == OFF_PLATE_MEASUREMENT
-    assert p.dropped == {NON_FINITE_MEASUREMENT: 0, OFF_PLATE_MEASUREMENT: 1,
-                         NON_FINITE_REFERENCE: 0}
+    assert decision.action is Action.DROPPED and decision.reason == reason
+    assert p.dropped == {NON_FINITE_MEASUREMENT: 0, OFF_PLATE_MEASUREMENT: 0,
+                         NON_FINITE_REFERENCE: 0, reason: 1}
     # Nothing waits, nothing counts as answered: the stamp's next offer is answered.
-    assert p.on_reference(stamp(1), ref_at(1)).action is Action.NOTHING
+    assert p.on_sync_timeout().action is Action.NOTHING
     assert p.on_measurement(stamp(1), BALL).action is Action.READY
 
 
@@ -254,18 +258,6 @@ def test_a_measurement_on_the_edge_of_the_plate_is_answered():
     p.on_reference(stamp(0), ref_at(0))
     assert p.on_measurement(stamp(0), (-0.15, 0.11)).action is Action.READY
     assert p.dropped[OFF_PLATE_MEASUREMENT] == 0
-
-
-@pytest.mark.parametrize("y", [(math.nan, 0.0), (0.0, math.nan), (math.inf, 0.0),
-                               (0.0, -math.inf)])
-def test_non_finite_measurements_are_dropped_and_counted_as_such(y):
-    p = pairing()
-    p.on_reference(stamp(1), ref_at(1))
-    decision = p.on_measurement(stamp(1), y)
-    assert decision.action is Action.DROPPED and decision.reason == NON_FINITE_MEASUREMENT
-    assert p.dropped == {NON_FINITE_MEASUREMENT: 1, OFF_PLATE_MEASUREMENT: 0,
-                         NON_FINITE_REFERENCE: 0}
-    assert p.on_sync_timeout().action is Action.NOTHING
 
 
 @pytest.mark.parametrize("y_m", [(math.nan, 0.0), (0.0, math.inf)])
