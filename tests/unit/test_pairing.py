@@ -274,6 +274,19 @@ def test_a_non_finite_reference_is_dropped_counted_and_never_tracked(y_m):
     assert latest.on_measurement(stamp(1), BALL).action is Action.NOTHING
 
 
+@pytest.mark.parametrize("ydd_m", [(math.nan, 0.0), (0.0, -math.inf)])
+def test_a_non_finite_reference_acceleration_is_dropped_and_never_fed_forward(ydd_m):
+    p = pairing(uses_accel=True)
+    p.on_accel(stamp(0), (0.2, -0.2))
+    decision = p.on_accel(stamp(1), ydd_m)
+    assert decision.action is Action.DROPPED and decision.reason == NON_FINITE_REFERENCE
+    assert p.dropped[NON_FINITE_REFERENCE] == 1
+    p.on_reference(stamp(1), ref_at(1))
+    assert p.on_measurement(stamp(1), BALL).action is Action.WAIT  # still waits for ÿ_m(t_1)
+    forced = p.on_sync_timeout()
+    assert forced.action is Action.READY and forced.sample.ydd_m == (0.2, -0.2)  # the latest
+
+
 def test_the_counters_are_the_diagnostics_values_and_start_at_zero():
     p = pairing()
     assert (p.duplicates, p.fallbacks, p.restarts) == (0, 0, 0)

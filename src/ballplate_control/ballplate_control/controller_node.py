@@ -72,7 +72,7 @@ class ControllerNode(Node):
         self._last_meas_ns: int | None = None
         self._last_u = (0.0, 0.0)
         self._lost_reported = False
-        # Diagnostic counters, reset every report.
+        # Diagnostic counters: the window ones reset every report, the others count on.
         self._window_commands = self._window_saturated = 0
         self._window_dt: list[float] = []
         self._commands = self._undecodable = 0
@@ -198,7 +198,14 @@ class ControllerNode(Node):
         self._act(decision)
 
     def _on_accel(self, msg: cdr.Stamped3) -> None:
-        self._act(self._pairing.on_accel(msg.stamp_ns, (msg.x, msg.y)))
+        decision = self._pairing.on_accel(msg.stamp_ns, (msg.x, msg.y))
+        if decision.action is Action.DROPPED:
+            self.get_logger().error(
+                f"non-finite reference acceleration {(msg.x, msg.y)} at t = "
+                f"{msg.stamp_ns * 1e-9:.3f} s dropped", throttle_duration_sec=5.0,
+            )
+            return
+        self._act(decision)
 
     def _restart(self, answered_ns: int, t_ns: int) -> None:
         """ball/position went back in time: the plant was restarted.  Start afresh."""
@@ -208,6 +215,7 @@ class ControllerNode(Node):
         )
         for ctrl in self._controllers.values():
             ctrl.reset()
+        self._sync_timer.cancel()  # the measurement it waited for belongs to the old run
         self._last_answer = None
         self._last_meas_ns = None
         self._last_u = (0.0, 0.0)

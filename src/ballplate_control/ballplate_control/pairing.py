@@ -182,6 +182,11 @@ class MeasurementPairing:
         return self._try_answer(force=False)
 
     def on_accel(self, t_ns: int, ydd_m: Pair) -> Decision:
+        # ÿ_m is part of the reference (it feeds u_ff = ÿ_m / b̂): a non-finite one is
+        # dropped and counted like a non-finite y_m, never handed to the law.
+        if not all(math.isfinite(v) for v in ydd_m):
+            self.dropped[NON_FINITE_REFERENCE] += 1
+            return Decision(Action.DROPPED, reason=NON_FINITE_REFERENCE)
         self._accels[t_ns] = (ydd_m[0], ydd_m[1])
         _keep_latest(self._accels)
         self._latest_accel = (ydd_m[0], ydd_m[1])
