@@ -47,6 +47,8 @@ def collect(link: SerialLink, samples: int, settle_s: float, timeout_s: float):
                 continue
             if p.pressure_counts(m.z1_counts, m.z2_counts) >= CONTACT_THRESHOLD_COUNTS:
                 got.append((m.x_counts, m.y_counts))
+                if len(got) == samples:  # one read may bring several: take as many as asked
+                    break
     return np.mean(np.array(got, dtype=float), axis=0)
 
 

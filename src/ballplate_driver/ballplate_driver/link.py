@@ -101,6 +101,7 @@ class SerialLink:
         if self._thread is not None:
             self._thread.join(timeout=2.0)
         self._close_port()
+        self.up = False
 
     # ------------------------------------------------------------------- I/O
     def send(self, message: p.Message, seq: int) -> bool:
@@ -160,7 +161,9 @@ class SerialLink:
                 data = ser.read(max(1, ser.in_waiting))
             except (serial.SerialException, OSError, TypeError) as exc:
                 # TypeError: pyserial's read on a port closed under it by a writer.
-                self._lost(f"read failed: {exc}")
+                # pyserial's own message may already say "read failed".
+                text = str(exc)
+                self._lost(text if text.startswith("read failed") else f"read failed: {text}")
                 continue
             found = self._take(data)
             if found:
