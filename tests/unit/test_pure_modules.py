@@ -14,6 +14,7 @@ PURE = [
     "ballplate_control.baselines", "ballplate_control.algorithms",
     "ballplate_common.params", "ballplate_common.validation",
     "ballplate_sim.plant", "ballplate_sim.touchscreen", "ballplate_sim.rig",
+    "ballplate_sim.lockstep",
     "ballplate_common.protocol",
     "ballplate_driver.servo_map", "ballplate_driver.clock_map", "ballplate_driver.link",
     "ballplate_driver.calibrate", "ballplate_common.calibration", "ballplate_sim.emulator",

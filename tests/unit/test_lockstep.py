@@ -1,0 +1,366 @@
+"""The plant's timing (``ballplate_sim.lockstep``): when it steps, what it offers, what
+it holds and counts, in lockstep and in realtime (docs/interfaces.md, "Lockstep
+timing").  The clocks are the test's own: nothing here waits on wall time."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ballplate_control.algorithms import ALGORITHMS
+from ballplate_control.trajectories import ReferenceConfig, ReferenceGenerator
+from ballplate_sim.lockstep import (
+    CommandAnswer,
+    LiveSettings,
+    MissingJointPositionsError,
+    NonFiniteCommandError,
+    PlantStepper,
+    StartAnswer,
+    TickAnswer,
+    build_live_settings,
+    servo_command,
+)
+from ballplate_sim.rig import SimulatedRig
+from ballplate_studies.closed_loop import LoopSetup, simulate
+
+H_NS = 20_000_000
+ON_PLATE = (0.0, 0.0)
+OFF_PLATE = (0.2, 0.0)  # beyond the 0.152 m half width: no contact
+
+
+class Clock:
+    """A clock the test moves by hand."""
+
+    def __init__(self, now):
+        self.now = now
+
+    def __call__(self):
+        return self.now
+
+
+def make(lockstep=True, initial=ON_PLATE, timeout_s=10.0, start_timeout_s=30.0, rig=None):
+    wall = Clock(1000.0)
+    stamps = Clock(5_000_000_000_000)
+    stepper = PlantStepper(rig or SimulatedRig(seed=1), H_NS,
+                           LiveSettings(initial, 10.0, timeout_s), lockstep=lockstep,
+                           start_timeout_s=start_timeout_s, wall_clock_s=wall,
+                           stamp_clock_ns=stamps)
+    return stepper, wall, stamps
+
+
+def started(**kw):
+    stepper, wall, stamps = make(**kw)
+    assert stepper.start_tick(connected=True) is StartAnswer.START
+    return stepper, wall, stamps
+
+
+def answer(stepper, command):
+    """The graph's answer to the offered step: the command stamped t_k, then the step."""
+    assert stepper.command(stepper.t_ns, command) is CommandAnswer.STEP
+    stepper.step()
+
+
+# ------------------------------------------------------------------ start-up
+
+def test_before_t_0_it_waits_for_the_graph_and_then_offers_t_0():
+    stepper, wall, _ = make()
+    wall.now += 5.0
+    assert stepper.start_tick(connected=False) is StartAnswer.WAIT
+    assert not stepper.started and not stepper.awaiting
+    # A command before the start steps nothing.
+    assert stepper.command(0, (0.3, 0.3)) is CommandAnswer.HELD
+    assert stepper.k == 0
+    assert stepper.start_tick(connected=True) is StartAnswer.START
+    assert stepper.started and stepper.started_s == wall.now
+    assert stepper.k == 0 and stepper.t_ns == 0 and stepper.awaiting  # the ball is on
+
+
+def test_without_a_connected_graph_it_starts_once_the_start_timeout_has_passed():
+    stepper, wall, _ = make(start_timeout_s=30.0)
+    wall.now += 30.0
+    assert stepper.start_tick(connected=False) is StartAnswer.WAIT
+    wall.now += 0.01
+    assert stepper.start_tick(connected=False) is StartAnswer.START_UNCONNECTED
+    assert stepper.started and stepper.awaiting
+
+
+# ------------------------------------------------------------------ lockstep
+
+def test_only_the_command_stamped_with_the_offered_time_steps_the_plant():
+    stepper, _, _ = started()
+    # A command for a stamp not offered arrives first: held, but no step.
+    assert stepper.command(1_000_000, (0.3, 0.3)) is CommandAnswer.HELD
+    assert stepper.k == 0 and stepper.awaiting
+    answer(stepper, (0.0, 0.0))  # the answer to t_0 replaces it
+    assert stepper.k == 1 and stepper.t_ns == H_NS
+    assert max(abs(a) for a in stepper.sample.servo_angle_rad) < 1e-3
+    assert stepper.awaiting  # and step 1 waits for its own command
+
+
+def test_the_step_holds_the_answer_over_the_period():
+    stepper, _, _ = started()
+    answer(stepper, (0.3, 0.3))
+    # One period of 20 ms at 0.07 s per 60°: the servos are well on their way to 0.3.
+    assert all(0.1 < a < 0.3 for a in stepper.sample.servo_angle_rad)
+    assert stepper.sample.time_s == pytest.approx(0.02)
+
+
+def test_a_command_for_a_step_already_taken_is_dropped_and_counted():
+    stepper, _, _ = started()
+    answer(stepper, (0.0, 0.0))
+    assert stepper.command(0, (0.3, 0.3)) is CommandAnswer.LATE  # t_0 answered twice
+    assert stepper.late_commands == 1
+    assert stepper.held_command == (0.0, 0.0) and stepper.k == 1
+    answer(stepper, (0.0, 0.0))
+    assert max(abs(a) for a in stepper.sample.servo_angle_rad) < 1e-3
+
+
+def test_an_unanswered_step_is_offered_again_until_its_command_is_overdue():
+    stepper, wall, _ = started(timeout_s=10.0)
+    answer(stepper, (0.2, 0.2))
+    began = wall.now
+    wall.now = began + 0.25
+    assert stepper.deadline_tick() is TickAnswer.REOFFER
+    wall.now = began + 9.99
+    assert stepper.deadline_tick() is TickAnswer.REOFFER
+    assert stepper.reoffers == 2 and stepper.missed_commands == 0 and stepper.k == 1
+    wall.now = began + 10.0
+    assert stepper.deadline_tick() is TickAnswer.STEP_OVERDUE
+    assert stepper.missed_commands == 1 and stepper.reoffers == 2
+    before = stepper.sample.servo_angle_rad
+    stepper.step()  # holding the last command: the servos go on towards 0.2
+    assert stepper.k == 2
+    assert all(b < a < 0.2 for a, b in zip(stepper.sample.servo_angle_rad, before, strict=True))
+    # The new step's deadline runs from its own start.
+    assert stepper.deadline_tick() is TickAnswer.REOFFER
+
+
+def test_t_0_is_offered_again_for_as_long_as_it_takes():
+    stepper, wall, _ = started(timeout_s=10.0)
+    wall.now += 1000.0
+    assert stepper.deadline_tick() is TickAnswer.REOFFER
+    assert stepper.missed_commands == 0 and stepper.k == 0
+
+
+def test_a_silent_controller_makes_the_plant_hold_and_its_return_resumes_the_steps():
+    stepper, wall, _ = started(timeout_s=0.25)
+    answer(stepper, (0.1, -0.1))
+    for _ in range(5):  # the controller is gone: every step is overdue
+        wall.now += 0.25
+        assert stepper.deadline_tick() is TickAnswer.STEP_OVERDUE
+        stepper.step()
+    assert stepper.missed_commands == 5 and stepper.k == 6
+    assert stepper.held_command == (0.1, -0.1)
+    for _ in range(50):  # a controller answers again, at once
+        answer(stepper, (0.0, 0.0))
+    assert stepper.missed_commands == 5 and stepper.k == 56
+
+
+def test_without_contact_a_step_goes_on_at_once_and_holds_what_comes_meanwhile():
+    """The ball off the plate: nothing is measured, so nothing is awaited; the
+    controller levelling the plate sends commands for stamps not offered."""
+    stepper, _, _ = started(initial=OFF_PLATE)
+    assert not stepper.sample.contact and not stepper.awaiting
+    assert stepper.deadline_tick() is TickAnswer.STEP
+    assert stepper.reoffers == 0 and stepper.missed_commands == 0
+    assert stepper.command(stepper.t_ns, (0.1, -0.1)) is CommandAnswer.HELD
+    for _ in range(25):
+        assert stepper.deadline_tick() is TickAnswer.STEP
+        stepper.step()
+    assert math.dist(stepper.sample.servo_angle_rad, (0.1, -0.1)) < 0.01
+
+
+def test_live_settings_take_effect_at_the_next_step():
+    stepper, wall, _ = started(timeout_s=10.0)
+    answer(stepper, (0.0, 0.0))
+    quick = LiveSettings(ON_PLATE, 10.0, 0.5)
+    stepper.propose(quick)
+    wall.now += 0.6
+    assert stepper.deadline_tick() is TickAnswer.REOFFER  # step 1 keeps its 10 s
+    assert stepper.settings.lockstep_command_timeout_s == 10.0
+    answer(stepper, (0.0, 0.0))
+    assert stepper.settings is quick
+    wall.now += 0.6
+    assert stepper.deadline_tick() is TickAnswer.STEP_OVERDUE
+
+
+def test_answered_at_every_stamp_the_stepper_is_the_ros_free_loop_bit_for_bit():
+    """What the lockstep graph does: the controller answers each offered sample of t_k
+    with the reference of t_k.  The measurements and commands are those of
+    ``closed_loop.simulate`` (which ``make demo``'s bit-identity check uses)."""
+    params = ALGORITHMS["consecutive"][0]()
+    setup = LoopSetup(ReferenceConfig(trajectory="circle", h=0.02), "consecutive",
+                      params, params, seed=3, initial_position=(0.01, -0.02))
+    offline = simulate(setup, 2.0)
+    law = ALGORITHMS["consecutive"][1](params, params)
+    reference = ReferenceGenerator(setup.reference, time_origin=0.0)
+    rig = SimulatedRig(setup.plant, setup.screen, seed=setup.seed)
+    stepper, _, _ = make(initial=setup.initial_position, rig=rig)
+    stepper.start_tick(connected=True)
+    t_meas, ys, us = [], [], []
+    while stepper.t_ns <= 2_000_000_000:
+        t = stepper.t_ns * 1e-9
+        ref = reference.sample(t)
+        assert stepper.sample.contact
+        u = law.step(t, stepper.sample.position_m, ref.position, ref.acceleration)
+        t_meas.append(t)
+        ys.append(stepper.sample.position_m)
+        us.append(u)
+        answer(stepper, u)
+    assert np.array_equal(np.array(t_meas), offline.t_meas)
+    assert np.array_equal(np.array(ys), offline.y)
+    assert np.array_equal(np.array(us), offline.u)
+    assert stepper.physics_ns > 0
+
+
+# --------------------------------------------------------------------- reset
+
+def test_reset_puts_the_ball_at_the_initial_position_at_rest_with_the_servos_level():
+    stepper, _, _ = started()
+    for _ in range(25):
+        answer(stepper, (0.3, 0.3))  # the ball rolls off the centre, the plate tilted
+    assert math.hypot(*stepper.sample.true_position_m) > 0.03
+    stepper.propose(LiveSettings((0.05, -0.03), 10.0, 10.0))
+    k = stepper.k
+    # A command is awaited (the ball was on): its answer steps from the reset state.
+    assert stepper.reset() is False
+    assert stepper.settings.initial_position == (0.05, -0.03)
+    assert stepper.sample.true_position_m == pytest.approx((0.05, -0.03))
+    assert stepper.sample.servo_angle_rad == (0.0, 0.0) and stepper.held_command == (0.0, 0.0)
+    assert math.dist(stepper.sample.position_m, (0.05, -0.03)) < 0.005  # what the screen says
+    assert stepper.k == k and stepper.awaiting
+    answer(stepper, (0.0, 0.0))
+    assert math.dist(stepper.sample.true_position_m, (0.05, -0.03)) < 1e-3
+
+
+def test_a_reset_with_no_command_awaited_offers_the_step_again():
+    stepper, _, _ = started(initial=OFF_PLATE)
+    stepper.propose(LiveSettings(ON_PLATE, 10.0, 10.0))
+    assert stepper.reset() is True  # the node offers the new sample of t_k
+    assert stepper.sample.contact and stepper.awaiting
+
+
+def test_a_reset_before_t_0_or_in_realtime_offers_nothing_at_once():
+    before_start, _, _ = make(initial=OFF_PLATE)
+    assert before_start.reset() is False and not before_start.awaiting
+    realtime, _, _ = make(lockstep=False)
+    assert realtime.reset() is False
+
+
+# ------------------------------------------------------------------ realtime
+
+def test_realtime_steps_on_every_tick_and_stamps_each_sample_with_the_node_clock():
+    stepper, wall, stamps = make(lockstep=False)
+    assert stepper.started and stepper.started_s is None
+    first = wall.now
+    for i in range(3):
+        stamps.now += 20_000_000 + i
+        assert stepper.realtime_tick() == stamps.now
+        wall.now += 0.02
+    assert stepper.k == 3 and stepper.started_s == first
+
+
+def test_realtime_holds_the_latest_command_whatever_its_stamp():
+    stepper, _, _ = make(lockstep=False)
+    assert stepper.command(123, (0.3, 0.3)) is CommandAnswer.HELD
+    assert stepper.command(7, (0.1, -0.1)) is CommandAnswer.HELD
+    for _ in range(25):
+        stepper.realtime_tick()
+    assert math.dist(stepper.sample.servo_angle_rad, (0.1, -0.1)) < 0.01
+
+
+def test_realtime_counts_every_unanswered_sample_as_a_deadline_miss():
+    stepper, _, stamps = make(lockstep=False)
+    for _ in range(20):
+        stamps.now += H_NS
+        stepper.realtime_tick()
+    assert stepper.deadline_misses == 19  # the 20th sample's tick has not come yet
+    assert not stepper.answer_delays_ns
+    stamp = stamps.now
+    stamps.now += 3_000_000
+    stepper.command(stamp - H_NS, (0.0, 0.0))  # an answer to an older sample: no answer
+    stepper.command(stamp, (0.0, 0.0))
+    stepper.command(stamp, (0.0, 0.0))  # a repeat is not timed twice
+    assert list(stepper.answer_delays_ns) == [3_000_000]  # publish to arrival
+    stamps.now += H_NS
+    stepper.realtime_tick()
+    assert stepper.deadline_misses == 19
+    stamps.now += H_NS
+    stepper.realtime_tick()  # this one's sample was not answered
+    assert stepper.deadline_misses == 20
+
+
+def test_realtime_samples_without_contact_await_no_command():
+    stepper, _, _ = make(lockstep=False, initial=OFF_PLATE)
+    for _ in range(5):
+        stepper.realtime_tick()
+    assert stepper.deadline_misses == 0
+
+
+def test_realtime_live_settings_take_effect_at_the_next_tick():
+    stepper, _, _ = make(lockstep=False)
+    new = LiveSettings((0.05, 0.0), 20.0, 1.0)
+    stepper.propose(new)
+    assert stepper.settings is not new
+    stepper.realtime_tick()
+    assert stepper.settings is new
+
+
+def test_the_delay_window_keeps_the_latest_delays():
+    clock = Clock(0)
+    stepper = PlantStepper(SimulatedRig(seed=1), H_NS, LiveSettings(ON_PLATE, 10.0, 10.0),
+                           lockstep=False, wall_clock_s=Clock(0.0), stamp_clock_ns=clock,
+                           delay_window=3)
+    for i in range(5):
+        clock.now = i * H_NS
+        stamp = stepper.realtime_tick()
+        clock.now += i
+        stepper.command(stamp, (0.0, 0.0))
+    assert list(stepper.answer_delays_ns) == [2, 3, 4]
+
+
+# ------------------------------------------------------------------- decoding
+
+def test_a_command_is_read_by_joint_name_or_in_joint_order():
+    assert servo_command(["servo_y", "servo_x"], [0.2, -0.1]) == (-0.1, 0.2)
+    assert servo_command([], [0.3, 0.4]) == (0.3, 0.4)
+    assert servo_command(["servo_x", "other", "servo_y"], [1.0, 9.0, 2.0]) == (1.0, 2.0)
+
+
+@pytest.mark.parametrize("names, positions", [
+    (["servo_x"], [0.1]), (["servo_x", "wrist"], [0.1, 0.2]), ([], [0.1]),
+    (["servo_x", "servo_y"], [0.1]),
+])
+def test_a_command_without_both_servo_positions_is_refused(names, positions):
+    with pytest.raises(MissingJointPositionsError):
+        servo_command(names, positions)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_non_finite_command_is_refused(bad):
+    with pytest.raises(NonFiniteCommandError):
+        servo_command(["servo_x", "servo_y"], [0.0, bad])
+
+
+# --------------------------------------------------------------- live values
+
+def test_live_settings_accept_a_start_on_the_plate():
+    s = build_live_settings({"initial_position": [0.05, -0.03], "markers_rate_hz": 0.0,
+                             "lockstep_command_timeout_s": 0.25}, (0.152, 0.114))
+    assert s == LiveSettings((0.05, -0.03), 0.0, 0.25)
+
+
+@pytest.mark.parametrize("change, name", [
+    ({"initial_position": [math.nan, 1e9]}, "initial_position"),
+    ({"initial_position": [0.3, 0.0]}, "initial_position"),
+    ({"initial_position": [0.0, -0.114]}, "initial_position"),  # on the edge: off
+    ({"markers_rate_hz": -1.0}, "markers_rate_hz"),
+    ({"lockstep_command_timeout_s": 0.0}, "lockstep_command_timeout_s"),
+])
+def test_live_settings_refuse_a_value_naming_it(change, name):
+    values = {"initial_position": [0.0, 0.0], "markers_rate_hz": 10.0,
+              "lockstep_command_timeout_s": 10.0, **change}
+    with pytest.raises(ValueError, match=name):
+        build_live_settings(values, (0.152, 0.114))
