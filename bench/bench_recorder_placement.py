@@ -137,12 +137,13 @@ def run(variant: str, seconds: float, domain: int, bag: Path) -> tuple[float, in
     nodes.append(plant)
     executor.add_node(plant)
     steps = round(seconds / float(plant.get_parameter("h").value))
-    while plant._k == 0:  # t_0 is answered once the graph has connected
+    stepper = plant.stepper
+    while stepper.k == 0:  # t_0 is answered once the graph has connected
         executor.spin_once(timeout_sec=0.05)
-    t0, k0 = time.monotonic(), plant._k
-    while plant._k < steps:
+    t0, sim0_ns = time.monotonic(), stepper.t_ns
+    while stepper.k < steps:
         executor.spin_once(timeout_sec=0.2)
-    speed = (plant._k - k0) * plant._h_ns * 1e-9 / (time.monotonic() - t0)
+    speed = (stepper.t_ns - sim0_ns) * 1e-9 / (time.monotonic() - t0)
     recorded = None
     try:
         if recorder is not None:

@@ -27,6 +27,7 @@ CONTROL = "src/ballplate_control/ballplate_control/"
 SIM = "src/ballplate_sim/ballplate_sim/"
 COMMON = "src/ballplate_common/ballplate_common/"
 NODE_LAYER = "tests/integration/test_node_layer.py::"
+LOCKSTEP = "tests/unit/test_lockstep.py::"
 DRIVER = "src/ballplate_driver/ballplate_driver/"
 SERIAL = "tests/integration/test_serial_path.py::"
 STUDIES = "src/ballplate_studies/ballplate_studies/"
@@ -37,20 +38,20 @@ MUTANTS = [
     ("the saturated flag is never set", CONTROL + "compensator.py",
      "theta, self.saturated = lim, True", "theta, self.saturated = lim, False",
      ["tests/unit/test_compensator.py"]),
-    ("the lockstep plant takes a command for any stamp", SIM + "plant_node.py",
-     "if self._awaiting and stamp == self._t_ns:", "if self._awaiting:",
-     [NODE_LAYER + "test_lockstep_plant_steps_only_on_the_command_for_its_stamp"]),
+    ("the lockstep plant takes a command for any stamp", SIM + "lockstep.py",
+     "if self.awaiting and stamp_ns == self.t_ns:", "if self.awaiting:",
+     [LOCKSTEP + "test_only_the_command_stamped_with_the_offered_time_steps_the_plant"]),
     ("reference/accel is never subscribed", CONTROL + "controller_node.py",
      "if self._needs_accel() and self._accel_sub is None:",
      "if False and self._accel_sub is None:",
      [NODE_LAYER + "test_feedforward_uses_reference_accel"]),
-    ("~/reset does not touch the rig", SIM + "plant_node.py",
-     "        self._rig.reset(initial)\n", "",
-     [NODE_LAYER + "test_plant_live_parameters_are_validated_and_reset_uses_them"]),
-    ("realtime mode ignores commands", SIM + "plant_node.py",
-     "            self._command = command\n            self._progress.touch()",
-     "            self._progress.touch()",
-     [NODE_LAYER + "test_realtime_plant_applies_the_commands_it_receives"]),
+    ("~/reset does not touch the rig", SIM + "lockstep.py",
+     "        self.rig.reset(self.settings.initial_position)\n", "",
+     [LOCKSTEP + "test_reset_puts_the_ball_at_the_initial_position_at_rest_with_the_servos_level"]),
+    ("realtime mode ignores commands", SIM + "lockstep.py",
+     "        if not self.lockstep:\n            self.held_command = command\n",
+     "        if not self.lockstep:\n",
+     [LOCKSTEP + "test_realtime_holds_the_latest_command_whatever_its_stamp"]),
     ("the reference ignores a /clock that goes back", CONTROL + "reference_node.py",
      "if self._last_ns is not None and t_ns < self._last_ns:", "if False:",
      [NODE_LAYER + "test_reference_starts_again_when_clock_goes_back"]),
@@ -139,15 +140,13 @@ MUTANTS = [
     ("undecodable bytes are not counted", COMMON + "node_common.py",
      "            if on_undecodable is not None:\n                on_undecodable()\n", "",
      [NODE_LAYER + "test_off_plate_and_non_finite_inputs_are_dropped_counted_and_logged"]),
-    ("a realtime sample never answered is not a deadline miss", SIM + "plant_node.py",
-     "            self._deadline_misses += 1\n", "",
-     ["tests/integration/test_sim_graph.py::"
-      "test_a_realtime_plant_counts_every_unanswered_sample_as_a_deadline_miss"]),
-    ("the sample -> command delay is timed from the wrong end", SIM + "plant_node.py",
-     "self._answer_ns.append(self.get_clock().now().nanoseconds - stamp)",
-     "self._answer_ns.append(stamp - self.get_clock().now().nanoseconds)",
-     ["tests/integration/test_sim_graph.py::"
-      "test_the_launch_files_default_runs_a_composed_realtime_rig_in_its_namespace"]),
+    ("a realtime sample never answered is not a deadline miss", SIM + "lockstep.py",
+     "            self.deadline_misses += 1\n", "            pass\n",
+     [LOCKSTEP + "test_realtime_counts_every_unanswered_sample_as_a_deadline_miss"]),
+    ("the sample -> command delay is timed from the wrong end", SIM + "lockstep.py",
+     "self.answer_delays_ns.append(self._stamp_clock_ns() - stamp_ns)",
+     "self.answer_delays_ns.append(stamp_ns - self._stamp_clock_ns())",
+     [LOCKSTEP + "test_realtime_counts_every_unanswered_sample_as_a_deadline_miss"]),
     ("launch mode:=lockstep puts a hardware rig on sim time", "src/ballplate_bringup/"
      "ballplate_bringup/rigs.py", "if has_plant and n.executable != \"plant\"",
      "if n.executable != \"plant\"", ["tests/unit/test_rigs.py"]),

@@ -29,15 +29,14 @@ Live parameters (validated as a set, applied at the next sample): ``initial_posi
 ``lockstep_command_timeout_s``.  Everything else describes the rig or the start-up
 and is read-only.
 
-The physics and the screen are :class:`ballplate_sim.rig.SimulatedRig`.
+When to step and what to offer is :class:`ballplate_sim.lockstep.PlantStepper`; the
+physics and the screen are :class:`ballplate_sim.rig.SimulatedRig`.  This node decodes
+commands, feeds the stepper its events and publishes what it answers.
 """
 
 from __future__ import annotations
 
-import math
 import time
-from collections import deque
-from dataclasses import dataclass
 
 from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
@@ -50,7 +49,8 @@ from visualization_msgs.msg import MarkerArray
 from ballplate_common import cdr
 from ballplate_common import node_common as nc
 from ballplate_common.markers import plate_and_ball
-from ballplate_common.validation import in_range, vec2
+from ballplate_sim import lockstep
+from ballplate_sim.lockstep import LiveSettings, PlantStepper, build_live_settings
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.rig import SimulatedRig
 from ballplate_sim.touchscreen import TouchScreenParams
@@ -118,76 +118,60 @@ LIVE_NAMES = tuple(s.name for s in SPECS if not s.read_only)
 _REOFFER_NS = 250_000_000  # a step not answered within this (wall) is offered again
 
 
-@dataclass(frozen=True)
-class LiveSettings:
-    """The plant node's writable parameters, validated as one set."""
-
-    initial_position: tuple[float, float]
-    markers_rate_hz: float
-    lockstep_command_timeout_s: float
-
-
-def build_live_settings(values: dict, plate_half_size_m) -> LiveSettings:
-    """Proposed values → LiveSettings, or ValueError with the reason."""
-    x, y = vec2("initial_position", values["initial_position"])
-    hx, hy = plate_half_size_m
-    if not (abs(x) < hx and abs(y) < hy):
-        raise ValueError(
-            f"initial_position = ({x}, {y}) m is off the plate (|x| < {hx}, |y| < {hy} m)"
+def _build_rig(values: dict) -> tuple[PlantParams, SimulatedRig, LiveSettings]:
+    """The rig and the live settings the start-up values describe, or ConfigError."""
+    try:
+        plant_params = PlantParams(**nc.dataclass_values(PlantParams, values))
+        screen_params = TouchScreenParams(
+            **nc.dataclass_values(TouchScreenParams, values, "screen.")
         )
-    return LiveSettings(
-        (x, y),
-        in_range("markers_rate_hz", values["markers_rate_hz"], 0.0, 100.0),
-        in_range("lockstep_command_timeout_s", values["lockstep_command_timeout_s"], 1e-3, 600.0),
-    )
+        live = build_live_settings(values, plant_params.plate_half_size_m)
+        rig = SimulatedRig(plant_params, screen_params, seed=values["seed"])
+        if values["h"] < screen_params.x_to_y_read_offset_s:
+            raise ValueError("h must be ≥ screen.x_to_y_read_offset_s")
+    except ValueError as exc:
+        raise nc.ConfigError(str(exc)) from exc
+    return plant_params, rig, live
 
 
 class PlantNode(Node):
+    """The topics, timers, logs and diagnostics around a :class:`PlantStepper`.
+
+    ``stepper`` is public: a benchmark composing this node reads its step and sim time.
+    """
+
     def __init__(self, **node_options) -> None:
         # node_options: rclpy Node keywords (cli_args …), as `compose` passes them.
         super().__init__("plant", **node_options)
         values = nc.declare(self, SPECS)
-        try:
-            plant_params = PlantParams(**nc.dataclass_values(PlantParams, values))
-            screen_params = TouchScreenParams(
-                **nc.dataclass_values(TouchScreenParams, values, "screen.")
-            )
-            self._live = build_live_settings(values, plant_params.plate_half_size_m)
-            self._rig = SimulatedRig(plant_params, screen_params, seed=values["seed"])
-            if values["h"] < screen_params.x_to_y_read_offset_s:
-                raise ValueError("h must be ≥ screen.x_to_y_read_offset_s")
-        except ValueError as exc:
-            raise nc.ConfigError(str(exc)) from exc
+        plant_params, rig, self._live = _build_rig(values)
         self._lockstep = values["mode"] == "lockstep"
         self._h_ns = round(values["h"] * 1e9)
-        self._start_timeout_s = values["lockstep_start_timeout_s"]
         self._wait_subscribers = values["lockstep_subscribers"]
         self._half = plant_params.plate_half_size_m
         self._ball_radius = plant_params.ball_radius_m
-        self._pending: LiveSettings | None = None
-        self._rig.reset(self._live.initial_position)
-
-        # Integer-ns simulated time: t_k = k·h exactly, whatever k.
-        self._k = 0
-        self._command = (0.0, 0.0)
-        self._awaiting = False
-        self._started = not self._lockstep
-        self._created = time.monotonic()
-        self._sample = self._rig.measure_now()
-        self._misses = self._late = self._steps = self._reoffers = 0
-        self._step_wall_start = time.monotonic()
-        self._window_misses = 0
-        # Realtime: the sample awaiting its command (stamp, ns), sample → command
-        # delays, and the samples whose command had not come by the next sample.
-        self._unanswered_ns: int | None = None
-        self._answer_ns: deque[int] = deque(maxlen=nc.LATENCY_WINDOW)
-        self._deadline_misses = 0
-        self._wall_start: float | None = None
-        self._physics_ns = 0  # wall time inside the rig's step since t_0
+        self.stepper = PlantStepper(
+            rig, self._h_ns, self._live, lockstep=self._lockstep,
+            start_timeout_s=values["lockstep_start_timeout_s"],
+            stamp_clock_ns=lambda: self.get_clock().now().nanoseconds,
+            delay_window=nc.LATENCY_WINDOW,
+        )
+        self._reported_misses = 0  # missed commands and deadlines at the last report
+        self._cpu_start = 0.0
         # Lockstep: when sim time last advanced; realtime: when a command last came.
         self._progress = nc.Freshness()
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._create_endpoints()
+        self._create_timers(values["h"])
+        nc.validated_update(
+            self, lambda: nc.current_values(self, LIVE_NAMES),
+            lambda v: build_live_settings(v, self._half), self.stepper.propose, SPECS,
+        )
+        self.get_logger().info(
+            f"{plant_params.fidelity} plant, {values['mode']} at h = {values['h'] * 1e3:g} ms"
+        )
 
-        q = nc.CONTROL_QOS
+    def _create_endpoints(self) -> None:
         pq = nc.CONTROL_PUB_QOS
         self._meas_pub = self.create_publisher(PointStamped, nc.BALL_POSITION, pq)
         self._state_pub = self.create_publisher(JointState, nc.SERVO_STATE, pq)
@@ -201,12 +185,13 @@ class PlantNode(Node):
         )
         self._cmd_sub = self.create_subscription(
             JointState, nc.SERVO_COMMAND,
-            nc.decoded(self, nc.SERVO_COMMAND, cdr.read_joint_state, self._on_command), q,
-            raw=True,
+            nc.decoded(self, nc.SERVO_COMMAND, cdr.read_joint_state, self._on_command),
+            nc.CONTROL_QOS, raw=True,
         )
         self.create_service(Trigger, "~/reset", self._on_reset)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._steady = steady
+
+    def _create_timers(self, h_s: float) -> None:
+        steady = self._steady
         if self._lockstep:
             # No polling: the step runs in _on_command; this one-shot-style timer is
             # re-armed at every step and fires only when a command is overdue, or
@@ -218,26 +203,19 @@ class PlantNode(Node):
             self._deadline_timer.cancel()  # armed by the first step
             self._start_timer = self.create_timer(0.05, self._on_start_tick, clock=steady)
         else:
-            self.create_timer(values["h"], self._on_realtime_tick, clock=steady)
+            self.create_timer(h_s, self._on_realtime_tick, clock=steady)
         self._marker_timer = None
         self._set_markers_rate(self._live.markers_rate_hz)
         self._health = nc.Health(self, "simulated rig", self._diag_pub)
         self.create_timer(nc.DIAGNOSTICS_PERIOD_S, self._on_diagnostics, clock=steady)
-        nc.validated_update(
-            self, lambda: nc.current_values(self, LIVE_NAMES),
-            lambda v: build_live_settings(v, self._half), self._accept, SPECS,
-        )
-        self.get_logger().info(
-            f"{plant_params.fidelity} plant, {values['mode']} at h = {values['h'] * 1e3:g} ms"
-        )
 
     # ------------------------------------------------------------- parameters
-    def _accept(self, settings: LiveSettings) -> None:
-        self._pending = settings
-
-    def _apply_pending(self) -> None:
-        """Accepted live changes take effect here, at the next sample."""
-        new, self._pending = self._pending, None
+    def _follow_settings(self) -> None:
+        """The stepper applies accepted live changes at the next sample; the markers
+        timer follows them there."""
+        new = self.stepper.settings
+        if new is self._live:
+            return
         if new.markers_rate_hz != self._live.markers_rate_hz:
             self._set_markers_rate(new.markers_rate_hz)
         self._live = new
@@ -252,17 +230,14 @@ class PlantNode(Node):
             )
 
     # ----------------------------------------------------------------- timing
-    @property
-    def _t_ns(self) -> int:
-        return self._k * self._h_ns
-
     # The per-step topics go out as pre-serialised CDR (ballplate_common.cdr): no
     # message objects per sample.
     def _publish_measurement(self, t_ns: int) -> None:
-        self._meas_pub.publish(cdr.stamped3(t_ns, nc.FRAME_ID, *self._sample.position_m))
+        self._meas_pub.publish(
+            cdr.stamped3(t_ns, nc.FRAME_ID, *self.stepper.sample.position_m))
 
     def _publish_sample(self, t_ns: int) -> None:
-        s = self._sample
+        s = self.stepper.sample
         if s.contact:
             self._publish_measurement(t_ns)
         # servo/state only while someone listens (a recorder, a plot).
@@ -278,19 +253,16 @@ class PlantNode(Node):
     def _publish_clock(self, t_ns: int) -> None:
         self._clock_pub.publish(cdr.clock(t_ns))
 
-    def _begin_step(self, announce: bool = True) -> None:
-        """Lockstep: announce t_k, publish its measurement, wait for its command."""
-        if self._pending is not None:
-            self._apply_pending()
-        t_ns = self._t_ns
+    def _offer(self, announce: bool = True) -> None:
+        """Lockstep: announce t_k, publish its sample, arm its deadline."""
+        self._follow_settings()
+        t_ns = self.stepper.t_ns
         if announce:
             self._publish_clock(t_ns)
         self._publish_sample(t_ns)
-        self._awaiting = bool(self._sample.contact)
-        self._step_wall_start = time.monotonic()
         # Re-arm the deadline timer: about at once (1 ms) when there is nothing to
         # answer, else the re-offer period.
-        period_ns = _REOFFER_NS if self._awaiting else 1_000_000
+        period_ns = _REOFFER_NS if self.stepper.awaiting else 1_000_000
         if period_ns != self._deadline_period_ns:
             self._deadline_timer.timer_period_ns = self._deadline_period_ns = period_ns
         self._deadline_timer.reset()
@@ -303,26 +275,29 @@ class PlantNode(Node):
         offer gets the same answer from the reference and the controller, so it
         changes nothing in the run; servo/state is not repeated.
         """
-        self._reoffers += 1
-        self._publish_clock(self._t_ns)
-        self._publish_measurement(self._t_ns)
-
-    def _advance(self) -> None:
-        start_ns = time.perf_counter_ns()
-        self._sample = self._rig.advance(self._command, self._h_ns * 1e-9)
-        self._physics_ns += time.perf_counter_ns() - start_ns
-        self._k += 1
-        self._steps += 1
-        if self._lockstep:
-            self._progress.touch()
+        t_ns = self.stepper.t_ns
+        self._publish_clock(t_ns)
+        self._publish_measurement(t_ns)
 
     def _next_step(self) -> None:
-        """Lockstep: t_k → t_{k+1} under the held command, then begin step k+1."""
+        """Lockstep: t_k → t_{k+1} under the held command, then offer step k+1."""
         # /clock goes first: the reference computes y_m(t_{k+1}) while the plant
         # integrates, instead of after it, which takes its hop off the critical path.
-        self._publish_clock(self._t_ns + self._h_ns)
-        self._advance()
-        self._begin_step(announce=False)
+        self._publish_clock(self.stepper.t_ns + self._h_ns)
+        self.stepper.step()
+        self._progress.touch()
+        self._offer(announce=False)
+
+    def _graph_connected(self) -> bool:
+        # Matched endpoints, not merely discovered ones, and every reader the graph
+        # knows of: a measurement or tick published before a reader matched this
+        # writer is lost to it, and t_0 would wait for a re-offer.
+        return (
+            self._cmd_sub.get_publisher_count() > 0
+            and self._meas_pub.get_subscription_count()
+            >= max(self._wait_subscribers, self.count_subscribers(nc.BALL_POSITION))
+            and self._clock_pub.get_subscription_count() >= self.count_subscribers(nc.CLOCK)
+        )
 
     def _on_start_tick(self) -> None:
         """Before t_0: wait for the graph to connect, then take the first step."""
@@ -335,117 +310,71 @@ class PlantNode(Node):
                 "lockstep plant or a bag player); run this rig with mode:=realtime, "
                 "or in a domain of its own (ROS_DOMAIN_ID)"
             )
-        now = time.monotonic()
-        # Matched endpoints, not merely discovered ones, and every reader the graph
-        # knows of: a measurement or tick published before a reader matched this
-        # writer is lost to it, and t_0 would wait for a re-offer.
-        connected = (
-            self._cmd_sub.get_publisher_count() > 0
-            and self._meas_pub.get_subscription_count()
-            >= max(self._wait_subscribers, self.count_subscribers(nc.BALL_POSITION))
-            and self._clock_pub.get_subscription_count() >= self.count_subscribers(nc.CLOCK)
-        )
-        if not (connected or now - self._created > self._start_timeout_s):
+        answer = self.stepper.start_tick(self._graph_connected())
+        if answer is lockstep.StartAnswer.WAIT:
             return
         self._start_timer.cancel()
-        self._started = True
-        self._wall_start = now
         self._cpu_start = time.process_time()
         self._progress.touch()
-        if not connected:
+        if answer is lockstep.StartAnswer.START_UNCONNECTED:
             self.get_logger().warning(
                 "the graph did not connect in time (controller or subscribers "
                 "missing); starting anyway"
             )
-        self._begin_step()
+        self._offer()
 
     def _on_lockstep_tick(self) -> None:
-        if self._awaiting:
-            waited_s = time.monotonic() - self._step_wall_start
-            if self._k == 0 or waited_s < self._live.lockstep_command_timeout_s:
-                self._reoffer()  # the timer is periodic: again in 0.25 s if need be
-                return
-            self._misses += 1
-            self._window_misses += 1
+        answer = self.stepper.deadline_tick()
+        if answer is lockstep.TickAnswer.REOFFER:
+            self._reoffer()  # the timer is periodic: again in 0.25 s if need be
+            return
+        if answer is lockstep.TickAnswer.STEP_OVERDUE:
             # Not a fallback the run can hide: the step now depends on wall time, so
             # the run is no longer the deterministic lockstep protocol.
             self.get_logger().error(
-                f"no servo/command for t = {self._t_ns * 1e-9:.3f} s within "
-                f"{self._live.lockstep_command_timeout_s} s: holding the last one "
-                f"({self._misses} missed so far)",
+                f"no servo/command for t = {self.stepper.t_ns * 1e-9:.3f} s within "
+                f"{self.stepper.settings.lockstep_command_timeout_s} s: holding the last "
+                f"one ({self.stepper.missed_commands} missed so far)",
                 throttle_duration_sec=5.0,
             )
         # Overdue (hold the last command) or nothing to answer (no contact): go on.
         self._next_step()
 
     def _on_realtime_tick(self) -> None:
-        if self._wall_start is None:
-            self._wall_start = time.monotonic()
-        if self._pending is not None:
-            self._apply_pending()
-        if self._unanswered_ns is not None:
-            # The command for the last sample did not come within h: the servo held
-            # the one before for a whole period.
-            self._deadline_misses += 1
-            self._window_misses += 1
-        self._advance()
-        now_ns = self.get_clock().now().nanoseconds
-        self._publish_sample(now_ns)
-        self._unanswered_ns = now_ns if self._sample.contact else None
+        stamp_ns = self.stepper.realtime_tick()
+        self._follow_settings()
+        self._publish_sample(stamp_ns)
 
     # -------------------------------------------------------------- commands
     def _on_command(self, msg: cdr.JointStateFields) -> None:
-        command = self._parse_command(msg)
-        if command is None:
-            return
-        stamp = msg.stamp_ns
-        if not self._lockstep:
-            self._command = command
-            self._progress.touch()
-            if stamp == self._unanswered_ns:
-                self._answer_ns.append(self.get_clock().now().nanoseconds - stamp)
-                self._unanswered_ns = None
-            return
-        if self._awaiting and stamp == self._t_ns:
-            self._command = command
-            self._awaiting = False
-            self._next_step()
-        elif stamp < self._t_ns:
-            self._late += 1  # answers a step already taken: dropped
-        else:
-            # Not an answer to a measurement (none was published: the controller
-            # levelling the plate after losing the ball): hold it from now on.
-            self._command = command
-
-    def _parse_command(self, msg: cdr.JointStateFields) -> tuple[float, float] | None:
         try:
-            idx = [msg.names.index(j) for j in nc.SERVO_JOINTS] if msg.names else [0, 1]
-            cmd = (float(msg.positions[idx[0]]), float(msg.positions[idx[1]]))
-        except (ValueError, IndexError):
+            command = lockstep.servo_command(msg.names, msg.positions)
+        except lockstep.MissingJointPositionsError:
             self.get_logger().warning(
                 f"servo/command needs positions for {list(nc.SERVO_JOINTS)}; dropped",
                 throttle_duration_sec=5.0,
             )
-            return None
-        if not all(math.isfinite(c) for c in cmd):
+            return
+        except lockstep.NonFiniteCommandError:
             self.get_logger().warning("non-finite servo/command dropped", throttle_duration_sec=5.0)
-            return None
-        return cmd
+            return
+        answer = self.stepper.command(msg.stamp_ns, command)
+        if answer is lockstep.CommandAnswer.STEP:
+            self._next_step()
+        elif not self._lockstep:
+            self._progress.touch()
 
     def _on_reset(self, _request, response):
-        if self._pending is not None:
-            self._apply_pending()
+        offer_again = self.stepper.reset()
+        self._follow_settings()
         initial = self._live.initial_position
-        self._rig.reset(initial)
-        self._command = (0.0, 0.0)
-        self._sample = self._rig.measure_now()
         response.success = True
         response.message = (
             f"ball reset to ({initial[0]:.3f}, {initial[1]:.3f}) m at "
-            f"t = {self._t_ns * 1e-9:.3f} s"
+            f"t = {self.stepper.t_ns * 1e-9:.3f} s"
         )
-        if self._lockstep and self._started and not self._awaiting:
-            self._begin_step()
+        if offer_again:
+            self._offer()
         return response
 
     # --------------------------------------------------------- visualisation
@@ -453,28 +382,31 @@ class PlantNode(Node):
         # The simulation knows where the ball really is, contact or not.
         self._marker_pub.publish(plate_and_ball(
             self.get_clock().now().to_msg(), nc.FRAME_ID, self._half,
-            tuple(self._rig.plant.plate_angle[0]), self._ball_radius,
-            self._sample.true_position_m,
+            tuple(self.stepper.rig.plant.plate_angle[0]), self._ball_radius,
+            self.stepper.sample.true_position_m,
         ))
 
     def _on_diagnostics(self) -> None:
-        sim_s = self._t_ns * 1e-9
+        st = self.stepper
+        sim_s = st.t_ns * 1e-9
         speed = physics_share = 0.0
-        if self._wall_start is not None:
-            wall_s = max(time.monotonic() - self._wall_start, 1e-9)
-            speed, physics_share = sim_s / wall_s, self._physics_ns * 1e-9 / wall_s
-        contact = bool(self._sample.contact)
+        if st.started_s is not None:
+            wall_s = max(time.monotonic() - st.started_s, 1e-9)
+            speed, physics_share = sim_s / wall_s, st.physics_ns * 1e-9 / wall_s
+        contact = bool(st.sample.contact)
         stall = self._progress.level()
         age = self._progress.age_s()
-        if not self._started:
+        missed = st.missed_commands + st.deadline_misses
+        window_misses, self._reported_misses = missed - self._reported_misses, missed
+        if not st.started:
             level, message = nc.WARN, "waiting for a controller"
         elif stall != nc.OK and self._lockstep:
             level, message = stall, f"sim time stopped at {sim_s:.3f} s {age:.1f} s ago"
         elif stall != nc.OK:
             level, message = stall, f"no servo/command for {age:.1f} s"
-        elif self._window_misses:
+        elif window_misses:
             level = nc.WARN
-            message = f"{self._window_misses} command(s) missed since the last report"
+            message = f"{window_misses} command(s) missed since the last report"
         elif not contact:
             level, message = nc.WARN, "no contact: the ball is off the plate"
         else:
@@ -482,16 +414,16 @@ class PlantNode(Node):
         values = {
             "mode": "lockstep" if self._lockstep else "realtime",
             "sim_time_s": f"{sim_s:.3f}",
-            "steps": self._steps,
-            "missed_commands": self._misses,
-            "late_commands_dropped": self._late,
-            "reoffers": self._reoffers,
+            "steps": st.k,
+            "missed_commands": st.missed_commands,
+            "late_commands_dropped": st.late_commands,
+            "reoffers": st.reoffers,
             "contact": contact,
             "progress_age_s": "n/a" if age is None else f"{age:.3f}",
         }
         if self._lockstep:
             values["speedup"] = f"{speed:.2f}"
-            if self._wall_start is not None and sim_s > 0:
+            if st.started_s is not None and sim_s > 0:
                 # CPU seconds of this whole process (every node and thread in it, if
                 # composed) per simulated second: what the loop costs, less exposed
                 # than the speed-up to what else the machine does.
@@ -503,10 +435,9 @@ class PlantNode(Node):
                 # moves it and the speed-up by ±25 %.
                 values["physics_share"] = f"{physics_share:.6f}"
         else:
-            values["deadline_misses"] = self._deadline_misses
-            values.update(nc.percentiles_ms("sample_to_command", self._answer_ns))
+            values["deadline_misses"] = st.deadline_misses
+            values.update(nc.percentiles_ms("sample_to_command", st.answer_delays_ns))
         self._health.report(level, message, values)
-        self._window_misses = 0
 
 
 def main(args: list[str] | None = None) -> int:
