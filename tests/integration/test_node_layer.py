@@ -119,14 +119,11 @@ def test_bad_start_up_values_exit_2_with_one_line_naming_the_parameter(graph, pr
 
 
 def test_plant_live_parameters_are_validated_and_reset_uses_them(graph, probe):
+    """Through the parameter services: read-only values and a start off the plate are
+    refused with a reason, and ~/reset uses an accepted start.  Which values are
+    valid, and what a reset does to the rig, is tests/unit/test_lockstep.py."""
     graph.start("ballplate_sim", "plant", params={"mode": "realtime"})
-    where: dict = {}
-    probe.node.create_subscription(
-        PointStamped, "ball/position",
-        lambda m: where.update(p=(m.point.x, m.point.y)), nc.CONTROL_QOS)
-    probe.spin_until(lambda: "p" in where, 30.0, "a measurement")
-    for bad in ({"initial_position": [math.nan, 1e9]}, {"initial_position": [0.3, 0.0]},
-                {"markers_rate_hz": -1.0}, {"lockstep_subscribers": 3},
+    for bad in ({"initial_position": [0.3, 0.0]}, {"lockstep_subscribers": 3},
                 {"lockstep_start_timeout_s": 1.0}, {"ball_mass_kg": 0.2}):
         (result,) = _set(probe, "plant", **bad)
         assert not result.successful, bad
@@ -138,58 +135,6 @@ def test_plant_live_parameters_are_validated_and_reset_uses_them(graph, probe):
     assert ok.successful, ok.reason
     reply = probe.call(reset, Trigger.Request())
     assert reply.success and "(0.050, -0.030)" in reply.message
-    # The ball really is there: the screen reports it within its noise.
-    probe.spin_until(lambda: math.dist(where["p"], (0.05, -0.03)) < 0.005, 10.0,
-                     f"the ball at the new initial position (now {where})")
-
-
-def test_realtime_plant_applies_the_commands_it_receives(graph, probe):
-    graph.start("ballplate_sim", "plant", params={"mode": "realtime"})
-    state: dict = {}
-    n = probe.node
-    n.create_subscription(JointState, "servo/state",
-                          lambda m: state.update(servo=tuple(m.position)), nc.CONTROL_QOS)
-    pub = n.create_publisher(JointState, "servo/command", nc.CONTROL_QOS)
-    probe.spin_until(lambda: "servo" in state and pub.get_subscription_count() > 0, 30.0,
-                     "the plant to connect")
-
-    def command():
-        msg = JointState(name=list(nc.SERVO_JOINTS), position=[0.1, -0.1])
-        msg.header.stamp = n.get_clock().now().to_msg()
-        pub.publish(msg)
-        return state["servo"]
-
-    probe.spin_until(lambda: math.dist(command(), (0.1, -0.1)) < 0.01, 20.0,
-                     "the servos to follow the command")
-
-
-def test_lockstep_plant_steps_only_on_the_command_for_its_stamp(graph, probe):
-    graph.start("ballplate_sim", "plant",
-                params={"lockstep_command_timeout_s": 60.0, "lockstep_subscribers": 1})
-    n = probe.node
-    seen: dict = {"clock": [], "meas": [], "servo": {}}
-    n.create_subscription(Clock, "/clock", lambda m: seen["clock"].append(
-        nc.stamp_to_ns(m.clock)), nc.CONTROL_QOS)
-    n.create_subscription(PointStamped, "ball/position", lambda m: seen["meas"].append(
-        nc.stamp_to_ns(m.header.stamp)), nc.CONTROL_QOS)
-    n.create_subscription(JointState, "servo/state", lambda m: seen["servo"].__setitem__(
-        nc.stamp_to_ns(m.header.stamp), tuple(m.position)), nc.CONTROL_QOS)
-    pub = n.create_publisher(JointState, "servo/command", nc.CONTROL_QOS)
-    probe.spin_until(lambda: 0 in seen["meas"], 30.0, "the measurement of t_0")
-
-    def send(stamp_ns: int, position):
-        msg = JointState(name=list(nc.SERVO_JOINTS), position=list(position))
-        nc.ns_to_stamp(stamp_ns, msg.header.stamp)
-        pub.publish(msg)
-
-    # A command for a stamp that was not offered must not be taken as the answer to
-    # t_0: it arrives first (same writer, in order), yet the step that follows uses
-    # the command stamped t_0.
-    send(1_000_000, (0.3, 0.3))
-    send(0, (0.0, 0.0))
-    h_ns = 20_000_000
-    probe.spin_until(lambda: h_ns in seen["servo"], 30.0, "step t_1")
-    assert max(abs(v) for v in seen["servo"][h_ns]) < 1e-3, seen["servo"][h_ns]
 
 
 # ------------------------------------------------------------- reference node

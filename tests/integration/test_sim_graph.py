@@ -168,6 +168,9 @@ def _start_graph(graph, controller: bool = True):
 
 
 def test_killed_controller_makes_the_plant_hold_and_a_restart_resumes(graph, probe):
+    """A controller process killed and started again: the plant steps on without it,
+    counting the misses in its diagnostics, and answers the new one.  How it holds,
+    counts and resumes step by step is tests/unit/test_lockstep.py."""
     ctrl = _start_graph(graph)
     w = Watch(probe)
     probe.spin_until(lambda: w.clock_ns > 3_000_000_000, 60.0, "3 s of sim time")
@@ -175,19 +178,12 @@ def test_killed_controller_makes_the_plant_hold_and_a_restart_resumes(graph, pro
     graph.processes.remove(ctrl)
     t_kill = w.clock_ns
     misses_before = w.misses
-    probe.spin_until(lambda: w.misses >= misses_before + 5, 30.0, "misses to be counted")
-    assert w.clock_ns > t_kill  # the plant did not hang: it holds and steps on
-    graph.start("ballplate_control", "controller", params={"use_sim_time": True})
-    probe.spin_until(lambda: w.commands > 0 and w.misses > 0, 10.0, "diagnostics")
+    # The plant does not hang: it holds the last command and steps on.
+    probe.spin_until(lambda: w.misses > misses_before and w.clock_ns > t_kill, 30.0,
+                     "a miss to be counted and sim time to go on")
     commands = w.commands
+    graph.start("ballplate_control", "controller", params={"use_sim_time": True})
     probe.spin_until(lambda: w.commands > commands + 200, 60.0, "commands to resume")
-    # Once answered again, steps stop missing.  The plant reports at 1 Hz, so
-    # take the count from a report made after the loop resumed.
-    seen = w.diagnostics
-    probe.spin_until(lambda: w.diagnostics >= seen + 2, 10.0, "fresh plant diagnostics")
-    settled, seen = w.misses, w.diagnostics
-    probe.spin_until(lambda: w.diagnostics >= seen + 2, 10.0, "more plant diagnostics")
-    assert w.misses - settled <= 1, (settled, w.misses)
 
 
 def test_reset_service_puts_the_ball_back(graph, probe):
@@ -240,20 +236,6 @@ class PlantReports:
 
     def value(self, name: str, key: str, default=None):
         return self.latest.get(name, {}).get(key, default)
-
-
-def test_a_realtime_plant_counts_every_unanswered_sample_as_a_deadline_miss(graph, probe):
-    reports = PlantReports(probe)
-    graph.start("ballplate_sim", "plant", params={"mode": "realtime"})
-    name = "/plant: simulated rig"
-    probe.spin_until(lambda: int(reports.value(name, "steps", 0)) >= 20, 30.0, "20 steps")
-    # No controller: no sample is answered (the ball starts on the plate, in contact).
-    first = dict(reports.latest[name])
-    probe.spin_until(lambda: int(reports.value(name, "steps")) >= int(first["steps"]) + 20,
-                     30.0, "20 more steps")
-    last = reports.latest[name]
-    assert int(last["deadline_misses"]) - int(first["deadline_misses"]) >= 19, (first, last)
-    assert last["sample_to_command_p50_ms"] == "n/a"
 
 
 def test_the_launch_files_default_runs_a_composed_realtime_rig_in_its_namespace(graph, probe):
