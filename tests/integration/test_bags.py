@@ -432,10 +432,13 @@ def test_the_tap_takes_message_objects_serialised_once_and_refuses_another_type(
 
     reader = TapReader(tmp_path / "tap")
     writer = TapWriter(tmp_path / "tap", ["/tapped/point"], flush_bytes=1)
-    node = Tap(writer).attach(probe.node)
-    pub = node.create_publisher(PointStamped, "/tapped/point", 10)
+    tap = Tap(writer)
+    pub = nc.create_publisher(probe.node, tap, PointStamped, "/tapped/point", 10)
     assert pub.get_subscription_count() == 1  # the tap, no DDS reader yet
-    assert node.count_subscribers("/tapped/point") == 1
+    assert nc.count_subscribers(probe.node, tap, "/tapped/point") == 1
+    assert nc.count_subscribers(probe.node, tap, "/not/tapped") == 0
+    untapped = nc.create_publisher(probe.node, tap, PointStamped, "/not/tapped", 10)
+    assert untapped.get_subscription_count() == 0 and not isinstance(untapped, type(pub))
     point = PointStamped()
     point.point.x = 1.5
     pub.publish(point)
@@ -461,9 +464,9 @@ def test_a_tapped_publisher_reaches_a_dds_reader_that_matches_later(probe, tmp_p
     now = [10**18]  # the tap's clock, frozen unless the test moves it
     reader = TapReader(tmp_path / "tap")
     writer = TapWriter(tmp_path / "tap", ["/tapped/asked", "/tapped/aged"])
-    node = Tap(writer, clock=lambda: now[0]).attach(probe.node)
-    asked = node.create_publisher(PointStamped, "/tapped/asked", 10)
-    aged = node.create_publisher(PointStamped, "/tapped/aged", 10)
+    tap = Tap(writer, clock=lambda: now[0])
+    asked = nc.create_publisher(probe.node, tap, PointStamped, "/tapped/asked", 10)
+    aged = nc.create_publisher(probe.node, tap, PointStamped, "/tapped/aged", 10)
     point = PointStamped()
     asked.publish(point)  # no DDS reader yet: the answer "none" is cached
     aged.publish(point)

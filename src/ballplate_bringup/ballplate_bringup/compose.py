@@ -56,7 +56,7 @@ NODE_CLASSES = {
     "ballplate_control/controller": "ballplate_control.controller_node:ControllerNode",
     "ballplate_driver/driver": "ballplate_driver.driver_node:DriverNode",
 }
-# How old (wall) a tapped publisher's "has a DDS reader matched?" may be (Tap._wrap).
+# How old (wall) a tapped publisher's "has a DDS reader matched?" may be.
 MATCH_RECHECK_NS = 50_000_000
 
 
@@ -134,14 +134,16 @@ def block_argv(blocks: list[tuple[str, list[str]]]) -> list[str]:
     return [arg for key, args in blocks for arg in (key, *args, "--")]
 
 
-def factories(blocks: list[tuple[str, list[str]]]) -> list[tuple[str, Callable]]:
+def factories(blocks: list[tuple[str, list[str]]], tap: Tap | None = None
+              ) -> list[tuple[str, Callable]]:
+    """A factory per node block; each node publishes its tapped topics through ``tap``."""
     out = []
     for key, args in blocks:
         module, cls = NODE_CLASSES[key].split(":")
         node_class = getattr(importlib.import_module(module), cls)
         # The process's own ROS arguments (split_process_args) are rclpy's global
         # ones and reach every node; the node's block comes on top.
-        out.append((key, lambda c=node_class, a=args: c(cli_args=a or None)))
+        out.append((key, lambda c=node_class, a=args: c(cli_args=a or None, tap=tap)))
     return out
 
 
@@ -151,35 +153,72 @@ def message_type_name(msg_class) -> str:
     return f"{package}/{namespace}/{msg_class.__name__}"
 
 
+class TappedPublisher:
+    """A node's publisher of a tapped topic: what the node publishes goes to DDS and,
+    serialised once, to the tap's writer. Everything else is the publisher's own."""
+
+    def __init__(self, publisher, send: Callable[[bytes, int], None],
+                 clock: Callable[[], int]) -> None:
+        from rclpy.qos import DurabilityPolicy
+
+        self._publisher, self._send, self._clock = publisher, send, clock
+        # The handle's own calls: rclpy's methods around them (a context manager on
+        # the handle, type checks) cost more than the calls, and these run for every
+        # message. (Nothing destroys the publisher meanwhile: it is destroyed with
+        # its node, after the executor has stopped.)
+        self._matched = publisher.handle.get_subscription_count
+        self._publish_raw = publisher.handle.publish_raw
+        self._latched = publisher.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        # Whether a DDS reader has matched, as last asked. Asking costs the loop a few
+        # µs per message in the middleware, so a message asks only when the answer is
+        # MATCH_RECHECK_NS old; the node asking through get_subscription_count (as
+        # nodes do before they build a message only a listener reads) refreshes it
+        # too. A reader that matched since then gets the messages from at most that
+        # much later, well within DDS discovery time.
+        self._readers, self._asked_ns = 0, 0
+
+    def __getattr__(self, name: str):
+        return getattr(self._publisher, name)
+
+    def get_subscription_count(self) -> int:
+        self._readers, self._asked_ns = self._matched(), self._clock()
+        return self._readers + 1  # the tap
+
+    def publish(self, msg) -> None:
+        from rclpy.serialization import serialize_message
+
+        if isinstance(msg, bytes):
+            data = msg
+        elif isinstance(msg, self._publisher.msg_type):
+            data = serialize_message(msg)  # once, for DDS and the tap alike
+        else:
+            self._publisher.publish(msg)  # rclpy's own error for a message of another type
+            return
+        now = self._clock()
+        if not 0 <= now - self._asked_ns < MATCH_RECHECK_NS:  # (or the clock went back)
+            self._readers, self._asked_ns = self._matched(), now
+        # DDS first: the loop's own subscribers wait for it. A volatile sample no DDS
+        # reader has matched goes nowhere, so it skips Fast DDS's write.
+        if self._latched or self._readers:
+            self._publish_raw(data)
+        self._send(data, now)
+
+
 class Tap:
-    """Hands what the nodes publish on the tapped topics to a ``TapWriter`` too."""
+    """What compose hands the nodes (``tap=``) to publish the tapped topics through:
+    their publishers of those topics come back as :class:`TappedPublisher`, and the
+    tap counts as one more subscriber of each, to the node as to its publishers
+    (nodes publish some topics only while someone listens, and the lockstep plant
+    compares what its publishers have matched with what the graph holds)."""
 
     def __init__(self, writer, clock: Callable[[], int] = time.time_ns):
         self.writer = writer
         self.topics = frozenset(writer.topics)
         self.clock = clock  # the system clock, ns: log times, and when to ask again
 
-    def attach(self, node):
-        """Tap the node's publishers of tapped topics, and those it creates later.
-
-        The tap counts as one more subscriber of each tapped topic, to the node as
-        to its publishers: nodes publish some topics only while someone listens
-        (``get_subscription_count``), and the lockstep plant compares what its
-        publishers have matched with what the graph holds (``count_subscribers``).
-        """
-        for pub in list(node.publishers):
-            self._wrap(node, pub)
-        create, count = node.create_publisher, node.count_subscribers
-
-        def create_publisher(*args, **kwargs):
-            return self._wrap(node, create(*args, **kwargs))
-
-        def count_subscribers(topic):
-            return count(topic) + (node.resolve_topic_name(topic) in self.topics)
-
-        node.create_publisher = create_publisher
-        node.count_subscribers = count_subscribers
-        return node
+    def carries(self, topic: str) -> bool:
+        """``topic``: fully qualified (the node resolves its own names first)."""
+        return topic in self.topics
 
     @staticmethod
     def _offered(node, pub) -> list:
@@ -191,56 +230,13 @@ class Tap:
                 if i.node_name == node.get_name() and i.node_namespace == node.get_namespace()]
         return [qos_of(mine[0].qos_profile if len(mine) == 1 else pub.qos_profile)]
 
-    def _wrap(self, node, pub):
-        from rclpy.qos import DurabilityPolicy
-        from rclpy.serialization import serialize_message
-
+    def wrap(self, node, pub):
+        """``pub`` of ``node``, tapped if its topic is."""
         if pub.topic_name not in self.topics:
             return pub
         send = self.writer.sender(self.writer.declare(
             pub.topic_name, message_type_name(pub.msg_type), self._offered(node, pub)))
-        publish, msg_type, clock = pub.publish, pub.msg_type, self.clock
-        # The handle's own calls: rclpy's methods around them (a context manager on
-        # the handle, type checks) cost more than the calls, and these run for every
-        # message.  (Nothing destroys the publisher meanwhile: it is destroyed with
-        # its node, after the executor has stopped.)
-        matched, publish_raw = pub.handle.get_subscription_count, pub.handle.publish_raw
-        latched = pub.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
-        # Whether a DDS reader has matched, as last asked.  Asking costs the loop a
-        # few µs per message in the middleware, so a message asks only when the
-        # answer is MATCH_RECHECK_NS old; the node asking through
-        # get_subscription_count (as nodes do before they build a message only a
-        # listener reads) refreshes it too.  A reader that matched since then gets
-        # the messages from at most that much later, well within DDS discovery time.
-        readers, asked_ns = 0, 0
-
-        def subscription_count() -> int:
-            nonlocal readers, asked_ns
-            readers, asked_ns = matched(), clock()
-            return readers + 1  # the tap
-
-        def tapped(msg):
-            nonlocal readers, asked_ns
-            if isinstance(msg, bytes):
-                data = msg
-            elif isinstance(msg, msg_type):
-                data = serialize_message(msg)  # once, for DDS and the tap alike
-            else:
-                publish(msg)  # rclpy's own error for a message of another type
-                return
-            now = clock()
-            if not 0 <= now - asked_ns < MATCH_RECHECK_NS:  # (or the clock went back)
-                readers, asked_ns = matched(), now
-            # DDS first: the loop's own subscribers wait for it.  A volatile sample
-            # no DDS reader has matched goes nowhere, so it skips Fast DDS's write.
-            if latched or readers:
-                publish_raw(data)
-            send(data, now)
-
-        # Both shadow the methods for this publisher only.
-        pub.publish = tapped
-        pub.get_subscription_count = subscription_count
-        return pub
+        return TappedPublisher(pub, send, self.clock)
 
 
 def held_last(made: list[tuple[str, Callable]]) -> list[tuple[str, Callable]]:
@@ -313,7 +309,6 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, ValueError) as exc:
         print(f"compose: {exc}", file=sys.stderr)
         return 2
-    made = factories(blocks)
     tap = None
     if tap_args is not None:
         from ballplate_bag.bag_tap import TapError, TapWriter
@@ -328,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
         except TapError as exc:
             print(f"compose: --tap: {exc}", file=sys.stderr)
             return 2
-        made = [(key, lambda f=f: tap.attach(f())) for key, f in made]
+    made = factories(blocks, tap)
     # The driver needs the SingleThreadedExecutor (node_common.make_executor).
     executor = "single" if any(k == "ballplate_driver/driver" for k, _ in blocks) else "events"
     # rclpy.init gets the process's own ROS arguments only (args=None would read them

@@ -36,6 +36,7 @@ import numpy as np
 import rclpy
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -48,6 +49,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
 
 from ballplate_common import cdr
 from ballplate_common.params import (  # noqa: F401 (re-exported for the nodes)
@@ -187,6 +189,15 @@ def validated_update(
     node.add_on_set_parameters_callback(on_set)
 
 
+def declared_config(node: Node, specs: Iterable[ParamSpec], build: Callable[[dict], Any]):
+    """Declare ``specs`` on ``node`` and build its validated configuration from the
+    values it starts with; ConfigError (exit 2 with one line) if ``build`` refuses them."""
+    try:
+        return build(declare(node, specs))
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from exc
+
+
 def current_values(node: Node, names: Iterable[str]) -> dict[str, Any]:
     return {n: node.get_parameter(n).value for n in names}
 
@@ -263,24 +274,66 @@ class Health:
     def __init__(self, node: Node, name: str, publisher) -> None:
         self._node, self._name, self._pub = node, name, publisher
         self._level: int | None = None
+        self._condition: str | None = None
 
     @property
     def level(self) -> int | None:
         return self._level
 
-    def report(self, level: int, message: str, values: dict[str, Any]) -> None:
+    def report(self, level: int, message: str, values: dict[str, Any],
+               condition: str | None = None) -> None:
+        """Publish the status; log it if the level (or, given, the ``condition``: the
+        part of the message that names what is wrong, without its changing numbers)
+        differs from the last report's."""
         log = self._node.get_logger()
-        if level != self._level:
+        if (level, condition) != (self._level, self._condition):
             if level == OK and self._level is not None:
                 log.info(f"recovered: {message}")
             elif level == ERROR:
                 log.error(message)
             elif level in (WARN, STALE):
                 log.warning(f"{LEVEL_NAMES[level]}: {message}")
-            self._level = level
+            self._level, self._condition = level, condition
         values = {"level": LEVEL_NAMES[level], **values}
         status = diagnostic_status(self._node, self._name, level, message, values)
         publish_diagnostics(self._node, self._pub, [status])
+
+
+def create_publisher(node: Node, tap, msg_type, topic: str, qos):
+    """``node.create_publisher``, through ``tap`` when a composed process records some
+    topics straight from its nodes (``compose --tap``; ``tap.wrap`` gives back the
+    publisher, or one that hands its messages to the recorder too)."""
+    publisher = node.create_publisher(msg_type, topic, qos)
+    return publisher if tap is None else tap.wrap(node, publisher)
+
+
+def count_subscribers(node: Node, tap, topic: str) -> int:
+    """``node.count_subscribers``, with the tap as one more subscriber of its topics."""
+    tapped = tap is not None and tap.carries(node.resolve_topic_name(topic))
+    return node.count_subscribers(topic) + tapped
+
+
+class RigTopics:
+    """The topics a rig serves, the simulated plant and the hardware driver alike
+    (docs/interfaces.md): ``ball/position`` while the ball is on the plate and
+    ``servo/state`` (the applied arm angles), both stamped t_k in the plate frame and
+    sent as pre-serialised CDR (ballplate_common.cdr), so a controller, a recorder or
+    a plot cannot tell the two rigs apart."""
+
+    def __init__(self, node: Node, tap=None) -> None:
+        self.measurement = create_publisher(node, tap, PointStamped, BALL_POSITION,
+                                            CONTROL_PUB_QOS)
+        self.servo_state = create_publisher(node, tap, JointState, SERVO_STATE, CONTROL_PUB_QOS)
+
+    def publish_measurement(self, t_ns: int, position_m: tuple[float, float]) -> None:
+        self.measurement.publish(cdr.stamped3(t_ns, FRAME_ID, *position_m))
+
+    def publish_servo_state(self, t_ns: int, angles_rad: tuple[float, float]) -> None:
+        """servo/state only while someone listens (a recorder, a plot): nothing in the
+        loop reads it."""
+        if self.servo_state.get_subscription_count():
+            self.servo_state.publish(cdr.joint_state(
+                t_ns, SERVO_JOINTS, (float(angles_rad[0]), float(angles_rad[1]))))
 
 
 def period_mismatch(name: str, stamps_ns: list[int], h: float) -> str | None:

@@ -53,13 +53,10 @@ from ballplate_control.pairing import (
 
 
 class ControllerNode(Node):
-    def __init__(self, **node_options) -> None:
-        # node_options: rclpy Node keywords (cli_args …), as `compose` passes them.
+    def __init__(self, tap=None, **node_options) -> None:
+        # node_options: rclpy Node keywords (cli_args …) and tap, as `compose` passes them.
         super().__init__("controller", **node_options)
-        try:
-            self._config = build_config(nc.declare(self, SPECS))
-        except ValueError as exc:
-            raise nc.ConfigError(str(exc)) from exc
+        self._config = nc.declared_config(self, SPECS, build_config)
         sim_time = bool(self.get_parameter("use_sim_time").value)
         self._sim_time = sim_time
         self._controllers = {
@@ -80,11 +77,10 @@ class ControllerNode(Node):
 
         q = nc.CONTROL_QOS
         pq = nc.CONTROL_PUB_QOS
-        self._cmd_pub = self.create_publisher(JointState, nc.SERVO_COMMAND, pq)
-        self._err_pub = self.create_publisher(Vector3Stamped, nc.CONTROLLER_ERROR, pq)
-        self._diag_pub = self.create_publisher(
-            nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS
-        )
+        self._cmd_pub = nc.create_publisher(self, tap, JointState, nc.SERVO_COMMAND, pq)
+        self._err_pub = nc.create_publisher(self, tap, Vector3Stamped, nc.CONTROLLER_ERROR, pq)
+        self._diag_pub = nc.create_publisher(
+            self, tap, nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS)
         # Raw subscriptions: the per-step messages are read by layout (ballplate_common.cdr).
         self.create_subscription(PointStamped, nc.BALL_POSITION,
                                  self._decoded(nc.BALL_POSITION, self._on_measurement), q, raw=True)

@@ -72,13 +72,10 @@ def build_config(values: dict) -> ReferenceConfig:
 
 
 class ReferenceNode(Node):
-    def __init__(self, **node_options) -> None:
-        # node_options: rclpy Node keywords (cli_args …), as `compose` passes them.
+    def __init__(self, tap=None, **node_options) -> None:
+        # node_options: rclpy Node keywords (cli_args …) and tap, as `compose` passes them.
         super().__init__("reference", **node_options)
-        try:
-            self._config = build_config(nc.declare(self, SPECS))
-        except ValueError as exc:
-            raise nc.ConfigError(str(exc)) from exc
+        self._config = nc.declared_config(self, SPECS, build_config)
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._generator = ReferenceGenerator(self._config, time_origin=0.0)
         # Trajectory time τ is kept relative to an integer-ns origin: t = 0 in sim
@@ -93,11 +90,10 @@ class ReferenceNode(Node):
         self._clock_stamps: deque[int] = deque(maxlen=25)
 
         pq = nc.CONTROL_PUB_QOS
-        self._pub = self.create_publisher(PointStamped, nc.REFERENCE, pq)
-        self._accel_pub = self.create_publisher(Vector3Stamped, nc.REFERENCE_ACCEL, pq)
-        self._diag_pub = self.create_publisher(
-            nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS
-        )
+        self._pub = nc.create_publisher(self, tap, PointStamped, nc.REFERENCE, pq)
+        self._accel_pub = nc.create_publisher(self, tap, Vector3Stamped, nc.REFERENCE_ACCEL, pq)
+        self._diag_pub = nc.create_publisher(
+            self, tap, nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS)
         self._timer = None
         if self._sim_time:
             # Every /clock tick matters in lockstep, so keep a queue of them.

@@ -26,7 +26,6 @@ import math
 import sys
 import time
 
-from geometry_msgs.msg import PointStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -90,37 +89,43 @@ SPECS = (
 )
 
 
+def device_config(v: dict, servo: ServoMap) -> p.Config:
+    """The config frame the device gets from the node's parameters (ValueError with
+    the device's own reasons if it would refuse it)."""
+    (lo_x, hi_x), (lo_y, hi_y) = servo.limits_us(0), servo.limits_us(1)
+    config = p.Config(
+        round(v["h"] * 1e6), v["oversampling"], 0, round(v["watchdog_timeout_s"] * 1e3),
+        lo_x, lo_y, hi_x, hi_y, servo.level_pulse_us(0), servo.level_pulse_us(1),
+        max(servo.slew_us_per_s(0), servo.slew_us_per_s(1)))
+    problems = config.problems()
+    if problems:
+        raise ValueError("the device would refuse this config: " + "; ".join(problems))
+    return config
+
+
+def servo_map(v: dict) -> ServoMap:
+    return ServoMap(tuple(v["servo.center_pulse_us"]), tuple(v["servo.trim_us"]),
+                    tuple(v["servo.direction"]), tuple(v["servo.pulse_us_per_rad"]),
+                    v["servo.angle_limit_rad"], v["servo.slew_rad_s"])
+
+
 class DriverNode(Node):
-    def __init__(self, **node_options) -> None:
-        # node_options: rclpy Node keywords (cli_args …), as `compose` passes them.
+    def __init__(self, tap=None, **node_options) -> None:
+        # node_options: rclpy Node keywords (cli_args …) and tap, as `compose` passes them.
         super().__init__("driver", **node_options)
         v = nc.declare(self, SPECS)
         try:
             flat = float_tuple("calibration.matrix", v["calibration.matrix"], 6)
             self._cal = AffineCalibration((flat[0:3], flat[3:6]))
-            self._servo = ServoMap(
-                tuple(v["servo.center_pulse_us"]), tuple(v["servo.trim_us"]),
-                tuple(v["servo.direction"]), tuple(v["servo.pulse_us_per_rad"]),
-                v["servo.angle_limit_rad"], v["servo.slew_rad_s"])
+            self._servo = servo_map(v)
             self._half = vec2("plate_half_size_m", v["plate_half_size_m"])
-            s = self._servo
-            (lo_x, hi_x), (lo_y, hi_y) = s.limits_us(0), s.limits_us(1)
-            self._config = p.Config(
-                round(v["h"] * 1e6), v["oversampling"], 0, round(v["watchdog_timeout_s"] * 1e3),
-                lo_x, lo_y, hi_x, hi_y, s.level_pulse_us(0), s.level_pulse_us(1),
-                max(s.slew_us_per_s(0), s.slew_us_per_s(1)))
-            problems = self._config.problems()
-            if problems:
-                raise ValueError("the device would refuse this config: " + "; ".join(problems))
+            self._config = device_config(v, self._servo)
         except ValueError as exc:
             raise nc.ConfigError(str(exc)) from exc
-        self._h = v["h"]
-        self._port = v["port"]
+        self._h, self._port = v["h"], v["port"]
         self._threshold = v["contact_threshold_counts"]
         self._link_timeout_ns = round(v["link_timeout_s"] * 1e9)
-        self._ball_radius = v["ball_radius_m"]
-        self._linkage = v["linkage_ratio"]
-
+        self._ball_radius, self._linkage = v["ball_radius_m"], v["linkage_ratio"]
         self._link = SerialLink(self._port, v["baud"], v["reconnect_backoff_max_s"],
                                 v["link_timeout_s"])
         self._link.open()  # LinkError (busy, missing) ends the process with its message
@@ -129,6 +134,16 @@ class DriverNode(Node):
         except LinkError:
             self._link.close()
             raise
+        self._init_state()
+        self._init_ros(v["markers_rate_hz"], tap)
+        self._on_status(hello)
+        self._link.start(self._wake.trigger)
+        self.get_logger().info(
+            f"bridge on {self._port}: firmware {hello.firmware_major}.{hello.firmware_minor}, "
+            f"h = {self._h * 1e3:g} ms, low-latency mode "
+            f"{'on' if self._link.low_latency else 'not available'}")
+
+    def _init_state(self) -> None:
         self._device_clock = DeviceClock()
         self._rx_seq = p.SequenceTracker()
         self._tx_seq = 0
@@ -147,30 +162,22 @@ class DriverNode(Node):
         self._last_position: tuple[float, float] | None = None
         self._angles = (0.0, 0.0)
         self._diag_frames = 0
-        self._last_report: tuple[int, str] | None = None
         self._diag_wall = time.monotonic()
 
-        q = nc.CONTROL_QOS
-        pq = nc.CONTROL_PUB_QOS  # deep writer history: a lagging recorder loses nothing
-        self._meas_pub = self.create_publisher(PointStamped, nc.BALL_POSITION, pq)
-        self._state_pub = self.create_publisher(JointState, nc.SERVO_STATE, pq)
-        self._marker_pub = self.create_publisher(MarkerArray, nc.PLATE_MARKERS, 1)
-        self._diag_pub = self.create_publisher(
-            nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, nc.SERVO_COMMAND, self._on_command, q)
+    def _init_ros(self, markers_rate_hz: float, tap) -> None:
+        self._rig = nc.RigTopics(self, tap)  # ball/position and servo/state, as the plant's
+        self._marker_pub = nc.create_publisher(self, tap, MarkerArray, nc.PLATE_MARKERS, 1)
+        diag_pub = nc.create_publisher(self, tap, nc.DiagnosticArray, nc.DIAGNOSTICS,
+                                       nc.DIAGNOSTICS_QOS)
+        self._health = nc.Health(self, "serial bridge", diag_pub)
+        self.create_subscription(JointState, nc.SERVO_COMMAND, self._on_command, nc.CONTROL_QOS)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # Four reports a second, like every node (docs/interfaces.md).
         self.create_timer(0.25, self._on_diagnostics, clock=steady)
-        if v["markers_rate_hz"] > 0:
-            self.create_timer(1.0 / v["markers_rate_hz"], self._publish_markers, clock=steady)
+        if markers_rate_hz > 0:
+            self.create_timer(1.0 / markers_rate_hz, self._publish_markers, clock=steady)
         # The reader thread wakes the executor through this guard condition: no polling.
         self._wake = self.create_guard_condition(self._drain)
-        self._on_status(hello)
-        self._link.start(self._wake.trigger)
-        self.get_logger().info(
-            f"bridge on {self._port}: firmware {hello.firmware_major}.{hello.firmware_minor}, "
-            f"h = {self._h * 1e3:g} ms, low-latency mode "
-            f"{'on' if self._link.low_latency else 'not available'}")
 
     def destroy_node(self) -> None:
         self._link.close()
@@ -211,17 +218,11 @@ class DriverNode(Node):
         if self._contact:
             x, y = self._cal.to_position(s.x_counts, s.y_counts)
             self._last_position = (float(x), float(y))
-            msg = PointStamped()
-            nc.ns_to_stamp(t_ns, msg.header.stamp)
-            msg.header.frame_id = nc.FRAME_ID
-            msg.point.x, msg.point.y = self._last_position
-            self._meas_pub.publish(msg)
+            self._rig.publish_measurement(t_ns, self._last_position)
             self._published_ns.append(t_ns)
         self._pulses = (s.pulse_x_us, s.pulse_y_us)
         self._angles = self._servo.to_angles(self._pulses)
-        st = JointState(name=list(nc.SERVO_JOINTS), position=list(self._angles))
-        nc.ns_to_stamp(t_ns, st.header.stamp)
-        self._state_pub.publish(st)
+        self._rig.publish_servo_state(t_ns, self._angles)
 
     # --------------------------------------------------------------- to device
     def _send(self, message: p.Message) -> int | None:
@@ -308,20 +309,9 @@ class DriverNode(Node):
         else:
             level, message = nc.OK, "link up, ball on the plate"
         # Once per change, like every node: a lasting condition is not logged again
-        # (the key leaves out the parts of the message that change every report).
-        key = (level, message.split(" (")[0].split(" for ")[0])
-        if key != self._last_report:
-            log = self.get_logger()
-            if level == nc.OK:
-                if self._last_report is not None:
-                    log.info(f"recovered: {message}")
-            elif level == nc.WARN:
-                log.warning(message)
-            else:
-                log.error(message)
-            self._last_report = key
-        nc.publish_diagnostics(self, self._diag_pub, [
-            nc.diagnostic_status(self, "serial bridge", level, message, values)])
+        # (the condition leaves out the parts of the message that change every report).
+        self._health.report(level, message, values,
+                            condition=message.split(" (")[0].split(" for ")[0])
 
 
 def main(args: list[str] | None = None) -> int:

@@ -140,9 +140,10 @@ class PlantNode(Node):
     ``stepper`` is public: a benchmark composing this node reads its step and sim time.
     """
 
-    def __init__(self, **node_options) -> None:
-        # node_options: rclpy Node keywords (cli_args …), as `compose` passes them.
+    def __init__(self, tap=None, **node_options) -> None:
+        # node_options: rclpy Node keywords (cli_args …) and tap, as `compose` passes them.
         super().__init__("plant", **node_options)
+        self._tap = tap
         values = nc.declare(self, SPECS)
         plant_params, rig, self._live = _build_rig(values)
         self._lockstep = values["mode"] == "lockstep"
@@ -172,16 +173,16 @@ class PlantNode(Node):
         )
 
     def _create_endpoints(self) -> None:
-        pq = nc.CONTROL_PUB_QOS
-        self._meas_pub = self.create_publisher(PointStamped, nc.BALL_POSITION, pq)
-        self._state_pub = self.create_publisher(JointState, nc.SERVO_STATE, pq)
-        self._true_pub = self.create_publisher(PointStamped, nc.BALL_TRUE_POSITION, pq)
-        self._marker_pub = self.create_publisher(MarkerArray, nc.PLATE_MARKERS, 1)
-        self._diag_pub = self.create_publisher(
-            nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS
-        )
+        tap = self._tap
+        self._rig = nc.RigTopics(self, tap)  # ball/position and servo/state, as the driver's
+        self._true_pub = nc.create_publisher(self, tap, PointStamped, nc.BALL_TRUE_POSITION,
+                                             nc.CONTROL_PUB_QOS)
+        self._marker_pub = nc.create_publisher(self, tap, MarkerArray, nc.PLATE_MARKERS, 1)
+        self._diag_pub = nc.create_publisher(self, tap, nc.DiagnosticArray, nc.DIAGNOSTICS,
+                                             nc.DIAGNOSTICS_QOS)
         self._clock_pub = (
-            self.create_publisher(ClockMsg, nc.CLOCK, nc.CLOCK_PUB_QOS) if self._lockstep else None
+            nc.create_publisher(self, tap, ClockMsg, nc.CLOCK, nc.CLOCK_PUB_QOS)
+            if self._lockstep else None
         )
         self._cmd_sub = self.create_subscription(
             JointState, nc.SERVO_COMMAND,
@@ -233,18 +234,13 @@ class PlantNode(Node):
     # The per-step topics go out as pre-serialised CDR (ballplate_common.cdr): no
     # message objects per sample.
     def _publish_measurement(self, t_ns: int) -> None:
-        self._meas_pub.publish(
-            cdr.stamped3(t_ns, nc.FRAME_ID, *self.stepper.sample.position_m))
+        self._rig.publish_measurement(t_ns, self.stepper.sample.position_m)
 
     def _publish_sample(self, t_ns: int) -> None:
         s = self.stepper.sample
         if s.contact:
             self._publish_measurement(t_ns)
-        # servo/state only while someone listens (a recorder, a plot).
-        if self._state_pub.get_subscription_count():
-            servo_x, servo_y = s.servo_angle_rad  # (in nc.SERVO_JOINTS order)
-            self._state_pub.publish(cdr.joint_state(
-                t_ns, nc.SERVO_JOINTS, (float(servo_x), float(servo_y))))
+        self._rig.publish_servo_state(t_ns, s.servo_angle_rad)  # (in nc.SERVO_JOINTS order)
         # The truth too, on or off the plate, for scoring a run (docs/interfaces.md).
         if self._true_pub.get_subscription_count():
             x, y = s.true_position_m
@@ -294,9 +290,10 @@ class PlantNode(Node):
         # writer is lost to it, and t_0 would wait for a re-offer.
         return (
             self._cmd_sub.get_publisher_count() > 0
-            and self._meas_pub.get_subscription_count()
-            >= max(self._wait_subscribers, self.count_subscribers(nc.BALL_POSITION))
-            and self._clock_pub.get_subscription_count() >= self.count_subscribers(nc.CLOCK)
+            and self._rig.measurement.get_subscription_count()
+            >= max(self._wait_subscribers, nc.count_subscribers(self, self._tap, nc.BALL_POSITION))
+            and self._clock_pub.get_subscription_count()
+            >= nc.count_subscribers(self, self._tap, nc.CLOCK)
         )
 
     def _on_start_tick(self) -> None:
