@@ -159,7 +159,7 @@ MUTANTS = [
     ("the outlier gate believes every reading", CONTROL + "shaping.py",
      "        if abs(residual) > self.gate_m:\n", "        if False:\n",
      ["tests/unit/test_shaping.py"]),
-    ("the approach path is ignored", CONTROL + "compensator.py",
+    ("the approach path is ignored", CONTROL + "law.py",
      "            e, ydd_m = approach.shape(t, e, ydd_m)\n", "",
      ["tests/unit/test_shaping.py"]),
     ("the approach path's acceleration is not fed forward", CONTROL + "shaping.py",

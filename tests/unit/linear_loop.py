@@ -11,7 +11,7 @@ import math
 import numpy as np
 import scipy.linalg
 
-from ballplate_control.compensator import NOMINAL_B_HAT
+from ballplate_control.law import NOMINAL_B_HAT
 
 
 def plant_matrices(h: float, b: float = NOMINAL_B_HAT, tau: float = 0.0):

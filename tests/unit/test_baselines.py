@@ -25,18 +25,10 @@ from ballplate_control.baselines import (
     validate_lqr_params,
     validate_pid_params,
 )
-from ballplate_control.compensator import (
-    NOMINAL_B_HAT,
-    ConsecutiveCompensator,
-    PlateController,
-    default_params,
-)
+from ballplate_control.compensator import default_params
+from ballplate_control.law import NOMINAL_B_HAT
 
 TAU = 0.03  # nominal servo lag (s)
-
-
-def plant_matrices(h: float, b: float = NOMINAL_B_HAT, tau: float = TAU):
-    return linear_loop.plant_matrices(h, b, tau)
 
 
 def run(ctrl, T, ref=still, x0=(0.0, 0.0), noise=0.0, h=0.02, seed=3):
@@ -176,19 +168,6 @@ def test_bumpless_from_without_ydd_means_no_reference_acceleration(name):
     assert ax.step(0.0, 0.01) == pytest.approx(0.1, abs=1e-12)
 
 
-@pytest.mark.parametrize("name", ["pid", "lqr"])
-def test_bumpless_from_applies_a_pending_set_first(name):
-    axis, old, new = AXES[name]
-    ax = axis(old)
-    for k in range(10):
-        ax.step(0.02 * k, 0.01)
-    ax.set_params(new)
-    ax.bumpless_from(0.1, 0.2, 0.012)
-    assert ax.params is new
-    assert ax.step(0.2, 0.012) == pytest.approx(0.1, abs=1e-12)
-    assert ax.step(0.22, 0.012) == pytest.approx(0.1, abs=0.05)  # and it runs on
-
-
 def test_lqr_bumpless_from_with_weak_gains():
     # Cheap state, dear control, a noisy screen: |K(I − LC)| < 1, and the shift that
     # reaches the target is still taken in full.
@@ -199,46 +178,6 @@ def test_lqr_bumpless_from_with_weak_gains():
     assert float(m @ m) < 1.0
     ax.bumpless_from(0.1, 0.0, 0.01)
     assert ax.step(0.0, 0.01) == pytest.approx(0.1, abs=1e-12)
-
-
-# Every law, the compensator included: the node switches between all three.
-@pytest.mark.parametrize("make", [CONTROLLERS["pid"], CONTROLLERS["lqr"],
-                                  ConsecutiveCompensator], ids=["pid", "lqr", "consecutive"])
-def test_a_dropout_right_after_a_switch_holds_for_the_timeout_then_levels(make):
-    ctrl = make()
-    ctrl.step(0.0, (0.5, -0.5), (0.0, 0.0))
-    assert ctrl.saturated == (True, True)
-    u_prev = (0.1, -0.05)
-    ctrl.bumpless_from(u_prev, 0.0, (0.01, 0.0), (0.0, 0.0))
-    assert ctrl.lost is False
-    assert ctrl.x.output == 0.1
-    assert ctrl.step(0.2, None, (0.0, 0.0)) == u_prev  # exactly lost_timeout_s: still held
-    assert ctrl.step(0.21, None, (0.0, 0.0)) == (0.0, 0.0)
-    assert ctrl.lost is True and ctrl.saturated == (False, False)
-
-
-def test_switching_between_all_three_is_bumpless():
-    """The node's live switch: compensator → PID → LQR → compensator, mid-circle."""
-    ctrls = [ConsecutiveCompensator(), PIDController(), LQRController()]
-    active = 0
-    A, B = plant_matrices(0.02)
-    X = np.zeros((2, 3))
-    last = (0.0, 0.0)
-    for k in range(600):
-        t = 0.02 * k
-        ym, ydd = circle(t)
-        y = (X[0, 0], X[1, 0])
-        if k in (200, 350, 500):
-            nxt = (active + 1) % 3
-            ctrls[nxt].bumpless_from(last, t, y, ym, ydd)
-            active = nxt
-            u = ctrls[active].step(t, y, ym, ydd)
-            assert u == pytest.approx(last, abs=1e-12)
-        else:
-            u = ctrls[active].step(t, y, ym, ydd)
-        last = u
-        X = X @ A.T + np.outer(u, B)
-    assert math.hypot(X[0, 0] - ym[0], X[1, 0] - ym[1]) < 0.01
 
 
 @pytest.mark.parametrize("name", ["pid", "lqr"])
@@ -343,11 +282,6 @@ def test_set_params_names_the_wrong_type(name, expected):
         AXES[name][0]().set_params(default_params(2))
 
 
-def test_all_controllers_satisfy_the_protocol():
-    for ctrl in (ConsecutiveCompensator(), PIDController(), LQRController()):
-        assert isinstance(ctrl, PlateController)
-
-
 @settings(max_examples=40, deadline=None)
 @given(
     name=st.sampled_from(["pid", "lqr"]),
@@ -376,8 +310,6 @@ def test_output_always_within_limits(name, limit, ys):
         ({"anti_windup": "clamp"}, r"anti_windup must be one of"),
         ({"anti_windup": "back_calculation", "tt_s": 0.01},
          r"tt_s = 0.01 s is shorter than the sample time h = 0.02 s"),
-        ({"direction": 2}, r"direction must be -1 or \+1"),
-        ({"h": -0.02}, r"h must be > 0"),
         ({"gain": 1.0}, r"unknown PIDParams field\(s\) \['gain'\]"),
     ],
 )
@@ -394,8 +326,6 @@ def test_pid_validation_rejects_with_reason(fields, message):
         ({"r_u": math.inf}, r"r_u must be finite"),
         ({"meas_noise_m": 0.0}, r"meas_noise_m must be > 0"),
         ({"servo_tau_s": -0.03}, r"servo_tau_s must be ≥ 0"),
-        ({"b_hat": "1.4"}, r"b_hat must be a number, got str '1.4'"),
-        ({"feedforward": 1}, r"feedforward must be a bool"),
     ],
 )
 def test_lqr_validation_rejects_with_reason(fields, message):

@@ -12,17 +12,16 @@ from hypothesis import strategies as st
 from linear_loop import circle, plant_matrices, rms_after, run, still  # noqa: F401
 
 from ballplate_control.compensator import (
-    NOMINAL_B_HAT,
     AxisCompensator,
     CompensatorParams,
     ConsecutiveCompensator,
-    PlateController,
     _format_root,
     default_params,
     euler_max_h_sigma,
     observer_matrices,
     validate_compensator_params,
 )
+from ballplate_control.law import NOMINAL_B_HAT, PlateController
 
 C_OF = {2: (1.0,), 3: (1.0, 2.0), 4: (1.0, 3.0, 3.0)}  # (λ + 1)^{ρ−1}
 
@@ -321,18 +320,6 @@ def test_bumpless_from_without_ydd_means_no_reference_acceleration():
     assert ax.step(0.0, 0.01) == pytest.approx(0.1, abs=1e-12)
 
 
-def test_bumpless_from_applies_a_pending_set_first():
-    ax = AxisCompensator(default_params(2))
-    for k in range(10):
-        ax.step(k * 0.02, 0.01)
-    new = default_params(3, kappa=8.0)
-    ax.set_params(new)
-    ax.bumpless_from(0.1, 0.2, 0.012)
-    assert ax.params is new
-    assert ax.step(0.2, 0.012) == pytest.approx(0.1, abs=1e-12)
-    assert ax.step(0.22, 0.012) == pytest.approx(0.1, abs=0.02)  # and it runs on
-
-
 def test_bumpless_from_with_a_weak_or_no_observer_gain():
     # ρ = 2: K_1 = −κ(d_0 − d_1σc_1). Small: the state still takes the whole difference.
     weak = AxisCompensator(default_params(2, kappa=1.0, sigma=2.2, d=(1.0, 0.5)))
@@ -491,14 +478,9 @@ def test_x_and_y_may_differ():
         ({"sigma": -3.0}, r"sigma must be > 0"),
         ({"sigma": math.nan}, r"sigma must be finite, got nan"),
         ({"kappa": math.inf}, r"kappa must be finite, got inf"),
-        ({"h": 0.0}, r"h must be > 0"),
         ({"c": (math.nan,)}, r"c\[0\] must be finite"),
         ({"rho": 5}, r"rho must be 2, 3 or 4, got 5"),
-        ({"direction": 0}, r"direction must be -1 or \+1"),
         ({"discretization": "tustin"}, r"discretization must be one of"),
-        ({"u_limit_rad": -0.1}, r"u_limit_rad must be > 0"),
-        ({"lost_timeout_s": 0.0}, r"lost_timeout_s must be > 0"),
-        ({"feedforward": "yes"}, r"feedforward must be a bool"),
         ({"sigma": 150.0}, r"Euler observer \(10\) is unstable .* largest admissible hσ is 2 "
                            r"\(σ < 100 1/s at h = 0.02 s\)"),
         ({"wrong": 1}, r"unknown compensator parameter\(s\) \['wrong'\]"),

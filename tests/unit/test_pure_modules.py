@@ -11,7 +11,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 PURE = [
     "ballplate_control.trajectories", "ballplate_control.compensator",
-    "ballplate_control.baselines", "ballplate_control.algorithms",
+    "ballplate_control.baselines", "ballplate_control.algorithms", "ballplate_control.law",
     "ballplate_common.params", "ballplate_common.validation",
     "ballplate_sim.plant", "ballplate_sim.touchscreen", "ballplate_sim.rig",
     "ballplate_sim.lockstep",

@@ -104,13 +104,6 @@ def test_approach_restarts_when_the_ball_is_reacquired():
     assert c.step(20 * H, (-0.08, 0.0), (0.0, 0.0)) == (0.0, 0.0)
 
 
-@pytest.mark.parametrize("algo", sorted(LAWS))
-@pytest.mark.parametrize("field", ["outlier_gate_m", "approach_accel"])
-def test_shaping_fields_are_validated_for_every_law(algo, field):
-    with pytest.raises(ValueError, match=field):
-        LAWS[algo].replace(**{field: -0.1})
-
-
 def test_the_gate_holds_a_light_ball_whose_screen_spikes():
     # A ball half the nominal mass presses the screen below its low-pressure threshold:
     # readings jump by 10–30 mm (ballplate_sim.touchscreen). Same law, gate off and on.

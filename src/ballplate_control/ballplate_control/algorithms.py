@@ -1,9 +1,10 @@
 """The control laws the controller node can run, behind one interface (pure Python).
 
 Each entry maps an ``algorithm`` name to its validated per-axis parameter dataclass
-and its two-axis controller class (:class:`ballplate_control.compensator.PlateController`).
-Fields every law shares (sample time, direction, servo limit …) are set once at the
-node's top level; the rest are per law and per axis.
+and its two-axis controller class (:class:`ballplate_control.law.PlateController`).
+Fields every law shares (:class:`ballplate_control.law.LawParams`: sample time,
+direction, servo limit …) are set once at the node's top level; the rest are per law
+and per axis.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from ballplate_control.compensator import (
     CompensatorParams,
     ConsecutiveCompensator,
 )
+from ballplate_control.law import LawParams
 
 ALGORITHMS: dict[str, tuple[type, type]] = {
     "consecutive": (CompensatorParams, ConsecutiveCompensator),
@@ -34,13 +36,9 @@ ALGORITHMS: dict[str, tuple[type, type]] = {
     "lqr": (LQRParams, LQRController),
 }
 
-_SHARED_CANDIDATES = ("h", "direction", "u_limit_rad", "lost_timeout_s", "feedforward", "b_hat",
-                      "outlier_gate_m", "approach_accel")
-#: Fields present in every law's parameters: one top-level parameter each.
-COMMON_FIELDS = tuple(
-    name for name in _SHARED_CANDIDATES
-    if all(name in {f.name for f in dataclasses.fields(p)} for p, _ in ALGORITHMS.values())
-)
+#: Fields present in every law's parameters (each inherits LawParams): one top-level
+#: parameter each.
+COMMON_FIELDS = tuple(f.name for f in dataclasses.fields(LawParams))
 
 FIELD_DESCRIPTIONS = {
     # shared

@@ -1,13 +1,15 @@
 """Baseline controllers for the benchmarks: PID and LQR + observer, per axis.
 
-Both implement :class:`~ballplate_control.compensator.PlateController` exactly like the
+Both implement :class:`~ballplate_control.law.PlateController` exactly like the
 consecutive compensator (same step/reset/bumpless_from/set_params, same lost-ball
 behaviour, same direction and clipping), so the controller node can switch between
-them live.
+them live. Their parameter sets add their own fields to the ones every law shares
+(:class:`~ballplate_control.law.LawParams`: h, direction, u_limit_rad, …).
 
-Sign convention shared with the compensator: the control u is in the frame with a
-positive high-frequency gain, ë = b̂·u − ÿ_m, and the servo command is θ = direction·u;
-with direction = −1 a positive servo angle accelerates the ball to −x ((30a)).
+Sign convention shared with the compensator (ballplate_control.law): the control u is
+in the frame with a positive high-frequency gain, ë = b̂·u − ÿ_m, and the servo command
+is θ = direction·u; with direction = −1 a positive servo angle accelerates the ball to
+−x ((30a)).
 
 PID (per axis), on e = y − y_m:
 
@@ -41,13 +43,10 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from ballplate_common.validation import boolean as _boolean
-from ballplate_common.validation import direction as _direction
 from ballplate_common.validation import non_negative as _non_negative
 from ballplate_common.validation import positive as _positive
 
-from .compensator import NOMINAL_B_HAT, AxisPairController
-from .shaping import shaping_fields
+from .law import AxisPairController, LawParams
 
 __all__ = [
     "ANTI_WINDUP",
@@ -67,24 +66,6 @@ __all__ = [
 ANTI_WINDUP = ("back_calculation", "conditional", "none")
 
 
-def _common(obj: Any) -> dict[str, Any]:
-    """Validate the fields every controller shares; returns the normalised values."""
-    return {
-        "h": _positive("h", obj.h, "s"),
-        "direction": _direction(obj.direction),
-        "u_limit_rad": _positive("u_limit_rad", obj.u_limit_rad, "rad"),
-        "lost_timeout_s": _positive("lost_timeout_s", obj.lost_timeout_s, "s"),
-        "feedforward": _boolean("feedforward", obj.feedforward),
-        "b_hat": _positive("b_hat", obj.b_hat, "m/s² per rad"),
-        **shaping_fields(obj),
-    }
-
-
-def _set_all(obj: Any, values: dict[str, Any]) -> None:
-    for name, value in values.items():
-        object.__setattr__(obj, name, value)
-
-
 def _build(cls: type, fields_: dict[str, Any]) -> Any:
     known = {f.name for f in fields(cls)}
     unknown = sorted(set(fields_) - known)
@@ -97,11 +78,11 @@ def _build(cls: type, fields_: dict[str, Any]) -> Any:
 
 
 @dataclass(frozen=True)
-class PIDParams:
+class PIDParams(LawParams):
     """One axis' PID set; constructing it validates it (ValueError with reason).
 
     Defaults: tuned on the nominal plant under the same constraints as the compensator
-    defaults (docs/tuning.md).
+    defaults (docs/tuning.md). The fields every law shares: :class:`LawParams`.
     """
 
     kp: float = 12.0  # rad/m
@@ -110,14 +91,6 @@ class PIDParams:
     tf_s: float = 0.02  # derivative filter time constant
     anti_windup: str = "conditional"
     tt_s: float = 0.2  # back-calculation tracking time
-    h: float = 0.02
-    direction: int = -1
-    u_limit_rad: float = 0.35
-    lost_timeout_s: float = 0.2
-    feedforward: bool = False
-    b_hat: float = NOMINAL_B_HAT
-    outlier_gate_m: float = 0.0  # m; ballplate_control.shaping
-    approach_accel: float = 0.0  # m/s²; ballplate_control.shaping
 
     def __post_init__(self) -> None:
         values = {
@@ -126,22 +99,19 @@ class PIDParams:
             "kd": _non_negative("kd", self.kd),
             "tf_s": _positive("tf_s", self.tf_s, "s"),
             "tt_s": _positive("tt_s", self.tt_s, "s"),
-            **_common(self),
         }
+        super().__post_init__()  # the fields every law has
         if self.anti_windup not in ANTI_WINDUP:
             raise ValueError(f"anti_windup must be one of {ANTI_WINDUP}, got {self.anti_windup!r}")
-        if self.anti_windup == "back_calculation" and values["tt_s"] < values["h"]:
+        if self.anti_windup == "back_calculation" and values["tt_s"] < self.h:
             raise ValueError(
                 f"tt_s = {values['tt_s']!r} s is shorter than the sample time h = "
-                f"{values['h']!r} s: the back-calculation loop would overshoot (needs tt_s ≥ h)"
+                f"{self.h!r} s: the back-calculation loop would overshoot (needs tt_s ≥ h)"
             )
-        _set_all(self, values)
+        self._store(values)
 
     def replace(self, **changes: Any) -> PIDParams:
         return validate_pid_params(**{**self.as_dict(), **changes})
-
-    def as_dict(self) -> dict[str, Any]:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 def validate_pid_params(**fields_: Any) -> PIDParams:
@@ -278,7 +248,7 @@ class PIDAxis(_AxisBase):
 
 
 class PIDController(AxisPairController):
-    """Two independent PID axes behind the PlateController interface."""
+    """Two independent PID axes behind the PlateController interface (ballplate_control.law)."""
 
     axis_type = PIDAxis
     params_type = PIDParams
@@ -293,13 +263,13 @@ class PIDController(AxisPairController):
 
 
 @dataclass(frozen=True)
-class LQRParams:
+class LQRParams(LawParams):
     """One axis' LQR + observer set; constructing it validates it and solves both DAREs.
 
     Cost J = Σ q_pos e² + q_vel ė² + r_u θ² (units 1/m², s²/m², 1/rad²; only ratios
     matter). Kalman design: white acceleration disturbance of standard deviation
     accel_noise (m/s², per sample, entering like ÿ_m), servo-state noise servo_noise_rad,
-    measurement noise meas_noise_m.
+    measurement noise meas_noise_m. The fields every law shares: :class:`LawParams`.
     """
 
     q_pos: float = 700.0
@@ -309,14 +279,6 @@ class LQRParams:
     accel_noise: float = 0.4
     servo_noise_rad: float = 0.0
     meas_noise_m: float = 0.0005
-    h: float = 0.02
-    direction: int = -1
-    u_limit_rad: float = 0.35
-    lost_timeout_s: float = 0.2
-    feedforward: bool = False
-    b_hat: float = NOMINAL_B_HAT
-    outlier_gate_m: float = 0.0  # m; ballplate_control.shaping
-    approach_accel: float = 0.0  # m/s²; ballplate_control.shaping
 
     def __post_init__(self) -> None:
         values = {
@@ -327,16 +289,13 @@ class LQRParams:
             "accel_noise": _positive("accel_noise", self.accel_noise, "m/s²"),
             "servo_noise_rad": _non_negative("servo_noise_rad", self.servo_noise_rad),
             "meas_noise_m": _positive("meas_noise_m", self.meas_noise_m, "m"),
-            **_common(self),
         }
-        _set_all(self, values)
+        super().__post_init__()  # the fields every law has
+        self._store(values)
         lqr_design(self)  # raises ValueError when a Riccati equation has no solution
 
     def replace(self, **changes: Any) -> LQRParams:
         return validate_lqr_params(**{**self.as_dict(), **changes})
-
-    def as_dict(self) -> dict[str, Any]:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 def validate_lqr_params(**fields_: Any) -> LQRParams:
@@ -573,7 +532,8 @@ class LQRAxis(_AxisBase):
 
 
 class LQRController(AxisPairController):
-    """Two independent LQR + Kalman axes behind the PlateController interface."""
+    """Two independent LQR + Kalman axes behind the PlateController interface
+    (ballplate_control.law)."""
 
     axis_type = LQRAxis
     params_type = LQRParams

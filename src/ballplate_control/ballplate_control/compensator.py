@@ -1,7 +1,11 @@
 """Consecutive compensator: the discrete robust output controller of the paper, §II.
 
 Decentralised (4): one independent compensator per plate axis i ∈ {x, y}; the MIMO
-wrapper :class:`ConsecutiveCompensator` only pairs two :class:`AxisCompensator`.
+wrapper :class:`ConsecutiveCompensator` only pairs two :class:`AxisCompensator`
+through :class:`ballplate_control.law.AxisPairController`. The fields every law shares
+(h, direction, u_limit_rad, …) and their checks are
+:class:`ballplate_control.law.LawParams`; :class:`CompensatorParams` adds the
+compensator's own.
 
 Signals of one axis (docs/tuning.md)
 
@@ -52,85 +56,29 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 import scipy.linalg
 
-from ballplate_common.validation import boolean as _boolean
-from ballplate_common.validation import direction as _direction
 from ballplate_common.validation import finite as _finite
 from ballplate_common.validation import float_tuple as _float_tuple
 from ballplate_common.validation import non_negative as _non_negative
 from ballplate_common.validation import positive as _positive
-from ballplate_control.shaping import Approach, MeasurementGate, shaping_fields
+from ballplate_control.law import AxisPairController, LawParams
 
 __all__ = [
-    "ARM_TO_LINK_RATIO",
     "DISCRETIZATIONS",
-    "G_MPS2",
-    "NOMINAL_B_HAT",
     "AxisCompensator",
-    "AxisPairController",
     "CompensatorParams",
     "ConsecutiveCompensator",
-    "PlateController",
     "default_params",
     "euler_max_h_sigma",
     "observer_matrices",
     "validate_compensator_params",
 ]
 
-G_MPS2 = 9.81
-#: Nominal r_arm / L of the servo-arm-to-plate linkage (sin α = (r_arm/L) sin θ).
-ARM_TO_LINK_RATIO = 0.2
-#: Nominal ball acceleration per servo angle, m/s² per rad: from (30a) linearised,
-#: |ẍ| = (5/7) g sin α for a solid ball, sin α ≈ (r_arm/L) θ.
-NOMINAL_B_HAT = 5.0 / 7.0 * G_MPS2 * ARM_TO_LINK_RATIO
-
 DISCRETIZATIONS = ("euler", "zoh")
-
-
-@runtime_checkable
-class PlateController(Protocol):
-    """What the controller node drives; the compensator and both baselines implement it."""
-
-    @property
-    def saturated(self) -> tuple[bool, bool]:
-        """Per axis: the last output was clipped to the servo limit."""
-        ...
-
-    @property
-    def lost(self) -> bool:
-        """No measurement for longer than the timeout: the plate is held level."""
-        ...
-
-    def step(
-        self,
-        t: float,
-        y: tuple[float, float] | None,
-        y_m: tuple[float, float],
-        ydd_m: tuple[float, float],
-    ) -> tuple[float, float]:
-        """t: sample time (s); y: measured ball position (m) or None if no measurement
-        this tick; returns servo angle commands (rad), already saturated."""
-        ...
-
-    def reset(self) -> None: ...
-
-    def bumpless_from(
-        self,
-        u_prev: tuple[float, float],
-        t: float,
-        y: tuple[float, float],
-        y_m: tuple[float, float],
-    ) -> None:
-        """Initialise the state so that the next output (same sample) equals u_prev."""
-        ...
-
-    def set_params(self, params_x: Any, params_y: Any = None) -> None:
-        """Apply an accepted parameter set at the next sample."""
-        ...
 
 
 # --------------------------------------------------------------------------- validation
@@ -225,9 +173,54 @@ _DEFAULTS: dict[int, dict[str, Any]] = {
 }
 
 
+def _require_polynomials(rho: int, c: tuple[float, ...], d: tuple[float, ...]) -> None:
+    """The observer's c polynomial and D(λ) Hurwitz, D(λ) of degree ρ − 1."""
+    _require_hurwitz("c polynomial (Γ of (5))", (1.0, *c[::-1]))
+    if d[-1] <= 0.0:
+        raise ValueError(
+            f"D(λ) must have degree rho − 1 = {rho - 1} with a positive leading "
+            f"coefficient, got d[{rho - 1}] = {d[-1]!r}"
+        )
+    _require_hurwitz("D(λ)", d[::-1])
+    # Hurwitz with d_{ρ−1} > 0 already makes every d_j > 0 (u has the right sign).
+
+
+def _require_stable_observer(
+    c: tuple[float, ...], sigma: float, h: float, discretization: str
+) -> None:
+    """The discrete observer (10) is representable and, for Euler, stable (Remark 1)."""
+    hs = h * sigma
+    with np.errstate(all="ignore"):
+        Phi, Gd = observer_matrices(c, sigma, h, discretization)
+    if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(Gd))):
+        raise ValueError(
+            f"observer matrices of (10) overflow at hσ = {hs:.6g} with c = {list(c)}"
+        )
+    if discretization != "euler":
+        return
+    radius = float(np.max(np.abs(np.linalg.eigvals(Phi))))
+    hs_max = euler_max_h_sigma(c)
+    if not radius < 1.0 and hs < hs_max:
+        raise ValueError(
+            f"Euler observer (10) is frozen: hσ = {hs:.6g} is so small that I + hσΓ "
+            f"rounds to spectral radius {radius:.17g}; increase σ or h"
+        )
+    if not radius < 1.0:
+        raise ValueError(
+            f"Euler observer (10) is unstable (Remark 1): spectral radius of "
+            f"I + hσΓ is {radius:.6g} ≥ 1 at hσ = {hs:.6g}; with c = {list(c)} the "
+            f"largest admissible hσ is {hs_max:.6g} (σ < {hs_max / h:.6g} 1/s at "
+            f"h = {h:g} s); reduce h or σ, or use discretization='zoh'"
+        )
+
+
 @dataclass(frozen=True)
-class CompensatorParams:
+class CompensatorParams(LawParams):
     """One axis' parameter set; constructing it validates it (ValueError with reason).
+
+    The fields every law has come from :class:`ballplate_control.law.LawParams`
+    (there ``h`` is the sample time of the discrete observer (10)); the
+    compensator's own fields:
 
     ==================  ==========  ==================================================
     field               unit        meaning
@@ -237,16 +230,8 @@ class CompensatorParams:
     kappa               rad/m       κ = α + β (4); u = −κ d_0 e at DC
     c                   –           (c_1 … c_{ρ−1}): λ^{ρ−1} + c_{ρ−1}λ^{ρ−2} + … + c_1
     d                   s^j         (d_0 … d_{ρ−1}) of D(λ), Hurwitz, positive
-    h                   s           sample time of the discrete observer (10)
     discretization      –           'euler' (paper (10)) or 'zoh' (exact)
-    direction           –           θ = direction·u; −1: +θ accelerates the ball to −x
-    u_limit_rad         rad         servo angle command limit (symmetric)
-    lost_timeout_s      s           no measurement this long → level plate, hold
-    feedforward         –           add u_ff = ÿ_m / b̂ (off reproduces the paper)
-    b_hat               m/s²/rad    nominal |ball acceleration| per servo angle
     integral_rate       1/s         ω_I of the integral term (extension); 0 = off
-    outlier_gate_m      m           drop readings this far from the track; 0 = off
-    approach_accel      m/s²        acquire along a path of this peak accel.; 0 = off
     ==================  ==========  ==================================================
     """
 
@@ -255,16 +240,8 @@ class CompensatorParams:
     kappa: float = _DEFAULTS[2]["kappa"]
     c: tuple[float, ...] = _DEFAULTS[2]["c"]
     d: tuple[float, ...] = _DEFAULTS[2]["d"]
-    h: float = 0.02
     discretization: str = "euler"
-    direction: int = -1
-    u_limit_rad: float = 0.35
-    lost_timeout_s: float = 0.2
-    feedforward: bool = False
-    b_hat: float = NOMINAL_B_HAT
     integral_rate: float = 0.0
-    outlier_gate_m: float = 0.0
-    approach_accel: float = 0.0
 
     def __post_init__(self) -> None:
         rho_f = _finite("rho", self.rho)
@@ -273,7 +250,6 @@ class CompensatorParams:
         rho = int(rho_f)
         sigma = _positive("sigma", self.sigma, "1/s")
         kappa = _positive("kappa", self.kappa, "rad/m")
-        h = _positive("h", self.h, "s")
         c_what = "c_1" if rho == 2 else f"c_1 … c_{rho - 1}"
         c = _float_tuple("c", self.c, rho - 1, f"{c_what} for rho = {rho}")
         d = _float_tuple("d", self.d, rho, f"d_0 … d_{rho - 1} for rho = {rho}")
@@ -281,13 +257,9 @@ class CompensatorParams:
             raise ValueError(
                 f"discretization must be one of {DISCRETIZATIONS}, got {self.discretization!r}"
             )
-        direction = _direction(self.direction)
-        u_limit = _positive("u_limit_rad", self.u_limit_rad, "rad")
-        timeout = _positive("lost_timeout_s", self.lost_timeout_s, "s")
-        feedforward = _boolean("feedforward", self.feedforward)
-        b_hat = _positive("b_hat", self.b_hat, "m/s² per rad")
+        super().__post_init__()  # the fields every law has, h among them
+        h = self.h
         integral_rate = _non_negative("integral_rate", self.integral_rate)
-        shaping = shaping_fields(self)
         # hω_I < 1 keeps the Euler update of q a slow accumulation, not a second
         # proportional path acting within one sample.
         if integral_rate * h >= 1.0:
@@ -295,59 +267,20 @@ class CompensatorParams:
                 f"integral_rate = {integral_rate!r} 1/s must be < 1/h = {1.0 / h:.6g} 1/s "
                 "(the integrator would act within one sample)"
             )
-
-        _require_hurwitz("c polynomial (Γ of (5))", (1.0, *c[::-1]))
-        if d[-1] <= 0.0:
-            raise ValueError(
-                f"D(λ) must have degree rho − 1 = {rho - 1} with a positive leading "
-                f"coefficient, got d[{rho - 1}] = {d[-1]!r}"
-            )
-        _require_hurwitz("D(λ)", d[::-1])
-        # Hurwitz with d_{ρ−1} > 0 already makes every d_j > 0 (u has the right sign).
-
-        hs = h * sigma
-        with np.errstate(all="ignore"):
-            Phi, Gd = observer_matrices(c, sigma, h, self.discretization)
-        if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(Gd))):
-            raise ValueError(
-                f"observer matrices of (10) overflow at hσ = {hs:.6g} with c = {list(c)}"
-            )
-        if self.discretization == "euler":
-            radius = float(np.max(np.abs(np.linalg.eigvals(Phi))))
-            hs_max = euler_max_h_sigma(c)
-            if not radius < 1.0 and hs < hs_max:
-                raise ValueError(
-                    f"Euler observer (10) is frozen: hσ = {hs:.6g} is so small that I + hσΓ "
-                    f"rounds to spectral radius {radius:.17g}; increase σ or h"
-                )
-            if not radius < 1.0:
-                raise ValueError(
-                    f"Euler observer (10) is unstable (Remark 1): spectral radius of "
-                    f"I + hσΓ is {radius:.6g} ≥ 1 at hσ = {hs:.6g}; with c = {list(c)} the "
-                    f"largest admissible hσ is {hs_max:.6g} (σ < {hs_max / h:.6g} 1/s at "
-                    f"h = {h:g} s); reduce h or σ, or use discretization='zoh'"
-                )
+        _require_polynomials(rho, c, d)
+        _require_stable_observer(c, sigma, h, self.discretization)
         # Overflow guard: σ^{ρ−1}, hence the law's coefficients, must stay representable.
         coeffs = _law_coefficients(rho, sigma, kappa, c, d)
         if not all(math.isfinite(k) for k in coeffs):
             raise ValueError(
                 f"sigma = {sigma!r}, kappa = {kappa!r} give non-finite law coefficients"
             )
-
-        for name, value in (
-            ("rho", rho), ("sigma", sigma), ("kappa", kappa), ("h", h), ("c", c), ("d", d),
-            ("direction", direction), ("u_limit_rad", u_limit), ("lost_timeout_s", timeout),
-            ("feedforward", feedforward), ("b_hat", b_hat), ("integral_rate", integral_rate),
-            *shaping.items(),
-        ):
-            object.__setattr__(self, name, value)
+        self._store({"rho": rho, "sigma": sigma, "kappa": kappa, "c": c, "d": d,
+                     "integral_rate": integral_rate})
 
     def replace(self, **changes: Any) -> CompensatorParams:
         """A validated copy with some fields changed (ValueError on a bad set)."""
         return validate_compensator_params(**{**self.as_dict(), **changes})
-
-    def as_dict(self) -> dict[str, Any]:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 def validate_compensator_params(**fields_: Any) -> CompensatorParams:
@@ -612,121 +545,12 @@ class AxisCompensator:
 # --------------------------------------------------------------------------- both axes
 
 
-class AxisPairController:
-    """Two independent axis controllers behind the :class:`PlateController` interface.
-
-    Subclasses set ``axis_type`` (a class taking one parameter set and offering
-    ``step(t, e, ydd_m)``, ``reset()``, ``bumpless_from(theta, t, e, ydd_m)``,
-    ``set_params(p)``, ``params``, ``saturated``, ``lost``) and ``params_type``.
-    """
-
-    axis_type: type = type(None)
-    params_type: type = type(None)
-
-    def __init__(self, params_x: Any = None, params_y: Any = None) -> None:
-        px = params_x if params_x is not None else self.params_type()
-        py = params_y if params_y is not None else px
-        self.x = self.axis_type(px)
-        self.y = self.axis_type(py)
-        # The measurement's path to each law (ballplate_control.shaping): outlier gate
-        # and approach path, per axis, from the fields every law's parameter set has.
-        self._gates = (MeasurementGate(px.outlier_gate_m, px.h),
-                       MeasurementGate(py.outlier_gate_m, py.h))
-        self._approaches = (Approach(px.approach_accel), Approach(py.approach_accel))
-
-    @property
-    def outliers_rejected(self) -> int:
-        """Readings the outlier gates dropped so far (both axes)."""
-        return self._gates[0].total_rejected + self._gates[1].total_rejected
-
-    @property
-    def params(self) -> tuple[Any, Any]:
-        return (self.x.params, self.y.params)
-
-    @property
-    def saturated(self) -> tuple[bool, bool]:
-        return (self.x.saturated, self.y.saturated)
-
-    @property
-    def lost(self) -> bool:
-        return self.x.lost or self.y.lost
-
-    def step(
-        self,
-        t: float,
-        y: tuple[float, float] | None,
-        y_m: tuple[float, float],
-        ydd_m: tuple[float, float] = (0.0, 0.0),
-    ) -> tuple[float, float]:
-        """t: sample time (s); y: measured ball position (m) or None (no measurement this
-        tick); y_m, ydd_m: reference position (m) and acceleration (m/s²).
-        Returns the servo angle commands (rad), already saturated."""
-        if y is None:
-            return (self.x.step(t, None, ydd_m[0]), self.y.step(t, None, ydd_m[1]))
-        return (
-            self._axis_step(0, self.x, t, y[0], y_m[0], ydd_m[0]),
-            self._axis_step(1, self.y, t, y[1], y_m[1], ydd_m[1]),
-        )
-
-    def _axis_step(self, i: int, axis: Any, t: float, y: float, y_m: float,
-                   ydd_m: float) -> float:
-        gate, approach = self._gates[i], self._approaches[i]
-        if not (math.isfinite(y) and gate.accept(y)):
-            theta = axis.step(t, None, ydd_m)  # an outlier is handled as a dropout
-        else:
-            e = y - y_m
-            if axis.lost:  # this sample (re)acquires the ball: the path starts here
-                approach.start(t, e)
-            e, ydd_m = approach.shape(t, e, ydd_m)
-            theta = axis.step(t, e, ydd_m)
-        if axis.lost:
-            gate.reset()
-        return theta
-
-    def reset(self) -> None:
-        """Start state: both axes lost (plate level) until the next measurement."""
-        self.x.reset()
-        self.y.reset()
-        for gate in self._gates:
-            gate.reset()
-
-    def bumpless_from(
-        self,
-        u_prev: tuple[float, float],
-        t: float,
-        y: tuple[float, float],
-        y_m: tuple[float, float],
-        ydd_m: tuple[float, float] = (0.0, 0.0),
-    ) -> None:
-        """Initialise the state so that a step at this sample (same t, y, y_m, ydd_m)
-        outputs u_prev (servo angles, rad; clipped to the limits) — live switch.
-        With ``approach_accel`` on, the approach path starts at this sample."""
-        for i, axis in enumerate((self.x, self.y)):
-            self._gates[i].reset()
-            self._approaches[i].start(t, y[i] - y_m[i])
-            e, ydd = self._approaches[i].shape(t, y[i] - y_m[i], ydd_m[i])
-            axis.bumpless_from(u_prev[i], t, e, ydd)
-
-    def set_params(self, params_x: Any, params_y: Any = None) -> None:
-        """Accepted (already validated) sets take effect at the next step; params_y
-        defaults to params_x. Wrong types raise TypeError before anything changes."""
-        py = params_y if params_y is not None else params_x
-        for p in (params_x, py):
-            if not isinstance(p, self.params_type):
-                raise TypeError(
-                    f"expected {self.params_type.__name__}, got {type(p).__name__}"
-                )
-        self.x.set_params(params_x)
-        self.y.set_params(py)
-        for gate, approach, p in zip(self._gates, self._approaches, (params_x, py)):  # noqa: B905
-            gate.gate_m, gate.h = p.outlier_gate_m, p.h
-            approach.accel = p.approach_accel
-
-
 class ConsecutiveCompensator(AxisPairController):
     """Decentralised MIMO consecutive compensator (4): independent x and y axes.
 
-    Implements :class:`PlateController`; the x and y parameter sets may differ.
+    Implements :class:`~ballplate_control.law.PlateController` through
+    :class:`~ballplate_control.law.AxisPairController` (which also feeds each axis
+    through its outlier gate and approach path); the x and y parameter sets may differ.
     ``ConsecutiveCompensator()`` uses the tuned ρ = 2 defaults on both axes.
     """
 

@@ -17,8 +17,9 @@ decisions, and the pairing itself, are ``ballplate_control.pairing``'s: the node
 decodes, asks it, steps the law and encodes.
 
 Parameters: ``algorithm`` picks the law (switchable live, bumplessly); the settings
-shared by every law sit at the top level (``h``, ``direction``, ``u_limit_rad`` …)
-and each law's own gains under ``<algorithm>.<axis>.<name>``, x and y separately.
+shared by every law (``ballplate_control.law.LawParams``) sit at the top level (``h``,
+``direction``, ``u_limit_rad`` …) and each law's own gains under
+``<algorithm>.<axis>.<name>``, x and y separately.
 Every change is validated as a whole set and applied at the next sample.
 """
 

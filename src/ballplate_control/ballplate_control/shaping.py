@@ -1,8 +1,10 @@
 """What every law does with a measurement before it sees an error (pure Python).
 
-Two options shared by the compensator and both baselines (fields of each law's
-parameter set, so one setting treats every law alike), both extensions beyond the
-paper and both off (0) by default, which leaves every law exactly as it was:
+Two options shared by the compensator and both baselines (fields of
+``ballplate_control.law.LawParams``, which every law's parameter set inherits, so one
+setting treats every law alike; ``ballplate_control.law.AxisPairController`` runs them
+per axis), both extensions beyond the paper and both off (0) by default, which leaves
+every law exactly as it was:
 
 - **Outlier gate** (``outlier_gate_m``). A 4-wire screen under a light ball reads
   with little pressure and then jumps by centimetres for a sample (contact
