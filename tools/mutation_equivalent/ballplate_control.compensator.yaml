@@ -18,11 +18,7 @@ equivalent:
     zip(self._xi, co.k) without strict: initialize(e) just sized ξ to co.n, the length of K
   ballplate_control.compensator.xǁAxisCompensatorǁbumpless_from__mutmut_58: >-
     zip(self._xi, co.k) with strict=False: initialize(e) just sized ξ to co.n, the length of K
-  ballplate_control.compensator.xǁAxisCompensatorǁ_apply_pending__mutmut_37: >-
-    ξ set to None just before bumpless_from, whose initialize(e) overwrites ξ before anything reads it
-  ballplate_control.compensator.xǁAxisCompensatorǁ_apply_pending__mutmut_39: >-
-    ξ set to ones just before bumpless_from, whose initialize(e) overwrites ξ before anything reads it
-  ballplate_control.compensator.xǁAxisCompensatorǁ_apply_pending__mutmut_41: >-
+  ballplate_control.compensator.xǁAxisCompensatorǁ_apply_pending__mutmut_38: >-
     bumpless_from gets t = None for _t_last, but its only caller, step(), has e not None on this path and sets _t_last = t right after
   ballplate_control.compensator.xǁAxisCompensatorǁreset__mutmut_10: >-
     _t_last after reset: it is read only while not lost, and every way out of lost (a measured step, bumpless_from) writes it first

@@ -444,8 +444,7 @@ class AxisCompensator:
             self._xi = [x * ratio**j for j, x in enumerate(self._xi)]
         else:
             assert e is not None
-            self._xi = [0.0] * new.n
-            self.bumpless_from(self._theta, t, e, ydd_m)
+            self.bumpless_from(self._theta, t, e, ydd_m)  # sizes ξ for the new set
 
     def bumpless_from(self, theta_prev: float, t: float, e: float, ydd_m: float = 0.0) -> None:
         """Set ξ so that a step at this sample (same e, ÿ_m) outputs theta_prev.
@@ -479,6 +478,25 @@ class AxisCompensator:
         self.lost = False
 
     # -- the sample
+    def _law_and_advance(self, e: float) -> float:
+        """u of (12) from ξ(k), e(k); then (10) advances ξ(k) → ξ(k+1) in place."""
+        co, xi = self._co, self._xi
+        if co.n == 1:
+            x1 = xi[0]
+            u = co.k_e * e + co.k[0] * x1
+            xi[0] = co.phi[0][0] * x1 + co.gam[0] * e
+            return u
+        u = co.k_e * e
+        for k, x in zip(co.k, xi):  # noqa: B905 - lengths fixed by construction
+            u += k * x
+        old = tuple(xi)
+        for i, (row, g) in enumerate(zip(co.phi, co.gam)):  # noqa: B905
+            acc = g * e
+            for a, x in zip(row, old):  # noqa: B905
+                acc += a * x
+            xi[i] = acc
+        return u
+
     def step(self, t: float, e: float | None, ydd_m: float = 0.0) -> float:
         """One sample at time t (s): returns the clipped servo angle command (rad).
 
@@ -502,22 +520,7 @@ class AxisCompensator:
             self.initialize(e)
             self.lost = False
         self._t_last = t
-        xi = self._xi
-        # (12) from ξ(k), e(k); then (10) advances ξ(k) → ξ(k+1).
-        if co.n == 1:
-            x1 = xi[0]
-            u = co.k_e * e + co.k[0] * x1
-            xi[0] = co.phi[0][0] * x1 + co.gam[0] * e
-        else:
-            u = co.k_e * e
-            for k, x in zip(co.k, xi):  # noqa: B905 - lengths fixed by construction
-                u += k * x
-            old = tuple(xi)
-            for i, (row, g) in enumerate(zip(co.phi, co.gam)):  # noqa: B905
-                acc = g * e
-                for a, x in zip(row, old):  # noqa: B905
-                    acc += a * x
-                xi[i] = acc
+        u = self._law_and_advance(e)
         if co.ff_gain and math.isfinite(ydd_m):
             u += co.ff_gain * ydd_m
         lim = co.limit
