@@ -145,10 +145,10 @@ class Status(Message):
     """Device → host, on boot (``FLAG_BOOT`` set: the hello) and then every second."""
 
     TYPE: ClassVar[int] = 0x01
-    LAYOUT: ClassVar[struct.Struct] = struct.Struct("<BBBBIIH7H")
-    firmware_major: int
+    LAYOUT: ClassVar[struct.Struct] = struct.Struct("<BBBBIIH7H")  # docs/protocol.md
+    firmware_major: int      # the firmware's version, major.minor
     firmware_minor: int
-    flags: int
+    flags: int               # FLAG_BOOT | FLAG_WATCHDOG | FLAG_CONFIGURED
     reserved: int
     uptime_ms: int
     sample_period_us: int

@@ -162,12 +162,12 @@ NAMES = tuple(s.name for s in SPECS)
 class ControllerConfig:
     """A complete validated parameter set: one (x, y) pair of param objects per law."""
 
-    algorithm: str
-    reference_sync: str
+    algorithm: str                            # the active law, a key of ALGORITHMS
+    reference_sync: str                       # one of SYNC_MODES
     sync_timeout_s: float
-    measurement_bound_m: tuple[float, float]
+    measurement_bound_m: tuple[float, float]  # |x|, |y| beyond these: no ball
     h: float
-    params: dict[str, tuple[Any, Any]]
+    params: dict[str, tuple[Any, Any]]        # law → (x, y) parameter objects
 
 
 def build_config(values: dict[str, Any]) -> ControllerConfig:

@@ -46,7 +46,7 @@ import scipy.linalg
 from ballplate_common.validation import non_negative as _non_negative
 from ballplate_common.validation import positive as _positive
 
-from .law import AxisPairController, LawParams
+from .law import AxisLaw, AxisPairController, LawParams
 
 __all__ = [
     "ANTI_WINDUP",
@@ -119,39 +119,7 @@ def validate_pid_params(**fields_: Any) -> PIDParams:
     return _build(PIDParams, fields_)
 
 
-class _AxisBase:
-    """Lost-ball bookkeeping shared by the baseline axes (same rules as the compensator)."""
-
-    def __init__(self) -> None:
-        self._theta = 0.0
-        self._t_last = -math.inf
-        self.saturated = False
-        self.lost = True
-
-    @property
-    def output(self) -> float:
-        """Last servo angle command (rad)."""
-        return self._theta
-
-    def _clip(self, theta: float, lim: float) -> float:
-        if theta > lim:
-            self.saturated = True
-            return lim
-        if theta < -lim:
-            self.saturated = True
-            return -lim
-        self.saturated = False
-        return theta
-
-    def _no_measurement(self, t: float, timeout: float) -> float:
-        if not self.lost and t - self._t_last > timeout:
-            self.lost = True
-            self._theta = 0.0
-            self.saturated = False
-        return self._theta
-
-
-class PIDAxis(_AxisBase):
+class PIDAxis(AxisLaw):
     """PID of one axis with filtered derivative and anti-windup."""
 
     def __init__(self, params: PIDParams | None = None) -> None:
@@ -173,10 +141,6 @@ class PIDAxis(_AxisBase):
         self._ff = 1.0 / p.b_hat if p.feedforward else 0.0
 
     @property
-    def params(self) -> PIDParams:
-        return self._p
-
-    @property
     def integrator(self) -> float:
         return self._i
 
@@ -185,10 +149,7 @@ class PIDAxis(_AxisBase):
             self._load(self._pending)
             self._pending = None
         self._i = self._df = self._e_prev = 0.0
-        self._theta = 0.0
-        self._t_last = -math.inf
-        self.saturated = False
-        self.lost = True
+        self._clear_output()
 
     def set_params(self, params: PIDParams) -> None:
         """Takes effect at the next step; integrator and derivative state are kept."""
@@ -253,11 +214,6 @@ class PIDController(AxisPairController):
     axis_type = PIDAxis
     params_type = PIDParams
 
-    def __init__(
-        self, params_x: PIDParams | None = None, params_y: PIDParams | None = None
-    ) -> None:
-        super().__init__(params_x, params_y)
-
 
 # --------------------------------------------------------------------------- LQR
 
@@ -272,13 +228,13 @@ class LQRParams(LawParams):
     measurement noise meas_noise_m. The fields every law shares: :class:`LawParams`.
     """
 
-    q_pos: float = 700.0
-    q_vel: float = 15.0
-    r_u: float = 1.0
-    servo_tau_s: float = 0.03
-    accel_noise: float = 0.4
-    servo_noise_rad: float = 0.0
-    meas_noise_m: float = 0.0005
+    q_pos: float = 700.0           # weight on e² (1/m²)
+    q_vel: float = 15.0            # weight on ė² (s²/m²)
+    r_u: float = 1.0               # weight on θ² (1/rad²)
+    servo_tau_s: float = 0.03      # servo lag in the design model; 0 = none
+    accel_noise: float = 0.4       # Kalman: acceleration disturbance std (m/s²)
+    servo_noise_rad: float = 0.0   # Kalman: servo-state noise std
+    meas_noise_m: float = 0.0005   # Kalman: measurement noise std
 
     def __post_init__(self) -> None:
         values = {
@@ -393,7 +349,7 @@ def _lqr_design(
     return LQRDesign(A=A, B=B, E=E, K=K, L=L)
 
 
-class LQRAxis(_AxisBase):
+class LQRAxis(AxisLaw):
     """LQR state feedback on a current-estimator Kalman filter, one axis."""
 
     def __init__(self, params: LQRParams | None = None) -> None:
@@ -415,10 +371,6 @@ class LQRAxis(_AxisBase):
         self._ff = p.direction / p.b_hat if p.feedforward else 0.0
 
     @property
-    def params(self) -> LQRParams:
-        return self._p
-
-    @property
     def design(self) -> LQRDesign:
         return self._design
 
@@ -432,10 +384,7 @@ class LQRAxis(_AxisBase):
             self._load(*self._pending)
             self._pending = None
         self._xbar = [0.0] * self._n
-        self._theta = 0.0
-        self._t_last = -math.inf
-        self.saturated = False
-        self.lost = True
+        self._clear_output()
 
     def set_params(self, params: LQRParams) -> None:
         """Takes effect at the next step; the estimate is kept when its size is unchanged,
@@ -537,8 +486,3 @@ class LQRController(AxisPairController):
 
     axis_type = LQRAxis
     params_type = LQRParams
-
-    def __init__(
-        self, params_x: LQRParams | None = None, params_y: LQRParams | None = None
-    ) -> None:
-        super().__init__(params_x, params_y)

@@ -65,7 +65,7 @@ from ballplate_common.validation import finite as _finite
 from ballplate_common.validation import float_tuple as _float_tuple
 from ballplate_common.validation import non_negative as _non_negative
 from ballplate_common.validation import positive as _positive
-from ballplate_control.law import AxisPairController, LawParams
+from ballplate_control.law import AxisLaw, AxisPairController, LawParams
 
 __all__ = [
     "DISCRETIZATIONS",
@@ -343,7 +343,7 @@ class _Coefficients:
 # --------------------------------------------------------------------------- one axis
 
 
-class AxisCompensator:
+class AxisCompensator(AxisLaw):
     """Consecutive compensator of one axis: observer (10) + law (12) + limits + lost ball.
 
     Call :meth:`step` once per sample with the tracking error (or None). Until the first
@@ -356,10 +356,7 @@ class AxisCompensator:
         self._pending: _Coefficients | None = None
         self._xi: list[float] = [0.0] * self._co.n
         self._q = 0.0  # integral term (rad, law's frame); stays 0 unless integral_rate > 0
-        self._theta = 0.0
-        self._t_last = -math.inf
-        self.saturated = False
-        self.lost = True
+        self._clear_output()
 
     # -- inspection
     @property
@@ -375,11 +372,6 @@ class AxisCompensator:
     def integral(self) -> float:
         """The integral term q (rad, law's frame): the output is direction·((12) − q + u_ff)."""
         return self._q
-
-    @property
-    def output(self) -> float:
-        """Last servo angle command (rad)."""
-        return self._theta
 
     def estimates(self, e: float) -> tuple[float, ...]:
         """(ê, ê', …, ê^{(ρ−1)}) from the current observer state and error e."""
@@ -402,10 +394,7 @@ class AxisCompensator:
             self._co, self._pending = self._pending, None
         self._xi = [0.0] * self._co.n
         self._q = 0.0
-        self._theta = 0.0
-        self._t_last = -math.inf
-        self.saturated = False
-        self.lost = True
+        self._clear_output()
 
     def initialize(self, e: float) -> None:
         """The natural (re)start: ξ_1 = e, higher states 0, so ê = e and ê^{(j≥1)} = 0."""
@@ -559,10 +548,3 @@ class ConsecutiveCompensator(AxisPairController):
 
     axis_type = AxisCompensator
     params_type = CompensatorParams
-
-    def __init__(
-        self,
-        params_x: CompensatorParams | None = None,
-        params_y: CompensatorParams | None = None,
-    ) -> None:
-        super().__init__(params_x, params_y)

@@ -30,6 +30,8 @@ from ballplate_common.validation import direction as _direction
 from ballplate_common.validation import positive as _positive
 from ballplate_control.shaping import Approach, MeasurementGate, shaping_fields
 
+Pair = tuple[float, float]  # (x, y): positions (m), commands (rad)
+
 __all__ = [
     "ARM_TO_LINK_RATIO",
     "G_MPS2",
@@ -61,27 +63,16 @@ class PlateController(Protocol):
         """No measurement for longer than the timeout: the plate is held level."""
         ...
 
-    def step(
-        self,
-        t: float,
-        y: tuple[float, float] | None,
-        y_m: tuple[float, float],
-        ydd_m: tuple[float, float],
-    ) -> tuple[float, float]:
+    def step(self, t: float, y: Pair | None, y_m: Pair, ydd_m: Pair) -> Pair:
         """t: sample time (s); y: measured ball position (m) or None if no measurement
         this tick; returns servo angle commands (rad), already saturated."""
         ...
 
     def reset(self) -> None: ...
 
-    def bumpless_from(
-        self,
-        u_prev: tuple[float, float],
-        t: float,
-        y: tuple[float, float],
-        y_m: tuple[float, float],
-    ) -> None:
-        """Initialise the state so that the next output (same sample) equals u_prev."""
+    def bumpless_from(self, u_prev: Pair, t: float, y: Pair, y_m: Pair,
+                      ydd_m: Pair = (0.0, 0.0)) -> None:
+        """Initialise the state so that a step at this sample outputs u_prev."""
         ...
 
     def set_params(self, params_x: Any, params_y: Any = None) -> None:
@@ -148,6 +139,49 @@ class LawParams:
 
 
 # --------------------------------------------------------------------------- both axes
+
+
+class AxisLaw:
+    """What every law's axis keeps beside its own state: the last command, whether it
+    saturated, and the lost-ball bookkeeping (no measurement for ``lost_timeout_s``:
+    level the plate and hold until the next one)."""
+
+    def __init__(self) -> None:
+        self._clear_output()
+
+    def _clear_output(self) -> None:
+        """Lost, plate level: the start state, and the state after reset()."""
+        self._theta = 0.0
+        self._t_last = -math.inf
+        self.saturated = False
+        self.lost = True
+
+    @property
+    def params(self):
+        """The parameter set in force (a pending one applies at the next step)."""
+        return self._p
+
+    @property
+    def output(self) -> float:
+        """Last servo angle command (rad)."""
+        return self._theta
+
+    def _clip(self, theta: float, lim: float) -> float:
+        if theta > lim:
+            self.saturated = True
+            return lim
+        if theta < -lim:
+            self.saturated = True
+            return -lim
+        self.saturated = False
+        return theta
+
+    def _no_measurement(self, t: float, timeout: float) -> float:
+        if not self.lost and t - self._t_last > timeout:
+            self.lost = True
+            self._theta = 0.0
+            self.saturated = False
+        return self._theta
 
 
 class AxisPairController:
