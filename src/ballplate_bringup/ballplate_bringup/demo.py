@@ -224,215 +224,322 @@ def demo_setup(scenario: str, controller: str, seed: int = 1,
     )
 
 
-def run(args: argparse.Namespace) -> int:
-    graph = load_graph(args.graph)
-    params_file = graph.params_file
-    tap = args.record and args.composed
-    overrides = scenario_overrides(args.scenario, args.controller, args.seed,
-                                   args.record and not tap)
-    h = float(node_values(graph, "plant", overrides)["h"])
-    u_limit = float(node_values(graph, "controller", overrides)["u_limit_rad"])
-    domain = args.domain_id
-    if domain is None:
-        env_domain = os.environ.get("ROS_DOMAIN_ID", "")
-        domain = int(env_domain) if env_domain.isdigit() else random.randint(1, 100)
-    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    out = Path(args.out) / f"{stamp}-{args.scenario}-{args.controller}"
-    (out / "logs").mkdir(parents=True, exist_ok=True)
+def graph_domain_id(requested: int | None) -> int:
+    """``--domain-id``, else ``$ROS_DOMAIN_ID``, else a random domain: two runs on one
+    machine then rarely hear each other's graph."""
+    if requested is not None:
+        return requested
+    env_domain = os.environ.get("ROS_DOMAIN_ID", "")
+    return int(env_domain) if env_domain.isdigit() else random.randint(1, 100)
+
+
+def graph_env(domain: int) -> dict[str, str]:
+    """The environment of the graph's processes: the run's domain, logs written as
+    they come, and discovery kept on this machine unless the caller chose otherwise."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    print(f"ballplate demo: {args.scenario} with the {args.controller} controller, "
-          f"{args.duration:.0f} s of sim time (ROS_DOMAIN_ID={domain})")
-    rec = Progress(domain)
-    from ballplate_common.node_common import StopRequest
+    return env
 
-    stop = StopRequest()  # Ctrl-C / SIGTERM, checked between callbacks
-    procs = Processes()
-    recorder = Processes()  # stopped after the graph, so it hears the last samples
-    bag_dir = out / "bag"
-    tap_dir = Path(tempfile.mkdtemp(prefix="ballplate-tap-")) if tap else None
-    tap_pipe = tap_dir / "tap" if tap_dir else None
-    tap_hold = None
-    title = f"{args.scenario} — {args.controller} controller (simulated rig)"
-    logs = []
-    t_wall0 = time.monotonic()
-    interrupted = False
-    failure = None
-    try:
-        def start(spec):
-            log = open(out / "logs" / f"{spec.executable}.log", "wb")
-            logs.append(log)
-            argv = command(spec, params_file, overrides.get(spec.executable))
-            procs.start(spec.executable, argv, env, log)
 
-        # The recorder first; it subscribes to every topic of the contract at once.
-        # The loop's nodes come first on these 2 cores: the recorder only has to
-        # keep up on average (its queues are deep), so it runs at a lower priority.
-        if args.record:
-            log = open(out / "logs" / "record.log", "wb")
-            logs.append(log)
-            record = str(find_executable("ballplate_bag", "record"))
-            if tap_pipe is not None:
-                # Made and held open for reading here, never read: compose's end
-                # opens whether or not the recorder has got that far yet.
-                os.mkfifo(tap_pipe)
-                tap_hold = os.open(tap_pipe, os.O_RDONLY | os.O_NONBLOCK)
-            recorder.start("record", [
-                "nice", "-n", str(RECORDER_NICENESS), record, *CONTRACT_TYPES, "--all",
-                "-o", str(bag_dir), *(["--tap", str(tap_pipe)] if tap_pipe else []),
-                "--custom-data",
-                f"{bag_inspect.KEY_H}={h!r}", f"{bag_inspect.KEY_U_LIMIT}={u_limit!r}",
-                f"{bag_inspect.KEY_TITLE}={title}", "--ros-args", "-r",
-                "__node:=demo_recorder"], env, log)
-        # The clock owner starts last, once the recorder is subscribed and the other
-        # nodes are up: discovery can take seconds, and what the bag missed before
-        # t_0 would be lost.
-        plants = [n for n in graph.nodes if n.executable == "plant"]
-        if args.composed:
-            # One process for the whole graph (`compose`), its plant held back until
-            # it is told to start, like the plant process below.
-            if len(plants) != 1:
-                raise ValueError("a composed graph needs exactly one plant (or use --processes)")
-            log = open(out / "logs" / "compose.log", "wb")
-            logs.append(log)
-            blocks = compose.block_argv(compose.graph_blocks(graph, overrides))
-            tap_argv = ["--tap", str(tap_pipe), ",".join(tapped_topics(graph))] if tap else []
-            procs.start("compose", [str(find_executable("ballplate_bringup", "compose")),
-                                    *tap_argv, "--hold-last", *blocks], env, log)
+class DemoRun:
+    """One run of the demo, from the processes it starts to the results it writes.
+
+    A class because every step (start the recorder and the graph, follow the plant,
+    stop everything, read the bag, report) needs what the steps before it set up:
+    the graph's parameters, the processes and their logs, and how the run ended.
+    """
+
+    def __init__(self, args: argparse.Namespace):
+        self.args = args
+        self.graph = load_graph(args.graph)
+        # Composed and recorded, the graph hands its recorder the busy topics over a
+        # tap instead of DDS (TAPPED_TOPICS).
+        self.tap = args.record and args.composed
+        self.overrides = scenario_overrides(args.scenario, args.controller, args.seed,
+                                            args.record and not self.tap)
+        self.h = float(node_values(self.graph, "plant", self.overrides)["h"])
+        self.u_limit = float(node_values(self.graph, "controller",
+                                         self.overrides)["u_limit_rad"])
+        self.domain = graph_domain_id(args.domain_id)
+        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+        self.out = Path(args.out) / f"{stamp}-{args.scenario}-{args.controller}"
+        (self.out / "logs").mkdir(parents=True, exist_ok=True)
+        self.env = graph_env(self.domain)
+        print(f"ballplate demo: {args.scenario} with the {args.controller} controller, "
+              f"{args.duration:.0f} s of sim time (ROS_DOMAIN_ID={self.domain})")
+        self.rec = Progress(self.domain)
+        from ballplate_common.node_common import StopRequest
+
+        self.stop = StopRequest()  # Ctrl-C / SIGTERM, checked between callbacks
+        self.procs = Processes()
+        self.recorder = Processes()  # stopped after the graph, so it hears the last samples
+        self.bag_dir = self.out / "bag"
+        self.tap_dir = Path(tempfile.mkdtemp(prefix="ballplate-tap-")) if self.tap else None
+        self.tap_pipe = self.tap_dir / "tap" if self.tap_dir else None
+        self.tap_hold: int | None = None  # our read end of the tap's pipe
+        self.title = f"{args.scenario} — {args.controller} controller (simulated rig)"
+        self.logs: list = []
+        self.interrupted = False
+        self.failure: str | None = None  # why the run ended before --duration
+        self.codes: dict[str, int | None] = {}  # each process's exit code
+        self.wall_s = 0.0
+
+    def run_graph(self) -> None:
+        """Start the graph, follow it to ``--duration`` and stop it whatever happens.
+
+        Ctrl-C ends the run early and keeps what was recorded; an error on the way
+        (a node that never came up) reaches the caller once every process is stopped.
+        """
+        t_wall0 = time.monotonic()
+        try:
+            self._start_graph()
+            self._follow_plant()
+            self._let_recorder_catch_up()
+        except KeyboardInterrupt:
+            self.interrupted = True
+            print("\ninterrupted: stopping the graph and saving what was recorded")
+        finally:
+            self._stop_everything()
+        self.wall_s = time.monotonic() - t_wall0
+
+    def _open_log(self, name: str):
+        log = open(self.out / "logs" / f"{name}.log", "wb")
+        self.logs.append(log)
+        return log
+
+    def _start_node(self, spec) -> None:
+        log = self._open_log(spec.executable)
+        argv = command(spec, self.graph.params_file, self.overrides.get(spec.executable))
+        self.procs.start(spec.executable, argv, self.env, log)
+
+    def _start_graph(self) -> None:
+        """The recorder, the nodes, and once the bag can hear them, the clock owner.
+
+        The clock owner starts last, once the recorder is subscribed and the other
+        nodes are up: discovery can take seconds, and what the bag missed before t_0
+        would be lost.
+        """
+        if self.args.record:
+            self._start_recorder()
+        plants = [n for n in self.graph.nodes if n.executable == "plant"]
+        if self.args.composed:
+            self._start_composed(plants)
         else:
-            for spec in graph.nodes:
+            for spec in self.graph.nodes:
                 if spec not in plants:
-                    start(spec)
+                    self._start_node(spec)
         both = Processes()
-        both.procs = procs.procs + recorder.procs
-        # Matched, not only discovered: what the controller and the reference publish
-        # from t_0 on must reach the bag.  (Over DDS the plant's own topics are
-        # matched before it steps: it waits for the recorder on ball/position.
-        # Tapped, these topics count as matched once the tap has declared them, and
-        # the tap has every message from the first one on.)
-        if args.record:
+        both.procs = self.procs.procs + self.recorder.procs
+        self._wait_until_heard(both)
+        if self.args.composed:
+            self.rec.start_held_node(both, self.stop)
+        else:
+            for spec in plants:
+                self._start_node(spec)
+
+    def _start_recorder(self) -> None:
+        """The recorder first; it subscribes to every topic of the contract at once.
+
+        The loop's nodes come first on these 2 cores: the recorder only has to keep
+        up on average (its queues are deep), so it runs at a lower priority.
+        """
+        log = self._open_log("record")
+        record = str(find_executable("ballplate_bag", "record"))
+        if self.tap_pipe is not None:
+            # Made and held open for reading here, never read: compose's end
+            # opens whether or not the recorder has got that far yet.
+            os.mkfifo(self.tap_pipe)
+            self.tap_hold = os.open(self.tap_pipe, os.O_RDONLY | os.O_NONBLOCK)
+        tap_argv = ["--tap", str(self.tap_pipe)] if self.tap_pipe else []
+        self.recorder.start("record", [
+            "nice", "-n", str(RECORDER_NICENESS), record, *CONTRACT_TYPES, "--all",
+            "-o", str(self.bag_dir), *tap_argv, "--custom-data",
+            f"{bag_inspect.KEY_H}={self.h!r}", f"{bag_inspect.KEY_U_LIMIT}={self.u_limit!r}",
+            f"{bag_inspect.KEY_TITLE}={self.title}", "--ros-args", "-r",
+            "__node:=demo_recorder"], self.env, log)
+
+    def _start_composed(self, plants: list) -> None:
+        """One process for the whole graph (``compose``), its plant held back until it
+        is told to start, as the plant process of ``--processes`` starts last."""
+        if len(plants) != 1:
+            raise ValueError("a composed graph needs exactly one plant (or use --processes)")
+        log = self._open_log("compose")
+        blocks = compose.block_argv(compose.graph_blocks(self.graph, self.overrides))
+        tap_argv = (["--tap", str(self.tap_pipe), ",".join(tapped_topics(self.graph))]
+                    if self.tap else [])
+        self.procs.start("compose", [str(find_executable("ballplate_bringup", "compose")),
+                                     *tap_argv, "--hold-last", *blocks], self.env, log)
+
+    def _wait_until_heard(self, both: Processes) -> None:
+        """Until what the controller and the reference publish from t_0 on reaches the
+        bag (or, unrecorded, until they are up).
+
+        Matched, not only discovered.  (Over DDS the plant's own topics are matched
+        before it steps: it waits for the recorder on ball/position.  Tapped, these
+        topics count as matched once the tap has declared them, and the tap has every
+        message from the first one on.)
+        """
+        rec = self.rec
+        if self.args.record:
             rec.wait_for(lambda: rec.recorder_matched((
                 "/reference", "/reference/accel", "/servo/command", "/controller/error")),
-                both, stop, "the recorder did not match the controller and the reference")
+                both, self.stop, "the recorder did not match the controller and the reference")
         else:
             rec.wait_for(lambda: all(rec.node.count_publishers(t) > 0
                                      for t in ("reference", "servo/command")),
-                         both, stop, "the controller and the reference were not up")
-        if args.composed:
-            rec.start_held_node(both, stop)
-        else:
-            for spec in plants:
-                start(spec)
+                         both, self.stop, "the controller and the reference were not up")
+
+    def _follow_plant(self) -> None:
+        """Progress on the terminal until the plant reports ``--duration``; a stalled
+        sim clock or a process that exited ends the run as a failure."""
+        rec = self.rec
         tty = sys.stdout.isatty()
         last_print, last_progress_ns, last_progress_wall = 0.0, -1, time.monotonic()
-        total_ns = int(args.duration * 1e9)
+        total_ns = int(self.args.duration * 1e9)
         while rec.clock_ns < total_ns:
             rec.spin_once(0.02)
-            if stop.requested:
+            if self.stop.requested:
                 raise KeyboardInterrupt
             now = time.monotonic()
             if rec.clock_ns != last_progress_ns:
                 last_progress_ns, last_progress_wall = rec.clock_ns, now
             elif now - last_progress_wall > STALL_TIMEOUT_S:
-                failure = f"simulated time stopped at {rec.clock_ns * 1e-9:.2f} s"
-                break
-            dead = procs.dead() + recorder.dead()
+                self.failure = f"simulated time stopped at {rec.clock_ns * 1e-9:.2f} s"
+                return
+            dead = self.procs.dead() + self.recorder.dead()
             if dead:
-                failure = ", ".join(f"{n} exited with code {c}" for n, c in dead)
-                break
+                self.failure = ", ".join(f"{n} exited with code {c}" for n, c in dead)
+                return
             if now - last_print > (0.5 if tty else 5.0) and rec.speedup is not None:
-                _progress(rec.clock_ns * 1e-9, args.duration, rec.speedup, tty)
+                _progress(rec.clock_ns * 1e-9, self.args.duration, rec.speedup, tty)
                 last_print = now
-        # Before the graph stops, let the recorder take every step: it runs at nice
-        # 10 and may lag. Wait (at most 10 s) until it reports a servo/state for each
-        # step up to the plant's last report.
-        steps = rec.clock_ns // round(h * 1e9)
+
+    def _let_recorder_catch_up(self) -> None:
+        """Before the graph stops, let the recorder take every step: it runs at nice
+        10 and may lag.  Wait (at most 10 s) until it reports a servo/state for each
+        step up to the plant's last report."""
+        steps = self.rec.clock_ns // round(self.h * 1e9)
         end = time.monotonic() + 10.0
-        while (time.monotonic() < end and not stop.requested and args.record
-               and int(rec.recorder_report.get("count /servo/state", 0)) < steps):
-            rec.spin_once(0.02)
-    except KeyboardInterrupt:
-        interrupted = True
-        print("\ninterrupted: stopping the graph and saving what was recorded")
-    finally:
+        while (time.monotonic() < end and not self.stop.requested and self.args.record
+               and int(self.rec.recorder_report.get("count /servo/state", 0)) < steps):
+            self.rec.spin_once(0.02)
+
+    def _stop_everything(self) -> None:
+        """The graph, then the recorder, then the tap's pipe and the logs."""
         # Tapped, the composed process hands the recorder what it still holds
         # before it exits (bag_tap.TapWriter.close waits up to 10 s for it).
-        codes = procs.stop(timeout_s=30.0 if tap else 5.0)
+        self.codes = self.procs.stop(timeout_s=30.0 if self.tap else 5.0)
         # The recorder finalises the bag now. Niced on a saturated machine it
         # gets almost no CPU, so it gets its priority back where the system allows
         # that, and time: killed, it would leave a bag that needs --repair.
-        for _name, p in recorder.procs:
+        for _name, p in self.recorder.procs:
             try:
                 os.setpriority(os.PRIO_PROCESS, p.pid, 0)
             except OSError:
                 pass
-        codes.update(recorder.stop(timeout_s=120.0))
-        if tap_hold is not None:
-            os.close(tap_hold)
-        if tap_dir is not None:
-            shutil.rmtree(tap_dir, ignore_errors=True)
-        for log in logs:
+        self.codes.update(self.recorder.stop(timeout_s=120.0))
+        if self.tap_hold is not None:
+            os.close(self.tap_hold)
+        if self.tap_dir is not None:
+            shutil.rmtree(self.tap_dir, ignore_errors=True)
+        for log in self.logs:
             log.close()
-    wall = time.monotonic() - t_wall0
-    sim_s = rec.clock_ns * 1e-9
-    speedup = rec.speedup or 0.0
-    print()
-    if failure:
-        print(f"demo failed: {failure}; node logs are in {out / 'logs'}", file=sys.stderr)
-        for name, _code in procs.dead():
-            tail = (out / "logs" / f"{name}.log").read_text(errors="replace")[-2000:]
+
+    def save_results(self) -> int:
+        """Metrics from the bag into ``report.json``, ``series.npz`` and ``plot.png``,
+        the summary on the terminal; returns the exit code."""
+        sim_s = self.rec.clock_ns * 1e-9
+        print()
+        if self.failure:
+            self._print_failure()
+        self.rec.close()
+        duration, series, m, no_metrics = self._read_bag(min(sim_s, self.args.duration))
+        identical = None
+        if series is not None:
+            identical = same_as_ros_free_loop(series, self.args, duration)
+            np.savez(self.out / "series.npz", t_meas=series.t_meas, y=series.y,
+                     t_ref=series.t_ref, y_m=series.y_m, t_cmd=series.t_cmd, u=series.u,
+                     t_true=series.t_true, y_true=series.y_true)
+        report = self._report(duration, m, no_metrics, identical)
+        (self.out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+        return self._conclude(report, series, m, no_metrics)
+
+    def _print_failure(self) -> None:
+        """Why the run failed, and the end of each exited process's log."""
+        logs = self.out / "logs"
+        print(f"demo failed: {self.failure}; node logs are in {logs}", file=sys.stderr)
+        for name, _code in self.procs.dead():
+            tail = (logs / f"{name}.log").read_text(errors="replace")[-2000:]
             print(f"----- {name}.log (end)\n{tail}", file=sys.stderr)
-    rec.close()
-    duration = min(sim_s, args.duration)
-    m, series, no_metrics = None, None, None
-    try:
-        if args.record:
-            bag, duration = _finish_bag(bag_dir, duration)
-            _facts, series, m, no_metrics = bag_inspect.report(bag, args.transient)
-        else:
-            no_metrics = "nothing recorded (--no-record)"
-    except (BagError, OSError) as exc:
-        no_metrics = f"the bag could not be read: {exc}"
-    identical = None
-    if series is not None:
-        identical = same_as_ros_free_loop(series, args, duration)
-        np.savez(out / "series.npz", t_meas=series.t_meas, y=series.y, t_ref=series.t_ref,
-                 y_m=series.y_m, t_cmd=series.t_cmd, u=series.u, t_true=series.t_true,
-                 y_true=series.y_true)
-    report = {
-        "scenario": args.scenario,
-        "controller": args.controller,
-        "duration_s": round(duration, 6),
-        "transient_s": args.transient,
-        **(m.as_dict() if m else {"metrics": None, "no_metrics_because": no_metrics}),
-        "sim_speedup": speedup,
-        # CPU seconds of the plant's process per sim second (the whole graph composed).
-        "plant_process_cpu_per_sim_s": rec.cpu_per_sim_s,
-        "plant_physics_share": rec.physics_share,
-        "bit_identical_to_ros_free_loop": identical,
-        "wall_time_s": wall,
-        "processes": "composed" if args.composed else "one per node",
-        "seed": args.seed,
-        "ros_domain_id": domain,
-        "interrupted": interrupted,
-        "failure": failure,
-        "exit_codes": codes,
-        "source": f"inspect of {bag_dir}" if args.record else None,
-    }
-    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
-    if m is None and not args.record:
-        print(f"  sim speed-up        {speedup:.1f}× real time (nothing recorded)")
-        print(f"results: {out}")
-        return 1 if failure else (130 if interrupted else 0)
-    if m is None:
-        print(f"no metrics: {no_metrics}; what was recorded is in {out}", file=sys.stderr)
-        return 130 if interrupted else 1
-    plot_run(series, m, title, out / "plot.png")
-    _summary(report, out)
-    bad_exit = {n: c for n, c in codes.items() if c not in (0, None) or c is None}
-    if bad_exit and not failure:
-        print(f"warning: node exit codes {bad_exit}", file=sys.stderr)
-    return 1 if failure else (130 if interrupted else 0)
+
+    def _read_bag(self, duration: float):
+        """(The run's length, its series, its metrics, why there are none) from the bag.
+
+        The length is the bag's (``_finish_bag``) once the bag could be finished.
+        """
+        series = m = None
+        try:
+            if not self.args.record:
+                return duration, None, None, "nothing recorded (--no-record)"
+            bag, duration = _finish_bag(self.bag_dir, duration)
+            _facts, series, m, no_metrics = bag_inspect.report(bag, self.args.transient)
+        except (BagError, OSError) as exc:
+            no_metrics = f"the bag could not be read: {exc}"
+        return duration, series, m, no_metrics
+
+    def _report(self, duration: float, m, no_metrics: str | None,
+                identical: bool | None) -> dict:
+        """What ``report.json`` holds."""
+        args, rec = self.args, self.rec
+        return {
+            "scenario": args.scenario,
+            "controller": args.controller,
+            "duration_s": round(duration, 6),
+            "transient_s": args.transient,
+            **(m.as_dict() if m else {"metrics": None, "no_metrics_because": no_metrics}),
+            "sim_speedup": rec.speedup or 0.0,
+            # CPU seconds of the plant's process per sim second (the whole graph composed).
+            "plant_process_cpu_per_sim_s": rec.cpu_per_sim_s,
+            "plant_physics_share": rec.physics_share,
+            "bit_identical_to_ros_free_loop": identical,
+            "wall_time_s": self.wall_s,
+            "processes": "composed" if args.composed else "one per node",
+            "seed": args.seed,
+            "ros_domain_id": self.domain,
+            "interrupted": self.interrupted,
+            "failure": self.failure,
+            "exit_codes": self.codes,
+            "source": f"inspect of {self.bag_dir}" if args.record else None,
+        }
+
+    def _conclude(self, report: dict, series, m, no_metrics: str | None) -> int:
+        """The plot and the summary where there are metrics; the exit code: 1 after a
+        failure (or, recorded, without metrics), else 130 after Ctrl-C, else 0."""
+        if m is None and not self.args.record:
+            print(f"  sim speed-up        {report['sim_speedup']:.1f}× real time "
+                  "(nothing recorded)")
+            print(f"results: {self.out}")
+            return self._exit_code()
+        if m is None:
+            print(f"no metrics: {no_metrics}; what was recorded is in {self.out}",
+                  file=sys.stderr)
+            return 130 if self.interrupted else 1
+        plot_run(series, m, self.title, self.out / "plot.png")
+        _summary(report, self.out)
+        bad_exit = {n: c for n, c in self.codes.items() if c != 0}  # None: it was killed
+        if bad_exit and not self.failure:
+            print(f"warning: node exit codes {bad_exit}", file=sys.stderr)
+        return self._exit_code()
+
+    def _exit_code(self) -> int:
+        return 1 if self.failure else (130 if self.interrupted else 0)
+
+
+def run(args: argparse.Namespace) -> int:
+    """One demo: the graph run to ``--duration`` (or Ctrl-C), then its results."""
+    demo = DemoRun(args)
+    demo.run_graph()
+    return demo.save_results()
 
 
 def _finish_bag(bag_dir: Path, duration_s: float):
