@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import random
 import sys
 import time
@@ -35,6 +34,7 @@ import numpy as np
 from ballplate_bringup.demo import (
     Progress,
     add_arguments,
+    graph_env,
     scenario_overrides,
 )
 from ballplate_bringup.graph import Processes, command, load_graph
@@ -104,148 +104,227 @@ class _Recorder:
         self._base.close()
 
 
-def run(args: argparse.Namespace) -> int:
-    from ballplate_common import node_common as nc
-    from ballplate_common.node_common import StopRequest
-    from ballplate_common.params import values_from_file
-    from ballplate_control.algorithms import SPECS as CONTROLLER_SPECS
+class SerialPathRun:
+    """One run of the graph through the serial path, from its processes to its results.
 
-    domain = args.domain_id if args.domain_id is not None else random.randint(1, 100)
-    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    rig = RIG_NAMES[args.device]
-    out = Path(args.out) / f"{stamp}-{rig}-{args.scenario}-{args.controller}"
-    (out / "logs").mkdir(parents=True, exist_ok=True)
-    link = out / "tty"
-    sim = load_graph(args.graph)
-    graph = (emulated_graph(sim, link, args.seed) if args.device == "emulator"
-             else device_graph(sim, link))
-    overrides = scenario_overrides(args.scenario, args.controller, args.seed)
-    ctrl = graph.node("controller")
-    ctrl_values = values_from_file(CONTROLLER_SPECS, graph.params_file, "controller",
-                                   {**ctrl.parameters, **overrides["controller"]})
-    h, u_limit = float(ctrl_values["h"]), float(ctrl_values["u_limit_rad"])
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    what = ("emulated rig" if args.device == "emulator"
-            else "the firmware on simavr")
-    print(f"ballplate demo ({what}, serial path): {args.scenario} with the "
-          f"{args.controller} controller, {args.duration:.0f} s in real time "
-          f"(ROS_DOMAIN_ID={domain})")
-    rec = _Recorder(domain)
-    stop = StopRequest()
-    procs = Processes()
-    logs = []
-    interrupted, failure = False, None
-    try:
-        def start(spec):
-            log = open(out / "logs" / f"{spec.executable}.log", "wb")
-            logs.append(log)
-            procs.start(spec.executable,
-                        command(spec, graph.params_file, overrides.get(spec.executable)), env,
-                        log)
+    A class because every step (start the device and the nodes, follow the run, stop
+    everything, report) needs what the steps before it set up: the graph, its pty,
+    the processes and their logs, and how the run ended.
+    """
 
-        def wait(ready, what: str) -> None:
-            end = time.monotonic() + 60
-            while not ready():
-                if stop.requested:
-                    raise KeyboardInterrupt
-                if procs.dead() or time.monotonic() > end:
-                    raise ValueError(f"{what} did not come up; logs in {out / 'logs'}")
-                rec.executor.spin_once(timeout_sec=0.05)
+    def __init__(self, args: argparse.Namespace):
+        from ballplate_common.node_common import StopRequest
 
-        if args.device == "simavr":
-            from ballplate_sim.simavr_rig import FIRMWARE_BUILD
-            missing = [f for f in ("firmware.elf", "simavr_rig")
-                       if not (FIRMWARE_BUILD / f).exists()]
-            if missing:
-                raise FileNotFoundError(f"{', '.join(missing)} not built in {FIRMWARE_BUILD}: "
-                                        "run `make firmware` (it says what is missing)")
-            log = open(out / "logs" / "simavr_rig.log", "wb")
-            logs.append(log)
-            procs.start("simavr_rig", [sys.executable, "-m", "ballplate_sim.simavr_rig",
-                                       "--link", str(link), "--seed", str(args.seed)],
-                        env, log)
-            wait(link.exists, "the firmware on simavr (its pty)")
-        # The reference starts last, once the loop's other nodes are up, so that its
-        # t = 0 meets a ball at rest in the centre, as in the lockstep demo, however
-        # long the processes take to start on a busy machine.
-        reference = [n for n in graph.nodes if n.executable == "reference"]
-        for spec in graph.nodes:
+        self.args = args
+        self.domain = args.domain_id if args.domain_id is not None else random.randint(1, 100)
+        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+        self.rig = RIG_NAMES[args.device]
+        self.out = Path(args.out) / f"{stamp}-{self.rig}-{args.scenario}-{args.controller}"
+        (self.out / "logs").mkdir(parents=True, exist_ok=True)
+        self.link = self.out / "tty"  # the device's pty, which the driver opens
+        sim = load_graph(args.graph)
+        self.graph = (emulated_graph(sim, self.link, args.seed) if args.device == "emulator"
+                      else device_graph(sim, self.link))
+        self.overrides = scenario_overrides(args.scenario, args.controller, args.seed)
+        self.h, self.u_limit = self._controller_step_and_limit()
+        self.env = graph_env(self.domain)
+        self.what = ("emulated rig" if args.device == "emulator"
+                     else "the firmware on simavr")
+        print(f"ballplate demo ({self.what}, serial path): {args.scenario} with the "
+              f"{args.controller} controller, {args.duration:.0f} s in real time "
+              f"(ROS_DOMAIN_ID={self.domain})")
+        self.rec = _Recorder(self.domain)
+        self.stop = StopRequest()  # Ctrl-C / SIGTERM, checked between callbacks
+        self.procs = Processes()
+        self.logs: list = []
+        self.interrupted = False
+        self.failure: str | None = None  # why the run ended before --duration
+        self.codes: dict[str, int | None] = {}  # each process's exit code
+
+    def _controller_step_and_limit(self) -> tuple[float, float]:
+        """(h, u_limit_rad) the controller runs with: the series and metrics use them."""
+        from ballplate_common.params import values_from_file
+        from ballplate_control.algorithms import SPECS as CONTROLLER_SPECS
+
+        ctrl = self.graph.node("controller")
+        values = values_from_file(CONTROLLER_SPECS, self.graph.params_file, "controller",
+                                  {**ctrl.parameters, **self.overrides["controller"]})
+        return float(values["h"]), float(values["u_limit_rad"])
+
+    def run_graph(self) -> None:
+        """Start the device and the nodes, follow the run to ``--duration`` and stop
+        it whatever happens.
+
+        Ctrl-C ends the run early and keeps what was measured; an error on the way
+        (a process that never came up) reaches the caller once every process is
+        stopped.
+        """
+        try:
+            if self.args.device == "simavr":
+                self._start_simavr()
+            self._start_nodes()
+            self._follow()
+        except KeyboardInterrupt:
+            self.interrupted = True
+            print("\ninterrupted: stopping the graph and saving what was recorded")
+        finally:
+            self.codes = self.procs.stop()
+            for log in self.logs:
+                log.close()
+
+    def _open_log(self, name: str):
+        log = open(self.out / "logs" / f"{name}.log", "wb")
+        self.logs.append(log)
+        return log
+
+    def _start_node(self, spec) -> None:
+        log = self._open_log(spec.executable)
+        self.procs.start(spec.executable,
+                         command(spec, self.graph.params_file,
+                                 self.overrides.get(spec.executable)), self.env, log)
+
+    def _wait(self, ready, what: str) -> None:
+        """Spin until ``ready()``; a process that exited, or a minute without it, is an
+        error that names ``what`` did not come up."""
+        end = time.monotonic() + 60
+        while not ready():
+            if self.stop.requested:
+                raise KeyboardInterrupt
+            if self.procs.dead() or time.monotonic() > end:
+                raise ValueError(f"{what} did not come up; logs in {self.out / 'logs'}")
+            self.rec.executor.spin_once(timeout_sec=0.05)
+
+    def _start_simavr(self) -> None:
+        """The firmware on simavr behind the pty, before the driver that opens it."""
+        from ballplate_sim.simavr_rig import FIRMWARE_BUILD
+
+        missing = [f for f in ("firmware.elf", "simavr_rig")
+                   if not (FIRMWARE_BUILD / f).exists()]
+        if missing:
+            raise FileNotFoundError(f"{', '.join(missing)} not built in {FIRMWARE_BUILD}: "
+                                    "run `make firmware` (it says what is missing)")
+        log = self._open_log("simavr_rig")
+        self.procs.start("simavr_rig", [sys.executable, "-m", "ballplate_sim.simavr_rig",
+                                        "--link", str(self.link), "--seed", str(self.args.seed)],
+                         self.env, log)
+        self._wait(self.link.exists, "the firmware on simavr (its pty)")
+
+    def _start_nodes(self) -> None:
+        """The graph's nodes, the reference last; the run starts with the reference.
+
+        The reference starts once the loop's other nodes are up, so that its t = 0
+        meets a ball at rest in the centre, as in the lockstep demo, however long
+        the processes take to start on a busy machine.
+        """
+        from ballplate_common import node_common as nc
+
+        rec = self.rec
+        reference = [n for n in self.graph.nodes if n.executable == "reference"]
+        for spec in self.graph.nodes:
             if spec in reference:
                 continue
-            start(spec)
+            self._start_node(spec)
             if spec.executable == "emulator":  # the driver needs its pty
-                wait(link.exists, "the emulator's pty")
+                self._wait(self.link.exists, "the emulator's pty")
         node = rec._base.node
-        wait(lambda: rec.rows["meas"] and node.count_subscribers(nc.BALL_POSITION) >= 2
-             and node.count_publishers(nc.SERVO_COMMAND) >= 1, "the driver and controller")
+        self._wait(lambda: rec.rows["meas"] and node.count_subscribers(nc.BALL_POSITION) >= 2
+                   and node.count_publishers(nc.SERVO_COMMAND) >= 1, "the driver and controller")
         rec.rows["meas"].clear()  # the run starts with the reference
         for spec in reference:
-            start(spec)
-        wait(lambda: bool(rec.rows["ref"]), "the reference")
+            self._start_node(spec)
+        self._wait(lambda: bool(rec.rows["ref"]), "the reference")
         rec.rows["meas"].clear()
+
+    def _follow(self) -> None:
+        """Progress on the terminal until ``--duration`` of measurements; a process
+        that exited, or measurements that stop coming, end the run as a failure."""
+        rec, duration = self.rec, self.args.duration
         last_print = 0.0
-        end = time.monotonic() + args.duration + 60  # start-up allowance, never hang
-        while rec.elapsed_s() < args.duration:
+        end = time.monotonic() + duration + 60  # start-up allowance, never hang
+        while rec.elapsed_s() < duration:
             rec.executor.spin_once(timeout_sec=0.05)
-            if stop.requested:
+            if self.stop.requested:
                 raise KeyboardInterrupt
-            dead = procs.dead()
+            dead = self.procs.dead()
             if dead or time.monotonic() > end:
-                failure = (", ".join(f"{n} exited with code {c}" for n, c in dead)
-                           or f"no measurement after t = {rec.elapsed_s():.1f} s: the ball "
-                           "left the plate (or the loop never started)")
-                break
+                self.failure = (", ".join(f"{n} exited with code {c}" for n, c in dead)
+                                or f"no measurement after t = {rec.elapsed_s():.1f} s: the "
+                                "ball left the plate (or the loop never started)")
+                return
             if time.monotonic() - last_print > 5.0:
-                print(f"  {rec.elapsed_s():5.1f} / {args.duration:.0f} s", flush=True)
+                print(f"  {rec.elapsed_s():5.1f} / {duration:.0f} s", flush=True)
                 last_print = time.monotonic()
-    except KeyboardInterrupt:
-        interrupted = True
-        print("\ninterrupted: stopping the graph and saving what was recorded")
-    finally:
-        codes = procs.stop()
-        for log in logs:
-            log.close()
-    duration = min(rec.elapsed_s(), args.duration)
-    series = m = None
-    try:
-        series = rec.series(h, duration, u_limit)  # kept even when the metrics fail
-        m = metrics_mod.compute(series, transient_s=args.transient)
-    except ValueError as exc:
-        failure = failure or str(exc)
-    rec.close()
-    comparison = {}
-    if m is not None:
-        sim_rms = sim_rms_error_mm(args, duration)
+
+    def save_results(self) -> int:
+        """Metrics and the comparison with the simulated demo into ``report.json``,
+        ``series.npz`` and ``plot.png``, the summary on the terminal; the exit code."""
+        duration = min(self.rec.elapsed_s(), self.args.duration)
+        series, m = self._measure(duration)
+        self.rec.close()
+        comparison = {} if m is None else self._comparison(m, duration)
+        report = {"rig": self.rig, "scenario": self.args.scenario,
+                  "controller": self.args.controller, "duration_s": round(duration, 6),
+                  "transient_s": self.args.transient,
+                  **(m.as_dict() if m else {"metrics": None}), **comparison,
+                  "seed": self.args.seed, "ros_domain_id": self.domain,
+                  "interrupted": self.interrupted, "failure": self.failure,
+                  "exit_codes": self.codes}
+        (self.out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+        if series is not None:
+            np.savez(self.out / "series.npz", t_meas=series.t_meas, y=series.y,
+                     t_ref=series.t_ref, y_m=series.y_m, t_cmd=series.t_cmd, u=series.u)
+        if m is None:
+            print(f"demo failed: {self.failure}; logs in {self.out / 'logs'}", file=sys.stderr)
+            return 130 if self.interrupted else 1
+        return self._conclude(series, m, comparison)
+
+    def _measure(self, duration: float):
+        """(The series, its metrics) of the first ``duration`` seconds; a run without
+        them is a failure, and the series is kept even when the metrics fail."""
+        series = m = None
+        try:
+            series = self.rec.series(self.h, duration, self.u_limit)
+            m = metrics_mod.compute(series, transient_s=self.args.transient)
+        except ValueError as exc:
+            self.failure = self.failure or str(exc)
+        return series, m
+
+    def _comparison(self, m: metrics_mod.Metrics, duration: float) -> dict:
+        """The RMS error against the simulated demo's loop at the same gains; the
+        firmware in the loop must stay within ``SIMAVR_RMS_FACTOR`` of it."""
+        sim_rms = sim_rms_error_mm(self.args, duration)
         comparison = {"sim_rms_error_mm": round(sim_rms, 6),
                       "rms_ratio_to_sim": round(m.rms_error_mm / sim_rms, 6)}
-        if args.device == "simavr":
+        if self.args.device == "simavr":
             comparison["within_2x_of_sim"] = m.rms_error_mm <= SIMAVR_RMS_FACTOR * sim_rms
-    report = {"rig": rig, "scenario": args.scenario, "controller": args.controller,
-              "duration_s": round(duration, 6), "transient_s": args.transient,
-              **(m.as_dict() if m else {"metrics": None}), **comparison, "seed": args.seed,
-              "ros_domain_id": domain, "interrupted": interrupted, "failure": failure,
-              "exit_codes": codes}
-    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
-    if series is not None:
-        np.savez(out / "series.npz", t_meas=series.t_meas, y=series.y, t_ref=series.t_ref,
-                 y_m=series.y_m, t_cmd=series.t_cmd, u=series.u)
-    if m is None:
-        print(f"demo failed: {failure}; logs in {out / 'logs'}", file=sys.stderr)
-        return 130 if interrupted else 1
-    plot_run(series, m, f"{args.scenario} — {args.controller} controller ({what}, "
-             "serial path)", out / "plot.png")
-    print(f"  RMS error {m.rms_error_mm:.2f} mm, max {m.max_error_mm:.2f} mm after "
-          f"{args.transient:g} s; lost contact {m.lost_contact_s:.2f} s")
-    print(f"  the simulated demo's loop at the same gains: RMS "
-          f"{comparison['sim_rms_error_mm']:.2f} mm (ratio {comparison['rms_ratio_to_sim']:.2f})")
-    if comparison.get("within_2x_of_sim") is False:
-        failure = failure or (f"RMS error {m.rms_error_mm:.2f} mm is more than "
-                              f"{SIMAVR_RMS_FACTOR:g}× the simulated demo's")
-    print(f"results: {out}")
-    if failure:
-        print(f"demo failed: {failure}", file=sys.stderr)
-    return 1 if failure else (130 if interrupted else 0)
+        return comparison
+
+    def _conclude(self, series, m, comparison: dict) -> int:
+        """The plot and the summary; the exit code: 1 after a failure (the firmware
+        outside its bound is one), else 130 after Ctrl-C, else 0."""
+        args = self.args
+        plot_run(series, m, f"{args.scenario} — {args.controller} controller ({self.what}, "
+                 "serial path)", self.out / "plot.png")
+        print(f"  RMS error {m.rms_error_mm:.2f} mm, max {m.max_error_mm:.2f} mm after "
+              f"{args.transient:g} s; lost contact {m.lost_contact_s:.2f} s")
+        print(f"  the simulated demo's loop at the same gains: RMS "
+              f"{comparison['sim_rms_error_mm']:.2f} mm "
+              f"(ratio {comparison['rms_ratio_to_sim']:.2f})")
+        if comparison.get("within_2x_of_sim") is False:
+            self.failure = self.failure or (f"RMS error {m.rms_error_mm:.2f} mm is more than "
+                                            f"{SIMAVR_RMS_FACTOR:g}× the simulated demo's")
+        print(f"results: {self.out}")
+        if self.failure:
+            print(f"demo failed: {self.failure}", file=sys.stderr)
+        return 1 if self.failure else (130 if self.interrupted else 0)
+
+
+def run(args: argparse.Namespace) -> int:
+    """One run through the serial path: the graph to ``--duration`` (or Ctrl-C), then
+    its results."""
+    demo = SerialPathRun(args)
+    demo.run_graph()
+    return demo.save_results()
 
 
 def sim_rms_error_mm(args: argparse.Namespace, duration: float) -> float:
