@@ -270,10 +270,9 @@ def held_last(made: list[tuple[str, Callable]]) -> list[tuple[str, Callable]]:
     return [*first, ("compose", ComposeNode)]
 
 
-def main(argv: list[str] | None = None) -> int:
-    from ballplate_common.node_common import run_nodes
-
-    argv = sys.argv[1:] if argv is None else argv
+def argument_parser() -> argparse.ArgumentParser:
+    """Only for ``--help``: the command line is parsed by hand, since a node's
+    ``--ros-args`` block would read to argparse as options of compose's own."""
     ap = argparse.ArgumentParser(
         prog="compose", usage="compose [--hold-last] (--graph FILE | "
                               "PKG/EXE [--ros-args … --] …)",
@@ -285,43 +284,83 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hold-last", action="store_true",
                     help="create the last node on /compose/start_last (std_srvs/Trigger)")
     ap.add_argument("--graph", type=Path, help="a graph description (config/sim_graph.yaml)")
-    if argv and argv[0] in ("-h", "--help"):
-        ap.print_help()
-        return 0
+    return ap
+
+
+def leading_options(argv: list[str]
+                    ) -> tuple[bool, tuple[str, str] | None, list[str]]:
+    """(``--hold-last`` given, ``--tap``'s pipe and topic list, the rest of argv).
+
+    Both stand before the blocks, in any order; whatever follows is the nodes'.
+    """
     hold_last, tap_args = False, None
     while argv and argv[0] in ("--hold-last", "--tap"):
         if argv[0] == "--hold-last":
             hold_last, argv = True, argv[1:]
         elif len(argv) < 3:
-            print("compose: --tap takes a pipe and a comma-separated topic list",
-                  file=sys.stderr)
-            return 2
+            raise UsageError("--tap takes a pipe and a comma-separated topic list")
         else:
             tap_args, argv = (argv[1], argv[2]), argv[3:]
-    process_args, argv = split_process_args(argv)
+    return hold_last, tap_args, argv
+
+
+def node_blocks(argv: list[str]) -> list[tuple[str, list[str]]]:
+    """The blocks of ``--graph FILE`` or of ``PKG/EXE [--ros-args … --] …``."""
+    if argv and argv[0] == "--graph":
+        if len(argv) != 2:
+            raise UsageError("--graph takes one file and nothing else")
+        return graph_blocks(load_graph(argv[1]))
+    return parse_node_blocks(argv)
+
+
+def open_tap(pipe: str, topic_list: str) -> Tap:
+    """A ``Tap`` writing to ``record --tap PIPE``; UsageError says why not."""
+    from ballplate_bag.bag_tap import TapError, TapWriter
+
+    topics = [t for t in topic_list.split(",") if t]
+    if not topics or not all(t.startswith("/") for t in topics):
+        raise UsageError(f"--tap needs fully qualified topic names (/ball/position), "
+                         f"not {topic_list!r}")
     try:
-        if argv and argv[0] == "--graph":
-            if len(argv) != 2:
-                raise UsageError("--graph takes one file and nothing else")
-            blocks = graph_blocks(load_graph(argv[1]))
-        else:
-            blocks = parse_node_blocks(argv)
+        return Tap(TapWriter(pipe, topics))
+    except TapError as exc:
+        raise UsageError(f"--tap: {exc}") from exc
+
+
+def close_tap(tap: Tap) -> None:
+    """Let the recorder take what the tap still holds; say what it did not get."""
+    w = tap.writer
+    if not w.close():
+        print(f"compose: --tap: the recorder did not take everything "
+              f"({'it closed the pipe' if w.broken else 'it stopped reading'})",
+              file=sys.stderr)
+    if w.dropped:
+        print(f"compose: --tap: {w.dropped} messages dropped (the recorder fell "
+              "behind)", file=sys.stderr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Spin the nodes of the command line in this process until Ctrl-C or SIGTERM;
+    exits 2 on a command line it cannot use (run_nodes: on a bad parameter too)."""
+    from ballplate_common.node_common import run_nodes
+
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] in ("-h", "--help"):
+        argument_parser().print_help()
+        return 0
+    try:
+        hold_last, tap_args, argv = leading_options(argv)
+        process_args, argv = split_process_args(argv)
+        blocks = node_blocks(argv)
     except (UsageError, ValueError) as exc:
         print(f"compose: {exc}", file=sys.stderr)
         return 2
     tap = None
     if tap_args is not None:
-        from ballplate_bag.bag_tap import TapError, TapWriter
-
-        topics = [t for t in tap_args[1].split(",") if t]
-        if not topics or not all(t.startswith("/") for t in topics):
-            print(f"compose: --tap needs fully qualified topic names (/ball/position), "
-                  f"not {tap_args[1]!r}", file=sys.stderr)
-            return 2
         try:
-            tap = Tap(TapWriter(tap_args[0], topics))
-        except TapError as exc:
-            print(f"compose: --tap: {exc}", file=sys.stderr)
+            tap = open_tap(*tap_args)
+        except UsageError as exc:
+            print(f"compose: {exc}", file=sys.stderr)
             return 2
     made = factories(blocks, tap)
     # The driver needs the SingleThreadedExecutor (node_common.make_executor).
@@ -333,14 +372,7 @@ def main(argv: list[str] | None = None) -> int:
                          args=["compose", *process_args], executor=executor)
     finally:
         if tap is not None:
-            w = tap.writer
-            if not w.close():
-                print(f"compose: --tap: the recorder did not take everything "
-                      f"({'it closed the pipe' if w.broken else 'it stopped reading'})",
-                      file=sys.stderr)
-            if w.dropped:
-                print(f"compose: --tap: {w.dropped} messages dropped (the recorder fell "
-                      "behind)", file=sys.stderr)
+            close_tap(tap)
 
 
 if __name__ == "__main__":
