@@ -241,7 +241,61 @@ def graph_env(domain: int) -> dict[str, str]:
     return env
 
 
-class DemoRun:
+class GraphRun:
+    """What this runner and the serial path's (``emulated_demo``) share: the graph's
+    processes started with their logs, Ctrl-C, and how the run ended.
+
+    A runner sets ``out``, ``graph``, ``overrides``, ``env`` and ``procs``, and has
+    ``_start_and_follow`` (start the graph, follow it to the end of the run) and
+    ``_stop_everything``.
+    """
+
+    def __init__(self) -> None:
+        self.logs: list = []
+        self.interrupted = False
+        self.failure: str | None = None  # why the run ended before it should have
+        self.codes: dict[str, int | None] = {}  # each process's exit code
+
+    def run_graph(self) -> None:
+        """Start the graph, follow it to the end of the run and stop it whatever happens.
+
+        Ctrl-C ends the run early and keeps what was recorded; an error on the way
+        (a process that never came up) reaches the caller once every process is stopped.
+        """
+        try:
+            self._start_and_follow()
+        except KeyboardInterrupt:
+            self.interrupted = True
+            print("\ninterrupted: stopping the graph and saving what was recorded")
+        finally:
+            self._stop_everything()
+
+    def _start_and_follow(self) -> None:
+        raise NotImplementedError
+
+    def _stop_everything(self) -> None:
+        raise NotImplementedError
+
+    def _open_log(self, name: str):
+        log = open(self.out / "logs" / f"{name}.log", "wb")
+        self.logs.append(log)
+        return log
+
+    def _start_node(self, spec) -> None:
+        log = self._open_log(spec.executable)
+        argv = command(spec, self.graph.params_file, self.overrides.get(spec.executable))
+        self.procs.start(spec.executable, argv, self.env, log)
+
+    def _close_logs(self) -> None:
+        for log in self.logs:
+            log.close()
+
+    def _exit_code(self) -> int:
+        """1 after a failure, else 130 after Ctrl-C, else 0."""
+        return 1 if self.failure else (130 if self.interrupted else 0)
+
+
+class DemoRun(GraphRun):
     """One run of the demo, from the processes it starts to the results it writes.
 
     A class because every step (start the recorder and the graph, follow the plant,
@@ -250,6 +304,7 @@ class DemoRun:
     """
 
     def __init__(self, args: argparse.Namespace):
+        super().__init__()
         self.args = args
         self.graph = load_graph(args.graph)
         # Composed and recorded, the graph hands its recorder the busy topics over a
@@ -276,41 +331,19 @@ class DemoRun:
         self.bag_dir = self.out / "bag"
         self.tap_dir = Path(tempfile.mkdtemp(prefix="ballplate-tap-")) if self.tap else None
         self.tap_pipe = self.tap_dir / "tap" if self.tap_dir else None
-        self.tap_hold: int | None = None  # our read end of the tap's pipe
+        self.tap_hold: int | None = None  # this process's read end of the tap's pipe
         self.title = f"{args.scenario} — {args.controller} controller (simulated rig)"
-        self.logs: list = []
-        self.interrupted = False
-        self.failure: str | None = None  # why the run ended before --duration
-        self.codes: dict[str, int | None] = {}  # each process's exit code
         self.wall_s = 0.0
 
     def run_graph(self) -> None:
-        """Start the graph, follow it to ``--duration`` and stop it whatever happens.
-
-        Ctrl-C ends the run early and keeps what was recorded; an error on the way
-        (a node that never came up) reaches the caller once every process is stopped.
-        """
-        t_wall0 = time.monotonic()
-        try:
-            self._start_graph()
-            self._follow_plant()
-            self._let_recorder_catch_up()
-        except KeyboardInterrupt:
-            self.interrupted = True
-            print("\ninterrupted: stopping the graph and saving what was recorded")
-        finally:
-            self._stop_everything()
+        t_wall0 = time.monotonic()  # report.json's wall_time_s
+        super().run_graph()
         self.wall_s = time.monotonic() - t_wall0
 
-    def _open_log(self, name: str):
-        log = open(self.out / "logs" / f"{name}.log", "wb")
-        self.logs.append(log)
-        return log
-
-    def _start_node(self, spec) -> None:
-        log = self._open_log(spec.executable)
-        argv = command(spec, self.graph.params_file, self.overrides.get(spec.executable))
-        self.procs.start(spec.executable, argv, self.env, log)
+    def _start_and_follow(self) -> None:
+        self._start_graph()
+        self._follow_plant()
+        self._let_recorder_catch_up()
 
     def _start_graph(self) -> None:
         """The recorder, the nodes, and once the bag can hear them, the clock owner.
@@ -442,8 +475,7 @@ class DemoRun:
             os.close(self.tap_hold)
         if self.tap_dir is not None:
             shutil.rmtree(self.tap_dir, ignore_errors=True)
-        for log in self.logs:
-            log.close()
+        self._close_logs()
 
     def save_results(self) -> int:
         """Metrics from the bag into ``report.json``, ``series.npz`` and ``plot.png``,
@@ -530,9 +562,6 @@ class DemoRun:
         if bad_exit and not self.failure:
             print(f"warning: node exit codes {bad_exit}", file=sys.stderr)
         return self._exit_code()
-
-    def _exit_code(self) -> int:
-        return 1 if self.failure else (130 if self.interrupted else 0)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -32,12 +32,13 @@ from pathlib import Path
 import numpy as np
 
 from ballplate_bringup.demo import (
+    GraphRun,
     Progress,
     add_arguments,
     graph_env,
     scenario_overrides,
 )
-from ballplate_bringup.graph import Processes, command, load_graph
+from ballplate_bringup.graph import Processes, load_graph
 from ballplate_bringup.rigs import device_graph, emulated_graph
 from ballplate_studies import metrics as metrics_mod
 from ballplate_studies.plots import plot_run
@@ -104,7 +105,7 @@ class _Recorder:
         self._base.close()
 
 
-class SerialPathRun:
+class SerialPathRun(GraphRun):
     """One run of the graph through the serial path, from its processes to its results.
 
     A class because every step (start the device and the nodes, follow the run, stop
@@ -115,6 +116,7 @@ class SerialPathRun:
     def __init__(self, args: argparse.Namespace):
         from ballplate_common.node_common import StopRequest
 
+        super().__init__()
         self.args = args
         self.domain = args.domain_id if args.domain_id is not None else random.randint(1, 100)
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
@@ -136,10 +138,6 @@ class SerialPathRun:
         self.rec = _Recorder(self.domain)
         self.stop = StopRequest()  # Ctrl-C / SIGTERM, checked between callbacks
         self.procs = Processes()
-        self.logs: list = []
-        self.interrupted = False
-        self.failure: str | None = None  # why the run ended before --duration
-        self.codes: dict[str, int | None] = {}  # each process's exit code
 
     def _controller_step_and_limit(self) -> tuple[float, float]:
         """(h, u_limit_rad) the controller runs with: the series and metrics use them."""
@@ -151,37 +149,15 @@ class SerialPathRun:
                                   {**ctrl.parameters, **self.overrides["controller"]})
         return float(values["h"]), float(values["u_limit_rad"])
 
-    def run_graph(self) -> None:
-        """Start the device and the nodes, follow the run to ``--duration`` and stop
-        it whatever happens.
+    def _start_and_follow(self) -> None:
+        if self.args.device == "simavr":
+            self._start_simavr()
+        self._start_nodes()
+        self._follow()
 
-        Ctrl-C ends the run early and keeps what was measured; an error on the way
-        (a process that never came up) reaches the caller once every process is
-        stopped.
-        """
-        try:
-            if self.args.device == "simavr":
-                self._start_simavr()
-            self._start_nodes()
-            self._follow()
-        except KeyboardInterrupt:
-            self.interrupted = True
-            print("\ninterrupted: stopping the graph and saving what was recorded")
-        finally:
-            self.codes = self.procs.stop()
-            for log in self.logs:
-                log.close()
-
-    def _open_log(self, name: str):
-        log = open(self.out / "logs" / f"{name}.log", "wb")
-        self.logs.append(log)
-        return log
-
-    def _start_node(self, spec) -> None:
-        log = self._open_log(spec.executable)
-        self.procs.start(spec.executable,
-                         command(spec, self.graph.params_file,
-                                 self.overrides.get(spec.executable)), self.env, log)
+    def _stop_everything(self) -> None:
+        self.codes = self.procs.stop()
+        self._close_logs()
 
     def _wait(self, ready, what: str) -> None:
         """Spin until ``ready()``; a process that exited, or a minute without it, is an
@@ -300,8 +276,8 @@ class SerialPathRun:
         return comparison
 
     def _conclude(self, series, m, comparison: dict) -> int:
-        """The plot and the summary; the exit code: 1 after a failure (the firmware
-        outside its bound is one), else 130 after Ctrl-C, else 0."""
+        """The plot and the summary; the exit code (the firmware outside its bound is
+        a failure)."""
         args = self.args
         plot_run(series, m, f"{args.scenario} — {args.controller} controller ({self.what}, "
                  "serial path)", self.out / "plot.png")
@@ -316,7 +292,7 @@ class SerialPathRun:
         print(f"results: {self.out}")
         if self.failure:
             print(f"demo failed: {self.failure}", file=sys.stderr)
-        return 1 if self.failure else (130 if self.interrupted else 0)
+        return self._exit_code()
 
 
 def run(args: argparse.Namespace) -> int:
