@@ -424,7 +424,7 @@ def test_a_recorder_that_dies_does_not_stop_the_tapped_process(graph, probe, tmp
 def test_the_tap_takes_message_objects_serialised_once_and_refuses_another_type(
         probe, tmp_path):
     """In this process: ``Tap`` on a node, read back from the pipe by ``TapReader``."""
-    from rclpy.serialization import serialize_message
+    from rclpy.serialization import deserialize_message, serialize_message
     from std_msgs.msg import String
 
     from ballplate_bag.bag_tap import TapReader, TapWriter
@@ -451,7 +451,10 @@ def test_the_tap_takes_message_objects_serialised_once_and_refuses_another_type(
         frames += reader.read()
     reader.close()
     batches = [f[4] for f in frames if f[0] == "batch"]  # flush_bytes=1: one each
-    assert batches == [serialize_message(point)] * 2
+    # The same message twice; compared decoded, since CDR's padding bytes (after
+    # frame_id) are whatever the serialiser's buffer held.
+    assert [deserialize_message(b, PointStamped) for b in batches] == [point, point]
+    assert [len(b) for b in batches] == [len(serialize_message(point))] * 2
 
 
 def test_a_tapped_publisher_reaches_a_dds_reader_that_matches_later(probe, tmp_path):

@@ -654,14 +654,24 @@ def main(argv: list[str] | None = None) -> int:
                         help="one process per node, as `ros2 run` starts them, instead of "
                              "the whole graph in one `compose` process (the default)")
     args = parser.parse_args(argv)
+    check_arguments(parser, args)
+    return run_or_explain(run, args, "demo")
+
+
+def check_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """The checks of the options every runner shares (add_arguments): exit 2 on a bad one."""
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         parser.error("--domain-id must be in 0..232 (DDS port range)")
     if not args.duration > args.transient >= 0:
         parser.error("--duration must be longer than --transient, which must be ≥ 0")
+
+
+def run_or_explain(run_graph, args: argparse.Namespace, name: str) -> int:
+    """``run_graph(args)``; a refused parameter file or value is one line and exit 2."""
     try:
-        return run(args)
+        return run_graph(args)
     except (ValueError, FileNotFoundError) as exc:
-        print(f"demo: {exc}", file=sys.stderr)
+        print(f"{name}: {exc}", file=sys.stderr)
         return 2
 
 

@@ -35,7 +35,9 @@ from ballplate_bringup.demo import (
     GraphRun,
     Progress,
     add_arguments,
+    check_arguments,
     graph_env,
+    run_or_explain,
     scenario_overrides,
 )
 from ballplate_bringup.graph import Processes, load_graph
@@ -321,15 +323,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="what serves the pty: the Python emulator or the firmware on "
                          "simavr (default emulator)")
     args = ap.parse_args(argv)
-    problem = (None if args.duration > args.transient >= 0
-               else "--duration must be longer than --transient, which must be ≥ 0")
-    if problem:
-        ap.error(problem)
-    try:
-        return run(args)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"emulated demo: {exc}", file=sys.stderr)
-        return 2
+    check_arguments(ap, args)
+    return run_or_explain(run, args, "emulated demo")
 
 
 if __name__ == "__main__":
