@@ -6,9 +6,11 @@ import itertools
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -269,12 +271,25 @@ def test_ctrl_c_stops_the_demo_cleanly_and_keeps_what_was_recorded(graph, tmp_pa
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
         env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"),
     )
-    deadline = time.monotonic() + 60
-    while not list(out.glob("*/logs/compose.log")) and time.monotonic() < deadline:
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+    reader.start()
+
+    def sim_seconds() -> float:
+        shown = [float(m.group(1)) for line in list(lines)
+                 if (m := re.match(r"\s*sim\s+([0-9.]+) / 600 s", line))]
+        return max(shown, default=0.0)
+
+    # Let the loop run 6 s of sim time (its progress lines say how far it is),
+    # however long that takes the machine.
+    deadline = time.monotonic() + 180
+    while sim_seconds() < 6.0 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.1)
-    time.sleep(6.0)  # let the loop run for a while
+    assert sim_seconds() >= 6.0, "".join(lines)
     os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole group
-    text, _ = proc.communicate(timeout=30)
+    proc.wait(timeout=30)
+    reader.join(timeout=10)
+    text = "".join(lines)
     print(text)
     assert proc.returncode == 130
     assert "Traceback" not in text and "interrupted" in text
