@@ -395,32 +395,47 @@ def _ode(c: _Coefficients, ops: Ops, target: Components,
 
     The other four derivatives are state components (ẋ, ẏ, θ̇x, θ̇y); freezing the row
     of a ball off its plate is the caller's job. Everything that stays constant while
-    the targets and the contact do is bound here once, as closure variables, instead of
-    being read off ``c`` and ``ops`` on each of the 80 calls per 20 ms step (for one
-    rig on floats that is a cost comparable to the arithmetic's; see ``_rk4``). The
-    expressions, in the order Python evaluates them (left to right),
+    the targets and the contact do is bound once, as closure variables of the function
+    returned, instead of being read off ``c`` and ``ops`` on each of the 80 calls per
+    20 ms step (for one rig on floats that is a cost comparable to the arithmetic's; see
+    ``_rk4``). The expressions, in the order Python evaluates them (left to right),
     are those of the module docstring's equations term for term, so the results do not
     change in the last bit: the only rewrites are a shared subexpression (m x) and
     left operands computed ahead (I_p + I_b, −b, k g sin α₀).
     """
+    if c.linear:
+        return _linear_ode(c, ops, target)
+    return _full_ode(c, ops, target, contact)
+
+
+def _linear_ode(c: _Coefficients, ops: Ops, target: Components) -> Callable[..., Components]:
+    """``_ode`` of fidelity ``linear``: ẍ = −k g G θx (the small-signal (30a) about
+    level, no coupling) and the unloaded servo's linearisation; the contact does not
+    enter, as the design model has no load on the servos."""
     gx, gy = target
     imperfect, friction, tanh = c.imperfect, c.friction, ops.tanh
-    if c.linear:
-        neg_b, wn2, c1 = -c.b, c.wn2, c.c1
-        level_pull_x = c.k * c.g * c.sin_a0  # k g sin α₀: the level error's pull
-        level_pull_y = c.k * c.g * c.sin_b0
+    neg_b, wn2, c1 = -c.b, c.wn2, c.c1
+    level_pull_x = c.k * c.g * c.sin_a0  # k g sin α₀: the level error's pull
+    level_pull_y = c.k * c.g * c.sin_b0
 
-        def accelerations(x: Any, y: Any, vx: Any, vy: Any, tx: Any, ty: Any,
-                          wx: Any, wy: Any) -> Components:
-            ax = neg_b * tx
-            ay = neg_b * ty
-            if imperfect:
-                ax = ax - level_pull_x - friction * tanh(vx / ROLLING_SMOOTHING_M_S)
-                ay = ay - level_pull_y - friction * tanh(vy / ROLLING_SMOOTHING_M_S)
-            return (ax, ay, wn2 * (gx - tx) - c1 * wx, wn2 * (gy - ty) - c1 * wy)
+    def accelerations(x: Any, y: Any, vx: Any, vy: Any, tx: Any, ty: Any,
+                      wx: Any, wy: Any) -> Components:
+        ax = neg_b * tx
+        ay = neg_b * ty
+        if imperfect:
+            ax = ax - level_pull_x - friction * tanh(vx / ROLLING_SMOOTHING_M_S)
+            ay = ay - level_pull_y - friction * tanh(vy / ROLLING_SMOOTHING_M_S)
+        return (ax, ay, wn2 * (gx - tx) - c1 * wx, wn2 * (gy - ty) - c1 * wy)
 
-        return accelerations
+    return accelerations
 
+
+def _full_ode(c: _Coefficients, ops: Ops, target: Components,
+              contact: Any) -> Callable[..., Components]:
+    """``_ode`` of fidelity ``full``: linkage, ball (30a)–(30b), plate torques (30c)–(30d)
+    and the servos that carry them, in one closure: one Python frame per call."""
+    gx, gy = target
+    imperfect, friction, tanh = c.imperfect, c.friction, ops.tanh
     sin, cos, sqrt = ops.sin, ops.cos, ops.sqrt
     G, g, k = c.G, c.g, c.k
     m = c.m * contact                           # a fallen ball loads nothing
@@ -466,6 +481,7 @@ def _ode(c: _Coefficients, ops: Ops, target: Components,
         ub = tanh(K * (gy - ty) - D * wy)
         r_a = tau * (ua - wx * inv_wnl) - Ja * (Ma * qa + M12 * qb + ha)
         r_b = tau * (ub - wy * inv_wnl) - Jb * (Mb * qb + M12 * qa + hb)
+        # α̈ = Ja θ̈x + qa, β̈ = Jb θ̈y + qb couple the servos via M12: A θ̈ = r, by Cramer.
         Aa = Js + Ja * Ja * Ma
         Ab = Js + Jb * Jb * Mb
         A12 = Ja * Jb * M12
