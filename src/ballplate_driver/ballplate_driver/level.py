@@ -21,9 +21,13 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ballplate_driver.leveling import LevelFinder, trims_for_level
 from ballplate_driver.servo_map import ServoMap
+
+if TYPE_CHECKING:  # node_common imports rclpy, which main imports only when it runs
+    from ballplate_common.node_common import StopRequest
 
 SERVO_PARAMS = ("servo.center_pulse_us", "servo.trim_us", "servo.direction",
                 "servo.pulse_us_per_rad")
@@ -78,13 +82,84 @@ def write_trims(path: Path, trims: tuple[float, float], angles: tuple[float, flo
         f"    servo.trim_us: [{trims[0]:.1f}, {trims[1]:.1f}]\n")
 
 
+def feed_answered_commands(node, finder: LevelFinder) -> None:
+    """Subscribe ``node`` so that ``finder`` gets each servo command together with the
+    measurement it answers and the reference in force."""
+    from geometry_msgs.msg import PointStamped
+    from sensor_msgs.msg import JointState
+
+    from ballplate_common import node_common as nc
+
+    # A command carries the stamp of the measurement it answers; the reference is
+    # the latest one (on the rig it runs on its own timer, with its own stamps).
+    meas: dict[int, tuple[float, float]] = {}
+    ref: list[tuple[float, float]] = []
+
+    def on_measurement(m):
+        meas[nc.stamp_to_ns(m.header.stamp)] = (m.point.x, m.point.y)
+
+    def on_reference(m):
+        ref[:] = [(m.point.x, m.point.y)]
+
+    def on_command(m):
+        t_ns = nc.stamp_to_ns(m.header.stamp)
+        if t_ns in meas and ref and len(m.position) >= 2:
+            finder.feed(t_ns * 1e-9, meas.pop(t_ns), ref[0], tuple(m.position[:2]))
+        for old in [k for k in meas if k < t_ns - 1_000_000_000]:
+            del meas[old]  # never answered
+
+    q = nc.CONTROL_QOS
+    node.create_subscription(PointStamped, nc.BALL_POSITION, on_measurement, q)
+    node.create_subscription(PointStamped, nc.REFERENCE, on_reference, q)
+    node.create_subscription(JointState, nc.SERVO_COMMAND, on_command, q)
+
+
+def wait_until_averaged(node, finder: LevelFinder, args: argparse.Namespace,
+                        stop: StopRequest) -> int | None:
+    """Spin ``node`` until ``finder`` is done (None), printing progress every second;
+    the exit code if a signal (130) or ``--timeout`` (1) ends the wait first."""
+    import rclpy
+
+    start = next_report = time.monotonic()
+    while not finder.done:
+        if stop.requested:
+            print("level: stopped; nothing written", file=sys.stderr)
+            return 130
+        now = time.monotonic()
+        if now - start > args.timeout:
+            print(f"level: the ball was not held within {args.band_mm:g} mm of a setpoint "
+                  f"for {args.settle + args.average:g} s in {args.timeout:g} s: is the "
+                  "reference a setpoint and the controller's integral_rate > 0?",
+                  file=sys.stderr)
+            return 1
+        if now >= next_report:
+            err = finder.error_m
+            where = ("no answered samples yet" if err is None
+                     else f"ball {err * 1e3:.1f} mm from the setpoint")
+            print(f"level: {now - start:5.1f} s, {where}, averaged "
+                  f"{finder.averaged_s:.1f} of {args.average:g} s", flush=True)
+            next_report += 1.0
+        rclpy.spin_once(node, timeout_sec=0.1)
+    return None
+
+
+def store_trims(finder: LevelFinder, servo: ServoMap, out: Path) -> None:
+    """Write the trims that level the plate to ``out`` and print what was found."""
+    result = finder.result()
+    trims = trims_for_level(servo, result.angles_rad)
+    write_trims(out, trims, result.angles_rad, servo.trim_us)
+    deg = tuple(math.degrees(a) for a in result.angles_rad)
+    print(f"level: servo angles that level the plate: x {deg[0]:+.2f}°, y {deg[1]:+.2f}° "
+          f"(± {math.degrees(max(result.std_rad)):.2f}° over {result.samples} samples)")
+    print(f"level: servo.trim_us {list(servo.trim_us)} → [{trims[0]:.1f}, {trims[1]:.1f}] "
+          f"µs, written to {out}")
+
+
 def main(argv: list[str] | None = None) -> int:
     import rclpy
-    from geometry_msgs.msg import PointStamped
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
-    from sensor_msgs.msg import JointState
 
     from ballplate_common import node_common as nc
 
@@ -96,6 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"level: {exc}", file=sys.stderr)
         return 2
     nc.use_project_dds_profile()
+    # The flag, not rclpy's handler: Ctrl-C must end the wait without writing a file.
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = nc.StopRequest()
     node = Node("level")
@@ -105,58 +181,13 @@ def main(argv: list[str] | None = None) -> int:
         except (RuntimeError, ValueError) as exc:
             print(f"level: {exc}", file=sys.stderr)
             return 1
-        # A command carries the stamp of the measurement it answers; the reference is
-        # the latest one (on the rig it runs on its own timer, with its own stamps).
-        meas: dict[int, tuple[float, float]] = {}
-        ref: list[tuple[float, float]] = []
-
-        def on_measurement(m):
-            meas[nc.stamp_to_ns(m.header.stamp)] = (m.point.x, m.point.y)
-
-        def on_reference(m):
-            ref[:] = [(m.point.x, m.point.y)]
-
-        def on_command(m):
-            t_ns = nc.stamp_to_ns(m.header.stamp)
-            if t_ns in meas and ref and len(m.position) >= 2:
-                finder.feed(t_ns * 1e-9, meas.pop(t_ns), ref[0], tuple(m.position[:2]))
-            for old in [k for k in meas if k < t_ns - 1_000_000_000]:
-                del meas[old]  # never answered
-
-        q = nc.CONTROL_QOS
-        node.create_subscription(PointStamped, nc.BALL_POSITION, on_measurement, q)
-        node.create_subscription(PointStamped, nc.REFERENCE, on_reference, q)
-        node.create_subscription(JointState, nc.SERVO_COMMAND, on_command, q)
+        feed_answered_commands(node, finder)
         print(f"level: hold the ball at the setpoint (within {args.band_mm:g} mm for "
               f"{args.settle:g} s, then {args.average:g} s of averaging)", flush=True)
-        start = next_report = time.monotonic()
-        while not finder.done:
-            if stop.requested:
-                print("level: stopped; nothing written", file=sys.stderr)
-                return 130
-            now = time.monotonic()
-            if now - start > args.timeout:
-                print(f"level: the ball was not held within {args.band_mm:g} mm of a setpoint "
-                      f"for {args.settle + args.average:g} s in {args.timeout:g} s: is the "
-                      "reference a setpoint and the controller's integral_rate > 0?",
-                      file=sys.stderr)
-                return 1
-            if now >= next_report:
-                err = finder.error_m
-                where = ("no answered samples yet" if err is None
-                         else f"ball {err * 1e3:.1f} mm from the setpoint")
-                print(f"level: {now - start:5.1f} s, {where}, averaged "
-                      f"{finder.averaged_s:.1f} of {args.average:g} s", flush=True)
-                next_report += 1.0
-            rclpy.spin_once(node, timeout_sec=0.1)
-        result = finder.result()
-        trims = trims_for_level(servo, result.angles_rad)
-        write_trims(args.out, trims, result.angles_rad, servo.trim_us)
-        deg = tuple(math.degrees(a) for a in result.angles_rad)
-        print(f"level: servo angles that level the plate: x {deg[0]:+.2f}°, y {deg[1]:+.2f}° "
-              f"(± {math.degrees(max(result.std_rad)):.2f}° over {result.samples} samples)")
-        print(f"level: servo.trim_us {list(servo.trim_us)} → [{trims[0]:.1f}, {trims[1]:.1f}] "
-              f"µs, written to {args.out}")
+        stopped = wait_until_averaged(node, finder, args, stop)
+        if stopped is not None:
+            return stopped
+        store_trims(finder, servo, args.out)
         return 0
     finally:
         node.destroy_node()

@@ -359,24 +359,10 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = _parse(argv)
-    screen = {}
-    if args.counts_per_m:
-        screen["counts_per_m"] = tuple(args.counts_per_m)
-    if args.counts_offset:
-        screen["counts_offset"] = tuple(args.counts_offset)
-    if args.noise_std_m is not None:
-        screen["noise_std_m"] = args.noise_std_m
-    try:
-        plant_params = PlantParams()
-        rig = SimulatedRig(plant_params, TouchScreenParams(**screen), seed=args.seed,
-                           level_error_rad=tuple(math.radians(v)
-                                                 for v in args.level_error_deg))
-        rig.reset(tuple(args.initial_position))
-    except ValueError as exc:
-        print(f"emulator: {exc}", file=sys.stderr)
-        return 2
+def stop_on_signals() -> dict[str, bool]:
+    """A flag that SIGINT / SIGTERM set: the loop ends its turn and its ``finally``
+    closes the pty, the socket and the link, instead of the process dying with them in
+    place (a stale link or socket would be taken for a live device by the next run)."""
     stop = {"flag": False}
 
     def on_signal(_sig, _frame):
@@ -384,27 +370,52 @@ def main(argv: list[str] | None = None) -> int:
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
+    return stop
 
-    fw = Firmware(rig, plant_params.pulse_us_per_rad, now_s=time.monotonic(),
-                  version=args.protocol_version)
-    pty: Pty | None = Pty(args.link)
-    control = Control(args.control) if args.control else None
-    host_open = False
-    reconnect_at = 0.0
-    rng = np.random.default_rng(args.seed + 1)
-    print(f"emulator: device on {pty.path}" + (f" (link {args.link})" if args.link else ""),
-          flush=True)
 
-    def on_request(req: dict) -> dict:
-        nonlocal pty, host_open, reconnect_at
-        now = time.monotonic()
+def _simulated_rig(args: argparse.Namespace) -> tuple[PlantParams, SimulatedRig]:
+    """The rig behind the protocol, from the screen and build options; ValueError for
+    options the models refuse."""
+    screen = {}
+    if args.counts_per_m:
+        screen["counts_per_m"] = tuple(args.counts_per_m)
+    if args.counts_offset:
+        screen["counts_offset"] = tuple(args.counts_offset)
+    if args.noise_std_m is not None:
+        screen["noise_std_m"] = args.noise_std_m
+    plant_params = PlantParams()
+    rig = SimulatedRig(plant_params, TouchScreenParams(**screen), seed=args.seed,
+                       level_error_rad=tuple(math.radians(v) for v in args.level_error_deg))
+    rig.reset(tuple(args.initial_position))
+    return plant_params, rig
+
+
+class _EmulatorLoop:
+    """The firmware on its pty, in real time: the pty (None while ``disconnect`` has it
+    unplugged), whether the host has it open (opening it resets the board, like DTR),
+    and the control socket. State shared by the loop and the control requests."""
+
+    def __init__(self, fw: Firmware, link: str | None, control_path: str | None,
+                 seed: int) -> None:
+        self.fw = fw
+        self.link = link
+        self.pty: Pty | None = Pty(link)
+        self.control = Control(control_path) if control_path else None
+        self.host_open = False
+        self.reconnect_at = 0.0
+        self.rng = np.random.default_rng(seed + 1)
+
+    def on_request(self, req: dict) -> dict:
+        """One control request (CONTROL_HELP); the reply carries the device's state."""
+        fw, now = self.fw, time.monotonic()
         op = req["op"]
         if op == "place":
             fw.place_ball(tuple(float(v) for v in req["position_m"]), now,
                           bool(req.get("hold", False)))
         elif op == "garbage":
-            if pty is not None and host_open:
-                _write(pty, rng.integers(0, 256, int(req["bytes"]), dtype=np.uint8).tobytes(),
+            if self.pty is not None and self.host_open:
+                _write(self.pty,
+                       self.rng.integers(0, 256, int(req["bytes"]), dtype=np.uint8).tobytes(),
                        fw)
         elif op == "drop":
             fw.faults.drop_frames += int(req["frames"])
@@ -413,63 +424,95 @@ def main(argv: list[str] | None = None) -> int:
         elif op == "stall":
             fw.faults.stall_until_s = now + float(req["seconds"])
         elif op == "disconnect":
-            if pty is not None:
-                pty.close()
-                pty, host_open = None, False
-            reconnect_at = now + float(req["seconds"])
+            if self.pty is not None:
+                self.pty.close()
+                self.pty, self.host_open = None, False
+            self.reconnect_at = now + float(req["seconds"])
         elif op != "status":
             raise ValueError(f"unknown op {op!r}")
+        plant = fw.rig.plant
         return {"ok": True, "commands": fw.commands, "watchdog_trips": fw.trips,
                 "watchdog": fw.watchdog, "pulses_us": list(fw.pulses),
-                "ball_m": list(rig.plant.ball_position[0]), "contact": bool(rig.plant.contact[0]),
-                "path": pty.path if pty else None}
+                "ball_m": list(plant.ball_position[0]), "contact": bool(plant.contact[0]),
+                "path": self.pty.path if self.pty else None}
 
-    try:
-        while not stop["flag"]:
-            now = time.monotonic()
-            if pty is None and now >= reconnect_at:
-                pty = Pty(args.link)  # plugged back in: a new device node, the link follows
-                print(f"emulator: device on {pty.path} again", flush=True)
-            if pty is not None:
-                is_open = pty.host_has_it_open()
-                if is_open and not host_open:
-                    _write(pty, fw.boot(now), fw)  # opening the port resets the board
-                host_open = is_open
-            out = fw.due(now)
-            if host_open and pty is not None:
-                _write(pty, out, fw)
-            # Sleep until the next event; while nobody has the port open, look again
-            # every 50 ms (the master would report POLLHUP at once: no busy loop).
-            wait = max(0.0, fw.next_event_s() - time.monotonic())
-            readers = [*(control.sockets() if control else [])]
-            if host_open and pty is not None:
-                readers.append(pty.master)
-            else:
-                wait = min(wait, 0.05)
-            try:
-                ready, _, _ = select.select(readers, [], [], wait)
-            except InterruptedError:
-                continue
-            if pty is not None and pty.master in ready:
-                try:
-                    data = os.read(pty.master, 4096)
-                except (BlockingIOError, InterruptedError):
-                    data = b""
-                except OSError:  # EIO: the host closed its end
-                    data, host_open = b"", False
-                if data:
-                    _write(pty, fw.receive(data, time.monotonic()), fw)
-            if control:
-                control.handle([r for r in ready if r is not getattr(pty, "master", None)],
-                               on_request)
-    finally:
-        if control:
-            control.close()
-        if pty is not None:
-            pty.close()
-        if args.link:
+    def run(self, stop: dict[str, bool]) -> None:
+        try:
+            while not stop["flag"]:
+                self._turn()
+        finally:
+            self.close()
+
+    def _turn(self) -> None:
+        """Plug and watch the port, send what is due, then sleep until the next event
+        or input and take in the host's bytes and the control requests."""
+        now = time.monotonic()
+        self._watch_port(now)
+        out = self.fw.due(now)
+        if self.host_open and self.pty is not None:
+            _write(self.pty, out, self.fw)
+        # Sleep until the next event; while nobody has the port open, look again
+        # every 50 ms (the master would report POLLHUP at once: no busy loop).
+        wait = max(0.0, self.fw.next_event_s() - time.monotonic())
+        readers = [*(self.control.sockets() if self.control else [])]
+        if self.host_open and self.pty is not None:
+            readers.append(self.pty.master)
+        else:
+            wait = min(wait, 0.05)
+        try:
+            ready, _, _ = select.select(readers, [], [], wait)
+        except InterruptedError:
+            return
+        if self.pty is not None and self.pty.master in ready:
+            self._read_host()
+        if self.control:
+            self.control.handle([r for r in ready if r is not getattr(self.pty, "master", None)],
+                                self.on_request)
+
+    def _watch_port(self, now: float) -> None:
+        if self.pty is None and now >= self.reconnect_at:
+            self.pty = Pty(self.link)  # plugged back in: a new device node, the link follows
+            print(f"emulator: device on {self.pty.path} again", flush=True)
+        if self.pty is not None:
+            is_open = self.pty.host_has_it_open()
+            if is_open and not self.host_open:
+                _write(self.pty, self.fw.boot(now), self.fw)  # opening the port resets the board
+            self.host_open = is_open
+
+    def _read_host(self) -> None:
+        try:
+            data = os.read(self.pty.master, 4096)
+        except (BlockingIOError, InterruptedError):
+            data = b""
+        except OSError:  # EIO: the host closed its end
+            data, self.host_open = b"", False
+        if data:
+            _write(self.pty, self.fw.receive(data, time.monotonic()), self.fw)
+
+    def close(self) -> None:
+        if self.control:
+            self.control.close()
+        if self.pty is not None:
+            self.pty.close()
+        if self.link:
             with contextlib.suppress(FileNotFoundError):
-                os.unlink(args.link)
+                os.unlink(self.link)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parse(argv)
+    try:
+        plant_params, rig = _simulated_rig(args)
+    except ValueError as exc:
+        print(f"emulator: {exc}", file=sys.stderr)
+        return 2
+    stop = stop_on_signals()
+    fw = Firmware(rig, plant_params.pulse_us_per_rad, now_s=time.monotonic(),
+                  version=args.protocol_version)
+    loop = _EmulatorLoop(fw, args.link, args.control, args.seed)
+    print(f"emulator: device on {loop.pty.path}" + (f" (link {args.link})" if args.link else ""),
+          flush=True)
+    loop.run(stop)
     return 0
 
 

@@ -32,7 +32,6 @@ import argparse
 import contextlib
 import os
 import select
-import signal
 import struct
 import subprocess
 import sys
@@ -42,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from ballplate_common import protocol as p
-from ballplate_sim.emulator import Control
+from ballplate_sim.emulator import Control, stop_on_signals
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.rig import SimulatedRig
 from ballplate_sim.touchscreen import TouchScreenParams
@@ -243,6 +242,98 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+def _start_harness(args: argparse.Namespace) -> subprocess.Popen:
+    # The simulated device is hardware on a real rig: it must not queue behind the
+    # host's processes for the CPU, or its replies to the harness (a few per
+    # sample) stall AVR time. Root may raise the priority; the harness inherits it.
+    with contextlib.suppress(PermissionError):
+        os.nice(-10)
+    return subprocess.Popen([str(args.harness), str(args.firmware), args.link],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
+
+
+class _HarnessLoop:
+    """This process's side of the harness pipes and the control socket: harness
+    messages go to ``plant`` and its replies back; control requests read the plant and
+    inject bytes on the UART's input line."""
+
+    def __init__(self, plant: FirmwarePlant, harness: subprocess.Popen,
+                 control_path: str | None, seed: int) -> None:
+        self.plant = plant
+        self.harness = harness
+        self.control = Control(control_path) if control_path else None
+        self.rng = np.random.default_rng(seed + 1)
+        self.to_harness = harness.stdin.fileno()
+        self.from_harness = harness.stdout.fileno()
+
+    def inject(self, data: bytes) -> None:
+        """Bytes on the UART's input line, as if the host sent them (255 per message)."""
+        for k in range(0, len(data), 255):
+            chunk = data[k:k + 255]
+            os.write(self.to_harness, b"I" + bytes((len(chunk),)) + chunk)
+
+    def on_request(self, req: dict) -> dict:
+        """One control request (see the module docstring); the reply carries the state."""
+        plant, rig_plant = self.plant, self.plant.rig.plant
+        op = req["op"]
+        if op == "inject":
+            self.inject(bytes.fromhex(req["hex"]))
+        elif op == "garbage":
+            self.inject(self.rng.integers(0, 256, int(req["bytes"]), dtype=np.uint8).tobytes())
+        elif op == "place":
+            pos = tuple(float(v) for v in req["position_m"])
+            rig_plant.reset(pos, (0.0, 0.0), plant.angles_rad())
+            plant.held = pos if req.get("hold") else None
+        elif op == "timing":
+            return {"ok": True, **plant.timing()}
+        elif op != "status":
+            raise ValueError(f"unknown op {op!r}")
+        return {"ok": True, "boots": plant.boots, "samples": plant.samples,
+                "status": asdict(plant.status) if plant.status else None,
+                "pulses_us": plant.pulses_us, "ball_m": list(rig_plant.ball_position[0]),
+                "contact": bool(rig_plant.contact[0]), "avr_time_s": plant.t_ns * 1e-9,
+                "last_command_s": _s(plant.last_command_ns), "levelled_s": _s(plant.levelled_ns)}
+
+    def run(self, stop: dict[str, bool]) -> int:
+        """Serve the harness until a signal (0) or until it exits (its code, or 1)."""
+        code = 0
+        try:
+            while not stop["flag"]:
+                readers = [self.from_harness, *(self.control.sockets() if self.control else [])]
+                try:
+                    ready, _, _ = select.select(readers, [], [], 0.5)
+                except InterruptedError:
+                    continue
+                if self.from_harness in ready:
+                    data = os.read(self.from_harness, 65536)
+                    if not data:
+                        code = self.harness.wait()
+                        print(f"simavr_rig: the harness exited with {code}", file=sys.stderr)
+                        code = code or 1
+                        break
+                    reply = self.plant.feed(data)
+                    if reply:
+                        os.write(self.to_harness, reply)
+                if self.control:
+                    self.control.handle([r for r in ready if r is not self.from_harness],
+                                        self.on_request)
+        finally:
+            self.close()
+        return code
+
+    def close(self) -> None:
+        print(self.plant.waits_summary(), file=sys.stderr)
+        if self.control:
+            self.control.close()
+        if self.harness.poll() is None:
+            self.harness.terminate()
+            try:
+                self.harness.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.harness.kill()
+                self.harness.wait()
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
     for path in (args.firmware, args.harness):
@@ -255,82 +346,9 @@ def main(argv: list[str] | None = None) -> int:
     plant = FirmwarePlant(rig, plant_params.pulse_us_per_rad)
     if args.hold_until_driven:
         plant.held, plant.hold_until_driven = tuple(args.initial_position), True
-    stop = {"flag": False}
-
-    def on_signal(_sig, _frame):
-        stop["flag"] = True
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, on_signal)
-    # The simulated device is hardware on a real rig: it must not queue behind the
-    # host's processes for the CPU, or its replies to the harness (a few per
-    # sample) stall AVR time. Root may raise the priority; the harness inherits it.
-    with contextlib.suppress(PermissionError):
-        os.nice(-10)
-    harness = subprocess.Popen([str(args.harness), str(args.firmware), args.link],
-                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
-    control = Control(args.control) if args.control else None
-    rng = np.random.default_rng(args.seed + 1)
-    to_harness = harness.stdin.fileno()
-    from_harness = harness.stdout.fileno()
-
-    def inject(data: bytes) -> None:
-        for k in range(0, len(data), 255):
-            chunk = data[k:k + 255]
-            os.write(to_harness, b"I" + bytes((len(chunk),)) + chunk)
-
-    def on_request(req: dict) -> dict:
-        op = req["op"]
-        if op == "inject":
-            inject(bytes.fromhex(req["hex"]))
-        elif op == "garbage":
-            inject(rng.integers(0, 256, int(req["bytes"]), dtype=np.uint8).tobytes())
-        elif op == "place":
-            pos = tuple(float(v) for v in req["position_m"])
-            rig.plant.reset(pos, (0.0, 0.0), plant.angles_rad())
-            plant.held = pos if req.get("hold") else None
-        elif op == "timing":
-            return {"ok": True, **plant.timing()}
-        elif op != "status":
-            raise ValueError(f"unknown op {op!r}")
-        return {"ok": True, "boots": plant.boots, "samples": plant.samples,
-                "status": asdict(plant.status) if plant.status else None,
-                "pulses_us": plant.pulses_us, "ball_m": list(rig.plant.ball_position[0]),
-                "contact": bool(rig.plant.contact[0]), "avr_time_s": plant.t_ns * 1e-9,
-                "last_command_s": _s(plant.last_command_ns), "levelled_s": _s(plant.levelled_ns)}
-
-    code = 0
-    try:
-        while not stop["flag"]:
-            readers = [from_harness, *(control.sockets() if control else [])]
-            try:
-                ready, _, _ = select.select(readers, [], [], 0.5)
-            except InterruptedError:
-                continue
-            if from_harness in ready:
-                data = os.read(from_harness, 65536)
-                if not data:
-                    code = harness.wait()
-                    print(f"simavr_rig: the harness exited with {code}", file=sys.stderr)
-                    code = code or 1
-                    break
-                reply = plant.feed(data)
-                if reply:
-                    os.write(to_harness, reply)
-            if control:
-                control.handle([r for r in ready if r is not from_harness], on_request)
-    finally:
-        print(plant.waits_summary(), file=sys.stderr)
-        if control:
-            control.close()
-        if harness.poll() is None:
-            harness.terminate()
-            try:
-                harness.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                harness.kill()
-                harness.wait()
-    return code
+    stop = stop_on_signals()
+    harness = _start_harness(args)
+    return _HarnessLoop(plant, harness, args.control, args.seed).run(stop)
 
 
 if __name__ == "__main__":
