@@ -160,8 +160,11 @@ class TappedPublisher:
     def __init__(self, publisher, send: Callable[[bytes, int], None],
                  clock: Callable[[], int]) -> None:
         from rclpy.qos import DurabilityPolicy
+        from rclpy.serialization import serialize_message
 
         self._publisher, self._send, self._clock = publisher, send, clock
+        # Bound once: publish runs for every message of the loop.
+        self._msg_type, self._serialize = publisher.msg_type, serialize_message
         # The handle's own calls: rclpy's methods around them (a context manager on
         # the handle, type checks) cost more than the calls, and these run for every
         # message. (Nothing destroys the publisher meanwhile: it is destroyed with
@@ -185,12 +188,10 @@ class TappedPublisher:
         return self._readers + 1  # the tap
 
     def publish(self, msg) -> None:
-        from rclpy.serialization import serialize_message
-
         if isinstance(msg, bytes):
             data = msg
-        elif isinstance(msg, self._publisher.msg_type):
-            data = serialize_message(msg)  # once, for DDS and the tap alike
+        elif isinstance(msg, self._msg_type):
+            data = self._serialize(msg)  # once, for DDS and the tap alike
         else:
             self._publisher.publish(msg)  # rclpy's own error for a message of another type
             return
