@@ -67,3 +67,22 @@ def test_a_file_with_an_unknown_section_is_refused(tmp_path, monkeypatch):
     monkeypatch.setattr(mutation, "ROOT", tmp_path)
     with pytest.raises(SystemExit, match="unknown sections"):
         mutation.argued()
+
+
+def test_every_hand_written_mutant_still_applies_and_names_tests_that_exist():
+    """tools/mutate.py replaces an exact text: after a refactor of its line, a mutant
+    would stop the whole run ("not found once") instead of testing anything."""
+    import ast
+
+    sys.path.insert(0, str(ROOT / "tools"))
+    import mutate
+
+    sys.path.pop(0)
+    for what, rel, original, mutated, tests in mutate.MUTANTS:
+        text = (ROOT / rel).read_text()
+        assert text.count(original) == 1, f"{what}: its text is in {rel} {text.count(original)}×"
+        ast.parse(text.replace(original, mutated))  # still Python, so the tests can fail
+        for test in tests:
+            path, _, name = test.partition("::")
+            source = (ROOT / path).read_text()
+            assert not name or f"def {name.split('[')[0]}(" in source, f"{what}: no {test}"

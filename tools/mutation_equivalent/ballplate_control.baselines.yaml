@@ -1,13 +1,5 @@
 # Live mutants of ballplate_control.baselines that no test should kill, each with its reason.
 equivalent:
-  ballplate_control.baselines.xǁPIDAxisǁreset__mutmut_8: >-
-    _t_last after reset: _no_measurement reads it only while not lost, and every way out of lost (a measured step, bumpless_from) writes it first
-  ballplate_control.baselines.xǁPIDAxisǁreset__mutmut_9: >-
-    _t_last after reset: _no_measurement reads it only while not lost, and every way out of lost (a measured step, bumpless_from) writes it first
-  ballplate_control.baselines.xǁLQRAxisǁreset__mutmut_8: >-
-    _t_last after reset: _no_measurement reads it only while not lost, and every way out of lost (a measured step, bumpless_from) writes it first
-  ballplate_control.baselines.xǁLQRAxisǁreset__mutmut_9: >-
-    _t_last after reset: _no_measurement reads it only while not lost, and every way out of lost (a measured step, bumpless_from) writes it first
   ballplate_control.baselines.xǁLQRAxisǁ_apply_pending__mutmut_12: >-
     bumpless_from gets t = None for _t_last, but its only caller, step(), has e not None on this path and sets _t_last = t right after
   ballplate_control.baselines.xǁLQRAxisǁbumpless_from__mutmut_45: >-

@@ -20,10 +20,6 @@ equivalent:
     zip(self._xi, co.k) with strict=False: initialize(e) just sized ξ to co.n, the length of K
   ballplate_control.compensator.xǁAxisCompensatorǁ_apply_pending__mutmut_38: >-
     bumpless_from gets t = None for _t_last, but its only caller, step(), has e not None on this path and sets _t_last = t right after
-  ballplate_control.compensator.xǁAxisCompensatorǁreset__mutmut_10: >-
-    _t_last after reset: it is read only while not lost, and every way out of lost (a measured step, bumpless_from) writes it first
-  ballplate_control.compensator.xǁAxisCompensatorǁreset__mutmut_11: >-
-    _t_last after reset: it is read only while not lost, and every way out of lost (a measured step, bumpless_from) writes it first
   ballplate_control.compensator.x__format_poly__mutmut_23: >-
     the "0" fallback is dead: coef is a formatted number, emptied only when mono is non-empty, so (coef or mono) is always true
   ballplate_control.compensator.x__format_root__mutmut_2: >-

@@ -134,7 +134,6 @@ class _Player:
     def __init__(self, node, bag, messages: list, args: argparse.Namespace, stop) -> None:
         from rosgraph_msgs.msg import Clock
 
-
         self.node, self.messages, self.args, self.stop = node, messages, args, stop
         self.pubs = {}
         for name in sorted({m.topic for m in messages}):

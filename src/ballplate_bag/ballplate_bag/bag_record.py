@@ -479,5 +479,6 @@ def main(argv: list[str] | None = None) -> int:
           f"in {args.output}; {time.process_time():.2f} s of CPU", flush=True)
     return code
 
+
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -363,12 +363,12 @@ def main(argv: list[str] | None = None) -> int:
         except UsageError as exc:
             print(f"compose: {exc}", file=sys.stderr)
             return 2
-    made = factories(blocks, tap)
     # The driver needs the SingleThreadedExecutor (node_common.make_executor).
     executor = "single" if any(k == "ballplate_driver/driver" for k, _ in blocks) else "events"
     # rclpy.init gets the process's own ROS arguments only (args=None would read them
     # from sys.argv, where the first node's block would pass for them).
     try:
+        made = factories(blocks, tap)  # inside: a node module that fails to import closes the tap
         return run_nodes(held_last(made) if hold_last else made,
                          args=["compose", *process_args], executor=executor)
     finally:

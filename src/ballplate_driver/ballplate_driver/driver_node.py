@@ -9,7 +9,8 @@ servo command.  ROS side (docs/interfaces.md):
 * ``ball/position`` — the screen counts through the calibration (``calibration.matrix``,
   written by ``calibrate``), only while the pressure says contact; stamped with the
   sample instant, the device clock mapped to host time.
-* ``servo/state`` — the arm angles of the pulses the device reports it applied.
+* ``servo/state`` — the arm angles of the pulses the device reports it applied, while
+  something subscribes (the plant's topics and way: ``node_common.RigTopics``).
 * ``servo/command`` → pulses with per-servo trim, direction, limits and slew limit; a
   non-finite or wrong-length command is rejected, counted and never sent.
 * ``/diagnostics`` — link, frame rate, codec errors, sequence gaps, command → sample
@@ -165,7 +166,7 @@ class DriverNode(Node):
         self._diag_wall = time.monotonic()
 
     def _init_ros(self, markers_rate_hz: float, tap) -> None:
-        self._rig = nc.RigTopics(self, tap)  # ball/position and servo/state, as the plant's
+        self._rig_topics = nc.RigTopics(self, tap)  # ball/position and servo/state, as the plant's
         self._marker_pub = nc.create_publisher(self, tap, MarkerArray, nc.PLATE_MARKERS, 1)
         diag_pub = nc.create_publisher(self, tap, nc.DiagnosticArray, nc.DIAGNOSTICS,
                                        nc.DIAGNOSTICS_QOS)
@@ -218,11 +219,11 @@ class DriverNode(Node):
         if self._contact:
             x, y = self._cal.to_position(s.x_counts, s.y_counts)
             self._last_position = (float(x), float(y))
-            self._rig.publish_measurement(t_ns, self._last_position)
+            self._rig_topics.publish_measurement(t_ns, self._last_position)
             self._published_ns.append(t_ns)
         self._pulses = (s.pulse_x_us, s.pulse_y_us)
         self._angles = self._servo.to_angles(self._pulses)
-        self._rig.publish_servo_state(t_ns, self._angles)
+        self._rig_topics.publish_servo_state(t_ns, self._angles)
 
     # --------------------------------------------------------------- to device
     def _send(self, message: p.Message) -> int | None:

@@ -174,7 +174,7 @@ class PlantNode(Node):
 
     def _create_endpoints(self) -> None:
         tap = self._tap
-        self._rig = nc.RigTopics(self, tap)  # ball/position and servo/state, as the driver's
+        self._rig_topics = nc.RigTopics(self, tap)  # ball/position and servo/state, as the driver's
         self._true_pub = nc.create_publisher(self, tap, PointStamped, nc.BALL_TRUE_POSITION,
                                              nc.CONTROL_PUB_QOS)
         self._marker_pub = nc.create_publisher(self, tap, MarkerArray, nc.PLATE_MARKERS, 1)
@@ -234,13 +234,13 @@ class PlantNode(Node):
     # The per-step topics go out as pre-serialised CDR (ballplate_common.cdr): no
     # message objects per sample.
     def _publish_measurement(self, t_ns: int) -> None:
-        self._rig.publish_measurement(t_ns, self.stepper.sample.position_m)
+        self._rig_topics.publish_measurement(t_ns, self.stepper.sample.position_m)
 
     def _publish_sample(self, t_ns: int) -> None:
         s = self.stepper.sample
         if s.contact:
             self._publish_measurement(t_ns)
-        self._rig.publish_servo_state(t_ns, s.servo_angle_rad)  # (in nc.SERVO_JOINTS order)
+        self._rig_topics.publish_servo_state(t_ns, s.servo_angle_rad)  # (in nc.SERVO_JOINTS order)
         # The truth too, on or off the plate, for scoring a run (docs/interfaces.md).
         if self._true_pub.get_subscription_count():
             x, y = s.true_position_m
@@ -290,7 +290,7 @@ class PlantNode(Node):
         # writer is lost to it, and t_0 would wait for a re-offer.
         return (
             self._cmd_sub.get_publisher_count() > 0
-            and self._rig.measurement.get_subscription_count()
+            and self._rig_topics.measurement.get_subscription_count()
             >= max(self._wait_subscribers, nc.count_subscribers(self, self._tap, nc.BALL_POSITION))
             and self._clock_pub.get_subscription_count()
             >= nc.count_subscribers(self, self._tap, nc.CLOCK)
