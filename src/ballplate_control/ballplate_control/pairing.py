@@ -16,8 +16,8 @@ inputs (stamps in integer ns, values as tuples), it says what to do with each
 * A measurement stamp that goes back is a restart of the plant (``restarts``): the
   references stored after it are forgotten and every law starts afresh.  A reference
   stamp that goes back forgets them too (the reference restarted).
-* A non-finite or off-plate measurement and a non-finite reference are dropped,
-  counted per reason in ``dropped``.
+* A non-finite or off-plate measurement and a non-finite reference or reference
+  acceleration are dropped, counted per reason in ``dropped``.
 """
 
 from __future__ import annotations
