@@ -399,12 +399,19 @@ def background():
     pool.shutdown(wait=False)
 
 
-def test_collect_averages_contact_samples_after_the_settle_time(
-        monkeypatch, make_device, make_link, background):
+@pytest.fixture
+def on_sample_time(monkeypatch, make_device, make_link):
+    """A device and an open link, with calibrate's clock the latest sample's t_us:
+    collect's settle and timeout then follow the samples, not the machine's speed."""
     device = make_device()
     link = make_link(device.path)
     link.open()
     monkeypatch.setattr(calibrate, "time", SampleClock(link))
+    return device, link
+
+
+def test_collect_averages_contact_samples_after_the_settle_time(on_sample_time, background):
+    device, link = on_sample_time
     result = background.submit(calibrate.collect, link, 3, settle_s=0.5, timeout_s=10.0)
     device.write(p.encode(sample(0.1, 900, 900), 1) + p.encode(sample(0.2, 900, 900), 2))
     # Read while still settling (the ball is still rolling): they must not count.
@@ -422,11 +429,8 @@ def test_collect_averages_contact_samples_after_the_settle_time(
 
 
 def test_collect_averages_exactly_the_samples_asked_for_when_one_read_brings_more(
-        monkeypatch, make_device, make_link, background):
-    device = make_device()
-    link = make_link(device.path)
-    link.open()
-    monkeypatch.setattr(calibrate, "time", SampleClock(link))
+        on_sample_time, background):
+    device, link = on_sample_time
     frames = b"".join(p.encode(sample(0.6 + 0.01 * k, 10 * (k + 1), 20 * (k + 1)), k)
                       for k in range(5))
     device.write(frames)
@@ -435,12 +439,8 @@ def test_collect_averages_exactly_the_samples_asked_for_when_one_read_brings_mor
     assert result.result(timeout=DEADLINE_S) == pytest.approx([20.0, 40.0])  # the first 3
 
 
-def test_collect_gives_none_when_contact_is_too_rare_before_the_timeout(
-        monkeypatch, make_device, make_link, background):
-    device = make_device()
-    link = make_link(device.path)
-    link.open()
-    monkeypatch.setattr(calibrate, "time", SampleClock(link))
+def test_collect_gives_none_when_contact_is_too_rare_before_the_timeout(on_sample_time, background):
+    device, link = on_sample_time
     result = background.submit(calibrate.collect, link, 3, settle_s=0.5, timeout_s=2.0)
     device.write(b"".join(p.encode(m, seq) for seq, m in enumerate([
         sample(0.6, 100, 100), sample(0.7, 100, 100),
