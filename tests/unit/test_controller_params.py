@@ -46,18 +46,16 @@ def test_shared_fields_are_those_every_law_has():
 
 
 def test_defaults_are_the_dataclass_defaults_and_tuples_are_double_arrays():
-    for algo, (params_cls, _) in ALGORITHMS.items():
-        default = params_cls()
-        for f in dataclasses.fields(params_cls):
-            if f.name in COMMON_FIELDS:
-                continue
-            value = getattr(default, f.name)
-            spec = BY_NAME[f"{algo}.x.{f.name}"]
-            if isinstance(value, tuple):
-                assert spec.default == list(value)
-                assert all(type(v) is float for v in spec.default), spec.name
-            else:
-                assert spec.default == value and type(spec.default) is type(value), spec.name
+    per_axis = [s for s in SPECS if s.name.split(".")[0] in ALGORITHMS]
+    assert per_axis
+    for spec in per_axis:
+        algo, _, field_name = spec.name.split(".")
+        value = getattr(ALGORITHMS[algo][0](), field_name)
+        if isinstance(value, tuple):
+            assert spec.default == list(value)
+            assert all(type(v) is float for v in spec.default), spec.name
+        else:
+            assert spec.default == value and type(spec.default) is type(value), spec.name
     shared = CompensatorParams()
     for name in COMMON_FIELDS:
         if name != "direction":

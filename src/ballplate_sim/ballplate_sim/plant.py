@@ -497,9 +497,9 @@ def _rk4(s: Components, target: Components, contact: Any, c: _Coefficients, ops:
     returns the new state and contact.
 
     Per substep: k1..k4 at s, s + h/2·k1, s + h/2·k2, s + h·k3, then
-    s + h/6·(k1 + 2 (k2 + k3) + k4), written out per component on local variables
-    rather than as tuples of eight per stage: for one rig on floats, such tuples and
-    per-call attribute look-ups (which ``_ode`` binds away) would cost about a fifth of
+    s + h/6·(k1 + 2 (k2 + k3) + k4), per component on local variables; only the three
+    stage points share one loop (a tenth of a step on floats, against writing each out).
+    Per-call attribute look-ups, which ``_ode`` binds away, would cost about a fifth of
     a step. What is left is the arithmetic of the 80 evaluations and their 160 tanh
     calls (through numpy, to match the batch bit for bit; see ``Ops``). The derivatives of
     x, y, θx, θy are the stage point's own ẋ, ẏ, θ̇x, θ̇y, so only the accelerations
@@ -513,21 +513,17 @@ def _rk4(s: Components, target: Components, contact: Any, c: _Coefficients, ops:
     every_ball_on = all_(contact)
     for _ in range(n_sub):
         ax1, ay1, dwx1, dwy1 = accelerations(x, y, vx, vy, tx, ty, wx, wy)
-        x2, vx2 = x + hh * vx, vx + hh * ax1
-        y2, vy2 = y + hh * vy, vy + hh * ay1
-        tx2, wx2 = tx + hh * wx, wx + hh * dwx1
-        ty2, wy2 = ty + hh * wy, wy + hh * dwy1
-        ax2, ay2, dwx2, dwy2 = accelerations(x2, y2, vx2, vy2, tx2, ty2, wx2, wy2)
-        x3, vx3 = x + hh * vx2, vx + hh * ax2
-        y3, vy3 = y + hh * vy2, vy + hh * ay2
-        tx3, wx3 = tx + hh * wx2, wx + hh * dwx2
-        ty3, wy3 = ty + hh * wy2, wy + hh * dwy2
-        ax3, ay3, dwx3, dwy3 = accelerations(x3, y3, vx3, vy3, tx3, ty3, wx3, wy3)
-        x4, vx4 = x + h * vx3, vx + h * ax3
-        y4, vy4 = y + h * vy3, vy + h * ay3
-        tx4, wx4 = tx + h * wx3, wx + h * dwx3
-        ty4, wy4 = ty + h * wy3, wy + h * dwy3
-        ax4, ay4, dwx4, dwy4 = accelerations(x4, y4, vx4, vy4, tx4, ty4, wx4, wy4)
+        stages = [(vx, vy, wx, wy, ax1, ay1, dwx1, dwy1)]
+        for step in (hh, hh, h):            # k2, k3, k4 at s + h/2·k1, s + h/2·k2, s + h·k3
+            svx, svy, swx, swy, sax, say, sdwx, sdwy = stages[-1]
+            pvx, pvy = vx + step * sax, vy + step * say
+            pwx, pwy = wx + step * sdwx, wy + step * sdwy
+            stages.append((pvx, pvy, pwx, pwy, *accelerations(
+                x + step * svx, y + step * svy, pvx, pvy, tx + step * swx, ty + step * swy,
+                pwx, pwy)))
+        (_, _, _, _, _, _, _, _), (vx2, vy2, wx2, wy2, ax2, ay2, dwx2, dwy2), \
+            (vx3, vy3, wx3, wy3, ax3, ay3, dwx3, dwy3), \
+            (vx4, vy4, wx4, wy4, ax4, ay4, dwx4, dwy4) = stages
         tx, wx = (tx + h6 * (wx + 2.0 * (wx2 + wx3) + wx4),
                   wx + h6 * (dwx1 + 2.0 * (dwx2 + dwx3) + dwx4))
         ty, wy = (ty + h6 * (wy + 2.0 * (wy2 + wy3) + wy4),
