@@ -8,11 +8,14 @@ other.  The test side is a real rclpy node in the pytest process.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import itertools
+import json
 import os
 import signal
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -255,3 +258,64 @@ def probe(graph):
     node = TestNode(graph.domain_id)
     yield node
     node.close()
+
+
+def run_demo(tmp_path: Path, domain: int, *extra: str) -> tuple[dict, Path]:
+    """`make demo`'s runner as a process; returns its report and results folder."""
+    out = tmp_path / f"runs-{domain}"
+    proc = subprocess.run(
+        [sys.executable, "-m", "ballplate_bringup.demo", "--out", str(out),
+         "--domain-id", str(domain), *extra],
+        capture_output=True, text=True, timeout=300,
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"),
+    )
+    print(proc.stdout, proc.stderr)
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stdout + proc.stderr
+    (folder,) = list(out.iterdir())
+    assert str(folder) in proc.stdout.splitlines()[-1]  # the summary ends with the path
+    return json.loads((folder / "report.json").read_text()), folder
+
+
+@contextlib.contextmanager
+def busy_cores():
+    """Both cores busy, as on a shared CI machine, while it is held.
+
+    The hogs run at nice 19: they take every cycle the graph leaves idle, and keep
+    the loaded tests' run time near a minute. (At normal priority the same tests pass
+    too, the demo's recorder at nice 10 keeping up, but take four times as long.)
+    """
+    hogs = [subprocess.Popen([sys.executable, "-c", "import os; os.nice(19)\nwhile True: pass"])
+            for _ in range(os.cpu_count() or 2)]
+    try:
+        yield
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+
+
+@pytest.fixture
+def cpu_hog():
+    """Both cores busy for the length of a test."""
+    with busy_cores():
+        yield
+
+
+# The composed demo's run that several tests read (its figures, its bag, its replay):
+# a demo run costs the suite about five seconds of process start-up, so it runs once.
+SHARED_DEMO_ARGS = ("--duration", "10", "--transient", "1", "--seed", "7")
+
+
+@pytest.fixture(scope="session")
+def shared_demo_run(tmp_path_factory) -> tuple[dict, Path]:
+    """``make demo``'s runner (composed) for 10 s with plant seed 7, under load, once
+    per session in a domain of its own; returns its report and results folder. The
+    tests that use it only read the folder."""
+    lease = DomainLease()
+    try:
+        with busy_cores():
+            return run_demo(tmp_path_factory.mktemp("shared-demo"), lease.claim(),
+                            *SHARED_DEMO_ARGS)
+    finally:
+        lease.release()  # the demo's processes have all exited by now

@@ -209,10 +209,8 @@ def test_inspect_reads_rosbag2_fixtures_with_their_metadata_counts(tmp_path):
             assert counts[entry["topic_metadata"]["name"]] == entry["message_count"], folder
 
 
-def test_demo_report_comes_from_its_bag_and_inspect_gives_it_again(graph, tmp_path):
-    from test_sim_graph import run_demo
-
-    report, folder = run_demo(tmp_path, graph.domain_id, "--duration", "8", "--transient", "1")
+def test_demo_report_comes_from_its_bag_and_inspect_gives_it_again(shared_demo_run, tmp_path):
+    report, folder = shared_demo_run
     bag = folder / "bag"
     assert report["source"] == f"inspect of {bag}"
     assert 0 < report["plant_process_cpu_per_sim_s"] < 10  # the graph's CPU s per sim s
@@ -267,23 +265,21 @@ def _replay(graph, probe, bag: Path, controller_params: dict) -> dict[int, tuple
 
 
 def test_play_clock_drives_a_controller_to_the_recorded_commands_bit_exact(graph, probe,
-                                                                           tmp_path):
-    from test_sim_graph import run_demo
-
+                                                                           shared_demo_run):
     from ballplate_bag.bag_io import open_bag
     from ballplate_bringup.demo import DEFAULT_GRAPH
     from ballplate_bringup.graph import load_graph
 
-    _, folder = run_demo(tmp_path, graph.spare_domain(3), "--duration", "6", "--transient", "1")
+    _, folder = shared_demo_run
     bag = folder / "bag"
     b = open_bag(bag)
-    # The run is its first 6 s; while the demo stops the graph afterwards the nodes
+    # The run is its first 10 s; while the demo stops the graph afterwards the nodes
     # exit one by one and the lockstep protocol no longer holds.
     end_ns = round(float(b.metadata["custom_data"]["ballplate.duration_s"]) * 1e9)
     recorded = {k: u for k, u in _commands([
         (cdr.read_stamp(m.data), cdr.read_joint_state(m.data).positions)
         for m in b.messages({"/servo/command"})]).items() if k <= end_ns}
-    assert len(recorded) == 301  # t_0 … t_300, every step of the run
+    assert len(recorded) == 501  # t_0 … t_500, every step of the run
     # The replayed controller waits for each step's reference as long as it takes:
     # the player keeps the bag's receive-time spacing, and on a loaded machine a
     # stall of the original recorder can put most of a second between a measurement

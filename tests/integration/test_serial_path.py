@@ -349,7 +349,11 @@ def test_level_measures_the_plate_tilt_and_its_trims_level_the_plate(graph, prob
 
 def test_level_without_a_driver_says_so_and_writes_nothing(graph, tmp_path):
     out = tmp_path / "level.yaml"
-    lv = graph.start("ballplate_driver", "level", arguments=["--out", str(out)])
+    lv = graph.start("ballplate_driver", "level", arguments=["--out", str(out), "--timeout", "2"])
     assert lv.proc.wait(timeout=60) == 1
     assert "no driver" in lv.output() and "Traceback" not in lv.output(), lv.output()
+    assert "did not answer within 2 s" in lv.output()  # --timeout bounds the wait too
+    bad = graph.start("ballplate_driver", "level", arguments=["--timeout", "-1"])
+    assert bad.proc.wait(timeout=60) == 2
+    assert "--timeout must be > 0" in bad.output() and "Traceback" not in bad.output()
     assert not out.exists()

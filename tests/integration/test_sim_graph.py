@@ -12,11 +12,9 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
-import pytest
-from conftest import ROOT
+from conftest import ROOT, SHARED_DEMO_ARGS, run_demo
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rosgraph_msgs.msg import Clock
@@ -26,39 +24,6 @@ from std_srvs.srv import Trigger
 from ballplate_bringup.demo import demo_setup
 from ballplate_common import node_common as nc
 from ballplate_studies.closed_loop import simulate
-
-
-def run_demo(tmp_path: Path, domain: int, *extra: str) -> tuple[dict, Path]:
-    """`make demo`'s runner as a process; returns its report and results folder."""
-    out = tmp_path / f"runs-{domain}"
-    proc = subprocess.run(
-        [sys.executable, "-m", "ballplate_bringup.demo", "--out", str(out),
-         "--domain-id", str(domain), *extra],
-        capture_output=True, text=True, timeout=300,
-        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"),
-    )
-    print(proc.stdout, proc.stderr)
-    assert proc.returncode == 0, proc.stderr
-    assert "Traceback" not in proc.stdout + proc.stderr
-    (folder,) = list(out.iterdir())
-    assert str(folder) in proc.stdout.splitlines()[-1]  # the summary ends with the path
-    return json.loads((folder / "report.json").read_text()), folder
-
-
-@pytest.fixture
-def cpu_hog():
-    """Both cores busy, as on a shared CI machine, for the length of a test.
-
-    The hogs run at nice 19: they take every cycle the graph leaves idle, and keep
-    these tests' run time near a minute. (At normal priority the same tests pass too,
-    the demo's recorder at nice 10 keeping up, but take four times as long.)
-    """
-    hogs = [subprocess.Popen([sys.executable, "-c", "import os; os.nice(19)\nwhile True: pass"])
-            for _ in range(os.cpu_count() or 2)]
-    yield
-    for h in hogs:
-        h.kill()
-        h.wait()
 
 
 def test_paper_circle_closed_loop_meets_the_tracking_goal(graph, tmp_path, cpu_hog):
@@ -89,18 +54,23 @@ def test_paper_circle_closed_loop_meets_the_tracking_goal(graph, tmp_path, cpu_h
 
 
 def test_the_composed_graph_is_bit_identical_to_the_ros_free_loop_under_load(
-        graph, tmp_path, cpu_hog):
-    """`make demo` (composed): reference, controller and plant in one `compose` process."""
-    report, folder = run_demo(tmp_path, graph.domain_id, "--duration", "10",
-                              "--transient", "1")
+        shared_demo_run):
+    """`make demo` (composed): reference, controller and plant in one `compose` process,
+    with both cores busy. The plant's seed reaches the graph: seed 7's ROS-free loop,
+    and not seed 1's, is the run. (The one-process-per-node graph is the seed-1 run of
+    the tracking test above, so two graphs of the same seed are the same run too.)"""
+    report, folder = shared_demo_run
+    assert SHARED_DEMO_ARGS[-2:] == ("--seed", "7")
     assert report["processes"] == "composed"
     assert set(report["exit_codes"]) == {"compose", "record"}, report["exit_codes"]
     assert all(code == 0 for code in report["exit_codes"].values()), report["exit_codes"]
     recorded = np.load(folder / "series.npz")
-    offline = simulate(demo_setup("circle", "consecutive", seed=1), 10.0)
+    offline = simulate(demo_setup("circle", "consecutive", seed=7), 10.0)
     assert recorded["t_meas"].size == 501  # t_0 … t_500: the bag starts at t_0
     for key, value in (("t_meas", offline.t_meas), ("y", offline.y), ("u", offline.u)):
         assert np.array_equal(recorded[key], value), key
+    other_seed = simulate(demo_setup("circle", "consecutive", seed=1), 10.0)
+    assert not np.array_equal(recorded["y"], other_seed.y)
     assert report["bit_identical_to_ros_free_loop"] is True
 
 
@@ -114,23 +84,6 @@ def test_the_bit_identity_check_tells_a_different_run_apart(tmp_path):
                            graph=DEFAULT_GRAPH)
     assert same_as_ros_free_loop(run, args, 4.0)
     assert not same_as_ros_free_loop(run, SimpleNamespace(**{**vars(args), "seed": 7}), 4.0)
-
-
-def test_same_seed_gives_bit_identical_measurements(graph, tmp_path):
-    _, a = run_demo(tmp_path, graph.domain_id, "--duration", "8", "--transient", "1")
-    _, b = run_demo(tmp_path, graph.spare_domain(1), "--duration", "8", "--transient", "1")
-    def first_8s(folder):
-        series = np.load(folder / "series.npz")
-        keep = series["t_meas"] <= 8.0  # the runner stops a few samples after 8 s
-        return series["t_meas"][keep], series["y"][keep]
-
-    (ta, ya), (tb, yb) = first_8s(a), first_8s(b)
-    assert ta.size == 401  # every sample t_0 … t_400 at 50 Hz, none lost
-    assert np.array_equal(ta, tb)
-    assert np.array_equal(ya, yb)  # bit for bit
-    _, c = run_demo(tmp_path, graph.spare_domain(2), "--duration", "8", "--transient", "1",
-                    "--seed", "7")
-    assert not np.array_equal(ya, first_8s(c)[1])
 
 
 class Watch:

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from ballplate_common.validation import positive
 from ballplate_driver.leveling import LevelFinder, trims_for_level
 from ballplate_driver.servo_map import ServoMap
 
@@ -43,8 +44,14 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                     help="the ball counts as held within this of the setpoint (mm)")
     ap.add_argument("--settle", type=float, default=2.0, help="seconds held before averaging")
     ap.add_argument("--average", type=float, default=3.0, help="seconds of commands averaged")
-    ap.add_argument("--timeout", type=float, default=120.0, help="give up after this (s)")
+    ap.add_argument("--timeout", type=float, default=120.0,
+                    help="give up after this (s); the wait for the driver is at most 10 s")
     return ap.parse_args(argv)
+
+
+# How long to wait for the driver's parameter service (or ``--timeout``, if shorter):
+# discovery on one machine takes well under a second.
+DRIVER_WAIT_S = 10.0
 
 
 def driver_servo_map(node, driver: str, timeout_s: float) -> ServoMap:
@@ -167,6 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(remove_ros_args(argv)[1:])
     try:
         finder = LevelFinder(args.band_mm * 1e-3, args.settle, args.average)
+        positive("--timeout", args.timeout, "s")  # a negative wait would never end
     except ValueError as exc:
         print(f"level: {exc}", file=sys.stderr)
         return 2
@@ -177,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     node = Node("level")
     try:
         try:
-            servo = driver_servo_map(node, args.driver, 10.0)
+            servo = driver_servo_map(node, args.driver, min(DRIVER_WAIT_S, args.timeout))
         except (RuntimeError, ValueError) as exc:
             print(f"level: {exc}", file=sys.stderr)
             return 1
