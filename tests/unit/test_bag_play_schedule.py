@@ -104,9 +104,21 @@ def test_each_pass_starts_its_clock_when_it_begins():
 
 def test_a_wait_for_an_answer_delays_the_rest_of_the_pass():
     clock = PassClock([T0, T0 + S, T0 + 2 * S], rate=2.0)
-    clock.start(0)
+    clock.start(S)
     clock.hold(3 * S)
-    assert (clock.due_ns(1), clock.due_ns(2)) == (3 * S + S // 2, 4 * S)
+    assert (clock.due_ns(1), clock.due_ns(2)) == (4 * S + S // 2, 5 * S)
+    clock.hold(S)  # a second wait adds to the first
+    assert clock.due_ns(2) == 6 * S
+
+
+@pytest.mark.parametrize("times, rate, reason", [
+    ([], 1.0, r"^PassClock needs at least one message$"),
+    ([T0], 0.0, r"^rate must be > 0, not 0.0$"),
+    ([T0], -2.0, r"^rate must be > 0, not -2.0$"),
+])
+def test_a_clock_without_messages_or_with_a_rate_of_zero_or_less_is_refused(times, rate, reason):
+    with pytest.raises(ValueError, match=reason):
+        PassClock(times, rate=rate)
 
 
 def test_a_message_earlier_than_the_one_before_goes_right_after_it():
