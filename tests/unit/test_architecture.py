@@ -94,6 +94,20 @@ def test_no_module_imports_a_private_name_from_another():
     assert not found, "\n".join(found)
 
 
+MAX_FUNCTION_LINES = 60  # STYLE: a function a reader can hold
+
+
+def test_no_function_in_src_is_longer_than_a_reader_can_hold():
+    long = []
+    for path in SRC.glob("*/*/*.py"):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    long.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name}: {lines}")
+    assert not long, "\n".join(long)
+
+
 @pytest.mark.parametrize("package", sorted(MAY_IMPORT))
 def test_package_xml_names_every_module_the_code_imports(package):
     declared, missing = _declared(package), []
