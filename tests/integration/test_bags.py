@@ -48,6 +48,21 @@ def start_recorder(graph, bag: Path, *args: str):
                        extra=["--", "-o", str(bag), *args])
 
 
+def test_a_recorder_that_cannot_open_its_bag_or_tap_exits_2_and_leaves_nothing(graph, tmp_path):
+    taken = tmp_path / "taken"
+    taken.mkdir()
+    (taken / "keep.txt").write_text("a user's file")
+    rec = start_recorder(graph, taken, "--all")
+    assert rec.proc.wait(timeout=60) == 2
+    assert rec.output().strip() == f"record: {taken} exists already", rec.output()
+    assert [f.name for f in taken.iterdir()] == ["keep.txt"]
+    fresh = tmp_path / "fresh"
+    rec = start_recorder(graph, fresh, "--all", "--tap", str(tmp_path / "no" / "pipe"))
+    assert rec.proc.wait(timeout=60) == 2
+    assert rec.output().startswith("record: --tap: ") and "Traceback" not in rec.output()
+    assert not fresh.exists()  # no empty bag left to block the next try
+
+
 def test_every_contract_type_round_trips_byte_identical(graph, probe, tmp_path):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory

@@ -349,22 +349,24 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return args
 
 
+class OutputError(Exception):
+    """The bag or the tap cannot be opened: the one line to print."""
+
+
 def _open_outputs(args: argparse.Namespace) -> tuple[BagWriter, TapReader | None]:
-    """The bag and the tap to read, or SystemExit(2) with one line naming the problem."""
+    """The bag and the tap to read, or OutputError naming the problem. The tap opens
+    first: a tap that cannot be read leaves no empty bag behind."""
     try:
-        writer = BagWriter(args.output, args.compression, args.max_bag_size,
-                           round(args.max_bag_duration * 1e9), args.custom)
-    except (OSError, ValueError) as exc:
-        print(f"record: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
-    if args.tap is None:
-        return writer, None
-    try:
-        return writer, TapReader(args.tap)
+        tap = None if args.tap is None else TapReader(args.tap)
     except TapError as exc:
-        print(f"record: --tap: {exc}", file=sys.stderr)
-        writer.close()
-        raise SystemExit(2) from None
+        raise OutputError(f"--tap: {exc}") from None
+    try:
+        return BagWriter(args.output, args.compression, args.max_bag_size,
+                         round(args.max_bag_duration * 1e9), args.custom), tap
+    except (OSError, ValueError) as exc:
+        if tap is not None:
+            tap.close()
+        raise OutputError(str(exc)) from None
 
 
 def _wait_for_tap(tap: TapReader, path: Path, stop) -> list[tuple]:
@@ -443,8 +445,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(remove_ros_args(argv)[1:])
     try:
         writer, tap = _open_outputs(args)
-    except SystemExit as exc:
-        return int(exc.code)
+    except OutputError as exc:
+        print(f"record: {exc}", file=sys.stderr)
+        return 2
     use_project_dds_profile()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
