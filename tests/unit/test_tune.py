@@ -137,18 +137,25 @@ def test_the_command_line_tunes_validates_on_held_out_plants_and_writes_both_fil
     from ballplate_studies.tune import Shaping, costs_of, cvar, main
 
     out = tmp_path / "tuned"
-    assert main(["--controller", "pid", "--budget", "2", "--train-plants", "1",
-                 "--test-plants", "2", "--duration", "6", "--out", str(out)]) == 0
+    # Not the defaults: each option must reach the search, the files and the report.
+    argv = ["--controller", "pid", "--budget", "2", "--train-plants", "1", "--test-plants", "2",
+            "--duration", "6", "--no-feedforward", "--outlier-gate-m", "0.01",
+            "--approach-accel", "0.2", "--train-seed", "11", "--test-seed", "12",
+            "--out", str(out)]
+    assert main(argv) == 0
     report = (out / "pid.md").read_text()
-    assert "training sample: 1 plants of Ξ, seed 101; test sample: 2 plants, seed 202" \
+    assert report.startswith("# Tuning report: pid (feed-forward off)")
+    assert "training sample: 1 plants of Ξ, seed 11; test sample: 2 plants, seed 12" \
         in report and "budget: 2 evaluations" in report
-    assert "Command: `python -m ballplate_studies.tune --controller pid --budget 2" in report
+    assert "every candidate: outlier gate 0.01 m, approach 0.2 m/s²" in report
+    assert f"Command: `python -m ballplate_studies.tune {' '.join(argv)}`" in report
     params = yaml.safe_load((out / "pid.yaml").read_text())["/**/controller"]["ros__parameters"]
-    assert params["algorithm"] == "pid"
-    # The default's test figures are its run, with the command line's default shaping,
-    # on the two held-out plants and nothing else.
-    test = sample_xi(202, 2)
-    res = run_batch(build("pid", default_values("pid"), True, Shaping()), test, 6.0)
+    assert params["algorithm"] == "pid" and params["feedforward"] is False
+    assert (params["outlier_gate_m"], params["approach_accel"]) == (0.01, 0.2)
+    # The default's test figures are its run, with the command line's shaping and no
+    # feed-forward, on the two held-out plants and nothing else.
+    test = sample_xi(12, 2)
+    res = run_batch(build("pid", default_values("pid"), False, Shaping(0.01, 0.2)), test, 6.0)
     line = next(x for x in report.splitlines() if x.startswith("- test, default:"))
     assert f"cvar {cvar(costs_of(res, Objective(duration_s=6.0)), 0.2):.4g}," in line
     assert f"stable_share {res.stable.mean():.4g}," in line
@@ -177,3 +184,96 @@ def test_a_fallen_ball_costs_the_fall_cost_and_the_rest_weigh_jitter_and_saturat
                       on_plate=np.array([True, False]), plant_seconds=1.0, wall_s=1.0)
     obj = Objective(jitter_weight=0.1, saturation_weight=4.0)
     np.testing.assert_array_equal(costs_of(res, obj), [2.0 + 0.5 + 2.0, FALL_COST])
+
+
+# ---------------------------------------------------------------- the command line
+
+def _usage_in_docs() -> str:
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "tuning.md").read_text()
+    section = text[text.index("## 12. The tuner"):]
+    return section[section.index("`python -m ballplate_studies.tune"):section.index("` runs")]
+
+
+def test_the_defaults_are_those_of_the_usage_line_in_docs_tuning():
+    import re
+    from pathlib import Path
+
+    from ballplate_studies.tune import SPACES, parser
+
+    usage = _usage_in_docs()
+    documented = dict(re.findall(r"(--[a-z-]+) ([0-9.]+|tuned/)", usage))
+    assert len(documented) == 10, documented
+    args = parser().parse_args(["--controller", "pid"])
+    for flag, text in documented.items():
+        value = getattr(args, flag[2:].replace("-", "_"))
+        if isinstance(value, Path):
+            assert f"{value}/" == text, flag
+        else:
+            assert value == float(text) and type(value) is (float if "." in text or flag in {
+                "--duration", "--outlier-gate-m", "--approach-accel"} else int), flag
+    assert (args.no_feedforward, args.nominal_jitter_limit, args.tilt_settle_limit) == (
+        False, None, None)
+    choices = re.search(r"--controller \{([^}]*)\}", usage)[1]
+    assert sorted(c.strip() for c in choices.split(",")) == sorted(SPACES)
+    for shown in ("[--nominal-jitter-limit MRAD]", "[--tilt-settle-limit S]"):
+        assert shown in usage and shown in parser().format_usage()
+
+
+def test_every_option_is_read_as_its_type_and_says_what_it_does():
+    from pathlib import Path
+
+    from ballplate_studies import tune
+
+    args = tune.parser().parse_args([
+        "--controller", "lqr", "--budget", "3", "--seed", "4", "--train-seed", "5",
+        "--test-seed", "6", "--train-plants", "7", "--test-plants", "8", "--duration", "9.5",
+        "--no-feedforward", "--outlier-gate-m", "0.01", "--approach-accel", "0.2",
+        "--nominal-jitter-limit", "30", "--tilt-settle-limit", "4", "--out", "x/y"])
+    want = {"controller": "lqr", "budget": 3, "seed": 4, "train_seed": 5, "test_seed": 6,
+            "train_plants": 7, "test_plants": 8, "duration": 9.5, "no_feedforward": True,
+            "outlier_gate_m": 0.01, "approach_accel": 0.2, "nominal_jitter_limit": 30.0,
+            "tilt_settle_limit": 4.0, "out": Path("x/y")}
+    assert vars(args) == want
+    assert all(type(getattr(args, k)) is type(v) for k, v in want.items())
+    helpless = [a.option_strings for a in tune.parser()._actions if not a.help]
+    assert helpless == []
+    assert tune.parser().description == tune.__doc__.splitlines()[0]
+    with pytest.raises(SystemExit) as stop:
+        tune.parser().parse_args([])  # --controller is required
+    assert stop.value.code == 2
+
+
+@pytest.mark.parametrize("extra, reason", [
+    (["--budget", "0"], "--budget must be ≥ 1, got 0"),
+    (["--train-plants", "0"], "--train-plants must be ≥ 1, got 0"),
+    (["--test-plants", "-2"], "--test-plants must be ≥ 1, got -2"),
+    (["--duration", "5"], "--duration must exceed the 5 s transient the figures skip, got 5"),
+    (["--duration", "nan"], "--duration must exceed the 5 s transient the figures skip, got nan"),
+    (["--outlier-gate-m", "-1"], "outlier_gate_m must be ≥ 0, got -1.0"),
+    (["--approach-accel", "-1"], "approach_accel must be ≥ 0, got -1.0"),
+    (["--controller", "bogus"], "invalid choice: 'bogus'"),
+])
+def test_a_bad_value_exits_2_naming_it_before_any_run(extra, reason, capsys):
+    from ballplate_studies.tune import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["--controller", "pid", *extra])
+    assert stop.value.code == 2
+    assert reason in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("limit", ["--nominal-jitter-limit", "--tilt-settle-limit"])
+def test_a_limit_no_candidate_meets_makes_every_cost_infinite(limit, tmp_path, capsys):
+    """Each limit reaches the search on its own; the files go into a nested folder,
+    made on the first run and written again on the second."""
+    from ballplate_studies.tune import main
+
+    out = tmp_path / "a" / "b"
+    for _ in range(2):
+        assert main(["--controller", "pid", "--budget", "1", "--train-plants", "1",
+                     "--test-plants", "1", "--duration", "5.5", limit, "1e-9",
+                     "--out", str(out)]) == 0
+    report = (out / "pid.md").read_text()
+    assert "training CVaR: default inf, tuned inf" in report, report

@@ -36,7 +36,7 @@ from ballplate_control.baselines import LQRParams, PIDParams
 from ballplate_control.compensator import default_params
 from ballplate_control.trajectories import ReferenceConfig
 from ballplate_sim.uncertainty import RigVariant, nominal_variant, sample_xi
-from ballplate_studies.robustness import BatchResult, ControllerSet, run_batch
+from ballplate_studies.robustness import TRANSIENT_S, BatchResult, ControllerSet, run_batch
 
 FALL_COST = 1000.0
 
@@ -306,17 +306,22 @@ def training_and_test_samples(train_seed: int, test_seed: int, n_train: int,
     return sample_xi(train_seed, n_train), sample_xi(test_seed, n_test)
 
 
-def main(argv: list[str] | None = None) -> int:
+def parser() -> argparse.ArgumentParser:
+    """The command line of docs/tuning.md §12 (its usage line gives these defaults)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--controller", choices=sorted(SPACES), required=True)
-    ap.add_argument("--budget", type=int, default=40)
+    ap.add_argument("--controller", choices=sorted(SPACES), required=True,
+                    help="the law and search space to tune")
+    ap.add_argument("--budget", type=int, default=40, help="evaluations of the search")
     ap.add_argument("--seed", type=int, default=1, help="search seed")
-    ap.add_argument("--train-seed", type=int, default=101)
-    ap.add_argument("--test-seed", type=int, default=202)
-    ap.add_argument("--train-plants", type=int, default=24)
-    ap.add_argument("--test-plants", type=int, default=100)
-    ap.add_argument("--duration", type=float, default=20.0)
-    ap.add_argument("--no-feedforward", action="store_true")
+    ap.add_argument("--train-seed", type=int, default=101, help="seed of the training plants")
+    ap.add_argument("--test-seed", type=int, default=202, help="seed of the test plants")
+    ap.add_argument("--train-plants", type=int, default=24,
+                    help="plants of Ξ each candidate runs on")
+    ap.add_argument("--test-plants", type=int, default=100,
+                    help="held-out plants of Ξ the default and the pick are validated on")
+    ap.add_argument("--duration", type=float, default=20.0, help="seconds of each run")
+    ap.add_argument("--no-feedforward", action="store_true",
+                    help="tune the law without the reference's feed-forward")
     ap.add_argument("--outlier-gate-m", type=float, default=Shaping.outlier_gate_m,
                     help="outlier gate of every candidate (m); 0 = off")
     ap.add_argument("--approach-accel", type=float, default=Shaping.approach_accel,
@@ -327,9 +332,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tilt-settle-limit", type=float, default=None, metavar="S",
                     help="reject candidates that take longer than this to hold the ball "
                          "within 1 mm of a setpoint on the nominal rig tilted 2°")
-    ap.add_argument("--out", type=Path, default=Path("tuned"))
+    ap.add_argument("--out", type=Path, default=Path("tuned"),
+                    help="folder for <controller>.yaml and <controller>.md")
+    return ap
+
+
+def check_sizes(args: argparse.Namespace) -> None:
+    """ValueError naming the option when a count is not ≥ 1, or a run would end
+    before the transient the figures skip."""
+    for flag, value in (("--budget", args.budget), ("--train-plants", args.train_plants),
+                        ("--test-plants", args.test_plants)):
+        if value < 1:
+            raise ValueError(f"{flag} must be ≥ 1, got {value}")
+    if not args.duration > TRANSIENT_S:
+        raise ValueError(f"--duration must exceed the {TRANSIENT_S:g} s transient the figures "
+                         f"skip, got {args.duration:g}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = parser()
     args = ap.parse_args(argv)
     try:
+        check_sizes(args)
         train, test = training_and_test_samples(args.train_seed, args.test_seed,
                                                 args.train_plants, args.test_plants)
     except ValueError as exc:
@@ -342,6 +366,7 @@ def main(argv: list[str] | None = None) -> int:
         build(args.controller, {}, True, shaping)
     except ValueError as exc:
         ap.error(str(exc))
+
     def show(done: int, cost: float, best: float) -> None:
         print(f"tune {args.controller}: evaluation {done}/{args.budget}, CVaR {cost:.4g} "
               f"(best {best:.4g})", file=sys.stderr, flush=True)
