@@ -12,30 +12,41 @@ from ballplate_control.algorithms import (
     ALGORITHMS,
     COMMON_FIELDS,
     FIELD_RANGES,
-    NAMES,
-    SPECS,
     build_config,
+    controller_specs,
 )
 from ballplate_control.baselines import LQRParams, PIDParams
 from ballplate_control.compensator import CompensatorParams
 
-BY_NAME = {s.name: s for s in SPECS}
+
+# Built anew in each test, not read from the import-time SPECS: a change to how the
+# specs are built then shows in these tests.
+def specs():
+    return controller_specs()
+
+
+def by_name():
+    return {s.name: s for s in controller_specs()}
+
+
+def names():
+    return tuple(s.name for s in controller_specs())
 
 
 def _defaults() -> dict:
-    return {s.name: s.default for s in SPECS}
+    return {s.name: s.default for s in specs()}
 
 
 def test_every_law_field_is_a_parameter_per_axis_and_shared_fields_appear_once():
-    assert len(NAMES) == len(set(NAMES))
+    assert len(names()) == len(set(names()))
     for algo, (params_cls, _) in ALGORITHMS.items():
         for f in dataclasses.fields(params_cls):
             if f.name in COMMON_FIELDS:
-                assert f.name in BY_NAME and not any(
-                    n.endswith(f".{f.name}") for n in NAMES), f.name
+                assert f.name in by_name() and not any(
+                    n.endswith(f".{f.name}") for n in names()), f.name
             else:
                 for axis in ("x", "y"):
-                    assert f"{algo}.{axis}.{f.name}" in BY_NAME
+                    assert f"{algo}.{axis}.{f.name}" in by_name()
 
 
 def test_shared_fields_are_those_every_law_has():
@@ -46,7 +57,7 @@ def test_shared_fields_are_those_every_law_has():
 
 
 def test_defaults_are_the_dataclass_defaults_and_tuples_are_double_arrays():
-    per_axis = [s for s in SPECS if s.name.split(".")[0] in ALGORITHMS]
+    per_axis = [s for s in specs() if s.name.split(".")[0] in ALGORITHMS]
     assert per_axis
     for spec in per_axis:
         algo, _, field_name = spec.name.split(".")
@@ -59,35 +70,36 @@ def test_defaults_are_the_dataclass_defaults_and_tuples_are_double_arrays():
     shared = CompensatorParams()
     for name in COMMON_FIELDS:
         if name != "direction":
-            assert BY_NAME[name].default == getattr(shared, name), name
-    assert BY_NAME["direction"].default == [int(shared.direction)] * 2
-    assert all(type(v) is int for v in BY_NAME["direction"].default)
+            assert by_name()[name].default == getattr(shared, name), name
+    assert by_name()["direction"].default == [int(shared.direction)] * 2
+    assert all(type(v) is int for v in by_name()["direction"].default)
 
 
 def test_descriptions_name_the_law_and_the_axis():
-    assert BY_NAME["consecutive.y.sigma"].description.startswith("consecutive, y axis: ")
-    assert "eq. (5)" in BY_NAME["consecutive.y.sigma"].description
-    assert BY_NAME["pid.x.kp"].description == "pid, x axis: proportional gain (rad/m)"
-    assert BY_NAME["h"].description == "sample period of the discrete law (s)"
-    assert all(s.description for s in SPECS)
+    assert by_name()["consecutive.y.sigma"].description.startswith("consecutive, y axis: ")
+    assert "eq. (5)" in by_name()["consecutive.y.sigma"].description
+    assert by_name()["pid.x.kp"].description == "pid, x axis: proportional gain (rad/m)"
+    assert by_name()["h"].description == "sample period of the discrete law (s)"
+    assert all(s.description for s in specs())
 
 
 def test_ranges_and_choices_are_what_ros2_param_describe_shows():
-    assert (BY_NAME["consecutive.x.rho"].min_value, BY_NAME["consecutive.x.rho"].max_value) \
+    assert (by_name()["consecutive.x.rho"].min_value, by_name()["consecutive.x.rho"].max_value) \
         == (2, 4)
-    assert (BY_NAME["lqr.y.r_u"].min_value, BY_NAME["lqr.y.r_u"].max_value) == (1e-9, 1e12)
-    assert (BY_NAME["u_limit_rad"].min_value, BY_NAME["u_limit_rad"].max_value) \
+    assert (by_name()["lqr.y.r_u"].min_value, by_name()["lqr.y.r_u"].max_value) == (1e-9, 1e12)
+    assert (by_name()["u_limit_rad"].min_value, by_name()["u_limit_rad"].max_value) \
         == (1e-3, math.pi / 2)
-    for spec in SPECS:
+    for spec in specs():
         field = spec.name.split(".")[-1]
         if field in FIELD_RANGES and spec.name not in ("sync_timeout_s",):
             assert (spec.min_value, spec.max_value) == FIELD_RANGES[field], spec.name
-    assert BY_NAME["consecutive.x.discretization"].choices == ("euler", "zoh")
-    assert set(BY_NAME["pid.y.anti_windup"].choices) == {"conditional", "back_calculation", "none"}
-    assert "none" in BY_NAME["pid.y.anti_windup"].description
-    assert BY_NAME["consecutive.x.c"].choices == ()
-    assert BY_NAME["algorithm"].choices == ("consecutive", "pid", "lqr")
-    assert BY_NAME["reference_sync"].choices == ("auto", "exact", "latest")
+    assert by_name()["consecutive.x.discretization"].choices == ("euler", "zoh")
+    assert set(by_name()["pid.y.anti_windup"].choices) == {
+        "conditional", "back_calculation", "none"}
+    assert "none" in by_name()["pid.y.anti_windup"].description
+    assert by_name()["consecutive.x.c"].choices == ()
+    assert by_name()["algorithm"].choices == ("consecutive", "pid", "lqr")
+    assert by_name()["reference_sync"].choices == ("auto", "exact", "latest")
 
 
 def test_the_defaults_build_every_law_on_both_axes():

@@ -140,21 +140,27 @@ def _common_specs() -> list[ParamSpec]:
     return specs
 
 
-SPECS = (
-    ParamSpec("algorithm", "consecutive", "control law, switchable live",
-                 choices=tuple(ALGORITHMS)),
-    ParamSpec("reference_sync", "auto",
-                 "pairing of measurement and reference: exact stamp (lockstep), latest "
-                 "(realtime), auto = exact with use_sim_time", choices=SYNC_MODES),
-    ParamSpec("sync_timeout_s", 10.0,
-                 "exact sync: wall time to wait for the reference of a stamp (s); past it "
-                 "the latest reference is used, logged as an ERROR and counted", 0.0, 600.0),
-    ParamSpec("measurement_bound_m", [0.172, 0.134],
-                 "|x|, |y| of a ball/position beyond these (m) is no ball on the plate: "
-                 "dropped and counted (screen half extent + 20 mm)"),
-    *_common_specs(),
-    *_axis_specs(),
-)
+def controller_specs() -> tuple[ParamSpec, ...]:
+    """Every parameter of the controller node, as `ros2 param describe` shows them:
+    the node-wide ones, the fields every law shares, then each law's per axis."""
+    return (
+        ParamSpec("algorithm", "consecutive", "control law, switchable live",
+                  choices=tuple(ALGORITHMS)),
+        ParamSpec("reference_sync", "auto",
+                  "pairing of measurement and reference: exact stamp (lockstep), latest "
+                  "(realtime), auto = exact with use_sim_time", choices=SYNC_MODES),
+        ParamSpec("sync_timeout_s", 10.0,
+                  "exact sync: wall time to wait for the reference of a stamp (s); past it "
+                  "the latest reference is used, logged as an ERROR and counted", 0.0, 600.0),
+        ParamSpec("measurement_bound_m", [0.172, 0.134],
+                  "|x|, |y| of a ball/position beyond these (m) is no ball on the plate: "
+                  "dropped and counted (screen half extent + 20 mm)"),
+        *_common_specs(),
+        *_axis_specs(),
+    )
+
+
+SPECS = controller_specs()
 NAMES = tuple(s.name for s in SPECS)
 
 
