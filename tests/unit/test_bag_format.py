@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import re
 import struct
 import zlib
 from pathlib import Path
@@ -749,11 +750,12 @@ def test_open_bag_fills_what_older_metadata_leaves_out(tmp_path):
         entry["topic_metadata"]["offered_qos_profiles"] = [{"history": "keep_last", "depth": 1}]
     meta_path.write_text(yaml.safe_dump(doc))
     assert bag_io.open_bag(tmp_path / "b").message_count == 30
-    del info["relative_file_paths"]  # a bag of no files: its topics, nothing more
+    # Metadata that lists no files ignores the messages beside it: refused, naming them.
+    del info["relative_file_paths"]
     meta_path.write_text(yaml.safe_dump(doc))
-    bag = bag_io.open_bag(tmp_path / "b")
-    assert (bag.files, bag.message_count) == ([], 0)
-    assert list(bag.topics.values()) == [bag_io.TopicInfo(t.name, t.type) for t in want]
+    with pytest.raises(bag_io.BagError, match=r"lists no files \(relative_file_paths\); "
+                                              r"b_0.mcap beside it: `inspect --repair`"):
+        bag_io.open_bag(tmp_path / "b")
 
 
 def test_a_split_bag_without_metadata_opens_in_file_number_order(tmp_path):
@@ -1020,3 +1022,58 @@ def test_an_unchunked_mcap_file_reads_to_its_messages(tmp_path):
     bag = bag_io.open_bag(path)
     assert [(m.topic, m.log_time_ns, m.publish_time_ns, m.data) for m in bag.messages()] == [
         ("/p", 10 * k, 10 * k + 1, _point_cdr(k)) for k in range(3)]
+
+
+# ------------------------------------------------ metadata.yaml of every bad shape
+
+def _good_info(bag: Path) -> dict:
+    return yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+
+
+@pytest.mark.parametrize("content, reason", [
+    (b"\x89PNG\r\n\x1a\n\x00\xff", r"not a text file \(byte 0 is not UTF-8\)"),
+    (b"rosbag2_bagfile_information: [unclosed\n", r"not YAML at line 2"),
+    (b"- a\n- list\n", r"not rosbag2 metadata \(no rosbag2_bagfile_information mapping\)"),
+    (b"just a scalar\n", r"not rosbag2 metadata"),
+    (b"", r"not rosbag2 metadata"),
+    (b"rosbag2_bagfile_information: 5\n", r"not rosbag2 metadata"),
+    (b"rosbag2_bagfile_information: {version: 99}\n",
+     r"metadata version 99; rosbag2 writes 4 to 9"),
+    (b"rosbag2_bagfile_information: {version: 3}\n", r"metadata version 3; rosbag2 writes"),
+    (b"rosbag2_bagfile_information: {version: '9'}\n", r"metadata version '9'; rosbag2"),
+    (b"rosbag2_bagfile_information: {storage_identifier: mcap}\n", r"metadata version None"),
+    (b"rosbag2_bagfile_information: {version: 9}\n",
+     r"lists no files \(relative_file_paths\); b_0.mcap beside it"),
+    (b"rosbag2_bagfile_information: {version: 9, relative_file_paths: b_0.mcap}\n",
+     r"lists no files"),
+])
+def test_a_bad_metadata_yaml_is_one_error_naming_the_file_and_the_fault(tmp_path, content,
+                                                                        reason):
+    _write_bag(tmp_path / "b", 3).close()
+    meta = tmp_path / "b" / "metadata.yaml"
+    meta.write_bytes(content)
+    with pytest.raises(bag_io.BagError, match=rf"^{re.escape(str(meta))}: {reason}"):
+        bag_io.open_bag(tmp_path / "b")
+    assert meta.read_bytes() == content  # reading changes nothing
+
+
+def test_every_metadata_version_rosbag2_wrote_is_read(tmp_path):
+    _write_bag(tmp_path / "b", 3).close()
+    meta = tmp_path / "b" / "metadata.yaml"
+    doc = {"rosbag2_bagfile_information": _good_info(tmp_path / "b")}
+    for version in range(4, 10):
+        doc["rosbag2_bagfile_information"]["version"] = version
+        meta.write_text(yaml.safe_dump(doc))
+        assert bag_io.open_bag(tmp_path / "b").message_count == 3, version
+
+
+def test_repair_keeps_a_metadata_yaml_it_cannot_read_beside_the_new_one(tmp_path):
+    _write_bag(tmp_path / "b", 3).close()
+    meta = tmp_path / "b" / "metadata.yaml"
+    meta.write_bytes(b"\x00\xff binary")
+    kept, notes = bag_io.repair(tmp_path / "b")
+    assert kept == 3
+    assert (tmp_path / "b" / "metadata.yaml.damaged").read_bytes() == b"\x00\xff binary"
+    assert any(n.startswith("metadata.yaml: not a text file") and
+               n.endswith("kept as metadata.yaml.damaged") for n in notes), notes
+    assert bag_io.open_bag(tmp_path / "b").message_count == 3

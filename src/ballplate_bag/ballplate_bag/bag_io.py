@@ -39,6 +39,7 @@ from ballplate_bag.mcap_file import (
 from ballplate_common import cdr
 
 METADATA_VERSION = 9
+OLDEST_METADATA_VERSION = 4  # the oldest version the rosbag2 test fixtures hold
 ROS_DISTRO = "jazzy"
 
 
@@ -479,12 +480,8 @@ def _bag_files(path: Path) -> tuple[list[Path], dict | None]:
         raise BagError(f"{path}: no such bag (neither a directory nor an .mcap file)")
     meta_path = path / "metadata.yaml"
     if meta_path.exists():
-        try:
-            doc = yaml.safe_load(meta_path.read_text())
-            info = doc["rosbag2_bagfile_information"]
-            files = [path / p for p in info.get("relative_file_paths", [])]
-        except (yaml.YAMLError, KeyError, TypeError) as exc:
-            raise BagError(f"{meta_path}: not rosbag2 metadata ({exc})") from None
+        info = read_metadata(meta_path)
+        files = [path / p for p in info["relative_file_paths"]]
         if info.get("storage_identifier", "mcap") != "mcap":
             raise BagError(f"{meta_path}: storage {info['storage_identifier']!r}; "
                            "only mcap bags are read")
@@ -496,6 +493,35 @@ def _bag_files(path: Path) -> tuple[list[Path], dict | None]:
     if not files:
         raise BagError(f"{path}: no metadata.yaml and no .mcap file")
     return files, None
+
+
+def read_metadata(meta_path: Path) -> dict:
+    """``rosbag2_bagfile_information`` of a metadata.yaml, or BagError naming the file
+    and what is wrong with it: not text, not YAML, not rosbag2's mapping, a version
+    rosbag2 never wrote, or no list of files."""
+    try:
+        doc = yaml.safe_load(meta_path.read_bytes().decode())
+    except UnicodeDecodeError as exc:
+        raise BagError(f"{meta_path}: not a text file (byte {exc.start} is not UTF-8)") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise BagError(f"{meta_path}: not YAML{where}") from None
+    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+    if not isinstance(info, dict):
+        raise BagError(f"{meta_path}: not rosbag2 metadata (no rosbag2_bagfile_information "
+                       "mapping)")
+    version = info.get("version")
+    if type(version) is not int or not OLDEST_METADATA_VERSION <= version <= METADATA_VERSION:
+        raise BagError(f"{meta_path}: metadata version {version!r}; rosbag2 writes "
+                       f"{OLDEST_METADATA_VERSION} to {METADATA_VERSION}")
+    files = info.get("relative_file_paths")
+    if not isinstance(files, list) or not files or not all(isinstance(f, str) for f in files):
+        beside = sorted(p.name for p in meta_path.parent.glob("*.mcap"))
+        hint = (f"; {', '.join(beside)} beside it: `inspect --repair` writes metadata that "
+                "lists them" if beside else "")
+        raise BagError(f"{meta_path}: lists no files (relative_file_paths){hint}")
+    return info
 
 
 def _split_index(p: Path) -> tuple[str, int]:
@@ -588,17 +614,25 @@ def repair(path: Path) -> tuple[int, list[str]]:
                               meta.get("topic_type_hash", ""), schema[2], enc)
                 topics_by_name[topic] = t
                 order.append(t)
-    old = path / "metadata.yaml"
-    custom = {}
-    if old.exists():
-        try:
-            custom = yaml.safe_load(old.read_text())["rosbag2_bagfile_information"].get(
-                "custom_data") or {}
-        except (yaml.YAMLError, KeyError, TypeError):
-            custom = {}
+    custom = _old_custom_data(path / "metadata.yaml", notes)
     compression = "none"
     write_metadata(path, bag_metadata(order, stats, compression, custom))
     return kept, notes
+
+
+def _old_custom_data(old: Path, notes: list[str]) -> dict:
+    """The custom data of the metadata.yaml that repair replaces; one it cannot read
+    is kept beside the new one as ``metadata.yaml.damaged``, not overwritten."""
+    if not old.exists():
+        return {}
+    try:
+        custom = read_metadata(old).get("custom_data")
+    except BagError as exc:
+        kept = old.with_name("metadata.yaml.damaged")
+        old.replace(kept)
+        notes.append(f"metadata.yaml: {str(exc).removeprefix(f'{old}: ')}; kept as {kept.name}")
+        return {}
+    return custom if isinstance(custom, dict) else {}
 
 
 def _rewrite(path: Path, c: McapContent) -> None:
