@@ -12,6 +12,7 @@ functions that changed since (``--retest`` for the live mutants after new tests)
     python tools/mutation.py run                       # every pure module
     python tools/mutation.py run --module metrics      # modules whose name matches
     python tools/mutation.py run --retest              # the live mutants, after new tests
+    python tools/mutation.py run --unchecked --module law  # law's mutants no run reached
     python tools/mutation.py run --fresh --module cdr  # forget cdr's results, test anew
     python tools/mutation.py report                    # the score, per package
     python tools/mutation.py report --survivors        # and every live mutant
@@ -297,6 +298,9 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--retest", action="store_true",
                    help="run the live mutants again (after adding tests): a run retests "
                         "changed functions, not mutants that older tests let through")
+    r.add_argument("--unchecked", action="store_true",
+                   help="only the mutants no run has reached yet, of the chosen modules "
+                        "(mutmut, given names, tests them again even when killed)")
     rep = sub.add_parser("report", help="the score per package")
     rep.add_argument("--survivors", action="store_true", help="list the live mutants")
     rep.add_argument("--modules", action="store_true", help="a row per module")
@@ -311,11 +315,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.fresh:
             forget_results(modules)
         names = [f"{_module_name(m)}.*" for m in modules] if args.module else []
-        if args.retest:
-            names = sorted(n for n in live_mutants(results(), argued())
-                           if any(_module_file(n) == m for m in modules))
+        if args.retest or args.unchecked:
+            status = results()
+            chosen = (set(live_mutants(status, argued())) if args.retest else set()) | (
+                {n for n, s in status.items() if s == "not checked"} if args.unchecked
+                else set())
+            names = sorted(n for n in chosen if any(_module_file(n) == m for m in modules))
             if not names:
-                print("mutation: no live mutant to retest")
+                print("mutation: no mutant to run")
                 return 0
         return run(names, args.jobs)
     if args.command == "report":
