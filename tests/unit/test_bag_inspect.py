@@ -54,6 +54,7 @@ def _run_bag(path, *, error_m=0.002, true_error_m=0.001, topics=tuple(TYPES),
 
 def test_a_recorded_run_gives_its_metrics_and_a_plot(tmp_path, capsys):
     bag = _run_bag(tmp_path / "run")
+    inside = sorted((f.name, f.stat().st_mtime_ns) for f in bag.iterdir())
     assert bag_inspect.main([str(bag), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     m = out["metrics"]
@@ -62,7 +63,10 @@ def test_a_recorded_run_gives_its_metrics_and_a_plot(tmp_path, capsys):
     assert m["true_rms_error_mm"] == pytest.approx(1.0)
     assert m["saturation_share"] == 0.0
     assert m["command_jitter_mrad"] == pytest.approx(200.0)  # y flips by 0.2 rad a step
-    assert out["plot"] == str(bag / "plot.png") and (bag / "plot.png").stat().st_size > 0
+    # The plot goes beside the bag, named after it; nothing in the bag changes.
+    plot = tmp_path / "run.png"
+    assert out["plot"] == str(plot) and plot.stat().st_size > 10_000
+    assert sorted((f.name, f.stat().st_mtime_ns) for f in bag.iterdir()) == inside
     assert out["size_bytes"] == sum(f.stat().st_size for f in bag.glob("*.mcap"))
     assert {t["name"]: t["count"] for t in out["topics"]} == {n: STEPS + 1 for n in TYPES}
     assert all(t["rate_hz"] == pytest.approx(50.0) for t in out["topics"])
@@ -74,8 +78,11 @@ def test_the_transient_and_the_plot_path_are_the_users(tmp_path, capsys):
     assert bag_inspect.main([str(bag), "--json", "--transient", "7", "--plot", str(plot)]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["metrics"]["transient_s"] == 7.0 and out["plot"] == str(plot) and plot.exists()
-    # Without the recorded servo limit there is no saturation share to give.
+    # Without the recorded servo limit there is no saturation share to give, and the
+    # text, the JSON and the plot all say so.
     assert out["metrics"]["saturation_share"] is None
+    assert bag_inspect.main([str(bag), "--no-plot"]) == 0
+    assert "saturation       n/a (no servo limit recorded)" in capsys.readouterr().out
     assert out["metrics"]["duration_s"] == pytest.approx(8.0)  # the last stamp
 
 
@@ -83,7 +90,8 @@ def test_no_plot_and_the_text_report(tmp_path, capsys):
     bag = _run_bag(tmp_path / "run")
     assert bag_inspect.main([str(bag), "--no-plot"]) == 0
     text = capsys.readouterr().out
-    assert not (bag / "plot.png").exists() and "Plot:" not in text
+    assert not (tmp_path / "run.png").exists() and "Plot:" not in text
+    assert "saturation       0.0%" in text
     assert "/ball/position" in text and "2.0" in text
 
 
@@ -112,3 +120,10 @@ def test_a_message_that_cannot_be_read_is_a_clear_error(tmp_path, capsys):
 def test_a_missing_bag_is_a_clear_error(tmp_path, capsys):
     assert bag_inspect.main([str(tmp_path / "nothing")]) == 2
     assert capsys.readouterr().err.startswith("inspect: ")
+
+
+def test_a_bare_mcap_files_plot_goes_beside_it(tmp_path, capsys):
+    bag = _run_bag(tmp_path / "run")
+    (mcap,) = bag.glob("*.mcap")
+    assert bag_inspect.main([str(mcap), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["plot"] == str(mcap.with_suffix(".png"))

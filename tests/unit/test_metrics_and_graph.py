@@ -232,3 +232,19 @@ def test_the_default_settling_band_is_5_mm_and_the_figures_go_to_a_dict():
     assert compute(_run(t, [(0.004, 0.0)] * 3)).settling_time_s == 5.0
     figures = compute(_run(t, [(0.004, 0.0)] * 3)).as_dict()  # what metrics.json holds
     assert figures["rms_error_mm"] == pytest.approx(4.0) and figures["samples"] == 3
+
+
+def test_no_saturation_share_without_a_servo_limit():
+    """A bag without the limit: no command can be said to be at it (None, not 0)."""
+    from dataclasses import replace
+
+    from ballplate_studies import metrics
+
+    t = np.arange(0, 8.02, 0.02)
+    zeros = np.zeros((t.size, 2))
+    series = metrics.RunSeries(t, zeros, t, zeros, t, zeros + 0.35, 0.02, 8.0, 0.35)
+    assert metrics.compute(series, transient_s=5.0).saturation_share == 1.0
+    unknown = replace(series, u_limit_rad=float("inf"))
+    assert metrics.compute(unknown, transient_s=5.0).saturation_share is None
+    assert metrics.saturation_text(None) == "n/a (no servo limit recorded)"
+    assert metrics.saturation_text(0.25) == "25.0%"

@@ -108,3 +108,14 @@ def test_plot_run_writes_a_png_of_the_documented_size(run, tmp_path):
     width, height = struct.unpack(">II", data[16:24])
     assert (width, height) == (round(FIGURE_SIZE_IN[0] * DPI), round(FIGURE_SIZE_IN[1] * DPI))
     assert not plt.get_fignums()  # closed: a long study plotting runs leaks no figures
+
+
+def test_the_command_caption_says_when_no_servo_limit_was_recorded(run):
+    from dataclasses import replace
+
+    from ballplate_studies.plots import command_title
+
+    m = run[1]
+    assert "saturated 0.0%," in command_title(replace(m, saturation_share=0.0))
+    assert "saturated n/a (no servo limit recorded)," in command_title(
+        replace(m, saturation_share=None))

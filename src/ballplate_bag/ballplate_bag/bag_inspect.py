@@ -135,10 +135,15 @@ def report(bag: Bag, transient_s: float, namespace: str = "/"):
     except ValueError as exc:
         return out, series, None, str(exc)
     d = m.as_dict()
-    if not np.isfinite(series.u_limit_rad):
-        d["saturation_share"] = None  # the servo limit was not recorded
     out["metrics"] = {"transient_s": transient_s, "duration_s": series.duration_s, **d}
     return out, series, m, None
+
+
+def default_plot_path(bag_path: Path) -> Path:
+    """Beside the bag, named after it: inspect writes nothing into a bag."""
+    bag_path = Path(bag_path).resolve()
+    return bag_path.with_suffix(".png") if bag_path.is_file() else (
+        bag_path.parent / f"{bag_path.name}.png")
 
 
 def print_facts(f: dict) -> None:
@@ -165,7 +170,7 @@ def print_facts(f: dict) -> None:
         if m.get("true_rms_error_mm") is not None:
             print(f"  true ball: RMS   {m['true_rms_error_mm']:.4f} mm, max "
                   f"{m['true_max_error_mm']:.4f} mm  (ball/true_position)")
-        print(f"  saturation       {'n/a' if sat is None else f'{sat:.1%}'}")
+        print(f"  saturation       {metrics_mod.saturation_text(sat)}")
         print(f"  command jitter   {m['command_jitter_mrad']:.2f} mrad")
         print(f"  lost contact     {m['lost_contact_s']:.3f} s")
 
@@ -178,7 +183,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repair", action="store_true",
                    help="rewrite a bag a killed recorder left as a valid one")
     p.add_argument("--plot", type=Path, default=None,
-                   help="where to write the plot (default plot.png beside the bag)")
+                   help="where to write the plot (default: beside the bag, run1/ → run1.png, "
+                        "x.mcap → x.png; never inside it)")
     p.add_argument("--no-plot", action="store_true", help="write no plot")
     p.add_argument("--transient", type=float, default=5.0,
                    help="seconds excluded from the metrics (default 5)")
@@ -199,8 +205,7 @@ def main(argv: list[str] | None = None) -> int:
     if m is not None and not args.no_plot:
         from ballplate_studies.plots import plot_run
 
-        path = args.plot or (args.bag / "plot.png" if args.bag.is_dir()
-                             else args.bag.with_suffix(".png"))
+        path = args.plot or default_plot_path(args.bag)
         title = ((bag.metadata or {}).get("custom_data") or {}).get(KEY_TITLE, str(args.bag))
         plot_run(series, m, title, path)
         out["plot"] = str(path)

@@ -7,6 +7,7 @@ the stamps coincide exactly, so nothing is interpolated).
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -49,7 +50,7 @@ class Metrics:
     # RMS of the sample-to-sample change of the command vector, as the robustness
     # bench defines it: what screen noise does to the servos.
     command_jitter_mrad: float
-    saturation_share: float
+    saturation_share: float | None  # None: the servo limit is not known (a foreign bag)
     lost_contact_s: float
     samples: int
     # The same two figures from the ball's true position (what the robustness bench
@@ -68,6 +69,19 @@ def settling_time(t: np.ndarray, err_norm: np.ndarray, band: float) -> float | N
         return float(t[0]) if t.size else None
     last = outside[-1]
     return None if last + 1 >= t.size else float(t[last + 1])
+
+
+def saturation_share(saturated: np.ndarray, u_limit_rad: float) -> float | None:
+    """The share of commands at the servo limit; None when the limit is not known
+    (a bag without it): no command can be said to be at it."""
+    if not math.isfinite(u_limit_rad):
+        return None
+    return float(saturated.mean()) if saturated.size else 0.0
+
+
+def saturation_text(share: float | None) -> str:
+    """The saturation share as the report, inspect and the plot all print it."""
+    return "n/a (no servo limit recorded)" if share is None else f"{share:.1%}"
 
 
 def compute(series: RunSeries, transient_s: float = 5.0, settle_band_m: float = 0.005) -> Metrics:
@@ -98,7 +112,7 @@ def compute(series: RunSeries, transient_s: float = 5.0, settle_band_m: float = 
         settling_time_s=settling_time(series.t_meas, norm, settle_band_m),
         control_effort_rms_rad=float(np.sqrt(np.mean(uk**2))) if uk.size else 0.0,
         command_jitter_mrad=command_jitter_mrad(uk),
-        saturation_share=float(saturated.mean()) if saturated.size else 0.0,
+        saturation_share=saturation_share(saturated, series.u_limit_rad),
         lost_contact_s=lost_contact(series.t_meas, series.h, series.duration_s),
         samples=int(series.t_meas.size),
         true_rms_error_mm=true_rms,

@@ -10,7 +10,7 @@ matplotlib.use("Agg")  # files only: the demo also runs on machines without a sc
 import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
-from ballplate_studies.metrics import Metrics, RunSeries
+from ballplate_studies.metrics import Metrics, RunSeries, saturation_text
 
 # The look, in one place: what the figure shows is built below from the run alone.
 FIGURE_SIZE_IN = (12, 7.5)
@@ -47,7 +47,7 @@ def error_title(metrics: Metrics) -> str:
 
 
 def command_title(metrics: Metrics) -> str:
-    return (f"servo commands  (saturated {metrics.saturation_share:.1%}, jitter "
+    return (f"servo commands  (saturated {saturation_text(metrics.saturation_share)}, jitter "
             f"{metrics.command_jitter_mrad:.0f} mrad RMS sample to sample)")
 
 
