@@ -127,3 +127,55 @@ def test_a_bare_mcap_files_plot_goes_beside_it(tmp_path, capsys):
     (mcap,) = bag.glob("*.mcap")
     assert bag_inspect.main([str(mcap), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["plot"] == str(mcap.with_suffix(".png"))
+
+
+def _killed_bag(path):
+    """A bag as a recorder killed after a flush leaves it: chunks, no footer, no
+    metadata.yaml."""
+    w = bag_io.BagWriter(path, chunk_bytes=2_000)
+    i = w.add_topic(bag_io.TopicInfo("/ball/position", TYPES["/ball/position"],
+                                     [bag_schema.Qos()], "RIHS01_x",
+                                     bag_schema.message_definition(TYPES["/ball/position"])))
+    for k in range(200):
+        w.write(i, cdr.stamped3(k * H_NS, "plate", 0.0, 0.0), k * H_NS, k * H_NS)
+    w.flush()
+    (mcap,) = path.glob("*.mcap")
+    cut = mcap.read_bytes()
+    w.close()
+    (path / "metadata.yaml").unlink()
+    mcap.write_bytes(cut)
+    return mcap
+
+
+def test_a_bag_whose_recorder_was_killed_says_so_first_and_names_repair(tmp_path, capsys):
+    mcap = _killed_bag(tmp_path / "killed")
+    size = mcap.stat().st_size
+    assert bag_inspect.main([str(tmp_path / "killed"), "--no-plot"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == (f"UNFINISHED: {mcap.name} has no MCAP footer: its recorder did not "
+                        f"close it (killed?). Readable data ends at byte {size} of {size}; "
+                        "other readers refuse the file.")
+    assert lines[1] == (f"  `ros2 run ballplate_bag inspect --repair {tmp_path / 'killed'}` "
+                        "rewrites it as a bag every reader opens.")
+    assert bag_inspect.main([str(tmp_path / "killed"), "--json", "--no-plot"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["unfinished_files"] == [
+        {"file": mcap.name, "readable_bytes": size, "size_bytes": size}]
+    assert out["message_count"] == 200
+    assert bag_inspect.main([str(tmp_path / "killed"), "--repair", "--json", "--no-plot"]) == 0
+    text = capsys.readouterr().out
+    assert json.loads(text[text.index("{"):])["unfinished_files"] == []
+
+
+def test_a_file_of_nothing_but_the_mcap_magic_is_unfinished_not_an_empty_bag(tmp_path, capsys):
+    bare = tmp_path / "x.mcap"
+    bare.write_bytes(b"\x89MCAP0\r\n")
+    assert bag_inspect.main([str(bare), "--no-plot"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("UNFINISHED: x.mcap has no MCAP footer") and "byte 8 of 8" in text
+
+
+def test_a_finished_bag_has_no_unfinished_files(tmp_path, capsys):
+    bag = _run_bag(tmp_path / "run")
+    assert bag_inspect.main([str(bag), "--json", "--no-plot"]) == 0
+    assert json.loads(capsys.readouterr().out)["unfinished_files"] == []

@@ -56,6 +56,12 @@ def facts(bag: Bag) -> dict:
         "start": _iso(bag.start_ns),
         "end": _iso(bag.end_ns),
         "custom_data": meta.get("custom_data") or {},
+        # Files without an MCAP footer: a recorder that was killed (other readers, the
+        # mcap CLI and rosbags, refuse them); everything up to readable_bytes was read.
+        "unfinished_files": [
+            {"file": c.path.name, "readable_bytes": c.good_bytes,
+             "size_bytes": c.path.stat().st_size}
+            for c in bag.contents if not c.complete],
         "topics": [
             {
                 "name": t.name, "type": t.type, "count": t.count,
@@ -146,7 +152,19 @@ def default_plot_path(bag_path: Path) -> Path:
         bag_path.parent / f"{bag_path.name}.png")
 
 
+def print_unfinished(f: dict) -> None:
+    """What a bag whose recorder did not finish lacks, and the way to mend it."""
+    for u in f["unfinished_files"]:
+        print(f"UNFINISHED: {u['file']} has no MCAP footer: its recorder did not close it "
+              f"(killed?). Readable data ends at byte {u['readable_bytes']} of "
+              f"{u['size_bytes']}; other readers refuse the file.")
+    if f["unfinished_files"]:
+        print(f"  `ros2 run ballplate_bag inspect --repair {f['path']}` rewrites it as a "
+              "bag every reader opens.")
+
+
 def print_facts(f: dict) -> None:
+    print_unfinished(f)
     print(f"Files:             {', '.join(f['files'])}")
     print(f"Bag size:          {f.get('size_bytes', 0):,} B")
     print("Storage id:        mcap")

@@ -331,7 +331,7 @@ class McapContent:
     messages: list[tuple[int, int, int, bytes]] = field(default_factory=list)
     complete: bool = False      # a footer was found
     error: str | None = None    # damage, with the byte offset where it starts
-    good_bytes: int = 0         # end of the last complete top-level record kept
+    good_bytes: int = 0         # end of the magic or of the last complete record kept
 
 
 def _string(buf, off: int) -> tuple[str, int]:
@@ -407,6 +407,7 @@ def read_mcap(path: Path, strict: bool = True) -> McapContent:
         raise BagError(f"{path}: {exc.strerror}") from None
     if bytes(buf[:8]) != MAGIC:
         raise BagError(f"{path}: not an MCAP file (bad magic at byte 0)")
+    content.good_bytes = len(MAGIC)  # the magic itself is read
     try:
         for op, off, a, b in _records(buf, 8, len(buf)):
             if op in (OP_FOOTER, OP_DATA_END):
