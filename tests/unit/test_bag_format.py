@@ -482,7 +482,8 @@ def test_repair_after_a_kill_right_after_a_flush_keeps_every_flushed_message(tmp
 
     assert kept == 125
     assert notes == [f"r_{i}.mcap: complete, kept as it is (10 messages)" for i in range(12)] \
-        + ["r_12.mcap: no footer (recorder stopped early); kept 5 messages before it"]
+        + ["r_12.mcap: no footer (recorder stopped early); kept 5 messages before it, "
+           "chunks none as before"]
     for i in range(12):
         assert (bag / f"r_{i}.mcap").read_bytes() == before[f"r_{i}.mcap"]
     assert sorted(p.name for p in bag.glob("*.damaged")) == ["r_12.mcap.damaged"]
@@ -549,7 +550,7 @@ def test_repair_keeps_schemaless_foreign_and_never_written_channels(tmp_path):
     assert kept == 12
     (note,) = notes
     assert note.startswith(f"h_0.mcap: {path}: truncated record") and "at byte" in note
-    assert note.endswith("; kept 12 messages before it")
+    assert note.endswith("; kept 12 messages before it, chunks zstd as before")
     _library, channels, messages = _mcap_as_seen(path)
     assert channels == {"/p": ("cdr", "geometry_msgs/msg/PointStamped", ros_meta),
                         "/raw": ("json", None, {}),
@@ -582,12 +583,65 @@ def test_repair_keeps_schemaless_foreign_and_never_written_channels(tmp_path):
         "/idle_raw": ("", "json", "", 0)}
 
 
-def test_repair_names_what_is_not_a_bag_directory(tmp_path):
+def test_repair_names_what_is_not_a_bag(tmp_path):
     (tmp_path / "empty").mkdir()
-    (tmp_path / "file.mcap").write_bytes(bag_io.MAGIC)
-    for path in (tmp_path / "empty", tmp_path / "file.mcap"):
-        with pytest.raises(bag_io.BagError, match=str(path)):
+    (tmp_path / "notes.txt").write_text("not a bag")
+    for path, reason in ((tmp_path / "empty", "no .mcap file to repair"),
+                         (tmp_path / "notes.txt", "--repair takes a bag directory or an .mcap"),
+                         (tmp_path / "missing", "no such bag")):
+        with pytest.raises(bag_io.BagError, match=rf"^{re.escape(str(path))}: {reason}"):
             bag_io.repair(path)
+
+
+def _killed_file(bag: Path, compression: str) -> Path:
+    """One file as a recorder killed right after a flush leaves it."""
+    w = _write_bag(bag, 0, compression=compression, chunk_bytes=300)
+    for k in range(40):
+        w.write(0, _point_cdr(k), 1_000 + k, k)
+    w.flush()
+    (mcap,) = bag.glob("*.mcap")
+    cut = mcap.read_bytes()
+    w.close()
+    mcap.write_bytes(cut)
+    (bag / "metadata.yaml").unlink()
+    return mcap
+
+
+@pytest.mark.parametrize("compression", ["none", "lz4", "zstd"])
+def test_repair_keeps_the_chunk_compression_the_file_had(tmp_path, compression):
+    from mcap.reader import make_reader
+
+    mcap = _killed_file(tmp_path / "b", compression)
+    kept, notes = bag_io.repair(tmp_path / "b")
+    assert kept == 40 and notes[0].endswith(f"chunks {compression} as before")
+    with open(mcap, "rb") as stream:  # an independent reader: the chunks' own field
+        chunk_kinds = {c.compression for c in make_reader(stream).get_summary().chunk_indexes}
+    assert chunk_kinds == {"" if compression == "none" else compression}
+    assert bag_io.open_bag(tmp_path / "b").message_count == 40
+
+
+def test_repair_mends_a_bare_mcap_file_in_place_and_keeps_the_original(tmp_path):
+    from mcap.reader import make_reader
+
+    mcap = _killed_file(tmp_path / "b", "zstd")
+    bare = mcap.rename(tmp_path / "lone.mcap")
+    original = bare.read_bytes()
+    kept, _ = bag_io.repair(bare)
+    assert kept == 40
+    assert (tmp_path / "lone.mcap.damaged").read_bytes() == original
+    assert not (tmp_path / "metadata.yaml").exists()  # a bare file stays bare
+    with open(bare, "rb") as stream:
+        assert sum(1 for _ in make_reader(stream).iter_messages()) == 40
+
+
+def test_repair_of_nothing_but_the_magic_is_a_valid_empty_file(tmp_path):
+    from mcap.reader import make_reader
+
+    bare = tmp_path / "x.mcap"
+    bare.write_bytes(bag_io.MAGIC)
+    assert bag_io.repair(bare)[0] == 0
+    with open(bare, "rb") as stream:
+        assert list(make_reader(stream).iter_messages()) == []
 
 
 EPOCH_NS = 1_734_955_200_000_000_001  # a receive time of today, odd: beyond a double's 2**53

@@ -332,6 +332,7 @@ class McapContent:
     complete: bool = False      # a footer was found
     error: str | None = None    # damage, with the byte offset where it starts
     good_bytes: int = 0         # end of the magic or of the last complete record kept
+    compression: str = "none"   # of its chunks: none, zstd or lz4 (the last chunk's)
 
 
 def _string(buf, off: int) -> tuple[str, int]:
@@ -417,6 +418,7 @@ def read_mcap(path: Path, strict: bool = True) -> McapContent:
             if op == OP_CHUNK:
                 _start, _end, size, crc = struct.unpack_from("<QQQI", buf, a)
                 kind, o = _string(buf, a + 28)
+                content.compression = kind or "none"
                 (n,) = struct.unpack_from("<Q", buf, o)
                 if o + 8 + n > b:
                     raise BagError(f"chunk longer than its record at byte {off}")
@@ -571,54 +573,69 @@ def repair(path: Path) -> tuple[int, list[str]]:
     """Rewrite a bag a killed recorder left as a valid one; returns (kept, notes).
 
     Every complete chunk of every file is kept; the first damaged or incomplete
-    record ends a file.  Each file is rewritten in place (the original is kept as
-    ``<file>.damaged``) and metadata.yaml is regenerated from what was kept.
+    record ends a file.  Each file is rewritten in place, with the chunk compression
+    it had (the original is kept as ``<file>.damaged``), and a bag directory's
+    metadata.yaml is regenerated from what was kept. A bare .mcap file is repaired
+    the same way and stays bare.
     """
     path = Path(path)
+    files = _files_to_repair(path)
+    contents = [read_mcap(f, strict=False) for f in files]
+    notes = [_repair_file(f, c) for f, c in zip(files, contents, strict=True)]
+    if path.is_dir():
+        order, stats = _kept_topics(contents)
+        custom = _old_custom_data(path / "metadata.yaml", notes)
+        write_metadata(path, bag_metadata(order, stats, contents[-1].compression, custom))
+    return sum(len(c.messages) for c in contents), notes
+
+
+def _files_to_repair(path: Path) -> list[Path]:
+    if path.is_file():
+        if path.suffix != ".mcap":
+            raise BagError(f"{path}: --repair takes a bag directory or an .mcap file")
+        return [path]
     if not path.is_dir():
-        raise BagError(f"{path}: --repair takes a bag directory")
+        raise BagError(f"{path}: no such bag (neither a directory nor an .mcap file)")
     files = sorted(path.glob("*.mcap"), key=_split_index)
     if not files:
         raise BagError(f"{path}: no .mcap file to repair")
-    notes, topics_by_name, stats = [], {}, []
-    kept = 0
-    order: list[TopicInfo] = []
-    contents = [read_mcap(f, strict=False) for f in files]
-    for f, c in zip(files, contents, strict=True):
-        if c.complete and c.error is None:
-            notes.append(f"{f.name}: complete, kept as it is ({len(c.messages)} messages)")
-        else:
-            notes.append(f"{f.name}: {c.error or 'no footer (recorder stopped early)'}; "
-                         f"kept {len(c.messages)} messages before it")
-            _rewrite(f, c)
-        fs = _FileStats(f.name)
-        for cid, log_t, _p, _d in c.messages:
-            topic, sid, enc, meta = c.channels[cid]
-            if topic not in topics_by_name:
-                schema = c.schemas.get(sid, ("", "", ""))
-                t = TopicInfo(topic, schema[0], parse_qos_yaml(meta.get("offered_qos_profiles",
-                                                                        "")),
-                              meta.get("topic_type_hash", ""), schema[2], enc)
-                topics_by_name[topic] = t
-                order.append(t)
-            topics_by_name[topic].count += 1
-            fs.took(1, log_t, log_t)
-        kept += fs.count
-        stats.append(fs)
-    # Topics registered but never written still belong in the metadata.
+    return files
+
+
+def _repair_file(f: Path, c: McapContent) -> str:
+    """Rewrite one file if it needs it; the note that says what was done."""
+    if c.complete and c.error is None:
+        return f"{f.name}: complete, kept as it is ({len(c.messages)} messages)"
+    _rewrite(f, c)
+    return (f"{f.name}: {c.error or 'no footer (recorder stopped early)'}; kept "
+            f"{len(c.messages)} messages before it, chunks {c.compression} as before")
+
+
+def _kept_topics(contents: list[McapContent]) -> tuple[list[TopicInfo], list[_FileStats]]:
+    """The topics in first-message order (then those registered but never written,
+    which still belong in the metadata) with their counts, and each file's stats."""
+    topics: dict[str, TopicInfo] = {}
+    stats = []
     for c in contents:
-        for topic, sid, enc, meta in c.channels.values():
-            if topic not in topics_by_name:
-                schema = c.schemas.get(sid, ("", "", ""))
-                t = TopicInfo(topic, schema[0],
-                              parse_qos_yaml(meta.get("offered_qos_profiles", "")),
-                              meta.get("topic_type_hash", ""), schema[2], enc)
-                topics_by_name[topic] = t
-                order.append(t)
-    custom = _old_custom_data(path / "metadata.yaml", notes)
-    compression = "none"
-    write_metadata(path, bag_metadata(order, stats, compression, custom))
-    return kept, notes
+        fs = _FileStats(c.path.name)
+        for cid, log_t, _p, _d in c.messages:
+            _topic_of(topics, c, cid).count += 1
+            fs.took(1, log_t, log_t)
+        stats.append(fs)
+    for c in contents:
+        for cid in c.channels:
+            _topic_of(topics, c, cid)
+    return list(topics.values()), stats
+
+
+def _topic_of(topics: dict[str, TopicInfo], c: McapContent, cid: int) -> TopicInfo:
+    topic, sid, enc, meta = c.channels[cid]
+    if topic not in topics:
+        schema = c.schemas.get(sid, ("", "", ""))
+        topics[topic] = TopicInfo(topic, schema[0],
+                                  parse_qos_yaml(meta.get("offered_qos_profiles", "")),
+                                  meta.get("topic_type_hash", ""), schema[2], enc)
+    return topics[topic]
 
 
 def _old_custom_data(old: Path, notes: list[str]) -> dict:
@@ -639,7 +656,7 @@ def _old_custom_data(old: Path, notes: list[str]) -> dict:
 def _rewrite(path: Path, c: McapContent) -> None:
     tmp = path.with_suffix(".mcap.tmp")
     with open(tmp, "wb") as stream:
-        w = McapFile(stream, "zstd", CHUNK_BYTES, profile="ros2",
+        w = McapFile(stream, c.compression, CHUNK_BYTES, profile="ros2",
                      library="ballplate_bag.bag_io (repaired)")
         schema_ids, channel_ids, counts = {}, {}, {}
         for sid, (name, enc, text) in sorted(c.schemas.items()):
