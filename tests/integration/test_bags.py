@@ -48,6 +48,34 @@ def start_recorder(graph, bag: Path, *args: str):
                        extra=["--", "-o", str(bag), *args])
 
 
+def test_play_skips_a_type_not_installed_with_one_warning_and_plays_the_rest(graph, probe,
+                                                                          tmp_path):
+    """A bag from another lab: a test_msgs topic, and a point topic whose type is
+    written the way older rosbag2 wrote it (pkg/Type)."""
+    from ballplate_bag import bag_io
+
+    w = bag_io.BagWriter(tmp_path / "foreign")
+    foreign = w.add_topic(bag_io.TopicInfo("/basic", "test_msgs/msg/Basic", [], "", ""))
+    point = w.add_topic(bag_io.TopicInfo("/p", "geometry_msgs/PointStamped", [], "", ""))
+    for k in range(5):
+        w.write(foreign, b"\x00\x01\x00\x00" + bytes(4), 1_000_000 * k, 0)
+        w.write(point, cdr.stamped3(k, "plate", 0.1 * k, 0.0), 1_000_000 * k + 1, 0)
+    w.close()
+    got = []
+    probe.node.create_subscription(PointStamped, "/p", lambda m: got.append(m.point.x),
+                                   QoSProfile(depth=100))
+    play = graph.start("ballplate_bag", "play", params_file=None, extra=[
+        "--", str(tmp_path / "foreign"), "--wait-for-subscribers"])
+    probe.spin_until(lambda: play.proc.poll() is not None, 60.0, "play to finish")
+    out = play.output()
+    assert play.proc.returncode == 0 and "Traceback" not in out, out
+    assert out.count("play: skipping /basic (5 messages): type test_msgs/msg/Basic is not "
+                     "installed (on Jazzy: apt install ros-jazzy-test-msgs)") == 1, out
+    assert "published 5 messages" in out
+    probe.spin_until(lambda: len(got) == 5, 10.0, "the five points")
+    assert got == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.4])
+
+
 def test_a_recorder_that_cannot_open_its_bag_or_tap_exits_2_and_leaves_nothing(graph, tmp_path):
     taken = tmp_path / "taken"
     taken.mkdir()

@@ -38,3 +38,26 @@ def test_a_bag_already_in_step_order_is_left_as_it_is():
     bag = [msg(t, k, 10 * k + i) for k in range(3)
            for i, t in enumerate(("/clock", "/reference", "/ball/position"))]
     assert names(in_step_order(bag, TOPICS)) == names(bag)
+
+
+def test_topics_of_types_not_installed_are_left_out_with_one_warning_each(tmp_path):
+    """A bag from elsewhere: its test_msgs topic cannot be published here; the rest,
+    whose type older rosbag2 wrote as pkg/Type, plays."""
+    from geometry_msgs.msg import PointStamped
+
+    from ballplate_bag import bag_io, bag_play
+    from ballplate_common import cdr
+
+    w = bag_io.BagWriter(tmp_path / "b")
+    foreign = w.add_topic(bag_io.TopicInfo("/basic", "test_msgs/msg/Basic", [], "", ""))
+    point = w.add_topic(bag_io.TopicInfo("/p", "geometry_msgs/PointStamped", [], "", ""))
+    for k in range(3):
+        w.write(foreign, b"\x00\x01\x00\x00" + bytes(4), 10 * k, 10 * k)
+        w.write(point, cdr.stamped3(k, "plate", 0.0, 0.0), 10 * k + 1, 10 * k + 1)
+    w.close()
+    bag = bag_io.open_bag(tmp_path / "b")
+    warnings: list[str] = []
+    kept, classes = bag_play.playable(bag, bag.messages(), warnings.append)
+    assert [m.topic for m in kept] == ["/p"] * 3 and classes == {"/p": PointStamped}
+    assert warnings == ["play: skipping /basic (3 messages): type test_msgs/msg/Basic is not "
+                        "installed (on Jazzy: apt install ros-jazzy-test-msgs)"]

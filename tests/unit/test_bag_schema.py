@@ -120,3 +120,27 @@ def test_lookups_that_fail_say_what_is_missing(tmp_path, monkeypatch):
     monkeypatch.delenv("AMENT_PREFIX_PATH")  # outside a sourced shell: no package at all
     with pytest.raises(DefinitionNotFoundError, match="std_msgs is not on AMENT_PREFIX_PATH"):
         bag_schema.msg_text("std_msgs/msg/Header")
+
+
+# ------------------------------------------------------------ message classes
+
+def test_a_message_class_is_found_by_either_spelling_of_its_type():
+    from geometry_msgs.msg import PointStamped
+
+    assert bag_schema.message_class("geometry_msgs/msg/PointStamped") is PointStamped
+    assert bag_schema.message_class("geometry_msgs/PointStamped") is PointStamped
+
+
+@pytest.mark.parametrize("type_name, reason", [
+    ("test_msgs/msg/Basic",
+     r"^type test_msgs/msg/Basic is not installed \(on Jazzy: apt install ros-jazzy-test-msgs\)$"),
+    ("geometry_msgs/NoSuchType", r"^type geometry_msgs/msg/NoSuchType is not installed"),
+])
+def test_a_type_that_is_not_installed_names_the_package_to_install(type_name, reason):
+    with pytest.raises(bag_schema.TypeNotInstalledError, match=reason):
+        bag_schema.message_class(type_name)
+
+
+def test_a_name_that_is_not_a_type_is_a_value_error():
+    with pytest.raises(ValueError, match="not a ROS type name"):
+        bag_schema.message_class("PointStamped")

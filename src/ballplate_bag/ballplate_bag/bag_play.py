@@ -29,7 +29,7 @@ from pathlib import Path
 
 from ballplate_bag.bag_io import STAMPED_TYPES, BagError, open_bag
 from ballplate_bag.bag_schedule import PassClock, from_start_offset
-from ballplate_bag.bag_schema import message_class
+from ballplate_bag.bag_schema import TypeNotInstalledError, message_class
 from ballplate_common import cdr
 
 CLOCK = "/clock"
@@ -122,24 +122,43 @@ def messages_to_play(bag, args: argparse.Namespace) -> list:
     return messages
 
 
+def playable(bag, messages: list, warn) -> tuple[list, dict[str, type]]:
+    """The messages whose type is installed here, and each such topic's class; every
+    topic left out gets one ``warn`` line naming its type and the package to install."""
+    classes = {}
+    for name in sorted({m.topic for m in messages}):
+        try:
+            classes[name] = message_class(bag.topics[name].type)
+        except (TypeNotInstalledError, ValueError) as exc:
+            count = sum(1 for m in messages if m.topic == name)
+            warn(f"play: skipping {name} ({count} messages): {exc}")
+    return [m for m in messages if m.topic in classes], classes
+
+
 def pass_clock(messages: list, args: argparse.Namespace) -> PassClock:
     """The timing ``--rate`` and ``--loop`` give the messages ``messages_to_play`` chose."""
     return PassClock([m.log_time_ns for m in messages], args.rate, args.loop)
+
+
+def _answer_type(bag, args: argparse.Namespace) -> str:
+    """The type of the ``--await-answer`` topic: the bag's, else a servo command's."""
+    answer = _absolute(args.await_answer)
+    return bag.topics[answer].type if answer in bag.topics else "sensor_msgs/msg/JointState"
 
 
 class _Player:
     """The ROS side of play: a publisher per topic, a synthetic /clock, the lockstep
     answers; when each message is due comes from a ``PassClock``."""
 
-    def __init__(self, node, bag, messages: list, args: argparse.Namespace, stop) -> None:
+    def __init__(self, node, bag, messages: list, classes: dict[str, type],
+                 args: argparse.Namespace, stop) -> None:
         from rosgraph_msgs.msg import Clock
 
         self.node, self.messages, self.args, self.stop = node, messages, args, stop
         self.pubs = {}
         for name in sorted({m.topic for m in messages}):
-            t = bag.topics[name]
-            self.pubs[name] = node.create_publisher(message_class(t.type), name,
-                                                    _qos(t.offered_qos))
+            self.pubs[name] = node.create_publisher(classes[name], name,
+                                                    _qos(bag.topics[name].offered_qos))
         synth_clock = args.clock and CLOCK not in bag.topics
         self.clock_type = Clock
         self.clock_pub = node.create_publisher(Clock, CLOCK, 10) if synth_clock else None
@@ -152,10 +171,8 @@ class _Player:
         self.played = 0
         if args.await_answer:
             answer = _absolute(args.await_answer)
-            answer_type = bag.topics[answer].type if answer in bag.topics \
-                else "sensor_msgs/msg/JointState"
             node.create_subscription(
-                message_class(answer_type), answer,
+                message_class(_answer_type(bag, args)), answer,
                 lambda data: self.answered.add(cdr.read_stamp_or_none(data)), 1000, raw=True)
 
     def wait_for_subscribers(self) -> None:
@@ -238,8 +255,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(remove_ros_args(argv)[1:])
     try:
         bag = open_bag(args.bag)
-        messages = messages_to_play(bag, args)
-    except BagError as exc:
+        messages, classes = playable(bag, messages_to_play(bag, args),
+                                     lambda line: print(line, file=sys.stderr, flush=True))
+        if not messages:
+            raise BagError(f"nothing to play in {args.bag}: no selected topic's type is "
+                           "installed")
+        if args.await_answer:
+            message_class(_answer_type(bag, args))
+    except (BagError, TypeNotInstalledError, ValueError) as exc:
         print(f"play: {exc}", file=sys.stderr)
         return 2
     use_project_dds_profile()
@@ -247,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = StopRequest()
     node = Node("player")
     try:
-        player = _Player(node, bag, messages, args, stop)
+        player = _Player(node, bag, messages, classes, args, stop)
         print(f"play: {len(messages)} messages on {len(player.pubs)} topics from {args.bag}, "
               f"{(messages[-1].log_time_ns - messages[0].log_time_ns) * 1e-9:.1f} s of bag "
               f"time at ×{args.rate:g}", flush=True)

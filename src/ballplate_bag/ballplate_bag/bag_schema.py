@@ -215,7 +215,18 @@ def qos_of(profile) -> Qos:
     )
 
 
+class TypeNotInstalledError(LookupError):
+    """A message type whose Python package is not installed here."""
+
+
 def message_class(type_name: str):
-    """The Python class of ``pkg/msg/Type`` (rosidl_runtime_py is not always there)."""
-    package, namespace, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{package}.{namespace}"), name)
+    """The Python class of ``pkg/msg/Type`` or ``pkg/Type`` (the spelling older rosbag2
+    wrote); TypeNotInstalledError names the package to install, ValueError a name that is
+    not a type. (rosidl_runtime_py, which does this, is not always there.)"""
+    package, namespace, name = _split(type_name)
+    try:
+        return getattr(importlib.import_module(f"{package}.{namespace}"), name)
+    except (ImportError, AttributeError):
+        raise TypeNotInstalledError(
+            f"type {package}/{namespace}/{name} is not installed (on Jazzy: "
+            f"apt install ros-jazzy-{package.replace('_', '-')})") from None
