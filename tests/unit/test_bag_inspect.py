@@ -25,9 +25,11 @@ def _reference(k: int) -> tuple[float, float]:
 
 
 def _run_bag(path, *, error_m=0.002, true_error_m=0.001, topics=tuple(TYPES),
-             custom=None, corrupt_at=None):
+             custom=None, corrupt_at=None, first_step=None, offset_ns=0):
     """A recorded run: the ball ``error_m`` off the reference in x (the true ball
-    ``true_error_m``), commands of ±0.1 rad, one message per topic per step."""
+    ``true_error_m``), commands of ±0.1 rad, one message per topic per step; a topic
+    is recorded from its ``first_step`` on (0), every stamp ``offset_ns`` later."""
+    first_step = first_step or {}
     custom = {"ballplate.h": "0.02", "ballplate.u_limit_rad": "0.35",
               "ballplate.duration_s": str(STEPS * H_NS * 1e-9),
               "ballplate.title": "a known run"} if custom is None else custom
@@ -36,7 +38,7 @@ def _run_bag(path, *, error_m=0.002, true_error_m=0.001, topics=tuple(TYPES),
         name, TYPES[name], [bag_schema.Qos()], "RIHS01_x",
         bag_schema.message_definition(TYPES[name]))) for name in topics}
     for k in range(STEPS + 1):
-        t_ns = k * H_NS
+        t_ns = k * H_NS + offset_ns
         rx, ry = _reference(k)
         data = {"/ball/position": cdr.stamped3(t_ns, "plate", rx + error_m, ry),
                 "/reference": cdr.stamped3(t_ns, "plate", rx, ry),
@@ -44,6 +46,8 @@ def _run_bag(path, *, error_m=0.002, true_error_m=0.001, topics=tuple(TYPES),
                                                   (0.1, -0.1 if k % 2 else 0.1)),
                 "/ball/true_position": cdr.stamped3(t_ns, "plate", rx + true_error_m, ry)}
         for name in topics:
+            if k < first_step.get(name, 0):
+                continue
             payload = data[name]
             if corrupt_at == (name, k):
                 payload = payload[:10]
@@ -179,3 +183,51 @@ def test_a_finished_bag_has_no_unfinished_files(tmp_path, capsys):
     bag = _run_bag(tmp_path / "run")
     assert bag_inspect.main([str(bag), "--json", "--no-plot"]) == 0
     assert json.loads(capsys.readouterr().out)["unfinished_files"] == []
+
+
+def _metrics_of(bag, capsys) -> dict:
+    assert bag_inspect.main([str(bag), "--json", "--no-plot"]) == 0
+    return json.loads(capsys.readouterr().out)["metrics"]
+
+
+def test_a_bag_started_mid_run_gives_the_figures_of_the_samples_it_holds(tmp_path, capsys):
+    """Recording began 1.5 s into the run: the transient counts from its first
+    measurement, and the time before it is no lost contact."""
+    late = {name: 75 for name in TYPES}  # 1.5 s
+    m = _metrics_of(_run_bag(tmp_path / "late", first_step=late, custom={
+        "ballplate.h": "0.02", "ballplate.u_limit_rad": "0.35"}), capsys)
+    assert m["origin_ns"] == 75 * H_NS
+    assert m["duration_s"] == pytest.approx((STEPS - 75) * 0.02)
+    assert m["rms_error_mm"] == pytest.approx(2.0) and m["max_error_mm"] == pytest.approx(2.0)
+    assert m["lost_contact_s"] == 0.0
+    assert m["samples"] == STEPS - 75 + 1
+    assert m["samples_used"] == STEPS - 75 + 1 - 250  # the first 5 s (250 samples) skipped
+
+
+def test_a_bag_on_the_wall_clock_gives_the_same_figures_as_on_sim_time(tmp_path, capsys):
+    wall_ns = 1_797_768_300_123_456_789
+    sim = _metrics_of(_run_bag(tmp_path / "sim", custom={"ballplate.h": "0.02"}), capsys)
+    wall = _metrics_of(_run_bag(tmp_path / "wall", custom={"ballplate.h": "0.02"},
+                                offset_ns=wall_ns), capsys)
+    assert wall["origin_ns"] == wall_ns and wall["duration_s"] == pytest.approx(8.0)
+    for key in ("rms_error_mm", "max_error_mm", "true_rms_error_mm", "command_jitter_mrad",
+                "lost_contact_s", "samples", "samples_used"):
+        assert wall[key] == pytest.approx(sim[key]), key
+
+
+def test_measurements_without_a_reference_are_counted_and_left_out(tmp_path, capsys):
+    """The reference's recording began 6 s after the ball's, after the transient: the
+    299 measurements more than a period before its first sample have nothing to be
+    compared with (not the first reference's value)."""
+    bag = _run_bag(tmp_path / "r", first_step={"/reference": 300},
+                   custom={"ballplate.h": "0.02"})
+    m = _metrics_of(bag, capsys)
+    assert m["unmatched_samples"] == 299
+    # k = 299 is one period before the first reference: compared with it, the nearest.
+    errors = [math.dist((_reference(k)[0] + 0.002, _reference(k)[1]), _reference(max(k, 300)))
+              for k in range(299, STEPS + 1)]
+    assert m["rms_error_mm"] == pytest.approx(1e3 * math.sqrt(sum(e * e for e in errors)
+                                                             / len(errors)))
+    assert m["max_error_mm"] == pytest.approx(1e3 * max(errors))
+    assert bag_inspect.main([str(bag), "--no-plot"]) == 0
+    assert "; 102 of 401 samples, 299 without a reference left out):" in capsys.readouterr().out

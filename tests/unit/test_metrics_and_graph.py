@@ -140,11 +140,13 @@ def test_params_file_reader_refuses_what_the_node_refuses(tmp_path):
 
 def _run(t_meas, y, t_cmd=(), u=(), t_true=(), y_true=(), duration_s=None, limit=0.35,
          at=(0.0, 0.0)):
-    """A run whose reference stays at ``at``; y and y_true are given relative to it."""
+    """A run whose reference, a sample every H, stays at ``at``; y and y_true are given
+    relative to it."""
     t_meas = np.asarray(t_meas, dtype=float)
     end = float(t_meas[-1]) if duration_s is None else duration_s
+    t_ref = np.arange(round(end / H) + 1) * H
     return RunSeries(t_meas, np.asarray(y, dtype=float).reshape(-1, 2) + at,
-                     np.array([0.0, end]), np.tile(at, (2, 1)),
+                     t_ref, np.tile(at, (t_ref.size, 1)),
                      np.asarray(t_cmd, dtype=float), np.asarray(u, dtype=float).reshape(-1, 2),
                      H, end, limit, np.asarray(t_true, dtype=float),
                      np.asarray(y_true, dtype=float).reshape(-1, 2) + at)
@@ -248,3 +250,26 @@ def test_no_saturation_share_without_a_servo_limit():
     assert metrics.compute(unknown, transient_s=5.0).saturation_share is None
     assert metrics.saturation_text(None) == "n/a (no servo limit recorded)"
     assert metrics.saturation_text(0.25) == "25.0%"
+
+
+def test_a_measurement_has_a_reference_only_within_one_period_of_one():
+    t_ref = np.array([1.0, 1.02, 1.04])
+    t_meas = np.array([0.97, 0.98, 1.0, 1.03, 1.06, 1.07])
+    zeros = np.zeros((t_meas.size, 2))
+    series = RunSeries(t_meas, zeros + 0.001, t_ref, np.zeros((3, 2)), t_meas, zeros, H,
+                       1.07, 0.35)
+    assert series.has_reference(t_meas).tolist() == [False, True, True, True, True, False]
+    m = compute(series, transient_s=0.0)
+    assert (m.samples, m.samples_used, m.unmatched_samples) == (6, 4, 2)
+    assert m.max_error_mm == pytest.approx(math.sqrt(2))
+    empty = RunSeries(t_meas, zeros, np.zeros(0), np.zeros((0, 2)), t_meas, zeros, H, 1.07,
+                      0.35)
+    assert not empty.has_reference(t_meas).any()
+
+
+def test_a_simulated_run_compares_every_measurement_with_the_reference_of_its_stamp():
+    from ballplate_bringup.demo import demo_setup
+    from ballplate_studies.closed_loop import simulate
+
+    m = compute(simulate(demo_setup("circle", "consecutive", seed=1), 6.0), transient_s=5.0)
+    assert (m.samples, m.samples_used, m.unmatched_samples) == (301, 51, 0)

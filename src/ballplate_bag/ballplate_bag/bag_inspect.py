@@ -105,14 +105,18 @@ def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
         if row is not None:
             rows[kind].append(row)
     end_ns = round(float(custom[KEY_DURATION]) * 1e9) if KEY_DURATION in custom else None
+    # One row per stamp, inside the run (the graph goes on a little while it stops).
+    rows = {k: sorted({x for x in r if end_ns is None or x[0] <= end_ns})
+            for k, r in rows.items()}
+    # t = 0 is the bag's first measurement, whatever its clock (sim time from 0, a
+    # recorder started mid-run, the wall clock of a rig): the transient counts from it.
+    origin_ns = rows["ball/position"][0][0] if rows["ball/position"] else 0
 
     def arr(r):
-        # One row per stamp, inside the run (the graph goes on a little while it stops).
-        r = sorted({x for x in r if end_ns is None or x[0] <= end_ns})
         if not r:
             return np.zeros(0), np.zeros((0, 2))
-        a = np.array(r, dtype=float)
-        return a[:, 0] * 1e-9, a[:, 1:3]
+        stamps = np.array([x[0] for x in r], dtype=np.int64)
+        return (stamps - origin_ns) * 1e-9, np.array([x[1:3] for x in r], dtype=float)
 
     tm, y = arr(rows["ball/position"])
     tr, ym = arr(rows["reference"])
@@ -123,11 +127,12 @@ def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
     else:
         h = float(np.median(np.diff(tr))) if tr.size > 1 else 0.0
     if end_ns is not None:
-        duration = end_ns * 1e-9
+        duration = (end_ns - origin_ns) * 1e-9
     else:
         duration = float(max(tm.max(initial=0), tr.max(initial=0)))
     u_limit = float(custom.get(KEY_U_LIMIT, "inf"))
-    return metrics_mod.RunSeries(tm, y, tr, ym, tc, u, h, duration, u_limit, tt, yt)
+    return metrics_mod.RunSeries(tm, y, tr, ym, tc, u, h, duration, u_limit, tt, yt,
+                                 origin_ns=origin_ns)
 
 
 def report(bag: Bag, transient_s: float, namespace: str = "/"):
@@ -141,7 +146,8 @@ def report(bag: Bag, transient_s: float, namespace: str = "/"):
     except ValueError as exc:
         return out, series, None, str(exc)
     d = m.as_dict()
-    out["metrics"] = {"transient_s": transient_s, "duration_s": series.duration_s, **d}
+    out["metrics"] = {"transient_s": transient_s, "duration_s": series.duration_s,
+                      "origin_ns": series.origin_ns, **d}
     return out, series, m, None
 
 
@@ -181,7 +187,10 @@ def print_facts(f: dict) -> None:
     m = f.get("metrics")
     if m:
         sat = m["saturation_share"]
-        print(f"Tracking (after {m['transient_s']:g} s of {m['duration_s']:.1f} s):")
+        print(f"Tracking (after {m['transient_s']:g} s of {m['duration_s']:.1f} s from the "
+              f"first measurement, {_iso(m['origin_ns'])}; {m['samples_used']} of "
+              f"{m['samples']} samples, {m['unmatched_samples']} without a reference left "
+              "out):")
         print(f"  RMS error        {m['rms_error_mm']:.4f} mm  (x {m['rms_error_mm_x']:.4f}, "
               f"y {m['rms_error_mm_y']:.4f})")
         print(f"  max error        {m['max_error_mm']:.4f} mm")

@@ -29,10 +29,24 @@ class RunSeries:
     # The ball's true position (simulated runs only; empty where unknown).
     t_true: np.ndarray = field(default_factory=lambda: np.zeros(0))
     y_true: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    origin_ns: int = 0       # the stamp (ns) of t = 0: a bag's first measurement
 
     def reference_at(self, t: np.ndarray) -> np.ndarray:
         """(len(t), 2) y_m interpolated at the times t."""
         return np.column_stack([np.interp(t, self.t_ref, self.y_m[:, i]) for i in (0, 1)])
+
+    def has_reference(self, t: np.ndarray) -> np.ndarray:
+        """(len(t),) True where a reference sample lies within one period h of t: only
+        there is y_m(t) known. (A bag started mid-run, or whose reference started
+        later, holds measurements with no reference to compare them with.)"""
+        t = np.asarray(t, dtype=float)
+        n = self.t_ref.size
+        if n == 0:
+            return np.zeros(t.shape, dtype=bool)
+        i = np.searchsorted(self.t_ref, t)
+        before, after = self.t_ref[np.maximum(i - 1, 0)], self.t_ref[np.minimum(i, n - 1)]
+        nearest = np.minimum(np.abs(t - before), np.abs(after - t))
+        return nearest <= self.h * (1 + 1e-9)
 
     def errors(self) -> np.ndarray:
         """(n, 2) e = y − y_m at the measurement stamps."""
@@ -52,11 +66,15 @@ class Metrics:
     command_jitter_mrad: float
     saturation_share: float | None  # None: the servo limit is not known (a foreign bag)
     lost_contact_s: float
-    samples: int
+    samples: int             # every measurement of the run
     # The same two figures from the ball's true position (what the robustness bench
     # scores); None for a run without it (the rig: only the screen knows the ball).
     true_rms_error_mm: float | None = None
     true_max_error_mm: float | None = None
+    # The measurements the error figures use (after the transient, with a reference
+    # within h), and those left out for want of a reference.
+    samples_used: int = 0
+    unmatched_samples: int = 0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -90,15 +108,17 @@ def compute(series: RunSeries, transient_s: float = 5.0, settle_band_m: float = 
         raise ValueError("no measurements or no reference samples were recorded")
     e = series.errors()
     norm = np.hypot(e[:, 0], e[:, 1])
-    keep = series.t_meas >= transient_s
+    matched = series.has_reference(series.t_meas)
+    keep = (series.t_meas >= transient_s) & matched
     if not keep.any():
-        raise ValueError(f"the run ended before the transient of {transient_s} s was over")
+        raise ValueError(f"no measurement after the transient of {transient_s} s has a "
+                         "reference within a sample period")
     ek, nk = e[keep], norm[keep]
     cmd_keep = series.t_cmd >= transient_s
     uk = series.u[cmd_keep] if cmd_keep.any() else series.u
     saturated = np.any(np.abs(uk) >= series.u_limit_rad * (1 - 1e-9), axis=1)
     true_rms = true_max = None
-    true_keep = series.t_true >= transient_s
+    true_keep = (series.t_true >= transient_s) & series.has_reference(series.t_true)
     if true_keep.any():
         e_true = series.y_true[true_keep] - series.reference_at(series.t_true[true_keep])
         n_true = np.hypot(e_true[:, 0], e_true[:, 1])
@@ -117,6 +137,8 @@ def compute(series: RunSeries, transient_s: float = 5.0, settle_band_m: float = 
         samples=int(series.t_meas.size),
         true_rms_error_mm=true_rms,
         true_max_error_mm=true_max,
+        samples_used=int(np.count_nonzero(keep)),
+        unmatched_samples=int(np.count_nonzero(~matched)),
     )
 
 
