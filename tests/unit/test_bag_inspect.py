@@ -231,3 +231,28 @@ def test_measurements_without_a_reference_are_counted_and_left_out(tmp_path, cap
     assert m["max_error_mm"] == pytest.approx(1e3 * max(errors))
     assert bag_inspect.main([str(bag), "--no-plot"]) == 0
     assert "; 102 of 401 samples, 299 without a reference left out):" in capsys.readouterr().out
+
+
+def test_services_are_listed_apart_from_topics_and_silent_channels_with_zero(tmp_path, capsys):
+    """What `ros2 bag info` on Jazzy shows: service events under the service's own
+    name and type with its requests and responses; a channel that carried nothing
+    (/rosout here) as a topic with count 0."""
+    w = bag_io.BagWriter(tmp_path / "s")
+    event = w.add_topic(bag_io.TopicInfo("/add/_service_event",
+                                         "example_interfaces/srv/AddTwoInts_Event", [], "", ""))
+    w.add_topic(bag_io.TopicInfo("/rosout", "rcl_interfaces/msg/Log", [], "", ""))
+    point = w.add_topic(bag_io.TopicInfo("/p", TYPES["/ball/position"], [], "", ""))
+    for k, kind in enumerate((0, 1, 2, 3, 0)):  # request sent/received, response …
+        w.write(event, b"\x00\x01\x00\x00" + bytes([kind]) + bytes(40), k * H_NS, 0)
+    w.write(point, cdr.stamped3(0, "plate", 0.0, 0.0), 0, 0)
+    w.close()
+    assert bag_inspect.main([str(tmp_path / "s"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [(t["name"], t["count"]) for t in out["topics"]] == [("/p", 1), ("/rosout", 0)]
+    assert out["services"] == [{
+        "name": "/add", "type": "example_interfaces/srv/AddTwoInts", "events": 5,
+        "requests": 3, "responses": 2, "serialization_format": "cdr"}]
+    assert bag_inspect.main([str(tmp_path / "s")]) == 0
+    text = capsys.readouterr().out
+    assert "Services:          1\nService information:\n  /add  example_interfaces/srv/" \
+           "AddTwoInts" in text and "requests      3  responses      2  cdr" in text

@@ -40,10 +40,17 @@ def _iso(ns: int) -> str:
     return datetime.fromtimestamp(ns / 1e9, tz=UTC).isoformat(timespec="milliseconds")
 
 
+SERVICE_EVENT_SUFFIX = "/_service_event"  # rosbag2 records a service as <name>/_service_event
+# service_msgs/msg/ServiceEventInfo.event_type, the first byte after the encapsulation.
+REQUEST_EVENTS, RESPONSE_EVENTS = (0, 1), (2, 3)
+
+
 def facts(bag: Bag) -> dict:
-    """The facts of ``ros2 bag info``, as a dict (the --json output)."""
+    """The facts of ``ros2 bag info``, as a dict (the --json output): topics, and the
+    services whose events were recorded apart from them."""
     meta = bag.metadata or {}
     dur = bag.duration_ns * 1e-9
+    ordered = sorted(bag.topics.values(), key=lambda t: t.name)
     return {
         "path": str(bag.path),
         "files": [str(f.name) for f in bag.files],
@@ -69,9 +76,21 @@ def facts(bag: Bag) -> dict:
                 "serialization_format": t.serialization_format,
                 "offered_qos_profiles": qos_yaml(t.offered_qos),
             }
-            for t in sorted(bag.topics.values(), key=lambda t: t.name)
+            for t in ordered if not t.name.endswith(SERVICE_EVENT_SUFFIX)
         ],
+        "services": [_service(bag, t) for t in ordered
+                     if t.name.endswith(SERVICE_EVENT_SUFFIX)],
     }
+
+
+def _service(bag: Bag, t) -> dict:
+    """A recorded service: its name and type, and its events by kind."""
+    kinds = [m.data[4] if len(m.data) > 4 else None for m in bag.messages({t.name})]
+    return {"name": t.name.removesuffix(SERVICE_EVENT_SUFFIX),
+            "type": t.type.removesuffix("_Event"), "events": t.count,
+            "requests": sum(k in REQUEST_EVENTS for k in kinds),
+            "responses": sum(k in RESPONSE_EVENTS for k in kinds),
+            "serialization_format": t.serialization_format}
 
 
 def _row(kind: str, data: bytes) -> tuple[int, float, float] | None:
@@ -184,6 +203,13 @@ def print_facts(f: dict) -> None:
     for t in f["topics"]:
         print(f"  {t['name']:<{width}}  {t['type']:<36} count {t['count']:>8}  "
               f"{t['rate_hz']:8.2f} Hz  {t['serialization_format']}")
+    print(f"Services:          {len(f['services'])}")
+    if f["services"]:
+        print("Service information:")
+    width = max((len(v["name"]) for v in f["services"]), default=0)
+    for v in f["services"]:
+        print(f"  {v['name']:<{width}}  {v['type']:<36} requests {v['requests']:>6}  "
+              f"responses {v['responses']:>6}  {v['serialization_format']}")
     m = f.get("metrics")
     if m:
         sat = m["saturation_share"]
