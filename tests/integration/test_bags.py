@@ -76,6 +76,33 @@ def test_play_skips_a_type_not_installed_with_one_warning_and_plays_the_rest(gra
     assert got == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.4])
 
 
+def test_a_burst_plays_to_a_keep_all_subscriber_whole_and_in_order(graph, probe, tmp_path):
+    """10,000 messages logged within 1 ms: play paces them by the subscriber's
+    acknowledgements instead of overwriting what it has not taken yet."""
+    from rclpy.qos import HistoryPolicy, ReliabilityPolicy
+
+    from ballplate_bag import bag_io
+    from ballplate_bag.bag_schema import Qos, message_definition
+
+    n = 10_000
+    w = bag_io.BagWriter(tmp_path / "burst")
+    i = w.add_topic(bag_io.TopicInfo("/burst", "geometry_msgs/msg/PointStamped", [Qos()], "",
+                                     message_definition("geometry_msgs/msg/PointStamped")))
+    for k in range(n):
+        w.write(i, cdr.stamped3(k, "plate", 0.0, 0.0), 1_000_000_000 + 100 * k, 0)
+    w.close()
+    got: list[int] = []
+    probe.node.create_subscription(
+        PointStamped, "/burst", lambda m: got.append(nc.stamp_to_ns(m.header.stamp)),
+        QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
+    play = graph.start("ballplate_bag", "play", params_file=None, extra=[
+        "--", str(tmp_path / "burst"), "--wait-for-subscribers"])
+    probe.spin_until(lambda: play.proc.poll() is not None, 120.0, "play to finish")
+    assert play.proc.returncode == 0, play.output()
+    probe.spin_until(lambda: len(got) >= n, 30.0, f"{n} messages")
+    assert got == list(range(n))  # every one, in order
+
+
 def test_a_recorder_that_cannot_open_its_bag_or_tap_exits_2_and_leaves_nothing(graph, tmp_path):
     taken = tmp_path / "taken"
     taken.mkdir()

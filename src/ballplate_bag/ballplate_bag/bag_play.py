@@ -59,6 +59,15 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return args
 
 
+# A reliable topic keeps at most DEPTH messages a subscriber has not acknowledged:
+# after every ACK_EVERY of them play waits for the acknowledgements (at most
+# ACK_TIMEOUT_S), so a burst (thousands of messages logged within microseconds) is
+# paced by its subscribers instead of overwriting what they have not taken yet.
+DEPTH = 1000
+ACK_EVERY = DEPTH // 2
+ACK_TIMEOUT_S = 5.0
+
+
 def _qos(offered):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -67,7 +76,7 @@ def _qos(offered):
     reliable = not offered or all(q.reliability != "best_effort" for q in offered)
     latched = bool(offered) and all(q.durability == "transient_local" for q in offered)
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=100,
+        history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
@@ -155,10 +164,14 @@ class _Player:
         from rosgraph_msgs.msg import Clock
 
         self.node, self.messages, self.args, self.stop = node, messages, args, stop
-        self.pubs = {}
+        from rclpy.qos import ReliabilityPolicy
+
+        self.pubs, self.unacked = {}, {}
         for name in sorted({m.topic for m in messages}):
-            self.pubs[name] = node.create_publisher(classes[name], name,
-                                                    _qos(bag.topics[name].offered_qos))
+            qos = _qos(bag.topics[name].offered_qos)
+            self.pubs[name] = node.create_publisher(classes[name], name, qos)
+            if qos.reliability == ReliabilityPolicy.RELIABLE:
+                self.unacked[name] = 0  # sent since the last acknowledged wait
         synth_clock = args.clock and CLOCK not in bag.topics
         self.clock_type = Clock
         self.clock_pub = node.create_publisher(Clock, CLOCK, 10) if synth_clock else None
@@ -221,8 +234,20 @@ class _Player:
                 # The bag's spacing resumes from here, not from before the wait.
                 clock.hold(time.monotonic_ns() - waited_from)
             self.pending = cdr.read_stamp_or_none(m.data)
+        if self.unacked.get(m.topic, 0) >= ACK_EVERY:
+            waited_from = time.monotonic_ns()
+            self._wait_acked(m.topic)
+            clock.hold(time.monotonic_ns() - waited_from)  # a wait the bag knows nothing of
         self.pubs[m.topic].publish(m.data)
+        if m.topic in self.unacked:
+            self.unacked[m.topic] += 1
         self.played += 1
+
+    def _wait_acked(self, topic: str) -> None:
+        from rclpy.duration import Duration
+
+        self.pubs[topic].wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        self.unacked[topic] = 0
 
     def _wait_answer(self, stamp: int) -> bool:
         import rclpy
@@ -238,6 +263,9 @@ class _Player:
         import rclpy
 
         # Reliable delivery of the last messages needs the writers a little longer.
+        for topic in self.unacked:
+            if not self.stop.requested:
+                self._wait_acked(topic)
         end = time.monotonic() + 0.5
         while time.monotonic() < end and not self.stop.requested:
             rclpy.spin_once(self.node, timeout_sec=0.05)
