@@ -30,6 +30,7 @@
     lockstep_command_timeout_s: 10.0  # wall; past it: ERROR, step with the last command
     lockstep_subscribers: 1      # ball/position subscribers to wait for before t_0
     lockstep_start_timeout_s: 30.0
+    stop_at_s: 0.0              # lockstep: sim time of the last step; 0 = run on
     markers_rate_hz: 10.0
     fidelity: full              # full | linear
     ball: solid                 # solid | hollow

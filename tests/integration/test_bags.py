@@ -286,9 +286,15 @@ def test_demo_report_comes_from_its_bag_and_inspect_gives_it_again(shared_demo_r
     assert 0 < report["plant_process_cpu_per_sim_s"] < 10  # the graph's CPU s per sim s
     assert 0 < report["plant_physics_share"] < 1  # of the loop's wall time
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    names = {t["topic_metadata"]["name"] for t in meta["topics_with_message_count"]}
+    counts = {t["topic_metadata"]["name"]: t["message_count"]
+              for t in meta["topics_with_message_count"]}
     assert {"/ball/position", "/reference", "/reference/accel", "/servo/command", "/servo/state",
-            "/controller/error", "/diagnostics", "/plate/markers", "/clock"} <= names
+            "/controller/error", "/diagnostics", "/plate/markers", "/clock"} <= set(counts)
+    # The plant stops at the run's end (stop_at_s): every per-step topic holds exactly
+    # the run's 501 steps t_0 … t_500, nothing from while the graph was stopping.
+    for topic in ("/ball/position", "/ball/true_position", "/reference", "/reference/accel",
+                  "/servo/command", "/servo/state", "/controller/error", "/clock"):
+        assert counts[topic] == 501, (topic, counts[topic])
     r = subprocess.run([sys.executable, "-m", "ballplate_bag.bag_inspect", "--json",
                         "--transient", "1", "--plot", str(tmp_path / "again.png"), str(bag)],
                        capture_output=True, text=True, timeout=120)

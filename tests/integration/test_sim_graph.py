@@ -51,6 +51,12 @@ def test_paper_circle_closed_loop_meets_the_tracking_goal(graph, tmp_path, cpu_h
     assert np.array_equal(recorded["u"], offline.u)
     assert report["bit_identical_to_ros_free_loop"] is True  # and the demo says so
     assert report["processes"] == "one per node"
+    # The bag ends with the run: the 1,501 steps of 30 s on each per-step topic.
+    from ballplate_bag.bag_io import open_bag
+
+    topics = open_bag(folder / "bag").topics
+    assert {topics[t].count for t in ("/ball/position", "/reference", "/servo/command",
+                                      "/clock")} == {1501}
 
 
 def test_the_composed_graph_is_bit_identical_to_the_ros_free_loop_under_load(

@@ -364,3 +364,21 @@ def test_live_settings_refuse_a_value_naming_it(change, name):
               "lockstep_command_timeout_s": 10.0, **change}
     with pytest.raises(ValueError, match=name):
         build_live_settings(values, (0.152, 0.114))
+
+
+@pytest.mark.parametrize("lockstep", [True, False])
+def test_stop_at_ends_a_lockstep_run_with_the_sample_of_its_last_step(lockstep):
+    """stop_at 10 periods: t_0 … t_10 are offered, t_10 is the end; realtime ignores it."""
+    stepper = PlantStepper(SimulatedRig(seed=1), H_NS, LiveSettings(ON_PLATE, 10.0, 10.0),
+                           lockstep=lockstep, stop_at_ns=10 * H_NS)
+    ends = []
+    for _ in range(10):
+        ends.append(stepper.at_end)
+        stepper.step()
+    assert ends == [False] * 10 and stepper.t_ns == 10 * H_NS
+    assert stepper.at_end is lockstep
+    never = PlantStepper(SimulatedRig(seed=1), H_NS, LiveSettings(ON_PLATE, 10.0, 10.0),
+                         lockstep=True)
+    for _ in range(20):
+        never.step()
+    assert not never.at_end

@@ -312,6 +312,9 @@ class DemoRun(GraphRun):
         self.tap = args.record and args.composed
         self.overrides = scenario_overrides(args.scenario, args.controller, args.seed,
                                             args.record and not self.tap)
+        # The plant steps no further than the run: the bag ends with its last step
+        # instead of growing while the recorder drains and the graph stops.
+        self.overrides["plant"]["stop_at_s"] = float(args.duration)
         self.h = float(node_values(self.graph, "plant", self.overrides)["h"])
         self.u_limit = float(node_values(self.graph, "controller",
                                          self.overrides)["u_limit_rad"])

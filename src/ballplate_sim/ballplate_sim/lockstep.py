@@ -122,6 +122,7 @@ class PlantStepper:
     ``t_ns``, ``sample`` (the rig's sample of t_k, or realtime: of the last tick),
     ``held_command``, ``awaiting`` (lockstep: the command of t_k is awaited),
     ``started`` and ``started_s`` (wall clock at t_0, realtime: at the first tick),
+    ``at_end`` (lockstep: ``stop_at_ns`` reached, no further step),
     ``settings`` (the live settings in force), and the counts: ``missed_commands``,
     ``late_commands``, ``reoffers``, ``deadline_misses``, ``answer_delays_ns`` (the
     latest ``delay_window`` realtime sample → command delays) and ``physics_ns``
@@ -132,13 +133,14 @@ class PlantStepper:
     """
 
     def __init__(self, rig: SimulatedRig, h_ns: int, settings: LiveSettings, *,
-                 lockstep: bool, start_timeout_s: float = 30.0,
+                 lockstep: bool, start_timeout_s: float = 30.0, stop_at_ns: int = 0,
                  wall_clock_s: Callable[[], float] = time.monotonic,
                  stamp_clock_ns: Callable[[], int] = time.time_ns,
                  delay_window: int = 10_000) -> None:
         self.rig = rig
         self.h_ns = h_ns
         self.lockstep = lockstep
+        self.stop_at_ns = stop_at_ns  # lockstep: no step past this sim time (0: never)
         self.settings = settings
         self._pending: LiveSettings | None = None
         self._start_timeout_s = start_timeout_s
@@ -162,6 +164,12 @@ class PlantStepper:
     @property
     def t_ns(self) -> int:
         return self.k * self.h_ns
+
+    @property
+    def at_end(self) -> bool:
+        """Lockstep: t_k has reached ``stop_at_ns``; its sample is the run's last, and
+        no step follows it (a run of 30 s ends with the sample of t = 30 s)."""
+        return self.lockstep and 0 < self.stop_at_ns <= self.t_ns
 
     # ------------------------------------------------------------- settings
     def propose(self, settings: LiveSettings) -> None:

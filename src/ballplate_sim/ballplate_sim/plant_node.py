@@ -109,6 +109,9 @@ SPECS = (
     nc.ParamSpec("lockstep_start_timeout_s", 30.0,
                  "lockstep: wall time to wait for a controller before starting (s)", 0.0, 600.0,
                  read_only=True),
+    nc.ParamSpec("stop_at_s", 0.0,
+                 "lockstep: sim time (s) of the last step; its sample is answered, then the "
+                 "plant holds and steps no more; 0 = never", 0.0, 1e9, read_only=True),
     nc.ParamSpec("markers_rate_hz", 10.0, "plate/markers rate (wall, Hz); 0 = off", 0.0, 100.0),
     *nc.dataclass_specs(PlantParams, PLANT_DESCRIPTIONS, read_only=True),
     *nc.dataclass_specs(TouchScreenParams, SCREEN_DESCRIPTIONS, prefix="screen.", read_only=True),
@@ -154,6 +157,7 @@ class PlantNode(Node):
         self.stepper = PlantStepper(
             rig, self._h_ns, self._live, lockstep=self._lockstep,
             start_timeout_s=values["lockstep_start_timeout_s"],
+            stop_at_ns=round(values["stop_at_s"] * 1e9),
             stamp_clock_ns=lambda: self.get_clock().now().nanoseconds,
             delay_window=nc.LATENCY_WINDOW,
         )
@@ -276,7 +280,14 @@ class PlantNode(Node):
         self._publish_measurement(t_ns)
 
     def _next_step(self) -> None:
-        """Lockstep: t_k → t_{k+1} under the held command, then offer step k+1."""
+        """Lockstep: t_k → t_{k+1} under the held command, then offer step k+1; at
+        ``stop_at_s`` nothing more (the graph goes idle, a recorder drains)."""
+        if self.stepper.at_end:
+            self._deadline_timer.cancel()
+            self.get_logger().info(
+                f"stop_at_s reached: t = {self.stepper.t_ns * 1e-9:g} s answered, holding",
+                once=True)
+            return
         # /clock goes first: the reference computes y_m(t_{k+1}) while the plant
         # integrates, instead of after it, which takes its hop off the critical path.
         self._publish_clock(self.stepper.t_ns + self._h_ns)
