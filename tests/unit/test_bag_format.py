@@ -1131,3 +1131,25 @@ def test_repair_keeps_a_metadata_yaml_it_cannot_read_beside_the_new_one(tmp_path
     assert any(n.startswith("metadata.yaml: not a text file") and
                n.endswith("kept as metadata.yaml.damaged") for n in notes), notes
     assert bag_io.open_bag(tmp_path / "b").message_count == 3
+
+
+def test_one_schema_per_type_however_many_topics_carry_it(tmp_path):
+    from mcap.reader import make_reader
+
+    w = bag_io.BagWriter(tmp_path / "b")
+    point = bag_schema.message_definition("geometry_msgs/msg/PointStamped")
+    for name in ("/ball/position", "/reference", "/ball/true_position"):
+        w.add_topic(bag_io.TopicInfo(name, "geometry_msgs/msg/PointStamped", [], "", point))
+    w.add_topic(bag_io.TopicInfo("/servo/command", "sensor_msgs/msg/JointState", [], "",
+                                 bag_schema.message_definition("sensor_msgs/msg/JointState")))
+    for i in range(3):
+        w.write(i, _point_cdr(i), i, i)
+    w.close()
+    (mcap,) = (tmp_path / "b").glob("*.mcap")
+    with open(mcap, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert sorted(s.name for s in summary.schemas.values()) == [
+        "geometry_msgs/msg/PointStamped", "sensor_msgs/msg/JointState"]
+    points = {c.schema_id for c in summary.channels.values()
+              if c.topic != "/servo/command"}
+    assert len(summary.channels) == 4 and len(points) == 1

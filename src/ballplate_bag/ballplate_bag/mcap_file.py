@@ -129,6 +129,7 @@ class McapFile:
         self._compression = "" if compression == "none" else compression
         self.chunk_bytes = chunk_bytes
         self._schemas: list[bytes] = []   # their records, for the summary
+        self._schema_ids: dict[tuple[str, str, bytes], int] = {}  # schema → its id
         self._channels: list[bytes] = []
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[bytes] = []
@@ -147,10 +148,16 @@ class McapFile:
     # ------------------------------------------------------------- registering
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        """The id of the schema; one record per distinct schema, as rosbag2 writes one
+        per type however many topics carry it."""
+        key = (name, encoding, bytes(data))
+        if key in self._schema_ids:
+            return self._schema_ids[key]
         sid = len(self._schemas) + 1
         body = (struct.pack("<H", sid) + _string(name) + _string(encoding)
                 + struct.pack("<I", len(data)) + data)
         self._schemas.append(_record(OP_SCHEMA, body))
+        self._schema_ids[key] = sid
         self._write(self._schemas[-1])
         return sid
 
