@@ -333,6 +333,7 @@ class McapContent:
     error: str | None = None    # damage, with the byte offset where it starts
     good_bytes: int = 0         # end of the magic or of the last complete record kept
     compression: str = "none"   # of its chunks: none, zstd or lz4 (the last chunk's)
+    damage_unlocated: bool = False  # the data CRC fails: where the damage is, is unknown
 
 
 def _string(buf, off: int) -> tuple[str, int]:
@@ -371,14 +372,21 @@ def _records(buf, start: int, end: int) -> Iterator[tuple[int, int, int, int]]:
 
 
 def _read_into(content: McapContent, op: int, buf, a: int, b: int) -> None:
+    """One schema, channel or message record into ``content``; BagError for one that
+    refers to what the file does not hold (a changed id)."""
     if op == OP_SCHEMA:
         (sid,) = struct.unpack_from("<H", buf, a)
+        if sid == 0:
+            raise BagError(f"a schema record with id 0 (reserved) at byte {a - 9}")
         name, o = _string(buf, a + 2)
         enc, o = _string(buf, o)
         (n,) = struct.unpack_from("<I", buf, o)
         content.schemas[sid] = (name, enc, bytes(buf[o + 4:o + 4 + n]).decode())
     elif op == OP_CHANNEL:
         cid, sid = struct.unpack_from("<HH", buf, a)
+        if sid and sid not in content.schemas:
+            raise BagError(f"channel {cid} refers to schema {sid}, which comes nowhere "
+                           f"before it, at byte {a - 9}")
         topic, o = _string(buf, a + 4)
         enc, o = _string(buf, o)
         (n,) = struct.unpack_from("<I", buf, o)
@@ -391,6 +399,9 @@ def _read_into(content: McapContent, op: int, buf, a: int, b: int) -> None:
         content.channels[cid] = (topic, sid, enc, meta)
     elif op == OP_MESSAGE:
         cid, _seq, log_t, pub_t = struct.unpack_from("<HIQQ", buf, a)
+        if cid not in content.channels:
+            raise BagError(f"a message on channel {cid}, which comes nowhere before it, at "
+                           f"byte {a - 9}")
         content.messages.append((cid, log_t, pub_t, bytes(buf[a + 22:b])))
 
 
@@ -399,6 +410,9 @@ def read_mcap(path: Path, strict: bool = True) -> McapContent:
 
     ``strict``: damage raises BagError; otherwise it is noted in ``error`` and
     everything before it is kept (the last incomplete chunk is dropped whole).
+    A file is ``complete`` when its footer, its summary's CRC and its closing magic
+    are whole; a data section that ends properly (DataEnd) before a damaged or
+    missing summary is read whole, but the file is not complete (repair mends it).
     """
     path = Path(path)
     content = McapContent(path)
@@ -412,28 +426,17 @@ def read_mcap(path: Path, strict: bool = True) -> McapContent:
     try:
         for op, off, a, b in _records(buf, 8, len(buf)):
             if op in (OP_FOOTER, OP_DATA_END):
-                content.complete = True
+                if op == OP_DATA_END:
+                    (data_crc,) = struct.unpack_from("<I", buf, a)
+                    if data_crc and zlib.crc32(buf[:off]) != data_crc:
+                        content.damage_unlocated = True
+                        raise BagError(f"data section CRC mismatch: a byte before byte {off} "
+                                       "changed, and no record says which")
                 content.good_bytes = b
+                content.complete = _summary_is_whole(buf, b if op == OP_DATA_END else off)
                 break
             if op == OP_CHUNK:
-                _start, _end, size, crc = struct.unpack_from("<QQQI", buf, a)
-                kind, o = _string(buf, a + 28)
-                content.compression = kind or "none"
-                (n,) = struct.unpack_from("<Q", buf, o)
-                if o + 8 + n > b:
-                    raise BagError(f"chunk longer than its record at byte {off}")
-                try:
-                    inner = _decompress(kind, bytes(buf[o + 8:o + 8 + n]), size)
-                except Exception as exc:  # any codec failure is damage at this chunk
-                    raise BagError(f"chunk does not decompress ({exc}) at byte {off}") from None
-                if crc and zlib.crc32(inner) != crc:
-                    raise BagError(f"chunk CRC mismatch at byte {off}")
-                staged = McapContent(path)
-                for iop, _ioff, ia, ib in _records(inner, 0, len(inner)):
-                    _read_into(staged, iop, inner, ia, ib)
-                content.schemas.update(staged.schemas)
-                content.channels.update(staged.channels)
-                content.messages.extend(staged.messages)
+                _read_chunk(content, buf, off, a, b)
             else:
                 _read_into(content, op, buf, a, b)
             content.good_bytes = b
@@ -444,6 +447,50 @@ def read_mcap(path: Path, strict: bool = True) -> McapContent:
         if strict:
             raise BagError(content.error) from None
     return content
+
+
+def _read_chunk(content: McapContent, buf, off: int, a: int, b: int) -> None:
+    """The records of one chunk, checked whole (length, codec, CRC) before any is kept."""
+    _start, _end, size, crc = struct.unpack_from("<QQQI", buf, a)
+    kind, o = _string(buf, a + 28)
+    (n,) = struct.unpack_from("<Q", buf, o)
+    if o + 8 + n > b:
+        raise BagError(f"chunk longer than its record at byte {off}")
+    try:
+        inner = _decompress(kind, bytes(buf[o + 8:o + 8 + n]), size)
+    except Exception as exc:  # any codec failure is damage at this chunk
+        raise BagError(f"chunk does not decompress ({exc}) at byte {off}") from None
+    if crc and zlib.crc32(inner) != crc:
+        raise BagError(f"chunk CRC mismatch at byte {off}")
+    # Staged, so that a chunk is kept whole or not at all; its records may refer to
+    # the schemas and channels of the records before it.
+    staged = McapContent(content.path, dict(content.schemas), dict(content.channels))
+    try:
+        for iop, _ioff, ia, ib in _records(inner, 0, len(inner)):
+            _read_into(staged, iop, inner, ia, ib)
+    except BagError as exc:
+        raise BagError(f"{exc} of the chunk at byte {off}") from None
+    content.schemas.update(staged.schemas)
+    content.channels.update(staged.channels)
+    content.messages.extend(staged.messages)
+    content.compression = kind or "none"  # of a chunk that was read whole
+
+
+def _summary_is_whole(buf, start: int) -> bool:
+    """From ``start`` (the end of DataEnd, or a footer right after the data): the
+    summary records, a footer whose summary CRC matches, and the closing magic. What
+    other readers need to open the file without scanning it."""
+    try:
+        for op, _off, a, b in _records(buf, start, len(buf)):
+            if op != OP_FOOTER:
+                continue  # schemas, channels, indexes, statistics: kept in the data
+            summary_start, _offsets_start, crc = struct.unpack_from("<QQI", buf, a)
+            if crc and summary_start and zlib.crc32(buf[summary_start:a + 16]) != crc:
+                return False
+            return bytes(buf[b:b + len(MAGIC)]) == MAGIC and b + len(MAGIC) == len(buf)
+    except (BagError, struct.error):
+        pass
+    return False
 
 
 @dataclass
@@ -581,6 +628,12 @@ def repair(path: Path) -> tuple[int, list[str]]:
     path = Path(path)
     files = _files_to_repair(path)
     contents = [read_mcap(f, strict=False) for f in files]
+    unlocated = [c.error for c in contents if c.damage_unlocated]
+    if unlocated:
+        # Keeping "what comes before the damage" needs to know where it is; rewriting
+        # records that may hold the changed byte would pass it on as valid.
+        raise BagError(f"{unlocated[0]}: --repair cannot tell which records to keep; "
+                       "the bag is left as it is")
     notes = [_repair_file(f, c) for f, c in zip(files, contents, strict=True)]
     if path.is_dir():
         order, stats = _kept_topics(contents)

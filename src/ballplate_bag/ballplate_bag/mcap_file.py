@@ -138,12 +138,14 @@ class McapFile:
         self._end: int | None = None
         self._open = _Columns()
         self._offset = 0
+        self._data_crc = 0  # CRC-32 of everything before DataEnd, which records it
         self._write(MAGIC)
         self._write(_record(OP_HEADER, _string(profile) + _string(library)))
 
     def _write(self, data: bytes) -> None:
         self._stream.write(data)
         self._offset += len(data)
+        self._data_crc = zlib.crc32(data, self._data_crc)
 
     # ------------------------------------------------------------- registering
 
@@ -266,7 +268,9 @@ class McapFile:
     def finish(self) -> None:
         """Close the open chunk, write the summary and the footer (not the stream)."""
         self.flush_chunk()
-        self._write(_record(OP_DATA_END, struct.pack("<I", 0)))  # no data CRC kept
+        # The data section's CRC lets a reader tell a changed byte outside the chunks
+        # (header, schema and channel records), which no chunk CRC covers.
+        self._write(_record(OP_DATA_END, struct.pack("<I", self._data_crc)))
         summary_start = self._offset
         groups = [(OP_SCHEMA, self._schemas), (OP_CHANNEL, self._channels),
                   (OP_STATISTICS, [self._statistics()]),
