@@ -273,11 +273,9 @@ class _Player:
 
 def main(argv: list[str] | None = None) -> int:
     import rclpy
-    from rclpy.node import Node
-    from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 
-    from ballplate_common.node_common import StopRequest, use_project_dds_profile
+    from ballplate_common.node_common import start_tool_node
 
     argv = sys.argv if argv is None else argv
     args = parse_args(remove_ros_args(argv)[1:])
@@ -293,10 +291,7 @@ def main(argv: list[str] | None = None) -> int:
     except (BagError, TypeNotInstalledError, ValueError) as exc:
         print(f"play: {exc}", file=sys.stderr)
         return 2
-    use_project_dds_profile()
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = StopRequest()
-    node = Node("player")
+    node, stop = start_tool_node(argv, "player")
     try:
         player = _Player(node, bag, messages, classes, args, stop)
         print(f"play: {len(messages)} messages on {len(player.pubs)} topics from {args.bag}, "

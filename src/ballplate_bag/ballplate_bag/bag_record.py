@@ -435,11 +435,9 @@ def main(argv: list[str] | None = None) -> int:
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-    from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 
-    from ballplate_common.node_common import StopRequest, use_project_dds_profile
+    from ballplate_common.node_common import start_tool_node
 
     argv = sys.argv if argv is None else argv
     args = parse_args(remove_ros_args(argv)[1:])
@@ -448,10 +446,7 @@ def main(argv: list[str] | None = None) -> int:
     except OutputError as exc:
         print(f"record: {exc}", file=sys.stderr)
         return 2
-    use_project_dds_profile()
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = StopRequest()
-    node = Node("recorder")
+    node, stop = start_tool_node(argv, "recorder")
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     rec, code = None, 0

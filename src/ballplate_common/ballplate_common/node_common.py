@@ -402,6 +402,21 @@ class StopRequest:
         self.requested = True
 
 
+def init_ros(args: list[str] | None) -> StopRequest:
+    """rclpy with the project's DDS profile and without rclpy's signal handlers:
+    Ctrl-C and SIGTERM set the StopRequest that the process's own loop checks, so it
+    ends cleanly and keeps what it has."""
+    use_project_dds_profile()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    return StopRequest()
+
+
+def start_tool_node(argv: list[str], name: str) -> tuple[Node, StopRequest]:
+    """A command-line tool's node (record, play, level), after ``init_ros``."""
+    stop = init_ros(argv)
+    return Node(name), stop
+
+
 #: Environment switch for the executor: ``single`` (default) or ``events``.
 EXECUTOR_ENV = "BALLPLATE_EXECUTOR"
 EXECUTORS = ("single", "events")
@@ -466,9 +481,7 @@ def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
     (SIGINT) or SIGTERM exits 0 without a traceback; a bad start-up parameter of any
     node exits 2 with one line naming that node and the parameter.
     """
-    use_project_dds_profile()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = StopRequest()
+    stop = init_ros(args)
     nodes: list[Node] = []
     code = 0
     name = factories[0][0] if factories else ""

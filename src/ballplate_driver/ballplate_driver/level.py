@@ -164,8 +164,6 @@ def store_trims(finder: LevelFinder, servo: ServoMap, out: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     import rclpy
-    from rclpy.node import Node
-    from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 
     from ballplate_common import node_common as nc
@@ -178,11 +176,8 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"level: {exc}", file=sys.stderr)
         return 2
-    nc.use_project_dds_profile()
     # The flag, not rclpy's handler: Ctrl-C must end the wait without writing a file.
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = nc.StopRequest()
-    node = Node("level")
+    node, stop = nc.start_tool_node(argv, "level")
     try:
         try:
             servo = driver_servo_map(node, args.driver, min(DRIVER_WAIT_S, args.timeout))
