@@ -409,7 +409,8 @@ def test_dropped_messages_are_counted_in_diagnostics_and_the_summary(graph, prob
     dropped = 5010 - len(stamps)
     assert stamps == sorted(set(stamps)) and stamps[:10] == list(range(10))
     assert dropped > 0 and int(seen["dropped"]) == dropped
-    assert f", {dropped} dropped," in rec.output().strip().splitlines()[-1]
+    # The last line says on which topic (a user's first question).
+    assert f", {dropped} dropped ({dropped} on /burst)," in rec.output().strip().splitlines()[-1]
 
 
 def _compose_reference_tapped(graph, pipe: Path, topics: str):

@@ -471,8 +471,10 @@ def main(argv: list[str] | None = None) -> int:
         node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown(uninstall_handlers=False)
+    by_topic = ", ".join(f"{t.dropped} on {t.name}" for t in (rec.topics.values() if rec else ())
+                         if t.dropped)
     print(f"record: {meta['message_count']} messages on {len(meta['topics_with_message_count'])}"
-          f" topics, {rec.dropped if rec else 0} dropped, "
+          f" topics, {rec.dropped if rec else 0} dropped{f' ({by_topic})' if by_topic else ''}, "
           f"{meta['duration']['nanoseconds'] * 1e-9:.1f} s, "
           f"in {args.output}; {time.process_time():.2f} s of CPU", flush=True)
     return code
