@@ -48,6 +48,23 @@ def test_invalid_start_up_parameters_exit_2_with_the_reason(graph):
         assert "Traceback" not in out
 
 
+def test_help_lists_the_parameters_and_starts_nothing(graph):
+    """`ros2 run <pkg> <node> --help`: usage and every parameter with its default and
+    range, exit 0; the driver opens no port, no node joins the graph."""
+    cases = [("ballplate_sim", "plant", "stop_at_s = 0.0 in [0, 1e+09] (read-only)"),
+             ("ballplate_driver", "driver", "port = '/dev/ttyACM0' (read-only)"),
+             ("ballplate_control", "controller", "algorithm = 'consecutive' one of "),
+             ("ballplate_control", "reference", "trajectory = ")]
+    procs = [(graph.start(pkg, exe, arguments=["--help"]), pkg, exe, line)
+             for pkg, exe, line in cases]
+    for p, pkg, exe, line in procs:
+        assert p.proc.wait(timeout=30) == 0, p.output()
+        out = p.output()
+        assert out.startswith(f"usage: ros2 run {pkg} {exe} [--ros-args"), out
+        assert f"\n  {line}" in out and "Traceback" not in out, out
+        assert "ttyACM0: " not in out and "could not open" not in out.lower()
+
+
 def test_parameters_have_descriptors_with_ranges(graph, probe):
     graph.start("ballplate_control", "controller")
     client = probe.node.create_client(DescribeParameters, "controller/describe_parameters")

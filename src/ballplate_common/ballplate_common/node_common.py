@@ -463,14 +463,40 @@ def use_project_dds_profile() -> None:
 
 
 def run(node_class: type[Node], args: list[str] | None = None,
-        executor: str = "events") -> int:
+        executor: str = "events", specs: Iterable[ParamSpec] = ()) -> int:
     """Spin one node; Ctrl-C (SIGINT) or SIGTERM exits 0 without a traceback.
 
     Invalid start-up parameters exit 2 with the reason.  ``executor``: see
-    ``make_executor``.
+    ``make_executor``. ``-h`` / ``--help`` (outside ``--ros-args``) prints the node's
+    ``specs`` and exits 0, before anything starts (a port, DDS).
     """
     name = os.path.basename(sys.argv[0]) or node_class.__name__
+    from rclpy.utilities import remove_ros_args
+
+    if {"-h", "--help"} & set(remove_ros_args(sys.argv if args is None else args)[1:]):
+        print(usage(name, node_class, specs))
+        return 0
     return run_nodes([(name, node_class)], args, executor)
+
+
+def usage(name: str, node_class: type[Node], specs: Iterable[ParamSpec]) -> str:
+    """What ``--help`` prints: how to start the node and every parameter, as
+    ``ros2 param describe`` shows it (type, default, range or choices, read-only)."""
+    # Installed as ros2 run finds it: install/<package>/lib/<package>/<executable>.
+    package = os.path.basename(os.path.dirname(os.path.abspath(sys.argv[0]))) or "<package>"
+    module_doc = (sys.modules[node_class.__module__].__doc__ or "").strip().splitlines()
+    lines = [f"usage: ros2 run {package} {name} [--ros-args -p NAME:=VALUE … "
+             "--params-file FILE -r __ns:=/NAMESPACE]", "",
+             *([module_doc[0].replace("``", ""), ""] if module_doc else []), "parameters:"]
+    for spec in specs:
+        limits = (f" in [{spec.min_value:g}, {spec.max_value:g}]"
+                  if spec.min_value is not None and spec.max_value is not None else "")
+        if spec.choices:
+            limits = f" one of {', '.join(spec.choices)}"
+        lines.append(f"  {spec.name} = {spec.default!r}{limits}"
+                     f"{' (read-only)' if spec.read_only else ''}")
+        lines.append(f"      {spec.description}")
+    return "\n".join(lines)
 
 
 def run_nodes(factories: list[tuple[str, Callable[[], Node]]],

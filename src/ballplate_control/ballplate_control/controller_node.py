@@ -360,7 +360,7 @@ class ControllerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return nc.run(ControllerNode, args)
+    return nc.run(ControllerNode, args, specs=SPECS)
 
 
 if __name__ == "__main__":

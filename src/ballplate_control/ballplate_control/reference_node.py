@@ -193,7 +193,7 @@ class ReferenceNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return nc.run(ReferenceNode, args)
+    return nc.run(ReferenceNode, args, specs=SPECS)
 
 
 if __name__ == "__main__":

@@ -317,7 +317,8 @@ class DriverNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     try:
-        return nc.run(DriverNode, args, executor="single")  # its reader thread wakes it
+        # executor "single": its reader thread wakes it
+        return nc.run(DriverNode, args, executor="single", specs=SPECS)
     except LinkError as exc:
         print(f"driver: {exc}", file=sys.stderr)
         return 1

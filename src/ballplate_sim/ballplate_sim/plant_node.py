@@ -449,7 +449,7 @@ class PlantNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return nc.run(PlantNode, args)
+    return nc.run(PlantNode, args, specs=SPECS)
 
 
 if __name__ == "__main__":
