@@ -140,6 +140,9 @@ def test_rejected_change_keeps_old_gains_and_accepted_change_is_immediate(graph,
     assert not bad.successful and "D(λ)" in bad.reason, bad.reason
     bad = feed.set(**{"consecutive.y.sigma": -3.0})[0]
     assert not bad.successful and "sigma" in bad.reason, bad.reason
+    # The sample period is the rig's: `ros2 param set /controller h 0.04` is refused.
+    bad = feed.set(h=0.04)[0]
+    assert not bad.successful and "read-only" in bad.reason, bad.reason
     for k in range(10, 20):  # still the old gains, exactly
         t_ns, u = feed.step(_ball(k))
         assert u == feed.expected(t_ns, _ball(k))

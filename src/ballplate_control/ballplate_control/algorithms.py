@@ -97,9 +97,14 @@ FIELD_CHOICES: dict[str, tuple[str, ...]] = {
 }
 
 
+# The rig's timing: it must match the plant's (or the device's) sample period, which
+# only a restart of the rig changes; a live change would desynchronise the loop.
+READ_ONLY_FIELDS = frozenset({"h"})
+
+
 def _spec(name: str, field_name: str, value, description: str) -> ParamSpec:
     lo, hi = FIELD_RANGES.get(field_name, (None, None))
-    return ParamSpec(name, value, description, lo, hi,
+    return ParamSpec(name, value, description, lo, hi, read_only=field_name in READ_ONLY_FIELDS,
                      choices=FIELD_CHOICES.get(field_name, ()))
 
 

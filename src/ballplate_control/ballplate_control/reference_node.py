@@ -32,7 +32,8 @@ from ballplate_control.trajectories import (
 _D = ReferenceConfig()
 SPECS = (
     nc.ParamSpec("trajectory", _D.trajectory, "reference path", choices=TRAJECTORIES),
-    nc.ParamSpec("h", _D.h, "sample period (s)", 1e-4, 1.0),
+    nc.ParamSpec("h", _D.h, "sample period (s); the rig's, so read-only", 1e-4, 1.0,
+                 read_only=True),
     nc.ParamSpec("center", list(_D.center), "centre of circle/figure8/square (m, plate frame)"),
     nc.ParamSpec("setpoint", list(_D.setpoint), "target of the setpoint trajectory (m)"),
     nc.ParamSpec("radius", _D.radius, "circle radius (m); the paper's eq. (31): 0.06", 1e-4, 1.0),
