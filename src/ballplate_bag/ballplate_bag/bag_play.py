@@ -229,19 +229,24 @@ class _Player:
             # what else the bag holds in between (its reference) is sent
             # meanwhile: the receive order of two topics is not their order.
             if self.pending is not None:
-                waited_from = time.monotonic_ns()
-                self.missed += not self._wait_answer(self.pending)
-                # The bag's spacing resumes from here, not from before the wait.
-                clock.hold(time.monotonic_ns() - waited_from)
+                answered = self._held(clock, lambda: self._wait_answer(self.pending))
+                self.missed += not answered
             self.pending = cdr.read_stamp_or_none(m.data)
         if self.unacked.get(m.topic, 0) >= ACK_EVERY:
-            waited_from = time.monotonic_ns()
-            self._wait_acked(m.topic)
-            clock.hold(time.monotonic_ns() - waited_from)  # a wait the bag knows nothing of
+            self._held(clock, lambda: self._wait_acked(m.topic))
         self.pubs[m.topic].publish(m.data)
         if m.topic in self.unacked:
             self.unacked[m.topic] += 1
         self.played += 1
+
+    @staticmethod
+    def _held(clock: PassClock, wait):
+        """``wait()``, a wait the bag knows nothing of: the rest of the pass moves later
+        by as long, so the bag's spacing resumes from here. Returns what it returns."""
+        waited_from = time.monotonic_ns()
+        result = wait()
+        clock.hold(time.monotonic_ns() - waited_from)
+        return result
 
     def _wait_acked(self, topic: str) -> None:
         from rclpy.duration import Duration
