@@ -521,7 +521,7 @@ def _rk4(s: Components, target: Components, contact: Any, c: _Coefficients, ops:
             stages.append((pvx, pvy, pwx, pwy, *accelerations(
                 x + step * svx, y + step * svy, pvx, pvy, tx + step * swx, ty + step * swy,
                 pwx, pwy)))
-        (_, _, _, _, _, _, _, _), (vx2, vy2, wx2, wy2, ax2, ay2, dwx2, dwy2), \
+        _, (vx2, vy2, wx2, wy2, ax2, ay2, dwx2, dwy2), \
             (vx3, vy3, wx3, wy3, ax3, ay3, dwx3, dwy3), \
             (vx4, vy4, wx4, wy4, ax4, ay4, dwx4, dwy4) = stages
         tx, wx = (tx + h6 * (wx + 2.0 * (wx2 + wx3) + wx4),
