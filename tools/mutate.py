@@ -36,7 +36,8 @@ BAG = "src/ballplate_bag/ballplate_bag/"
 # (what the mutant breaks, file, original text, mutated text, tests that must fail)
 MUTANTS = [
     ("the saturated flag is never set", CONTROL + "compensator.py",
-     "theta, self.saturated = lim, True", "theta, self.saturated = lim, False",
+     "saturated = (theta_raw > lim) | (theta_raw < -lim)",
+     "saturated = (theta_raw > lim) & (theta_raw < -lim)",
      ["tests/unit/test_compensator.py"]),
     ("the lockstep plant takes a command for any stamp", SIM + "lockstep.py",
      "if self.awaiting and stamp_ns == self.t_ns:", "if self.awaiting:",
@@ -67,8 +68,7 @@ MUTANTS = [
      ["tests/integration/test_controller_node.py::"
       "test_gains_set_for_an_inactive_law_apply_when_it_takes_over"]),
     ("the observer's sign is flipped", CONTROL + "compensator.py",
-     "xi[0] = co.phi[0][0] * x1 + co.gam[0] * e",
-     "xi[0] = co.phi[0][0] * x1 - co.gam[0] * e",
+     "        acc = g * e\n", "        acc = -g * e\n",
      [NODE_LAYER + "test_controller_answers_with_the_paper_law_and_repeats_a_re_offered_answer"]),
     ("a stamp going back is not a restart", CONTROL + "pairing.py",
      "        if t_ns < self._last_answered_ns:\n"
@@ -156,14 +156,14 @@ MUTANTS = [
      "if self._offset_ns is None or self._n < self.settle:", "if True:",
      ["tests/unit/test_driver_math.py"]),
     ("the outlier gate believes every reading", CONTROL + "shaping.py",
-     "        if abs(residual) > self.gate_m:\n", "        if False:\n",
+     "far = abs(residual) > gate_m", "far = abs(residual) < 0.0",
      ["tests/unit/test_shaping.py"]),
     ("the approach path is ignored", CONTROL + "law.py",
      "            e, ydd_m = approach.shape(t, e, ydd_m)\n", "",
      ["tests/unit/test_shaping.py"]),
     ("the approach path's acceleration is not fed forward", CONTROL + "shaping.py",
-     "return e - self._offset * s, ydd_m + self._offset * s_dd",
-     "return e - self._offset * s, ydd_m", ["tests/unit/test_shaping.py"]),
+     "ops.where(on, ydd_m + offset * s_dd, ydd_m)", "ops.where(on, ydd_m, ydd_m)",
+     ["tests/unit/test_shaping.py"]),
     ("level trims move the pulse the wrong way", DRIVER + "leveling.py",
      "servo.trim_us[a] + servo.direction[a]", "servo.trim_us[a] - servo.direction[a]",
      ["tests/unit/test_leveling.py"]),

@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from ballplate_common.components import FLOAT_OPS, Ops
 from ballplate_common.validation import non_negative as _non_negative
 from ballplate_common.validation import positive as _positive
 
@@ -132,13 +133,7 @@ class PIDAxis(AxisLaw):
 
     def _load(self, p: PIDParams) -> None:
         self._p = p
-        # Backward Euler of kd·s/(tf·s + 1): D(k) = a·D(k−1) + b·(e(k) − e(k−1)).
-        self._a = p.tf_s / (p.tf_s + p.h)
-        self._b = p.kd / (p.tf_s + p.h)
-        self._hki = p.h * p.ki
-        self._aw = p.anti_windup
-        self._haw = p.h / p.tt_s
-        self._ff = 1.0 / p.b_hat if p.feedforward else 0.0
+        self._co = PIDCoefficients(p)
 
     @property
     def integrator(self) -> float:
@@ -168,7 +163,7 @@ class PIDAxis(AxisLaw):
         u_target = p.direction * theta
         self._e_prev = e
         self._df = 0.0
-        self._i = self._ff * ydd_m - u_target - p.kp * e
+        self._i = self._co.ff * ydd_m - u_target - p.kp * e
         self._theta = theta
         self._t_last = t
         self.lost = False
@@ -179,33 +174,67 @@ class PIDAxis(AxisLaw):
         if self._pending is not None and (e is not None or self.lost):
             self._load(self._pending)
             self._pending = None
-        p = self._p
         if e is None:
-            return self._no_measurement(t, p.lost_timeout_s)
-        if self.lost:
-            # Re-acquisition: no derivative kick; the integrator keeps its value.
-            self._e_prev = e
-            self._df = 0.0
-            self.lost = False
+            self._no_measurement(t, self._p.lost_timeout_s)
+            return self._theta
+        self._e_prev, self._df = pid_acquire(FLOAT_OPS, self.lost, self._e_prev, self._df, e)
+        self.lost = False
         self._t_last = t
-        df = self._a * self._df + self._b * (e - self._e_prev)
-        u = -(p.kp * e + self._i + df)
-        if self._ff and math.isfinite(ydd_m):
-            u += self._ff * ydd_m
-        theta = self._clip(p.direction * u, p.u_limit_rad)
-        di = self._hki * e
-        if self._aw == "back_calculation":
-            di += self._haw * (u - p.direction * theta)
-        elif self._aw == "conditional" and self.saturated:
-            excess = u - p.direction * theta
-            # −di is the change of u: skip it if it pushes further into the limit.
-            if excess * -di > 0.0:
-                di = 0.0
-        self._i += di
-        self._df = df
+        self._theta, self.saturated, self._i, self._df = pid_sample(
+            self._co, FLOAT_OPS, self._i, self._df, self._e_prev, e, ydd_m)
         self._e_prev = e
-        self._theta = theta
-        return theta
+        return self._theta
+
+
+class PIDCoefficients:
+    """Per-sample constants of one PID set, as plain floats."""
+
+    __slots__ = ("a", "aw", "b", "direction", "ff", "haw", "hki", "kp", "limit")
+
+    def __init__(self, p: PIDParams) -> None:
+        # Backward Euler of kd·s/(tf·s + 1): D(k) = a·D(k−1) + b·(e(k) − e(k−1)).
+        self.a = p.tf_s / (p.tf_s + p.h)
+        self.b = p.kd / (p.tf_s + p.h)
+        self.hki = p.h * p.ki
+        self.aw = p.anti_windup
+        self.haw = p.h / p.tt_s
+        self.ff = 1.0 / p.b_hat if p.feedforward else 0.0
+        self.kp, self.direction, self.limit = p.kp, p.direction, p.u_limit_rad
+
+
+# The PID's equations, written once on components (floats for one axis, (N,) arrays
+# for a batch; ballplate_common.components): PIDAxis runs them on floats,
+# ballplate_control.batch on arrays.
+
+
+def pid_acquire(ops: Ops, lost: Any, e_prev: Any, df: Any, e: Any) -> tuple[Any, Any]:
+    """(e_prev, D) where a lost axis re-acquires: no derivative kick (e_prev = e, D = 0);
+    the integrator keeps its value."""
+    return ops.where(lost, e, e_prev), ops.where(lost, 0.0, df)
+
+
+def pid_sample(co: PIDCoefficients, ops: Ops, i: Any, df: Any, e_prev: Any, e: Any,
+               ydd_m: Any) -> tuple[Any, Any, Any, Any]:
+    """One measured sample: u = −(kp e + I + D) + u_ff, the limit and the anti-windup.
+
+    Returns (θ, saturated, I(k+1), D(k)); e(k) is the next sample's e_prev.
+    """
+    df = co.a * df + co.b * (e - e_prev)
+    u = -(co.kp * e + i + df)
+    if co.ff:
+        u = ops.where(ops.isfinite(ydd_m), u + co.ff * ydd_m, u)
+    lim, direction = co.limit, co.direction
+    theta_raw = direction * u
+    saturated = (theta_raw > lim) | (theta_raw < -lim)
+    theta = ops.clip(theta_raw, -lim, lim)
+    di = co.hki * e
+    if co.aw == "back_calculation":
+        di = di + co.haw * (u - direction * theta)
+    elif co.aw == "conditional":
+        excess = u - direction * theta
+        # −di is the change of u: skip it while saturated if it pushes further in.
+        di = ops.where(saturated & (excess * -di > 0.0), 0.0, di)
+    return theta, saturated, i + di, df
 
 
 class PIDController(AxisPairController):
@@ -349,6 +378,72 @@ def _lqr_design(
     return LQRDesign(A=A, B=B, E=E, K=K, L=L)
 
 
+class LQRCoefficients:
+    """Per-sample constants of one LQR set, as plain floats."""
+
+    __slots__ = ("A", "B", "E", "K", "L", "ff", "limit", "n")
+
+    def __init__(self, p: LQRParams, d: LQRDesign) -> None:
+        self.n = d.A.shape[0]
+        self.A = tuple(tuple(float(v) for v in row) for row in d.A)
+        self.B = tuple(float(v) for v in d.B)
+        self.E = tuple(float(v) for v in d.E)
+        self.K = tuple(float(v) for v in d.K)
+        self.L = tuple(float(v) for v in d.L)
+        self.ff = p.direction / p.b_hat if p.feedforward else 0.0
+        self.limit = p.u_limit_rad
+
+
+# The LQR's equations, written once on components (floats for one axis, (N,) arrays
+# for a batch; ballplate_common.components): LQRAxis runs them on floats,
+# ballplate_control.batch on arrays. Sums are written out left to right: Python 3.12's
+# sum() of floats is compensated, numpy's is not.
+
+
+def lqr_posterior(co: LQRCoefficients, xbar: tuple[Any, ...], e: Any) -> tuple[Any, ...]:
+    """x̂(k|k) = x̄ + L (e − x̄_1): the current estimator's measurement update."""
+    innov = e - xbar[0]
+    return tuple(x + g * innov for x, g in zip(xbar, co.L, strict=True))
+
+
+def lqr_predict(co: LQRCoefficients, xhat: tuple[Any, ...], theta: Any,
+                ydd_m: Any) -> tuple[Any, ...]:
+    """x̄(k+1) = A x̂ + B θ + E ÿ_m, driven by the command actually sent."""
+    out = []
+    for row, b, g in zip(co.A, co.B, co.E, strict=True):
+        acc = 0.0
+        for a, x in zip(row, xhat, strict=True):
+            acc = acc + a * x
+        out.append(acc + b * theta + g * ydd_m)
+    return tuple(out)
+
+
+def lqr_feedback(co: LQRCoefficients, xhat: tuple[Any, ...], theta_ff: Any) -> Any:
+    """θ = θ_ff − K x̂; with feed-forward the servo state is regulated about θ_ff."""
+    K = co.K
+    acc = K[0] * xhat[0] + K[1] * xhat[1]
+    if co.n == 3:
+        acc = acc + K[2] * (xhat[2] - theta_ff)
+    return theta_ff - acc
+
+
+def lqr_acquire(ops: Ops, lost: Any, xbar: tuple[Any, ...], e: Any) -> tuple[Any, ...]:
+    """x̄ where a lost axis re-acquires: [e, 0(, θ_s kept)]."""
+    return (ops.where(lost, e, xbar[0]), ops.where(lost, 0.0, xbar[1]), *xbar[2:])
+
+
+def lqr_sample(co: LQRCoefficients, ops: Ops, xbar: tuple[Any, ...], e: Any,
+               ydd_m: Any) -> tuple[Any, Any, tuple[Any, ...]]:
+    """One measured sample: update, feedback, limit, prediction. Returns
+    (θ, saturated, x̄(k+1)); the estimator sees the saturated command: no windup."""
+    xhat = lqr_posterior(co, xbar, e)
+    theta_raw = lqr_feedback(co, xhat, co.ff * ydd_m)
+    lim = co.limit
+    saturated = (theta_raw > lim) | (theta_raw < -lim)
+    theta = ops.clip(theta_raw, -lim, lim)
+    return theta, saturated, lqr_predict(co, xhat, theta, ydd_m)
+
+
 class LQRAxis(AxisLaw):
     """LQR state feedback on a current-estimator Kalman filter, one axis."""
 
@@ -357,18 +452,12 @@ class LQRAxis(AxisLaw):
         self._pending: tuple[LQRParams, LQRDesign] | None = None
         p = params if params is not None else LQRParams()
         self._load(p, lqr_design(p))
-        self._xbar = [0.0] * self._n  # prior estimate x̂(k|k−1)
+        self._xbar: tuple[float, ...] = (0.0,) * self._co.n  # prior estimate x̂(k|k−1)
 
     def _load(self, p: LQRParams, d: LQRDesign) -> None:
         self._p = p
         self._design = d
-        self._n = d.A.shape[0]
-        self._A = tuple(tuple(float(v) for v in row) for row in d.A)
-        self._B = tuple(float(v) for v in d.B)
-        self._E = tuple(float(v) for v in d.E)
-        self._K = tuple(float(v) for v in d.K)
-        self._L = tuple(float(v) for v in d.L)
-        self._ff = p.direction / p.b_hat if p.feedforward else 0.0
+        self._co = LQRCoefficients(p, d)
 
     @property
     def design(self) -> LQRDesign:
@@ -377,13 +466,13 @@ class LQRAxis(AxisLaw):
     @property
     def estimate(self) -> tuple[float, ...]:
         """Prior state estimate x̂(k|k−1) = [e, ė(, θ_s)]."""
-        return tuple(self._xbar)
+        return self._xbar
 
     def reset(self) -> None:
         if self._pending is not None:
             self._load(*self._pending)
             self._pending = None
-        self._xbar = [0.0] * self._n
+        self._xbar = (0.0,) * self._co.n
         self._clear_output()
 
     def set_params(self, params: LQRParams) -> None:
@@ -395,27 +484,16 @@ class LQRAxis(AxisLaw):
 
     def _apply_pending(self, t: float, e: float | None, ydd_m: float) -> None:
         assert self._pending is not None
-        n_old = self._n
+        n_old = self._co.n
         self._load(*self._pending)
         self._pending = None
-        if self._n != n_old:
-            self._xbar = [0.0] * self._n
+        if self._co.n != n_old:
+            self._xbar = (0.0,) * self._co.n
             if not self.lost and e is not None:
                 self.bumpless_from(self._theta, t, e, ydd_m)
 
-    def _natural(self, e: float, theta_servo: float) -> list[float]:
-        x = [e, 0.0]
-        if self._n == 3:
-            x.append(theta_servo)
-        return x
-
-    def _feedback(self, xhat: list[float], theta_ff: float) -> float:
-        K = self._K
-        # With feed-forward the servo state is regulated about the feed-forward angle.
-        acc = K[0] * xhat[0] + K[1] * xhat[1]
-        if self._n == 3:
-            acc += K[2] * (xhat[2] - theta_ff)
-        return theta_ff - acc
+    def _natural(self, e: float, theta_servo: float) -> tuple[float, ...]:
+        return (e, 0.0, theta_servo) if self._co.n == 3 else (e, 0.0)
 
     def bumpless_from(self, theta_prev: float, t: float, e: float, ydd_m: float = 0.0) -> None:
         """Least-squares prior estimate: nearest (Euclidean) to [e, 0, θ_prev] among those
@@ -423,34 +501,24 @@ class LQRAxis(AxisLaw):
         if self._pending is not None:
             self._load(*self._pending)
             self._pending = None
-        p = self._p
-        theta = min(max(float(theta_prev), -p.u_limit_rad), p.u_limit_rad)
-        theta_ff = self._ff * ydd_m
+        co = self._co
+        theta = min(max(float(theta_prev), -co.limit), co.limit)
+        theta_ff = co.ff * ydd_m
         x0 = self._natural(e, theta)
         # Output is affine in the prior x̄: θ = θ_ff − K((I − LC)x̄ + L e − [0, 0, θ_ff]).
-        n, K, L = self._n, self._K, self._L
+        n, K, L = co.n, co.K, co.L
         m = [K[j] for j in range(n)]
         kl = sum(K[j] * L[j] for j in range(n))
         m[0] -= kl  # K(I − LC) with C = [1, 0, …]
-        out0 = self._feedback(self._posterior(x0, e), theta_ff)
+        out0 = lqr_feedback(co, lqr_posterior(co, x0, e), theta_ff)
         mm = sum(v * v for v in m)
         if mm > 0.0:
             shift = (out0 - theta) / mm
-            x0 = [x + v * shift for x, v in zip(x0, m, strict=True)]
+            x0 = tuple(x + v * shift for x, v in zip(x0, m, strict=True))
         self._xbar = x0
         self._theta = theta
         self._t_last = t
         self.lost = False
-
-    def _posterior(self, xbar: list[float], e: float) -> list[float]:
-        innov = e - xbar[0]
-        return [x + g * innov for x, g in zip(xbar, self._L, strict=True)]
-
-    def _predict(self, xhat: list[float], theta: float, ydd_m: float) -> None:
-        self._xbar = [
-            sum(a * x for a, x in zip(row, xhat, strict=True)) + b * theta + g * ydd_m
-            for row, b, g in zip(self._A, self._B, self._E, strict=True)
-        ]
 
     def step(self, t: float, e: float | None, ydd_m: float = 0.0) -> float:
         if e is not None and not math.isfinite(e):
@@ -459,25 +527,19 @@ class LQRAxis(AxisLaw):
             ydd_m = 0.0
         if self._pending is not None and (e is not None or self.lost):
             self._apply_pending(t, e, ydd_m)
-        p = self._p
+        co = self._co
         if e is None:
-            theta = self._no_measurement(t, p.lost_timeout_s)
+            self._no_measurement(t, self._p.lost_timeout_s)
             # Coast the model (a Kalman filter without the update), so a short dropout
             # does not leave the estimate behind.
-            self._predict(self._xbar, theta, ydd_m)
-            return theta
-        if self.lost:
-            servo = self._xbar[2] if self._n == 3 else 0.0
-            self._xbar = self._natural(e, servo)
-            self.lost = False
+            self._xbar = lqr_predict(co, self._xbar, self._theta, ydd_m)
+            return self._theta
+        self._xbar = lqr_acquire(FLOAT_OPS, self.lost, self._xbar, e)
+        self.lost = False
         self._t_last = t
-        xhat = self._posterior(self._xbar, e)
-        theta_ff = self._ff * ydd_m
-        theta = self._clip(self._feedback(xhat, theta_ff), p.u_limit_rad)
-        # The estimator is driven by the command actually sent (saturated): no windup.
-        self._predict(xhat, theta, ydd_m)
-        self._theta = theta
-        return theta
+        self._theta, self.saturated, self._xbar = lqr_sample(co, FLOAT_OPS, self._xbar, e,
+                                                             ydd_m)
+        return self._theta
 
 
 class LQRController(AxisPairController):

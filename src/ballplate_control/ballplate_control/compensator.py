@@ -61,6 +61,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from ballplate_common.components import FLOAT_OPS, Ops
 from ballplate_common.validation import finite as _finite
 from ballplate_common.validation import float_tuple as _float_tuple
 from ballplate_common.validation import non_negative as _non_negative
@@ -340,6 +341,51 @@ class _Coefficients:
         self.i_gain = p.h * p.kappa * p.d[0] * p.integral_rate
 
 
+# --------------------------------------------------------------------------- the equations
+# Written once on components (floats for one axis, (N,) arrays for a batch; see
+# ballplate_common.components): AxisCompensator runs them on floats,
+# ballplate_control.batch on arrays, and both give the same bits.
+
+
+def acquire(ops: Ops, lost: Any, xi: tuple[Any, ...], e: Any) -> tuple[Any, ...]:
+    """ξ where the axis is lost and a measurement arrives: the natural (re)start
+    ξ_1 = e, ξ_{j>1} = 0, so ê = e and ê^{(j≥1)} = 0; elsewhere ξ unchanged."""
+    return (ops.where(lost, e, xi[0]), *(ops.where(lost, 0.0, x) for x in xi[1:]))
+
+
+def sample(co: _Coefficients, ops: Ops, xi: tuple[Any, ...], q: Any, e: Any,
+           ydd_m: Any) -> tuple[Any, Any, tuple[Any, ...], Any]:
+    """One measured sample: u of (12) from ξ(k) and e(k), then (10) advances ξ(k) →
+    ξ(k+1); the feed-forward, the integral term with its anti-windup, and the limit.
+
+    Returns (θ, saturated, ξ(k+1), q(k+1)).
+    """
+    u = co.k_e * e
+    for k, x in zip(co.k, xi):  # noqa: B905 - lengths fixed by construction
+        u = u + k * x
+    advanced = []
+    for row, g in zip(co.phi, co.gam):  # noqa: B905
+        acc = g * e
+        for a, x in zip(row, xi):  # noqa: B905
+            acc = acc + a * x
+        advanced.append(acc)
+    if co.ff_gain:
+        u = ops.where(ops.isfinite(ydd_m), u + co.ff_gain * ydd_m, u)
+    lim, direction = co.limit, co.params.direction
+    if co.i_gain:
+        u = u - q
+        # Conditional integration: while clipped, only a step that pulls the output
+        # back inside is taken, so q cannot wind up behind the limit.
+        dq = co.i_gain * e
+        theta_raw = direction * u
+        winding = (((theta_raw > lim) & (direction * dq < 0.0))
+                   | ((theta_raw < -lim) & (direction * dq > 0.0)))
+        q = ops.where(winding, q, ops.clip(q + dq, -lim, lim))
+    theta_raw = direction * u
+    saturated = (theta_raw > lim) | (theta_raw < -lim)
+    return ops.clip(theta_raw, -lim, lim), saturated, tuple(advanced), q
+
+
 # --------------------------------------------------------------------------- one axis
 
 
@@ -354,7 +400,7 @@ class AxisCompensator(AxisLaw):
     def __init__(self, params: CompensatorParams | None = None) -> None:
         self._co = _Coefficients(params if params is not None else CompensatorParams())
         self._pending: _Coefficients | None = None
-        self._xi: list[float] = [0.0] * self._co.n
+        self._xi: tuple[float, ...] = (0.0,) * self._co.n
         self._q = 0.0  # integral term (rad, law's frame); stays 0 unless integral_rate > 0
         self._clear_output()
 
@@ -366,7 +412,7 @@ class AxisCompensator(AxisLaw):
 
     @property
     def xi(self) -> tuple[float, ...]:
-        return tuple(self._xi)
+        return self._xi
 
     @property
     def integral(self) -> float:
@@ -392,15 +438,13 @@ class AxisCompensator(AxisLaw):
         """Back to the start state: lost, plate level, observer cleared."""
         if self._pending is not None:
             self._co, self._pending = self._pending, None
-        self._xi = [0.0] * self._co.n
+        self._xi = (0.0,) * self._co.n
         self._q = 0.0
         self._clear_output()
 
     def initialize(self, e: float) -> None:
         """The natural (re)start: ξ_1 = e, higher states 0, so ê = e and ê^{(j≥1)} = 0."""
-        xi = [0.0] * self._co.n
-        xi[0] = float(e)
-        self._xi = xi
+        self._xi = (float(e), *(0.0,) * (self._co.n - 1))
 
     def set_params(self, params: CompensatorParams) -> None:
         """Accept a validated set; it takes effect at the next step.
@@ -420,7 +464,7 @@ class AxisCompensator(AxisLaw):
         self._pending = None
         self._co = new
         if self.lost:
-            self._xi = [0.0] * new.n
+            self._xi = (0.0,) * new.n
             self._q = 0.0
             return
         p_new, p_old = new.params, old.params
@@ -430,7 +474,7 @@ class AxisCompensator(AxisLaw):
         same_structure = p_new.rho == p_old.rho and p_new.discretization == p_old.discretization
         if same_structure and keep_q == self._q:
             ratio = p_old.sigma / p_new.sigma
-            self._xi = [x * ratio**j for j, x in enumerate(self._xi)]
+            self._xi = tuple(x * ratio**j for j, x in enumerate(self._xi))
         else:
             assert e is not None
             self.bumpless_from(self._theta, t, e, ydd_m)  # sizes ξ for the new set
@@ -461,31 +505,12 @@ class AxisCompensator(AxisLaw):
         kk = sum(k * k for k in co.k)
         if kk > 0.0:
             r = u_target + q - natural
-            self._xi = [x + k * r / kk for x, k in zip(self._xi, co.k, strict=True)]
+            self._xi = tuple(x + k * r / kk for x, k in zip(self._xi, co.k, strict=True))
         self._theta = theta
         self._t_last = t
         self.lost = False
 
     # -- the sample
-    def _law_and_advance(self, e: float) -> float:
-        """u of (12) from ξ(k), e(k); then (10) advances ξ(k) → ξ(k+1) in place."""
-        co, xi = self._co, self._xi
-        if co.n == 1:
-            x1 = xi[0]
-            u = co.k_e * e + co.k[0] * x1
-            xi[0] = co.phi[0][0] * x1 + co.gam[0] * e
-            return u
-        u = co.k_e * e
-        for k, x in zip(co.k, xi):  # noqa: B905 - lengths fixed by construction
-            u += k * x
-        old = tuple(xi)
-        for i, (row, g) in enumerate(zip(co.phi, co.gam)):  # noqa: B905
-            acc = g * e
-            for a, x in zip(row, old):  # noqa: B905
-                acc += a * x
-            xi[i] = acc
-        return u
-
     def step(self, t: float, e: float | None, ydd_m: float = 0.0) -> float:
         """One sample at time t (s): returns the clipped servo angle command (rad).
 
@@ -499,39 +524,15 @@ class AxisCompensator(AxisLaw):
             self._apply_pending(t, e, ydd_m)
         co = self._co
         if e is None:
-            if not self.lost and t - self._t_last > co.timeout:
-                self.lost = True
-                self._theta = 0.0
+            if self._no_measurement(t, co.timeout):
                 self._q = 0.0  # the plate is levelled: nothing of the old tilt is held
-                self.saturated = False
             return self._theta
-        if self.lost:
-            self.initialize(e)
-            self.lost = False
+        self._xi = acquire(FLOAT_OPS, self.lost, self._xi, e)
+        self.lost = False
         self._t_last = t
-        u = self._law_and_advance(e)
-        if co.ff_gain and math.isfinite(ydd_m):
-            u += co.ff_gain * ydd_m
-        lim = co.limit
-        direction = co.params.direction
-        if co.i_gain:
-            u -= self._q
-            # Conditional integration: while clipped, only a step that pulls the output
-            # back inside is taken, so q cannot wind up behind the limit.
-            dq = co.i_gain * e
-            theta_raw = direction * u
-            if not ((theta_raw > lim and direction * dq < 0.0)
-                    or (theta_raw < -lim and direction * dq > 0.0)):
-                self._q = min(max(self._q + dq, -lim), lim)
-        theta = direction * u
-        if theta > lim:
-            theta, self.saturated = lim, True
-        elif theta < -lim:
-            theta, self.saturated = -lim, True
-        else:
-            self.saturated = False
-        self._theta = theta
-        return theta
+        self._theta, self.saturated, self._xi, self._q = sample(
+            co, FLOAT_OPS, self._xi, self._q, e, ydd_m)
+        return self._theta
 
 
 # --------------------------------------------------------------------------- both axes

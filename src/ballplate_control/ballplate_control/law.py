@@ -25,6 +25,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any, Protocol, runtime_checkable
 
+from ballplate_common.components import FLOAT_OPS, Ops
 from ballplate_common.validation import boolean as _boolean
 from ballplate_common.validation import direction as _direction
 from ballplate_common.validation import positive as _positive
@@ -39,6 +40,7 @@ __all__ = [
     "AxisPairController",
     "LawParams",
     "PlateController",
+    "hold_output",
 ]
 
 G_MPS2 = 9.81
@@ -166,22 +168,25 @@ class AxisLaw:
         """Last servo angle command (rad)."""
         return self._theta
 
-    def _clip(self, theta: float, lim: float) -> float:
-        if theta > lim:
-            self.saturated = True
-            return lim
-        if theta < -lim:
-            self.saturated = True
-            return -lim
-        self.saturated = False
-        return theta
+    def _no_measurement(self, t: float, timeout: float) -> bool:
+        """Hold the last command (see :func:`hold_output`); True if the ball was lost now."""
+        self.lost, self._theta, self.saturated, went_lost = hold_output(
+            FLOAT_OPS, self.lost, self._t_last, t, timeout, self._theta, self.saturated)
+        return went_lost
 
-    def _no_measurement(self, t: float, timeout: float) -> float:
-        if not self.lost and t - self._t_last > timeout:
-            self.lost = True
-            self._theta = 0.0
-            self.saturated = False
-        return self._theta
+
+def hold_output(ops: Ops, lost: Any, t_last: Any, t: float, timeout: Any, theta: Any,
+                saturated: Any) -> tuple[Any, Any, Any, Any]:
+    """A sample without a measurement, for every law: the last command θ is held until
+    ``timeout`` after the last measurement (at ``t_last``); then the plate is levelled
+    (θ = 0) and the axis is lost until a measurement re-acquires it.
+
+    Returns (lost, θ, saturated, went_lost), ``went_lost`` true where the ball was
+    lost at this sample (on floats or arrays, ``ops`` to match).
+    """
+    went_lost = ops.where(lost, False, t - t_last > timeout)
+    return (ops.where(went_lost, True, lost), ops.where(went_lost, 0.0, theta),
+            ops.where(went_lost, False, saturated), went_lost)
 
 
 class AxisPairController:

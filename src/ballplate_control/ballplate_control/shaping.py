@@ -32,9 +32,13 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
+from ballplate_common.components import FLOAT_OPS, Ops
 from ballplate_common.validation import non_negative
 
-__all__ = ["MAX_REJECTED", "Approach", "MeasurementGate", "shaping_fields"]
+__all__ = ["MAX_REJECTED", "Approach", "MeasurementGate", "approach_shape", "approach_start",
+           "gate_update", "shaping_fields"]
 
 #: Readings dropped in a row before the gate believes the next one (60 ms at 20 ms,
 #: well inside every law's 0.2 s lost timeout).
@@ -62,35 +66,24 @@ class MeasurementGate:
         self.h = h
         self.rejected = 0       # readings dropped in a row
         self.total_rejected = 0
-        self._x: float | None = None
+        self._tracking = False
+        self._x = 0.0
         self._v = 0.0
 
     def reset(self) -> None:
         """Forget the track (the ball was lost): the next reading is believed."""
-        self._x = None
+        self._tracking = False
         self.rejected = 0
 
     def accept(self, y: float) -> bool:
         """True if the reading y (m) is to be used; False if it is an outlier."""
         if not self.gate_m:
             return True
-        if self._x is None:
-            self._x, self._v, self.rejected = y, 0.0, 0
-            return True
-        predicted = self._x + self._v * self.h
-        residual = y - predicted
-        if abs(residual) > self.gate_m:
-            if self.rejected < MAX_REJECTED:
-                self.rejected += 1
-                self.total_rejected += 1
-                self._x = predicted  # coast on the prediction
-                return False
-            self._x, self._v, self.rejected = y, 0.0, 0  # it really moved: start again
-            return True
-        self.rejected = 0
-        self._x = predicted + GATE_ALPHA * residual
-        self._v += GATE_BETA * residual / self.h
-        return True
+        dropped, self._x, self._v, self.rejected = gate_update(
+            FLOAT_OPS, self.gate_m, self.h, self._tracking, self._x, self._v, self.rejected, y)
+        self._tracking = True
+        self.total_rejected += int(dropped)
+        return not dropped
 
 
 class Approach:
@@ -104,21 +97,62 @@ class Approach:
 
     def start(self, t: float, e: float) -> None:
         """Acquisition at time t (s) with error e (m): the path starts at the ball."""
-        if not self.accel or not math.isfinite(e) or e == 0.0:
+        if not self.accel:
             self._duration = 0.0
             return
-        self._offset, self._t0 = e, t
-        self._duration = math.sqrt(_MIN_JERK_PEAK * abs(e) / self.accel)
+        self._offset, self._t0, self._duration = approach_start(FLOAT_OPS, self.accel, t, e)
 
     def shape(self, t: float, e: float, ydd_m: float) -> tuple[float, float]:
         """(e', ÿ_m') at time t: the error from the path and the path's acceleration."""
         if not self._duration:
             return e, ydd_m
-        tau = (t - self._t0) / self._duration
-        if tau >= 1.0:
-            self._duration = 0.0
-            return e, ydd_m
-        tau = max(tau, 0.0)
-        s = 1.0 - tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
-        s_dd = -tau * (60.0 - 180.0 * tau + 120.0 * tau**2) / self._duration**2
-        return e - self._offset * s, ydd_m + self._offset * s_dd
+        e, ydd_m, self._duration = approach_shape(FLOAT_OPS, self._offset, self._t0,
+                                                  self._duration, t, e, ydd_m)
+        return e, ydd_m
+
+
+# The equations, written once on components (floats for one axis, (N,) arrays for a
+# batch; ballplate_common.components): the classes above run them on floats,
+# ballplate_control.batch on arrays.
+
+
+def gate_update(ops: Ops, gate_m: float, h: float, tracking: Any, x: Any, v: Any,
+                rejected: Any, y: Any) -> tuple[Any, Any, Any, Any]:
+    """One reading y through an α-β gate of half-width ``gate_m`` > 0.
+
+    Returns (dropped, x, v, rejected): a reading further than the gate from the
+    prediction x + v h is dropped (the track coasts) unless ``MAX_REJECTED`` were
+    dropped in a row; then, or without a track, the reading restarts it.
+    """
+    predicted = x + v * h
+    residual = y - predicted
+    far = abs(residual) > gate_m
+    dropped = tracking & far & (rejected < MAX_REJECTED)
+    restart = ops.not_(tracking) | (far & ops.not_(dropped))
+    x_new = ops.where(dropped, predicted,
+                      ops.where(restart, y, predicted + GATE_ALPHA * residual))
+    v_new = ops.where(dropped, v, ops.where(restart, 0.0, v + GATE_BETA * residual / h))
+    return dropped, x_new, v_new, ops.where(dropped, rejected + 1, 0)
+
+
+def approach_start(ops: Ops, accel: float, t: Any, e: Any) -> tuple[Any, Any, Any]:
+    """(offset, t0, duration) of a path that starts at the ball (error e at time t) and
+    peaks at ``accel`` > 0; duration 0 (no path) for a zero or non-finite error."""
+    with np.errstate(invalid="ignore"):  # the rows with no path are not selected
+        duration = ops.sqrt(_MIN_JERK_PEAK * abs(e) / accel)
+    return e, t, ops.where(ops.isfinite(e) & (e != 0.0), duration, 0.0)
+
+
+def approach_shape(ops: Ops, offset: Any, t0: Any, duration: Any, t: Any, e: Any,
+                   ydd_m: Any) -> tuple[Any, Any, Any]:
+    """(e', ÿ_m', duration) at time t along the path, e' = e − o·s(τ); the duration
+    becomes 0 (the path ends) once τ ≥ 1."""
+    on = duration != 0.0
+    span = ops.where(on, duration, 1.0)
+    tau = (t - t0) / span
+    on = on & (tau < 1.0)
+    tau = ops.clip(tau, 0.0, 1.0)
+    s = 1.0 - tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * (tau * tau))
+    s_dd = -tau * (60.0 - 180.0 * tau + 120.0 * (tau * tau)) / (span * span)
+    return (ops.where(on, e - offset * s, e), ops.where(on, ydd_m + offset * s_dd, ydd_m),
+            ops.where(on, duration, 0.0))

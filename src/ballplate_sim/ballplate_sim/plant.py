@@ -102,10 +102,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from ballplate_common.components import ARRAY_OPS, FLOAT_OPS, Ops
 
 STATE_SIZE = 8
 STATE_NAMES = (
@@ -254,54 +256,6 @@ def nominal_linear_gain(params: PlantParams) -> float:
     """b = k g r_arm/L (m/s² per rad of servo angle): ẍ ≈ −b θx near level."""
     return params.rolling_gain * params.gravity_m_s2 * params.linkage_gain
 
-
-class Ops(NamedTuple):
-    """The functions the equations use beyond arithmetic, for one kind of operand.
-
-    The physics is written once, component by component (x, y, ẋ, … each a float or an
-    (N,) array) with arithmetic operators and these functions, so one rig runs on
-    Python floats (~30 ns an operation) and a batch on numpy arrays (~1 µs an operation,
-    whatever N). Both give the same bits (the batch tests check it): IEEE arithmetic and
-    sqrt are exact in either, math.sin / math.cos are the same libm as numpy's float64
-    loops, and tanh and arcsin, which numpy computes with its own SIMD kernels (differing
-    from libm in the last bit), go through numpy for floats too.
-    """
-
-    sin: Callable[[Any], Any]
-    cos: Callable[[Any], Any]
-    sqrt: Callable[[Any], Any]
-    tanh: Callable[[Any], Any]
-    arcsin: Callable[[Any], Any]
-    where: Callable[[Any, Any, Any], Any]  # where(condition, if_true, if_false)
-    clip: Callable[[Any, Any, Any], Any]
-    rint: Callable[[Any], Any]  # round half to even
-    all: Callable[[Any], Any]  # all(condition): true if it holds for every plant
-
-
-def _float_tanh(z: float) -> float:
-    return float(np.tanh(z))
-
-
-def _float_arcsin(v: float) -> float:
-    return float(np.arcsin(v))
-
-
-def _float_where(condition: bool, if_true: float, if_false: float) -> float:
-    return if_true if condition else if_false
-
-
-def _float_clip(value: float, low: float, high: float) -> float:
-    return min(max(value, low), high)
-
-
-def _float_rint(value: float) -> float:
-    return float(round(value))  # round() on a float rounds half to even, like np.rint
-
-
-FLOAT_OPS = Ops(math.sin, math.cos, math.sqrt, _float_tanh, _float_arcsin, _float_where,
-                _float_clip, _float_rint, bool)
-ARRAY_OPS = Ops(np.sin, np.cos, np.sqrt, np.tanh, np.arcsin, np.where, np.clip, np.rint,
-                np.all)
 
 # One plant's state, servo target, …: a tuple of components, each a float (batch 1) or
 # an (N,) array. Plant.state and the other accessors build the documented arrays.

@@ -2,9 +2,10 @@
 
 The loop is the lockstep protocol of ``closed_loop.simulate`` (measure at t_k, the
 controller answers, the rig holds that command to t_{k+1}) on a batch of N plants drawn
-from Ξ (``ballplate_sim.uncertainty``), each row with its own controller instance of
-the same gain set, plus what Ξ adds outside the plant: ``extra_delay_samples`` delays
-the command that reaches the servos, and a contact dropout withholds the measurement
+from Ξ (``ballplate_sim.uncertainty``), each row with its own controller of the same
+gain set (``ballplate_control.batch``: every row's controller stepped at once, as
+arrays), plus what Ξ adds outside the plant: ``extra_delay_samples`` delays the
+command that reaches the servos, and a contact dropout withholds the measurement
 (the controller is not called and the last command is held, as when the screen reports
 no contact).
 
@@ -24,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ballplate_control.algorithms import ALGORITHMS
+from ballplate_control.batch import BatchController
 from ballplate_control.trajectories import ReferenceConfig, ReferenceGenerator
 from ballplate_sim.rig import SimulatedRig
 from ballplate_sim.uncertainty import MAX_DROPOUT_SAMPLES, RigVariant
@@ -74,42 +75,53 @@ class BatchResult:
         return np.where(last + 1 >= outside.shape[1], np.inf, t)
 
 
+#: Samples whose dropout draws a plant takes at a time (one call per plant per block).
+DROPOUT_BLOCK = 64
+
+
 class _Dropouts:
     """Ξ's contact dropouts, per plant: a dropout of 1 … MAX_DROPOUT_SAMPLES samples
-    starts with probability ``dropout_rate`` at each sample outside one."""
+    starts with probability ``dropout_rate`` at each sample outside one.
+
+    Each plant's stream (``dropout_seed``) gives every sample two uniforms, whether or
+    not they are needed: u₁ < rate starts a dropout, u₂ sets its length. So the draws
+    come in blocks, a plant's independent of the others and of N."""
 
     def __init__(self, variants: Sequence[RigVariant]) -> None:
         self.rng = [np.random.default_rng(v.dropout_seed) for v in variants]
-        self.rate = [v.dropout_rate for v in variants]
-        self.left = [0] * len(variants)
+        self.rate = np.array([v.dropout_rate for v in variants])
+        self.left = np.zeros(len(variants), dtype=np.int64)  # samples still to withhold
+        self._next = DROPOUT_BLOCK
 
-    def withheld(self, i: int) -> bool:
-        """True when plant i's measurement is withheld at this sample."""
-        if self.left[i] > 0:  # inside a dropout: no measurement, command held
-            self.left[i] -= 1
-            return True
-        if self.rate[i] and self.rng[i].random() < self.rate[i]:
-            self.left[i] = int(self.rng[i].integers(0, MAX_DROPOUT_SAMPLES))
-            return True
-        return False
+    def withheld_rows(self) -> np.ndarray:
+        """(N,) bool: the plants whose measurement is withheld at this sample."""
+        if self._next == DROPOUT_BLOCK:
+            self._draws = np.stack([rng.random((DROPOUT_BLOCK, 2)) for rng in self.rng],
+                                   axis=1)  # (block, N, 2)
+            self._next = 0
+        u = self._draws[self._next]
+        self._next += 1
+        inside = self.left > 0  # inside a dropout: no measurement, command held
+        start = ~inside & (u[:, 0] < self.rate)
+        length = (u[:, 1] * MAX_DROPOUT_SAMPLES).astype(np.int64)  # 0 … MAX − 1 more
+        self.left = np.where(inside, self.left - 1, np.where(start, length, 0))
+        return inside | start
 
 
 class _DelayLine:
-    """Ξ's extra transport delay: plant i's servos get the command of d_i samples ago."""
+    """Ξ's extra transport delay: plant i's servos get the command of d_i samples ago
+    (0 before the first command)."""
 
     def __init__(self, variants: Sequence[RigVariant]) -> None:
-        self.delays = [v.extra_delay_samples for v in variants]
-        self.queues = [[(0.0, 0.0)] * d for d in self.delays]  # in flight, oldest first
+        self.delays = np.array([v.extra_delay_samples for v in variants], dtype=np.int64)
+        depth = int(self.delays.max()) + 1
+        self.history = np.zeros((depth, len(variants), 2))  # [d]: the command d samples ago
+        self.rows = np.arange(len(variants))
 
-    def applied(self, held: list) -> np.ndarray:
-        out = []
-        for i, command in enumerate(held):
-            if self.delays[i]:
-                self.queues[i].append(command)
-                out.append(self.queues[i].pop(0))
-            else:
-                out.append(command)
-        return np.array(out)
+    def applied(self, command: np.ndarray) -> np.ndarray:
+        self.history = np.roll(self.history, 1, axis=0)
+        self.history[0] = command
+        return self.history[self.delays, self.rows]
 
 
 class _Tally:
@@ -159,11 +171,10 @@ def run_batch(cset: ControllerSet, variants: Sequence[RigVariant], duration_s: f
     _check_batch(variants, duration_s)
     n = len(variants)
     rig = _batch_rig(variants)
-    ctrls = [ALGORITHMS[cset.algorithm][1](cset.params_x, cset.params_y) for _ in range(n)]
+    ctrl = BatchController(cset.algorithm, cset.params_x, cset.params_y, n)
     ref = ReferenceGenerator(reference or ReferenceConfig(trajectory="circle", h=h),
                              time_origin=0.0)
     dropouts, delay_line = _Dropouts(variants), _DelayLine(variants)
-    held = [(0.0, 0.0)] * n
     steps, k0 = round(duration_s / h), round(TRANSIENT_S / h)
     tally = _Tally(n, float(cset.params_x.u_limit_rad))
     on_plate = np.ones(n, dtype=bool)
@@ -172,14 +183,11 @@ def run_batch(cset: ControllerSet, variants: Sequence[RigVariant], duration_s: f
     for k in range(steps + 1):
         t = k * h
         r = ref.sample(t)
-        ym, ydd = r.position, r.acceleration
+        ym = r.position
         # A batch of one reports plain Python values: make every field (N, …).
-        contact = np.atleast_1d(sample.contact)
+        called = ~dropouts.withheld_rows() & np.atleast_1d(sample.contact)
         pos = np.atleast_2d(np.asarray(sample.position_m, dtype=float))
-        for i in range(n):
-            if not dropouts.withheld(i) and contact[i]:
-                held[i] = ctrls[i].step(t, (float(pos[i, 0]), float(pos[i, 1])), ym, ydd)
-        cmd = np.array(held)
+        cmd = ctrl.step(t, called, pos, ym, r.acceleration)
         true = np.atleast_2d(np.asarray(sample.true_position_m, dtype=float))
         on_plate &= rig.plant.contact
         e = np.hypot(true[:, 0] - ym[0], true[:, 1] - ym[1])
@@ -189,7 +197,7 @@ def run_batch(cset: ControllerSet, variants: Sequence[RigVariant], duration_s: f
             tally.add(e, cmd)
         tally.prev_cmd = cmd
         if k < steps:
-            sample = rig.advance(delay_line.applied(held), h)
+            sample = rig.advance(delay_line.applied(cmd), h)
     return _result(cset, variants, tally, on_plate, errors, n * steps * h,
                    time.perf_counter() - t_wall, h)
 
