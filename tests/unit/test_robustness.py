@@ -167,7 +167,9 @@ def test_a_batch_needs_plants_and_reports_what_it_ran():
 
 
 def test_each_sample_of_extra_delay_costs_more_tracking_error():
-    base = nominal_variant(seed=3)
+    # 0.2 mm of screen noise: at the default 0.5 mm, one sample of delay moves the RMS
+    # by less than the noise realisation does.
+    base = nominal_variant(seed=3, noise_std_m=0.0002)
     res = run_batch(GOOD_SET, [replace(base, extra_delay_samples=d) for d in (0, 1, 2)], 8.0)
     assert res.rms_mm[0] < res.rms_mm[1] < res.rms_mm[2]
 

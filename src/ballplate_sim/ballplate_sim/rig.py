@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ballplate_sim.plant import Plant, PlantParams
-from ballplate_sim.touchscreen import TouchScreen, TouchScreenParams
+from ballplate_sim.touchscreen import ScreenBank, TouchScreen, TouchScreenParams
 
 
 @dataclass(frozen=True)
@@ -85,6 +85,7 @@ class SimulatedRig:
         self.screens = [TouchScreen(sp, sd)
                         for sp, sd in zip(screen_list, self._row_seeds(seed), strict=True)]
         self.screen = self.screens[0]
+        self._bank = ScreenBank(self.screens) if n > 1 else None
 
     def _row_seeds(self, seed: Any) -> list[Any]:
         n = self.plant.batch
@@ -119,6 +120,8 @@ class SimulatedRig:
         if seed is not None:
             for screen, row_seed in zip(self.screens, self._row_seeds(seed), strict=True):
                 screen.reseed(row_seed)
+            if self._bank is not None:
+                self._bank.restart()
 
     def measure_now(self) -> Sample:
         """Sample at the current instant (X and Y together); the plant does not move."""
@@ -173,18 +176,14 @@ class SimulatedRig:
                 true_position_m=(x, y),
                 servo_angle_rad=(servo_x, servo_y),
             )
-        # Row by row, each through its own screen and stream, on the same float path
-        # as one rig: that is what makes a row independent of N.
-        counts = np.empty((self.batch, 3), dtype=np.int64)
-        pos = np.empty((self.batch, 2))
-        touch = np.empty(self.batch, dtype=bool)
-        xs, ys, cs, fs = (x_at_x.tolist(), true_pos[:, 1].tolist(), contact.tolist(),
-                          force.tolist())
-        for k, row_screen in enumerate(self.screens):
-            xc, yc, zc = (int(c) for c in row_screen.read(xs[k], ys[k], cs[k], fs[k]))
-            counts[k] = (xc, yc, zc)
-            pos[k] = row_screen.counts_to_position(xc, yc)
-            touch[k] = zc >= row_screen.params.contact_threshold_counts
+        # Every row through its own screen's parameters and stream, at once (ScreenBank):
+        # a row reads what a one-plant rig with its seed reads, whatever N.
+        bank = self._bank
+        xc, yc, zc = bank.read(x_at_x, true_pos[:, 1], contact, force)
+        px, py = bank.to_position(xc, yc)
+        counts = np.stack([xc, yc, zc], axis=1).astype(np.int64)
+        pos = np.stack([px, py], axis=1)
+        touch = bank.in_contact(zc)
         return Sample(
             time_s=self.time_s,
             position_m=_frozen(pos),

@@ -27,8 +27,9 @@ so the screen model, the emulator and the driver share one map without the drive
 importing the simulator.
 
 Randomness: one ``numpy.random.Generator`` per screen (``default_rng(seed)``); every
-``read()`` draws the same number of variates whatever the contact state, so a seed
-fixes the whole stream.
+``read()`` takes the same number of variates whatever the contact state (3 normals, 6
+uniforms), drawn ``READ_BLOCK`` reads at a time, so a seed fixes the whole stream and a
+batch (``ScreenBank``) draws a row's variates in one call per block, not per read.
 """
 
 from __future__ import annotations
@@ -42,9 +43,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ballplate_common.calibration import AffineCalibration
-from ballplate_sim.plant import ARRAY_OPS, FLOAT_OPS, Ops
+from ballplate_common.components import ARRAY_OPS, FLOAT_OPS, Ops
 
-__all__ = ["AffineCalibration", "TouchScreen", "TouchScreenParams"]
+__all__ = ["READ_BLOCK", "AffineCalibration", "ScreenBank", "TouchScreen", "TouchScreenParams",
+           "forward_counts"]
+
+#: Reads whose variates a screen draws at a time (a batch draws each row's in one call).
+READ_BLOCK = 64
 
 _SCALAR_TYPES = (int, float, np.generic)  # inputs of shape () without asking numpy
 
@@ -135,6 +140,35 @@ class TouchScreen:
 
     def reseed(self, seed: int | None) -> None:
         self._rng = np.random.default_rng(seed)
+        self._noise = self._uniform = np.empty((0, 0))
+        self._next = READ_BLOCK  # the block is used up: the next read draws a new one
+
+    @property
+    def at_block_start(self) -> bool:
+        """No read has taken a variate of the current block (a new block is due)."""
+        return self._next == READ_BLOCK
+
+    def draw_block(self) -> tuple[NDArray, NDArray]:
+        """The variates of the next ``READ_BLOCK`` reads, (READ_BLOCK, 3) normals and
+        (READ_BLOCK, 6) uniforms, from this screen's stream; ``read`` takes them one read
+        at a time, a :class:`ScreenBank` a row of a batch at a time."""
+        noise = self._rng.standard_normal((READ_BLOCK, 3))
+        # Columns: spike draw ×2, spike size ×2 (U(0.5, 1.5) = 0.5 + u), spike sign ×2.
+        return noise, self._rng.random((READ_BLOCK, 6))
+
+    def _take(self, count: int) -> tuple[NDArray, NDArray]:
+        """The next ``count`` reads' variates, (count, 3) and (count, 6)."""
+        noise, uniform = [], []
+        while count:
+            if self._next == READ_BLOCK:
+                self._noise, self._uniform = self.draw_block()
+                self._next = 0
+            m = min(count, READ_BLOCK - self._next)
+            noise.append(self._noise[self._next:self._next + m])
+            uniform.append(self._uniform[self._next:self._next + m])
+            self._next += m
+            count -= m
+        return np.concatenate(noise), np.concatenate(uniform)
 
     def read(self, x_at_x_instant: ArrayLike, y_at_y_instant: ArrayLike,
              contact: ArrayLike = True,
@@ -142,53 +176,27 @@ class TouchScreen:
         """Raw (x_counts, y_counts, z_counts), int64 arrays of the inputs' broadcast shape.
 
         ``contact``: the ball is on the plate (bool). ``normal_force_n``: force pressing
-        the ball into the screen; ``params.nominal_load_n`` when omitted.
+        the ball into the screen; ``params.nominal_load_n`` when omitted. An array of
+        readings takes the variates of as many single reads, in C order.
         """
         force = self.params.nominal_load_n if normal_force_n is None else normal_force_n
         inputs = (x_at_x_instant, y_at_y_instant, contact, force)
         if all(isinstance(v, _SCALAR_TYPES) for v in inputs):
-            shape: tuple[int, ...] = ()
+            # One reading: plain floats cost far less than 0-d arrays.
+            noise, uniform = self._take(1)
+            xc, yc, zc = forward_counts(self.params, float(x_at_x_instant),
+                                        float(y_at_y_instant), bool(contact), float(force),
+                                        noise[0].tolist(), uniform[0].tolist(), FLOAT_OPS)
         else:
             shape = np.broadcast_shapes(*(np.shape(v) for v in inputs))
-        rng = self._rng
-        noise = rng.standard_normal((3, *shape))
-        # Rows: spike draw ×2, spike size ×2 (U(0.5, 1.5) = 0.5 + u, as rng.uniform forms
-        # it), spike sign ×2: the same doubles, in the same order, as three separate calls.
-        uniform = rng.random((6, *shape))
-        if shape == ():  # one reading: plain floats cost far less than 0-d arrays
-            xc, yc, zc = self._counts(float(x_at_x_instant), float(y_at_y_instant),
-                                      bool(contact), float(force), noise.tolist(),
-                                      uniform.tolist(), FLOAT_OPS)
-        else:
-            xc, yc, zc = self._counts(np.asarray(x_at_x_instant, dtype=float),
-                                      np.asarray(y_at_y_instant, dtype=float),
-                                      np.asarray(contact, dtype=bool),
-                                      np.asarray(force, dtype=float), noise, uniform, ARRAY_OPS)
+            noise, uniform = self._take(math.prod(shape))
+            xc, yc, zc = forward_counts(
+                self.params, np.asarray(x_at_x_instant, dtype=float),
+                np.asarray(y_at_y_instant, dtype=float), np.asarray(contact, dtype=bool),
+                np.asarray(force, dtype=float), noise.T.reshape(3, *shape),
+                uniform.T.reshape(6, *shape), ARRAY_OPS)
         return (np.array(xc, dtype=np.int64), np.array(yc, dtype=np.int64),
                 np.array(zc, dtype=np.int64))
-
-    def _counts(self, x: Any, y: Any, contact: Any, force: Any, noise: Sequence[Any],
-                uniform: Sequence[Any], ops: Ops) -> tuple[Any, Any, Any]:
-        """The forward model on floats or arrays (``ops`` to match): integral-valued
-        (x, y, z) counts from positions, contact, force and this read's variates."""
-        p = self.params
-        top = float(p.counts_max)
-        hx, hy = p.active_half_size_m
-        # NaN and ±inf positions fail the comparisons, so they read as no contact.
-        touching = contact & (abs(x) <= hx) & (abs(y) <= hy)
-        z = ops.rint(p.z_counts_per_newton * force + p.z_noise_std_counts * noise[2])
-        z = ops.where(touching, ops.clip(z, 0.0, top), 0.0)
-        low = touching & (z < p.low_pressure_threshold_counts)
-        spiky = [low & (uniform[axis] < p.spike_probability) for axis in (0, 1)]
-        spikes = [ops.where(spiky[axis], ops.where(uniform[4 + axis] < 0.5, -1.0, 1.0)
-                            * (0.5 + uniform[2 + axis]) * p.spike_magnitude_m, 0.0)
-                  for axis in (0, 1)]
-        xm = ops.where(touching, x, 0.0) + p.noise_std_m * noise[0] + spikes[0]
-        ym = ops.where(touching, y, 0.0) + p.noise_std_m * noise[1] + spikes[1]
-        (gx, gy), (ox, oy) = p.counts_per_m, p.counts_offset
-        xc = ops.where(touching, ops.clip(ops.rint(ox + gx * xm), 0.0, top), 0.0)
-        yc = ops.where(touching, ops.clip(ops.rint(oy + gy * ym), 0.0, top), 0.0)
-        return xc, yc, z
 
     def counts_to_position(self, x_counts: ArrayLike,
                            y_counts: ArrayLike) -> tuple[NDArray, NDArray]:
@@ -197,3 +205,83 @@ class TouchScreen:
 
     def in_contact(self, z_counts: ArrayLike) -> NDArray:
         return np.asarray(z_counts) >= self.params.contact_threshold_counts
+
+
+def forward_counts(p: Any, x: Any, y: Any, contact: Any, force: Any, noise: Sequence[Any],
+                   uniform: Sequence[Any], ops: Ops) -> tuple[Any, Any, Any]:
+    """The forward model on floats or arrays (``ops`` to match): integral-valued
+    (x, y, z) counts from positions, contact, force and one read's variates. ``p`` is a
+    :class:`TouchScreenParams` or a :class:`ScreenBank` (per-row arrays of its fields)."""
+    top = p.counts_max * 1.0  # a float, whether counts_max is an int or an array
+    hx, hy = p.active_half_size_m
+    # NaN and ±inf positions fail the comparisons, so they read as no contact.
+    touching = contact & (abs(x) <= hx) & (abs(y) <= hy)
+    z = ops.rint(p.z_counts_per_newton * force + p.z_noise_std_counts * noise[2])
+    z = ops.where(touching, ops.clip(z, 0.0, top), 0.0)
+    low = touching & (z < p.low_pressure_threshold_counts)
+    spiky = [low & (uniform[axis] < p.spike_probability) for axis in (0, 1)]
+    spikes = [ops.where(spiky[axis], ops.where(uniform[4 + axis] < 0.5, -1.0, 1.0)
+                        * (0.5 + uniform[2 + axis]) * p.spike_magnitude_m, 0.0)
+              for axis in (0, 1)]
+    xm = ops.where(touching, x, 0.0) + p.noise_std_m * noise[0] + spikes[0]
+    ym = ops.where(touching, y, 0.0) + p.noise_std_m * noise[1] + spikes[1]
+    (gx, gy), (ox, oy) = p.counts_per_m, p.counts_offset
+    xc = ops.where(touching, ops.clip(ops.rint(ox + gx * xm), 0.0, top), 0.0)
+    yc = ops.where(touching, ops.clip(ops.rint(oy + gy * ym), 0.0, top), 0.0)
+    return xc, yc, z
+
+
+class ScreenBank:
+    """N screens read at once, as arrays: row k reads exactly what its own
+    :class:`TouchScreen` would (same parameters, same stream of variates, the same
+    ``forward_counts``), so a row never depends on N.
+
+    The bank draws each screen's blocks itself: once it is made, read the rows only
+    through it, and call :meth:`restart` after reseeding the screens.
+    """
+
+    _FIELDS = ("z_counts_per_newton", "z_noise_std_counts", "low_pressure_threshold_counts",
+               "spike_probability", "spike_magnitude_m", "noise_std_m",
+               "contact_threshold_counts")
+
+    def __init__(self, screens: Sequence[TouchScreen]) -> None:
+        self.screens = list(screens)
+        params = [sc.params for sc in self.screens]
+        for name in self._FIELDS:
+            setattr(self, name, np.array([getattr(q, name) for q in params], dtype=float))
+        self.counts_max = np.array([float(q.counts_max) for q in params])
+        for name in ("active_half_size_m", "counts_per_m", "counts_offset"):
+            pairs = np.array([getattr(q, name) for q in params], dtype=float)
+            setattr(self, name, (pairs[:, 0], pairs[:, 1]))
+        # counts → metres, each row its own screen's map (AffineCalibration.to_position).
+        matrices = np.array([q.calibration.matrix for q in params])
+        self._map = [matrices[:, r, c] for r in range(2) for c in range(3)]
+        self.restart()
+
+    def restart(self) -> None:
+        """Continue from where each screen's stream stands (after a reseed)."""
+        if not all(sc.at_block_start for sc in self.screens):
+            raise ValueError("a ScreenBank starts each screen at a new block: read the "
+                             "screens only through the bank")
+        self._next = READ_BLOCK
+
+    def read(self, x: NDArray, y: NDArray, contact: NDArray,
+             force: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        """(N,) raw counts (float, integral-valued) of one read of every row."""
+        if self._next == READ_BLOCK:
+            blocks = [sc.draw_block() for sc in self.screens]
+            self._noise = np.stack([b[0] for b in blocks], axis=2)    # (block, 3, N)
+            self._uniform = np.stack([b[1] for b in blocks], axis=2)  # (block, 6, N)
+            self._next = 0
+        k = self._next
+        self._next += 1
+        return forward_counts(self, x, y, contact, force, self._noise[k], self._uniform[k],
+                              ARRAY_OPS)
+
+    def to_position(self, xc: NDArray, yc: NDArray) -> tuple[NDArray, NDArray]:
+        """counts → metres through each row's own calibration."""
+        a, b, c, d, e, f = self._map
+        return a * xc + b * yc + c, d * xc + e * yc + f
+
+    def in_contact(self, z_counts: NDArray) -> NDArray:
+        return z_counts >= self.contact_threshold_counts
