@@ -15,7 +15,7 @@ import multiprocessing
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -24,15 +24,17 @@ import machine
 import numpy as np
 import yaml
 
-from ballplate_bringup.demo import DEFAULT_GRAPH, node_values
+from ballplate_bringup.demo import DEFAULT_GRAPH, demo_setup, node_values
 from ballplate_bringup.graph import load_graph
 from ballplate_control.algorithms import build_config
 from ballplate_sim.uncertainty import nominal_variant, sample_xi
+from ballplate_studies.closed_loop import simulate
 from ballplate_studies.robustness import (
     DELTA_M,
     TRANSIENT_S,
     ControllerSet,
     run_batch,
+    run_sets,
     summarise,
     worst,
 )
@@ -130,40 +132,75 @@ def cdf_plot(res, path: Path) -> None:
     plt.close(fig)
 
 
-def _run_set(job: tuple[int, int, float, int]):
-    index, plants, duration_s, seed = job
-    return run_batch(controller_sets()[index], sample_xi(seed, plants), duration_s)
+def _run_group(job: tuple[list[int], int, float, int]) -> list:
+    indices, plants, duration_s, seed = job
+    sets = controller_sets()
+    names = ", ".join(sets[i].name.split(",")[0] for i in indices)
+
+    def progress(share: float) -> None:
+        print(f"bench_robustness: [{names}] {share:.0%}", file=sys.stderr, flush=True)
+
+    return run_sets([sets[i] for i in indices], sample_xi(seed, plants), duration_s,
+                    progress=progress)
 
 
 def run(plants: int, duration_s: float, seed: int) -> tuple[list, dict, dict]:
-    """Every gain set on the same sample, one process per core (the sets are
-    independent and each batch is deterministic, so the result is the same)."""
+    """Every gain set on the same sample: the sets split into one group per core, each
+    group one joint batch (``run_sets``: a set's figures are those it gets alone)."""
     sets = controller_sets()
-    jobs = [(i, plants, duration_s, seed) for i in range(len(sets))]
-    # A new process costs seconds of imports: worth it only for real work.
-    workers = min(len(sets), os.cpu_count() or 1) if plants * duration_s >= 1000 else 1
+    workers = min(len(sets), os.cpu_count() or 1)
+    groups = [list(range(len(sets)))[w::workers] for w in range(workers)]
+    jobs = [(g, plants, duration_s, seed) for g in groups]
     print(f"bench_robustness: {len(sets)} gain sets × {plants} plants × {duration_s:g} s, "
-          f"{workers} at a time", file=sys.stderr, flush=True)
-    results, rows = [None] * len(sets), {}
-
-    def done(i, res):
-        results[i] = res
-        print(f"bench_robustness: {sets[i].name}: stable {res.stable.mean():.1%} "
-              f"({res.wall_s:.0f} s)", file=sys.stderr, flush=True)
-
+          f"in {workers} joint batches", file=sys.stderr, flush=True)
+    results = [None] * len(sets)
+    t0 = time.perf_counter()
     if workers == 1:
-        for job in jobs:
-            done(job[0], _run_set(job))
+        done = [_run_group(job) for job in jobs]
     else:
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-            futures = {pool.submit(_run_set, job): job[0] for job in jobs}
-            for future in as_completed(futures):
-                done(futures[future], future.result())
-    for cset, res in zip(sets, results, strict=True):
-        rows[cset.name] = summarise(res)
+            done = list(pool.map(_run_group, jobs))
+    for group, group_results in zip(groups, done, strict=True):
+        for i, res in zip(group, group_results, strict=True):
+            results[i] = res
+            print(f"bench_robustness: {sets[i].name}: stable {res.stable.mean():.1%}",
+                  file=sys.stderr, flush=True)
+    table_wall_s = time.perf_counter() - t0
+    rows = {cset.name: summarise(res) for cset, res in zip(sets, results, strict=True)}
     print("bench_robustness: the nominal rows", file=sys.stderr, flush=True)
-    return results, rows, nominal_figures(duration_s)
+    figures = nominal_figures(duration_s)
+    figures.update(throughput_figures(len(sets) * plants * duration_s, table_wall_s,
+                                      workers, plants))
+    return results, rows, figures
+
+
+def throughput_figures(plant_seconds: float, wall_s: float, workers: int,
+                       plants: int) -> dict:
+    """The table's throughput on every core, against one plant at a time on one core
+    in this same run: the demo's ROS-free loop (``closed_loop.simulate``: plant, screen
+    and the one-axis controllers on Python floats, as the nodes run them)."""
+    setup, walls = demo_setup("circle", "consecutive"), []
+    for _ in range(2):  # the faster of two: the first also pays for warming caches
+        t0 = time.perf_counter()
+        simulate(setup, 10.0)
+        walls.append(time.perf_counter() - t0)
+    one_at_a_time = 10.0 / min(walls)
+    batched = plant_seconds / wall_s
+    return {
+        "xi_table_plant_s_per_wall_s": goal(batched, "plant-s/wall-s",
+                                            f"≥ 3000 ({workers} cores)", batched >= 3000),
+        "xi_table_wall_s": goal(wall_s, "s", "≤ 60 at 1,000 plants, all sets",
+                                plants >= 1000 and wall_s <= 60),
+        "one_plant_at_a_time_plant_s_per_wall_s": _figure(one_at_a_time, "plant-s/wall-s"),
+        "xi_table_speedup_over_one_plant_at_a_time": _figure(batched / one_at_a_time,
+                                                             "ratio"),
+    }
+
+
+def _figure(value: float, unit: str) -> dict:
+    """A measured figure with no goal of its own."""
+    return {"value": value, "unit": unit, "goal": None, "met": None}
 
 
 def markdown(results, rows, nominal, plants, duration_s, seed, wall_s, command) -> str:
@@ -209,7 +246,8 @@ def markdown(results, rows, nominal, plants, duration_s, seed, wall_s, command) 
               "| figure | value | goal | met |", "|---|---:|---|---|"]
     for key, g in goals(rows, nominal).items():
         v = "–" if g["value"] is None else f"{g['value']:.3g} {g['unit']}"
-        lines.append(f"| {key} | {v} | {g['goal']} | {'met' if g['met'] else 'NOT met'} |")
+        met = "–" if g["met"] is None else ("met" if g["met"] else "NOT met")
+        lines.append(f"| {key} | {v} | {g['goal'] or '–'} | {met} |")
     lines += ["", "The five worst plants per gain set (by RMS):", ""]
     for res in results:
         lines.append(f"- **{res.name}**")

@@ -11,10 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ballplate_control.baselines import PIDParams
 from ballplate_control.compensator import default_params
 from ballplate_control.trajectories import ReferenceConfig
 from ballplate_sim.uncertainty import nominal_variant, sample_xi
-from ballplate_studies.robustness import DELTA_M, ControllerSet, run_batch, summarise
+from ballplate_studies.robustness import DELTA_M, ControllerSet, run_batch, run_sets, summarise
 
 ROOT = Path(__file__).resolve().parents[2]
 GOOD = default_params(2, feedforward=True, integral_rate=1.0)
@@ -183,3 +184,19 @@ def test_a_ball_that_falls_has_an_infinite_error_from_then_on():
     assert fell.size and np.all(np.isinf(res.error_trace[0, fell[0]:]))
     assert np.all(np.isfinite(res.error_trace[0, :fell[0]]))
     assert math.isinf(res.max_mm[0]) and math.isinf(res.rms_mm[0])
+
+
+def test_sets_run_together_give_what_each_gives_alone():
+    # One batch of 2 × 4 rows: each set's figures are its own run's, bit for bit,
+    # and the sets differ (a set driving the other's rows would fail this).
+    xi = sample_xi(5, 4)
+    pid = ControllerSet("pid", "pid", PIDParams(feedforward=True), PIDParams(feedforward=True))
+    together = run_sets([GOOD_SET, pid], xi, 6.0)
+    for res, cset in zip(together, (GOOD_SET, pid), strict=True):
+        alone = run_batch(cset, xi, 6.0)
+        assert res.name == cset.name
+        for field in ("rms_mm", "max_mm", "jitter_mrad", "saturation_share", "stable"):
+            assert getattr(res, field).tobytes() == getattr(alone, field).tobytes(), field
+    assert together[0].rms_mm.tobytes() != together[1].rms_mm.tobytes()
+    with pytest.raises(ValueError, match="no gain sets"):
+        run_sets([], xi, 6.0)

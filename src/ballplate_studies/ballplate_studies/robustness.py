@@ -20,7 +20,7 @@ ball's true position (what the robustness claim is about, not the noisy reading)
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,7 +30,7 @@ from ballplate_control.trajectories import ReferenceConfig, ReferenceGenerator
 from ballplate_sim.rig import SimulatedRig
 from ballplate_sim.uncertainty import MAX_DROPOUT_SAMPLES, RigVariant
 
-__all__ = ["BatchResult", "ControllerSet", "run_batch", "summarise"]
+__all__ = ["BatchResult", "ControllerSet", "run_batch", "run_sets", "summarise"]
 
 DELTA_M = 0.010      # δ of the stable share
 TRANSIENT_S = 5.0    # T
@@ -127,10 +127,11 @@ class _DelayLine:
 class _Tally:
     """The per-plant sums the figures come from, over the samples after T."""
 
-    def __init__(self, n: int, limit: float) -> None:
+    def __init__(self, n: int, limit: np.ndarray) -> None:
         self.sq_err, self.max_err = np.zeros(n), np.zeros(n)
         self.sq_jit, self.sat = np.zeros(n), np.zeros(n)
-        self.count, self.limit = 0, limit
+        self.count = 0
+        self.limit = np.asarray(limit, dtype=float)[:, None] * (1 - 1e-9)  # per row
         self.prev_cmd: np.ndarray | None = None
 
     def add(self, e: np.ndarray, cmd: np.ndarray) -> None:
@@ -139,8 +140,16 @@ class _Tally:
         if self.prev_cmd is not None:
             d = cmd - self.prev_cmd
             self.sq_jit += np.einsum("ij,ij->i", d, d)
-        self.sat += np.any(np.abs(cmd) >= self.limit * (1 - 1e-9), axis=1)
+        self.sat += np.any(np.abs(cmd) >= self.limit, axis=1)
         self.count += 1
+
+    def rows(self, part: slice) -> _Tally:
+        """The sums of some rows only."""
+        out = _Tally.__new__(_Tally)
+        for name in ("sq_err", "max_err", "sq_jit", "sat", "limit"):
+            setattr(out, name, getattr(self, name)[part])
+        out.count, out.prev_cmd = self.count, None
+        return out
 
 
 def _batch_rig(variants: Sequence[RigVariant]) -> SimulatedRig:
@@ -164,21 +173,57 @@ def run_batch(cset: ControllerSet, variants: Sequence[RigVariant], duration_s: f
               reference: ReferenceConfig | None = None, h: float = 0.02,
               trace: bool = False) -> BatchResult:
     """Run ``cset`` on every plant of ``variants`` for ``duration_s`` of sim time."""
+    return run_sets([cset], variants, duration_s, reference, h, trace)[0]
+
+
+def run_sets(csets: Sequence[ControllerSet], variants: Sequence[RigVariant],
+             duration_s: float, reference: ReferenceConfig | None = None, h: float = 0.02,
+             trace: bool = False,
+             progress: Callable[[float], None] | None = None) -> list[BatchResult]:
+    """Run every gain set of ``csets`` on every plant of ``variants``, in one batch of
+    len(csets) × N rows, so the plant's cost per step is shared. A row depends on its
+    own plant, screen, streams and controller only, so each set's result is the one
+    ``run_batch`` gives it alone, bit for bit; its ``plant_seconds`` and ``wall_s``
+    are the joint run's. ``progress`` is called with the share of the run done, at
+    every tenth of it."""
     import time
 
     t_wall = time.perf_counter()
     variants = tuple(variants)
     _check_batch(variants, duration_s)
+    if not csets:
+        raise ValueError("no gain sets to run")
     n = len(variants)
-    rig = _batch_rig(variants)
-    ctrl = BatchController(cset.algorithm, cset.params_x, cset.params_y, n)
-    ref = ReferenceGenerator(reference or ReferenceConfig(trajectory="circle", h=h),
-                             time_origin=0.0)
-    dropouts, delay_line = _Dropouts(variants), _DelayLine(variants)
-    steps, k0 = round(duration_s / h), round(TRANSIENT_S / h)
-    tally = _Tally(n, float(cset.params_x.u_limit_rad))
-    on_plate = np.ones(n, dtype=bool)
-    errors = np.empty((n, steps + 1)) if trace else None
+    rows = variants * len(csets)
+    ctrls = [BatchController(cs.algorithm, cs.params_x, cs.params_y, n) for cs in csets]
+    limits = np.repeat([float(cs.params_x.u_limit_rad) for cs in csets], n)
+    steps = round(duration_s / h)
+    tally, on_plate, errors = _loop(rows, ctrls, limits, steps, h, trace,
+                                    reference or ReferenceConfig(trajectory="circle", h=h),
+                                    progress)
+    wall = time.perf_counter() - t_wall
+    out = []
+    for j, cs in enumerate(csets):
+        part = slice(j * n, (j + 1) * n)
+        out.append(_result(cs, variants, tally.rows(part), on_plate[part],
+                           None if errors is None else errors[part],
+                           len(rows) * steps * h, wall, h))
+    return out
+
+
+def _loop(rows: tuple[RigVariant, ...], ctrls: list[BatchController], limits: np.ndarray,
+          steps: int, h: float, trace: bool, reference: ReferenceConfig,
+          progress: Callable[[float], None] | None,
+          ) -> tuple[_Tally, np.ndarray, np.ndarray | None]:
+    """The lockstep loop over every row; ``ctrls`` drive consecutive equal slices."""
+    n_all, n = len(rows), len(rows) // len(ctrls)
+    rig = _batch_rig(rows)
+    ref = ReferenceGenerator(reference, time_origin=0.0)
+    dropouts, delay_line = _Dropouts(rows), _DelayLine(rows)
+    k0 = round(TRANSIENT_S / h)
+    tally = _Tally(n_all, limits)
+    on_plate = np.ones(n_all, dtype=bool)
+    errors = np.empty((n_all, steps + 1)) if trace else None
     sample = rig.measure_now()
     for k in range(steps + 1):
         t = k * h
@@ -187,7 +232,9 @@ def run_batch(cset: ControllerSet, variants: Sequence[RigVariant], duration_s: f
         # A batch of one reports plain Python values: make every field (N, …).
         called = ~dropouts.withheld_rows() & np.atleast_1d(sample.contact)
         pos = np.atleast_2d(np.asarray(sample.position_m, dtype=float))
-        cmd = ctrl.step(t, called, pos, ym, r.acceleration)
+        cmd = np.concatenate([
+            ctrl.step(t, called[j * n:(j + 1) * n], pos[j * n:(j + 1) * n], ym,
+                      r.acceleration) for j, ctrl in enumerate(ctrls)])
         true = np.atleast_2d(np.asarray(sample.true_position_m, dtype=float))
         on_plate &= rig.plant.contact
         e = np.hypot(true[:, 0] - ym[0], true[:, 1] - ym[1])
@@ -198,8 +245,9 @@ def run_batch(cset: ControllerSet, variants: Sequence[RigVariant], duration_s: f
         tally.prev_cmd = cmd
         if k < steps:
             sample = rig.advance(delay_line.applied(cmd), h)
-    return _result(cset, variants, tally, on_plate, errors, n * steps * h,
-                   time.perf_counter() - t_wall, h)
+        if progress is not None and k % max(steps // 10, 1) == 0 and k:
+            progress(k / steps)
+    return tally, on_plate, errors
 
 
 def _result(cset, variants, tally: _Tally, on_plate, errors, plant_seconds: float,
