@@ -31,7 +31,8 @@ ROS_ROOTS = {"rclpy", "launch", "launch_ros", "rcl_interfaces", "ament_index_pyt
 # Import name → rosdep key, for what is neither the standard library, ROS nor ours.
 THIRD_PARTY = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
                "serial": "python3-serial", "matplotlib": "python3-matplotlib",
-               "zstandard": "python3-zstandard", "lz4": "python3-lz4"}
+               "zstandard": "python3-zstandard", "lz4": "python3-lz4",
+               "numba": "python3-numba"}
 
 
 def _sources(package: str) -> list[Path]:

@@ -1,8 +1,9 @@
 """Equations written once for one system or a batch: the functions beyond arithmetic.
 
-The plant (``ballplate_sim.plant``), the touch screen's forward model and every control
-law (``ballplate_control``) write their equations component by component: each state
-component is a Python float for one system or an (N,) numpy array for a batch of N,
+The plant's command path (``ballplate_sim.plant``), the touch screen's forward model
+and every control law (``ballplate_control``) write their equations component by
+component: each state component is a Python float for one system or an (N,) numpy
+array for a batch of N,
 with arithmetic operators and the functions of an :class:`Ops`. One rig or one
 controller runs on floats (~30 ns an operation); a batch runs on arrays (~1 µs an
 operation, whatever N). Both give the same bits (the batch tests check it): IEEE

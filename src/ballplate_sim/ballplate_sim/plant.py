@@ -91,23 +91,30 @@ no randomness: the same inputs give bit-identical results.
 Batch: the same code simulates N plants, one row each. ``Plant(params, batch=N)``
 copies one parameter set; ``Plant([p0, p1, ...])`` gives each plant its own
 (``PlantParams.scaled`` builds the robustness-study variants); all plants must share
-the fidelity and integrate with the smallest ``substep_s`` among them. The equations are
-written once, per state component: a single plant runs them on Python floats (≈10×
-faster than on 1-element arrays), a batch on (N,) arrays, and row k of a batch is
-bit-identical to the same plant run alone.
+the fidelity and integrate with the smallest ``substep_s`` among them. The ODE and its
+RK4 are written once, in ``ballplate_sim.plant_ode`` and compiled (numba): every row,
+one plant alone included, is integrated by the same machine code, so row k of a batch
+is bit-identical to the same plant run alone. The command path (limits, pulse,
+deadband) is written per component, on floats for one plant and on (N,) arrays for a
+batch (``ballplate_common.components``).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ballplate_common.components import ARRAY_OPS, FLOAT_OPS, Ops
+from ballplate_common.components import ARRAY_OPS, FLOAT_OPS
+from ballplate_sim.plant_ode import (
+    COEFFICIENTS,
+    derivatives_rows,
+    rk4_rows,
+)
 
 STATE_SIZE = 8
 STATE_NAMES = (
@@ -300,10 +307,6 @@ class _Coefficients:
     friction: float | NDArray = 0.0  # k c_rr g, m/s²
 
 
-#: Velocity scale of the smoothed rolling resistance (m/s).
-ROLLING_SMOOTHING_M_S = 0.005
-
-
 def _scalars(p: PlantParams) -> dict[str, float]:
     wn = p.servo_bandwidth_rad_s
     Js = p.servo_inertia_kg_m2
@@ -341,164 +344,6 @@ def _coefficients(params: PlantParams | Sequence[PlantParams]) -> _Coefficients:
                          substep_s=min(p.substep_s for p in plist), **values)
 
 
-def _ode(c: _Coefficients, ops: Ops, target: Components,
-         contact: Any) -> Callable[..., Components]:
-    """The ODE for servo targets (θx*, θy*) and ``contact`` per plant (each a float or
-    an (N,) array, with ``ops`` to match), as a function
-    ``accelerations(x, y, ẋ, ẏ, θx, θy, θ̇x, θ̇y) -> (ẍ, ÿ, θ̈x, θ̈y)``.
-
-    The other four derivatives are state components (ẋ, ẏ, θ̇x, θ̇y); freezing the row
-    of a ball off its plate is the caller's job. Everything that stays constant while
-    the targets and the contact do is bound once, as closure variables of the function
-    returned, instead of being read off ``c`` and ``ops`` on each of the 80 calls per
-    20 ms step (for one rig on floats that is a cost comparable to the arithmetic's; see
-    ``_rk4``). The expressions, in the order Python evaluates them (left to right),
-    are those of the module docstring's equations term for term, so the results do not
-    change in the last bit: the only rewrites are a shared subexpression (m x) and
-    left operands computed ahead (I_p + I_b, −b, k g sin α₀).
-    """
-    if c.linear:
-        return _linear_ode(c, ops, target)
-    return _full_ode(c, ops, target, contact)
-
-
-def _linear_ode(c: _Coefficients, ops: Ops, target: Components) -> Callable[..., Components]:
-    """``_ode`` of fidelity ``linear``: ẍ = −k g G θx (the small-signal (30a) about
-    level, no coupling) and the unloaded servo's linearisation; the contact does not
-    enter, as the design model has no load on the servos."""
-    gx, gy = target
-    imperfect, friction, tanh = c.imperfect, c.friction, ops.tanh
-    neg_b, wn2, c1 = -c.b, c.wn2, c.c1
-    level_pull_x = c.k * c.g * c.sin_a0  # k g sin α₀: the level error's pull
-    level_pull_y = c.k * c.g * c.sin_b0
-
-    def accelerations(x: Any, y: Any, vx: Any, vy: Any, tx: Any, ty: Any,
-                      wx: Any, wy: Any) -> Components:
-        ax = neg_b * tx
-        ay = neg_b * ty
-        if imperfect:
-            ax = ax - level_pull_x - friction * tanh(vx / ROLLING_SMOOTHING_M_S)
-            ay = ay - level_pull_y - friction * tanh(vy / ROLLING_SMOOTHING_M_S)
-        return (ax, ay, wn2 * (gx - tx) - c1 * wx, wn2 * (gy - ty) - c1 * wy)
-
-    return accelerations
-
-
-def _full_ode(c: _Coefficients, ops: Ops, target: Components,
-              contact: Any) -> Callable[..., Components]:
-    """``_ode`` of fidelity ``full``: linkage, ball (30a)–(30b), plate torques (30c)–(30d)
-    and the servos that carry them, in one closure: one Python frame per call."""
-    gx, gy = target
-    imperfect, friction, tanh = c.imperfect, c.friction, ops.tanh
-    sin, cos, sqrt = ops.sin, ops.cos, ops.sqrt
-    G, g, k = c.G, c.g, c.k
-    m = c.m * contact                           # a fallen ball loads nothing
-    Ma0 = c.Ip_a + c.Ib * contact               # I_p,α + I_b: the part of M without x, y
-    Mb0 = c.Ip_b + c.Ib * contact
-    K, D, tau, inv_wnl, Js = c.K, c.D, c.tau, c.inv_wnl, c.Js
-    sin_a0, cos_a0, sin_b0, cos_b0 = c.sin_a0, c.cos_a0, c.sin_b0, c.cos_b0
-
-    def accelerations(x: Any, y: Any, vx: Any, vy: Any, tx: Any, ty: Any,
-                      wx: Any, wy: Any) -> Components:
-        sa = G * sin(tx)                        # linkage: sin α = G sin θx, sin β = G sin θy
-        sb = G * sin(ty)
-        ca = sqrt(1.0 - sa * sa)
-        cb = sqrt(1.0 - sb * sb)
-        Ja = G * cos(tx) / ca                   # dα/dθx, dβ/dθy
-        Jb = G * cos(ty) / cb
-        ra = Ja * wx                            # α̇, β̇
-        rb = Jb * wy
-        qa = sa * (ra * ra - wx * wx) / ca      # α̈ = Ja θ̈x + qa: velocity part of the linkage
-        qb = sb * (rb * rb - wy * wy) / cb
-        lam = x * ra + y * rb                   # x α̇ + y β̇
-        if imperfect:                           # α = α_linkage + α₀: sin, cos of the sum
-            sa, ca = sa * cos_a0 + ca * sin_a0, ca * cos_a0 - sa * sin_a0
-            sb, cb = sb * cos_b0 + cb * sin_b0, cb * cos_b0 - sb * sin_b0
-        # (30a), (30b): ẍ = k (α̇ (x α̇ + y β̇) − g sin α), likewise ÿ
-        ax = k * (ra * lam - g * sa)
-        ay = k * (rb * lam - g * sb)
-        if imperfect:
-            ax = ax - friction * tanh(vx / ROLLING_SMOOTHING_M_S)
-            ay = ay - friction * tanh(vy / ROLLING_SMOOTHING_M_S)
-        # (30c), (30d): τ = M [α̈, β̈]ᵀ + h, with h's velocity terms regrouped as
-        # m (ẋ (x α̇ + y β̇) + x (ẋ α̇ + ẏ β̇)) plus the ball's weight m g x cos α
-        mx = m * x
-        Ma = Ma0 + mx * x
-        Mb = Mb0 + m * y * y
-        M12 = mx * y
-        mu = vx * ra + vy * rb
-        ha = m * (vx * lam + x * mu + g * x * ca)
-        hb = m * (vy * lam + y * mu + g * y * cb)
-        # Servo motors: drive u saturates smoothly; back-EMF caps the speed. Each servo
-        # carries its plate axis through the linkage (virtual work: τ_servo = J τ).
-        ua = tanh(K * (gx - tx) - D * wx)
-        ub = tanh(K * (gy - ty) - D * wy)
-        r_a = tau * (ua - wx * inv_wnl) - Ja * (Ma * qa + M12 * qb + ha)
-        r_b = tau * (ub - wy * inv_wnl) - Jb * (Mb * qb + M12 * qa + hb)
-        # α̈ = Ja θ̈x + qa, β̈ = Jb θ̈y + qb couple the servos via M12: A θ̈ = r, by Cramer.
-        Aa = Js + Ja * Ja * Ma
-        Ab = Js + Jb * Jb * Mb
-        A12 = Ja * Jb * M12
-        det = Aa * Ab - A12 * A12
-        return (ax, ay, (Ab * r_a - A12 * r_b) / det, (Aa * r_b - A12 * r_a) / det)
-
-    return accelerations
-
-
-def _rk4(s: Components, target: Components, contact: Any, c: _Coefficients, ops: Ops,
-         n_sub: int, h: float) -> tuple[Components, Any]:
-    """``n_sub`` classical RK4 substeps of length ``h`` from the state components ``s``;
-    returns the new state and contact.
-
-    Per substep: k1..k4 at s, s + h/2·k1, s + h/2·k2, s + h·k3, then
-    s + h/6·(k1 + 2 (k2 + k3) + k4), per component on local variables; only the three
-    stage points share one loop (a tenth of a step on floats, against writing each out).
-    Per-call attribute look-ups, which ``_ode`` binds away, would cost about a fifth of
-    a step. What is left is the arithmetic of the 80 evaluations and their 160 tanh
-    calls (through numpy, to match the batch bit for bit; see ``Ops``). The derivatives of
-    x, y, θx, θy are the stage point's own ẋ, ẏ, θ̇x, θ̇y, so only the accelerations
-    are evaluated. Contact is checked after every substep; a ball that has left its
-    plate keeps its row of the state from then on, and stops loading its servos.
-    """
-    x, y, vx, vy, tx, ty, wx, wy = s
-    hh, h6 = 0.5 * h, h / 6.0
-    half_x, half_y, where, all_ = c.half_x, c.half_y, ops.where, ops.all
-    accelerations = _ode(c, ops, target, contact)
-    every_ball_on = all_(contact)
-    for _ in range(n_sub):
-        ax1, ay1, dwx1, dwy1 = accelerations(x, y, vx, vy, tx, ty, wx, wy)
-        stages = [(vx, vy, wx, wy, ax1, ay1, dwx1, dwy1)]
-        for step in (hh, hh, h):            # k2, k3, k4 at s + h/2·k1, s + h/2·k2, s + h·k3
-            svx, svy, swx, swy, sax, say, sdwx, sdwy = stages[-1]
-            pvx, pvy = vx + step * sax, vy + step * say
-            pwx, pwy = wx + step * sdwx, wy + step * sdwy
-            stages.append((pvx, pvy, pwx, pwy, *accelerations(
-                x + step * svx, y + step * svy, pvx, pvy, tx + step * swx, ty + step * swy,
-                pwx, pwy)))
-        _, (vx2, vy2, wx2, wy2, ax2, ay2, dwx2, dwy2), \
-            (vx3, vy3, wx3, wy3, ax3, ay3, dwx3, dwy3), \
-            (vx4, vy4, wx4, wy4, ax4, ay4, dwx4, dwy4) = stages
-        tx, wx = (tx + h6 * (wx + 2.0 * (wx2 + wx3) + wx4),
-                  wx + h6 * (dwx1 + 2.0 * (dwx2 + dwx3) + dwx4))
-        ty, wy = (ty + h6 * (wy + 2.0 * (wy2 + wy3) + wy4),
-                  wy + h6 * (dwy1 + 2.0 * (dwy2 + dwy3) + dwy4))
-        x_new = x + h6 * (vx + 2.0 * (vx2 + vx3) + vx4)
-        y_new = y + h6 * (vy + 2.0 * (vy2 + vy3) + vy4)
-        vx_new = vx + h6 * (ax1 + 2.0 * (ax2 + ax3) + ax4)
-        vy_new = vy + h6 * (ay1 + 2.0 * (ay2 + ay3) + ay4)
-        if every_ball_on:
-            x, y, vx, vy = x_new, y_new, vx_new, vy_new
-        else:                                   # a fallen ball's row freezes
-            x, y = where(contact, x_new, x), where(contact, y_new, y)
-            vx, vy = where(contact, vx_new, vx), where(contact, vy_new, vy)
-        still_on = contact & (abs(x) <= half_x) & (abs(y) <= half_y)
-        if not all_(still_on == contact):       # a ball has just left its plate
-            contact = still_on
-            every_ball_on = all_(contact)
-            accelerations = _ode(c, ops, target, contact)
-    return (x, y, vx, vy, tx, ty, wx, wy), contact
-
-
 def _on_plate(x: Any, y: Any, c: _Coefficients) -> Any:
     return (abs(x) <= c.half_x) & (abs(y) <= c.half_y)
 
@@ -510,20 +355,26 @@ def derivatives(state: ArrayLike, command: ArrayLike,
 
     ``command`` is the target the servo tracks, i.e. after the per-step limits,
     quantisation and deadband of ``Plant.step``. ``contact`` (bool, (N,)) defaults to
-    all in contact. Pure: the function RK4 integrates inside ``Plant``.
+    all in contact. Pure: the function RK4 integrates inside ``Plant``
+    (``ballplate_sim.plant_ode``), a fallen ball's row 0 but for its servos.
     """
     s = np.asarray(state, dtype=float)
     single = s.ndim == 1
-    s2 = np.atleast_2d(s)
+    s2 = np.ascontiguousarray(np.atleast_2d(s))
     n = s2.shape[0]
-    cmd = np.broadcast_to(np.asarray(command, dtype=float), (n, 2))
-    cont = np.broadcast_to(np.asarray(True if contact is None else contact, dtype=bool), (n,))
-    vx, vy, wx, wy = s2[:, 2], s2[:, 3], s2[:, 6], s2[:, 7]
-    ax, ay, dwx, dwy = _ode(_coefficients(params), ARRAY_OPS, tuple(cmd.T), cont)(*s2.T)
-    where = np.where                            # a fallen ball's row freezes
-    d = np.array((where(cont, vx, 0.0), where(cont, vy, 0.0), where(cont, ax, 0.0),
-                  where(cont, ay, 0.0), wx, wy, dwx, dwy)).T
-    return d[0].copy() if single else d.copy()
+    cmd = np.ascontiguousarray(np.broadcast_to(np.asarray(command, dtype=float), (n, 2)))
+    cont = np.ascontiguousarray(
+        np.broadcast_to(np.asarray(True if contact is None else contact, dtype=bool), (n,)))
+    c = _coefficients(params)
+    d = derivatives_rows(_coefficient_matrix(c, n), s2, cmd, cont, c.linear, c.imperfect)
+    return d[0].copy() if single else d
+
+
+def _coefficient_matrix(c: _Coefficients, n: int) -> NDArray:
+    """The (N, len(COEFFICIENTS)) rows ``plant_ode`` integrates with."""
+    return np.ascontiguousarray(np.stack(
+        [np.broadcast_to(np.asarray(getattr(c, name), dtype=float), (n,))
+         for name in COEFFICIENTS], axis=1))
 
 
 class Plant:
@@ -547,7 +398,8 @@ class Plant:
             raise ValueError(f"batch must be >= 1 (got {batch})")
         self._n = int(batch)
         self._c = self._with_imperfections(level_error_rad, rolling_resistance)
-        # One rig (then the coefficients are floats too) runs on Python floats.
+        self._matrix = _coefficient_matrix(self._c, self._n)
+        # The command path of one rig (its coefficients are floats too) runs on floats.
         self._ops = FLOAT_OPS if self._n == 1 else ARRAY_OPS
         self._params = params
         self.reset()
@@ -564,8 +416,8 @@ class Plant:
         self._pulse: Components | None = None  # the deadband lets the first pulse through
         self._target = self._process(self._columns(servo_angle, "servo_angle"))
         rest = 0.0 if self._n == 1 else np.zeros(self._n)
-        self._s: Components = (x, y, vx, vy, *self._target, rest, rest)
-        self._contact = _on_plate(x, y, self._c)
+        self._s = self._rows((x, y, vx, vy, *self._target, rest, rest))  # (N, 8)
+        self._contact = np.array(_on_plate(x, y, self._c), dtype=bool).reshape(self._n)
 
     def step(self, servo_command_rad: ArrayLike, duration_s: float) -> None:
         """Hold ``servo_command_rad`` (2,) or (N, 2) for ``duration_s`` and integrate."""
@@ -575,8 +427,8 @@ class Plant:
         n_sub = math.ceil(duration_s / self._c.substep_s - 1e-9)
         if n_sub == 0:
             return
-        self._s, self._contact = _rk4(self._s, self._target, self._contact, self._c,
-                                      self._ops, n_sub, duration_s / n_sub)
+        rk4_rows(self._matrix, self._s, self._rows(self._target), self._contact, n_sub,
+                 duration_s / n_sub, self._c.linear, self._c.imperfect)
         self._time += duration_s
 
     # --------------------------------------------------------------- read-outs
@@ -595,20 +447,20 @@ class Plant:
     @property
     def state(self) -> NDArray:
         """Copy of the state, (N, 8); columns as in ``STATE_NAMES``."""
-        return self._rows(self._s)
+        return self._s.copy()
 
     @property
     def ball_position(self) -> NDArray:
-        return self._rows(self._s[0:2])
+        return self._s[:, 0:2].copy()
 
     @property
     def ball_velocity(self) -> NDArray:
-        return self._rows(self._s[2:4])
+        return self._s[:, 2:4].copy()
 
     @property
     def servo_angle(self) -> NDArray:
         """Servo arm angles actually reached (N, 2), rad."""
-        return self._rows(self._s[4:6])
+        return self._s[:, 4:6].copy()
 
     @property
     def servo_target(self) -> NDArray:
@@ -622,7 +474,7 @@ class Plant:
 
     @property
     def contact(self) -> NDArray:
-        return np.array(self._contact, dtype=bool).reshape(self._n)
+        return self._contact.copy()
 
     @property
     def normal_force_n(self) -> NDArray:
@@ -653,25 +505,27 @@ class Plant:
                        cos_b0=trig[3], a0=a0, b0=b0, friction=c.k * fr * c.g)
 
     def _plate_angles(self) -> Components:
-        """(α, β), each a float (batch 1) or an (N,) array."""
-        c, ops = self._c, self._ops
+        """(α, β), each an (N,) array."""
+        c = self._c
+        servo = (self._s[:, 4], self._s[:, 5])
         if c.linear:
-            angles = tuple([c.G * th for th in self._s[4:6]])
+            angles = tuple([c.G * th for th in servo])
         else:
-            angles = tuple([ops.arcsin(c.G * ops.sin(th)) for th in self._s[4:6]])
+            angles = tuple([np.arcsin(c.G * np.sin(th)) for th in servo])
         if c.imperfect:
             angles = (angles[0] + c.a0, angles[1] + c.b0)
         return angles
 
     def _normal_force(self) -> Any:
-        """``normal_force_n`` as a float (batch 1) or an (N,) array."""
-        c, ops = self._c, self._ops
+        """``normal_force_n`` as an (N,) array."""
+        c = self._c
         alpha, beta = self._plate_angles()
-        return ops.where(self._contact, c.m * c.g * ops.cos(alpha) * ops.cos(beta), 0.0)
+        return np.where(self._contact, c.m * c.g * np.cos(alpha) * np.cos(beta), 0.0)
 
     def _rows(self, components: Components) -> NDArray:
-        """Components (floats or (N,) arrays) → a fresh (N, len) array."""
-        return np.array(components, dtype=float).reshape(len(components), self._n).T.copy()
+        """Components (floats or (N,) arrays) → a fresh C-ordered (N, len) array."""
+        return np.ascontiguousarray(
+            np.array(components, dtype=float).reshape(len(components), self._n).T)
 
     def _columns(self, value: ArrayLike, name: str) -> Components:
         """A (2,) or (N, 2) input as its two columns: floats (batch 1) or (N,) arrays."""
