@@ -31,8 +31,11 @@ ROS_ROOTS = {"rclpy", "launch", "launch_ros", "rcl_interfaces", "ament_index_pyt
 # Import name → rosdep key, for what is neither the standard library, ROS nor ours.
 THIRD_PARTY = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
                "serial": "python3-serial", "matplotlib": "python3-matplotlib",
-               "zstandard": "python3-zstandard", "lz4": "python3-lz4",
-               "numba": "python3-numba"}
+               "zstandard": "python3-zstandard", "lz4": "python3-lz4"}
+# Import name → why rosdep cannot install it: pip only, pinned in requirements.txt
+# (`make setup` installs it on both installs).
+PIP_ONLY = {"numba": "rosdep's python3-numba has no Ubuntu noble (Jazzy) entry",
+            "cma": "rosdep has no key for it"}
 
 
 def _sources(package: str) -> list[Path]:
@@ -121,6 +124,10 @@ def test_package_xml_names_every_module_the_code_imports(package):
                 key = root
             elif root in THIRD_PARTY:
                 key = THIRD_PARTY[root]
+            elif root in PIP_ONLY:
+                assert any(req.split("==")[0] == root for req in
+                           (ROOT / "requirements.txt").read_text().splitlines()), root
+                continue
             else:
                 pytest.fail(f"{path.relative_to(ROOT)}:{line} imports {root}: give it its "
                             "rosdep key in THIRD_PARTY and its package.xml")
