@@ -11,12 +11,14 @@ from ballplate_control.algorithms import NAMES
 from ballplate_control.compensator import default_params
 from ballplate_sim.uncertainty import sample_xi
 from ballplate_studies.tune import (
+    OPTIMIZERS,
     SPACES,
     Objective,
     build,
     cvar,
     default_values,
     plant_costs,
+    plant_costs_many,
     to_yaml,
     training_and_test_samples,
     tune,
@@ -34,11 +36,16 @@ def _fake_costs(calls):
     return evaluate
 
 
+@pytest.mark.parametrize("optimizer", sorted(OPTIMIZERS))
 @pytest.mark.parametrize("controller", sorted(SPACES))
-def test_every_controller_gets_exactly_the_budget(controller):
+def test_every_controller_gets_exactly_the_budget(controller, optimizer):
+    # 23: the last CMA-ES generation (7 or 8 candidates) is cut short by the budget.
     calls = []
-    result = tune(controller, 7, seed=3, train=[], evaluate=_fake_costs(calls))
-    assert len(calls) == 7 and len(result.history) == 7
+    result = tune(controller, 23, seed=3, train=[], evaluate=_fake_costs(calls),
+                  optimizer=optimizer)
+    assert len(result.history) == 23
+    invalid = sum(1 for _, cost in result.history if cost == np.inf)
+    assert len(calls) == 23 - invalid
     assert result.history[0][0] == default_values(controller)  # evaluation 0: the default
     assert result.best_cost == min(c for _, c in result.history) <= result.default_cost
     for values, _ in result.history:  # every candidate inside its box
@@ -46,10 +53,41 @@ def test_every_controller_gets_exactly_the_budget(controller):
             assert lo <= values[name] <= hi
 
 
-def test_the_search_is_deterministic_for_a_seed_and_differs_across_seeds():
-    runs = [tune("pid", 6, seed=s, train=[], evaluate=_fake_costs([])) for s in (4, 4, 5)]
+@pytest.mark.parametrize("optimizer", sorted(OPTIMIZERS))
+def test_the_search_is_deterministic_for_a_seed_and_differs_across_seeds(optimizer):
+    runs = [tune("pid", 12, seed=s, train=[], evaluate=_fake_costs([]), optimizer=optimizer)
+            for s in (4, 4, 5)]
     assert runs[0].history == runs[1].history
     assert runs[0].history[1:] != runs[2].history[1:]
+
+
+def test_cma_es_finds_a_bowls_bottom_that_random_search_at_the_same_budget_misses():
+    # A bowl in the box's own coordinates, its bottom far from the defaults: CMA-ES
+    # learns from each generation, random search does not.
+    from ballplate_studies.tune import _Box
+
+    box = _Box(SPACES["pid"])
+    bottom = np.array([0.9, 0.15, 0.8, 0.2])
+
+    def bowl(cs):
+        p = cs.params_x
+        z = np.array(box.coordinates({"kp": p.kp, "ki": p.ki, "kd": p.kd, "tf_s": p.tf_s}))
+        return np.full(3, float(np.sum((z - bottom) ** 2)))
+
+    best = {opt: tune("pid", 80, seed=2, train=[], evaluate=bowl, optimizer=opt).best_cost
+            for opt in OPTIMIZERS}
+    assert best["cmaes"] < 0.01 and best["cmaes"] < best["random"] / 5, best
+
+
+def test_a_generation_in_one_batch_costs_what_each_set_costs_alone():
+    train = sample_xi(101, 3)
+    obj = Objective(duration_s=6.0, nominal_jitter_limit_mrad=60.0)
+    sets = [build("pid", {"kp": kp, "ki": 1.0, "kd": 3.0, "tf_s": 0.1}, True)
+            for kp in (4.0, 9.0, 40.0)]
+    together = plant_costs_many(sets, train, obj)
+    for cs, costs in zip(sets, together, strict=True):
+        assert costs.tobytes() == plant_costs(cs, train, obj).tobytes()
+    assert np.isinf(together[2]).all() and np.isfinite(together[0]).all()  # kp 40: jitter
 
 
 def test_a_real_tuning_run_repeats_bit_for_bit():
@@ -227,11 +265,13 @@ def test_every_option_is_read_as_its_type_and_says_what_it_does():
     from ballplate_studies import tune
 
     args = tune.parser().parse_args([
-        "--controller", "lqr", "--budget", "3", "--seed", "4", "--train-seed", "5",
+        "--controller", "lqr", "--budget", "3", "--optimizer", "random", "--seed", "4",
+        "--train-seed", "5",
         "--test-seed", "6", "--train-plants", "7", "--test-plants", "8", "--duration", "9.5",
         "--no-feedforward", "--outlier-gate-m", "0.01", "--approach-accel", "0.2",
         "--nominal-jitter-limit", "30", "--tilt-settle-limit", "4", "--out", "x/y"])
-    want = {"controller": "lqr", "budget": 3, "seed": 4, "train_seed": 5, "test_seed": 6,
+    want = {"controller": "lqr", "budget": 3, "optimizer": "random", "seed": 4,
+            "train_seed": 5, "test_seed": 6,
             "train_plants": 7, "test_plants": 8, "duration": 9.5, "no_feedforward": True,
             "outlier_gate_m": 0.01, "approach_accel": 0.2, "nominal_jitter_limit": 30.0,
             "tilt_settle_limit": 4.0, "out": Path("x/y")}

@@ -2,9 +2,10 @@
 
 ``python -m ballplate_studies.tune --controller consecutive --budget 40 --seed 1``
 
-- **Search**: seeded random search in a box per controller (``SPACES``); evaluation 0
-  is always the documented default set, so the result is never worse than it on the
-  training sample.
+- **Search**: CMA-ES (the ``cma`` package) or seeded random search in a box per
+  controller (``SPACES``); evaluation 0 is always the documented default set, so the
+  result is never worse than it on the training sample. Each generation's candidates
+  (random search: eight at a time) run as one batch (``run_sets``).
 - **Objective**: CVaR_α (mean of the worst α share, default 20 %) over the training
   plants of a per-plant cost: circle RMS |e| after T (mm) + ``jitter_weight`` × command
   jitter (mrad) + ``saturation_weight`` × saturated share, and ``FALL_COST`` for a ball
@@ -36,7 +37,12 @@ from ballplate_control.baselines import LQRParams, PIDParams
 from ballplate_control.compensator import default_params
 from ballplate_control.trajectories import ReferenceConfig
 from ballplate_sim.uncertainty import RigVariant, nominal_variant, sample_xi
-from ballplate_studies.robustness import TRANSIENT_S, BatchResult, ControllerSet, run_batch
+from ballplate_studies.robustness import (
+    TRANSIENT_S,
+    BatchResult,
+    ControllerSet,
+    run_sets,
+)
 
 FALL_COST = 1000.0
 
@@ -146,27 +152,53 @@ class Objective:
 def tilt_settle_s(cset: ControllerSet) -> float:
     """Seconds until the ball stays within 1 mm of a setpoint on the nominal rig with
     the plate 2° off level on both axes (inf if not within 12 s)."""
+    return tilt_settle_many([cset])[0]
+
+
+def tilt_settle_many(csets: Sequence[ControllerSet]) -> list[float]:
+    """``tilt_settle_s`` of each set, all in one batch (``run_sets``)."""
     tilt = math.radians(2.0)
     rig = replace(nominal_variant(seed=1, noise_std_m=0.0005), level_error_rad=(tilt, -tilt))
-    res = run_batch(cset, [rig], 12.0, reference=ReferenceConfig(trajectory="setpoint"),
-                    trace=True)
-    return float(res.settled_after(0.001)[0])
+    results = run_sets(csets, [rig], 12.0, reference=ReferenceConfig(trajectory="setpoint"),
+                       trace=True)
+    return [float(res.settled_after(0.001)[0]) for res in results]
 
 
 def nominal_jitter_mrad(cset: ControllerSet, duration_s: float) -> float:
     """Command jitter (mrad) of ``cset`` on the nominal rig at 0.5 mm screen noise,
     paper circle, ball starting at the centre."""
-    res = run_batch(cset, [nominal_variant(seed=1, noise_std_m=0.0005)], duration_s)
-    return float(res.jitter_mrad[0])
+    return nominal_jitter_many([cset], duration_s)[0]
+
+
+def nominal_jitter_many(csets: Sequence[ControllerSet], duration_s: float) -> list[float]:
+    """``nominal_jitter_mrad`` of each set, all in one batch (``run_sets``)."""
+    results = run_sets(csets, [nominal_variant(seed=1, noise_std_m=0.0005)], duration_s)
+    return [float(res.jitter_mrad[0]) for res in results]
 
 
 def plant_costs(cset: ControllerSet, plants: Sequence[RigVariant], obj: Objective) -> np.ndarray:
-    if ((obj.nominal_jitter_limit_mrad is not None
-         and nominal_jitter_mrad(cset, obj.duration_s) > obj.nominal_jitter_limit_mrad)
-            or (obj.tilt_settle_limit_s is not None
-                and tilt_settle_s(cset) > obj.tilt_settle_limit_s)):
-        return np.full(len(plants), math.inf)
-    return costs_of(run_batch(cset, plants, obj.duration_s), obj)
+    return plant_costs_many([cset], plants, obj)[0]
+
+
+def plant_costs_many(csets: Sequence[ControllerSet], plants: Sequence[RigVariant],
+                     obj: Objective) -> list[np.ndarray]:
+    """Per-plant costs of each set on ``plants`` (all inf for a set that fails a
+    constraint), every check and run one batch of all the sets that are left."""
+    feasible = list(range(len(csets)))
+    if obj.nominal_jitter_limit_mrad is not None and feasible:
+        jitter = nominal_jitter_many([csets[i] for i in feasible], obj.duration_s)
+        feasible = [i for i, j in zip(feasible, jitter, strict=True)
+                    if not j > obj.nominal_jitter_limit_mrad]
+    if obj.tilt_settle_limit_s is not None and feasible:
+        settle = tilt_settle_many([csets[i] for i in feasible])
+        feasible = [i for i, t in zip(feasible, settle, strict=True)
+                    if not t > obj.tilt_settle_limit_s]
+    out = [np.full(len(plants), math.inf) for _ in csets]
+    if feasible:
+        runs = run_sets([csets[i] for i in feasible], plants, obj.duration_s)
+        for i, res in zip(feasible, runs, strict=True):
+            out[i] = costs_of(res, obj)
+    return out
 
 
 def costs_of(res: BatchResult, obj: Objective) -> np.ndarray:
@@ -193,49 +225,140 @@ class TuneResult:
     history: list[tuple[dict[str, float], float]] = field(default_factory=list)
     test: dict[str, dict[str, float]] = field(default_factory=dict)
     shaping: Shaping = NO_SHAPING
+    optimizer: str = "cmaes"
+
+
+#: What CMA-ES is told for a candidate that is invalid, fails a constraint or costs
+#: inf: worse than any finite CVaR (at most FALL_COST), so it ranks last.
+INFEASIBLE_COST = 10.0 * FALL_COST
+
+
+class _Box:
+    """The search box of a controller, mapped to [0, 1] per parameter (log-scaled
+    where the space says so), the coordinates CMA-ES searches in."""
+
+    def __init__(self, space: Space) -> None:
+        self.space = space
+
+    def values(self, z: Sequence[float]) -> dict[str, float]:
+        out = {}
+        for (name, lo, hi, log), u in zip(self.space, z, strict=True):
+            u = min(max(float(u), 0.0), 1.0)
+            out[name] = (math.exp(math.log(lo) + u * (math.log(hi) - math.log(lo)))
+                         if log else lo + u * (hi - lo))
+        return out
+
+    def coordinates(self, values: dict[str, float]) -> list[float]:
+        return [(math.log(values[name]) - math.log(lo)) / (math.log(hi) - math.log(lo))
+                if log else (values[name] - lo) / (hi - lo)
+                for name, lo, hi, log in self.space]
+
+
+class _RandomSearch:
+    """Seeded uniform draws in the box, a batch at a time (the same draws, in the
+    same order, whatever the batch size)."""
+
+    def __init__(self, controller: str, seed: int) -> None:
+        self.box = _Box(SPACES[controller])
+        self.rng = np.random.default_rng([seed, sorted(SPACES).index(controller)])
+
+    def ask(self, count: int) -> list[dict[str, float]]:
+        return [self.box.values([self.rng.random() for _ in self.box.space])
+                for _ in range(min(count, RANDOM_BATCH))]
+
+    def tell(self, candidates: list[dict[str, float]], costs: list[float]) -> None:
+        pass
+
+
+#: Random-search candidates evaluated together (one run_sets batch).
+RANDOM_BATCH = 8
+
+
+class _CMAES:
+    """CMA-ES (the ``cma`` package) in the box's [0, 1] coordinates, from the
+    documented defaults with step 0.25, its default population; seeded."""
+
+    def __init__(self, controller: str, seed: int) -> None:
+        import cma
+
+        self.box = _Box(SPACES[controller])
+        x0 = [min(max(u, 0.0), 1.0) for u in self.box.coordinates(default_values(controller))]
+        self.es = cma.CMAEvolutionStrategy(x0, 0.25, {
+            "bounds": [0.0, 1.0], "seed": seed * len(SPACES) + sorted(SPACES).index(controller) + 1,
+            "verbose": -9})
+
+    def ask(self, count: int) -> list[dict[str, float]]:
+        self._asked = self.es.ask()
+        return [self.box.values(z) for z in self._asked[:count]]
+
+    def tell(self, candidates: list[dict[str, float]], costs: list[float]) -> None:
+        if len(candidates) < len(self._asked):
+            return  # the budget ended inside a generation: nothing more to learn
+        self.es.tell(self._asked, [c if math.isfinite(c) else INFEASIBLE_COST for c in costs])
+
+
+OPTIMIZERS = {"cmaes": _CMAES, "random": _RandomSearch}
 
 
 def tune(controller: str, budget: int, seed: int, train: Sequence[RigVariant],
          feedforward: bool = True, objective: Objective | None = None,
          shaping: Shaping = NO_SHAPING,
          evaluate: Callable[[ControllerSet], np.ndarray] | None = None,
-         progress: Callable[[int, float, float], None] | None = None) -> TuneResult:
-    """Seeded random search with exactly ``budget`` evaluations on ``train``;
-    ``progress(evaluations done, its cost, best cost so far)`` after each."""
+         progress: Callable[[int, float, float], None] | None = None,
+         optimizer: str = "cmaes") -> TuneResult:
+    """``optimizer`` ("cmaes" or "random") with exactly ``budget`` evaluations on
+    ``train``, evaluation 0 the documented default; ``progress(evaluations done, its
+    cost, best cost so far)`` after each. A generation's candidates run as one batch."""
     if budget < 1:
         raise ValueError(f"budget must be ≥ 1, got {budget}")
+    if optimizer not in OPTIMIZERS:
+        raise ValueError(f"optimizer must be one of {sorted(OPTIMIZERS)}, got {optimizer!r}")
     obj = objective or Objective()
-    space = SPACES[controller]
-    rng = np.random.default_rng([seed, sorted(SPACES).index(controller)])
-    evaluate = evaluate or (lambda cs: plant_costs(cs, train, obj))
+    search = OPTIMIZERS[optimizer](controller, seed)
     history: list[tuple[dict[str, float], float]] = []
-    candidate = default_values(controller)
-    for i in range(budget):
-        if i:
-            candidate = {}
-            for name, lo, hi, log in space:
-                u = rng.random()
-                candidate[name] = (math.exp(math.log(lo) + u * (math.log(hi) - math.log(lo)))
-                                   if log else lo + u * (hi - lo))
-        try:
-            cost = cvar(evaluate(build(controller, candidate, feedforward, shaping)),
-                        obj.cvar_alpha)
-        except ValueError:
-            cost = math.inf  # an invalid set (e.g. Euler unstable) spends its evaluation
-        history.append((candidate, cost))
-        if progress is not None:
-            progress(i + 1, cost, min(c for _, c in history))
+    batch, asked = [default_values(controller)], False  # the default is not the search's
+    while True:
+        costs = _batch_costs(controller, batch, feedforward, shaping, train, obj, evaluate)
+        if asked:
+            search.tell(batch, costs)
+        for candidate, cost in zip(batch, costs, strict=True):
+            history.append((candidate, cost))
+            if progress is not None:
+                progress(len(history), cost, min(c for _, c in history))
+        if len(history) >= budget:
+            break
+        batch, asked = search.ask(budget - len(history)), True
     best, best_cost = min(history, key=lambda hc: hc[1])
     return TuneResult(controller, feedforward, best, best_cost, history[0][1], history,
-                      shaping=shaping)
+                      shaping=shaping, optimizer=optimizer)
+
+
+def _batch_costs(controller: str, batch: list[dict[str, float]], feedforward: bool,
+                 shaping: Shaping, train: Sequence[RigVariant], obj: Objective,
+                 evaluate: Callable[[ControllerSet], np.ndarray] | None) -> list[float]:
+    """The CVaR of each candidate: inf for an invalid set (e.g. Euler unstable), which
+    spends its evaluation like any other."""
+    csets: dict[int, ControllerSet] = {}
+    for i, values in enumerate(batch):
+        try:
+            csets[i] = build(controller, values, feedforward, shaping)
+        except ValueError:
+            pass
+    if evaluate is not None:
+        per_plant = [evaluate(cs) for cs in csets.values()]
+    else:
+        per_plant = plant_costs_many(list(csets.values()), train, obj)
+    cost = dict(zip(csets, (cvar(c, obj.cvar_alpha) for c in per_plant), strict=True))
+    return [cost.get(i, math.inf) for i in range(len(batch))]
 
 
 def validate(result: TuneResult, test: Sequence[RigVariant], obj: Objective) -> None:
-    """Run the best and the default set on the test sample; figures into result.test."""
-    for label, values in (("default", default_values(result.controller)),
-                          ("tuned", result.best)):
-        cs = build(result.controller, values, result.feedforward, result.shaping)
-        res = run_batch(cs, test, obj.duration_s)
+    """Run the best and the default set on the test sample (one batch); figures into
+    result.test."""
+    labels = ("default", "tuned")
+    csets = [build(result.controller, values, result.feedforward, result.shaping)
+             for values in (default_values(result.controller), result.best)]
+    for label, res in zip(labels, run_sets(csets, test, obj.duration_s), strict=True):
         result.test[label] = {
             "cvar": cvar(costs_of(res, obj), obj.cvar_alpha),
             "stable_share": float(res.stable.mean()),
@@ -285,7 +408,7 @@ def report(result: TuneResult, train_seed: int, test_seed: int, n_train: int,
              f"{'on' if result.feedforward else 'off'})", "",
              f"- training sample: {n_train} plants of Ξ, seed {train_seed}; test sample: "
              f"{n_test} plants, seed {test_seed}",
-             f"- budget: {len(result.history)} evaluations",
+             f"- budget: {len(result.history)} evaluations, optimizer {result.optimizer}",
              f"- training CVaR: default {result.default_cost:.4g}, tuned "
              f"{result.best_cost:.4g}",
              f"- tuned values: {fmt(result.best)}",
@@ -312,6 +435,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--controller", choices=sorted(SPACES), required=True,
                     help="the law and search space to tune")
     ap.add_argument("--budget", type=int, default=40, help="evaluations of the search")
+    ap.add_argument("--optimizer", choices=sorted(OPTIMIZERS), default="cmaes",
+                    help="CMA-ES, or seeded random search in the box")
     ap.add_argument("--seed", type=int, default=1, help="search seed")
     ap.add_argument("--train-seed", type=int, default=101, help="seed of the training plants")
     ap.add_argument("--test-seed", type=int, default=202, help="seed of the test plants")
@@ -373,7 +498,7 @@ def main(argv: list[str] | None = None) -> int:
 
     result = tune(args.controller, args.budget, args.seed, train,
                   feedforward=not args.no_feedforward, objective=obj, shaping=shaping,
-                  progress=show)
+                  progress=show, optimizer=args.optimizer)
     print(f"tune {args.controller}: validating on {args.test_plants} test plants",
           file=sys.stderr, flush=True)
     validate(result, test, obj)
