@@ -47,7 +47,6 @@ UNITS = {"plants": "plants", "stable_share": "share", "rms_median_mm": "mm",
          "rms_p90_mm": "mm", "rms_worst_mm": "mm", "max_worst_mm": "mm",
          "jitter_median_mrad": "mrad", "saturation_share": "share",
          "plant_s_per_wall_s": "plant-s/wall-s"}
-BEGIN, END = "<!-- robustness:begin -->", "<!-- robustness:end -->"
 
 
 SHIPPED, PID = "consecutive ρ = 4, shipped default (tuner's pick)", "PID, tuned"
@@ -295,14 +294,7 @@ def write_outputs(results, rows, nominal, text: str, out_dir: Path, docs: Path |
     for res in results:
         cdf_plot(res, img / f"{_slug(res.name)}.png")
     if docs is not None:
-        body = docs.read_text()
-        section = f"{BEGIN}\n{text}\n{END}"
-        if BEGIN in body:
-            head, rest = body.split(BEGIN, 1)
-            body = head + section + rest.split(END, 1)[1]
-        else:
-            body = body.rstrip("\n") + "\n\n" + section + "\n"
-        docs.write_text(body)
+        machine.replace_section(docs, "robustness", text)
 
 
 def main(argv: list[str] | None = None) -> int:

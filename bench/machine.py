@@ -47,3 +47,17 @@ def update_results(entries: dict, path: Path = RESULTS, replace_prefix: str = ""
         data = {k: v for k, v in data.items() if not k.startswith(replace_prefix)}
     data.update(entries)
     path.write_text(json.dumps(data, indent=1, ensure_ascii=False) + "\n")
+
+
+def replace_section(docs: Path, name: str, text: str) -> None:
+    """Put ``text`` between the ``<!-- name:begin -->`` and ``<!-- name:end -->``
+    markers of ``docs`` (appended, with its markers, when they are not there yet)."""
+    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+    body = docs.read_text()
+    section = f"{begin}\n{text}\n{end}"
+    if begin in body:
+        head, rest = body.split(begin, 1)
+        body = head + section + rest.split(end, 1)[1]
+    else:
+        body = body.rstrip("\n") + "\n\n" + section + "\n"
+    docs.write_text(body)
