@@ -290,11 +290,14 @@ class Feed:
         self.acc = n.create_publisher(Vector3Stamped, "reference/accel", nc.CONTROL_QOS)
         self.meas = n.create_publisher(PointStamped, "ball/position", nc.CONTROL_QOS)
         self.commands: list[tuple[int, tuple[float, float]]] = []
-        n.create_subscription(JointState, "servo/command", lambda m: self.commands.append(
-            (nc.stamp_to_ns(m.header.stamp), tuple(m.position))), nc.CONTROL_QOS)
+        commands = n.create_subscription(
+            JointState, "servo/command", lambda m: self.commands.append(
+                (nc.stamp_to_ns(m.header.stamp), tuple(m.position))), nc.CONTROL_QOS)
+        # Matched on this side of every link: the graph merely listing the controller's
+        # publisher is not enough for its first answer to arrive.
         probe.spin_until(lambda: self.meas.get_subscription_count() > 0
                          and self.ref.get_subscription_count() > 0
-                         and n.count_publishers("servo/command") > 0, 30.0, "the controller")
+                         and commands.get_publisher_count() > 0, 30.0, "the controller")
         probe.spin_for(0.3)
         self.t0 = n.get_clock().now().nanoseconds // 20_000_000 * 20_000_000
 
