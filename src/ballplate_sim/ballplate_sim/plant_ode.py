@@ -101,44 +101,51 @@ def _full(c, x, y, vx, vy, tx, ty, wx, wy, gx, gy, on, imperfect):
 
 
 @njit(cache=True)
-def accelerations(c, s, gx, gy, on, linear, imperfect):
-    """(ẍ, ÿ, θ̈x, θ̈y) of one plant: coefficient row ``c``, state ``s`` (8,), servo
-    targets (gx, gy), ``on`` 1.0/0.0 for contact."""
+def accelerations(c, x, y, vx, vy, tx, ty, wx, wy, gx, gy, on, linear, imperfect):
+    """(ẍ, ÿ, θ̈x, θ̈y) of one plant: coefficient row ``c``, its state, servo targets
+    (gx, gy), ``on`` 1.0/0.0 for contact."""
     if linear:
-        return _linear(c, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], gx, gy, imperfect)
-    return _full(c, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], gx, gy, on, imperfect)
+        return _linear(c, x, y, vx, vy, tx, ty, wx, wy, gx, gy, imperfect)
+    return _full(c, x, y, vx, vy, tx, ty, wx, wy, gx, gy, on, imperfect)
 
 
 @njit(cache=True)
 def _rk4_row(c, s, gx, gy, contact, n_sub, h, linear, imperfect):
     """``n_sub`` classical RK4 substeps of length ``h`` of one plant, in place on its
     state ``s`` (8,); returns its contact. Per substep: k1..k4 at s, s + h/2·k1,
-    s + h/2·k2, s + h·k3, then s + h/6·(k1 + 2 (k2 + k3) + k4); the derivatives of x, y,
-    θx, θy are the stage point's own ẋ, ẏ, θ̇x, θ̇y. Contact is checked after every
-    substep; a ball that has left its plate keeps its row from then on."""
+    s + h/2·k2, s + h·k3, then s + h/6·(k1 + 2 (k2 + k3) + k4), per component on local
+    variables; the derivatives of x, y, θx, θy are the stage point's own ẋ, ẏ, θ̇x,
+    θ̇y. Contact is checked after every substep; a ball that has left its plate keeps
+    its row from then on."""
     hh, h6 = 0.5 * h, h / 6.0
-    p = np.empty(8)
+    x, y, vx, vy, tx, ty, wx, wy = s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]
     for _ in range(n_sub):
         on = 1.0 if contact else 0.0
-        a1 = accelerations(c, s, gx, gy, on, linear, imperfect)
-        d1 = (s[2], s[3], a1[0], a1[1], s[6], s[7], a1[2], a1[3])
-        for i in range(8):
-            p[i] = s[i] + hh * d1[i]
-        a2 = accelerations(c, p, gx, gy, on, linear, imperfect)
-        d2 = (p[2], p[3], a2[0], a2[1], p[6], p[7], a2[2], a2[3])
-        for i in range(8):
-            p[i] = s[i] + hh * d2[i]
-        a3 = accelerations(c, p, gx, gy, on, linear, imperfect)
-        d3 = (p[2], p[3], a3[0], a3[1], p[6], p[7], a3[2], a3[3])
-        for i in range(8):
-            p[i] = s[i] + h * d3[i]
-        a4 = accelerations(c, p, gx, gy, on, linear, imperfect)
-        d4 = (p[2], p[3], a4[0], a4[1], p[6], p[7], a4[2], a4[3])
-        first = 0 if contact else 4  # a fallen ball's row freezes
-        for i in range(first, 8):
-            s[i] = s[i] + h6 * (d1[i] + 2.0 * (d2[i] + d3[i])
-                                + d4[i])
-        contact = contact and abs(s[0]) <= c[_HALF_X] and abs(s[1]) <= c[_HALF_Y]
+        ax1, ay1, dwx1, dwy1 = accelerations(c, x, y, vx, vy, tx, ty, wx, wy, gx, gy, on,
+                                             linear, imperfect)
+        vx2, vy2, wx2, wy2 = vx + hh * ax1, vy + hh * ay1, wx + hh * dwx1, wy + hh * dwy1
+        ax2, ay2, dwx2, dwy2 = accelerations(
+            c, x + hh * vx, y + hh * vy, vx2, vy2, tx + hh * wx, ty + hh * wy, wx2, wy2,
+            gx, gy, on, linear, imperfect)
+        vx3, vy3, wx3, wy3 = vx + hh * ax2, vy + hh * ay2, wx + hh * dwx2, wy + hh * dwy2
+        ax3, ay3, dwx3, dwy3 = accelerations(
+            c, x + hh * vx2, y + hh * vy2, vx3, vy3, tx + hh * wx2, ty + hh * wy2, wx3, wy3,
+            gx, gy, on, linear, imperfect)
+        vx4, vy4, wx4, wy4 = vx + h * ax3, vy + h * ay3, wx + h * dwx3, wy + h * dwy3
+        ax4, ay4, dwx4, dwy4 = accelerations(
+            c, x + h * vx3, y + h * vy3, vx4, vy4, tx + h * wx3, ty + h * wy3, wx4, wy4,
+            gx, gy, on, linear, imperfect)
+        tx, wx = (tx + h6 * (wx + 2.0 * (wx2 + wx3) + wx4),
+                  wx + h6 * (dwx1 + 2.0 * (dwx2 + dwx3) + dwx4))
+        ty, wy = (ty + h6 * (wy + 2.0 * (wy2 + wy3) + wy4),
+                  wy + h6 * (dwy1 + 2.0 * (dwy2 + dwy3) + dwy4))
+        if contact:  # a fallen ball's row freezes
+            x, y, vx, vy = (x + h6 * (vx + 2.0 * (vx2 + vx3) + vx4),
+                            y + h6 * (vy + 2.0 * (vy2 + vy3) + vy4),
+                            vx + h6 * (ax1 + 2.0 * (ax2 + ax3) + ax4),
+                            vy + h6 * (ay1 + 2.0 * (ay2 + ay3) + ay4))
+            contact = abs(x) <= c[_HALF_X] and abs(y) <= c[_HALF_Y]
+    s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7] = x, y, vx, vy, tx, ty, wx, wy
     return contact
 
 
@@ -158,8 +165,8 @@ def derivatives_rows(coefficients, state, target, contact, linear, imperfect):
     for row in range(state.shape[0]):
         s = state[row]
         on = 1.0 if contact[row] else 0.0
-        a = accelerations(coefficients[row], s, target[row, 0], target[row, 1], on, linear,
-                          imperfect)
+        a = accelerations(coefficients[row], s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7],
+                          target[row, 0], target[row, 1], on, linear, imperfect)
         if contact[row]:
             out[row, 0], out[row, 1], out[row, 2], out[row, 3] = s[2], s[3], a[0], a[1]
         out[row, 4], out[row, 5], out[row, 6], out[row, 7] = s[6], s[7], a[2], a[3]
