@@ -317,3 +317,24 @@ def test_a_limit_no_candidate_meets_makes_every_cost_infinite(limit, tmp_path, c
                      "--out", str(out)]) == 0
     report = (out / "pid.md").read_text()
     assert "training CVaR: default inf, tuned inf" in report, report
+
+
+def test_a_set_that_fails_a_constraint_by_more_is_told_a_worse_cost():
+    # CMA-ES needs a slope outside the feasible region: the violation grows with the
+    # excess over the limit, and is 0 for a feasible set.
+    from ballplate_studies.tune import INFEASIBLE_COST, NO_SHAPING, _batch_costs, evaluate_many
+
+    train = sample_xi(101, 2)
+    sets = [build("pid", {"kp": kp, "ki": 1.0, "kd": 3.0, "tf_s": 0.1}, True)
+            for kp in (4.0, 40.0)]
+    tight = evaluate_many(sets, train, Objective(duration_s=6.0, nominal_jitter_limit_mrad=1.0))
+    assert 0.0 < tight[0].violation < tight[1].violation
+    assert all(np.isinf(e.costs).all() for e in tight)
+    loose = evaluate_many(sets, train, Objective(duration_s=6.0,
+                                                 nominal_jitter_limit_mrad=1e6))
+    assert [e.violation for e in loose] == [0.0, 0.0]
+    values = [{"kp": kp, "ki": 1.0, "kd": 3.0, "tf_s": 0.1} for kp in (4.0, 40.0)]
+    cvars, told = _batch_costs("pid", values, True, NO_SHAPING, train,
+                               Objective(duration_s=6.0, nominal_jitter_limit_mrad=1.0), None)
+    assert cvars == [np.inf, np.inf]
+    assert INFEASIBLE_COST < told[0] < told[1]

@@ -184,20 +184,36 @@ def plant_costs_many(csets: Sequence[ControllerSet], plants: Sequence[RigVariant
                      obj: Objective) -> list[np.ndarray]:
     """Per-plant costs of each set on ``plants`` (all inf for a set that fails a
     constraint), every check and run one batch of all the sets that are left."""
-    feasible = list(range(len(csets)))
-    if obj.nominal_jitter_limit_mrad is not None and feasible:
-        jitter = nominal_jitter_many([csets[i] for i in feasible], obj.duration_s)
-        feasible = [i for i, j in zip(feasible, jitter, strict=True)
-                    if not j > obj.nominal_jitter_limit_mrad]
-    if obj.tilt_settle_limit_s is not None and feasible:
-        settle = tilt_settle_many([csets[i] for i in feasible])
-        feasible = [i for i, t in zip(feasible, settle, strict=True)
-                    if not t > obj.tilt_settle_limit_s]
-    out = [np.full(len(plants), math.inf) for _ in csets]
+    return [e.costs for e in evaluate_many(csets, plants, obj)]
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One candidate's per-plant costs (all inf when it fails a constraint) and by how
+    much it fails them: the sum of each constraint's relative excess (0 if feasible)."""
+
+    costs: np.ndarray
+    violation: float
+
+
+def evaluate_many(csets: Sequence[ControllerSet], plants: Sequence[RigVariant],
+                  obj: Objective) -> list[Evaluation]:
+    """``Evaluation`` of each set: the constraint checks of every set in one batch each,
+    then the training plants for the feasible sets, in one batch."""
+    violation = np.zeros(len(csets))
+    if obj.nominal_jitter_limit_mrad is not None and csets:
+        jitter = np.array(nominal_jitter_many(csets, obj.duration_s))
+        violation += np.maximum(jitter / obj.nominal_jitter_limit_mrad - 1.0, 0.0)
+    if obj.tilt_settle_limit_s is not None and csets:
+        # A set that never settles counts as settling at the end of the 12 s run.
+        settle = np.minimum(tilt_settle_many(csets), 12.0)
+        violation += np.maximum(settle / obj.tilt_settle_limit_s - 1.0, 0.0)
+    feasible = [i for i in range(len(csets)) if not violation[i] > 0.0]
+    out = [Evaluation(np.full(len(plants), math.inf), float(v)) for v in violation]
     if feasible:
         runs = run_sets([csets[i] for i in feasible], plants, obj.duration_s)
         for i, res in zip(feasible, runs, strict=True):
-            out[i] = costs_of(res, obj)
+            out[i] = Evaluation(costs_of(res, obj), 0.0)
     return out
 
 
@@ -228,8 +244,8 @@ class TuneResult:
     optimizer: str = "cmaes"
 
 
-#: What CMA-ES is told for a candidate that is invalid, fails a constraint or costs
-#: inf: worse than any finite CVaR (at most FALL_COST), so it ranks last.
+#: The least CMA-ES is told for a candidate that fails a constraint: worse than any
+#: finite CVaR (at most FALL_COST), so it ranks after every feasible one.
 INFEASIBLE_COST = 10.0 * FALL_COST
 
 
@@ -294,7 +310,7 @@ class _CMAES:
     def tell(self, candidates: list[dict[str, float]], costs: list[float]) -> None:
         if len(candidates) < len(self._asked):
             return  # the budget ended inside a generation: nothing more to learn
-        self.es.tell(self._asked, [c if math.isfinite(c) else INFEASIBLE_COST for c in costs])
+        self.es.tell(self._asked, costs)
 
 
 OPTIMIZERS = {"cmaes": _CMAES, "random": _RandomSearch}
@@ -318,9 +334,10 @@ def tune(controller: str, budget: int, seed: int, train: Sequence[RigVariant],
     history: list[tuple[dict[str, float], float]] = []
     batch, asked = [default_values(controller)], False  # the default is not the search's
     while True:
-        costs = _batch_costs(controller, batch, feedforward, shaping, train, obj, evaluate)
+        costs, told = _batch_costs(controller, batch, feedforward, shaping, train, obj,
+                                   evaluate)
         if asked:
-            search.tell(batch, costs)
+            search.tell(batch, told)
         for candidate, cost in zip(batch, costs, strict=True):
             history.append((candidate, cost))
             if progress is not None:
@@ -335,9 +352,12 @@ def tune(controller: str, budget: int, seed: int, train: Sequence[RigVariant],
 
 def _batch_costs(controller: str, batch: list[dict[str, float]], feedforward: bool,
                  shaping: Shaping, train: Sequence[RigVariant], obj: Objective,
-                 evaluate: Callable[[ControllerSet], np.ndarray] | None) -> list[float]:
-    """The CVaR of each candidate: inf for an invalid set (e.g. Euler unstable), which
-    spends its evaluation like any other."""
+                 evaluate: Callable[[ControllerSet], np.ndarray] | None,
+                 ) -> tuple[list[float], list[float]]:
+    """(CVaR, what the search is told) of each candidate. The CVaR is inf for a set
+    that is invalid (e.g. Euler unstable) or fails a constraint; the search is then
+    told ``INFEASIBLE_COST`` × (1 + v / (1 + v)), v by how much it fails, so that it
+    can move towards the feasible region, and an invalid set 3 × ``INFEASIBLE_COST``."""
     csets: dict[int, ControllerSet] = {}
     for i, values in enumerate(batch):
         try:
@@ -345,11 +365,22 @@ def _batch_costs(controller: str, batch: list[dict[str, float]], feedforward: bo
         except ValueError:
             pass
     if evaluate is not None:
-        per_plant = [evaluate(cs) for cs in csets.values()]
+        evaluations = [Evaluation(evaluate(cs), 0.0) for cs in csets.values()]
     else:
-        per_plant = plant_costs_many(list(csets.values()), train, obj)
-    cost = dict(zip(csets, (cvar(c, obj.cvar_alpha) for c in per_plant), strict=True))
-    return [cost.get(i, math.inf) for i in range(len(batch))]
+        evaluations = evaluate_many(list(csets.values()), train, obj)
+    by_index = dict(zip(csets, evaluations, strict=True))
+    cvars, told = [], []
+    for i in range(len(batch)):
+        e = by_index.get(i)
+        cost = math.inf if e is None else cvar(e.costs, obj.cvar_alpha)
+        cvars.append(cost)
+        if math.isfinite(cost):
+            told.append(cost)
+        elif e is None:
+            told.append(3.0 * INFEASIBLE_COST)
+        else:  # 1 to 2 × INFEASIBLE_COST, growing with the violation
+            told.append(INFEASIBLE_COST * (1.0 + e.violation / (1.0 + e.violation)))
+    return cvars, told
 
 
 def validate(result: TuneResult, test: Sequence[RigVariant], obj: Objective) -> None:
