@@ -29,6 +29,8 @@ from ballplate_bringup.graph import load_graph
 from ballplate_control.algorithms import build_config
 from ballplate_sim.uncertainty import nominal_variant, sample_xi
 from ballplate_studies.closed_loop import simulate
+from ballplate_studies.distributed import run_sets_on
+from ballplate_studies.distributed import workers as run_sets_on_workers
 from ballplate_studies.robustness import (
     DELTA_M,
     TRANSIENT_S,
@@ -143,9 +145,14 @@ def _run_group(job: tuple[list[int], int, float, int]) -> list:
                     progress=progress)
 
 
-def run(plants: int, duration_s: float, seed: int) -> tuple[list, dict, dict]:
+def run(plants: int, duration_s: float, seed: int,
+        scheduler: str | None = None) -> tuple[list, dict, dict]:
     """Every gain set on the same sample: the sets split into one group per core, each
-    group one joint batch (``run_sets``: a set's figures are those it gets alone)."""
+    group one joint batch (``run_sets``: a set's figures are those it gets alone); or,
+    with ``scheduler``, every set on chunks of the plants as tasks on that Dask cluster
+    (``distributed.run_sets_on``: the same figures, bit for bit)."""
+    if scheduler is not None:
+        return _run_on_cluster(plants, duration_s, seed, scheduler)
     sets = controller_sets()
     workers = min(len(sets), os.cpu_count() or 1)
     groups = [list(range(len(sets)))[w::workers] for w in range(workers)]
@@ -171,6 +178,26 @@ def run(plants: int, duration_s: float, seed: int) -> tuple[list, dict, dict]:
     figures = nominal_figures(duration_s)
     figures.update(throughput_figures(len(sets) * plants * duration_s, table_wall_s,
                                       workers, plants))
+    return results, rows, figures
+
+
+def _run_on_cluster(plants: int, duration_s: float, seed: int,
+                    scheduler: str) -> tuple[list, dict, dict]:
+    sets = controller_sets()
+    print(f"bench_robustness: {len(sets)} gain sets × {plants} plants × {duration_s:g} s "
+          f"on the Dask cluster at {scheduler}", file=sys.stderr, flush=True)
+
+    def progress(share: float) -> None:
+        print(f"bench_robustness: {share:.0%} of the tasks", file=sys.stderr, flush=True)
+
+    t0 = time.perf_counter()
+    results = run_sets_on(sets, sample_xi(seed, plants), duration_s, scheduler,
+                          progress=progress)
+    table_wall_s = time.perf_counter() - t0
+    rows = {cset.name: summarise(res) for cset, res in zip(sets, results, strict=True)}
+    figures = nominal_figures(duration_s)
+    figures.update(throughput_figures(len(sets) * plants * duration_s, table_wall_s,
+                                      len(run_sets_on_workers(scheduler)), plants))
     return results, rows, figures
 
 
@@ -303,21 +330,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--plants", type=int, default=None)
     ap.add_argument("--duration", type=float, default=30.0, help="sim seconds per plant")
     ap.add_argument("--seed", type=int, default=TEST_SEED)
+    ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="run the table on the Dask cluster at this scheduler (tcp://host:port)")
     ap.add_argument("--out", type=Path, default=None,
                     help="write results.json and plots here (full run: bench/)")
     args = ap.parse_args(argv)
     plants = args.plants or (100 if args.quick else 1000)
     t0 = time.perf_counter()
-    results, rows, nominal = run(plants, args.duration, args.seed)
+    try:
+        results, rows, nominal = run(plants, args.duration, args.seed, args.scheduler)
+    except OSError as exc:  # the cluster: no scheduler there, or it went away
+        print(f"bench_robustness: the Dask scheduler {args.scheduler}: {exc}",
+              file=sys.stderr)
+        return 2
     wall = time.perf_counter() - t0
     command = "python bench/bench_robustness.py" + (" --quick" if args.quick else "")
     if args.plants is not None:
         command += f" --plants {plants}"
     if args.duration != 30.0:
         command += f" --duration {args.duration:g}"
+    if args.scheduler is not None:
+        command += f" --scheduler {args.scheduler}"
     text = markdown(results, rows, nominal, plants, args.duration, args.seed, wall, command)
     print(text)
-    full = not args.quick and args.plants is None and args.out is None
+    full = not args.quick and args.plants is None and args.out is None and not args.scheduler
     if full:
         write_outputs(results, rows, nominal, text, ROOT / "bench", ROOT / "docs" / "benchmarks.md")
     elif args.out is not None:

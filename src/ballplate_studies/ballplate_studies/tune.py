@@ -37,6 +37,7 @@ from ballplate_control.baselines import LQRParams, PIDParams
 from ballplate_control.compensator import default_params
 from ballplate_control.trajectories import ReferenceConfig
 from ballplate_sim.uncertainty import RigVariant, nominal_variant, sample_xi
+from ballplate_studies.distributed import run_sets_on
 from ballplate_studies.robustness import (
     TRANSIENT_S,
     BatchResult,
@@ -197,9 +198,10 @@ class Evaluation:
 
 
 def evaluate_many(csets: Sequence[ControllerSet], plants: Sequence[RigVariant],
-                  obj: Objective) -> list[Evaluation]:
+                  obj: Objective, scheduler: str | None = None) -> list[Evaluation]:
     """``Evaluation`` of each set: the constraint checks of every set in one batch each,
-    then the training plants for the feasible sets, in one batch."""
+    then the training plants for the feasible sets, in one batch (here, or in chunks
+    on the Dask cluster at ``scheduler``: ``distributed.run_sets_on``)."""
     violation = np.zeros(len(csets))
     if obj.nominal_jitter_limit_mrad is not None and csets:
         jitter = np.array(nominal_jitter_many(csets, obj.duration_s))
@@ -211,7 +213,7 @@ def evaluate_many(csets: Sequence[ControllerSet], plants: Sequence[RigVariant],
     feasible = [i for i in range(len(csets)) if not violation[i] > 0.0]
     out = [Evaluation(np.full(len(plants), math.inf), float(v)) for v in violation]
     if feasible:
-        runs = run_sets([csets[i] for i in feasible], plants, obj.duration_s)
+        runs = run_sets_on([csets[i] for i in feasible], plants, obj.duration_s, scheduler)
         for i, res in zip(feasible, runs, strict=True):
             out[i] = Evaluation(costs_of(res, obj), 0.0)
     return out
@@ -321,10 +323,11 @@ def tune(controller: str, budget: int, seed: int, train: Sequence[RigVariant],
          shaping: Shaping = NO_SHAPING,
          evaluate: Callable[[ControllerSet], np.ndarray] | None = None,
          progress: Callable[[int, float, float], None] | None = None,
-         optimizer: str = "cmaes") -> TuneResult:
+         optimizer: str = "cmaes", scheduler: str | None = None) -> TuneResult:
     """``optimizer`` ("cmaes" or "random") with exactly ``budget`` evaluations on
     ``train``, evaluation 0 the documented default; ``progress(evaluations done, its
-    cost, best cost so far)`` after each. A generation's candidates run as one batch."""
+    cost, best cost so far)`` after each. A generation's candidates run as one batch,
+    here or on the Dask cluster at ``scheduler`` (the same costs, bit for bit)."""
     if budget < 1:
         raise ValueError(f"budget must be ≥ 1, got {budget}")
     if optimizer not in OPTIMIZERS:
@@ -335,7 +338,7 @@ def tune(controller: str, budget: int, seed: int, train: Sequence[RigVariant],
     batch, asked = [default_values(controller)], False  # the default is not the search's
     while True:
         costs, told = _batch_costs(controller, batch, feedforward, shaping, train, obj,
-                                   evaluate)
+                                   evaluate, scheduler)
         if asked:
             search.tell(batch, told)
         for candidate, cost in zip(batch, costs, strict=True):
@@ -353,7 +356,7 @@ def tune(controller: str, budget: int, seed: int, train: Sequence[RigVariant],
 def _batch_costs(controller: str, batch: list[dict[str, float]], feedforward: bool,
                  shaping: Shaping, train: Sequence[RigVariant], obj: Objective,
                  evaluate: Callable[[ControllerSet], np.ndarray] | None,
-                 ) -> tuple[list[float], list[float]]:
+                 scheduler: str | None = None) -> tuple[list[float], list[float]]:
     """(CVaR, what the search is told) of each candidate. The CVaR is inf for a set
     that is invalid (e.g. Euler unstable) or fails a constraint; the search is then
     told ``INFEASIBLE_COST`` × (1 + v / (1 + v)), v by how much it fails, so that it
@@ -367,7 +370,7 @@ def _batch_costs(controller: str, batch: list[dict[str, float]], feedforward: bo
     if evaluate is not None:
         evaluations = [Evaluation(evaluate(cs), 0.0) for cs in csets.values()]
     else:
-        evaluations = evaluate_many(list(csets.values()), train, obj)
+        evaluations = evaluate_many(list(csets.values()), train, obj, scheduler)
     by_index = dict(zip(csets, evaluations, strict=True))
     cvars, told = [], []
     for i in range(len(batch)):
@@ -383,13 +386,15 @@ def _batch_costs(controller: str, batch: list[dict[str, float]], feedforward: bo
     return cvars, told
 
 
-def validate(result: TuneResult, test: Sequence[RigVariant], obj: Objective) -> None:
-    """Run the best and the default set on the test sample (one batch); figures into
-    result.test."""
+def validate(result: TuneResult, test: Sequence[RigVariant], obj: Objective,
+             scheduler: str | None = None) -> None:
+    """Run the best and the default set on the test sample (one batch, here or on the
+    Dask cluster at ``scheduler``); figures into result.test."""
     labels = ("default", "tuned")
     csets = [build(result.controller, values, result.feedforward, result.shaping)
              for values in (default_values(result.controller), result.best)]
-    for label, res in zip(labels, run_sets(csets, test, obj.duration_s), strict=True):
+    runs = run_sets_on(csets, test, obj.duration_s, scheduler)
+    for label, res in zip(labels, runs, strict=True):
         result.test[label] = {
             "cvar": cvar(costs_of(res, obj), obj.cvar_alpha),
             "stable_share": float(res.stable.mean()),
@@ -488,6 +493,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--tilt-settle-limit", type=float, default=None, metavar="S",
                     help="reject candidates that take longer than this to hold the ball "
                          "within 1 mm of a setpoint on the nominal rig tilted 2°")
+    ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="run the evaluations on the Dask cluster at this scheduler "
+                         "(tcp://host:port); without it they run here")
     ap.add_argument("--out", type=Path, default=Path("tuned"),
                     help="folder for <controller>.yaml and <controller>.md")
     return ap
@@ -527,12 +535,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"tune {args.controller}: evaluation {done}/{args.budget}, CVaR {cost:.4g} "
               f"(best {best:.4g})", file=sys.stderr, flush=True)
 
-    result = tune(args.controller, args.budget, args.seed, train,
-                  feedforward=not args.no_feedforward, objective=obj, shaping=shaping,
-                  progress=show, optimizer=args.optimizer)
-    print(f"tune {args.controller}: validating on {args.test_plants} test plants",
-          file=sys.stderr, flush=True)
-    validate(result, test, obj)
+    try:
+        result = tune(args.controller, args.budget, args.seed, train,
+                      feedforward=not args.no_feedforward, objective=obj, shaping=shaping,
+                      progress=show, optimizer=args.optimizer, scheduler=args.scheduler)
+        print(f"tune {args.controller}: validating on {args.test_plants} test plants",
+              file=sys.stderr, flush=True)
+        validate(result, test, obj, args.scheduler)
+    except OSError as exc:  # the cluster: no scheduler there, or it went away
+        print(f"tune: the Dask scheduler {args.scheduler}: {exc}", file=sys.stderr)
+        return 2
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"{args.controller}.yaml").write_text(to_yaml(result))
     text = report(result, args.train_seed, args.test_seed, args.train_plants,
