@@ -240,7 +240,10 @@ def markdown(results, rows, nominal, plants, duration_s, seed, wall_s, command) 
         f"{duration_s:g} s of the paper circle each, h = 20 ms, full-fidelity plant;",
         f"  figures after T = {TRANSIENT_S:g} s from the ball's true position; stable = "
         f"on the plate and |e| < δ = {DELTA_M * 1e3:g} mm for every t ≥ T; jitter = RMS "
-        "of the sample-to-sample change of the command vector.",
+        "of the sample-to-sample change of the command vector; plant-s per wall-s: "
+        "of the joint batch the set ran in (three sets on the same plants, one core), "
+        "the plant's ODE compiled (`ballplate_sim.plant_ode`), every row's controller "
+        "stepped at once (`ballplate_control.batch`).",
         "",
         "Ξ, per plant, drawn independently (uniform unless noted): solid or hollow ball, "
         "ball mass ×0.5–2 (log-uniform), linkage gain ×0.7–1.3, plate level error ±2° per "
