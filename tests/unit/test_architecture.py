@@ -35,7 +35,8 @@ THIRD_PARTY = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "pyth
 # Import name → why rosdep cannot install it: pip only, pinned in requirements.txt
 # (`make setup` installs it on both installs).
 PIP_ONLY = {"numba": "rosdep's python3-numba has no Ubuntu noble (Jazzy) entry",
-            "cma": "rosdep has no key for it"}
+            "cma": "rosdep has no key for it",
+            "dask": "the client and every worker need the one pinned version"}
 
 
 def _sources(package: str) -> list[Path]:

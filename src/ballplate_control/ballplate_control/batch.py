@@ -77,7 +77,7 @@ class _BatchAxis:
 class _CompensatorAxis(_BatchAxis):
     def __init__(self, params: compensator.CompensatorParams, n: int) -> None:
         super().__init__(params, n)
-        self.co = compensator._Coefficients(params)
+        self.co = compensator.CompensatorCoefficients(params)
         self.xi = tuple(np.zeros(n) for _ in range(self.co.n))
         self.q = np.zeros(n)
 

@@ -71,11 +71,14 @@ from ballplate_control.law import AxisLaw, AxisPairController, LawParams
 __all__ = [
     "DISCRETIZATIONS",
     "AxisCompensator",
+    "CompensatorCoefficients",
     "CompensatorParams",
     "ConsecutiveCompensator",
+    "acquire",
     "default_params",
     "euler_max_h_sigma",
     "observer_matrices",
+    "sample",
     "validate_compensator_params",
 ]
 
@@ -317,7 +320,7 @@ def _law_coefficients(
     return (k_e, *k)
 
 
-class _Coefficients:
+class CompensatorCoefficients:
     """Per-sample constants of one parameter set, as plain floats."""
 
     __slots__ = ("ff_gain", "gam", "i_gain", "k", "k_e", "limit", "n", "params", "phi",
@@ -353,7 +356,7 @@ def acquire(ops: Ops, lost: Any, xi: tuple[Any, ...], e: Any) -> tuple[Any, ...]
     return (ops.where(lost, e, xi[0]), *(ops.where(lost, 0.0, x) for x in xi[1:]))
 
 
-def sample(co: _Coefficients, ops: Ops, xi: tuple[Any, ...], q: Any, e: Any,
+def sample(co: CompensatorCoefficients, ops: Ops, xi: tuple[Any, ...], q: Any, e: Any,
            ydd_m: Any) -> tuple[Any, Any, tuple[Any, ...], Any]:
     """One measured sample: u of (12) from ξ(k) and e(k), then (10) advances ξ(k) →
     ξ(k+1); the feed-forward, the integral term with its anti-windup, and the limit.
@@ -398,8 +401,8 @@ class AxisCompensator(AxisLaw):
     """
 
     def __init__(self, params: CompensatorParams | None = None) -> None:
-        self._co = _Coefficients(params if params is not None else CompensatorParams())
-        self._pending: _Coefficients | None = None
+        self._co = CompensatorCoefficients(params if params is not None else CompensatorParams())
+        self._pending: CompensatorCoefficients | None = None
         self._xi: tuple[float, ...] = (0.0,) * self._co.n
         self._q = 0.0  # integral term (rad, law's frame); stays 0 unless integral_rate > 0
         self._clear_output()
@@ -456,7 +459,7 @@ class AxisCompensator(AxisLaw):
         """
         if not isinstance(params, CompensatorParams):
             raise TypeError(f"expected CompensatorParams, got {type(params).__name__}")
-        self._pending = _Coefficients(params)  # heavy part here, not in step()
+        self._pending = CompensatorCoefficients(params)  # heavy part here, not in step()
 
     def _apply_pending(self, t: float, e: float | None, ydd_m: float) -> None:
         new, old = self._pending, self._co
