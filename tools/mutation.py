@@ -80,12 +80,19 @@ def is_pure(path: Path) -> bool:
     return True
 
 
+def is_compiled(path: Path) -> bool:
+    """True for a module numba compiles: numba cannot compile mutmut's trampolines, so
+    its mutants are hand-written (tools/mutate.py) instead."""
+    return any(isinstance(node, ast.ImportFrom) and node.module == "numba"
+               for node in ast.walk(ast.parse(path.read_text())))
+
+
 def pure_modules() -> list[str]:
     """The pure modules as mutmut sees them in the staging folder: src/<pkg>/<mod>.py."""
     out = []
     for pkg in PACKAGES:
         for f in sorted((ROOT / "src" / pkg / pkg).glob("*.py")):
-            if f.name != "__init__.py" and is_pure(f):
+            if f.name != "__init__.py" and is_pure(f) and not is_compiled(f):
                 out.append(f"src/{pkg}/{f.name}")
     return out
 
