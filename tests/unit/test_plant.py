@@ -373,6 +373,17 @@ def test_rolling_resistance_decelerates_a_coasting_ball():
     dv = p.rolling_gain * crr * p.gravity_m_s2 * 0.5  # |v| ≫ 5 mm/s: tanh ≈ ±1
     np.testing.assert_allclose(plant.ball_velocity[0], (0.2 - dv, -0.1 + dv), rtol=1e-6)
     assert np.all(Plant(p, rolling_resistance=0.0).ball_velocity == 0.0)
+    # Full fidelity: the ball's weight also makes the servos droop as it rolls, the
+    # same with and without resistance; the difference is the resistance alone.
+    full = PlantParams()
+    ends = []
+    for c in (crr, 0.0):
+        plant = Plant(full, rolling_resistance=c)
+        plant.reset(ball_velocity=(0.2, -0.1))
+        plant.step((0.0, 0.0), 0.5)
+        ends.append(plant.ball_velocity[0])
+    dv = full.rolling_gain * crr * full.gravity_m_s2 * 0.5
+    np.testing.assert_allclose(ends[0] - ends[1], (-dv, dv), rtol=0.02)
 
 
 def test_imperfect_rows_match_single_imperfect_plants_bit_for_bit():
