@@ -178,22 +178,6 @@ MUTANTS = [
      'for name, length in (("c", p.value - 1), ("d", p.value)):',
      'for name, length in (("c", p.value), ("d", p.value)):',
      [NODE_LAYER + "test_rho_change_through_set_parameters_applies_a_valid_set"]),
-    # The compiled plant (ballplate_sim.plant_ode), which mutmut cannot reach.
-    ("gravity pushes the ball up the slope", SIM + "plant_ode.py",
-     "ax = k * (ra * lam - g * sa)", "ax = k * (ra * lam + g * sa)",
-     ["tests/unit/test_plant.py"]),
-    ("RK4 weighs the third stage once", SIM + "plant_ode.py",
-     "tx, wx = (tx + h6 * (wx + 2.0 * (wx2 + wx3) + wx4),",
-     "tx, wx = (tx + h6 * (wx + 2.0 * wx2 + wx3 + wx4),", ["tests/unit/test_plant.py"]),
-    ("a fallen ball keeps rolling", SIM + "plant_ode.py",
-     "        if contact:  # a fallen ball's row freezes\n", "        if True:\n",
-     ["tests/unit/test_plant.py"]),
-    ("rolling resistance pushes the ball on", SIM + "plant_ode.py",
-     "ax = ax - c[_FRICTION] * math.tanh(vx / ROLLING_SMOOTHING_M_S)",
-     "ax = ax + c[_FRICTION] * math.tanh(vx / ROLLING_SMOOTHING_M_S)",
-     ["tests/unit/test_plant.py"]),
-    ("the servos carry the ball's weight after it fell", SIM + "plant_ode.py",
-     "    m = c[_M] * on\n", "    m = c[_M]\n", ["tests/unit/test_plant.py"]),
     # Plausible bugs beyond mutmut's operators (tools/mutation.py), each once seen to
     # survive, now caught by a unit test.
     ("CVaR takes the best tail of the costs", STUDIES + "tune.py",
@@ -225,6 +209,22 @@ MUTANTS = [
      "bounds = ((c.pulse_min_x_us, c.pulse_max_x_us), (c.pulse_min_y_us, c.pulse_max_y_us))",
      "bounds = ((c.pulse_min_y_us, c.pulse_max_y_us), (c.pulse_min_x_us, c.pulse_max_x_us))",
      ["tests/unit/test_emulator_firmware.py::test_each_servo_is_clipped_to_its_own_pulse_range"]),
+    # The compiled plant (ballplate_sim.plant_ode), which mutmut cannot reach.
+    ("gravity pushes the ball up the slope", SIM + "plant_ode.py",
+     "ax = k * (ra * lam - g * sa)", "ax = k * (ra * lam + g * sa)",
+     ["tests/unit/test_plant.py"]),
+    ("RK4 weighs the third stage once", SIM + "plant_ode.py",
+     "tx, wx = (tx + h6 * (wx + 2.0 * (wx2 + wx3) + wx4),",
+     "tx, wx = (tx + h6 * (wx + 2.0 * wx2 + wx3 + wx4),", ["tests/unit/test_plant.py"]),
+    ("a fallen ball keeps rolling", SIM + "plant_ode.py",
+     "        if contact:  # a fallen ball's row freezes\n", "        if True:\n",
+     ["tests/unit/test_plant.py"]),
+    ("rolling resistance pushes the ball on", SIM + "plant_ode.py",
+     "ax = ax - c[_FRICTION] * math.tanh(vx / ROLLING_SMOOTHING_M_S)",
+     "ax = ax + c[_FRICTION] * math.tanh(vx / ROLLING_SMOOTHING_M_S)",
+     ["tests/unit/test_plant.py"]),
+    ("the servos carry the ball's weight after it fell", SIM + "plant_ode.py",
+     "    m = c[_M] * on\n", "    m = c[_M]\n", ["tests/unit/test_plant.py"]),
 ]
 
 
