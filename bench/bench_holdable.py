@@ -82,7 +82,8 @@ def markdown(share: float, found: list[dict], plants: int, command: str,
              f"| plants no fixed set found holds | {len(beyond)} |",
              f"| stable share over the plants some fixed set holds | "
              f"{held_by_shipped / holdable:.1%} of {holdable} |", "",
-             "The plants no set tuned for them alone holds:", ""]
+             "The plants no set tuned for them alone holds (in this search: a budget of 40 from "
+             "the default, not a proof that no fixed set exists):", ""]
     lines += [f"- #{f['index']}: " + (f"RMS {f['rms_mm']:.2f} mm, max {f['max_mm']:.2f} mm"
                                       if math.isfinite(f["rms_mm"]) else "fell off")
               + f" — {f['describe']}" for f in beyond] or ["- none"]
