@@ -396,9 +396,18 @@ def test_feedforward_uses_reference_accel(graph, probe):
 
 
 def test_rho_change_through_set_parameters_applies_a_valid_set(graph, probe):
-    graph.start("ballplate_control", "controller")
+    ctrl = graph.start("ballplate_control", "controller")
     (r,) = _set(probe, "controller", **{"consecutive.x.rho": 3})
     assert r.successful, r.reason
+    probe.spin_until(lambda: "ρ change: consecutive.x.c" in ctrl.output(), 10.0,
+                     "the log of the accepted ρ change")
+    # A rejected set that changes ρ changes nothing, so its ρ change is not logged.
+    (r,) = _set(probe, "controller", atomically=True,
+                **{"consecutive.x.rho": 4, "consecutive.x.d": [1.0, -0.5, 0.1, 0.01]})
+    assert not r.successful and "Hurwitz" in r.reason, r.reason
+    probe.spin_until(lambda: "rejected parameter change" in ctrl.output(), 10.0,
+                     "the rejection's log line")
+    assert ctrl.output().count("ρ change") == 1, ctrl.output()
     (r,) = _set(probe, "controller", atomically=True, **{
         "consecutive.y.rho": 3, "consecutive.y.c": [1.0, 2.0],
         "consecutive.y.d": [1.0, 0.4, 0.004]})

@@ -103,6 +103,7 @@ class ControllerNode(Node):
         # The lost-ball watchdog runs on the node clock (sim time in lockstep) and is
         # pushed back by every measurement, so it only fires when they stop.
         self._watchdog = self.create_timer(self._lost_timeout_s(), self._on_watchdog)
+        self._rho_note = ""  # what a ρ change brought along, to log once it is accepted
         nc.validated_update(
             self, lambda: nc.current_values(self, NAMES), build_config, self._accept, SPECS
         )
@@ -112,6 +113,9 @@ class ControllerNode(Node):
     # ------------------------------------------------------------- parameters
     def _accept(self, config: ControllerConfig) -> None:
         self._pending = config
+        if self._rho_note:  # said only now: a rejected set changes nothing
+            self.get_logger().info(self._rho_note)
+            self._rho_note = ""
 
     def _complete_rho_change(self, params: list[Parameter]) -> list[Parameter]:
         """A ρ change alone (``ros2 param set … consecutive.x.rho 3``) brings the tuned
@@ -131,11 +135,9 @@ class ControllerNode(Node):
                 full = f"{prefix}.{name}"
                 if full not in names and len(self.get_parameter(full).value) != length:
                     extra.append(Parameter(full, value=[float(v) for v in getattr(defaults, name)]))
-        if extra:
-            self.get_logger().info(
-                "ρ change: " + ", ".join(f"{q.name} = {list(q.value)}" for q in extra)
-                + " (tuned defaults for that ρ)"
-            )
+        # Logged by _accept once the whole set has passed validation.
+        self._rho_note = ("ρ change: " + ", ".join(f"{q.name} = {list(q.value)}" for q in extra)
+                          + " (tuned defaults for that ρ)") if extra else ""
         return list(params) + extra
 
     def _apply_pending(self, t: float, y, y_m, ydd_m) -> None:
