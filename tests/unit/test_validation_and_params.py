@@ -265,3 +265,18 @@ def test_values_from_file_takes_an_empty_file_and_a_section_without_parameters(t
     bare = tmp_path / "bare.yaml"
     bare.write_text("controller:\n  other_key: 1\nplant: 3\n")
     assert values_from_file(SPECS, bare, "controller")["rate"] == 50.0
+
+
+def test_a_models_refusal_names_the_parameter_not_the_dataclass_field():
+    from ballplate_common.params import dataclass_from_values, dataclass_specs
+    from ballplate_sim.touchscreen import TouchScreenParams
+
+    values = {s.name: s.default for s in dataclass_specs(
+        TouchScreenParams, {f: "" for f in TouchScreenParams.__dataclass_fields__},
+        prefix="screen.")}
+    assert dataclass_from_values(TouchScreenParams, values, "screen.") == TouchScreenParams()
+    values["screen.noise_std_m"] = -1.0
+    with pytest.raises(ValueError) as bad:
+        dataclass_from_values(TouchScreenParams, values, "screen.")
+    assert str(bad.value).startswith("parameter screen.noise_std_m must be")
+    assert "TouchScreenParams" not in str(bad.value)

@@ -55,6 +55,7 @@ from ballplate_common import cdr
 from ballplate_common.params import (  # noqa: F401 (re-exported for the nodes)
     ParamSpec,
     check_value,
+    dataclass_from_values,
     dataclass_specs,
     dataclass_values,
 )

@@ -86,6 +86,19 @@ def dataclass_specs(
     return tuple(specs)
 
 
+def dataclass_from_values(cls, values: dict[str, Any], prefix: str = "") -> Any:
+    """``cls`` built from parameter values; a ValueError that names a field of ``cls``
+    (``PlantParams.ball_mass_kg must be > 0``) names the parameter instead
+    (``parameter screen.noise_std_m must be …``), as every other refusal does."""
+    try:
+        return cls(**dataclass_values(cls, values, prefix))
+    except ValueError as exc:
+        text, head = str(exc), f"{cls.__name__}."
+        if text.startswith(head):
+            text = f"parameter {prefix}{text[len(head):]}"
+        raise ValueError(text) from None
+
+
 def dataclass_values(cls, values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     """The constructor arguments of ``cls`` from parameter values (arrays → tuples)."""
     out = {}

@@ -124,10 +124,8 @@ _REOFFER_NS = 250_000_000  # a step not answered within this (wall) is offered a
 def _build_rig(values: dict) -> tuple[PlantParams, SimulatedRig, LiveSettings]:
     """The rig and the live settings the start-up values describe, or ConfigError."""
     try:
-        plant_params = PlantParams(**nc.dataclass_values(PlantParams, values))
-        screen_params = TouchScreenParams(
-            **nc.dataclass_values(TouchScreenParams, values, "screen.")
-        )
+        plant_params = nc.dataclass_from_values(PlantParams, values)
+        screen_params = nc.dataclass_from_values(TouchScreenParams, values, "screen.")
         live = build_live_settings(values, plant_params.plate_half_size_m)
         rig = SimulatedRig(plant_params, screen_params, seed=values["seed"])
         if values["h"] < screen_params.x_to_y_read_offset_s:
