@@ -3,13 +3,12 @@
 The plant's command path (``ballplate_sim.plant``), the touch screen's forward model
 and every control law (``ballplate_control``) write their equations component by
 component: each state component is a Python float for one system or an (N,) numpy
-array for a batch of N,
-with arithmetic operators and the functions of an :class:`Ops`. One rig or one
+array for a batch of N, with arithmetic operators and the functions of an
+:class:`Ops`. One rig or one
 controller runs on floats (~30 ns an operation); a batch runs on arrays (~1 µs an
 operation, whatever N). Both give the same bits (the batch tests check it): IEEE
-arithmetic and sqrt are exact in either, math.sin / math.cos are the same libm as
-numpy's float64 loops, and tanh and arcsin, which numpy computes with its own SIMD
-kernels (differing from libm in the last bit), go through numpy for floats too.
+arithmetic, sqrt and rounding are exact in either. (The plant's ODE, which needs sin,
+cos and tanh, is compiled instead: ``ballplate_sim.plant_ode``.)
 
 Branches become selections: ``where(condition, if_true, if_false)`` evaluates both
 sides, so an equation must be safe to evaluate on the rows it does not select.
@@ -32,25 +31,12 @@ __all__ = ["ARRAY_OPS", "FLOAT_OPS", "Ops"]
 class Ops(NamedTuple):
     """The functions the equations use beyond arithmetic, for one kind of operand."""
 
-    sin: Callable[[Any], Any]
-    cos: Callable[[Any], Any]
     sqrt: Callable[[Any], Any]
-    tanh: Callable[[Any], Any]
-    arcsin: Callable[[Any], Any]
     where: Callable[[Any, Any, Any], Any]  # where(condition, if_true, if_false)
     clip: Callable[[Any, Any, Any], Any]
     rint: Callable[[Any], Any]  # round half to even
-    all: Callable[[Any], Any]  # all(condition): true if it holds for every row
     isfinite: Callable[[Any], Any]
     not_: Callable[[Any], Any]  # logical not of a condition (``~`` on a bool is an int)
-
-
-def _float_tanh(z: float) -> float:
-    return float(np.tanh(z))
-
-
-def _float_arcsin(v: float) -> float:
-    return float(np.arcsin(v))
 
 
 def _float_where(condition: bool, if_true: float, if_false: float) -> float:
@@ -65,7 +51,6 @@ def _float_rint(value: float) -> float:
     return float(round(value))  # round() on a float rounds half to even, like np.rint
 
 
-FLOAT_OPS = Ops(math.sin, math.cos, math.sqrt, _float_tanh, _float_arcsin, _float_where,
-                _float_clip, _float_rint, bool, math.isfinite, operator.not_)
-ARRAY_OPS = Ops(np.sin, np.cos, np.sqrt, np.tanh, np.arcsin, np.where, np.clip, np.rint,
-                np.all, np.isfinite, np.logical_not)
+FLOAT_OPS = Ops(math.sqrt, _float_where, _float_clip, _float_rint, math.isfinite,
+                operator.not_)
+ARRAY_OPS = Ops(np.sqrt, np.where, np.clip, np.rint, np.isfinite, np.logical_not)
