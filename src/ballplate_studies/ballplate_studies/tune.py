@@ -150,6 +150,10 @@ class Objective:
     tilt_settle_limit_s: float | None = None
 
 
+#: Length (s) of the tilt check's setpoint run: a set not settled by then counts inf.
+TILT_RUN_S = 12.0
+
+
 def tilt_settle_s(cset: ControllerSet) -> float:
     """Seconds until the ball stays within 1 mm of a setpoint on the nominal rig with
     the plate 2° off level on both axes (inf if not within 12 s)."""
@@ -160,7 +164,7 @@ def tilt_settle_many(csets: Sequence[ControllerSet]) -> list[float]:
     """``tilt_settle_s`` of each set, all in one batch (``run_sets``)."""
     tilt = math.radians(2.0)
     rig = replace(nominal_variant(seed=1, noise_std_m=0.0005), level_error_rad=(tilt, -tilt))
-    results = run_sets(csets, [rig], 12.0, reference=ReferenceConfig(trajectory="setpoint"),
+    results = run_sets(csets, [rig], TILT_RUN_S, reference=ReferenceConfig(trajectory="setpoint"),
                        trace=True)
     return [float(res.settled_after(0.001)[0]) for res in results]
 
@@ -207,8 +211,8 @@ def evaluate_many(csets: Sequence[ControllerSet], plants: Sequence[RigVariant],
         jitter = np.array(nominal_jitter_many(csets, obj.duration_s))
         violation += np.maximum(jitter / obj.nominal_jitter_limit_mrad - 1.0, 0.0)
     if obj.tilt_settle_limit_s is not None and csets:
-        # A set that never settles counts as settling at the end of the 12 s run.
-        settle = np.minimum(tilt_settle_many(csets), 12.0)
+        # A set that never settles counts as settling at the end of the run.
+        settle = np.minimum(tilt_settle_many(csets), TILT_RUN_S)
         violation += np.maximum(settle / obj.tilt_settle_limit_s - 1.0, 0.0)
     feasible = [i for i in range(len(csets)) if not violation[i] > 0.0]
     out = [Evaluation(np.full(len(plants), math.inf), float(v)) for v in violation]
