@@ -241,7 +241,8 @@ def test_make_demo_rig_simavr_writes_a_run_within_2x_of_the_simulated_demo(graph
     assert proc.returncode == 0 and "Traceback" not in proc.stdout + proc.stderr
     assert folder.name.split("-")[2] == "simavr"
     report = json.loads((folder / "report.json").read_text())
-    assert set(report["exit_codes"]) == {"simavr_rig", "driver", "reference", "controller"}
+    assert set(report["exit_codes"]) == {"simavr_rig", "driver", "reference", "controller",
+                                         "record"}
     assert all(c == 0 for c in report["exit_codes"].values()), report["exit_codes"]
     assert report["rig"] == "simavr" and report["lost_contact_s"] == 0.0
     # The report's own comparison, against the lockstep demo's loop computed here.

@@ -122,7 +122,8 @@ def test_make_demo_rig_emulated_tracks_the_circle_like_the_simulated_demo(graph,
     (folder,) = list(out.iterdir())
     report = json.loads((folder / "report.json").read_text())
     assert all(c == 0 for c in report["exit_codes"].values()), report["exit_codes"]
-    assert set(report["exit_codes"]) == {"emulator", "driver", "reference", "controller"}
+    assert set(report["exit_codes"]) == {"emulator", "driver", "reference", "controller",
+                                         "record"}
     t = np.load(folder / "series.npz")["t_meas"]
     # Stamped by the device clock: one sample every h = 20 ms, none lost.
     assert np.allclose(np.diff(t), 0.02, atol=1e-4) and t.size >= 1500
@@ -132,6 +133,23 @@ def test_make_demo_rig_emulated_tracks_the_circle_like_the_simulated_demo(graph,
     assert report["rms_error_mm"] <= 1.5 * demo_rms, (report["rms_error_mm"], demo_rms)
     assert report["lost_contact_s"] == 0.0
     assert (folder / "plot.png").stat().st_size > 10_000
+    # The run's figures are those of its wall-clock bag: `inspect` of the bag alone
+    # gives what the run printed, to the last digit.
+    bag = folder / "bag"
+    assert report["source"] == f"inspect of {bag}"
+    r = subprocess.run([sys.executable, "-m", "ballplate_bag.bag_inspect", "--json",
+                        "--no-plot", str(bag)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    again = json.loads(r.stdout)["metrics"]
+    assert again["origin"] == "the run's start" and again["origin_ns"] > 1e18  # wall clock
+    assert again["unmatched_samples"] == 0 and again["samples"] == t.size
+    for key in ("rms_error_mm", "max_error_mm", "rms_error_mm_x", "rms_error_mm_y",
+                "saturation_share", "command_jitter_mrad", "lost_contact_s", "samples",
+                "samples_used", "settling_time_s"):
+        assert again[key] == report[key], key
+    assert again["duration_s"] == pytest.approx(report["duration_s"], abs=1e-6)
+    assert (f"RMS error {again['rms_error_mm']:.2f} mm, max {again['max_error_mm']:.2f} mm "
+            "after 5 s; lost contact 0.00 s") in proc.stdout
 
 
 def _loop_running(probe, w, seconds: float = 2.0):

@@ -256,3 +256,63 @@ def test_services_are_listed_apart_from_topics_and_silent_channels_with_zero(tmp
     text = capsys.readouterr().out
     assert "Services:          1\nService information:\n  /add  example_interfaces/srv/" \
            "AddTwoInts" in text and "requests      3  responses      2  cdr" in text
+
+
+def test_a_run_window_noted_in_the_bag_is_the_window_of_its_figures(tmp_path, capsys):
+    """A rig's graph runs before its reference starts, and its recorder with it: the
+    runner notes the run's start stamp and length in custom_data, and the figures are
+    those of the run alone, as if nothing before or after it had been recorded."""
+    wall_ns = 1_797_768_300_123_456_789
+    start_ns = wall_ns + 50 * H_NS
+    length_s = (STEPS - 100) * H_NS * 1e-9  # 6 s; the last 50 steps come after the run
+    noted = _metrics_of(_run_bag(tmp_path / "noted", offset_ns=wall_ns, custom={
+        "ballplate.h": "0.02", "ballplate.start_ns": str(start_ns),
+        "ballplate.duration_s": repr(length_s)}, first_step={"/reference": 40}), capsys)
+    alone = _metrics_of(_run_bag(tmp_path / "alone", offset_ns=wall_ns, custom={
+        "ballplate.h": "0.02",
+        "ballplate.duration_s": repr(length_s)}, first_step={n: 50 for n in TYPES}), capsys)
+    assert noted["origin_ns"] == start_ns == alone["origin_ns"]
+    assert noted["origin"] == "the run's start" and alone["origin"] == "the first measurement"
+    assert noted["duration_s"] == pytest.approx(length_s)
+    assert noted["samples"] == STEPS - 100 + 1 and noted["unmatched_samples"] == 0
+    assert noted["samples_used"] == STEPS - 100 + 1 - 250
+    assert noted["rms_error_mm"] == pytest.approx(alone["rms_error_mm"])
+    assert noted["command_jitter_mrad"] == pytest.approx(alone["command_jitter_mrad"])
+    assert bag_inspect.main([str(tmp_path / "noted"), "--no-plot"]) == 0
+    assert f"s from the run's start, {bag_inspect._iso(start_ns)};" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("key", ["ballplate.start_ns", "ballplate.duration_s", "ballplate.h",
+                                 "ballplate.u_limit_rad"])
+def test_a_run_key_that_is_not_a_number_is_one_line_and_exit_2(tmp_path, capsys, key):
+    bag = _run_bag(tmp_path / "r", custom={"ballplate.h": "0.02", key: "soon"})
+    assert bag_inspect.main([str(bag), "--no-plot"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"inspect: {bag}: custom_data {key} = 'soon' in metadata.yaml is not "
+                   f"a{'n integer' if key.endswith('_ns') else ' number'}"]
+
+
+def test_a_channel_only_the_summary_holds_is_listed_with_zero(tmp_path, capsys):
+    """A channel registered after the last chunk closed and never written to lives in
+    the summary section alone (the `mcap` package's writer does that; so may any
+    other): listed as `ros2 bag info` and the `mcap` reader's summary list it, count 0."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    path = tmp_path / "late_channel.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=1)  # every message closes its chunk
+        w.start("ros2", "test")
+        schema = w.register_schema(TYPES["/ball/position"], "ros2msg",
+                                   bag_schema.message_definition(TYPES["/ball/position"]).encode())
+        point = w.register_channel("/p", "cdr", schema)
+        w.add_message(point, 5, cdr.stamped3(5, "plate", 0.0, 0.0), 5)
+        w.register_channel("/rosout", "cdr", schema)
+        w.finish()
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert sorted(c.topic for c in summary.channels.values()) == ["/p", "/rosout"]
+    assert bag_inspect.main([str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [(t["name"], t["count"]) for t in out["topics"]] == [("/p", 1), ("/rosout", 0)]
+    assert out["unfinished_files"] == [] and out["message_count"] == 1

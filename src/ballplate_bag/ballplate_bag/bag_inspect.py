@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from datetime import UTC, datetime
 from pathlib import Path
@@ -29,6 +30,9 @@ from ballplate_studies import metrics as metrics_mod
 # custom_data keys the demo stores, so a bag alone gives the report's figures.
 KEY_H = "ballplate.h"
 KEY_U_LIMIT = "ballplate.u_limit_rad"
+# The run's window: its t = 0 as a stamp (ns; absent, the bag's first measurement)
+# and its length from there (s): what a runner cut, the metrics cut too.
+KEY_START = "ballplate.start_ns"
 KEY_DURATION = "ballplate.duration_s"
 KEY_TITLE = "ballplate.title"
 
@@ -103,16 +107,8 @@ def _row(kind: str, data: bytes) -> tuple[int, float, float] | None:
     return m.stamp_ns, m.x, m.y
 
 
-def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
-    """The run's series from a ballplate bag, or None if the topics are not there."""
-    ns = namespace.rstrip("/") + "/"
-    names = {k: ns + k for k in ("ball/position", "reference", "servo/command")}
-    if not all(n in bag.topics for n in names.values()):
-        return None
-    custom = (bag.metadata or {}).get("custom_data") or {}
-    truth = ns + "ball/true_position"  # simulated runs only
-    if truth in bag.topics:
-        names["ball/true_position"] = truth
+def _read_rows(bag: Bag, names: dict[str, str]) -> dict[str, list]:
+    """{kind: [(stamp, x, y), …]} of the topics ``names`` gives for each kind."""
     rows: dict[str, list] = {k: [] for k in names}
     wanted = {v: k for k, v in names.items()}
     for m in bag.messages(set(wanted)):
@@ -123,13 +119,45 @@ def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
             raise BagError(f"{m.topic} at log time {m.log_time_ns} ns: {exc}") from None
         if row is not None:
             rows[kind].append(row)
-    end_ns = round(float(custom[KEY_DURATION]) * 1e9) if KEY_DURATION in custom else None
-    # One row per stamp, inside the run (the graph goes on a little while it stops).
-    rows = {k: sorted({x for x in r if end_ns is None or x[0] <= end_ns})
+    return rows
+
+
+def _custom_number(bag: Bag, key: str, kind: type):
+    """custom_data[key] as ``kind``, None when absent; a value that is not one is a
+    BagError naming the bag and the key."""
+    custom = (bag.metadata or {}).get("custom_data") or {}
+    if key not in custom:
+        return None
+    try:
+        return kind(custom[key])
+    except (TypeError, ValueError):
+        raise BagError(f"{bag.path}: custom_data {key} = {custom[key]!r} in metadata.yaml "
+                       f"is not a{'n integer' if kind is int else ' number'}") from None
+
+
+def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
+    """The run's series from a ballplate bag, or None if the topics are not there."""
+    ns = namespace.rstrip("/") + "/"
+    names = {k: ns + k for k in ("ball/position", "reference", "servo/command")}
+    if not all(n in bag.topics for n in names.values()):
+        return None
+    truth = ns + "ball/true_position"  # simulated runs only
+    if truth in bag.topics:
+        names["ball/true_position"] = truth
+    rows = _read_rows(bag, names)
+    # t = 0 is the run's start where the runner noted it, else the bag's first
+    # measurement, whatever its clock (sim time from 0, a recorder started mid-run,
+    # the wall clock of a rig): the transient counts from it.
+    start_ns = _custom_number(bag, KEY_START, int)
+    length_s = _custom_number(bag, KEY_DURATION, float)
+    first = min((x[0] for x in rows["ball/position"]), default=0)
+    origin_ns = first if start_ns is None else start_ns
+    end_ns = None if length_s is None else origin_ns + round(length_s * 1e9)
+    # One row per stamp, inside the run (the graph goes on a little while it stops,
+    # and a rig's graph runs before its reference starts).
+    rows = {k: sorted({x for x in r if (end_ns is None or x[0] <= end_ns)
+                       and (start_ns is None or x[0] >= start_ns)})
             for k, r in rows.items()}
-    # t = 0 is the bag's first measurement, whatever its clock (sim time from 0, a
-    # recorder started mid-run, the wall clock of a rig): the transient counts from it.
-    origin_ns = rows["ball/position"][0][0] if rows["ball/position"] else 0
 
     def arr(r):
         if not r:
@@ -141,16 +169,16 @@ def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
     tr, ym = arr(rows["reference"])
     tc, u = arr(rows["servo/command"])
     tt, yt = arr(rows.get("ball/true_position", []))
-    if KEY_H in custom:
-        h = float(custom[KEY_H])
-    else:
+    h = _custom_number(bag, KEY_H, float)
+    if h is None:
         h = float(np.median(np.diff(tr))) if tr.size > 1 else 0.0
     if end_ns is not None:
         duration = (end_ns - origin_ns) * 1e-9
     else:
         duration = float(max(tm.max(initial=0), tr.max(initial=0)))
-    u_limit = float(custom.get(KEY_U_LIMIT, "inf"))
-    return metrics_mod.RunSeries(tm, y, tr, ym, tc, u, h, duration, u_limit, tt, yt,
+    u_limit = _custom_number(bag, KEY_U_LIMIT, float)
+    return metrics_mod.RunSeries(tm, y, tr, ym, tc, u, h, duration,
+                                 math.inf if u_limit is None else u_limit, tt, yt,
                                  origin_ns=origin_ns)
 
 
@@ -165,8 +193,10 @@ def report(bag: Bag, transient_s: float, namespace: str = "/"):
     except ValueError as exc:
         return out, series, None, str(exc)
     d = m.as_dict()
+    origin = ("the run's start" if _custom_number(bag, KEY_START, int) is not None
+              else "the first measurement")
     out["metrics"] = {"transient_s": transient_s, "duration_s": series.duration_s,
-                      "origin_ns": series.origin_ns, **d}
+                      "origin_ns": series.origin_ns, "origin": origin, **d}
     return out, series, m, None
 
 
@@ -213,8 +243,8 @@ def print_facts(f: dict) -> None:
     m = f.get("metrics")
     if m:
         sat = m["saturation_share"]
-        print(f"Tracking (after {m['transient_s']:g} s of {m['duration_s']:.1f} s from the "
-              f"first measurement, {_iso(m['origin_ns'])}; {m['samples_used']} of "
+        print(f"Tracking (after {m['transient_s']:g} s of {m['duration_s']:.1f} s from "
+              f"{m['origin']}, {_iso(m['origin_ns'])}; {m['samples_used']} of "
               f"{m['samples']} samples, {m['unmatched_samples']} without a reference left "
               "out):")
         print(f"  RMS error        {m['rms_error_mm']:.4f} mm  (x {m['rms_error_mm_x']:.4f}, "

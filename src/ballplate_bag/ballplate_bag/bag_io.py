@@ -433,7 +433,9 @@ def read_mcap(path: Path, strict: bool = True) -> McapContent:
                         raise BagError(f"data section CRC mismatch: a byte before byte {off} "
                                        "changed, and no record says which")
                 content.good_bytes = b
-                content.complete = _summary_is_whole(buf, b if op == OP_DATA_END else off)
+                summary = b if op == OP_DATA_END else off
+                content.complete = (_summary_is_whole(buf, summary)
+                                    and _read_summary_channels(content, buf, summary))
                 break
             if op == OP_CHUNK:
                 _read_chunk(content, buf, off, a, b)
@@ -474,6 +476,25 @@ def _read_chunk(content: McapContent, buf, off: int, a: int, b: int) -> None:
     content.channels.update(staged.channels)
     content.messages.extend(staged.messages)
     content.compression = kind or "none"  # of a chunk that was read whole
+
+
+def _read_summary_channels(content: McapContent, buf, start: int) -> bool:
+    """The schemas and channels of a whole summary that the data section does not
+    hold: a writer may write a channel that never carried a message there only (as
+    ``ros2 bag info`` lists it, with 0). False if one does not read."""
+    staged = McapContent(content.path, dict(content.schemas), dict(content.channels))
+    try:
+        for op, _off, a, b in _records(buf, start, len(buf)):
+            if op == OP_FOOTER:
+                break
+            if op == OP_SCHEMA and struct.unpack_from("<H", buf, a)[0] not in staged.schemas:
+                _read_into(staged, op, buf, a, b)
+            elif op == OP_CHANNEL and struct.unpack_from("<H", buf, a)[0] not in staged.channels:
+                _read_into(staged, op, buf, a, b)
+    except (BagError, struct.error, UnicodeDecodeError):
+        return False
+    content.schemas, content.channels = staged.schemas, staged.channels
+    return True
 
 
 def _summary_is_whole(buf, start: int) -> bool:

@@ -380,19 +380,16 @@ class DemoRun(GraphRun):
         up on average (its queues are deep), so it runs at a lower priority.
         """
         log = self._open_log("record")
-        record = str(find_executable("ballplate_bag", "record"))
         if self.tap_pipe is not None:
             # Made and held open for reading here, never read: compose's end
             # opens whether or not the recorder has got that far yet.
             os.mkfifo(self.tap_pipe)
             self.tap_hold = os.open(self.tap_pipe, os.O_RDONLY | os.O_NONBLOCK)
         tap_argv = ["--tap", str(self.tap_pipe)] if self.tap_pipe else []
-        self.recorder.start("record", [
-            "nice", "-n", str(RECORDER_NICENESS), record, *CONTRACT_TYPES, "--all",
-            "-o", str(self.bag_dir), *tap_argv, "--custom-data",
-            f"{bag_inspect.KEY_H}={self.h!r}", f"{bag_inspect.KEY_U_LIMIT}={self.u_limit!r}",
-            f"{bag_inspect.KEY_TITLE}={self.title}", "--ros-args", "-r",
-            "__node:=demo_recorder"], self.env, log)
+        self.recorder.start("record", recorder_argv(
+            self.bag_dir, {bag_inspect.KEY_H: repr(self.h),
+                           bag_inspect.KEY_U_LIMIT: repr(self.u_limit),
+                           bag_inspect.KEY_TITLE: self.title}, tap_argv), self.env, log)
 
     def _start_composed(self, plants: list) -> None:
         """One process for the whole graph (``compose``), its plant held back until it
@@ -465,15 +462,7 @@ class DemoRun(GraphRun):
         # Tapped, the composed process hands the recorder what it still holds
         # before it exits (bag_tap.TapWriter.close waits up to 10 s for it).
         self.codes = self.procs.stop(timeout_s=30.0 if self.tap else 5.0)
-        # The recorder finalises the bag now. Niced on a saturated machine it
-        # gets almost no CPU, so it gets its priority back where the system allows
-        # that, and time: killed, it would leave a bag that needs --repair.
-        for _name, p in self.recorder.procs:
-            try:
-                os.setpriority(os.PRIO_PROCESS, p.pid, 0)
-            except OSError:
-                pass
-        self.codes.update(self.recorder.stop(timeout_s=120.0))
+        self.codes.update(stop_recorder(self.recorder))
         if self.tap_hold is not None:
             os.close(self.tap_hold)
         if self.tap_dir is not None:
@@ -510,13 +499,13 @@ class DemoRun(GraphRun):
     def _read_bag(self, duration: float):
         """(The run's length, its series, its metrics, why there are none) from the bag.
 
-        The length is the bag's (``_finish_bag``) once the bag could be finished.
+        The length is the bag's (``finish_bag``) once the bag could be finished.
         """
         series = m = None
         try:
             if not self.args.record:
                 return duration, None, None, "nothing recorded (--no-record)"
-            bag, duration = _finish_bag(self.bag_dir, duration)
+            bag, duration = finish_bag(self.bag_dir, "/servo/state", duration)
             _facts, series, m, no_metrics = bag_inspect.report(bag, self.args.transient)
         except (BagError, OSError) as exc:
             no_metrics = f"the bag could not be read: {exc}"
@@ -574,23 +563,56 @@ def run(args: argparse.Namespace) -> int:
     return demo.save_results()
 
 
-def _finish_bag(bag_dir: Path, duration_s: float):
-    """Store the run's length in the bag, so ``inspect`` alone gives this report.
+def recorder_argv(bag_dir: Path, custom_data: dict[str, str],
+                  extra: list[str] | None = None) -> list[str]:
+    """The demos' recorder: every topic of the contract at a lower priority (the loop's
+    nodes come first; the recorder only has to keep up on average, its queues are
+    deep), with ``custom_data`` for ``inspect``."""
+    custom = [f"{k}={v}" for k, v in custom_data.items()]
+    return ["nice", "-n", str(RECORDER_NICENESS),
+            str(find_executable("ballplate_bag", "record")), *CONTRACT_TYPES, "--all",
+            "-o", str(bag_dir), *(extra or []), "--custom-data", *custom,
+            "--ros-args", "-r", "__node:=demo_recorder"]
 
-    The run ends at the last step the plant completed inside ``duration_s`` (its
-    servo/state comes every step, with or without contact): /clock announces t_{k+1}
-    before the plant gets there, so after Ctrl-C the clock can be a step ahead.
-    Returns the bag and that length.
+
+def stop_recorder(recorder: Processes) -> dict[str, int | None]:
+    """Stop the demo's recorder once the graph has stopped; its exit codes.
+
+    It finalises the bag now. Niced on a saturated machine it gets almost no CPU,
+    so it gets its priority back where the system allows that, and time: killed,
+    it would leave a bag that needs --repair.
+    """
+    for _name, p in recorder.procs:
+        try:
+            os.setpriority(os.PRIO_PROCESS, p.pid, 0)
+        except OSError:
+            pass
+    return recorder.stop(timeout_s=120.0)
+
+
+def finish_bag(bag_dir: Path, every_step: str, duration_s: float,
+               start_ns: int | None = None, slack_s: float = 0.0):
+    """Store the run's window in the bag, so ``inspect`` alone gives this report.
+
+    The run starts at ``start_ns`` (absent: the bag's first measurement, t = 0 of a
+    sim-time run) and ends at the last message on ``every_step`` (a topic published
+    every step, with or without contact) within ``duration_s`` (+ ``slack_s``) of it:
+    on sim time /clock announces t_{k+1} before the plant gets there, so after Ctrl-C
+    the clock can be a step ahead; a rig's stamps are k·h to within the clock map's
+    microseconds. Returns the bag and the run's length.
     """
     bag = open_bag(bag_dir)
-    stamps = [cdr.read_stamp(m.data) for m in bag.messages({"/servo/state"})]
-    end_ns = round(duration_s * 1e9)
-    inside = [s for s in stamps if s <= end_ns]
+    origin_ns = start_ns or 0
+    stamps = [cdr.read_stamp(m.data) - origin_ns for m in bag.messages({every_step})]
+    end_ns = round((duration_s + slack_s) * 1e9)
+    inside = [s for s in stamps if 0 <= s <= end_ns]
     if inside:
         duration_s = max(inside) * 1e-9
     info = dict(bag.metadata)
-    info["custom_data"] = {**(info.get("custom_data") or {}),
-                           bag_inspect.KEY_DURATION: repr(duration_s)}
+    window = {bag_inspect.KEY_DURATION: repr(duration_s)}
+    if start_ns is not None:
+        window[bag_inspect.KEY_START] = str(start_ns)
+    info["custom_data"] = {**(info.get("custom_data") or {}), **window}
     write_metadata(bag_dir, info)
     return open_bag(bag_dir), duration_s
 

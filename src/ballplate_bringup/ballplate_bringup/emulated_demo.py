@@ -11,12 +11,16 @@ rig. The device (``--device``) is
   ATmega328P, its ADC and servo pulses wired to the same simulated rig
   (``ballplate_sim.simavr_rig``; ``make firmware`` builds it).
 
-It runs ``--duration`` seconds in real time, then writes
-``runs/<timestamp>-<device>-…/`` with ``report.json``, ``plot.png``, ``series.npz``
-and each process's log.  Times in the report count from the first measurement.  The
-report compares the RMS error with the simulated demo's loop at the same gains
-(``sim_rms_error_mm``, computed offline by ``closed_loop.simulate``): the firmware
-in the loop is meant to stay within twice it.
+It runs ``--duration`` seconds in real time, recording every topic with the
+``record`` executable, then writes ``runs/<timestamp>-<device>-…/`` with ``bag/``,
+``report.json`` and ``plot.png`` (both from ``inspect`` of that bag, as ``make demo``
+does), ``series.npz`` and each process's log.  The run starts with the first
+measurement after the reference started and the recorder heard it; the bag notes
+that stamp and the run's length in its ``custom_data``, so ``inspect`` of the bag
+alone gives the figures this run prints.  The report compares the RMS error with
+the simulated demo's loop at the same gains (``sim_rms_error_mm``, computed offline
+by ``closed_loop.simulate``): the firmware in the loop is meant to stay within
+twice it.
 """
 
 from __future__ import annotations
@@ -31,14 +35,19 @@ from pathlib import Path
 
 import numpy as np
 
+from ballplate_bag import bag_inspect
+from ballplate_bag.bag_io import BagError
 from ballplate_bringup.demo import (
     GraphRun,
     Progress,
     add_arguments,
     check_arguments,
+    finish_bag,
     graph_env,
+    recorder_argv,
     run_or_explain,
     scenario_overrides,
+    stop_recorder,
 )
 from ballplate_bringup.graph import Processes, load_graph
 from ballplate_bringup.rigs import device_graph, emulated_graph
@@ -52,56 +61,34 @@ RIG_NAMES = {"emulator": "emulated", "simavr": "simavr"}
 ROOT = Path(__file__).resolve().parents[3]
 
 
-class _Recorder:
-    """The runner's node: measurements, references and commands, in memory.
-
-    It is the demo's own progress node (``demo.Progress``) with three more
-    subscriptions; the lockstep plant it follows there is not in this graph.
-    """
+class _Follower:
+    """The runner's node: the demo's own progress node (``demo.Progress``, which
+    hears the recorder's reports) with the measurements and references it needs to
+    know when the run starts and how far it has got; the bag holds the data."""
 
     def __init__(self, domain_id: int):
         from geometry_msgs.msg import PointStamped
-        from sensor_msgs.msg import JointState
 
         from ballplate_common import node_common as nc
 
         self._base = Progress(domain_id)
         self.executor = self._base.executor
-        self.rows: dict[str, list] = {"meas": [], "ref": [], "cmd": []}
+        self.node = self._base.node
+        self.meas: list[int] = []  # stamps (ns)
+        self.refs = 0
+        q = nc.RECORDER_QOS
+        self.node.create_subscription(PointStamped, nc.BALL_POSITION,
+                                      lambda m: self.meas.append(nc.stamp_to_ns(m.header.stamp)), q)
+        self.node.create_subscription(PointStamped, nc.REFERENCE, self._on_reference, q)
 
-        def point(kind):
-            return lambda m: self.rows[kind].append(
-                (nc.stamp_to_ns(m.header.stamp), m.point.x, m.point.y))
+    def _on_reference(self, _msg) -> None:
+        self.refs += 1
 
-        def joints(m):
-            if len(m.position) >= 2:
-                self.rows["cmd"].append((nc.stamp_to_ns(m.header.stamp), *m.position[:2]))
-
-        node, q = self._base.node, nc.RECORDER_QOS
-        node.create_subscription(PointStamped, nc.BALL_POSITION, point("meas"), q)
-        node.create_subscription(PointStamped, nc.REFERENCE, point("ref"), q)
-        node.create_subscription(JointState, nc.SERVO_COMMAND, joints, q)
+    def recorder_matched(self, topics) -> bool:
+        return self._base.recorder_matched(topics)
 
     def elapsed_s(self) -> float:
-        m = self.rows["meas"]
-        return (m[-1][0] - m[0][0]) * 1e-9 if m else 0.0
-
-    def series(self, h: float, duration: float, u_limit: float) -> metrics_mod.RunSeries:
-        if not self.rows["meas"]:
-            raise ValueError("no measurement arrived")
-        t0 = self.rows["meas"][0][0]
-        # Mapped device stamps are k·h to within microseconds (the clock map's offset
-        # moves a little), so the sample of t = duration may land a hair past it.
-        end_s = duration + h / 2
-
-        def arr(rows):
-            rows = sorted(r for r in rows if 0 <= (r[0] - t0) * 1e-9 <= end_s)
-            a = np.array(rows, dtype=float).reshape(-1, 3)
-            return (a[:, 0] - t0) * 1e-9, a[:, 1:3]
-
-        t_meas, y = arr(self.rows["meas"])
-        return metrics_mod.RunSeries(t_meas, y, *arr(self.rows["ref"]),
-                                     *arr(self.rows["cmd"]), h, float(t_meas[-1]), u_limit)
+        return (self.meas[-1] - self.meas[0]) * 1e-9 if self.meas else 0.0
 
     def close(self) -> None:
         self._base.close()
@@ -137,9 +124,14 @@ class SerialPathRun(GraphRun):
         print(f"ballplate demo ({self.what}, serial path): {args.scenario} with the "
               f"{args.controller} controller, {args.duration:.0f} s in real time "
               f"(ROS_DOMAIN_ID={self.domain})")
-        self.rec = _Recorder(self.domain)
+        self.rec = _Follower(self.domain)
         self.stop = StopRequest()  # Ctrl-C / SIGTERM, checked between callbacks
         self.procs = Processes()
+        self.recorder = Processes()  # stopped after the graph, so it hears the last samples
+        self.bag_dir = self.out / "bag"
+        self.title = (f"{args.scenario} — {args.controller} controller ({self.what}, "
+                      "serial path)")
+        self.start_ns: int | None = None  # the run's first measurement
 
     def _controller_step_and_limit(self) -> tuple[float, float]:
         """(h, u_limit_rad) the controller runs with: the series and metrics use them."""
@@ -152,14 +144,24 @@ class SerialPathRun(GraphRun):
         return float(values["h"]), float(values["u_limit_rad"])
 
     def _start_and_follow(self) -> None:
+        self.recorder.start("record", recorder_argv(
+            self.bag_dir, {bag_inspect.KEY_H: repr(self.h),
+                           bag_inspect.KEY_U_LIMIT: repr(self.u_limit),
+                           bag_inspect.KEY_TITLE: self.title}),
+            self.env, self._open_log("record"))
         if self.args.device == "simavr":
             self._start_simavr()
         self._start_nodes()
         self._follow()
 
     def _stop_everything(self) -> None:
+        """The graph, then the recorder (which finalises the bag), then the logs."""
         self.codes = self.procs.stop()
+        self.codes.update(stop_recorder(self.recorder))
         self._close_logs()
+
+    def _dead(self) -> list:
+        return self.procs.dead() + self.recorder.dead()
 
     def _wait(self, ready, what: str) -> None:
         """Spin until ``ready()``; a process that exited, or a minute without it, is an
@@ -168,7 +170,7 @@ class SerialPathRun(GraphRun):
         while not ready():
             if self.stop.requested:
                 raise KeyboardInterrupt
-            if self.procs.dead() or time.monotonic() > end:
+            if self._dead() or time.monotonic() > end:
                 raise ValueError(f"{what} did not come up; logs in {self.out / 'logs'}")
             self.rec.executor.spin_once(timeout_sec=0.05)
 
@@ -204,14 +206,18 @@ class SerialPathRun(GraphRun):
             self._start_node(spec)
             if spec.executable == "emulator":  # the driver needs its pty
                 self._wait(self.link.exists, "the emulator's pty")
-        node = rec._base.node
-        self._wait(lambda: rec.rows["meas"] and node.count_subscribers(nc.BALL_POSITION) >= 2
-                   and node.count_publishers(nc.SERVO_COMMAND) >= 1, "the driver and controller")
-        rec.rows["meas"].clear()  # the run starts with the reference
+        self._wait(lambda: rec.meas and rec.node.count_subscribers(nc.BALL_POSITION) >= 3
+                   and rec.node.count_publishers(nc.SERVO_COMMAND) >= 1
+                   and rec.recorder_matched(("/ball/position", "/servo/command")),
+                   "the driver, the controller and the recorder")
         for spec in reference:
             self._start_node(spec)
-        self._wait(lambda: bool(rec.rows["ref"]), "the reference")
-        rec.rows["meas"].clear()
+        # The run starts once the reference is heard here and by the recorder, so
+        # that the bag holds a reference for the run's first measurement.
+        self._wait(lambda: rec.refs and rec.recorder_matched(("/reference",)), "the reference")
+        rec.meas.clear()
+        self._wait(lambda: bool(rec.meas), "the first measurement of the run")
+        self.start_ns = rec.meas[0]
 
     def _follow(self) -> None:
         """Progress on the terminal until ``--duration`` of measurements; a process
@@ -223,7 +229,7 @@ class SerialPathRun(GraphRun):
             rec.executor.spin_once(timeout_sec=0.05)
             if self.stop.requested:
                 raise KeyboardInterrupt
-            dead = self.procs.dead()
+            dead = self._dead()
             if dead or time.monotonic() > end:
                 self.failure = (", ".join(f"{n} exited with code {c}" for n, c in dead)
                                 or f"no measurement after t = {rec.elapsed_s():.1f} s: the "
@@ -234,11 +240,11 @@ class SerialPathRun(GraphRun):
                 last_print = time.monotonic()
 
     def save_results(self) -> int:
-        """Metrics and the comparison with the simulated demo into ``report.json``,
-        ``series.npz`` and ``plot.png``, the summary on the terminal; the exit code."""
+        """Metrics from the bag into ``report.json``, ``series.npz`` and ``plot.png``,
+        the summary on the terminal; the exit code."""
         duration = min(self.rec.elapsed_s(), self.args.duration)
-        series, m = self._measure(duration)
         self.rec.close()
+        duration, series, m = self._read_bag(duration)
         comparison = {} if m is None else self._comparison(m, duration)
         report = {"rig": self.rig, "scenario": self.args.scenario,
                   "controller": self.args.controller, "duration_s": round(duration, 6),
@@ -246,7 +252,7 @@ class SerialPathRun(GraphRun):
                   **(m.as_dict() if m else {"metrics": None}), **comparison,
                   "seed": self.args.seed, "ros_domain_id": self.domain,
                   "interrupted": self.interrupted, "failure": self.failure,
-                  "exit_codes": self.codes}
+                  "exit_codes": self.codes, "source": f"inspect of {self.bag_dir}"}
         (self.out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
         if series is not None:
             np.savez(self.out / "series.npz", t_meas=series.t_meas, y=series.y,
@@ -256,16 +262,23 @@ class SerialPathRun(GraphRun):
             return 130 if self.interrupted else 1
         return self._conclude(series, m, comparison)
 
-    def _measure(self, duration: float):
-        """(The series, its metrics) of the first ``duration`` seconds; a run without
-        them is a failure, and the series is kept even when the metrics fail."""
+    def _read_bag(self, duration: float):
+        """(The run's length, its series, its metrics) from the bag, its window noted
+        in it first; a run without metrics is a failure (the series is kept)."""
         series = m = None
         try:
-            series = self.rec.series(self.h, duration, self.u_limit)
-            m = metrics_mod.compute(series, transient_s=self.args.transient)
-        except ValueError as exc:
+            if self.start_ns is None:
+                raise ValueError("the run never started")
+            # Mapped device stamps are k·h to within microseconds (the clock map's
+            # offset moves a little): the sample of t = duration may land a hair past it.
+            bag, duration = finish_bag(self.bag_dir, "/ball/position", duration,
+                                       self.start_ns, slack_s=self.h / 2)
+            _facts, series, m, reason = bag_inspect.report(bag, self.args.transient)
+            if m is None:
+                raise ValueError(reason)
+        except (ValueError, BagError, OSError) as exc:
             self.failure = self.failure or str(exc)
-        return series, m
+        return duration, series, m
 
     def _comparison(self, m: metrics_mod.Metrics, duration: float) -> dict:
         """The RMS error against the simulated demo's loop at the same gains; the
@@ -281,8 +294,7 @@ class SerialPathRun(GraphRun):
         """The plot and the summary; the exit code (the firmware outside its bound is
         a failure)."""
         args = self.args
-        plot_run(series, m, f"{args.scenario} — {args.controller} controller ({self.what}, "
-                 "serial path)", self.out / "plot.png")
+        plot_run(series, m, self.title, self.out / "plot.png")
         print(f"  RMS error {m.rms_error_mm:.2f} mm, max {m.max_error_mm:.2f} mm after "
               f"{args.transient:g} s; lost contact {m.lost_contact_s:.2f} s")
         print(f"  the simulated demo's loop at the same gains: RMS "
