@@ -51,12 +51,22 @@ def test_paper_circle_closed_loop_meets_the_tracking_goal(graph, tmp_path, cpu_h
     assert np.array_equal(recorded["u"], offline.u)
     assert report["bit_identical_to_ros_free_loop"] is True  # and the demo says so
     assert report["processes"] == "one per node"
-    # The bag ends with the run: the 1,501 steps of 30 s on each per-step topic.
-    from ballplate_bag.bag_io import open_bag
+    # The bag ends with the run: the 1,501 steps of 30 s on each per-step topic, each
+    # step once. Only t_0 may come more than once: it is offered again while the
+    # graph connects (a loaded machine can take longer than 0.25 s to answer it, and
+    # both the offer and its answer are then repeated). A later step is offered again
+    # only to a reader that matched during it (a restarted node), and none did here.
+    from collections import Counter
 
-    topics = open_bag(folder / "bag").topics
-    assert {topics[t].count for t in ("/ball/position", "/reference", "/servo/command",
-                                      "/clock")} == {1501}
+    from ballplate_bag.bag_io import open_bag
+    from ballplate_common import cdr
+
+    bag = open_bag(folder / "bag")
+    for topic in ("/ball/position", "/reference", "/servo/command", "/clock"):
+        stamps = Counter(cdr.read_stamp(m.data) if topic != "/clock"
+                         else cdr.read_clock(m.data) for m in bag.messages({topic}))
+        assert len(stamps) == 1501, (topic, len(stamps))
+        assert [s for s, n in stamps.items() if n > 1 and s != 0] == [], topic
 
 
 def test_the_composed_graph_is_bit_identical_to_the_ros_free_loop_under_load(

@@ -118,8 +118,10 @@ def test_a_command_for_a_step_already_taken_is_dropped_and_counted():
 
 
 def test_an_unanswered_step_is_offered_again_until_its_command_is_overdue():
+    """A reader matched (a controller restarted): it may have missed t_k's offer."""
     stepper, wall, _ = started(timeout_s=10.0)
     answer(stepper, (0.2, 0.2))
+    stepper.reader_matched()
     began = wall.now
     wall.now = began + 0.25
     assert stepper.deadline_tick() is TickAnswer.REOFFER
@@ -135,6 +137,38 @@ def test_an_unanswered_step_is_offered_again_until_its_command_is_overdue():
     assert all(b < a < 0.2 for a, b in zip(stepper.sample.servo_angle_rad, before, strict=True))
     # The new step's deadline runs from its own start.
     assert stepper.deadline_tick() is TickAnswer.REOFFER
+
+
+def test_a_slow_answer_with_every_reader_matched_is_waited_for_not_offered_twice():
+    """On a loaded machine the controller may take longer than the re-offer period
+    to answer: each reader has the offer already (reliable), so a second copy would
+    only be a duplicate sample in every recorder's bag."""
+    stepper, wall, _ = started(timeout_s=10.0)
+    for _ in range(3):
+        answer(stepper, (0.0, 0.0))
+    for _ in range(20):  # 5 s unanswered
+        wall.now += 0.25
+        assert stepper.deadline_tick() is TickAnswer.WAIT
+    assert stepper.reoffers == 0 and stepper.missed_commands == 0 and stepper.k == 3
+    wall.now += 5.0  # still overdue at the timeout, as before
+    assert stepper.deadline_tick() is TickAnswer.STEP_OVERDUE
+
+
+@pytest.mark.parametrize("matched_before", [0, 1])
+def test_a_reader_that_matched_during_this_step_or_the_one_before_gets_it_again(
+        matched_before):
+    stepper, wall, _ = started(timeout_s=10.0)
+    for _ in range(3 - matched_before):
+        answer(stepper, (0.0, 0.0))
+    stepper.reader_matched()
+    for _ in range(matched_before):
+        answer(stepper, (0.0, 0.0))
+    wall.now += 0.25
+    assert stepper.deadline_tick() is TickAnswer.REOFFER and stepper.reoffers == 1
+    answer(stepper, (0.0, 0.0))  # two steps after the match: nothing again
+    wall.now += 0.25
+    expected = TickAnswer.WAIT if matched_before else TickAnswer.REOFFER
+    assert stepper.deadline_tick() is expected
 
 
 def test_t_0_is_offered_again_for_as_long_as_it_takes():

@@ -300,11 +300,23 @@ class Health:
         publish_diagnostics(self._node, self._pub, [status])
 
 
-def create_publisher(node: Node, tap, msg_type, topic: str, qos):
+def create_publisher(node: Node, tap, msg_type, topic: str, qos,
+                     on_reader_matched: Callable[[], None] | None = None):
     """``node.create_publisher``, through ``tap`` when a composed process records some
     topics straight from its nodes (``compose --tap``; ``tap.wrap`` gives back the
-    publisher, or one that hands its messages to the recorder too)."""
-    publisher = node.create_publisher(msg_type, topic, qos)
+    publisher, or one that hands its messages to the recorder too).
+    ``on_reader_matched`` is called (in the node's executor) whenever a new reader
+    matches the writer."""
+    events = None
+    if on_reader_matched is not None:
+        from rclpy.event_handler import PublisherEventCallbacks
+
+        def matched(status) -> None:
+            if status.total_count_change > 0:
+                on_reader_matched()
+
+        events = PublisherEventCallbacks(matched=matched)
+    publisher = node.create_publisher(msg_type, topic, qos, event_callbacks=events)
     return publisher if tap is None else tap.wrap(node, publisher)
 
 
@@ -321,9 +333,10 @@ class RigTopics:
     sent as pre-serialised CDR (ballplate_common.cdr), so a controller, a recorder or
     a plot cannot tell the two rigs apart."""
 
-    def __init__(self, node: Node, tap=None) -> None:
+    def __init__(self, node: Node, tap=None,
+                 on_reader_matched: Callable[[], None] | None = None) -> None:
         self.measurement = create_publisher(node, tap, PointStamped, BALL_POSITION,
-                                            CONTROL_PUB_QOS)
+                                            CONTROL_PUB_QOS, on_reader_matched)
         self.servo_state = create_publisher(node, tap, JointState, SERVO_STATE, CONTROL_PUB_QOS)
 
     def publish_measurement(self, t_ns: int, position_m: tuple[float, float]) -> None:

@@ -11,12 +11,15 @@ and the counts the node reports in its diagnostics.
   waits for the command stamped t_k, which steps the rig to t_{k+1} under it.  A
   command for an older stamp is dropped and counted; one for a stamp not offered yet
   (none is while the ball is off the plate) is held from then on.  A step with
-  nothing to answer (no contact) goes on at once.  While a command is awaited, each
-  deadline tick offers t_k again, until ``lockstep_command_timeout_s`` has passed
-  since the step began: then the step goes on holding the last command, counted as
-  missed.  t_0 is offered again for as long as it takes (the graph may still be
-  connecting).  Before t_0 it waits for the node to find the graph connected, at most
-  ``lockstep_start_timeout_s`` from its creation.
+  nothing to answer (no contact) goes on at once.  While a command is awaited, a
+  deadline tick offers t_k again if a reader matched the plant's writers during this
+  step or the one before (``reader_matched``; that reader may have missed the
+  offer: a restarted controller), and otherwise waits: every reader has the offer
+  (reliable), and a second copy would only be a duplicate in every recorder.  Past
+  ``lockstep_command_timeout_s`` since the step began the step goes on holding the
+  last command, counted as missed.  t_0 is offered again for as long as it takes
+  (the graph may still be connecting).  Before t_0 it waits for the node to find
+  the graph connected, at most ``lockstep_start_timeout_s`` from its creation.
 * realtime: each tick of the node's wall timer steps the rig under the latest command
   and stamps the new sample with the node's clock; a sample whose command had not
   come by the next tick is a deadline miss, and the sample → command delays of those
@@ -103,6 +106,7 @@ class TickAnswer(Enum):
     """What to do when the deadline of step k comes (lockstep)."""
 
     REOFFER = "reoffer"  # publish /clock = t_k and its measurement again
+    WAIT = "wait"  # every reader has the offer: keep waiting for its command
     STEP = "step"  # nothing to answer (no contact): announce t_{k+1} and step
     STEP_OVERDUE = "step overdue"  # the command is overdue (counted): step holding the last
 
@@ -160,6 +164,7 @@ class PlantStepper:
         self.answer_delays_ns: deque[int] = deque(maxlen=delay_window)
         self.physics_ns = 0
         self._unanswered_ns: int | None = None  # realtime: the stamp awaiting its command
+        self._matched_at_k = 0  # the step during which a reader last matched
 
     @property
     def t_ns(self) -> int:
@@ -196,11 +201,19 @@ class PlantStepper:
         if self.awaiting:
             waited_s = self._wall_clock_s() - self._step_began_s
             if self.k == 0 or waited_s < self.settings.lockstep_command_timeout_s:
+                # A reader that matched just before t_k was offered may still have
+                # missed it (matching is not seen at once on both sides): hence k − 1.
+                if self.k > 0 and self._matched_at_k < self.k - 1:
+                    return TickAnswer.WAIT
                 self.reoffers += 1
                 return TickAnswer.REOFFER
             self.missed_commands += 1
             return TickAnswer.STEP_OVERDUE
         return TickAnswer.STEP
+
+    def reader_matched(self) -> None:
+        """A new reader matched the writer of the clock or of the measurement."""
+        self._matched_at_k = self.k
 
     def step(self) -> None:
         """t_k → t_{k+1} under the held command, then begin step k+1 (its ``sample``)."""

@@ -176,14 +176,17 @@ class PlantNode(Node):
 
     def _create_endpoints(self) -> None:
         tap = self._tap
-        self._rig_topics = nc.RigTopics(self, tap)  # ball/position and servo/state, as the driver's
+        # ball/position and servo/state, as the driver's. A reader that matches the
+        # clock's or the measurement's writer may have missed the step on offer.
+        matched = self.stepper.reader_matched if self._lockstep else None
+        self._rig_topics = nc.RigTopics(self, tap, matched)
         self._true_pub = nc.create_publisher(self, tap, PointStamped, nc.BALL_TRUE_POSITION,
                                              nc.CONTROL_PUB_QOS)
         self._marker_pub = nc.create_publisher(self, tap, MarkerArray, nc.PLATE_MARKERS, 1)
         self._diag_pub = nc.create_publisher(self, tap, nc.DiagnosticArray, nc.DIAGNOSTICS,
                                              nc.DIAGNOSTICS_QOS)
         self._clock_pub = (
-            nc.create_publisher(self, tap, ClockMsg, nc.CLOCK, nc.CLOCK_PUB_QOS)
+            nc.create_publisher(self, tap, ClockMsg, nc.CLOCK, nc.CLOCK_PUB_QOS, matched)
             if self._lockstep else None
         )
         self._cmd_sub = self.create_subscription(
@@ -334,6 +337,8 @@ class PlantNode(Node):
         if answer is lockstep.TickAnswer.REOFFER:
             self._reoffer()  # the timer is periodic: again in 0.25 s if need be
             return
+        if answer is lockstep.TickAnswer.WAIT:
+            return  # every reader has t_k; the timer looks again in 0.25 s
         if answer is lockstep.TickAnswer.STEP_OVERDUE:
             # Not a fallback the run can hide: the step now depends on wall time, so
             # the run is no longer the deterministic lockstep protocol.
