@@ -9,8 +9,6 @@ other.  The test side is a real rclpy node in the pytest process.
 from __future__ import annotations
 
 import contextlib
-import fcntl
-import itertools
 import json
 import os
 import signal
@@ -29,44 +27,13 @@ from rclpy.node import Node
 
 from ballplate_bringup.graph import ros_args
 from ballplate_common import node_common as nc
+from ballplate_common.domains import DomainLease  # the demos' leases too: see there
 
 ROOT = Path(__file__).resolve().parents[2]
 INSTALL = ROOT / "ros2_ws" / "install"
 CONFIG = ROOT / "config" / "ballplate.yaml"
 STOP_TIMEOUT_S = 5.0
 
-# Domain IDs 1..101: above 101 the DDS ports reach into Linux's ephemeral range
-# (the ROS 2 docs' limit).  Each test claims its
-# domains with an exclusive lock file, so suites running side by side on one
-# machine (a developer's and CI's) never share a domain; the pid offset only
-# spreads the search.
-_domains = itertools.count(os.getpid() % 101)
-_LOCK_DIR = Path(tempfile.gettempdir())
-
-
-class DomainLease:
-    """Exclusive use of ROS domain IDs on this machine for as long as it is held."""
-
-    def __init__(self) -> None:
-        self._files: list = []
-
-    def claim(self) -> int:
-        for _ in range(101):
-            domain = 1 + next(_domains) % 101
-            f = open(_LOCK_DIR / f"ballplate-ros-domain-{domain}.lock", "w")
-            try:
-                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                f.close()
-                continue
-            self._files.append(f)
-            return domain
-        raise RuntimeError("every ROS domain 1..101 is in use by other test runs")
-
-    def release(self) -> None:
-        for f in self._files:
-            f.close()  # closing drops the lock
-        self._files = []
 
 
 def pytest_collection_modifyitems(items):

@@ -112,15 +112,17 @@ def start_rig(graph, tmp_path, controller: bool = True, **driver_params):
 def test_make_demo_rig_emulated_tracks_the_circle_like_the_simulated_demo(graph, tmp_path):
     """`make demo RIG=emulated`: 30 s of the loop through the pty in real time."""
     out = tmp_path / "runs"
+    # The domain as a shell gives it: ROS_DOMAIN_ID, which the demo must use.
     proc = subprocess.run(
-        [sys.executable, "-m", "ballplate_bringup.emulated_demo", "--out", str(out),
-         "--domain-id", str(graph.domain_id)],
+        [sys.executable, "-m", "ballplate_bringup.emulated_demo", "--out", str(out)],
         capture_output=True, text=True, timeout=180,
-        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                 ROS_DOMAIN_ID=str(graph.domain_id)))
     print(proc.stdout, proc.stderr)
     assert proc.returncode == 0 and "Traceback" not in proc.stdout + proc.stderr
     (folder,) = list(out.iterdir())
     report = json.loads((folder / "report.json").read_text())
+    assert report["ros_domain_id"] == graph.domain_id
     assert all(c == 0 for c in report["exit_codes"].values()), report["exit_codes"]
     assert set(report["exit_codes"]) == {"emulator", "driver", "reference", "controller",
                                          "record"}

@@ -18,7 +18,6 @@ import argparse
 import json
 import math
 import os
-import random
 import shutil
 import sys
 import tempfile
@@ -35,6 +34,7 @@ from ballplate_bringup import compose
 from ballplate_bringup.graph import GraphSpec, Processes, command, find_executable, load_graph
 from ballplate_common import cdr
 from ballplate_common import params as params_mod
+from ballplate_common.domains import DomainLease, run_domain
 from ballplate_control.algorithms import ALGORITHMS, build_config
 from ballplate_control.algorithms import SPECS as CONTROLLER_SPECS
 from ballplate_studies.closed_loop import LoopSetup
@@ -224,13 +224,15 @@ def demo_setup(scenario: str, controller: str, seed: int = 1,
     )
 
 
+# Held for the life of the demo's process: the lock goes with it.
+_DOMAIN_LEASE = DomainLease()
+
+
 def graph_domain_id(requested: int | None) -> int:
-    """``--domain-id``, else ``$ROS_DOMAIN_ID``, else a random domain: two runs on one
-    machine then rarely hear each other's graph."""
-    if requested is not None:
-        return requested
-    env_domain = os.environ.get("ROS_DOMAIN_ID", "")
-    return int(env_domain) if env_domain.isdigit() else random.randint(1, 100)
+    """``--domain-id``, else ``$ROS_DOMAIN_ID``, else a domain leased on this machine
+    (ballplate_common.domains, as the test suite's), so that no other graph of this
+    project, a test suite's included, is on it."""
+    return run_domain(requested, _DOMAIN_LEASE)
 
 
 def graph_env(domain: int) -> dict[str, str]:
@@ -668,7 +670,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--out", type=Path, default=ROOT / "runs")
     parser.add_argument("--domain-id", type=int, default=None,
-                        help="ROS_DOMAIN_ID for the graph (default: $ROS_DOMAIN_ID, else random)")
+                        help="ROS_DOMAIN_ID for the graph (default: $ROS_DOMAIN_ID, else a "
+                             "domain no other ballplate graph on this machine holds)")
 
 
 def main(argv: list[str] | None = None) -> int:

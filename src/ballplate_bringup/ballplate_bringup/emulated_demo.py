@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import random
 import sys
 import time
 from datetime import datetime
@@ -43,6 +42,7 @@ from ballplate_bringup.demo import (
     add_arguments,
     check_arguments,
     finish_bag,
+    graph_domain_id,
     graph_env,
     recorder_argv,
     run_or_explain,
@@ -107,7 +107,7 @@ class SerialPathRun(GraphRun):
 
         super().__init__()
         self.args = args
-        self.domain = args.domain_id if args.domain_id is not None else random.randint(1, 100)
+        self.domain = graph_domain_id(args.domain_id)
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
         self.rig = RIG_NAMES[args.device]
         self.out = Path(args.out) / f"{stamp}-{self.rig}-{args.scenario}-{args.controller}"
