@@ -169,14 +169,6 @@ def _wait_status(probe, rig, pred, what: str, timeout: float = 10.0) -> dict:
     return out
 
 
-# The loop runs in real time, and on a shared machine the host's processes can be held
-# up so often that its commands miss their servo frames in bursts, and the loop rings.
-# A run that misses the tracking bound is measured again, at most ATTEMPTS times in
-# all, each attempt printed with the share of commands that came too late; the bound
-# must hold in one of them.
-ATTEMPTS = 3
-
-
 def late_share(before: dict, after: dict) -> float:
     """The share of commands too late for their servo frame between two `timing`s."""
     n = after["late_commands"]["n"] - before["late_commands"]["n"]
@@ -189,24 +181,20 @@ def test_firmware_tracks_the_paper_circle_on_its_own_sample_clock(graph, probe, 
     start_loop(graph, probe, rig, w)
     demo = simulate(demo_setup("circle", "consecutive", seed=1), 30.0)
     demo_rms = metrics.compute(demo, transient_s=5.0).rms_error_mm
+    # One measurement, 25 s from the first reference: no second chance.
     first = w.ref[0][0]
-    for attempt in range(1, ATTEMPTS + 1):
-        before = rig.ctl("timing")
-        end = first + 25e9
-        probe.spin_until(lambda end=end: w.meas[-1][0] > end, 120.0, "25 s of measurements")
-        late = late_share(before, rig.ctl("timing"))
-        m = np.array([r for r in w.meas if first <= r[0] <= end], dtype=float)
-        r = np.array([q for q in w.ref if first <= q[0] <= end], dtype=float)
-        tm, tr = (m[:, 0] - first) * 1e-9, (r[:, 0] - first) * 1e-9
-        series = metrics.RunSeries(tm, m[:, 1:], tr, r[:, 1:], tr, 0 * r[:, 1:], 0.02,
-                                   float(tm[-1]), 0.35)
-        rms = metrics.compute(series, transient_s=5.0).rms_error_mm
-        print(f"firmware in the loop: RMS {rms:.2f} mm, make demo {demo_rms:.2f} mm; "
-              f"{late:.0%} of the commands too late for their servo frame")
-        if rms <= 2.0 * demo_rms or attempt == ATTEMPTS:
-            break
-        print(f"attempt {attempt} missed the bound; the next 25 s")
-        first = w.meas[-1][0]
+    before = rig.ctl("timing")
+    end = first + 25e9
+    probe.spin_until(lambda: w.meas[-1][0] > end, 120.0, "25 s of measurements")
+    late = late_share(before, rig.ctl("timing"))
+    m = np.array([r for r in w.meas if first <= r[0] <= end], dtype=float)
+    r = np.array([q for q in w.ref if first <= q[0] <= end], dtype=float)
+    tm, tr = (m[:, 0] - first) * 1e-9, (r[:, 0] - first) * 1e-9
+    series = metrics.RunSeries(tm, m[:, 1:], tr, r[:, 1:], tr, 0 * r[:, 1:], 0.02,
+                               float(tm[-1]), 0.35)
+    rms = metrics.compute(series, transient_s=5.0).rms_error_mm
+    print(f"firmware in the loop: RMS {rms:.2f} mm, make demo {demo_rms:.2f} mm; "
+          f"{late:.0%} of the commands too late for their servo frame")
     assert rms <= 2.0 * demo_rms, (rms, demo_rms, late)
     timing = rig.ctl("timing")
     print("timing", timing)
@@ -222,22 +210,18 @@ def test_firmware_tracks_the_paper_circle_on_its_own_sample_clock(graph, probe, 
 
 def test_make_demo_rig_simavr_writes_a_run_within_2x_of_the_simulated_demo(graph, tmp_path):
     """`make demo RIG=simavr`: plant ↔ harness ↔ firmware ↔ pty ↔ driver ↔ controller."""
-    for attempt in range(1, ATTEMPTS + 1):
-        out = tmp_path / f"runs{attempt}"
-        proc = subprocess.run(
-            [sys.executable, "-m", "ballplate_bringup.emulated_demo", "--device", "simavr",
-             "--out", str(out), "--domain-id", str(graph.domain_id)],
-            capture_output=True, text=True, timeout=240,
-            env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
-        print(proc.stdout, proc.stderr)
-        (folder,) = list(out.iterdir())
-        log = (folder / "logs" / "simavr_rig.log").read_text()
-        late = re.search(r"(\d+) of (\d+) commands came too late", log)
-        assert late, log
-        print(f"{late[1]} of {late[2]} commands too late for their servo frame")
-        if "more than 2× the simulated demo's" not in proc.stderr or attempt == ATTEMPTS:
-            break
-        print(f"attempt {attempt} missed the bound; again")
+    out = tmp_path / "runs"
+    proc = subprocess.run(
+        [sys.executable, "-m", "ballplate_bringup.emulated_demo", "--device", "simavr",
+         "--out", str(out), "--domain-id", str(graph.domain_id)],
+        capture_output=True, text=True, timeout=240,
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+    print(proc.stdout, proc.stderr)
+    (folder,) = list(out.iterdir())
+    log = (folder / "logs" / "simavr_rig.log").read_text()
+    late = re.search(r"(\d+) of (\d+) commands came too late", log)
+    assert late, log
+    print(f"{late[1]} of {late[2]} commands too late for their servo frame")
     assert proc.returncode == 0 and "Traceback" not in proc.stdout + proc.stderr
     assert folder.name.split("-")[2] == "simavr"
     report = json.loads((folder / "report.json").read_text())
