@@ -291,6 +291,12 @@ def test_calibrate_auto_recovers_a_known_affine_map(graph, tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "residual RMS" in r.stdout
+    # The hand let go in the centre: held at the last point, the next graph's
+    # controller would fight it and saturate.
+    status = dev.ctl("status")
+    assert status["held_m"] is None and status["contact"]
+    assert np.hypot(*status["ball_m"]) < 1e-3, status["ball_m"]
+    assert "ball is released at the centre" in r.stdout
     fitted = read_parameters_file(out)
     grid = np.stack(np.meshgrid(np.linspace(-0.14, 0.14, 15), np.linspace(-0.1, 0.1, 11)),
                     -1).reshape(-1, 2)

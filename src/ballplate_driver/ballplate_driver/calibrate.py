@@ -9,7 +9,8 @@ writes it as the driver's parameters file, reporting the residual RMS in mm.  St
 the driver first: the port is opened exclusively.
 
 ``--auto --control SOCKET`` runs against the device emulator, which places the ball
-itself through its control socket (for tests).
+itself through its control socket (for tests), and at the end, however it ends,
+lets it go at rest in the centre, where the next graph expects it.
 """
 
 from __future__ import annotations
@@ -52,15 +53,30 @@ def collect(link: SerialLink, samples: int, settle_s: float, timeout_s: float):
     return np.mean(np.array(got, dtype=float), axis=0)
 
 
-def place_via_emulator(control: str, position_m: tuple[float, float]) -> None:
+def place_via_emulator(control: str, position_m: tuple[float, float],
+                       hold: bool = True) -> None:
+    """The emulator's hand puts the ball at ``position_m``; ``hold``: and keeps it
+    there while the screen is read (else it lets go: the ball at rest, free)."""
     with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
         s.connect(control)
-        # "hold": the hand keeps the ball there while the screen is read.
-        request = {"op": "place", "position_m": list(position_m), "hold": True}
+        request = {"op": "place", "position_m": list(position_m), "hold": hold}
         s.sendall(json.dumps(request).encode() + b"\n")
         reply = json.loads(s.makefile().readline())
     if not reply.get("ok"):
         raise LinkError(f"emulator refused to place the ball: {reply}")
+
+
+def _release_ball(control: str) -> None:
+    """After --auto, however it ended: the hand lets the ball go at rest in the centre,
+    where a graph expects it (held at the last point, the next graph's controller
+    would fight the hand)."""
+    try:
+        place_via_emulator(control, (0.0, 0.0), hold=False)
+        print("calibrate: the emulator's ball is released at the centre")
+    except (OSError, ValueError, LinkError) as exc:
+        print(f"calibrate: could not release the emulator's ball ({exc}); release it "
+              f"with {{\"op\": \"place\", \"position_m\": [0, 0]}} on {control}",
+              file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -112,6 +128,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     finally:
         link.close()
+        if args.auto:
+            _release_ball(args.control)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_parameters_file(args.out, fit, comment=f"port {args.port}, {args.samples} samples "
                           "per point")

@@ -47,7 +47,8 @@ CONTROL_HELP = """control socket (--control PATH): one JSON object per line, one
   {"op": "corrupt", "frames": n}     the next n frames carry a wrong CRC
   {"op": "stall", "seconds": s}      send nothing for s seconds
   {"op": "disconnect", "seconds": s} unplug: close the pty, plug a new one in after s
-  {"op": "status"}                   counters, pulses, ball position, contact"""
+  {"op": "status"}                   counters, pulses, ball position, contact, where
+                                     a hand holds the ball (held_m, null: nowhere)"""
 DEFAULT_CONFIG = p.Config(20_000, 4, 0, 200, 1000, 1000, 2000, 2000, 1500, 1500, 8000)
 
 
@@ -434,6 +435,7 @@ class _EmulatorLoop:
         return {"ok": True, "commands": fw.commands, "watchdog_trips": fw.trips,
                 "watchdog": fw.watchdog, "pulses_us": list(fw.pulses),
                 "ball_m": list(plant.ball_position[0]), "contact": bool(plant.contact[0]),
+                "held_m": list(fw.held) if fw.held is not None else None,
                 "path": self.pty.path if self.pty else None}
 
     def run(self, stop: dict[str, bool]) -> None:
