@@ -6,6 +6,7 @@ them through the same services and topics the ros2 CLI uses.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import signal
@@ -451,15 +452,31 @@ def test_both_executors_deliver_across_processes_and_a_bad_choice_exits_2(graph,
     assert max(abs(a - b) for a, b in zip(got, _paper_law_x(xs), strict=True)) < 1e-12
 
 
-def test_a_second_lockstep_plant_is_refused_and_the_first_runs_on(graph, probe):
-    _lockstep_graph(graph)
+SECOND_PLANT_TRIES = 20
+
+
+def test_a_second_lockstep_plant_is_refused_every_time_and_the_first_runs_on(graph, probe):
+    """A second plant on the same topics finds the first rig's controller at once;
+    it must still see the first plant's /clock before it could offer t_0 (it waits
+    plant_node.CLOCK_DISCOVERY_S), and refuse: exit 2, one line. 20 of 20, in a row;
+    once in another namespace."""
+    ctrl = _lockstep_graph(graph)
     w = ClockWatch(probe)
     probe.spin_until(lambda: w.ticks and w.ticks[-1] > 1_000_000_000, 60.0, "1 s of sim time")
-    second = graph.start("ballplate_sim", "plant", extra=["-r", "__ns:=/rig2"])
-    assert _wait_exit(probe, second) == 2
-    assert "already publishes /clock" in second.output(), second.output()
+    for attempt in range(SECOND_PLANT_TRIES + 1):
+        extra = ["-r", "__ns:=/rig2"] if attempt == SECOND_PLANT_TRIES else []
+        second = graph.start("ballplate_sim", "plant", extra=extra)
+        assert _wait_exit(probe, second) == 2, (attempt, second.output())
+        lines = [ln for ln in second.output().splitlines() if ln.strip()]
+        refusal = [ln for ln in lines if "already publishes /clock" in ln]
+        assert len(refusal) == 1 and "Traceback" not in second.output(), second.output()
+        assert "Exception in" not in second.output(), second.output()
+        graph.processes.remove(second)
+    # /clock never went back: no second plant ever offered a t_0 of its own.
+    assert all(b >= a for a, b in itertools.pairwise(w.ticks)), "sim time went back"
     t = w.ticks[-1]
     probe.spin_until(lambda: w.ticks[-1] > t + 1_000_000_000, 30.0, "the first rig to go on")
+    assert "the plant restarted" not in ctrl.output()
 
 
 def test_plant_draws_the_plate_and_the_ball_where_it_is(graph, probe):

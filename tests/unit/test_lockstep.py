@@ -40,13 +40,14 @@ class Clock:
         return self.now
 
 
-def make(lockstep=True, initial=ON_PLATE, timeout_s=10.0, start_timeout_s=30.0, rig=None):
+def make(lockstep=True, initial=ON_PLATE, timeout_s=10.0, start_timeout_s=30.0, rig=None,
+         discovery_s=0.0):
     wall = Clock(1000.0)
     stamps = Clock(5_000_000_000_000)
     stepper = PlantStepper(rig or SimulatedRig(seed=1), H_NS,
                            LiveSettings(initial, 10.0, timeout_s), lockstep=lockstep,
-                           start_timeout_s=start_timeout_s, wall_clock_s=wall,
-                           stamp_clock_ns=stamps)
+                           start_timeout_s=start_timeout_s, discovery_s=discovery_s,
+                           wall_clock_s=wall, stamp_clock_ns=stamps)
     return stepper, wall, stamps
 
 
@@ -84,6 +85,17 @@ def test_without_a_connected_graph_it_starts_once_the_start_timeout_has_passed()
     wall.now += 0.01
     assert stepper.start_tick(connected=False) is StartAnswer.START_UNCONNECTED
     assert stepper.started and stepper.awaiting
+
+
+def test_a_connected_graph_starts_no_sooner_than_the_discovery_time():
+    """Until then another clock owner on the domain may not have been seen yet: a
+    graph that connects at once must not let the plant offer t_0 before it looked."""
+    stepper, wall, _ = make(discovery_s=1.0)
+    wall.now += 0.99
+    assert stepper.start_tick(connected=True) is StartAnswer.WAIT
+    assert not stepper.started
+    wall.now += 0.01
+    assert stepper.start_tick(connected=True) is StartAnswer.START
 
 
 # ------------------------------------------------------------------ lockstep

@@ -207,6 +207,24 @@ class ConfigError(Exception):
     """Invalid start-up parameters: the node reports the reason and exits 2."""
 
 
+class StartRefusedError(ConfigError):
+    """The node will not start in the graph it found (another clock owner): it
+    reports the reason and exits 2."""
+
+
+def refuse_start(node: Node, reason: str) -> None:
+    """From a callback: the node refuses to go on. ``run_nodes`` stops spinning and
+    exits 2 with one line (an exception raised in a callback would be logged by the
+    executor as FATAL with a file and a line before it reached ``run_nodes``)."""
+    node._ballplate_refusal = StartRefusedError(reason)
+
+
+def _refusal(named_nodes: list[tuple[str, Node]]) -> tuple[str, StartRefusedError] | None:
+    """(The node's name for messages, its refusal) of the first node that refused."""
+    return next(((name, n._ballplate_refusal) for name, n in named_nodes
+                 if getattr(n, "_ballplate_refusal", None) is not None), None)
+
+
 # ------------------------------------------------------------------ diagnostics
 
 # DiagnosticStatus levels as ints (the message stores them as one byte).
@@ -527,21 +545,27 @@ def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
     name = factories[0][0] if factories else ""
     try:
         spinner = make_executor(executor)
+        names: list[str] = []
         for node_name, factory in factories:
             name = node_name  # the one whose parameters a ConfigError is about
             node = factory()
             nodes.append(node)
+            names.append(node_name)
             spinner.add_node(node)
         while rclpy.ok() and not stop.requested:
             # A bounded wait, so a signal is acted on within 0.2 s even when idle.
             spinner.spin_once(timeout_sec=0.2)
+            if (refused := _refusal(list(zip(names, nodes, strict=True)))) is not None:
+                name, error = refused
+                raise error
     except ExternalShutdownException:
         pass
     except (ConfigError, ParameterException) as exc:
         # rclpy's own checks (type, range, read-only) raise ParameterException
         # subclasses at declare time; both kinds are a bad value, not a crash.
         reason = " ".join(str(exc).split())
-        print(f"{name}: invalid parameters: {reason}", file=sys.stderr)
+        kind = "refused to start" if isinstance(exc, StartRefusedError) else "invalid parameters"
+        print(f"{name}: {kind}: {reason}", file=sys.stderr)
         code = 2
     finally:
         # From here on a second signal (a launcher repeating SIGINT, then SIGTERM)

@@ -19,7 +19,8 @@ and the counts the node reports in its diagnostics.
   ``lockstep_command_timeout_s`` since the step began the step goes on holding the
   last command, counted as missed.  t_0 is offered again for as long as it takes
   (the graph may still be connecting).  Before t_0 it waits for the node to find
-  the graph connected, at most ``lockstep_start_timeout_s`` from its creation.
+  the graph connected, at most ``lockstep_start_timeout_s`` from its creation, and at
+  least ``discovery_s``.
 * realtime: each tick of the node's wall timer steps the rig under the latest command
   and stamps the new sample with the node's clock; a sample whose command had not
   come by the next tick is a deadline miss, and the sample → command delays of those
@@ -138,6 +139,7 @@ class PlantStepper:
 
     def __init__(self, rig: SimulatedRig, h_ns: int, settings: LiveSettings, *,
                  lockstep: bool, start_timeout_s: float = 30.0, stop_at_ns: int = 0,
+                 discovery_s: float = 0.0,
                  wall_clock_s: Callable[[], float] = time.monotonic,
                  stamp_clock_ns: Callable[[], int] = time.time_ns,
                  delay_window: int = 10_000) -> None:
@@ -148,6 +150,7 @@ class PlantStepper:
         self.settings = settings
         self._pending: LiveSettings | None = None
         self._start_timeout_s = start_timeout_s
+        self._discovery_s = discovery_s
         self._wall_clock_s = wall_clock_s
         self._stamp_clock_ns = stamp_clock_ns
         rig.reset(settings.initial_position)
@@ -187,9 +190,12 @@ class PlantStepper:
 
     # ------------------------------------------------------------- lockstep
     def start_tick(self, connected: bool) -> StartAnswer:
-        """Before t_0: start once the graph is connected or the wait is over."""
+        """Before t_0: start once the graph is connected or the wait is over, and
+        never before ``discovery_s``: until then the node may not have found every
+        node already on the domain (another clock owner, which it must refuse)."""
         now_s = self._wall_clock_s()
-        if not (connected or now_s - self._created_s > self._start_timeout_s):
+        waited_s = now_s - self._created_s
+        if waited_s < self._discovery_s or not (connected or waited_s > self._start_timeout_s):
             return StartAnswer.WAIT
         self.started = True
         self.started_s = now_s

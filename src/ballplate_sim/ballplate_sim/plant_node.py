@@ -8,9 +8,11 @@ Modes (docs/interfaces.md, "Lockstep timing"):
   time: it waits for the command of the exact stamp.  Only a command overdue by the
   generous ``lockstep_command_timeout_s`` (wall, 10 s) lets the step go on with the
   last one, logged as an ERROR and counted; a late command for an old step is
-  dropped and counted.  It never deadlocks.  A step not answered within 0.25 s is
-  offered again (``/clock`` and the measurement; the same answer comes back), so a
-  message lost to a reader that had not matched yet cannot stall the loop.  Before the
+  dropped and counted.  It never deadlocks.  A step during which (or just before
+  which) a reader matched its clock's or measurement's writer is offered again every
+  0.25 s while unanswered (``/clock`` and the measurement; the same answer comes
+  back), so a message lost to a reader that had not matched yet cannot stall the
+  loop; any other step is only waited for (every reader has it: no duplicates).  Before the
   first step it waits for a controller to appear (at most
   ``lockstep_start_timeout_s``), and for ``lockstep_subscribers`` subscribers of
   the measurement (a recorder counts), and repeats t_0 until it is answered, so the first
@@ -119,6 +121,11 @@ SPECS = (
 NAMES = tuple(s.name for s in SPECS)
 LIVE_NAMES = tuple(s.name for s in SPECS if not s.read_only)
 _REOFFER_NS = 250_000_000  # a step not answered within this (wall) is offered again
+# Lockstep: t_0 is never offered sooner than this (wall) after the node was created.
+# A new participant announces itself 10 times at 100 ms (config/fastdds.xml), and
+# every node already on the domain answers its first announcement, so by then the
+# node has seen another clock owner if there is one, and refuses to start.
+CLOCK_DISCOVERY_S = 1.0
 
 
 def _build_rig(values: dict) -> tuple[PlantParams, SimulatedRig, LiveSettings]:
@@ -155,6 +162,7 @@ class PlantNode(Node):
         self.stepper = PlantStepper(
             rig, self._h_ns, self._live, lockstep=self._lockstep,
             start_timeout_s=values["lockstep_start_timeout_s"],
+            discovery_s=CLOCK_DISCOVERY_S,
             stop_at_ns=round(values["stop_at_s"] * 1e9),
             stamp_clock_ns=lambda: self.get_clock().now().nanoseconds,
             delay_window=nc.LATENCY_WINDOW,
@@ -314,11 +322,12 @@ class PlantNode(Node):
         if clock_owners > 0:
             # One /clock per graph: two lockstep plants would interleave their times
             # and every use_sim_time node would see time jump back and forth.
-            raise nc.ConfigError(
-                f"another node already publishes {nc.CLOCK} on this ROS domain (a "
+            self._start_timer.cancel()
+            nc.refuse_start(
+                self, f"another node already publishes {nc.CLOCK} on this ROS domain (a "
                 "lockstep plant or a bag player); run this rig with mode:=realtime, "
-                "or in a domain of its own (ROS_DOMAIN_ID)"
-            )
+                "or in a domain of its own (ROS_DOMAIN_ID)")
+            return
         answer = self.stepper.start_tick(self._graph_connected())
         if answer is lockstep.StartAnswer.WAIT:
             return
