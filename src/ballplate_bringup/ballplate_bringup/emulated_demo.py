@@ -87,6 +87,10 @@ class _Follower:
     def recorder_matched(self, topics) -> bool:
         return self._base.recorder_matched(topics)
 
+    def recorded(self, topic: str) -> int:
+        """How many messages on ``topic`` the recorder last reported recorded."""
+        return int(self._base.recorder_report.get(f"count {topic}", 0))
+
     def elapsed_s(self) -> float:
         return (self.meas[-1] - self.meas[0]) * 1e-9 if self.meas else 0.0
 
@@ -212,9 +216,10 @@ class SerialPathRun(GraphRun):
                    "the driver, the controller and the recorder")
         for spec in reference:
             self._start_node(spec)
-        # The run starts once the reference is heard here and by the recorder, so
-        # that the bag holds a reference for the run's first measurement.
-        self._wait(lambda: rec.refs and rec.recorder_matched(("/reference",)), "the reference")
+        # The run starts once the reference is heard here and the recorder reports
+        # one recorded, so that the bag holds a reference for the run's first
+        # measurement (a matched publisher alone is not yet a recorded message).
+        self._wait(lambda: rec.refs and rec.recorded("/reference") > 0, "the reference")
         rec.meas.clear()
         self._wait(lambda: bool(rec.meas), "the first measurement of the run")
         self.start_ns = rec.meas[0]

@@ -537,25 +537,24 @@ def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
 
     ``factories`` pairs a name for messages with what makes the node. Ctrl-C
     (SIGINT) or SIGTERM exits 0 without a traceback; a bad start-up parameter of any
-    node exits 2 with one line naming that node and the parameter.
+    node, or a node that refuses to start (``refuse_start``), exits 2 with one line
+    naming that node and the reason.
     """
     stop = init_ros(args)
-    nodes: list[Node] = []
+    named: list[tuple[str, Node]] = []
+    spinner = None
     code = 0
     name = factories[0][0] if factories else ""
     try:
         spinner = make_executor(executor)
-        names: list[str] = []
         for node_name, factory in factories:
             name = node_name  # the one whose parameters a ConfigError is about
-            node = factory()
-            nodes.append(node)
-            names.append(node_name)
-            spinner.add_node(node)
+            named.append((node_name, factory()))
+            spinner.add_node(named[-1][1])
         while rclpy.ok() and not stop.requested:
             # A bounded wait, so a signal is acted on within 0.2 s even when idle.
             spinner.spin_once(timeout_sec=0.2)
-            if (refused := _refusal(list(zip(names, nodes, strict=True)))) is not None:
+            if (refused := _refusal(named)) is not None:
                 name, error = refused
                 raise error
     except ExternalShutdownException:
@@ -568,13 +567,27 @@ def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
         print(f"{name}: {kind}: {reason}", file=sys.stderr)
         code = 2
     finally:
-        # From here on a second signal (a launcher repeating SIGINT, then SIGTERM)
-        # must not cut the teardown short; and rclpy's shutdown would put the
-        # default handlers back, under which it would kill the process.
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, signal.SIG_IGN)
-        for node in reversed(nodes):
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown(uninstall_handlers=False)
+        _teardown(spinner, [node for _name, node in named])
     return code
+
+
+def _teardown(spinner, nodes: list[Node]) -> None:
+    """The nodes out of the executor, then destroyed, then rclpy shut down.
+
+    From here on a second signal (a launcher repeating SIGINT, then SIGTERM) must
+    not cut the teardown short; and rclpy's shutdown would put the default handlers
+    back, under which it would kill the process. The executor lets go of each node
+    before it is destroyed and is shut down, so that nothing of the EventsExecutor's
+    reaches a destroyed node: without that, a plant refused within a second of its
+    start (discovery still busy) once died of SIGSEGV instead of exiting 2.
+    """
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+    for node in reversed(nodes):
+        if spinner is not None:
+            spinner.remove_node(node)
+        node.destroy_node()
+    if spinner is not None:
+        spinner.shutdown()
+    if rclpy.ok():
+        rclpy.shutdown(uninstall_handlers=False)
