@@ -79,6 +79,32 @@ def test_parameters_have_descriptors_with_ranges(graph, probe):
     assert d["direction"].type == ParameterType.PARAMETER_INTEGER_ARRAY
 
 
+def test_every_numeric_parameter_of_every_node_has_a_range(graph, probe):
+    """What `ros2 param describe` shows: a range on each integer and double parameter
+    of the four nodes; on the plant, the model's own (the dataclass validates the
+    same range, ballplate_common.params.ranged)."""
+    from ballplate_control import algorithms, reference_node
+    from ballplate_driver import driver_node
+    from ballplate_sim import plant_node
+
+    for specs in (algorithms.SPECS, reference_node.SPECS, driver_node.SPECS, plant_node.SPECS):
+        bare = [s.name for s in specs if type(s.default) in (int, float)
+                and (s.min_value is None or s.max_value is None)]
+        assert bare == [], bare
+    graph.start("ballplate_sim", "plant", params={"mode": "realtime"})
+    client = probe.node.create_client(DescribeParameters, "plant/describe_parameters")
+    numeric = [s.name for s in plant_node.SPECS if type(s.default) in (int, float)]
+    reply = probe.call(client, DescribeParameters.Request(names=numeric))
+    for x in reply.descriptors:
+        ranges = x.floating_point_range or x.integer_range
+        assert len(ranges) == 1, x.name
+    d = {x.name: x for x in reply.descriptors}
+    mass = d["ball_mass_kg"].floating_point_range[0]
+    assert (mass.from_value, mass.to_value) == (1e-3, 10.0)
+    bits = d["screen.adc_bits"].integer_range[0]
+    assert (bits.from_value, bits.to_value) == (1, 24)
+
+
 def test_launch_file_arguments_and_graph_parameters_are_real():
     """launch and launch_ros are not installable from PyPI, so sim.launch.py cannot be
     run here; what it reads is checked instead: every launch argument overrides a

@@ -280,3 +280,26 @@ def test_a_models_refusal_names_the_parameter_not_the_dataclass_field():
         dataclass_from_values(TouchScreenParams, values, "screen.")
     assert str(bad.value).startswith("parameter screen.noise_std_m must be")
     assert "TouchScreenParams" not in str(bad.value)
+
+
+def test_a_ranged_field_gives_its_descriptor_and_its_validation_one_range():
+    """The plant's physical parameters: `ros2 param describe` shows the range the
+    model itself refuses values outside of, and the offline tools refuse the same."""
+    from ballplate_common.params import check_value, dataclass_from_values
+    from ballplate_sim.plant import PlantParams
+
+    specs = {s.name: s for s in dataclass_specs(
+        PlantParams, {f: "" for f in PlantParams.__dataclass_fields__})}
+    mass = specs["ball_mass_kg"]
+    assert (mass.min_value, mass.max_value) == (1e-3, 10.0)
+    assert specs["fidelity"].min_value is None  # a string: no range
+    values = {name: s.default for name, s in specs.items()}
+    values["ball_mass_kg"] = 12.0  # a bowling ball: > 0, yet not this rig's
+    with pytest.raises(ValueError, match=r"^parameter ball_mass_kg must be in \[0.001, 10\] "
+                                         r"\(got 12.0\)$"):
+        dataclass_from_values(PlantParams, values)
+    with pytest.raises(ValueError, match=r"ball_mass_kg = 12.0 must be in \[0.001, 10\]"):
+        check_value(mass, 12.0)
+    for name, spec in specs.items():  # every default lies inside its own range
+        if spec.min_value is not None:
+            assert spec.min_value <= spec.default <= spec.max_value, name

@@ -66,6 +66,28 @@ def check_value(spec: ParamSpec, value: Any) -> None:
             raise ValueError(f"{spec.name} = {value!r} must be in [{lo:g}, {hi:g}]")
 
 
+# The key of a dataclass field's metadata that holds its (low, high) range: one
+# range, checked by the dataclass's own validation and shown in the ROS descriptor.
+RANGE_KEY = "ballplate.range"
+
+
+def ranged(default: Any, low: float, high: float) -> Any:
+    """A dataclass field whose value must lie in [low, high]: the parameter's range
+    in its ROS descriptor and in the dataclass's validation (``check_ranges``)."""
+    return dataclasses.field(default=default, metadata={RANGE_KEY: (low, high)})
+
+
+def check_ranges(obj: Any) -> None:
+    """ValueError ``<Class>.<field> must be in [low, high] (got v)`` for the first
+    field of the dataclass ``obj`` outside the range its field declares (``ranged``)."""
+    for f in dataclasses.fields(obj):
+        bounds = f.metadata.get(RANGE_KEY)
+        value = getattr(obj, f.name)
+        if bounds is not None and not bounds[0] <= value <= bounds[1]:
+            raise ValueError(f"{type(obj).__name__}.{f.name} must be in "
+                             f"[{bounds[0]:g}, {bounds[1]:g}] (got {value!r})")
+
+
 def dataclass_specs(
     cls, descriptions: dict[str, str], prefix: str = "", read_only: bool = False
 ) -> tuple[ParamSpec, ...]:
@@ -80,9 +102,9 @@ def dataclass_specs(
         value = getattr(default, f.name)
         if isinstance(value, tuple):
             value = [float(v) if isinstance(v, (int, float)) else v for v in value]
-        specs.append(
-            ParamSpec(prefix + f.name, value, descriptions[f.name], read_only=read_only)
-        )
+        low, high = f.metadata.get(RANGE_KEY, (None, None))
+        specs.append(ParamSpec(prefix + f.name, value, descriptions[f.name], low, high,
+                               read_only=read_only))
     return tuple(specs)
 
 

@@ -110,6 +110,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ballplate_common.components import ARRAY_OPS, FLOAT_OPS
+from ballplate_common.params import check_ranges, ranged
 from ballplate_sim.plant_ode import (
     COEFFICIENTS,
     derivatives_rows,
@@ -148,23 +149,23 @@ class PlantParams:
 
     fidelity: str = "full"
     ball: str = "solid"
-    ball_mass_kg: float = 0.11
-    ball_radius_m: float = 0.015
+    ball_mass_kg: float = ranged(0.11, 1e-3, 10.0)
+    ball_radius_m: float = ranged(0.015, 1e-3, 0.5)
     plate_half_size_m: tuple[float, float] = (0.152, 0.114)
     plate_inertia_kg_m2: tuple[float, float] = (4.6e-3, 2.6e-3)  # about the α and β axes
-    servo_arm_m: float = 0.020
-    link_lever_m: float = 0.100
-    servo_speed_s_per_60deg: float = 0.08
-    servo_torque_kg_cm: float = 10.0
-    servo_inertia_kg_m2: float = 8.0e-4
-    servo_bandwidth_rad_s: float = 100.0
-    servo_damping_ratio: float = 0.8
-    servo_angle_limit_rad: float = math.pi / 4
-    servo_deadband_us: float = 2.0
-    pulse_us_per_rad: float = 500.0 / (math.pi / 4)
-    pulse_step_us: float = 1.0
-    substep_s: float = 0.001
-    gravity_m_s2: float = 9.80665
+    servo_arm_m: float = ranged(0.020, 1e-3, 1.0)
+    link_lever_m: float = ranged(0.100, 1e-3, 2.0)
+    servo_speed_s_per_60deg: float = ranged(0.08, 5e-3, 5.0)
+    servo_torque_kg_cm: float = ranged(10.0, 0.1, 1000.0)
+    servo_inertia_kg_m2: float = ranged(8.0e-4, 1e-7, 1.0)
+    servo_bandwidth_rad_s: float = ranged(100.0, 1.0, 1e4)
+    servo_damping_ratio: float = ranged(0.8, 0.01, 10.0)
+    servo_angle_limit_rad: float = ranged(math.pi / 4, 0.01, 1.57)
+    servo_deadband_us: float = ranged(2.0, 0.0, 1000.0)
+    pulse_us_per_rad: float = ranged(500.0 / (math.pi / 4), 1.0, 1e5)
+    pulse_step_us: float = ranged(1.0, 0.0, 1000.0)
+    substep_s: float = ranged(0.001, 1e-6, 0.01)
+    gravity_m_s2: float = ranged(9.80665, 0.1, 100.0)
 
     def __post_init__(self) -> None:
         for name in ("plate_half_size_m", "plate_inertia_kg_m2"):
@@ -192,6 +193,7 @@ class PlantParams:
                 _require(value >= 0, f.name, "must be >= 0", value)
             else:
                 _require(value > 0, f.name, "must be > 0", value)
+        check_ranges(self)  # the ranges the ROS descriptors show (plant_node)
         _require(self.servo_arm_m < self.link_lever_m, "servo_arm_m",
                  f"must be shorter than link_lever_m={self.link_lever_m} "
                  "(sin α = r_arm/L·sin θ needs r_arm/L < 1)", self.servo_arm_m)

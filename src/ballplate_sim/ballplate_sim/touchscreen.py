@@ -44,6 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ballplate_common.calibration import AffineCalibration
 from ballplate_common.components import ARRAY_OPS, FLOAT_OPS, Ops
+from ballplate_common.params import check_ranges, ranged
 
 __all__ = ["READ_BLOCK", "AffineCalibration", "ScreenBank", "TouchScreen", "TouchScreenParams",
            "forward_counts"]
@@ -67,19 +68,19 @@ class TouchScreenParams:
     activation force) the host calls it no contact.
     """
 
-    adc_bits: int = 10
+    adc_bits: int = ranged(10, 1, 24)
     counts_per_m: tuple[float, float] = (2750.0, 3600.0)
     counts_offset: tuple[float, float] = (512.0, 512.0)
     active_half_size_m: tuple[float, float] = (0.152, 0.114)
-    noise_std_m: float = 0.0005
-    x_to_y_read_offset_s: float = 0.002
-    z_counts_per_newton: float = 400.0
-    z_noise_std_counts: float = 25.0
-    nominal_load_n: float = 0.11 * 9.80665
-    contact_threshold_counts: int = 60
-    low_pressure_threshold_counts: int = 200
-    spike_probability: float = 0.3
-    spike_magnitude_m: float = 0.02
+    noise_std_m: float = ranged(0.0005, 0.0, 0.1)
+    x_to_y_read_offset_s: float = ranged(0.002, 0.0, 0.1)
+    z_counts_per_newton: float = ranged(400.0, 0.0, 1e6)
+    z_noise_std_counts: float = ranged(25.0, 0.0, 1e6)
+    nominal_load_n: float = ranged(0.11 * 9.80665, 0.0, 1000.0)
+    contact_threshold_counts: int = ranged(60, 1, 2**24 - 1)
+    low_pressure_threshold_counts: int = ranged(200, 1, 2**24 - 1)
+    spike_probability: float = ranged(0.3, 0.0, 1.0)
+    spike_magnitude_m: float = ranged(0.02, 0.0, 1.0)
 
     def __post_init__(self) -> None:
         def bad(name: str, why: str) -> ValueError:
@@ -109,6 +110,7 @@ class TouchScreenParams:
             v = getattr(self, name)
             if not (isinstance(v, int) and 1 <= v <= top):
                 raise bad(name, f"must be an integer in 1..{top}")
+        check_ranges(self)  # the ranges the ROS descriptors show (plant_node)
         for axis, (g, o, half) in enumerate(zip(self.counts_per_m, self.counts_offset,
                                                 self.active_half_size_m, strict=True)):
             if o - g * half < 0 or o + g * half > top:
