@@ -282,6 +282,26 @@ def test_a_run_window_noted_in_the_bag_is_the_window_of_its_figures(tmp_path, ca
     assert f"s from the run's start, {bag_inspect._iso(start_ns)};" in capsys.readouterr().out
 
 
+def test_the_other_topics_of_a_bag_do_not_touch_its_figures(tmp_path, capsys):
+    """A demo's bag holds /diagnostics, /clock, servo/state …: the metrics read the
+    run's topics only."""
+    bag = _run_bag(tmp_path / "run")
+    alone = _metrics_of(bag, capsys)
+    w = bag_io.BagWriter(tmp_path / "more", custom_data=dict(
+        bag_io.open_bag(bag).metadata["custom_data"]))
+    src = bag_io.open_bag(bag)
+    index = {t.name: w.add_topic(bag_io.TopicInfo(t.name, t.type, [bag_schema.Qos()], "", ""))
+             for t in src.topics.values()}
+    extra = w.add_topic(bag_io.TopicInfo("/servo/state", TYPES["/servo/command"],
+                                         [bag_schema.Qos()], "", ""))
+    for m in src.messages():
+        w.write(index[m.topic], m.data, m.log_time_ns, m.publish_time_ns)
+        if m.topic == "/servo/command":
+            w.write(extra, m.data, m.log_time_ns, m.publish_time_ns)
+    w.close()
+    assert _metrics_of(tmp_path / "more", capsys) == alone
+
+
 @pytest.mark.parametrize("key", ["ballplate.start_ns", "ballplate.duration_s", "ballplate.h",
                                  "ballplate.u_limit_rad"])
 def test_a_run_key_that_is_not_a_number_is_one_line_and_exit_2(tmp_path, capsys, key):

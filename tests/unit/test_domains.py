@@ -35,6 +35,22 @@ def test_a_domain_another_process_holds_is_skipped(tmp_path):
     assert domains.DomainLease(0, tmp_path).claim() == 1  # its exit dropped the lock
 
 
+def test_a_lease_scans_every_domain_for_the_last_free_one(tmp_path):
+    holder = domains.DomainLease(0, tmp_path)
+    held = [holder.claim() for _ in range(100)]  # 1..100
+    assert domains.DomainLease(0, tmp_path).claim() == 101 not in held
+
+
+def test_by_default_a_lease_starts_from_the_process_id_and_can_claim_after_release(
+        tmp_path):
+    lease = domains.DomainLease(lock_dir=tmp_path)
+    first = lease.claim()
+    assert 1 <= first <= 101
+    lease.release()
+    lease.release()  # twice is harmless
+    assert 1 <= lease.claim() <= 101
+
+
 def test_every_domain_in_use_is_a_clear_error(tmp_path):
     lease = domains.DomainLease(0, tmp_path)
     claimed = [lease.claim() for _ in range(101)]

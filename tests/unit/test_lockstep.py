@@ -156,12 +156,12 @@ def test_a_slow_answer_with_every_reader_matched_is_waited_for_not_offered_twice
     to answer: each reader has the offer already (reliable), so a second copy would
     only be a duplicate sample in every recorder's bag."""
     stepper, wall, _ = started(timeout_s=10.0)
-    for _ in range(3):
+    for _ in range(2):  # step 2: the first no reader matched during or just before
         answer(stepper, (0.0, 0.0))
     for _ in range(20):  # 5 s unanswered
         wall.now += 0.25
         assert stepper.deadline_tick() is TickAnswer.WAIT
-    assert stepper.reoffers == 0 and stepper.missed_commands == 0 and stepper.k == 3
+    assert stepper.reoffers == 0 and stepper.missed_commands == 0 and stepper.k == 2
     wall.now += 5.0  # still overdue at the timeout, as before
     assert stepper.deadline_tick() is TickAnswer.STEP_OVERDUE
 
@@ -357,8 +357,8 @@ def test_realtime_live_settings_take_effect_at_the_next_tick():
 def test_the_delay_window_keeps_the_latest_delays():
     clock = Clock(0)
     stepper = PlantStepper(SimulatedRig(seed=1), H_NS, LiveSettings(ON_PLATE, 10.0, 10.0),
-                           lockstep=False, wall_clock_s=Clock(0.0), stamp_clock_ns=clock,
-                           delay_window=3)
+                           lockstep=False, discovery_s=0.0, wall_clock_s=Clock(0.0),
+                           stamp_clock_ns=clock, delay_window=3)
     for i in range(5):
         clock.now = i * H_NS
         stamp = stepper.realtime_tick()
@@ -416,7 +416,7 @@ def test_live_settings_refuse_a_value_naming_it(change, name):
 def test_stop_at_ends_a_lockstep_run_with_the_sample_of_its_last_step(lockstep):
     """stop_at 10 periods: t_0 … t_10 are offered, t_10 is the end; realtime ignores it."""
     stepper = PlantStepper(SimulatedRig(seed=1), H_NS, LiveSettings(ON_PLATE, 10.0, 10.0),
-                           lockstep=lockstep, stop_at_ns=10 * H_NS)
+                           lockstep=lockstep, discovery_s=0.0, stop_at_ns=10 * H_NS)
     ends = []
     for _ in range(10):
         ends.append(stepper.at_end)
@@ -424,7 +424,7 @@ def test_stop_at_ends_a_lockstep_run_with_the_sample_of_its_last_step(lockstep):
     assert ends == [False] * 10 and stepper.t_ns == 10 * H_NS
     assert stepper.at_end is lockstep
     never = PlantStepper(SimulatedRig(seed=1), H_NS, LiveSettings(ON_PLATE, 10.0, 10.0),
-                         lockstep=True)
+                         lockstep=True, discovery_s=0.0)
     for _ in range(20):
         never.step()
     assert not never.at_end

@@ -138,8 +138,8 @@ class PlantStepper:
     """
 
     def __init__(self, rig: SimulatedRig, h_ns: int, settings: LiveSettings, *,
-                 lockstep: bool, start_timeout_s: float = 30.0, stop_at_ns: int = 0,
-                 discovery_s: float = 0.0,
+                 lockstep: bool, discovery_s: float, start_timeout_s: float = 30.0,
+                 stop_at_ns: int = 0,
                  wall_clock_s: Callable[[], float] = time.monotonic,
                  stamp_clock_ns: Callable[[], int] = time.time_ns,
                  delay_window: int = 10_000) -> None:
@@ -208,8 +208,9 @@ class PlantStepper:
             waited_s = self._wall_clock_s() - self._step_began_s
             if self.k == 0 or waited_s < self.settings.lockstep_command_timeout_s:
                 # A reader that matched just before t_k was offered may still have
-                # missed it (matching is not seen at once on both sides): hence k − 1.
-                if self.k > 0 and self._matched_at_k < self.k - 1:
+                # missed it (matching is not seen at once on both sides): hence k − 1,
+                # which also offers t_0 (and t_1) again for as long as it takes.
+                if self._matched_at_k < self.k - 1:
                     return TickAnswer.WAIT
                 self.reoffers += 1
                 return TickAnswer.REOFFER
