@@ -178,7 +178,7 @@ def late_share(before: dict, after: dict) -> float:
 
 def test_firmware_tracks_the_paper_circle_on_its_own_sample_clock(graph, probe, rig):
     w = Watch(probe)
-    start_loop(graph, probe, rig, w)
+    ctrl = start_loop(graph, probe, rig, w)
     demo = simulate(demo_setup("circle", "consecutive", seed=1), 30.0)
     demo_rms = metrics.compute(demo, transient_s=5.0).rms_error_mm
     # One measurement, 25 s from the first reference: no second chance.
@@ -198,6 +198,7 @@ def test_firmware_tracks_the_paper_circle_on_its_own_sample_clock(graph, probe, 
     assert rms <= 2.0 * demo_rms, (rms, demo_rms, late)
     timing = rig.ctl("timing")
     print("timing", timing)
+    _driver_counts_the_late_commands_the_firmware_counts(probe, rig, w, ctrl)
     # The sample period from the device's own timestamps: the timer, not loop().
     assert timing["samples"] > 1000
     assert timing["period_us"]["mean"] == pytest.approx(20000, abs=1)
@@ -206,6 +207,34 @@ def test_firmware_tracks_the_paper_circle_on_its_own_sample_clock(graph, probe, 
     st = rig.status()
     assert st["flags"] & p.FLAG_CONFIGURED and not st["flags"] & p.FLAG_WATCHDOG
     assert st["commands"] > 1000
+
+
+def _driver_counts_the_late_commands_the_firmware_counts(probe, rig, w, ctrl) -> None:
+    """The driver's late_commands (from the echo in each sample) against the harness's
+    own count of commands that reached the UART too late for the servo frame after
+    the latest sample, before and after the controller is held for 0.3 s (SIGSTOP).
+
+    In a running loop each command answers the latest sample, and the two counts
+    agree. After the hold the controller answers the queued samples at once: the
+    driver, which knows which sample each command answers, counts every one of them
+    late; the harness measures each against the latest sample, so it counts fewer."""
+    def both() -> tuple[int, int]:
+        stamp = w.diag_stamp
+        probe.spin_until(lambda: w.diag_stamp > stamp, 10.0, "fresh driver diagnostics")
+        return w.count("late_commands"), rig.ctl("timing")["late_commands"]["n"]
+
+    before = both()
+    os.kill(ctrl.proc.pid, signal.SIGSTOP)
+    time.sleep(0.3)  # the hold itself is the condition under test, not a wait
+    os.kill(ctrl.proc.pid, signal.SIGCONT)
+    n = len(w.meas)
+    probe.spin_until(lambda: len(w.meas) > n + 50, 30.0, "the loop to run on")
+    after = both()
+    print("late commands before and after the hold (driver, firmware):", before, after)
+    assert after[1] > before[1]  # the hold made late commands, by the firmware's count
+    # Diagnostics come at 4 Hz: the two counts are read up to a quarter second apart.
+    assert abs(before[0] - before[1]) <= 3, (before, after)
+    assert after[0] - before[0] >= after[1] - before[1], (before, after)
 
 
 def test_make_demo_rig_simavr_writes_a_run_within_2x_of_the_simulated_demo(graph, tmp_path):

@@ -73,6 +73,7 @@ class Watch:
         self.ref: list[tuple[int, float, float]] = []
         self.state: list[tuple[int, float, float]] = []
         self.diag: dict[str, str] = {}
+        self.diag_stamp = 0  # how many driver diagnostics have come
         self.levels: list[int] = []
         n = probe.node
         n.create_subscription(PointStamped, nc.BALL_POSITION, self._point(self.meas),
@@ -93,6 +94,7 @@ class Watch:
         for s in m.status:
             if s.name.endswith("serial bridge"):
                 self.diag = {kv.key: kv.value for kv in s.values}
+                self.diag_stamp += 1
                 self.levels.append(s.level[0] if isinstance(s.level, bytes) else s.level)
 
     def count(self, key: str) -> int:

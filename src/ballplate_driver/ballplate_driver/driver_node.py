@@ -14,7 +14,8 @@ servo command.  ROS side (docs/interfaces.md):
 * ``servo/command`` → pulses with per-servo trim, direction, limits and slew limit; a
   non-finite or wrong-length command is rejected, counted and never sent.
 * ``/diagnostics`` — link, frame rate, codec errors, sequence gaps, command → sample
-  round-trip latency, the device's watchdog; ``plate/markers``.
+  round-trip latency, the commands too late for their servo frame (count and share),
+  the device's watchdog; ``plate/markers``.
 
 A lost link (unplugged, read error) is reopened with backoff in the background; the
 diagnostics say ERROR meanwhile.  Realtime only: the device's clock sets the pace.
@@ -38,6 +39,7 @@ from ballplate_common.calibration import AffineCalibration
 from ballplate_common.markers import plate_and_ball
 from ballplate_common.validation import float_tuple, vec2
 from ballplate_driver.clock_map import DeviceClock
+from ballplate_driver.late_commands import LateCommands
 from ballplate_driver.link import LinkError, SerialLink
 from ballplate_driver.servo_map import ServoMap
 
@@ -152,6 +154,7 @@ class DriverNode(Node):
         self._status: p.Status | None = None
         self._pulses: tuple[int, int] | None = None
         self._sent_ns: dict[int, int] = {}
+        self._late = LateCommands()  # answers that missed the servo frame before the next sample
         # The most recent round trips and sample → command delays (ns), for percentiles.
         self._round_trips_ns: collections.deque[int] = collections.deque(maxlen=nc.LATENCY_WINDOW)
         self._answer_ns: collections.deque[int] = collections.deque(maxlen=nc.LATENCY_WINDOW)
@@ -210,6 +213,7 @@ class DriverNode(Node):
     def _on_sample(self, s: p.Sample, received_ns: int) -> None:
         self._samples += 1
         t_ns = self._device_clock.to_host_ns(s.t_us, received_ns)
+        self._late.sample(t_ns, s.command_seq)
         sent = self._sent_ns.pop(s.command_seq, None)
         if sent is not None:
             self._round_trips_ns.append(received_ns - sent)
@@ -253,6 +257,7 @@ class DriverNode(Node):
             stamp_ns = nc.stamp_to_ns(msg.header.stamp)
             if stamp_ns in self._published_ns:
                 self._answer_ns.append(time.time_ns() - stamp_ns)
+                self._late.answer(stamp_ns, seq)
             if len(self._sent_ns) > 1000:  # the device stopped echoing: do not grow
                 self._sent_ns.clear()
             self._sent_ns[seq] = time.time_ns()
@@ -287,6 +292,10 @@ class DriverNode(Node):
             "unknown_frames": st.unknown_types + st.bad_lengths,
             "sequence_gaps": self._rx_seq.gaps,
             "commands_sent": self._commands,
+            # Answers the device had not applied by the next sample: they waited a
+            # whole servo frame (late_commands.py).
+            "late_commands": self._late.late,
+            "late_command_share": f"{self._late.share:.4f}",
             "commands_rejected": self._rejected,
             "frames_not_sent": self._unsent,
             **nc.percentiles_ms("round_trip", self._round_trips_ns),
