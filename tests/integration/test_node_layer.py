@@ -104,10 +104,14 @@ def test_bad_start_up_values_exit_2_with_one_line_naming_the_parameter(graph, pr
         ("ballplate_sim", "plant", {"seed": -1}, None, "seed"),
         ("ballplate_sim", "plant", {"initial_position": [0.5, 0.0]}, None, "initial_position"),
         ("ballplate_control", "controller", {"algorithm": "bogus"}, None, "algorithm"),
-        # The models' own checks name the ROS parameter, not the dataclass field.
-        ("ballplate_sim", "plant", {"ball_mass_kg": -1.0}, None, "parameter ball_mass_kg"),
-        ("ballplate_sim", "plant", {"screen.noise_std_m": -1.0}, None,
-         "parameter screen.noise_std_m"),
+        # The descriptor's range (the model's own, ballplate_common.params.ranged).
+        ("ballplate_sim", "plant", {"ball_mass_kg": -1.0}, None, "ball_mass_kg out of range"),
+        # The models' own checks beyond the ranges name the ROS parameter, not the
+        # dataclass field.
+        ("ballplate_sim", "plant", {"servo_arm_m": 0.5}, None,
+         "parameter servo_arm_m must be shorter than link_lever_m"),
+        ("ballplate_sim", "plant", {"screen.contact_threshold_counts": 2000}, None,
+         "parameter screen.contact_threshold_counts must be"),
     ]
     procs = []
     for pkg, exe, params, params_file, name in cases:
