@@ -15,7 +15,7 @@ It runs ``--duration`` seconds in real time, recording every topic with the
 ``record`` executable, then writes ``runs/<timestamp>-<device>-…/`` with ``bag/``,
 ``report.json`` and ``plot.png`` (both from ``inspect`` of that bag, as ``make demo``
 does), ``series.npz`` and each process's log.  The run starts with the first
-measurement after the reference started and the recorder heard it; the bag notes
+measurement after the reference started and the recorder recorded one; the bag notes
 that stamp and the run's length in its ``custom_data``, so ``inspect`` of the bag
 alone gives the figures this run prints.  The report compares the RMS error with
 the simulated demo's loop at the same gains (``sim_rms_error_mm``, computed offline
