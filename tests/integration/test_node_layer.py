@@ -467,10 +467,10 @@ def test_a_second_lockstep_plant_is_refused_every_time_and_the_first_runs_on(gra
     ctrl = _lockstep_graph(graph)
     w = ClockWatch(probe)
     probe.spin_until(lambda: w.ticks and w.ticks[-1] > 1_000_000_000, 60.0, "1 s of sim time")
-    for attempt in range(SECOND_PLANT_TRIES + 1):
-        extra = ["-r", "__ns:=/rig2"] if attempt == SECOND_PLANT_TRIES else []
+    for trial in range(SECOND_PLANT_TRIES + 1):
+        extra = ["-r", "__ns:=/rig2"] if trial == SECOND_PLANT_TRIES else []
         second = graph.start("ballplate_sim", "plant", extra=extra)
-        assert _wait_exit(probe, second) == 2, (attempt, second.output())
+        assert _wait_exit(probe, second) == 2, (trial, second.output())
         lines = [ln for ln in second.output().splitlines() if ln.strip()]
         refusal = [ln for ln in lines if "already publishes /clock" in ln]
         assert len(refusal) == 1 and "Traceback" not in second.output(), second.output()
