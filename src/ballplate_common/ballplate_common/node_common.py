@@ -212,17 +212,17 @@ class StartRefusedError(ConfigError):
     reports the reason and exits 2."""
 
 
+# The refusals of this process's nodes (``refuse_start``), in the order they came:
+# a list, so that ``run_nodes`` checks it after every callback for the cost of a
+# truth test, on the lockstep loop's hot path.
+_refusals: list[tuple[Node, StartRefusedError]] = []
+
+
 def refuse_start(node: Node, reason: str) -> None:
     """From a callback: the node refuses to go on. ``run_nodes`` stops spinning and
     exits 2 with one line (an exception raised in a callback would be logged by the
     executor as FATAL with a file and a line before it reached ``run_nodes``)."""
-    node._ballplate_refusal = StartRefusedError(reason)
-
-
-def _refusal(named_nodes: list[tuple[str, Node]]) -> tuple[str, StartRefusedError] | None:
-    """(The node's name for messages, its refusal) of the first node that refused."""
-    return next(((name, n._ballplate_refusal) for name, n in named_nodes
-                 if getattr(n, "_ballplate_refusal", None) is not None), None)
+    _refusals.append((node, StartRefusedError(reason)))
 
 
 # ------------------------------------------------------------------ diagnostics
@@ -541,6 +541,7 @@ def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
     naming that node and the reason.
     """
     stop = init_ros(args)
+    _refusals.clear()
     named: list[tuple[str, Node]] = []
     spinner = None
     code = 0
@@ -554,8 +555,9 @@ def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
         while rclpy.ok() and not stop.requested:
             # A bounded wait, so a signal is acted on within 0.2 s even when idle.
             spinner.spin_once(timeout_sec=0.2)
-            if (refused := _refusal(named)) is not None:
-                name, error = refused
+            if _refusals:
+                refused, error = _refusals[0]
+                name = next(n for n, node in named if node is refused)
                 raise error
     except ExternalShutdownException:
         pass
