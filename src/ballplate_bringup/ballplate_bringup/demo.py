@@ -389,9 +389,7 @@ class DemoRun(GraphRun):
             self.tap_hold = os.open(self.tap_pipe, os.O_RDONLY | os.O_NONBLOCK)
         tap_argv = ["--tap", str(self.tap_pipe)] if self.tap_pipe else []
         self.recorder.start("record", recorder_argv(
-            self.bag_dir, {bag_inspect.KEY_H: repr(self.h),
-                           bag_inspect.KEY_U_LIMIT: repr(self.u_limit),
-                           bag_inspect.KEY_TITLE: self.title}, tap_argv), self.env, log)
+            self.bag_dir, self.h, self.u_limit, self.title, tap_argv), self.env, log)
 
     def _start_composed(self, plants: list) -> None:
         """One process for the whole graph (``compose``), its plant held back until it
@@ -565,12 +563,14 @@ def run(args: argparse.Namespace) -> int:
     return demo.save_results()
 
 
-def recorder_argv(bag_dir: Path, custom_data: dict[str, str],
+def recorder_argv(bag_dir: Path, h: float, u_limit_rad: float, title: str,
                   extra: list[str] | None = None) -> list[str]:
     """The demos' recorder: every topic of the contract at a lower priority (the loop's
     nodes come first; the recorder only has to keep up on average, its queues are
-    deep), with ``custom_data`` for ``inspect``."""
-    custom = [f"{k}={v}" for k, v in custom_data.items()]
+    deep), with the run's sample period, servo limit and title in ``custom_data``
+    for ``inspect``."""
+    custom = [f"{bag_inspect.KEY_H}={h!r}", f"{bag_inspect.KEY_U_LIMIT}={u_limit_rad!r}",
+              f"{bag_inspect.KEY_TITLE}={title}"]
     return ["nice", "-n", str(RECORDER_NICENESS),
             str(find_executable("ballplate_bag", "record")), *CONTRACT_TYPES, "--all",
             "-o", str(bag_dir), *(extra or []), "--custom-data", *custom,

@@ -149,10 +149,7 @@ class SerialPathRun(GraphRun):
 
     def _start_and_follow(self) -> None:
         self.recorder.start("record", recorder_argv(
-            self.bag_dir, {bag_inspect.KEY_H: repr(self.h),
-                           bag_inspect.KEY_U_LIMIT: repr(self.u_limit),
-                           bag_inspect.KEY_TITLE: self.title}),
-            self.env, self._open_log("record"))
+            self.bag_dir, self.h, self.u_limit, self.title), self.env, self._open_log("record"))
         if self.args.device == "simavr":
             self._start_simavr()
         self._start_nodes()
