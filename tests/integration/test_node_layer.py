@@ -10,7 +10,6 @@ import itertools
 import math
 import os
 import signal
-import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -24,6 +23,8 @@ from std_srvs.srv import Trigger
 from ballplate_common import node_common as nc
 
 LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
+# The diagnostic key that carries the age of the input a stopped clock starves.
+AGE_KEYS = {"controller": "measurement_age_s", "reference": "clock_age_s"}
 
 
 def _wait_exit(probe, proc, timeout: float = 30.0) -> int:
@@ -47,7 +48,7 @@ class Diagnostics:
     def __init__(self, probe):
         self.latest: dict[str, tuple[str, str, dict]] = {}
         self.history: dict[str, list[str]] = {}
-        self.arrived: dict[str, list[float]] = {}  # time.monotonic() of each report
+        self.values: dict[str, list[dict[str, str]]] = {}  # each report's key values
         probe.node.create_subscription(DiagnosticArray, "/diagnostics", self._on,
                                        nc.DIAGNOSTICS_QOS)
 
@@ -55,9 +56,10 @@ class Diagnostics:
         for s in msg.status:
             node = s.name.split(":")[0].lstrip("/")
             level = LEVELS[s.level[0] if isinstance(s.level, bytes) else s.level]
-            self.latest[node] = (level, s.message, {kv.key: kv.value for kv in s.values})
+            values = {kv.key: kv.value for kv in s.values}
+            self.latest[node] = (level, s.message, values)
             self.history.setdefault(node, []).append(level)
-            self.arrived.setdefault(node, []).append(time.monotonic())
+            self.values.setdefault(node, []).append(values)
 
     def level(self, node: str) -> str | None:
         return self.latest.get(node, (None,))[0]
@@ -263,14 +265,17 @@ def test_a_stopped_clock_goes_warn_then_stale_and_recovers(graph, probe):
             if before != "WARN":
                 # Reports come every DIAGNOSTICS_PERIOD_S (0.25 s) and WARN holds for
                 # an input STALL_WARN_S to STALL_STALE_S old (0.5 s to 1 s), so OK can
-                # only be followed by STALE if no report came for longer than that
-                # window (a paused machine; the report times say so). Levels that
-                # skip WARN go from OK to STALE in one period.  0.1 s of slack for
-                # delivery.
+                # only be followed by STALE if the node made no report for longer than
+                # that window (a paused process).  The node's own reports say whether
+                # it did: the input's age grows by the time between two reports on the
+                # node's steady clock (and by more, if an input came between them).
+                # The probe's arrival times cannot tell, since a paused probe receives
+                # both reports at once.
                 warn_window_s = nc.STALL_STALE_S - nc.STALL_WARN_S
-                arrived = diag.arrived[node]
-                gap_s = arrived[first_stale] - arrived[first_stale - 1]
-                assert before == "OK" and gap_s > warn_window_s - 0.1, (node, history, gap_s)
+                ages = diag.values[node]
+                gap_s = (float(ages[first_stale][AGE_KEYS[node]])
+                         - float(ages[first_stale - 1][AGE_KEYS[node]]))
+                assert before == "OK" and gap_s > warn_window_s, (node, history, gap_s)
     finally:
         os.kill(plant.proc.pid, signal.SIGCONT)
     # The plant's first report after SIGCONT still says STALE (its timer fired late,
