@@ -30,6 +30,9 @@ CONTROLLER ?= consecutive
 # device emulator on a pty, in real time; simavr: the same, with the compiled firmware
 # on a simulated ATmega328P behind the pty.
 RIG ?= sim
+# A rig's parameters file on top of config/ballplate.yaml (RIG=sim), e.g. the
+# config/rig.yaml that `identify --from-bag` writes.
+RIG_PARAMS ?=
 DEMO_MODULE_sim := demo
 DEMO_MODULE_emulated := emulated_demo --device emulator
 DEMO_MODULE_simavr := emulated_demo --device simavr
@@ -80,7 +83,7 @@ build:
 demo: setup $(if $(filter simavr,$(RIG)),firmware)
 	@test -n "$(DEMO_MODULE_$(RIG))" || { echo "make demo: RIG must be sim, emulated or simavr"; exit 2; }
 	@$(ENV) && python -m ballplate_bringup.$(DEMO_MODULE_$(RIG)) --scenario $(SCENARIO) \
-	    --controller $(CONTROLLER)
+	    --controller $(CONTROLLER) $(if $(RIG_PARAMS),--rig-params $(RIG_PARAMS))
 
 lint: setup
 	@$(ENV) && ruff check .

@@ -121,6 +121,33 @@ def test_parameter_file_values_reach_the_validated_config(tmp_path):
         build_config(values)
 
 
+def test_later_params_files_win_as_repeated_params_file_does(tmp_path):
+    """The demo's --rig-params loads a rig file after config/ballplate.yaml: the
+    offline reader (the ROS-free loop's) must take the files in the order rcl does."""
+    first, rig = tmp_path / "a.yaml", tmp_path / "rig.yaml"
+    first.write_text("/**/controller:\n  ros__parameters:\n    b_hat: 1.0\n"
+                     "    u_limit_rad: 0.3\n")
+    rig.write_text("/**/controller:\n  ros__parameters:\n    b_hat: 1.25\n")
+    values = values_from_file(SPECS, [first, rig], "controller")
+    assert values["b_hat"] == 1.25 and values["u_limit_rad"] == 0.3
+    assert values_from_file(SPECS, [rig, first], "controller")["b_hat"] == 1.0
+
+
+def test_a_rig_file_reaches_the_ros_free_loop_of_the_demo(tmp_path):
+    from ballplate_bringup.demo import demo_setup
+
+    rig = tmp_path / "rig.yaml"
+    rig.write_text("/**/plant:\n  ros__parameters:\n    level_error_rad: [0.02, -0.01]\n"
+                   "    rolling_resistance: 0.002\n    servo_arm_m: 0.024\n"
+                   "/**/controller:\n  ros__parameters:\n    b_hat: 1.6\n")
+    plain, on_rig = demo_setup("circle", "consecutive"), demo_setup("circle", "consecutive",
+                                                                   rig_params=rig)
+    assert plain.level_error_rad == (0.0, 0.0) and plain.rolling_resistance == 0.0
+    assert on_rig.level_error_rad == (0.02, -0.01) and on_rig.rolling_resistance == 0.002
+    assert on_rig.plant.servo_arm_m == 0.024 and on_rig.params_x.b_hat == 1.6
+    assert plain.plant.servo_arm_m != 0.024
+
+
 def test_params_file_reader_refuses_what_the_node_refuses(tmp_path):
     """`kappa: 30` crashes nothing: the node exits 2 on it, and so the offline reader
     must refuse it too, or the ROS-free loop would run a file the graph cannot."""

@@ -125,7 +125,8 @@ def graph_blocks(graph: GraphSpec, overrides: dict[str, dict] | None = None
     nodes = sorted(graph.nodes, key=lambda n: n.executable == "plant")
     return [(f"{n.package}/{n.executable}",
              ros_args(graph.params_file, n.namespace,
-                      {**n.parameters, **(overrides or {}).get(n.executable, {})}))
+                      {**n.parameters, **(overrides or {}).get(n.executable, {})},
+                      graph.extra_params_files))
             for n in nodes]
 
 

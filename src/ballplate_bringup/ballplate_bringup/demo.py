@@ -196,19 +196,22 @@ def node_values(graph: GraphSpec, executable: str, overrides: dict[str, dict]) -
              "plant": plant_node.SPECS}[executable]
     spec = graph.node(executable)
     return params_mod.values_from_file(
-        specs, graph.params_file, executable,
+        specs, graph.params_files, executable,
         {**spec.parameters, **overrides.get(executable, {})},
     )
 
 
 def demo_setup(scenario: str, controller: str, seed: int = 1,
-               graph_path: Path = DEFAULT_GRAPH) -> LoopSetup:
-    """The ROS-free loop with exactly the parameters the demo's processes get."""
+               graph_path: Path = DEFAULT_GRAPH, rig_params: Path | None = None) -> LoopSetup:
+    """The ROS-free loop with exactly the parameters the demo's processes get
+    (``rig_params``: a rig's parameters file on top of the graph's, as --rig-params)."""
     from ballplate_control import reference_node
     from ballplate_sim.plant import PlantParams
     from ballplate_sim.touchscreen import TouchScreenParams
 
     graph = load_graph(graph_path)
+    if rig_params is not None:
+        graph = graph.with_params_file(rig_params)
     ov = scenario_overrides(scenario, controller, seed)
     ctrl = build_config(node_values(graph, "controller", ov))
     ref = reference_node.build_config(node_values(graph, "reference", ov))
@@ -220,7 +223,8 @@ def demo_setup(scenario: str, controller: str, seed: int = 1,
         screen=TouchScreenParams(**params_mod.dataclass_values(TouchScreenParams, plant,
                                                                "screen.")),
         seed=plant["seed"], initial_position=tuple(plant["initial_position"]),
-        h_ns=round(plant["h"] * 1e9),
+        h_ns=round(plant["h"] * 1e9), level_error_rad=tuple(plant["level_error_rad"]),
+        rolling_resistance=plant["rolling_resistance"],
     )
 
 
@@ -285,7 +289,8 @@ class GraphRun:
 
     def _start_node(self, spec) -> None:
         log = self._open_log(spec.executable)
-        argv = command(spec, self.graph.params_file, self.overrides.get(spec.executable))
+        argv = command(spec, self.graph.params_file, self.overrides.get(spec.executable),
+                       self.graph.extra_params_files)
         self.procs.start(spec.executable, argv, self.env, log)
 
     def _close_logs(self) -> None:
@@ -309,6 +314,8 @@ class DemoRun(GraphRun):
         super().__init__()
         self.args = args
         self.graph = load_graph(args.graph)
+        if args.rig_params is not None:
+            self.graph = self.graph.with_params_file(args.rig_params)
         # Composed and recorded, the graph hands its recorder the busy topics over a
         # tap instead of DDS (TAPPED_TOPICS).
         self.tap = args.record and args.composed
@@ -518,6 +525,7 @@ class DemoRun(GraphRun):
         return {
             "scenario": args.scenario,
             "controller": args.controller,
+            "rig_params": None if args.rig_params is None else str(args.rig_params),
             "duration_s": round(duration, 6),
             "transient_s": args.transient,
             **(m.as_dict() if m else {"metrics": None, "no_metrics_because": no_metrics}),
@@ -649,8 +657,8 @@ def same_as_ros_free_loop(series, args: argparse.Namespace, duration: float) -> 
     """
     from ballplate_studies.closed_loop import simulate
 
-    offline = simulate(demo_setup(args.scenario, args.controller, args.seed, args.graph),
-                       duration)
+    offline = simulate(demo_setup(args.scenario, args.controller, args.seed, args.graph,
+                                  args.rig_params), duration)
     return all(np.array_equal(a, b) for a, b in (
         (series.t_meas, offline.t_meas), (series.y, offline.y), (series.u, offline.u)))
 
@@ -667,6 +675,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run the graph without the recorder (no bag, no metrics): "
                              "for measuring what recording costs")
     parser.add_argument("--graph", type=Path, default=DEFAULT_GRAPH)
+    parser.add_argument("--rig-params", type=Path, default=None, metavar="FILE",
+                        help="a rig's parameters file loaded on top of the graph's, e.g. "
+                             "config/rig.yaml from `identify`")
 
     parser.add_argument("--out", type=Path, default=ROOT / "runs")
     parser.add_argument("--domain-id", type=int, default=None,

@@ -338,6 +338,10 @@ def main(argv: list[str] | None = None) -> int:
                          "simavr (default emulator)")
     args = ap.parse_args(argv)
     check_arguments(ap, args)
+    if args.rig_params is not None:
+        # The emulated rigs take their plant from the emulator's own options.
+        ap.error("--rig-params runs the simulated rig's plant node on a rig file: "
+                 "use it with the simulated demo (make demo RIG=sim)")
     return run_or_explain(run, args, "emulated demo")
 
 

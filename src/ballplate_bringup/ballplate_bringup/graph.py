@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import IO, Any
 
@@ -28,6 +28,18 @@ class NodeSpec:
 class GraphSpec:
     nodes: tuple[NodeSpec, ...]
     params_file: Path | None
+    #: Loaded after ``params_file`` by every node (later files win): a rig's own
+    #: parameters, e.g. config/rig.yaml from ``identify``.
+    extra_params_files: tuple[Path, ...] = ()
+
+    @property
+    def params_files(self) -> tuple[Path, ...]:
+        """Every parameters file, in the order the nodes load them."""
+        return tuple(p for p in (self.params_file, *self.extra_params_files) if p is not None)
+
+    def with_params_file(self, path: Path) -> GraphSpec:
+        """This graph with ``path`` loaded on top of its files."""
+        return replace(self, extra_params_files=(*self.extra_params_files, Path(path)))
 
     def node(self, executable: str) -> NodeSpec:
         for n in self.nodes:
@@ -101,11 +113,12 @@ def ros_args(
     return args
 
 
-def command(spec: NodeSpec, params_file: Path | None, overrides: dict[str, Any] | None = None):
+def command(spec: NodeSpec, params_file: Path | None, overrides: dict[str, Any] | None = None,
+            extra_params_files: tuple[Path, ...] = ()):
     """The argv that `ros2 run <pkg> <exe> --ros-args …` would execute."""
     params = {**spec.parameters, **(overrides or {})}
     return [str(find_executable(spec.package, spec.executable)),
-            *ros_args(params_file, spec.namespace, params)]
+            *ros_args(params_file, spec.namespace, params, extra_params_files)]
 
 
 class Processes:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -131,15 +132,19 @@ def dataclass_values(cls, values: dict[str, Any], prefix: str = "") -> dict[str,
 
 
 def values_from_file(
-    specs, params_file: str | Path | None, node_name: str, overrides: dict | None = None
+    specs, params_file: str | Path | Sequence[str | Path] | None, node_name: str,
+    overrides: dict | None = None
 ) -> dict[str, Any]:
-    """What a node would run with: spec defaults < its section of a ROS params file <
+    """What a node would run with: spec defaults < its section of a ROS params file
+    (or of each file of a sequence, later ones winning, as repeated --params-file) <
     ``overrides`` (like ``-p name:=value``).  Sections are matched by node name, with
     or without a namespace wildcard (``/**/controller``, ``controller``)."""
     specs = {s.name: s for s in specs}
     values = {name: s.default for name, s in specs.items()}
-    if params_file is not None:
-        data = yaml.safe_load(Path(params_file).read_text()) or {}
+    files = ([] if params_file is None else [params_file]
+             if isinstance(params_file, (str, Path)) else list(params_file))
+    for path in files:
+        data = yaml.safe_load(Path(path).read_text()) or {}
         for key, section in data.items():
             if key.strip("/").split("/")[-1] == node_name and isinstance(section, dict):
                 values.update(_flatten(section.get("ros__parameters", {})))

@@ -116,6 +116,14 @@ SPECS = (
                  "plant holds and steps no more; 0 = never", 0.0, 1e9, read_only=True),
     nc.ParamSpec("markers_rate_hz", 10.0, "plate/markers rate (wall, Hz); 0 = off", 0.0, 100.0),
     *nc.dataclass_specs(PlantParams, PLANT_DESCRIPTIONS, read_only=True),
+    # The built rig's imperfections (ballplate_sim.plant, "Imperfections"): what
+    # `identify` fits and writes to config/rig.yaml.
+    nc.ParamSpec("level_error_rad", [0.0, 0.0],
+                 "plate angles (α₀, β₀) with the servos centred: a mounting error "
+                 "(rad, each within ±10°)", read_only=True),
+    nc.ParamSpec("rolling_resistance", 0.0,
+                 "rolling-resistance coefficient c_rr of (30a)–(30b)", 0.0, 0.1,
+                 read_only=True),
     *nc.dataclass_specs(TouchScreenParams, SCREEN_DESCRIPTIONS, prefix="screen.", read_only=True),
 )
 NAMES = tuple(s.name for s in SPECS)
@@ -134,7 +142,9 @@ def _build_rig(values: dict) -> tuple[PlantParams, SimulatedRig, LiveSettings]:
         plant_params = nc.dataclass_from_values(PlantParams, values)
         screen_params = nc.dataclass_from_values(TouchScreenParams, values, "screen.")
         live = build_live_settings(values, plant_params.plate_half_size_m)
-        rig = SimulatedRig(plant_params, screen_params, seed=values["seed"])
+        rig = SimulatedRig(plant_params, screen_params, seed=values["seed"],
+                           level_error_rad=tuple(values["level_error_rad"]),
+                           rolling_resistance=values["rolling_resistance"])
         if values["h"] < screen_params.x_to_y_read_offset_s:
             raise ValueError("h must be ≥ screen.x_to_y_read_offset_s")
     except ValueError as exc:

@@ -33,13 +33,17 @@ class LoopSetup:
     seed: int = 1
     initial_position: tuple[float, float] = (0.0, 0.0)
     h_ns: int = 20_000_000
+    level_error_rad: tuple[float, float] = (0.0, 0.0)  # the plant's imperfections
+    rolling_resistance: float = 0.0
 
 
 def simulate(setup: LoopSetup, duration_s: float) -> RunSeries:
     """Run the loop for ``duration_s`` of sim time; the series a recorder would see."""
     controller = ALGORITHMS[setup.algorithm][1](setup.params_x, setup.params_y)
     reference = ReferenceGenerator(setup.reference, time_origin=0.0)
-    rig = SimulatedRig(setup.plant, setup.screen, seed=setup.seed)
+    rig = SimulatedRig(setup.plant, setup.screen, seed=setup.seed,
+                       level_error_rad=setup.level_error_rad,
+                       rolling_resistance=setup.rolling_resistance)
     rig.reset(setup.initial_position)
     sample = rig.measure_now()
     steps = round(duration_s * 1e9 / setup.h_ns)
