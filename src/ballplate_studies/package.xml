@@ -3,13 +3,15 @@
 <package format="3">
   <name>ballplate_studies</name>
   <version>0.1.0</version>
-  <description>ROS-free studies of the ball-and-plate laws: the lockstep loop without ROS, run metrics and the run plot, the robustness study over the uncertainty set and the gain tuner.</description>
+  <description>ROS-free studies of the ball-and-plate laws: the lockstep loop without ROS, run metrics and the run plot, the robustness study over the uncertainty set, the gain tuner and the rig identification fit.</description>
   <maintainer email="maintainers@ballplate.dev">ballplate maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>ballplate_control</exec_depend>
   <exec_depend>ballplate_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -29,8 +29,9 @@ from ballplate_control.batch import BatchController
 from ballplate_control.trajectories import ReferenceConfig, ReferenceGenerator
 from ballplate_sim.rig import SimulatedRig
 from ballplate_sim.uncertainty import MAX_DROPOUT_SAMPLES, RigVariant
+from ballplate_studies.metrics import RunSeries
 
-__all__ = ["BatchResult", "ControllerSet", "run_batch", "run_sets", "summarise"]
+__all__ = ["BatchResult", "ControllerSet", "record_run", "run_batch", "run_sets", "summarise"]
 
 DELTA_M = 0.010      # δ of the stable share
 TRANSIENT_S = 5.0    # T
@@ -211,9 +212,60 @@ def run_sets(csets: Sequence[ControllerSet], variants: Sequence[RigVariant],
     return out
 
 
+class _Experiment:
+    """One plant's identification run: a known excitation added to the commands the
+    controller answers measurements with, and the series a recorder would take.
+
+    As on the rig, a command goes out only when a measurement came in: during a
+    dropout the servos hold the last command sent, excitation included."""
+
+    def __init__(self, excitation: Callable[[float], np.ndarray], limit: float) -> None:
+        self.excitation, self.limit = excitation, limit
+        self.last_sent = np.zeros((1, 2))
+        self.t_meas, self.y, self.t_cmd, self.u, self.y_true = [], [], [], [], []
+
+    def sent(self, t: float, called: np.ndarray, cmd: np.ndarray, pos: np.ndarray,
+             true: np.ndarray) -> np.ndarray:
+        if called[0]:
+            excited = np.clip(cmd + self.excitation(t), -self.limit, self.limit)
+            self.last_sent = excited
+            self.t_meas.append(t)
+            self.y.append(pos[0].copy())
+            self.t_cmd.append(t)
+            self.u.append(excited[0].copy())
+        self.y_true.append(true[0].copy())
+        return self.last_sent
+
+    def series(self, h: float, steps: int) -> RunSeries:
+        def arr(rows):
+            return np.array(rows, dtype=float).reshape(-1, 2)
+
+        t_all = np.arange(steps + 1) * h
+        return RunSeries(np.array(self.t_meas), arr(self.y), t_all, np.zeros((steps + 1, 2)),
+                         np.array(self.t_cmd), arr(self.u), h, steps * h, self.limit,
+                         t_all, arr(self.y_true))
+
+
+def record_run(cset: ControllerSet, variant: RigVariant, duration_s: float,
+               excitation: Callable[[float], np.ndarray],
+               reference: ReferenceConfig | None = None, h: float = 0.02) -> RunSeries:
+    """One plant of Ξ under ``cset``, with ``excitation(t)`` (rad, per axis) added to
+    every command sent (then clipped to the set's limit): the measurements and the
+    commands a recorder would take, and the ball's true position. The references are
+    not kept (zeros): an identification uses the commands and the measurements."""
+    _check_batch((variant,), duration_s)
+    ctrl = BatchController(cset.algorithm, cset.params_x, cset.params_y, 1)
+    limit = float(cset.params_x.u_limit_rad)
+    experiment = _Experiment(excitation, limit)
+    steps = round(duration_s / h)
+    _loop((variant,), [ctrl], np.array([limit]), steps, h, False,
+          reference or ReferenceConfig(trajectory="circle", h=h), None, experiment)
+    return experiment.series(h, steps)
+
+
 def _loop(rows: tuple[RigVariant, ...], ctrls: list[BatchController], limits: np.ndarray,
           steps: int, h: float, trace: bool, reference: ReferenceConfig,
-          progress: Callable[[float], None] | None,
+          progress: Callable[[float], None] | None, experiment: _Experiment | None = None,
           ) -> tuple[_Tally, np.ndarray, np.ndarray | None]:
     """The lockstep loop over every row; ``ctrls`` drive consecutive equal slices."""
     n_all, n = len(rows), len(rows) // len(ctrls)
@@ -236,6 +288,8 @@ def _loop(rows: tuple[RigVariant, ...], ctrls: list[BatchController], limits: np
             ctrl.step(t, called[j * n:(j + 1) * n], pos[j * n:(j + 1) * n], ym,
                       r.acceleration) for j, ctrl in enumerate(ctrls)])
         true = np.atleast_2d(np.asarray(sample.true_position_m, dtype=float))
+        if experiment is not None:
+            cmd = experiment.sent(t, called, cmd, pos, true)
         on_plate &= rig.plant.contact
         e = np.hypot(true[:, 0] - ym[0], true[:, 1] - ym[1])
         if errors is not None:

@@ -1,0 +1,579 @@
+"""Rig identification: the project's plant fitted to a recorded run (pure, no ROS).
+
+A bag of a run holds, per axis, the servo commands u(t_j) that were sent (stamped
+with the measurement they answer) and the ball positions y(t_k) the screen reported.
+The model that maps one to the other is ``ballplate_sim.plant`` itself (docs/
+identification.md), one axis at a time, with:
+
+- the dead time τ = (d + f)·h: the command stamped t_j drives the servo from t_j + τ
+  (the loop's computation, the link, the device's servo frame, and Ξ's extra delay);
+- the linkage gain r_arm/L, the servo's small-signal bandwidth and its no-load speed
+  (slew), as factors on the base rig's;
+- the plate's level error α₀ on that axis and the rolling resistance c_rr of (30a).
+
+The ball enters (30a) only through k = m_b/(m_b + I_b/r_b²) times the linkage gain
+G: the position data determine b = k g G (the controller's b̂), not k and G apart.
+So the ball type is stated, not fitted, and so is its mass (``base.ball_mass_kg``: a
+lab weighs its ball), which loads the servos: its weight on the plate makes them
+droop, more the further out the ball is, and a fit with a mass 40 % off moves b by
+about 5 %. The linkage gain is reported for the stated ball.
+
+The fit is an output-error least squares (scipy) by multiple shooting: the run is
+cut into segments of ``segment_s``, each simulated from an initial position and
+velocity of its own (free parameters), which keeps the open-loop double integrator
+from drifting over a long run. Every segment is one row of a batched plant, so one
+evaluation of the residuals is one batched simulation. Readings are compared where
+the screen reported contact; a Huber loss keeps the screen's spikes from pulling the
+fit. The 95 % intervals come from the Gauss-Newton covariance at the optimum.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ballplate_control.trajectories import ReferenceConfig
+from ballplate_sim.plant import BALL_TYPES, Plant, PlantParams
+from ballplate_sim.touchscreen import TouchScreenParams
+from ballplate_sim.uncertainty import RigVariant
+from ballplate_studies.metrics import RunSeries
+from ballplate_studies.robustness import ControllerSet, record_run
+
+__all__ = ["AxisFit", "Estimate", "RigFit", "fit_axis", "fit_rig", "fitted_variant", "prbs",
+           "rig_file_text", "rig_parameters"]
+
+#: The fitted parameters of one axis, in the order of the parameter vector.
+GLOBALS = ("linkage_gain", "servo_bandwidth", "servo_speed", "level_error_rad",
+           "rolling_resistance", "dead_time_samples")
+#: Their search bounds: factors on the base rig, radians, c_rr, samples.
+BOUNDS = {
+    "linkage_gain": (0.3, 3.0), "servo_bandwidth": (0.1, 4.5),  # 450 rad/s: RK4 at 1 ms
+    "servo_speed": (0.1, 3.0), "level_error_rad": (-math.radians(8), math.radians(8)),
+    "rolling_resistance": (0.0, 0.05), "dead_time_samples": (0.0, 5.0),
+}
+#: A parameter is poorly determined when its 95 % half-interval exceeds this share
+#: of its value (factors) or this much outright (α₀ in rad, c_rr, dead time).
+POOR_RELATIVE = 0.2
+POOR_ABSOLUTE = {"level_error_rad": math.radians(0.2), "rolling_resistance": 0.002,
+                 "dead_time_samples": 0.25}
+Z95 = 1.959964
+#: Samples each segment's simulation runs before its first reading (4 time constants
+#: of the slowest servo of Ξ), so that the servos' state there is the rig's.
+WARMUP_SAMPLES = 5
+#: The most whole samples of dead time the fit considers.
+MAX_WHOLE_DELAY = int(BOUNDS["dead_time_samples"][1])
+#: The simulated plate for the fit: large, so no candidate's ball falls off it.
+FIT_PLATE_HALF_M = (5.0, 5.0)
+
+
+#: The experiment's path (m): the ball led slowly between four points 40 and 30 mm
+#: out, at rest at each, while the excitation rides on the controller's commands.
+EXPERIMENT_WAYPOINTS_M = (-0.04, -0.03, 0.04, -0.03, 0.04, 0.03, -0.04, 0.03)
+EXPERIMENT_SPEED_M_S = 0.03
+#: The excitation's default amplitude on each servo (rad): steps of 0.2 rad, which
+#: move the ball by under a millimetre each, a sixth of the servo's range.
+EXPERIMENT_AMPLITUDE_RAD = 0.1
+
+
+def experiment_reference(h: float) -> ReferenceConfig:
+    """The reference of the identification experiment."""
+    return ReferenceConfig(trajectory="min_jerk", h=h, speed=EXPERIMENT_SPEED_M_S,
+                           waypoints=EXPERIMENT_WAYPOINTS_M)
+
+
+def simulate_experiment(cset: ControllerSet, variant: RigVariant, duration_s: float,
+                        amplitude_rad: float = EXPERIMENT_AMPLITUDE_RAD, seed: int = 3,
+                        h: float = 0.02) -> RunSeries:
+    """The experiment on a simulated plant of Ξ: ``cset`` holds the ball on the path
+    of ``experiment_reference``, ``prbs(seed, …)`` is added to its commands; the
+    series a recorder would take."""
+    excitation = prbs(seed, duration_s, h, amplitude_rad)
+    last = len(excitation) - 1
+    return record_run(cset, variant, duration_s,
+                      lambda t: excitation[min(round(t / h), last)],
+                      experiment_reference(h), h)
+
+
+def prbs(seed: int, duration_s: float, h: float, amplitude_rad: float,
+         max_hold_samples: int = 8) -> np.ndarray:
+    """(steps + 1, 2) a random binary excitation per axis: ±``amplitude_rad``, each
+    level held 1 … ``max_hold_samples`` samples, the two axes independent. Its
+    spectrum is flat up to about 1 / (h · max_hold / 2), where the servo's lag and
+    the dead time show; the slow part moves the ball, where the gain shows."""
+    if not (amplitude_rad >= 0 and math.isfinite(amplitude_rad)):
+        raise ValueError(f"amplitude_rad must be finite and >= 0 (got {amplitude_rad!r})")
+    if max_hold_samples < 1:
+        raise ValueError(f"max_hold_samples must be >= 1 (got {max_hold_samples})")
+    steps = round(duration_s / h)
+    rng = np.random.default_rng(seed)
+    out = np.empty((steps + 1, 2))
+    for axis in (0, 1):
+        k, level = 0, 1.0 if rng.random() < 0.5 else -1.0
+        while k <= steps:
+            hold = int(rng.integers(1, max_hold_samples + 1))
+            out[k:k + hold, axis] = level * amplitude_rad
+            k, level = k + hold, -level
+    return out
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One fitted number with its 95 % interval."""
+
+    value: float
+    half_width: float
+    poorly_determined: bool
+
+    @property
+    def low(self) -> float:
+        return self.value - self.half_width
+
+    @property
+    def high(self) -> float:
+        return self.value + self.half_width
+
+
+@dataclass(frozen=True)
+class AxisFit:
+    """The fit of one axis (0 = x, 1 = y) for the stated ball."""
+
+    axis: int
+    estimates: dict[str, Estimate]
+    b_m_s2_per_rad: Estimate   # k g G: the identifiable combination
+    lag_s: Estimate            # dead time + servo lag: the other one
+    residual_std_m: float      # robust std of the fit's residuals
+    segments: int
+    readings: int
+
+
+@dataclass(frozen=True)
+class RigFit:
+    """Both axes, and what the readings say of the screen and its contact."""
+
+    ball: str
+    axes: tuple[AxisFit, AxisFit]
+    noise_std_m: tuple[float, float]
+    quantisation_m: tuple[float | None, float | None]
+    dropout_rate: float
+    notes: tuple[str, ...] = field(default=())
+
+
+# ---------------------------------------------------------------- the data
+
+@dataclass(frozen=True)
+class _AxisData:
+    """One axis of a run on the sample grid t_0 + k·h."""
+
+    u: np.ndarray          # (K,) command in force over [t_k, t_{k+1}) with no dead time
+    y: np.ndarray          # (K,) reading (NaN where the screen gave none)
+    starts: np.ndarray     # (S,) first grid index of each segment
+    length: int            # samples per segment
+
+
+def _grid(series: RunSeries) -> tuple[float, int, np.ndarray, np.ndarray]:
+    h = series.h
+    t0 = float(min(series.t_meas[0], series.t_cmd[0]))
+    k_meas = np.rint((series.t_meas - t0) / h).astype(np.int64)
+    k_cmd = np.rint((series.t_cmd - t0) / h).astype(np.int64)
+    return t0, int(max(k_meas[-1], k_cmd[-1])) + 1, k_meas, k_cmd
+
+
+def _axis_data(series: RunSeries, axis: int, segment_s: float) -> _AxisData:
+    _, size, k_meas, k_cmd = _grid(series)
+    y = np.full(size, np.nan)
+    y[k_meas] = series.y[:, axis]
+    u = np.zeros(size)
+    # A command holds until the next one (the device keeps the last it was sent).
+    index = np.searchsorted(k_cmd, np.arange(size), side="right") - 1
+    has = index >= 0
+    u[has] = series.u[index[has], axis]
+    length = max(round(segment_s / series.h), 10)
+    # Past the first commands: the warm-up and the dead time reach back before a start.
+    first = int(k_cmd[0]) + WARMUP_SAMPLES + 8
+    starts = np.arange(first, size - length + 1, length)
+    enough = np.array([np.isfinite(y[a:a + length]).sum() >= length // 2 for a in starts],
+                      dtype=bool)
+    return _AxisData(u, y, starts[enough] if starts.size else starts, length)
+
+
+# ---------------------------------------------------------------- the model
+
+def _axis_params(base: PlantParams, ball: str, g: np.ndarray) -> PlantParams:
+    return base.scaled(linkage_gain=float(g[0]), servo_bandwidth=float(g[1]),
+                       servo_speed=float(g[2]), ball=ball,
+                       plate_half_size_m=FIT_PLATE_HALF_M)
+
+
+def _simulate(data: _AxisData, axis: int, base: PlantParams, ball: str, h: float,
+              g: np.ndarray, x0: np.ndarray, v0: np.ndarray) -> np.ndarray:
+    """(S, L) the axis's position at every sample of every segment."""
+    n_seg, length = data.starts.size, data.length
+    level = np.zeros(2)
+    level[axis] = g[3]
+    plant = Plant(_axis_params(base, ball, g), batch=n_seg, level_error_rad=level,
+                  rolling_resistance=float(g[4]))
+    whole = math.floor(g[5])
+    rest = float(g[5]) - whole
+    u = data.u
+
+    def command(k: np.ndarray) -> np.ndarray:
+        cmd = np.zeros((n_seg, 2))
+        cmd[:, axis] = u[np.clip(k, 0, u.size - 1)]
+        return cmd
+
+    # Each segment is simulated from WARMUP_SAMPLES before its first reading. The
+    # servos start settled at the oldest command any dead time in BOUNDS could still
+    # apply then, the same for every τ, so the residuals are continuous in τ (a start
+    # at the command in force for this τ would jump as τ crosses a whole sample). By
+    # the first reading the servos follow the commands as the rig's did; the kick the
+    # start leaves on the ball, the segment's own (x0, v0) take up: they are the
+    # ball's state at the start of the warm-up.
+    first = data.starts - WARMUP_SAMPLES
+    position, velocity = np.zeros((n_seg, 2)), np.zeros((n_seg, 2))
+    position[:, axis], velocity[:, axis] = x0, v0
+    plant.reset(position, velocity, command(first - MAX_WHOLE_DELAY - 1))
+    out = np.empty((n_seg, length))
+    if WARMUP_SAMPLES == 0:
+        out[:, 0] = x0
+    for j in range(1, WARMUP_SAMPLES + length):
+        k = first + j - 1  # the interval [t_k, t_{k+1})
+        if rest > 0:
+            # Within it the command of k − d − 1 still drives for f·h, then k − d's.
+            plant.step(command(k - whole - 1), rest * h)
+        plant.step(command(k - whole), (1.0 - rest) * h)
+        if j >= WARMUP_SAMPLES:
+            out[:, j - WARMUP_SAMPLES] = plant.ball_position[:, axis]
+    return out
+
+
+# ---------------------------------------------------------------- the fit
+
+def _initial_states(data: _AxisData, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per segment, a line through its first readings: where it starts and how fast,
+    at the start of its warm-up."""
+    x0, v0 = np.empty(data.starts.size), np.empty(data.starts.size)
+    for s, a in enumerate(data.starts):
+        window = data.y[a:a + 8]
+        t = np.arange(window.size) * h
+        ok = np.isfinite(window)
+        if ok.sum() >= 2:
+            slope, intercept = np.polyfit(t[ok], window[ok], 1)
+        else:
+            slope, intercept = 0.0, float(np.nanmean(data.y[a:a + data.length]))
+        # Back to the warm-up's start, where the simulation takes them.
+        x0[s], v0[s] = intercept - slope * WARMUP_SAMPLES * h, slope
+    return x0, v0
+
+
+def _noise_scale(y: np.ndarray) -> float:
+    """A robust guess of the reading noise from third differences (var 20σ² for white
+    noise; the ball's own jerk adds a little): the Huber loss's scale."""
+    d3 = np.diff(y[np.isfinite(y)], 3)
+    if d3.size < 10:
+        return 1e-3
+    mad = np.median(np.abs(d3 - np.median(d3)))
+    return max(1.4826 * mad / math.sqrt(20.0), 1e-5)
+
+
+def _jacobian(simulate, p: np.ndarray, steps: np.ndarray, n_seg: int,
+              seen: np.ndarray, scale: float) -> np.ndarray:
+    """Forward differences of the residuals, dense. Every global moves every
+    residual; a segment's start moves only its own row of the batch, so all the
+    segments' positions are stepped in one simulation, and all their velocities in
+    one more: 8 simulations per Jacobian, not 6 + 2S."""
+    n_glob = len(GLOBALS)
+    base = simulate(p)
+    length = base.shape[1]
+    jac = np.zeros((n_seg * length, p.size))
+    for i in range(n_glob):
+        q = p.copy()
+        q[i] += steps[i]
+        jac[:, i] = (np.where(seen, simulate(q) - base, 0.0) / (steps[i] * scale)).ravel()
+    rows = np.arange(n_seg * length).reshape(n_seg, length)
+    for group in (slice(n_glob, n_glob + n_seg), slice(n_glob + n_seg, None)):
+        q = p.copy()
+        q[group] += steps[group]
+        moved = np.where(seen, simulate(q) - base, 0.0) / (steps[group][:, None] * scale)
+        columns = np.arange(p.size)[group]
+        for s in range(n_seg):
+            jac[rows[s], columns[s]] = moved[s]
+    return jac
+
+
+def fit_axis(series: RunSeries, axis: int, base: PlantParams | None = None,
+             ball: str | None = None, segment_s: float = 1.0,
+             dead_time_guess_samples: float = 0.5, reading_lead_s: float = 0.0) -> AxisFit:
+    """Fit one axis of ``series`` (see the module docstring). ``reading_lead_s``: how
+    long before its stamp the screen read this axis (x is read before y); the
+    readings then lag the commands by that much less, and the dead time reported is
+    the one from the stamp, what the loop sees. The dead time's start is half a
+    sample: at a whole number of samples the servo's deadband makes the residuals
+    jump by a little, and a fit started exactly there can stop at its first step."""
+    base = PlantParams() if base is None else base
+    ball = base.ball if ball is None else ball
+    if ball not in BALL_TYPES:
+        raise ValueError(f"ball must be one of {tuple(BALL_TYPES)} (got {ball!r})")
+    data = _axis_data(series, axis, segment_s)
+    n_seg, length, h = data.starts.size, data.length, series.h
+    if n_seg < 3:
+        raise ValueError(f"the run holds {n_seg} usable segments of {segment_s} s; "
+                         "an identification needs at least 3")
+    target = np.stack([data.y[a:a + length] for a in data.starts])
+    seen = np.isfinite(target)
+    target = np.where(seen, target, 0.0)
+    scale = _noise_scale(data.y)
+    n_glob = len(GLOBALS)
+
+    def simulate(p: np.ndarray) -> np.ndarray:
+        return _simulate(data, axis, base, ball, h, p[:n_glob], p[n_glob:n_glob + n_seg],
+                         p[n_glob + n_seg:])
+
+    def residuals(p: np.ndarray) -> np.ndarray:
+        return (np.where(seen, simulate(p) - target, 0.0) / scale).ravel()
+
+    x0, v0 = _initial_states(data, h)
+    glob0 = np.array([1.0, 1.0, 1.0, 0.0, 0.001, dead_time_guess_samples])
+    lower = np.concatenate([[BOUNDS[n][0] for n in GLOBALS], x0 - 0.05, v0 - 0.5])
+    upper = np.concatenate([[BOUNDS[n][1] for n in GLOBALS], x0 + 0.05, v0 + 0.5])
+    start = np.clip(np.concatenate([glob0, x0, v0]), lower, upper)
+    # Absolute difference steps. The dead time's is a fiftieth of a sample: the plant
+    # takes ceil(duration / substep) substeps per piece of a sample, so a step of τ
+    # that moves the switching instant by less than RK4's own error measures that.
+    steps = np.concatenate([[1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 0.02],
+                            np.full(n_seg, 1e-6), np.full(n_seg, 1e-5)])
+    fit = least_squares(residuals, start, bounds=(lower, upper), loss="huber",
+                        f_scale=3.0, x_scale="jac", tr_solver="exact", max_nfev=100,
+                        jac=lambda p: _jacobian(simulate, _inside(p, steps, upper), steps,
+                                                n_seg, seen, scale))
+    return _axis_result(fit, axis, base, ball, h, scale, int(seen.sum()), n_seg,
+                        reading_lead_s / h)
+
+
+def _inside(p: np.ndarray, steps: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """``p`` moved back from the upper bounds by a difference step, where it sits."""
+    return np.minimum(p, upper - steps)
+
+
+def _axis_result(fit, axis: int, base: PlantParams, ball: str, h: float, scale: float,
+                 readings: int, n_seg: int, lead_samples: float) -> AxisFit:
+    n_glob = len(GLOBALS)
+    glob = fit.x[:n_glob].copy()
+    glob[GLOBALS.index("dead_time_samples")] -= lead_samples  # see fit_axis
+    jac = fit.jac.toarray() if hasattr(fit.jac, "toarray") else np.asarray(fit.jac)
+    r = fit.fun * scale
+    dof = max(readings - fit.x.size, 1)
+    inlier = np.abs(fit.fun) <= 3.0
+    s2 = float(np.sum(r[inlier] ** 2) / dof) / scale**2
+    # Columns scaled to unit norm first: the segments' velocities and the factors
+    # differ by orders of magnitude, and an unscaled inverse would lose the small.
+    norms = np.linalg.norm(jac, axis=0)
+    norms[norms == 0] = 1.0
+    scaled = jac / norms
+    cov = s2 * (np.linalg.pinv(scaled.T @ scaled) / np.outer(norms, norms))[:n_glob, :n_glob]
+    half = Z95 * np.sqrt(np.maximum(np.diag(cov), 0.0))
+    half[np.linalg.norm(jac[:, :n_glob], axis=0) == 0] = np.inf  # no effect: unknown
+    estimates = {}
+    for i, name in enumerate(GLOBALS):
+        value = float(glob[i])
+        poor = (half[i] > POOR_ABSOLUTE[name] if name in POOR_ABSOLUTE
+                else half[i] > POOR_RELATIVE * abs(value))
+        estimates[name] = Estimate(value, float(half[i]), bool(poor))
+    # b = k g G is linear in the linkage factor: its interval is that factor's.
+    b_unit = _b(base, ball, 1.0)
+    link = estimates["linkage_gain"]
+    b = Estimate(b_unit * link.value, b_unit * link.half_width,
+                 link.half_width > POOR_RELATIVE * link.value)
+    used = r[fit.fun != 0.0]
+    mad = float(np.median(np.abs(used - np.median(used)))) if used.size else 0.0
+    return AxisFit(axis, estimates, b, _lag(base, ball, h, glob, cov),
+                   1.4826 * mad, n_seg, readings)
+
+
+def _lag_s(base: PlantParams, ball: str, h: float, g: np.ndarray) -> float:
+    """The low-frequency lag from command to plate: the dead time plus the servo's
+    2ζ/ω_n (its linearisation's first-order term). Dead time and servo lag look
+    alike below the servo's bandwidth, where most of a run's information is; their
+    sum is what the data pin down."""
+    p = _axis_params(base, ball, g)
+    return float(g[5] * h + 2.0 * p.servo_effective_damping_ratio / p.servo_bandwidth_rad_s)
+
+
+def _lag(base: PlantParams, ball: str, h: float, g: np.ndarray, cov: np.ndarray) -> Estimate:
+    """``_lag_s`` with its interval by the delta method (forward differences)."""
+    value = _lag_s(base, ball, h, g)
+    grad = np.zeros(g.size)
+    for i in range(g.size):
+        step = 1e-6 * max(1.0, abs(g[i]))
+        q = g.copy()
+        q[i] += step if q[i] + step <= BOUNDS[GLOBALS[i]][1] else -step
+        grad[i] = (_lag_s(base, ball, h, q) - value) / (q[i] - g[i])
+    half = Z95 * math.sqrt(max(float(grad @ cov @ grad), 0.0)) if np.all(np.isfinite(cov)) \
+        else math.inf
+    return Estimate(value, half, half > POOR_RELATIVE * value)
+
+
+def _b(base: PlantParams, ball: str, linkage_factor: float) -> float:
+    p = base.scaled(linkage_gain=linkage_factor, ball=ball)
+    return p.rolling_gain * p.gravity_m_s2 * p.linkage_gain
+
+
+# ---------------------------------------------------------------- the screen
+
+def quantisation_step(values: np.ndarray) -> float | None:
+    """The step of the lattice the readings of one axis lie on (counts → metres), or
+    None when they lie on none: a calibration that mixes the axes, or too few."""
+    v = np.unique(values[np.isfinite(values)])
+    if v.size < 20:
+        return None
+    step = float(np.median(np.diff(v)))
+    if step <= 0:
+        return None
+    off = (v - v[0]) / step
+    on_lattice = np.abs(off - np.rint(off)) < 0.05
+    return step if on_lattice.mean() > 0.95 else None
+
+
+def dropout_rate(series: RunSeries) -> float:
+    """Dropouts started per sample outside one: the runs of grid samples, between the
+    first and the last reading, that brought no reading."""
+    _, _, k_meas, _ = _grid(series)
+    k = np.unique(k_meas)
+    gaps = np.diff(k) - 1
+    missing = int(gaps.sum())
+    inside = int(k[-1] - k[0] + 1) - missing
+    return float((gaps > 0).sum() / max(inside, 1))
+
+
+def fit_rig(series: RunSeries, base: PlantParams | None = None, ball: str | None = None,
+            segment_s: float = 1.0, x_read_lead_s: float | None = None,
+            progress: Callable[[str], None] | None = None) -> RigFit:
+    """Both axes of ``series``, the screen's noise and step, and the dropout rate.
+    ``x_read_lead_s``: how long before y the screen reads x (default: the screen
+    model's)."""
+    base = PlantParams() if base is None else base
+    ball = base.ball if ball is None else ball
+    if x_read_lead_s is None:
+        x_read_lead_s = TouchScreenParams().x_to_y_read_offset_s
+    axes = []
+    for axis in (0, 1):
+        if progress is not None:
+            progress(f"fitting axis {'xy'[axis]}")
+        axes.append(fit_axis(series, axis, base, ball, segment_s,
+                             reading_lead_s=x_read_lead_s if axis == 0 else 0.0))
+    steps = tuple(quantisation_step(series.y[:, axis]) for axis in (0, 1))
+    noise = []
+    for fit, q in zip(axes, steps, strict=True):
+        # The residual holds the noise and the rounding to the step (q²/12).
+        rounding = 0.0 if q is None else q * q / 12.0
+        noise.append(math.sqrt(max(fit.residual_std_m ** 2 - rounding, 0.0)))
+    notes = [f"{name} of axis {'xy'[a.axis]} is poorly determined by this run"
+             for a in axes for name, e in a.estimates.items() if e.poorly_determined]
+    return RigFit(ball, (axes[0], axes[1]), (noise[0], noise[1]), steps,
+                  dropout_rate(series), tuple(notes))
+
+
+# ---------------------------------------------------------------- the rig file
+
+def _pooled(a: Estimate, b: Estimate, otherwise: float) -> float:
+    """Both axes' estimates of one shared parameter, weighted by inverse variance,
+    from the axes that determine it; ``otherwise`` (the base rig's value) when
+    neither does: a number the run does not pin down is not written as if it did."""
+    good = [e for e in (a, b) if not e.poorly_determined and math.isfinite(e.half_width)]
+    if not good:
+        return otherwise
+    weights = [1.0 / max(e.half_width, 1e-12) ** 2 for e in good]
+    return sum(w * e.value for w, e in zip(weights, good, strict=True)) / sum(weights)
+
+
+def rig_parameters(fit: RigFit, base: PlantParams | None = None) -> dict[str, dict]:
+    """The ROS parameters of the identified rig, per node: the plant node's physical
+    parameters and the controller's b̂. The plant has one linkage gain, servo and
+    rolling resistance for both axes: the axes' estimates are pooled."""
+    base = PlantParams() if base is None else base
+    x, y = (a.estimates for a in fit.axes)
+    unchanged = {"linkage_gain": 1.0, "servo_bandwidth": 1.0, "servo_speed": 1.0,
+                 "rolling_resistance": 0.0}
+    shared = {name: _pooled(x[name], y[name], value) for name, value in unchanged.items()}
+
+    def level(e: Estimate) -> float:
+        return 0.0 if e.poorly_determined else round(e.value, 6)
+
+    plant = base.scaled(linkage_gain=shared["linkage_gain"],
+                        servo_bandwidth=shared["servo_bandwidth"],
+                        servo_speed=shared["servo_speed"], ball=fit.ball)
+    plant_values: dict[str, object] = {
+        "ball": fit.ball,
+        "ball_mass_kg": plant.ball_mass_kg,
+        "servo_arm_m": round(plant.servo_arm_m, 6),
+        "servo_bandwidth_rad_s": round(plant.servo_bandwidth_rad_s, 3),
+        "servo_speed_s_per_60deg": round(plant.servo_speed_s_per_60deg, 5),
+        "level_error_rad": [level(x["level_error_rad"]), level(y["level_error_rad"])],
+        "rolling_resistance": round(shared["rolling_resistance"], 6),
+        "screen.noise_std_m": round(0.5 * sum(fit.noise_std_m), 7),
+    }
+    if all(q is not None for q in fit.quantisation_m):
+        plant_values["screen.counts_per_m"] = [round(1.0 / q, 3) for q in fit.quantisation_m]
+    b_hat = _pooled(fit.axes[0].b_m_s2_per_rad, fit.axes[1].b_m_s2_per_rad,
+                    _b(base, fit.ball, 1.0))
+    return {"plant": plant_values, "controller": {"b_hat": round(b_hat, 5)}}
+
+
+def dead_time_samples(fit: RigFit) -> int:
+    """The whole samples of dead time, pooled over both axes (what a lockstep study's
+    extra delay takes)."""
+    x, y = (a.estimates["dead_time_samples"] for a in fit.axes)
+    return round(_pooled(x, y, 0.0))
+
+
+def rig_file_text(fit: RigFit, source: str, base: PlantParams | None = None) -> str:
+    """``rig_parameters`` as a ROS parameters file, with the fit in its comments and
+    under ``identification`` (a section no node reads; the studies do)."""
+    import yaml
+
+    params = rig_parameters(fit, base)
+    lines = [f"# The rig identified from {source} (docs/identification.md).",
+             f"# Ball stated as {fit.ball}: the data give b = k g G, not k and G apart.",
+             "# Use: --params-file config/ballplate.yaml --params-file <this file>."]
+    lines += [f"# {note}" for note in fit.notes]
+    body = {f"/**/{node}": {"ros__parameters": values} for node, values in params.items()}
+    body["/**/identification"] = {"ros__parameters": _fit_record(fit)}
+    return "\n".join(lines) + "\n" + yaml.safe_dump(body, sort_keys=False)
+
+
+def _fit_record(fit: RigFit) -> dict[str, object]:
+    record: dict[str, object] = {"dead_time_samples": dead_time_samples(fit),
+                                 "dropout_rate": round(fit.dropout_rate, 5)}
+    for a in fit.axes:
+        key = "xy"[a.axis]
+        for name, e in (*a.estimates.items(), ("b_m_s2_per_rad", a.b_m_s2_per_rad),
+                        ("lag_s", a.lag_s)):
+            record[f"{key}.{name}"] = [round(e.value, 7), round(e.half_width, 7)]
+    return record
+
+
+def fitted_variant(fit: RigFit, base: PlantParams | None = None,
+                   screen: TouchScreenParams | None = None, seed: int = 1,
+                   initial_position_m: tuple[float, float] = (0.0, 0.0)) -> RigVariant:
+    """The identified rig as a plant of the studies (``robustness.run_batch``): the
+    rig file's plant, level error and rolling resistance, the pooled dead time as
+    extra delay, the screen's fitted noise and step, the dropout rate; ``seed`` for
+    its noise streams."""
+    base = PlantParams() if base is None else base
+    screen = TouchScreenParams() if screen is None else screen
+    values = rig_parameters(fit, base)["plant"]
+    plant = replace(base, **{k: values[k] for k in (
+        "ball", "ball_mass_kg", "servo_arm_m", "servo_bandwidth_rad_s",
+        "servo_speed_s_per_60deg")})
+    scr = replace(screen, noise_std_m=values["screen.noise_std_m"],
+                  counts_per_m=tuple(values.get("screen.counts_per_m", screen.counts_per_m)))
+    level = values["level_error_rad"]
+    return RigVariant(index=0, plant=plant, screen=scr, level_error_rad=(level[0], level[1]),
+                      rolling_resistance=values["rolling_resistance"],
+                      extra_delay_samples=dead_time_samples(fit),
+                      dropout_rate=fit.dropout_rate,
+                      initial_position_m=initial_position_m, screen_seed=seed,
+                      dropout_seed=seed, factors=(("identified", "rig"),))

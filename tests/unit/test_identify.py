@@ -1,0 +1,188 @@
+"""The rig identification (ballplate_studies.identify): a simulated experiment on
+rigs of Ξ, fitted with the project's own plant, gives back the rig it ran on."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import yaml
+
+from ballplate_common.params import values_from_file
+from ballplate_control.compensator import default_params
+from ballplate_sim import plant_node
+from ballplate_sim.plant import PlantParams, nominal_linear_gain
+from ballplate_sim.uncertainty import nominal_variant, sample_xi
+from ballplate_studies import identify
+from ballplate_studies.metrics import RunSeries
+from ballplate_studies.robustness import ControllerSet, record_run, run_batch
+
+H = 0.02
+HOLD = default_params(2, feedforward=True, integral_rate=1.0)
+HOLD_SET = ControllerSet("hold", "consecutive", HOLD, HOLD)
+POINTS = identify.experiment_reference(H)
+
+
+def experiment(variant, duration_s: float = 30.0, seed: int = 3) -> RunSeries:
+    return identify.simulate_experiment(HOLD_SET, variant, duration_s, seed=seed, h=H)
+
+
+def stated(variant) -> PlantParams:
+    """What a lab states of its rig: its ball, weighed."""
+    return PlantParams(ball=variant.plant.ball, ball_mass_kg=variant.plant.ball_mass_kg)
+
+
+def b_of(variant) -> float:
+    return nominal_linear_gain(variant.plant)
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    """A rig of Ξ and its fit: plant 1 of seed 4242, a hollow ball, 4 % dropouts (the
+    bench, bench/bench_identify.py, runs many more)."""
+    # The experiment starts with the ball held at the first point, as the tool does.
+    rigs = [replace(v, initial_position_m=POINTS.waypoints[:2])
+            for v in sample_xi(4242, 1, start=1)]
+    out = []
+    for v in rigs:
+        series = experiment(v)
+        # The experiment kept the ball on the plate (else nothing here means much).
+        assert np.all(np.abs(series.y_true) < np.array(v.plant.plate_half_size_m))
+        out.append((v, series, identify.fit_rig(series, stated(v))))
+    return out
+
+
+def test_the_fit_gives_back_b_the_level_error_and_the_screen_of_rigs_of_xi(fitted):
+    for v, _series, fit in fitted:
+        for axis in fit.axes:
+            # Within 8 %, and within twice its 95 % half-interval (≈ 4 σ; the
+            # interval's own coverage is the bench's, bench/bench_identify.py, over
+            # many rigs and noise draws, and so is the goal's 5 %).
+            b = axis.b_m_s2_per_rad
+            assert abs(b.value - b_of(v)) < min(2 * b.half_width, 0.08 * b_of(v)), \
+                (v.describe(), b)
+            level = axis.estimates["level_error_rad"]
+            assert abs(level.value - v.level_error_rad[axis.axis]) < math.radians(0.2)
+            crr = axis.estimates["rolling_resistance"]
+            assert abs(crr.value - v.rolling_resistance) < 0.001, (v.describe(), crr)
+        for axis in (0, 1):
+            assert abs(fit.noise_std_m[axis] / v.screen.noise_std_m - 1) < 0.2
+            assert fit.quantisation_m[axis] == pytest.approx(1 / v.screen.counts_per_m[axis],
+                                                             rel=1e-9)
+        assert abs(fit.dropout_rate - v.dropout_rate) < 0.01 + 0.3 * v.dropout_rate
+
+
+def test_the_dead_time_plus_servo_lag_holds_the_rigs_own(fitted):
+    for v, _series, fit in fitted:
+        p = v.plant
+        truth = (v.extra_delay_samples * H
+                 + 2 * p.servo_effective_damping_ratio / p.servo_bandwidth_rad_s)
+        for axis in fit.axes:
+            assert axis.lag_s.low <= truth <= axis.lag_s.high, (v.describe(), axis.lag_s)
+
+
+def test_a_run_that_does_not_excite_the_servos_says_so_and_keeps_the_base_values():
+    """Constant commands: nothing in the readings depends on the servo's dynamics or
+    the dead time, and the fit must not pretend otherwise."""
+    v = nominal_variant(seed=5, initial_position_m=(0.0, 0.0))
+    n = 300
+    t = np.arange(n) * H
+    ball = 0.01 + 0.02 * t  # rolling at 20 mm/s on a level plate, servos still
+    y = np.column_stack([ball, -ball]) + np.random.default_rng(1).normal(0, 5e-4, (n, 2))
+    series = RunSeries(t, y, t, np.zeros((n, 2)), t, np.zeros((n, 2)), H, t[-1], 0.35)
+    fit = identify.fit_rig(series, ball="solid")
+    for axis in fit.axes:
+        for name in ("servo_bandwidth", "servo_speed", "dead_time_samples"):
+            assert axis.estimates[name].poorly_determined, (name, axis.estimates[name])
+    assert any("servo_bandwidth of axis x" in note for note in fit.notes)
+    plant = identify.rig_parameters(fit, v.plant)["plant"]
+    assert plant["servo_bandwidth_rad_s"] == pytest.approx(v.plant.servo_bandwidth_rad_s)
+    assert plant["servo_speed_s_per_60deg"] == pytest.approx(v.plant.servo_speed_s_per_60deg)
+
+
+def test_the_rig_file_is_what_the_plant_node_and_the_controller_accept(fitted, tmp_path):
+    v, _series, fit = fitted[0]
+    path = tmp_path / "rig.yaml"
+    path.write_text(identify.rig_file_text(fit, "a test", stated(v)))
+    plant = values_from_file(plant_node.SPECS, [path], "plant")  # checks every value
+    params = PlantParams(**{k: plant[k] for k in ("ball", "ball_mass_kg", "servo_arm_m",
+                                                  "servo_bandwidth_rad_s",
+                                                  "servo_speed_s_per_60deg")})
+    assert params.ball == v.plant.ball
+    # The file's linkage gives the fitted b for the stated ball.
+    assert abs(nominal_linear_gain(params) / b_of(v) - 1) < 0.05
+    for axis in (0, 1):
+        assert abs(plant["level_error_rad"][axis] - v.level_error_rad[axis]) < math.radians(0.2)
+    data = yaml.safe_load(path.read_text())
+    b_hat = data["/**/controller"]["ros__parameters"]["b_hat"]
+    assert abs(b_hat / b_of(v) - 1) < 0.05
+    record = data["/**/identification"]["ros__parameters"]
+    assert record["dead_time_samples"] == identify.dead_time_samples(fit)
+
+
+def test_a_wrong_ball_type_shows_as_a_different_linkage_gain_not_a_different_b(fitted):
+    """b = k g G is what the data fix: the stated ball moves G, not b (within 2 %: the
+    ball's inertia also loads the servos a little)."""
+    v, series, fit = fitted[0]
+    other = "solid" if v.plant.ball == "hollow" else "hollow"
+    wrong = identify.fit_axis(series, 1, stated(v), ball=other)
+    right = fit.axes[1]
+    assert wrong.b_m_s2_per_rad.value == pytest.approx(right.b_m_s2_per_rad.value, rel=0.02)
+    k = {"solid": 5 / 7, "hollow": 3 / 5}
+    ratio = wrong.estimates["linkage_gain"].value / right.estimates["linkage_gain"].value
+    assert ratio == pytest.approx(k[v.plant.ball] / k[other], rel=0.02)
+
+
+def test_prbs_is_two_levels_held_at_most_its_hold_and_the_axes_differ():
+    e = identify.prbs(7, 20.0, H, 0.05, max_hold_samples=4)
+    assert e.shape == (1001, 2)
+    assert set(np.unique(e)) == {-0.05, 0.05}
+    for axis in (0, 1):
+        switches = np.flatnonzero(np.diff(e[:, axis]))
+        runs = np.diff(np.concatenate([[-1], switches, [e.shape[0] - 1]]))
+        assert runs.max() <= 4 and runs.min() >= 1
+    assert np.mean(e[:, 0] == e[:, 1]) < 0.7
+    assert np.array_equal(e, identify.prbs(7, 20.0, H, 0.05, max_hold_samples=4))
+    with pytest.raises(ValueError):
+        identify.prbs(7, 20.0, H, -0.1)
+
+
+def test_the_screen_step_is_found_on_a_lattice_and_not_off_one():
+    rng = np.random.default_rng(2)
+    counts = np.rint(512 + 2750 * rng.normal(0, 0.01, 2000))
+    assert identify.quantisation_step((counts - 512) / 2750) == pytest.approx(1 / 2750)
+    # A calibration that mixes the axes puts the readings on no lattice of one axis.
+    other = np.rint(512 + 3600 * rng.normal(0, 0.01, 2000))
+    mixed = (counts - 512) / 2750 + 0.013 * (other - 512) / 3600
+    assert identify.quantisation_step(mixed) is None
+
+
+def test_dropouts_are_counted_per_sample_outside_one():
+    k = np.arange(1000)
+    gone = np.zeros(1000, dtype=bool)
+    for start in range(10, 1000, 100):  # ten dropouts of 3 samples each
+        gone[start:start + 3] = True
+    t = k[~gone] * H
+    n = t.size
+    series = RunSeries(t, np.zeros((n, 2)), t, np.zeros((n, 2)), t, np.zeros((n, 2)), H,
+                       t[-1], 0.35)
+    assert identify.dropout_rate(series) == pytest.approx(10 / 970)
+
+
+def test_record_run_without_excitation_is_the_robustness_loop():
+    """The experiment hooks change nothing else in the loop: with no excitation the
+    true ball follows exactly the path run_batch's errors come from."""
+    v = replace(sample_xi(4242, 1)[0], dropout_rate=0.02)
+    series = record_run(HOLD_SET, v, 8.0, lambda t: np.zeros(2), POINTS, H)
+    res = run_batch(HOLD_SET, [v], 8.0, reference=POINTS, trace=True)
+    from ballplate_control.trajectories import ReferenceGenerator
+
+    gen = ReferenceGenerator(POINTS, time_origin=0.0)
+    ym = np.array([gen.sample(t).position for t in series.t_true])
+    err = np.hypot(*(series.y_true - ym).T)
+    assert np.array_equal(err, res.error_trace[0])
+    # A measurement and a command at every sample the screen answered, not otherwise.
+    assert np.array_equal(series.t_meas, series.t_cmd)
+    assert series.t_meas.size < series.t_true.size
