@@ -3,7 +3,7 @@
 <package format="3">
   <name>ballplate_bringup</name>
   <version>0.1.0</version>
-  <description>Orchestration of the ball-and-plate graph: launch files, the graph description and its runner, compose (any set of nodes in one process), the rig variants and the demos.</description>
+  <description>Orchestration of the ball-and-plate graph: launch files, the graph description and its runner, compose (any set of nodes in one process), the rig variants, the demos and `identify` (a rig's model from a recorded run).</description>
   <maintainer email="maintainers@ballplate.dev">ballplate maintainers</maintainer>
   <license>Apache-2.0</license>
 

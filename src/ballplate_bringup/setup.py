@@ -25,6 +25,7 @@ setup(
     entry_points={
         "console_scripts": [
             "compose = ballplate_bringup.compose:main",
+            "identify = ballplate_bringup.identify:main",
         ],
     },
 )
