@@ -23,7 +23,7 @@ def test_a_rig_file_runs_in_the_graph_and_identify_gets_it_back_from_the_bag(gra
         "/**/plant": {"ros__parameters": RIG},
         "/**/controller": {"ros__parameters": {"b_hat": b_hat}},
     }))
-    report, folder = run_demo(tmp_path, graph.domain_id, "--duration", "20",
+    report, folder = run_demo(tmp_path, graph.domain_id, "--duration", "15",
                               "--rig-params", str(rig_file))
     # The nodes ran on the file: the ROS-free loop, given the same file, matches
     # them bit for bit (and the tilt it holds is the file's, below).
@@ -36,7 +36,7 @@ def test_a_rig_file_runs_in_the_graph_and_identify_gets_it_back_from_the_bag(gra
                           timeout=300)
     print(proc.stdout, proc.stderr)
     assert proc.returncode == 0, proc.stderr
-    assert "fitting axis x" in proc.stdout and f"wrote {fitted}" in proc.stdout
+    assert "fitting axis y" in proc.stdout and f"wrote {fitted}" in proc.stdout
     plant = yaml.safe_load(fitted.read_text())["/**/plant"]["ros__parameters"]
     for axis in (0, 1):
         error = plant["level_error_rad"][axis] - RIG["level_error_rad"][axis]

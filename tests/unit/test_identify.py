@@ -92,7 +92,7 @@ def test_a_run_that_does_not_excite_the_servos_says_so_and_keeps_the_base_values
     ball = 0.01 + 0.02 * t  # rolling at 20 mm/s on a level plate, servos still
     y = np.column_stack([ball, -ball]) + np.random.default_rng(1).normal(0, 5e-4, (n, 2))
     series = RunSeries(t, y, t, np.zeros((n, 2)), t, np.zeros((n, 2)), H, t[-1], 0.35)
-    fit = identify.fit_rig(series, ball="solid")
+    fit = identify.fit_rig(series, ball="solid", segment_s=1.0)  # 6 s: 1 s segments
     for axis in fit.axes:
         for name in ("servo_bandwidth", "servo_speed", "dead_time_samples"):
             assert axis.estimates[name].poorly_determined, (name, axis.estimates[name])
@@ -157,6 +157,23 @@ def test_the_screen_step_is_found_on_a_lattice_and_not_off_one():
     other = np.rint(512 + 3600 * rng.normal(0, 0.01, 2000))
     mixed = (counts - 512) / 2750 + 0.013 * (other - 512) / 3600
     assert identify.quantisation_step(mixed) is None
+
+
+def test_the_noise_comes_from_the_readings_less_their_rounding_to_the_step():
+    """0.5 mm of noise read through a 1 mm step: the readings scatter by 0.58 mm,
+    of which the noise is 0.5 (a fit that kept the rounding would say 15 % more)."""
+    rng = np.random.default_rng(4)
+    n, q = 3000, 1e-3
+    t = np.arange(n) * H
+    true = 0.03 * np.sin(0.7 * t) + 0.01 * np.sin(2.3 * t)
+    y = np.rint((true + rng.normal(0, 5e-4, n)) / q) * q
+    y[rng.random(n) < 0.03] = np.nan  # dropouts: no difference across them
+    series = RunSeries(t[np.isfinite(y)], np.column_stack([y, y])[np.isfinite(y)], t,
+                       np.zeros((n, 2)), t, np.zeros((n, 2)), H, t[-1], 0.35)
+    data = identify._axis_data(series, 0, 3.0)
+    step = identify.quantisation_step(series.y[:, 0])
+    assert step == pytest.approx(q)
+    assert identify.reading_noise_std(data.y, step) == pytest.approx(5e-4, rel=0.05)
 
 
 def test_dropouts_are_counted_per_sample_outside_one():

@@ -49,8 +49,8 @@ def parser() -> argparse.ArgumentParser:
                    help="the ball's mass (kg): its weight makes the servos droop, which "
                         "the fit models (default %(default)s, the simulated rig's)")
     p.add_argument("--namespace", default="/", help="namespace of the rig's topics")
-    p.add_argument("--segment-s", type=float, default=1.0,
-                   help="length of the fit's segments (s, default 1)")
+    p.add_argument("--segment-s", type=float, default=fit_mod.SEGMENT_S,
+                   help="length of the fit's segments (s, default %(default)s)")
     p.add_argument("--out", type=Path, default=Path("config/rig.yaml"),
                    help="the parameters file to write (default config/rig.yaml)")
     return p

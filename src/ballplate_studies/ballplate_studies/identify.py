@@ -66,6 +66,13 @@ Z95 = 1.959964
 WARMUP_SAMPLES = 5
 #: The most whole samples of dead time the fit considers.
 MAX_WHOLE_DELAY = int(BOUNDS["dead_time_samples"][1])
+#: The segments' length (s). Each segment's start is fitted from its own readings,
+#: and in closed loop those readings' noise has already moved the commands that
+#: follow: the shorter the segment, the more of that correlation the fit takes for
+#: plant, which shows as a larger b and a shorter lag. Measured on rigs of Ξ with
+#: 1-2 mm of noise (docs/identification.md): b +11 % at 1 s, +3 % at 2 s, within ±2 %
+#: at 3 s; at 5 s the open-loop stretches drift the other way (−5 %).
+SEGMENT_S = 3.0
 #: The simulated plate for the fit: large, so no candidate's ball falls off it.
 FIT_PLATE_HALF_M = (5.0, 5.0)
 
@@ -74,8 +81,8 @@ FIT_PLATE_HALF_M = (5.0, 5.0)
 #: out, at rest at each, while the excitation rides on the controller's commands.
 EXPERIMENT_WAYPOINTS_M = (-0.04, -0.03, 0.04, -0.03, 0.04, 0.03, -0.04, 0.03)
 EXPERIMENT_SPEED_M_S = 0.03
-#: The excitation's default amplitude on each servo (rad): steps of 0.2 rad, which
-#: move the ball by under a millimetre each, a sixth of the servo's range.
+#: The excitation's default amplitude on each servo (rad): steps of 0.2 rad, an eighth
+#: of the servo's travel, each of which moves the ball by under a millimetre.
 EXPERIMENT_AMPLITUDE_RAD = 0.1
 
 
@@ -101,9 +108,10 @@ def simulate_experiment(cset: ControllerSet, variant: RigVariant, duration_s: fl
 def prbs(seed: int, duration_s: float, h: float, amplitude_rad: float,
          max_hold_samples: int = 8) -> np.ndarray:
     """(steps + 1, 2) a random binary excitation per axis: ±``amplitude_rad``, each
-    level held 1 … ``max_hold_samples`` samples, the two axes independent. Its
-    spectrum is flat up to about 1 / (h · max_hold / 2), where the servo's lag and
-    the dead time show; the slow part moves the ball, where the gain shows."""
+    level held 1 … ``max_hold_samples`` samples, the two axes independent. Its power
+    spreads from DC to about 2 / (h · (1 + max_hold)) Hz (11 Hz at h = 20 ms): the
+    fast part is where the servo's lag and the dead time show, the slow part moves
+    the ball, where the gain shows."""
     if not (amplitude_rad >= 0 and math.isfinite(amplitude_rad)):
         raise ValueError(f"amplitude_rad must be finite and >= 0 (got {amplitude_rad!r})")
     if max_hold_samples < 1:
@@ -175,7 +183,12 @@ class _AxisData:
 
 
 def _grid(series: RunSeries) -> tuple[float, int, np.ndarray, np.ndarray]:
-    h = series.h
+    """The grid's origin and size, and the grid index of each reading and command.
+    The grid's step is the readings' own median period: a rig's clock that runs
+    0.05 % off its nominal h would otherwise put the readings of a minute-long run a
+    sample off their index."""
+    steps = np.diff(series.t_meas)
+    h = float(np.median(steps)) if steps.size else series.h
     t0 = float(min(series.t_meas[0], series.t_cmd[0]))
     k_meas = np.rint((series.t_meas - t0) / h).astype(np.int64)
     k_cmd = np.rint((series.t_cmd - t0) / h).astype(np.int64)
@@ -269,14 +282,37 @@ def _initial_states(data: _AxisData, h: float) -> tuple[np.ndarray, np.ndarray]:
     return x0, v0
 
 
-def _noise_scale(y: np.ndarray) -> float:
-    """A robust guess of the reading noise from third differences (var 20σ² for white
-    noise; the ball's own jerk adds a little): the Huber loss's scale."""
-    d3 = np.diff(y[np.isfinite(y)], 3)
+def third_difference_std(y: np.ndarray) -> float | None:
+    """The std (m) of one reading's noise and rounding together, from the third
+    differences of consecutive readings on the grid (NaN: no reading): for white
+    noise their variance is 20σ², while the ball's own motion adds little (its jerk
+    times h³, a tenth of a millimetre at a step of the excitation). Values more than
+    5 robust σ out (the screen's spikes) are left out. None with fewer than 10."""
+    d3 = y[3:] - 3.0 * y[2:-1] + 3.0 * y[1:-2] - y[:-3]
+    d3 = d3[np.isfinite(d3)]
     if d3.size < 10:
-        return 1e-3
-    mad = np.median(np.abs(d3 - np.median(d3)))
-    return max(1.4826 * mad / math.sqrt(20.0), 1e-5)
+        return None
+    centre = np.median(d3)
+    robust = 1.4826 * np.median(np.abs(d3 - centre))
+    kept = d3[np.abs(d3 - centre) <= 5.0 * robust] if robust > 0 else d3
+    return float(np.std(kept) / math.sqrt(20.0))
+
+
+def reading_noise_std(y: np.ndarray, step_m: float | None) -> float | None:
+    """The screen's noise std (m) from the readings on the grid, not from a fit's
+    residuals (which hold the model's misfit too): ``third_difference_std`` holds the
+    noise and the rounding to the step (q²/12) together; this is less the latter."""
+    total = third_difference_std(y)
+    if total is None:
+        return None
+    rounding = 0.0 if step_m is None else step_m * step_m / 12.0
+    return math.sqrt(max(total * total - rounding, 0.0))
+
+
+def _noise_scale(y: np.ndarray) -> float:
+    """The Huber loss's scale: the readings' noise, roughly."""
+    std = third_difference_std(y)
+    return 1e-3 if std is None else max(std, 1e-5)
 
 
 def _jacobian(simulate, p: np.ndarray, steps: np.ndarray, n_seg: int,
@@ -305,7 +341,7 @@ def _jacobian(simulate, p: np.ndarray, steps: np.ndarray, n_seg: int,
 
 
 def fit_axis(series: RunSeries, axis: int, base: PlantParams | None = None,
-             ball: str | None = None, segment_s: float = 1.0,
+             ball: str | None = None, segment_s: float = SEGMENT_S,
              dead_time_guess_samples: float = 0.5, reading_lead_s: float = 0.0) -> AxisFit:
     """Fit one axis of ``series`` (see the module docstring). ``reading_lead_s``: how
     long before its stamp the screen read this axis (x is read before y); the
@@ -345,8 +381,11 @@ def fit_axis(series: RunSeries, axis: int, base: PlantParams | None = None,
     # that moves the switching instant by less than RK4's own error measures that.
     steps = np.concatenate([[1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 0.02],
                             np.full(n_seg, 1e-6), np.full(n_seg, 1e-5)])
+    # ftol 1e-5: the cost is a sum of squares in units of the noise, so a relative
+    # change of 1e-5 at the end is far below one unit of χ², what an interval is made of.
     fit = least_squares(residuals, start, bounds=(lower, upper), loss="huber",
                         f_scale=3.0, x_scale="jac", tr_solver="exact", max_nfev=100,
+                        ftol=1e-5,
                         jac=lambda p: _jacobian(simulate, _inside(p, steps, upper), steps,
                                                 n_seg, seen, scale))
     return _axis_result(fit, axis, base, ball, h, scale, int(seen.sum()), n_seg,
@@ -449,7 +488,7 @@ def dropout_rate(series: RunSeries) -> float:
 
 
 def fit_rig(series: RunSeries, base: PlantParams | None = None, ball: str | None = None,
-            segment_s: float = 1.0, x_read_lead_s: float | None = None,
+            segment_s: float = SEGMENT_S, x_read_lead_s: float | None = None,
             progress: Callable[[str], None] | None = None) -> RigFit:
     """Both axes of ``series``, the screen's noise and step, and the dropout rate.
     ``x_read_lead_s``: how long before y the screen reads x (default: the screen
@@ -466,10 +505,9 @@ def fit_rig(series: RunSeries, base: PlantParams | None = None, ball: str | None
                              reading_lead_s=x_read_lead_s if axis == 0 else 0.0))
     steps = tuple(quantisation_step(series.y[:, axis]) for axis in (0, 1))
     noise = []
-    for fit, q in zip(axes, steps, strict=True):
-        # The residual holds the noise and the rounding to the step (q²/12).
-        rounding = 0.0 if q is None else q * q / 12.0
-        noise.append(math.sqrt(max(fit.residual_std_m ** 2 - rounding, 0.0)))
+    for axis, q in enumerate(steps):
+        std = reading_noise_std(_axis_data(series, axis, segment_s).y, q)
+        noise.append(axes[axis].residual_std_m if std is None else std)
     notes = [f"{name} of axis {'xy'[a.axis]} is poorly determined by this run"
              for a in axes for name, e in a.estimates.items() if e.poorly_determined]
     return RigFit(ball, (axes[0], axes[1]), (noise[0], noise[1]), steps,
