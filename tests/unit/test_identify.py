@@ -122,17 +122,16 @@ def test_the_rig_file_is_what_the_plant_node_and_the_controller_accept(fitted, t
     assert record["dead_time_samples"] == identify.dead_time_samples(fit)
 
 
-def test_a_wrong_ball_type_shows_as_a_different_linkage_gain_not_a_different_b(fitted):
+def test_a_wrong_ball_type_shows_as_a_different_linkage_gain_not_a_different_b():
     """b = k g G is what the data fix: the stated ball moves G, not b (within 2 %: the
-    ball's inertia also loads the servos a little)."""
-    v, series, fit = fitted[0]
-    other = "solid" if v.plant.ball == "hollow" else "hollow"
-    wrong = identify.fit_axis(series, 1, stated(v), ball=other)
-    right = fit.axes[1]
+    ball's inertia also loads the servos a little). A short run of the nominal rig."""
+    v = replace(nominal_variant(seed=2), initial_position_m=POINTS.waypoints[:2])
+    series = experiment(v, duration_s=10.0)
+    right = identify.fit_axis(series, 1, stated(v), segment_s=1.0)
+    wrong = identify.fit_axis(series, 1, stated(v), ball="hollow", segment_s=1.0)
     assert wrong.b_m_s2_per_rad.value == pytest.approx(right.b_m_s2_per_rad.value, rel=0.02)
-    k = {"solid": 5 / 7, "hollow": 3 / 5}
     ratio = wrong.estimates["linkage_gain"].value / right.estimates["linkage_gain"].value
-    assert ratio == pytest.approx(k[v.plant.ball] / k[other], rel=0.02)
+    assert ratio == pytest.approx((5 / 7) / (3 / 5), rel=0.02)
 
 
 def test_prbs_is_two_levels_held_at_most_its_hold_and_the_axes_differ():
