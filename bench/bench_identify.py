@@ -10,7 +10,7 @@ own, and then runs the shipped set on the paper's circle for 30 s on the hidden 
 and on the fitted one (``identify.fitted_variant``): what `make demo RIG_PARAMS=…`
 would show against the rig itself.
 
-    python bench/bench_identify.py [--rigs 12] [--duration 40] [--jobs 2]
+    python bench/bench_identify.py [--rigs 12] [--duration 60] [--jobs 2]
 
 Writes the "Identification" section of docs/benchmarks.md and the
 ``identification.*`` keys of bench/results.json.
@@ -183,7 +183,7 @@ def main() -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rigs", type=int, default=12)
     ap.add_argument("--seed", type=int, default=20261224)
-    ap.add_argument("--duration", type=float, default=40.0, help="experiment length (s)")
+    ap.add_argument("--duration", type=float, default=60.0, help="experiment length (s)")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--no-write", action="store_true", help="print only")
     args = ap.parse_args()
