@@ -198,7 +198,7 @@ def test_firmware_tracks_the_paper_circle_on_its_own_sample_clock(graph, probe, 
     assert rms <= 2.0 * demo_rms, (rms, demo_rms, late)
     timing = rig.ctl("timing")
     print("timing", timing)
-    _driver_counts_the_late_commands_the_firmware_counts(probe, rig, w, ctrl)
+    _driver_counts_the_answers_a_hold_makes_late(probe, rig, w, ctrl)
     # The sample period from the device's own timestamps: the timer, not loop().
     assert timing["samples"] > 1000
     assert timing["period_us"]["mean"] == pytest.approx(20000, abs=1)
@@ -209,15 +209,19 @@ def test_firmware_tracks_the_paper_circle_on_its_own_sample_clock(graph, probe, 
     assert st["commands"] > 1000
 
 
-def _driver_counts_the_late_commands_the_firmware_counts(probe, rig, w, ctrl) -> None:
-    """The driver's late_commands (from the echo in each sample) against the harness's
-    own count of commands that reached the UART too late for the servo frame after
-    the latest sample, before and after the controller is held for 0.3 s (SIGSTOP).
+def _driver_counts_the_answers_a_hold_makes_late(probe, rig, w, ctrl) -> None:
+    """The driver's late_commands (from the echo in each sample) and the harness's own
+    count of commands that reached the UART too late for the servo frame after the
+    latest sample, before and after the controller is held for 0.3 s (SIGSTOP).
 
-    In a running loop each command answers the latest sample, and the two counts
-    agree. After the hold the controller answers the queued samples at once: the
-    driver, which knows which sample each command answers, counts every one of them
-    late; the harness measures each against the latest sample, so it counts fewer."""
+    After the hold the controller answers the samples queued for it (up to its
+    reader's depth, 10) at once; none of them reached the device before the sample
+    after the one it answers, and the driver counts each late. The two counts are not
+    compared sample for sample: they measure different things. The harness counts a
+    command that arrives 17-20 ms after its sample (past the servo frame, before the
+    next sample), which the echo cannot show; the driver counts an answer to an older
+    sample that arrives in time for the latest one's frame. On a quiet machine both
+    are rare; beside other work they part both ways (docs/interfaces.md)."""
     def both() -> tuple[int, int]:
         stamp = w.diag_stamp
         probe.spin_until(lambda: w.diag_stamp > stamp, 10.0, "fresh driver diagnostics")
@@ -231,10 +235,9 @@ def _driver_counts_the_late_commands_the_firmware_counts(probe, rig, w, ctrl) ->
     probe.spin_until(lambda: len(w.meas) > n + 50, 30.0, "the loop to run on")
     after = both()
     print("late commands before and after the hold (driver, firmware):", before, after)
-    assert after[1] > before[1]  # the hold made late commands, by the firmware's count
-    # Diagnostics come at 4 Hz: the two counts are read up to a quarter second apart.
-    assert abs(before[0] - before[1]) <= 3, (before, after)
-    assert after[0] - before[0] >= after[1] - before[1], (before, after)
+    assert after[1] > before[1], (before, after)  # by the firmware's count too
+    # 15 samples came during the hold; the controller's reader kept the last 10.
+    assert after[0] - before[0] >= 8, (before, after)
 
 
 def test_make_demo_rig_simavr_writes_a_run_within_2x_of_the_simulated_demo(graph, tmp_path):

@@ -97,7 +97,7 @@ def test_the_bit_identity_check_tells_a_different_run_apart(tmp_path):
 
     run = simulate(demo_setup("circle", "consecutive", seed=1), 4.0)
     args = SimpleNamespace(scenario="circle", controller="consecutive", seed=1,
-                           graph=DEFAULT_GRAPH)
+                           graph=DEFAULT_GRAPH, rig_params=None)
     assert same_as_ros_free_loop(run, args, 4.0)
     assert not same_as_ros_free_loop(run, SimpleNamespace(**{**vars(args), "seed": 7}), 4.0)
 

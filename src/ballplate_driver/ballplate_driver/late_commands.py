@@ -1,10 +1,12 @@
 """Which servo commands came too late for their servo frame, from the device's echo.
 
-The firmware latches a servo command at its next servo frame and echoes, in every
-sample, the sequence number of the last command it applied (docs/protocol.md).  The
-command that answers sample k is on time when sample k+1 already echoes it (or a
-later one): it caught the frame between the two samples.  Otherwise it waited a
-whole frame, and the loop ran a period behind for that step.  The driver feeds
+The firmware takes a servo command as it arrives, drives it from its next servo
+frame, and echoes, in every sample, the sequence number of the last command it took
+(docs/protocol.md).  The command that answers sample k is late when sample k+1 does
+not echo it yet: it missed the frame between the two samples and waited a whole one,
+and the loop ran a period behind for that step.  The count is a lower bound: a
+command that arrives after the frame but before sample k+1 is echoed, and missed
+its frame all the same.  The driver feeds
 :class:`LateCommands` every sample and every answer it sends; it reports the count
 and the share in its diagnostics.  Pure Python, no ROS.
 """
