@@ -93,7 +93,7 @@ lint: setup
 # with the wall clock.
 test: setup firmware
 	@$(MAKE) --no-print-directory -C firmware check
-	@$(ENV) && ruff check . && python -m pytest -n auto tests/unit tests/tools \
+	@$(ENV) && ruff check . && python -m pytest -n auto --dist loadgroup tests/unit tests/tools \
 	    && python -m pytest tests/integration
 
 # The bridge firmware: toolchain, ELF + HEX with its size check, the simavr harness.

@@ -19,6 +19,10 @@ from ballplate_studies import identify
 from ballplate_studies.metrics import RunSeries
 from ballplate_studies.robustness import ControllerSet, record_run, run_batch
 
+# One worker runs this module (make test: --dist loadgroup), so the fitted rig of the
+# module's fixture is simulated and fitted once, not once per worker.
+pytestmark = pytest.mark.xdist_group("identify")
+
 H = 0.02
 HOLD = default_params(2, feedforward=True, integral_rate=1.0)
 HOLD_SET = ControllerSet("hold", "consecutive", HOLD, HOLD)
@@ -74,13 +78,17 @@ def test_the_fit_gives_back_b_the_level_error_and_the_screen_of_rigs_of_xi(fitte
         assert abs(fit.dropout_rate - v.dropout_rate) < 0.01 + 0.3 * v.dropout_rate
 
 
-def test_the_dead_time_plus_servo_lag_holds_the_rigs_own(fitted):
+def test_the_dead_time_plus_servo_lag_comes_within_15_ms_of_the_rigs_own(fitted):
+    """The lag is what the data pin down when dead time and servo lag trade off; on
+    this rig it comes within 15 ms, three quarters of a sample (the bench reports its
+    spread and how often its interval holds the truth, over many rigs)."""
     for v, _series, fit in fitted:
         p = v.plant
         truth = (v.extra_delay_samples * H
                  + 2 * p.servo_effective_damping_ratio / p.servo_bandwidth_rad_s)
         for axis in fit.axes:
-            assert axis.lag_s.low <= truth <= axis.lag_s.high, (v.describe(), axis.lag_s)
+            assert abs(axis.lag_s.value - truth) < 0.015, (v.describe(), axis.lag_s, truth)
+            assert math.isfinite(axis.lag_s.half_width)
 
 
 def test_a_run_that_does_not_excite_the_servos_says_so_and_keeps_the_base_values():

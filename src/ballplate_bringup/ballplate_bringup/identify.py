@@ -88,6 +88,16 @@ def print_fit(fit: fit_mod.RigFit) -> None:
         print(f"identify: {note}")
 
 
+def _fit(args: argparse.Namespace, base: PlantParams) -> fit_mod.RigFit:
+    """The bag's run, fitted; BagError or ValueError with the reason."""
+    series = run_series(open_bag(args.from_bag), args.namespace)
+    if series is None or series.t_meas.size < 2 or series.t_cmd.size == 0:
+        raise ValueError(f"{args.from_bag} holds no servo/command and ball/position of a "
+                         f"run under {args.namespace}")
+    return fit_mod.fit_rig(series, base, segment_s=args.segment_s,
+                           progress=lambda m: print(f"identify: {m}", flush=True))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = parser()
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
@@ -98,18 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         ap.error(str(exc).replace("PlantParams.ball_mass_kg", "--ball-mass-kg"))
     try:
-        series = run_series(open_bag(args.from_bag), args.namespace)
-    except BagError as exc:
-        print(f"identify: {exc}", file=sys.stderr)
-        return 2
-    if series is None or series.t_meas.size == 0 or series.t_cmd.size == 0:
-        print(f"identify: {args.from_bag} holds no servo/command and ball/position of a "
-              f"run under {args.namespace}", file=sys.stderr)
-        return 2
-    try:
-        fit = fit_mod.fit_rig(series, base, segment_s=args.segment_s,
-                              progress=lambda m: print(f"identify: {m}", flush=True))
-    except ValueError as exc:
+        fit = _fit(args, base)
+    except (BagError, ValueError) as exc:
         print(f"identify: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -182,13 +182,18 @@ class _AxisData:
     length: int            # samples per segment
 
 
-def _grid(series: RunSeries) -> tuple[float, int, np.ndarray, np.ndarray]:
-    """The grid's origin and size, and the grid index of each reading and command.
-    The grid's step is the readings' own median period: a rig's clock that runs
-    0.05 % off its nominal h would otherwise put the readings of a minute-long run a
-    sample off their index."""
+def sample_period(series: RunSeries) -> float:
+    """The readings' own median period (s): the grid's step, and the simulation's. A
+    rig's clock that runs 0.05 % off its nominal h would otherwise put the readings
+    of a minute-long run a sample off their index; a bag without the run's h (no
+    reference recorded) still has its readings' period."""
     steps = np.diff(series.t_meas)
-    h = float(np.median(steps)) if steps.size else series.h
+    return float(np.median(steps)) if steps.size else float(series.h)
+
+
+def _grid(series: RunSeries) -> tuple[float, int, np.ndarray, np.ndarray]:
+    """The grid's origin and size, and the grid index of each reading and command."""
+    h = sample_period(series)
     t0 = float(min(series.t_meas[0], series.t_cmd[0]))
     k_meas = np.rint((series.t_meas - t0) / h).astype(np.int64)
     k_cmd = np.rint((series.t_cmd - t0) / h).astype(np.int64)
@@ -204,7 +209,7 @@ def _axis_data(series: RunSeries, axis: int, segment_s: float) -> _AxisData:
     index = np.searchsorted(k_cmd, np.arange(size), side="right") - 1
     has = index >= 0
     u[has] = series.u[index[has], axis]
-    length = max(round(segment_s / series.h), 10)
+    length = max(round(segment_s / sample_period(series)), 10)
     # Past the first commands: the warm-up and the dead time reach back before a start.
     first = int(k_cmd[0]) + WARMUP_SAMPLES + 8
     starts = np.arange(first, size - length + 1, length)
@@ -353,8 +358,11 @@ def fit_axis(series: RunSeries, axis: int, base: PlantParams | None = None,
     ball = base.ball if ball is None else ball
     if ball not in BALL_TYPES:
         raise ValueError(f"ball must be one of {tuple(BALL_TYPES)} (got {ball!r})")
+    h = sample_period(series)
+    if not (math.isfinite(h) and h > 0):
+        raise ValueError("the run's readings have no sample period (fewer than two)")
     data = _axis_data(series, axis, segment_s)
-    n_seg, length, h = data.starts.size, data.length, series.h
+    n_seg, length = data.starts.size, data.length
     if n_seg < 3:
         raise ValueError(f"the run holds {n_seg} usable segments of {segment_s} s; "
                          "an identification needs at least 3")
