@@ -132,8 +132,11 @@ _REOFFER_NS = 250_000_000  # a step not answered within this (wall) is offered a
 # Lockstep: t_0 is never offered sooner than this (wall) after the node was created.
 # A new participant announces itself 10 times at 100 ms (config/fastdds.xml), and
 # every node already on the domain answers its first announcement, so by then the
-# node has seen another clock owner if there is one, and refuses to start.
-CLOCK_DISCOVERY_S = 1.0
+# node has seen another clock owner if there is one, and refuses to start. 1 s was
+# not always enough on a loaded 2-core machine: a running lockstep graph keeps both
+# cores busy, and its plant answered a second one's announcement later than that
+# (once in 21 tries, in one CI run). 2 s doubles the margin.
+CLOCK_DISCOVERY_S = 2.0
 
 
 def _build_rig(values: dict) -> tuple[PlantParams, SimulatedRig, LiveSettings]:
