@@ -257,6 +257,12 @@ def publish_diagnostics(node: Node, publisher, statuses: list[DiagnosticStatus])
     publisher.publish(msg)
 
 
+def age_text(age_s: float | None) -> str:
+    """An input's age for a diagnostic value: seconds to the millisecond, "n/a" before
+    the first arrival."""
+    return "n/a" if age_s is None else f"{age_s:.3f}"
+
+
 class Freshness:
     """How long ago (steady clock) an input last arrived or a time last advanced.
 

@@ -345,7 +345,7 @@ class ControllerNode(Node):
         self._health.report(level, message, {
             "algorithm": self._active,
             "saturation_share": f"{share:.3f}",
-            "measurement_age_s": "n/a" if age is None else f"{age:.3f}",
+            "measurement_age_s": nc.age_text(age),
             "dt_jitter_max_s": f"{jitter_max:.6f}",
             "dt_jitter_std_s": f"{jitter_std:.6f}",
             "commands": self._commands,

@@ -189,13 +189,9 @@ class ReferenceNode(Node):
             "last_stamp_s": "none" if self._last_ns is None else f"{self._last_ns * 1e-9:.3f}",
             "h_s": self._config.h,
             "time_source": "sim" if self._sim_time else "wall",
-            "clock_age_s": _age_text(self._clock_fresh.age_s()) if self._sim_time else "n/a",
+            "clock_age_s": nc.age_text(self._clock_fresh.age_s()) if self._sim_time else "n/a",
             "restarts": self._restarts,
         })
-
-
-def _age_text(age_s: float | None) -> str:
-    return "n/a" if age_s is None else f"{age_s:.3f}"
 
 
 def main(args: list[str] | None = None) -> int:

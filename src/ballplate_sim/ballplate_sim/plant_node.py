@@ -452,7 +452,7 @@ class PlantNode(Node):
             "late_commands_dropped": st.late_commands,
             "reoffers": st.reoffers,
             "contact": contact,
-            "progress_age_s": "n/a" if age is None else f"{age:.3f}",
+            "progress_age_s": nc.age_text(age),
         }
         if self._lockstep:
             values["speedup"] = f"{speed:.2f}"

@@ -255,8 +255,6 @@ def _simulate(data: _AxisData, axis: int, base: PlantParams, ball: str, h: float
     position[:, axis], velocity[:, axis] = x0, v0
     plant.reset(position, velocity, command(first - MAX_WHOLE_DELAY - 1))
     out = np.empty((n_seg, length))
-    if WARMUP_SAMPLES == 0:
-        out[:, 0] = x0
     for j in range(1, WARMUP_SAMPLES + length):
         k = first + j - 1  # the interval [t_k, t_{k+1})
         if rest > 0:
