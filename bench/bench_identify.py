@@ -8,9 +8,14 @@ binary excitation rides on its commands (``identify.simulate_experiment``), for
 stated (a lab knows its ball). The bench compares every fitted number with the rig's
 own, and then runs the shipped set on the paper's circle for 30 s on the hidden rig
 and on the fitted one (``identify.fitted_variant``): what `make demo RIG_PARAMS=…`
-would show against the rig itself.
+would show against the rig itself. Last, it tunes for the fitted rig as
+`tune --controller consecutive_rho4_integral --around RIG_FILE --start
+config/ballplate.yaml` would (the set around the rig file, CMA-ES from the shipped
+set, --tune-budget evaluations on --tune-plants plants) and runs that set against the
+shipped one on the hidden rig, circle, true ball.
 
     python bench/bench_identify.py [--rigs 12] [--duration 60] [--jobs 2]
+                                   [--tune-budget 40] [--tune-plants 48]
 
 Writes the "Identification" section of docs/benchmarks.md and the
 ``identification.*`` keys of bench/results.json.
@@ -21,6 +26,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
@@ -34,12 +40,15 @@ from bench_robustness import configured_pair
 
 from ballplate_sim.plant import PlantParams, nominal_linear_gain
 from ballplate_sim.uncertainty import sample_xi
-from ballplate_studies import identify
-from ballplate_studies.robustness import ControllerSet, run_batch
+from ballplate_studies import around, identify, tune
+from ballplate_studies.robustness import ControllerSet, run_batch, run_sets
 
 ROOT = Path(__file__).resolve().parents[1]
 H = 0.02
 CIRCLE_S = 30.0
+TUNED_LAW = "consecutive_rho4_integral"  # the shipped set's law and space
+TUNE_SEED = 1
+TRAIN_SEED = 101
 
 
 def shipped() -> ControllerSet:
@@ -58,8 +67,21 @@ def truth(v) -> dict[str, float]:
     }
 
 
-def one_rig(seed: int, k: int, duration_s: float) -> dict:
-    """The experiment, the fit and the circle runs of plant k: the figures of one row."""
+def tuned_for(fit, stated: PlantParams, budget: int, plants: int) -> ControllerSet:
+    """The set `tune --around` picks for the fitted rig, from the shipped set."""
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "rig.yaml"
+        path.write_text(identify.rig_file_text(fit, "the bench", stated))
+        model = around.read_rig_file(path)
+    start = tune.start_values(TUNED_LAW, ROOT / "config" / "ballplate.yaml")
+    train = around.sample_around(model, TRAIN_SEED, plants)
+    result = tune.tune(TUNED_LAW, budget, TUNE_SEED, train, shaping=tune.Shaping(),
+                       start=start, b_hat=model.b_hat)
+    return tune.build(TUNED_LAW, result.best, True, tune.Shaping(), model.b_hat)
+
+
+def one_rig(seed: int, k: int, duration_s: float, budget: int, plants: int) -> dict:
+    """The experiment, the fit, the tuning and the circle runs of plant k: one row."""
     v = sample_xi(seed, 1, start=k)[0]
     v = replace(v, initial_position_m=identify.EXPERIMENT_WAYPOINTS_M[:2])
     cset = shipped()
@@ -95,13 +117,18 @@ def one_rig(seed: int, k: int, duration_s: float) -> dict:
     res = run_batch(cset, [hidden, fitted], CIRCLE_S, h=H)
     row["circle_rms_hidden_mm"] = float(res.rms_mm[0])
     row["circle_rms_fitted_mm"] = float(res.rms_mm[1])
+    row["circle_jitter_hidden_mrad"] = float(res.jitter_mrad[0])
+    mine = run_sets([tuned_for(fit, stated, budget, plants)], [hidden], CIRCLE_S, h=H)[0]
+    row["circle_rms_tuned_mm"] = float(mine.rms_mm[0])
+    row["circle_jitter_tuned_mrad"] = float(mine.jitter_mrad[0])
     return row
 
 
 def table(rows: list[dict], args, wall_s: float) -> str:
     lines = [
         f"`python bench/bench_identify.py --rigs {args.rigs} --duration {args.duration:g} "
-        f"--jobs {args.jobs}`, {time.strftime('%Y-%m-%d')}, {wall_s / 60:.1f} min wall:",
+        f"--jobs {args.jobs} --tune-budget {args.tune_budget} --tune-plants "
+        f"{args.tune_plants}`, {time.strftime('%Y-%m-%d')}, {wall_s / 60:.1f} min wall:",
         "",
         machine.describe(),
         "",
@@ -111,8 +138,9 @@ def table(rows: list[dict], args, wall_s: float) -> str:
         "",
         "| rig | b err x / y | level err x / y (°) | dead time whole x / y | "
         "lag err x / y (ms) | bandwidth err x / y | slew err x / y | noise err x / y | "
-        "circle RMS hidden → fitted (mm) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "circle RMS hidden → fitted (mm) | shipped → rig-tuned on the hidden rig, "
+        "RMS (mm), jitter (mrad) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     def pair(r, name, fmt):
         return " / ".join(fmt.format(r[f"{a}.{name}"]) for a in "xy")
@@ -125,10 +153,16 @@ def table(rows: list[dict], args, wall_s: float) -> str:
             f"| {r['k']} | {pair(r, 'b_err', '{:+.1%}')} | {pair(r, 'level_err_deg', '{:+.3f}')} | "
             f"{ok} | {pair(r, 'lag_err_ms', '{:+.1f}')} | {pair(r, 'bandwidth_err', '{:+.0%}')} | "
             f"{pair(r, 'slew_err', '{:+.0%}')} | {pair(r, 'noise_err', '{:+.0%}')} | "
-            f"{r['circle_rms_hidden_mm']:.2f} → {r['circle_rms_fitted_mm']:.2f} |")
+            f"{r['circle_rms_hidden_mm']:.2f} → {r['circle_rms_fitted_mm']:.2f} | "
+            f"{r['circle_rms_hidden_mm']:.2f} → {r['circle_rms_tuned_mm']:.2f}, "
+            f"{r['circle_jitter_hidden_mrad']:.1f} → {r['circle_jitter_tuned_mrad']:.1f} |")
     lines += ["", "Each rig's factors:", ""]
     lines += [f"- {r['k']}: {r['rig']}" for r in rows]
-    lines += ["", "A `?` after the dead time: the fit reported it poorly determined."]
+    lines += ["", "A `?` after the dead time: the fit reported it poorly determined.",
+              f"Rig-tuned: `{TUNED_LAW}` tuned around the rig file (margin "
+              f"{around.DEFAULT_MARGIN:g}), CMA-ES from the shipped set, "
+              f"{args.tune_budget} evaluations on {args.tune_plants} plants (seed "
+              f"{TRAIN_SEED}), with the file's b̂."]
     return "\n".join(lines)
 
 
@@ -143,6 +177,8 @@ def summary(rows: list[dict]) -> dict:
 
     ratio = [abs(r["circle_rms_fitted_mm"] / r["circle_rms_hidden_mm"] - 1) for r in rows
              if math.isfinite(r["circle_rms_hidden_mm"])]
+    gain = [1 - r["circle_rms_tuned_mm"] / r["circle_rms_hidden_mm"] for r in rows]
+    calmer = [r["circle_jitter_tuned_mrad"] <= r["circle_jitter_hidden_mrad"] for r in rows]
     goals = {
         "b_within_5pct_share": (float(np.mean([abs(r[f"{a}.b_err"]) <= 0.05 for r, a in axes])),
                                 "share", "1.0 (b within 5 %)"),
@@ -160,6 +196,10 @@ def summary(rows: list[dict]) -> dict:
         "ball_on_plate_share": (float(np.mean([r["on_plate"] for r in rows])), "share", "1.0"),
         "circle_rms_fitted_vs_hidden_median": (float(np.median(ratio)) if ratio else math.nan,
                                                "relative", "≤ 0.2"),
+        # nan (not met) when a hidden run lost the ball: no ratio to take.
+        "rig_tuned_rms_reduction_median": (float(np.median(gain)), "relative", "≥ 0.25"),
+        "rig_tuned_jitter_not_higher_share": (float(np.mean(calmer)), "share",
+                                              "1.0 (no more jitter)"),
     }
     met = {
         "b_within_5pct_share": lambda v: v == 1.0, "b_worst_error": lambda v: v <= 0.05,
@@ -172,6 +212,8 @@ def summary(rows: list[dict]) -> dict:
         "noise_worst_error": lambda v: v <= 0.2, "screen_step_exact_share": lambda v: v == 1.0,
         "ball_on_plate_share": lambda v: v == 1.0,
         "circle_rms_fitted_vs_hidden_median": lambda v: v <= 0.2,
+        "rig_tuned_rms_reduction_median": lambda v: v >= 0.25,
+        "rig_tuned_jitter_not_higher_share": lambda v: v == 1.0,
     }
     return {f"identification.{k}": {"value": round(v, 4), "unit": unit, "goal": goal,
                                     "met": bool(met[k](v))}
@@ -185,16 +227,20 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=20261224)
     ap.add_argument("--duration", type=float, default=60.0, help="experiment length (s)")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--tune-budget", type=int, default=40, help="evaluations of each tuning")
+    ap.add_argument("--tune-plants", type=int, default=48,
+                    help="plants around the fitted rig each candidate runs on")
     ap.add_argument("--no-write", action="store_true", help="print only")
     args = ap.parse_args()
-    if args.rigs < 1 or args.jobs < 1 or args.duration <= 10:
-        ap.error("--rigs and --jobs must be ≥ 1 and --duration > 10 s")
+    if min(args.rigs, args.jobs, args.tune_budget, args.tune_plants) < 1 or args.duration <= 10:
+        ap.error("--rigs, --jobs, --tune-budget and --tune-plants must be ≥ 1 and "
+                 "--duration > 10 s")
     t0 = time.perf_counter()
     rows = []
     try:
         with ProcessPoolExecutor(args.jobs) as pool:
-            futures = [pool.submit(one_rig, args.seed, k, args.duration)
-                       for k in range(args.rigs)]
+            futures = [pool.submit(one_rig, args.seed, k, args.duration, args.tune_budget,
+                                   args.tune_plants) for k in range(args.rigs)]
             for done, f in enumerate(futures, 1):
                 rows.append(f.result())
                 print(f"bench_identify: rig {done}/{args.rigs} fitted "

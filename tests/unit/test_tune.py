@@ -242,7 +242,7 @@ def test_the_defaults_are_those_of_the_usage_line_in_docs_tuning():
 
     usage = _usage_in_docs()
     documented = dict(re.findall(r"(--[a-z-]+) ([0-9.]+|tuned/)", usage))
-    assert len(documented) == 10, documented
+    assert len(documented) == 11, documented  # --margin 3 among them
     args = parser().parse_args(["--controller", "pid"])
     for flag, text in documented.items():
         value = getattr(args, flag[2:].replace("-", "_"))
@@ -270,12 +270,14 @@ def test_every_option_is_read_as_its_type_and_says_what_it_does():
         "--test-seed", "6", "--train-plants", "7", "--test-plants", "8", "--duration", "9.5",
         "--no-feedforward", "--outlier-gate-m", "0.01", "--approach-accel", "0.2",
         "--nominal-jitter-limit", "30", "--tilt-settle-limit", "4",
-        "--scheduler", "tcp://127.0.0.1:1", "--out", "x/y"])
+        "--scheduler", "tcp://127.0.0.1:1", "--around", "r.yaml", "--margin", "2.5",
+        "--start", "s.yaml", "--out", "x/y"])
     want = {"controller": "lqr", "budget": 3, "optimizer": "random", "seed": 4,
             "train_seed": 5, "test_seed": 6,
             "train_plants": 7, "test_plants": 8, "duration": 9.5, "no_feedforward": True,
             "outlier_gate_m": 0.01, "approach_accel": 0.2, "nominal_jitter_limit": 30.0,
-            "tilt_settle_limit": 4.0, "scheduler": "tcp://127.0.0.1:1", "out": Path("x/y")}
+            "tilt_settle_limit": 4.0, "scheduler": "tcp://127.0.0.1:1",
+            "around": Path("r.yaml"), "margin": 2.5, "start": Path("s.yaml"), "out": Path("x/y")}
     assert vars(args) == want
     assert all(type(getattr(args, k)) is type(v) for k, v in want.items())
     helpless = [a.option_strings for a in tune.parser()._actions if not a.help]

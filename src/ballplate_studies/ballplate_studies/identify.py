@@ -403,6 +403,13 @@ def _inside(p: np.ndarray, steps: np.ndarray, upper: np.ndarray) -> np.ndarray:
     return np.minimum(p, upper - steps)
 
 
+def poorly_determined(name: str, value: float, half_width: float) -> bool:
+    """The rule of ``POOR_RELATIVE`` / ``POOR_ABSOLUTE`` for one fitted parameter."""
+    if name in POOR_ABSOLUTE:
+        return bool(half_width > POOR_ABSOLUTE[name])
+    return bool(half_width > POOR_RELATIVE * abs(value))
+
+
 def _axis_result(fit, axis: int, base: PlantParams, ball: str, h: float, scale: float,
                  readings: int, n_seg: int, lead_samples: float) -> AxisFit:
     n_glob = len(GLOBALS)
@@ -424,9 +431,8 @@ def _axis_result(fit, axis: int, base: PlantParams, ball: str, h: float, scale: 
     estimates = {}
     for i, name in enumerate(GLOBALS):
         value = float(glob[i])
-        poor = (half[i] > POOR_ABSOLUTE[name] if name in POOR_ABSOLUTE
-                else half[i] > POOR_RELATIVE * abs(value))
-        estimates[name] = Estimate(value, float(half[i]), bool(poor))
+        estimates[name] = Estimate(value, float(half[i]),
+                                   poorly_determined(name, value, float(half[i])))
     # b = k g G is linear in the linkage factor: its interval is that factor's.
     b_unit = _b(base, ball, 1.0)
     link = estimates["linkage_gain"]

@@ -37,6 +37,7 @@ from ballplate_control.baselines import LQRParams, PIDParams
 from ballplate_control.compensator import default_params
 from ballplate_control.trajectories import ReferenceConfig
 from ballplate_sim.uncertainty import RigVariant, nominal_variant, sample_xi
+from ballplate_studies.around import DEFAULT_MARGIN, RigModel, read_rig_file, sample_around
 from ballplate_studies.distributed import run_sets_on
 from ballplate_studies.robustness import (
     TRANSIENT_S,
@@ -87,10 +88,13 @@ NO_SHAPING = Shaping(0.0, 0.0)
 
 
 def build(controller: str, values: dict[str, float], feedforward: bool,
-          shaping: Shaping = NO_SHAPING) -> ControllerSet:
-    """The gain set of ``controller`` with the free ``values`` (ValueError if invalid)."""
+          shaping: Shaping = NO_SHAPING, b_hat: float | None = None) -> ControllerSet:
+    """The gain set of ``controller`` with the free ``values`` (ValueError if invalid);
+    ``b_hat`` the rig's b̂ (None: the nominal rig's, the laws' default)."""
     common = {"feedforward": feedforward, "outlier_gate_m": shaping.outlier_gate_m,
               "approach_accel": shaping.approach_accel}
+    if b_hat is not None:
+        common["b_hat"] = b_hat
     if controller in SPACES and controller.startswith("consecutive"):
         v = dict(values)
         rho = _rho(controller)
@@ -134,6 +138,52 @@ def default_values(controller: str) -> dict[str, float]:
             out[name] = float(getattr(cs.params_x, name))
         out[name] = min(max(out[name], lo), hi)
     return out
+
+
+def start_values(controller: str, params_file: str | Path) -> dict[str, float]:
+    """The free values of ``controller``'s space that a params file's controller section
+    holds (e.g. config/ballplate.yaml's shipped set), for the search to start from;
+    ValueError when the file has no such set. The x axis is read: the tuner's sets are
+    the same on both axes. A consecutive law's d is factored back into the space's
+    (1 + lead_s·λ)(1 + lag_s·λ)^(ρ−2)."""
+    import yaml
+
+    algo = "consecutive" if controller.startswith("consecutive") else controller
+    try:
+        data = yaml.safe_load(Path(params_file).read_text()) or {}
+        section = next(v["ros__parameters"] for k, v in data.items()
+                       if str(k).strip("/").split("/")[-1] == "controller")
+        get = {name[len(algo) + 3:]: v for name, v in section.items()
+               if name.startswith(f"{algo}.x.")}
+    except (OSError, yaml.YAMLError, StopIteration, TypeError, KeyError, AttributeError) as exc:
+        raise ValueError(f"{params_file}: no controller section to start from ({exc})") from None
+    if algo == "consecutive":
+        get = _consecutive_values(controller, get, params_file)
+    missing = [n for n, *_ in SPACES[controller] if n not in get]
+    if missing:
+        raise ValueError(f"{params_file}: the controller section has no {algo}.x."
+                         f"{', '.join(missing)}")
+    return {n: float(get[n]) for n, *_ in SPACES[controller]}
+
+
+def _consecutive_values(controller: str, get: dict, source: str | Path) -> dict:
+    rho = _rho(controller)
+    if int(get.get("rho", rho)) != rho:
+        raise ValueError(f"{source}: its consecutive law has ρ = {get['rho']}, "
+                         f"{controller} is ρ = {rho}")
+    out = {k: v for k, v in get.items() if k in ("sigma", "kappa", "integral_rate")}
+    d = np.asarray(get.get("d", ()), dtype=float)
+    if d.size != rho or d[0] == 0:
+        raise ValueError(f"{source}: consecutive.x.d must have ρ = {rho} coefficients")
+    d = d / d[0]
+    if rho == 2:
+        return {**out, "d1": float(d[1])}
+    roots = np.polynomial.polynomial.polyroots(d)
+    if np.any(np.abs(roots.imag) > 1e-9 * np.abs(roots)) or np.any(roots.real >= 0):
+        raise ValueError(f"{source}: consecutive.x.d has no real negative zeros: it is "
+                         f"not of the form (1 + aλ)(1 + bλ)^{rho - 2}")
+    tau = np.sort(-1.0 / roots.real)
+    return {**out, "lead_s": float(tau[-1]), "lag_s": float(np.mean(tau[:-1]))}
 
 
 @dataclass(frozen=True)
@@ -248,6 +298,8 @@ class TuneResult:
     test: dict[str, dict[str, float]] = field(default_factory=dict)
     shaping: Shaping = NO_SHAPING
     optimizer: str = "cmaes"
+    #: The rig's b̂ every candidate ran with (``tune --around``); None: the nominal one.
+    b_hat: float | None = None
 
 
 #: The least CMA-ES is told for a candidate that fails a constraint: worse than any
@@ -280,7 +332,8 @@ class _RandomSearch:
     """Seeded uniform draws in the box, a batch at a time (the same draws, in the
     same order, whatever the batch size)."""
 
-    def __init__(self, controller: str, seed: int) -> None:
+    def __init__(self, controller: str, seed: int, start: dict[str, float],
+                 step: float = 0.25) -> None:
         self.box = _Box(SPACES[controller])
         self.rng = np.random.default_rng([seed, sorted(SPACES).index(controller)])
 
@@ -292,20 +345,27 @@ class _RandomSearch:
         pass
 
 
+#: CMA-ES's first step, in the box's [0, 1] coordinates: from the documented defaults,
+#: a quarter of the box; from a given set (``--start``, a set already good, such as the
+#: shipped one), a tenth: 40 evaluations at a quarter spend themselves far from it
+#: (docs/identification.md, "Tuning for your rig").
+STEP = 0.25
+STEP_FROM_SET = 0.1
 #: Random-search candidates evaluated together (one run_sets batch).
 RANDOM_BATCH = 8
 
 
 class _CMAES:
-    """CMA-ES (the ``cma`` package) in the box's [0, 1] coordinates, from the
-    documented defaults with step 0.25, its default population; seeded."""
+    """CMA-ES (the ``cma`` package) in the box's [0, 1] coordinates, from the start
+    values with step ``step``, its default population; seeded."""
 
-    def __init__(self, controller: str, seed: int) -> None:
+    def __init__(self, controller: str, seed: int, start: dict[str, float],
+                 step: float = 0.25) -> None:
         import cma
 
         self.box = _Box(SPACES[controller])
-        x0 = [min(max(u, 0.0), 1.0) for u in self.box.coordinates(default_values(controller))]
-        self.es = cma.CMAEvolutionStrategy(x0, 0.25, {
+        x0 = [min(max(u, 0.0), 1.0) for u in self.box.coordinates(start)]
+        self.es = cma.CMAEvolutionStrategy(x0, step, {
             "bounds": [0.0, 1.0], "seed": seed * len(SPACES) + sorted(SPACES).index(controller) + 1,
             "verbose": -9})
 
@@ -327,22 +387,28 @@ def tune(controller: str, budget: int, seed: int, train: Sequence[RigVariant],
          shaping: Shaping = NO_SHAPING,
          evaluate: Callable[[ControllerSet], np.ndarray] | None = None,
          progress: Callable[[int, float, float], None] | None = None,
-         optimizer: str = "cmaes", scheduler: str | None = None) -> TuneResult:
+         optimizer: str = "cmaes", scheduler: str | None = None,
+         start: dict[str, float] | None = None, b_hat: float | None = None) -> TuneResult:
     """``optimizer`` ("cmaes" or "random") with exactly ``budget`` evaluations on
-    ``train``, evaluation 0 the documented default; ``progress(evaluations done, its
-    cost, best cost so far)`` after each. A generation's candidates run as one batch,
-    here or on the Dask cluster at ``scheduler`` (the same costs, bit for bit)."""
+    ``train``, evaluation 0 ``start`` (default: the documented default values), which
+    CMA-ES also starts from, with step ``STEP`` from the defaults and ``STEP_FROM_SET``
+    from a given set; every candidate with ``b_hat`` (None: the nominal rig's).
+    ``progress(evaluations done, its cost, best cost so far)`` after each. A
+    generation's candidates run as one batch, here or on the Dask cluster at
+    ``scheduler`` (the same costs, bit for bit)."""
     if budget < 1:
         raise ValueError(f"budget must be ≥ 1, got {budget}")
     if optimizer not in OPTIMIZERS:
         raise ValueError(f"optimizer must be one of {sorted(OPTIMIZERS)}, got {optimizer!r}")
     obj = objective or Objective()
-    search = OPTIMIZERS[optimizer](controller, seed)
+    step = STEP if start is None else STEP_FROM_SET
+    start = default_values(controller) if start is None else dict(start)
+    search = OPTIMIZERS[optimizer](controller, seed, start, step)
     history: list[tuple[dict[str, float], float]] = []
-    batch, asked = [default_values(controller)], False  # the default is not the search's
+    batch, asked = [start], False  # the start is not the search's
     while True:
         costs, told = _batch_costs(controller, batch, feedforward, shaping, train, obj,
-                                   evaluate, scheduler)
+                                   evaluate, scheduler, b_hat)
         if asked:
             search.tell(batch, told)
         for candidate, cost in zip(batch, costs, strict=True):
@@ -354,13 +420,14 @@ def tune(controller: str, budget: int, seed: int, train: Sequence[RigVariant],
         batch, asked = search.ask(budget - len(history)), True
     best, best_cost = min(history, key=lambda hc: hc[1])
     return TuneResult(controller, feedforward, best, best_cost, history[0][1], history,
-                      shaping=shaping, optimizer=optimizer)
+                      shaping=shaping, optimizer=optimizer, b_hat=b_hat)
 
 
 def _batch_costs(controller: str, batch: list[dict[str, float]], feedforward: bool,
                  shaping: Shaping, train: Sequence[RigVariant], obj: Objective,
                  evaluate: Callable[[ControllerSet], np.ndarray] | None,
-                 scheduler: str | None = None) -> tuple[list[float], list[float]]:
+                 scheduler: str | None = None,
+                 b_hat: float | None = None) -> tuple[list[float], list[float]]:
     """(CVaR, what the search is told) of each candidate. The CVaR is inf for a set
     that is invalid (e.g. Euler unstable) or fails a constraint; the search is then
     told ``INFEASIBLE_COST`` × (1 + v / (1 + v)), v by how much it fails, so that it
@@ -368,7 +435,7 @@ def _batch_costs(controller: str, batch: list[dict[str, float]], feedforward: bo
     csets: dict[int, ControllerSet] = {}
     for i, values in enumerate(batch):
         try:
-            csets[i] = build(controller, values, feedforward, shaping)
+            csets[i] = build(controller, values, feedforward, shaping, b_hat)
         except ValueError:
             pass
     if evaluate is not None:
@@ -392,11 +459,11 @@ def _batch_costs(controller: str, batch: list[dict[str, float]], feedforward: bo
 
 def validate(result: TuneResult, test: Sequence[RigVariant], obj: Objective,
              scheduler: str | None = None) -> None:
-    """Run the best and the default set on the test sample (one batch, here or on the
-    Dask cluster at ``scheduler``); figures into result.test."""
+    """Run the best set and evaluation 0 (``default``: the start) on the test sample
+    (one batch, here or on the Dask cluster at ``scheduler``); figures into result.test."""
     labels = ("default", "tuned")
-    csets = [build(result.controller, values, result.feedforward, result.shaping)
-             for values in (default_values(result.controller), result.best)]
+    csets = [build(result.controller, values, result.feedforward, result.shaping,
+                   result.b_hat) for values in (result.history[0][0], result.best)]
     runs = run_sets_on(csets, test, obj.duration_s, scheduler)
     for label, res in zip(labels, runs, strict=True):
         result.test[label] = {
@@ -419,12 +486,15 @@ def _double(value: float) -> str:
 
 def to_yaml(result: TuneResult) -> str:
     """The tuned set as a `ros2 param load` / --params-file YAML for the controller."""
-    cs = build(result.controller, result.best, result.feedforward, result.shaping)
+    cs = build(result.controller, result.best, result.feedforward, result.shaping,
+               result.b_hat)
     algo = cs.algorithm
     lines = ["/**/controller:", "  ros__parameters:", f"    algorithm: {algo}",
              f"    feedforward: {str(result.feedforward).lower()}",
              f"    outlier_gate_m: {_double(result.shaping.outlier_gate_m)}",
              f"    approach_accel: {_double(result.shaping.approach_accel)}"]
+    if result.b_hat is not None:  # the rig's: the set was tuned with it
+        lines.append(f"    b_hat: {_double(result.b_hat)}")
     p = cs.params_x
     if algo == "consecutive":  # the whole law: ρ, c and d belong together
         names = ["rho", "sigma", "kappa", "c", "d", "integral_rate"]
@@ -440,32 +510,39 @@ def to_yaml(result: TuneResult) -> str:
 
 
 def report(result: TuneResult, train_seed: int, test_seed: int, n_train: int,
-           n_test: int) -> str:
+           n_test: int, sample: str = "Ξ") -> str:
     def fmt(d: dict[str, Any]) -> str:
         return ", ".join(f"{k} {v:.4g}" for k, v in d.items())
 
     lines = [f"# Tuning report: {result.controller} (feed-forward "
              f"{'on' if result.feedforward else 'off'})", "",
-             f"- training sample: {n_train} plants of Ξ, seed {train_seed}; test sample: "
-             f"{n_test} plants, seed {test_seed}",
+             f"- training sample: {n_train} plants of {sample}, seed {train_seed}; test "
+             f"sample: {n_test} plants, seed {test_seed}",
              f"- budget: {len(result.history)} evaluations, optimizer {result.optimizer}",
              f"- training CVaR: default {result.default_cost:.4g}, tuned "
              f"{result.best_cost:.4g}",
+             f"- default (evaluation 0, the start): {fmt(result.history[0][0])}",
              f"- tuned values: {fmt(result.best)}",
              f"- every candidate: outlier gate {result.shaping.outlier_gate_m:g} m, approach "
-             f"{result.shaping.approach_accel:g} m/s²", ""]
+             f"{result.shaping.approach_accel:g} m/s²"
+             + ("" if result.b_hat is None else f", b̂ {result.b_hat:.5g} m/s² per rad"), ""]
     for label, figs in result.test.items():
         lines.append(f"- test, {label}: {fmt(figs)}")
     return "\n".join(lines) + "\n"
 
 
-def training_and_test_samples(train_seed: int, test_seed: int, n_train: int,
-                              n_test: int) -> tuple[list[RigVariant], list[RigVariant]]:
-    """The training plants and the held-out test plants of Ξ. Different seeds give
+def training_and_test_samples(train_seed: int, test_seed: int, n_train: int, n_test: int,
+                              around: RigModel | None = None, margin: float = DEFAULT_MARGIN,
+                              ) -> tuple[list[RigVariant], list[RigVariant]]:
+    """The training plants and the held-out test plants of Ξ, or of the set around a
+    fitted rig (``around``, ``margin``: ballplate_studies.around). Different seeds give
     different plants, so the test figures say how a pick does on rigs it was not
     chosen on (a pick can over-fit its training plants: docs/tuning.md)."""
     if train_seed == test_seed:
         raise ValueError("the training and test samples need different seeds")
+    if around is not None:
+        return (sample_around(around, train_seed, n_train, margin),
+                sample_around(around, test_seed, n_test, margin))
     return sample_xi(train_seed, n_train), sample_xi(test_seed, n_test)
 
 
@@ -500,6 +577,15 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="run the evaluations on the Dask cluster at this scheduler "
                          "(tcp://host:port); without it they run here")
+    ap.add_argument("--around", type=Path, default=None, metavar="RIG_FILE",
+                    help="train and test on plants around the rig `identify` fitted "
+                         "(config/rig.yaml), with its b_hat, instead of Ξ")
+    ap.add_argument("--margin", type=float, default=DEFAULT_MARGIN,
+                    help="with --around: the fit's 95 %% intervals are widened this many "
+                         "times (docs/identification.md)")
+    ap.add_argument("--start", type=Path, default=None, metavar="PARAMS_FILE",
+                    help="start the search from this file's set (e.g. config/ballplate.yaml, "
+                         "the shipped one) instead of the documented defaults")
     ap.add_argument("--out", type=Path, default=Path("tuned"),
                     help="folder for <controller>.yaml and <controller>.md")
     return ap
@@ -517,23 +603,31 @@ def check_sizes(args: argparse.Namespace) -> None:
                          f"skip, got {args.duration:g}")
 
 
+def _inputs(ap: argparse.ArgumentParser, args: argparse.Namespace):
+    """(training plants, test plants, rig model or None, start values or None), or the
+    parser's one-line error and exit 2 for a bad option or file."""
+    try:
+        check_sizes(args)
+        model = None if args.around is None else read_rig_file(args.around)
+        train, test = training_and_test_samples(args.train_seed, args.test_seed,
+                                                args.train_plants, args.test_plants,
+                                                model, args.margin)
+        start = None if args.start is None else start_values(args.controller, args.start)
+        build(args.controller, start or {}, True, Shaping(args.outlier_gate_m,
+                                                          args.approach_accel))
+    except ValueError as exc:
+        ap.error(str(exc))
+    return train, test, model, start
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = parser()
     args = ap.parse_args(argv)
-    try:
-        check_sizes(args)
-        train, test = training_and_test_samples(args.train_seed, args.test_seed,
-                                                args.train_plants, args.test_plants)
-    except ValueError as exc:
-        ap.error(str(exc))
+    train, test, model, start = _inputs(ap, args)
     obj = Objective(duration_s=args.duration,
                     nominal_jitter_limit_mrad=args.nominal_jitter_limit,
                     tilt_settle_limit_s=args.tilt_settle_limit)
     shaping = Shaping(args.outlier_gate_m, args.approach_accel)
-    try:
-        build(args.controller, {}, True, shaping)
-    except ValueError as exc:
-        ap.error(str(exc))
 
     def show(done: int, cost: float, best: float) -> None:
         print(f"tune {args.controller}: evaluation {done}/{args.budget}, CVaR {cost:.4g} "
@@ -542,7 +636,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = tune(args.controller, args.budget, args.seed, train,
                       feedforward=not args.no_feedforward, objective=obj, shaping=shaping,
-                      progress=show, optimizer=args.optimizer, scheduler=args.scheduler)
+                      progress=show, optimizer=args.optimizer, scheduler=args.scheduler,
+                      start=start, b_hat=None if model is None else model.b_hat)
         print(f"tune {args.controller}: validating on {args.test_plants} test plants",
               file=sys.stderr, flush=True)
         validate(result, test, obj, args.scheduler)
@@ -552,12 +647,19 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"{args.controller}.yaml").write_text(to_yaml(result))
     text = report(result, args.train_seed, args.test_seed, args.train_plants,
-                  args.test_plants)
+                  args.test_plants, sample_name(args))
     command = "python -m ballplate_studies.tune " + " ".join(argv if argv is not None
                                                              else sys.argv[1:])
     (args.out / f"{args.controller}.md").write_text(f"{text}\nCommand: `{command}`\n")
     print(text)
     return 0
+
+
+def sample_name(args: argparse.Namespace) -> str:
+    """What the plants were drawn from, for the report."""
+    if args.around is None:
+        return "Ξ"
+    return f"the set around {args.around} (margin {args.margin:g})"
 
 
 if __name__ == "__main__":
