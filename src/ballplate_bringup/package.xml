@@ -3,11 +3,12 @@
 <package format="3">
   <name>ballplate_bringup</name>
   <version>0.1.0</version>
-  <description>Orchestration of the ball-and-plate graph: launch files, the graph description and its runner, compose (any set of nodes in one process), the rig variants, the demos and `identify` (a rig's model from a recorded run).</description>
+  <description>Orchestration of the ball-and-plate graph: launch files, the graph description and its runner, compose (any set of nodes in one process), the rig variants, the demos and `identify` (the identification experiment on the running rig, and a rig's model from a recorded run).</description>
   <maintainer email="maintainers@ballplate.dev">ballplate maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>ballplate_common</exec_depend>
   <exec_depend>ballplate_control</exec_depend>
   <exec_depend>ballplate_sim</exec_depend>

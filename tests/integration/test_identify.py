@@ -63,3 +63,98 @@ def test_identify_refuses_what_it_cannot_fit_in_one_line(graph, tmp_path):
         lines = [line for line in proc.stderr.splitlines() if word in line]
         assert lines, (argv, proc.stderr)
     assert not (tmp_path / "config").exists()
+
+
+# The experiment on a rig through the driver: a plate built 1° and −0.6° off level.
+LEVEL_ERROR_DEG = (1.0, -0.6)
+
+
+def _held_rig(graph, probe, tmp_path):
+    """The emulated rig with the driver, a setpoint reference and the controller, the
+    ball put down and let go once the controller answers it (as `level`'s test)."""
+    from test_serial_path import Device, Watch, controller_gains
+
+    dev = Device(graph, tmp_path, level_error_deg=list(LEVEL_ERROR_DEG))
+    graph.start("ballplate_driver", "driver", params={"port": str(dev.link)})
+    graph.start("ballplate_control", "reference", params={"trajectory": "setpoint"})
+    graph.start("ballplate_control", "controller", params=controller_gains())
+    watch = Watch(probe)
+    dev.ctl("place", position_m=[0.0, 0.0], hold=True)
+    probe.spin_until(lambda: len(watch.meas) > 50 and watch.ref, 60.0, "the loop running")
+    dev.ctl("place", position_m=[0.0, 0.0])
+    return dev, watch
+
+
+def test_the_experiment_through_the_driver_gives_the_rig_back(graph, probe, tmp_path):
+    """`identify` on the running rig: held ball, excitation, bag, fit; the reference put
+    back. The fit gets the plate's tilt and b from 20 s of it."""
+    from rosbags.highlevel import AnyReader
+
+    _held_rig(graph, probe, tmp_path)
+    bag, out = tmp_path / "bag", tmp_path / "rig.yaml"
+    tool = graph.start("ballplate_bringup", "identify", arguments=[
+        "--duration", "20", "--bag", str(bag), "--out", str(out), "--wait-timeout", "60"])
+    assert tool.proc.wait(timeout=300) == 0, tool.output()
+    text = tool.output()
+    assert "Traceback" not in text
+    for said in ("exciting ±0.1 rad for 20 s", "excitation off, the reference back to setpoint",
+                 f"wrote {out}"):
+        assert said in text, text
+    plant = yaml.safe_load(out.read_text())["/**/plant"]["ros__parameters"]
+    for axis in (0, 1):
+        error = plant["level_error_rad"][axis] - math.radians(LEVEL_ERROR_DEG[axis])
+        assert abs(error) < math.radians(0.2), plant
+    b_hat = yaml.safe_load(out.read_text())["/**/controller"]["ros__parameters"]["b_hat"]
+    assert abs(b_hat / nominal_linear_gain(PlantParams()) - 1) < 0.05, b_hat
+    # The bag, read by an independent reader: the excitation every sample, and the
+    # commands carry it (they swing by its ±0.1 rad around what holds the ball).
+    with AnyReader([bag]) as reader:
+        topics = {c.topic: c for c in reader.connections}
+        excitation = [reader.deserialize(raw, c.msgtype).position for c, _, raw in
+                      reader.messages(connections=[topics["/servo/excitation"]])]
+        commands = [reader.deserialize(raw, c.msgtype).position[0] for c, _, raw in
+                    reader.messages(connections=[topics["/servo/command"]])]
+    busy = [e for e in excitation if abs(e[0]) == 0.1]
+    assert len(busy) > 0.8 * 20 / 0.02, len(busy)
+    assert max(commands) - min(commands) > 0.15
+
+
+def test_the_experiment_refuses_a_ball_not_held_and_stops_on_ctrl_c(graph, probe, tmp_path):
+    import signal
+
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from ballplate_common import node_common as nc
+
+    _, watch = _held_rig(graph, probe, tmp_path)
+    refused = graph.start("ballplate_bringup", "identify", arguments=[
+        "--bag", str(tmp_path / "never"), "--hold-band-mm", "0.001", "--wait-timeout", "2"])
+    assert refused.proc.wait(timeout=60) == 1
+    assert "was not held within 0.001 mm" in refused.output(), refused.output()
+    assert not (tmp_path / "never").exists()  # nothing recorded, nothing moved
+
+    excitation: list[str] = []
+
+    def on_diag(m):
+        excitation.extend(kv.value for s in m.status if s.name.endswith(": controller")
+                          for kv in s.values if kv.key == "excitation_rad")
+
+    probe.node.create_subscription(DiagnosticArray, nc.DIAGNOSTICS, on_diag,
+                                   nc.DIAGNOSTICS_QOS)
+    bag = tmp_path / "bag"
+    tool = graph.start("ballplate_bringup", "identify", arguments=[
+        "--duration", "600", "--bag", str(bag), "--wait-timeout", "60"])
+    probe.spin_until(lambda: any(e != "off" for e in excitation), 60.0,
+                     "the controller adding the excitation")
+    tool.proc.send_signal(signal.SIGINT)
+    assert tool.proc.wait(timeout=60) == 130, tool.output()
+    text = tool.output()
+    assert "Traceback" not in text and "aborted: stopped" in text, text
+    assert "the reference back to setpoint" in text and f"the bag {bag} is kept" in text
+    assert (bag / "metadata.yaml").exists()  # closed, not needing --repair
+    n = len(excitation)
+    probe.spin_until(lambda: len(excitation) > n + 2, 10.0, "controller diagnostics")
+    assert excitation[-1] == "off"
+    n = len(watch.ref)
+    probe.spin_until(lambda: len(watch.ref) > n + 10, 10.0, "references")
+    assert all(x == 0.0 and y == 0.0 for _, x, y in watch.ref[-5:])  # the setpoint again

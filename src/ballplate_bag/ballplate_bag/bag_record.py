@@ -56,6 +56,7 @@ CONTRACT_TYPES = {
     "reference/accel": "geometry_msgs/msg/Vector3Stamped",
     "servo/command": "sensor_msgs/msg/JointState",
     "servo/state": "sensor_msgs/msg/JointState",
+    "servo/excitation": "sensor_msgs/msg/JointState",
     "controller/error": "geometry_msgs/msg/Vector3Stamped",
     "plate/markers": "visualization_msgs/msg/MarkerArray",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",

@@ -1,4 +1,8 @@
-"""``identify --from-bag BAG``: fit the rig a recorded run came from, and write it down.
+"""``identify``: run the identification experiment on the rig, or fit a recorded run.
+
+Without ``--from-bag`` it runs the experiment on the running graph first
+(``ballplate_bringup.experiment``: the ball held, a known excitation on the servo
+commands, everything recorded to a bag) and then fits that bag.
 
 The fit (``ballplate_studies.identify``, docs/identification.md) takes the run's
 servo commands and ball readings and fits the project's own plant to them, per axis:
@@ -21,6 +25,7 @@ from pathlib import Path
 
 from ballplate_bag.bag_inspect import run_series
 from ballplate_bag.bag_io import BagError, open_bag
+from ballplate_bringup import experiment
 from ballplate_sim.plant import BALL_TYPES, PlantParams
 from ballplate_studies import identify as fit_mod
 
@@ -39,9 +44,9 @@ ROWS = (  # (label, unit scale, unit, key, decimals)
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="identify", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--from-bag", type=Path, required=True, metavar="BAG",
-                   help="bag directory or .mcap file of a run (servo/command and "
-                        "ball/position recorded)")
+    p.add_argument("--from-bag", type=Path, default=None, metavar="BAG",
+                   help="fit this bag directory or .mcap file of a run (servo/command "
+                        "and ball/position recorded) instead of running the experiment")
     p.add_argument("--ball", choices=tuple(BALL_TYPES), default="solid",
                    help="the rig's ball: it sets k, which position data cannot tell "
                         "from the linkage gain (default solid)")
@@ -53,6 +58,7 @@ def parser() -> argparse.ArgumentParser:
                    help="length of the fit's segments (s, default %(default)s)")
     p.add_argument("--out", type=Path, default=Path("config/rig.yaml"),
                    help="the parameters file to write (default config/rig.yaml)")
+    experiment.add_arguments(p)
     return p
 
 
@@ -99,14 +105,31 @@ def _fit(args: argparse.Namespace, base: PlantParams) -> fit_mod.RigFit:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from rclpy.utilities import remove_ros_args
+
+    argv = sys.argv if argv is None else argv
     ap = parser()
-    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
+    args = ap.parse_args(remove_ros_args(argv)[1:])
     if not (math.isfinite(args.segment_s) and args.segment_s > 0):
         ap.error(f"--segment-s must be > 0 (got {args.segment_s})")
     try:
         base = PlantParams(ball=args.ball, ball_mass_kg=args.ball_mass_kg)
+        if args.from_bag is None:
+            experiment.check_options(args)
     except ValueError as exc:
         ap.error(str(exc).replace("PlantParams.ball_mass_kg", "--ball-mass-kg"))
+    if args.from_bag is None:
+        code, bag = experiment.run(argv, args)
+        if code != 0:
+            if bag is not None and bag.exists():
+                print(f"identify: the bag {bag} is kept; nothing fitted", file=sys.stderr)
+            return code
+        args.from_bag = bag
+    return fit_and_write(args, base)
+
+
+def fit_and_write(args: argparse.Namespace, base: PlantParams) -> int:
+    """Fit ``args.from_bag``, print the fit and write the rig file; the exit code."""
     try:
         fit = _fit(args, base)
     except (BagError, ValueError) as exc:

@@ -70,6 +70,7 @@ from ballplate_common.topics import (  # noqa: F401 (re-exported for the nodes)
     REFERENCE,
     REFERENCE_ACCEL,
     SERVO_COMMAND,
+    SERVO_EXCITATION,
     SERVO_JOINTS,
     SERVO_STATE,
 )

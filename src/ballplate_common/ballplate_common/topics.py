@@ -14,6 +14,8 @@ REFERENCE = "reference"
 REFERENCE_ACCEL = "reference/accel"
 SERVO_COMMAND = "servo/command"
 SERVO_STATE = "servo/state"
+#: An identification experiment's excitation, added to every command (controller).
+SERVO_EXCITATION = "servo/excitation"
 CONTROLLER_ERROR = "controller/error"
 PLATE_MARKERS = "plate/markers"
 DIAGNOSTICS = "/diagnostics"

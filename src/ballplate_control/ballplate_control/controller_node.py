@@ -6,7 +6,8 @@ logged as an ERROR and counted; docs/interfaces.md, "Lockstep timing"), computes
 and publishes ``servo/command`` stamped with the measurement's stamp, plus
 ``controller/error`` while something subscribes to it.  With no measurement for
 longer than ``lost_timeout_s`` it levels the plate (the algorithm's lost-ball
-handling).
+handling). An identification experiment's ``servo/excitation`` is added to each
+answer while it is fresh (``ballplate_control.excitation``).
 
 Inputs are checked at the boundary: a non-finite or off-plate measurement
 (beyond ``measurement_bound_m``) and a non-finite reference are dropped, counted
@@ -25,6 +26,7 @@ Every change is validated as a whole set and applied at the next sample.
 
 from __future__ import annotations
 
+import math
 import statistics
 
 from geometry_msgs.msg import PointStamped, Vector3Stamped
@@ -43,6 +45,7 @@ from ballplate_control.algorithms import (
     build_config,
 )
 from ballplate_control.compensator import default_params
+from ballplate_control.excitation import MAX_EXCITATION_RAD, Excitation
 from ballplate_control.pairing import (
     NON_FINITE_MEASUREMENT,
     Action,
@@ -75,6 +78,8 @@ class ControllerNode(Node):
         self._window_dt: list[float] = []
         self._commands = self._undecodable = 0
         self._meas_fresh, self._ref_fresh = nc.Freshness(), nc.Freshness()
+        self._excitation = Excitation()
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
 
         q = nc.CONTROL_QOS
         pq = nc.CONTROL_PUB_QOS
@@ -87,6 +92,9 @@ class ControllerNode(Node):
                                  self._decoded(nc.BALL_POSITION, self._on_measurement), q, raw=True)
         self.create_subscription(PointStamped, nc.REFERENCE,
                                  self._decoded(nc.REFERENCE, self._on_reference), q, raw=True)
+        self.create_subscription(JointState, nc.SERVO_EXCITATION, nc.decoded(
+            self, nc.SERVO_EXCITATION, cdr.read_joint_state, self._on_excitation,
+            self._count_undecodable), q, raw=True)
         self._accel_sub = None
         self._update_accel_subscription()
         self._pairing = MeasurementPairing(
@@ -185,6 +193,16 @@ class ControllerNode(Node):
     def _count_undecodable(self) -> None:
         self._undecodable += 1
 
+    def _steady_s(self) -> float:
+        return self._steady.now().nanoseconds * 1e-9
+
+    def _on_excitation(self, msg) -> None:
+        angles = msg.positions if tuple(msg.names) == nc.SERVO_JOINTS else ()
+        if not self._excitation.receive(angles, self._steady_s()):
+            self.get_logger().warning(
+                f"servo/excitation refused: not two angles named {list(nc.SERVO_JOINTS)} "
+                f"within ±{math.degrees(MAX_EXCITATION_RAD):g}°", throttle_duration_sec=5.0)
+
     def _on_reference(self, msg: cdr.Stamped3) -> None:
         decision = self._pairing.on_reference(msg.stamp_ns, (msg.x, msg.y))
         if decision.action is Action.DROPPED:
@@ -254,6 +272,9 @@ class ControllerNode(Node):
     def _lost_timeout_s(self) -> float:
         return self._config.params[self._active][0].lost_timeout_s
 
+    def _u_limit_rad(self) -> float:
+        return self._config.params[self._active][0].u_limit_rad
+
     def _on_sync_timeout(self) -> None:
         self._sync_timer.cancel()
         self._act(self._pairing.on_sync_timeout())
@@ -283,7 +304,8 @@ class ControllerNode(Node):
         if self._pending is not None:
             self._apply_pending(t, y, y_m, ydd_m)
         ctrl = self._controllers[self._active]
-        u = ctrl.step(t, y, y_m, ydd_m)
+        u = self._excitation.added(ctrl.step(t, y, y_m, ydd_m), self._u_limit_rad(),
+                                   self._steady_s())
         self._last_answer = self._publish_command(sample.t_ns, u, ctrl.saturated)
         # controller/error only while someone listens (a recorder, a plot).
         if self._err_pub.get_subscription_count():
@@ -356,6 +378,10 @@ class ControllerNode(Node):
             **{f"dropped_{k}": v for k, v in pairing.dropped.items()},
             "dropped_undecodable": self._undecodable,
             "reference_sync": "exact" if pairing.exact else "latest",
+            "excitation_rad": ("off" if not self._excitation.fresh(self._steady_s()) else
+                               "{:.4f}, {:.4f}".format(*self._excitation.current(
+                                   self._steady_s()))),
+            "excitation_refused": self._excitation.refused,
         })
         self._window_commands = self._window_saturated = 0
         self._window_dt = []
