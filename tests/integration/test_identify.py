@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import subprocess
+from dataclasses import replace
 
 import yaml
 from conftest import INSTALL, run_demo
@@ -69,13 +70,24 @@ def test_identify_refuses_what_it_cannot_fit_in_one_line(graph, tmp_path):
 LEVEL_ERROR_DEG = (1.0, -0.6)
 
 
-def _held_rig(graph, probe, tmp_path):
+def _held_rig(graph, probe, tmp_path, calibrate: bool = False, **device):
     """The emulated rig with the driver, a setpoint reference and the controller, the
-    ball put down and let go once the controller answers it (as `level`'s test)."""
+    ball put down and let go once the controller answers it (as `level`'s test);
+    ``calibrate``: the screen map from `calibrate --auto` first, as on a new rig."""
+    from test_serial_path import INSTALL as SERIAL_INSTALL
     from test_serial_path import Device, Watch, controller_gains
 
-    dev = Device(graph, tmp_path, level_error_deg=list(LEVEL_ERROR_DEG))
-    graph.start("ballplate_driver", "driver", params={"port": str(dev.link)})
+    dev = Device(graph, tmp_path, **(device or {"level_error_deg": list(LEVEL_ERROR_DEG)}))
+    extra = []
+    if calibrate:
+        calibration = tmp_path / "calibration.yaml"
+        exe = SERIAL_INSTALL / "ballplate_driver" / "lib" / "ballplate_driver" / "calibrate"
+        done = subprocess.run([str(exe), "--port", str(dev.link), "--auto", "--control",
+                               str(dev.control), "--points", "6", "--out", str(calibration)],
+                              capture_output=True, text=True, timeout=120, env=graph.env)
+        assert done.returncode == 0, done.stderr
+        extra = ["--params-file", str(calibration)]
+    graph.start("ballplate_driver", "driver", params={"port": str(dev.link)}, extra=extra)
     graph.start("ballplate_control", "reference", params={"trajectory": "setpoint"})
     graph.start("ballplate_control", "controller", params=controller_gains())
     watch = Watch(probe)
@@ -85,27 +97,60 @@ def _held_rig(graph, probe, tmp_path):
     return dev, watch
 
 
-def test_the_experiment_through_the_driver_gives_the_rig_back(graph, probe, tmp_path):
-    """`identify` on the running rig: held ball, excitation, bag, fit; the reference put
-    back. The fit gets the plate's tilt and b from 20 s of it."""
+def _hidden_rig():
+    """A hidden rig of Ξ for the emulator, drawn by the test (from a fixed generator,
+    so a failure can be run again): the first draw whose ROS-free experiment under the
+    shipped set keeps the ball on the plate (Ξ holds rigs no fixed set can hold; they
+    say nothing about the identification)."""
+    import numpy as np
+
+    from ballplate_bringup.demo import demo_setup
+    from ballplate_sim.emulator import hidden_rig
+    from ballplate_studies import identify
+    from ballplate_studies.robustness import ControllerSet
+
+    setup = demo_setup("circle", "consecutive")
+    shipped = ControllerSet("shipped", "consecutive", setup.params_x, setup.params_y)
+    rng = np.random.default_rng(20261224)
+    while True:
+        seed = int(rng.integers(1, 2**31 - 1))
+        truth = hidden_rig(seed)
+        series = identify.simulate_experiment(shipped, replace(truth, initial_position_m=(
+            0.0, 0.0)), 20.0)
+        if np.all(np.abs(series.y_true) < 0.8 * np.array(truth.plant.plate_half_size_m)):
+            return seed, truth
+
+
+def test_the_experiment_through_the_driver_gives_a_hidden_rig_back(graph, probe, tmp_path):
+    """`identify` on the running rig: held ball, excitation, bag, fit, the reference put
+    back; behind the driver's pty, a rig of Ξ the test drew and the emulator hides,
+    its screen map calibrated first (`calibrate --auto`)."""
     from rosbags.highlevel import AnyReader
 
-    _held_rig(graph, probe, tmp_path)
+    seed, truth = _hidden_rig()
+    print(f"hidden rig: seed {seed}: {truth.describe()}")
+    _held_rig(graph, probe, tmp_path, calibrate=True, hidden_rig_seed=seed)
     bag, out = tmp_path / "bag", tmp_path / "rig.yaml"
     tool = graph.start("ballplate_bringup", "identify", arguments=[
-        "--duration", "20", "--bag", str(bag), "--out", str(out), "--wait-timeout", "60"])
+        "--duration", "20", "--bag", str(bag), "--out", str(out), "--wait-timeout", "60",
+        "--ball", truth.plant.ball, "--ball-mass-kg", repr(truth.plant.ball_mass_kg)])
     assert tool.proc.wait(timeout=300) == 0, tool.output()
     text = tool.output()
+    print(text)
     assert "Traceback" not in text
     for said in ("exciting ±0.1 rad for 20 s", "excitation off, the reference back to setpoint",
                  f"wrote {out}"):
         assert said in text, text
-    plant = yaml.safe_load(out.read_text())["/**/plant"]["ros__parameters"]
+    rig = yaml.safe_load(out.read_text())
+    plant = rig["/**/plant"]["ros__parameters"]
     for axis in (0, 1):
-        error = plant["level_error_rad"][axis] - math.radians(LEVEL_ERROR_DEG[axis])
+        error = plant["level_error_rad"][axis] - truth.level_error_rad[axis]
         assert abs(error) < math.radians(0.2), plant
-    b_hat = yaml.safe_load(out.read_text())["/**/controller"]["ros__parameters"]["b_hat"]
-    assert abs(b_hat / nominal_linear_gain(PlantParams()) - 1) < 0.05, b_hat
+    b_hat = rig["/**/controller"]["ros__parameters"]["b_hat"]
+    assert abs(b_hat / nominal_linear_gain(truth.plant) - 1) < 0.08, b_hat
+    assert abs(plant["screen.noise_std_m"] / truth.screen.noise_std_m - 1) < 0.25, plant
+    fitted = rig["/**/identification"]["ros__parameters"]
+    assert fitted["dead_time_samples"] == truth.extra_delay_samples, fitted
     # The bag, read by an independent reader: the excitation every sample, and the
     # commands carry it (they swing by its ±0.1 rad around what holds the ball).
     with AnyReader([bag]) as reader:

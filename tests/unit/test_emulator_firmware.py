@@ -669,3 +669,47 @@ def test_one_pass_serves_every_ready_client_whatever_comes_before_it(tmp_path):
         for s in (second, outsider, other_end):
             s.close()
         control.close()
+
+
+# ------------------------------------------------------------ a hidden rig of Ξ
+
+def test_a_delayed_command_takes_effect_whole_sample_periods_after_it_came():
+    rig = SimulatedRig(seed=1)
+    fw = Firmware(rig, PlantParams().pulse_us_per_rad, now_s=0.0, command_delay_samples=2)
+    host = p.Deframer()
+    host.feed(fw.boot(0.0))
+    run(fw, host, 0.019)
+    fw.receive(p.encode(p.ServoCommand(1600, 1400), 3), 0.019)
+    run(fw, host, 0.0589)
+    assert fw.pulses == (1500, 1500)  # not yet: 2 × 20 ms after 19 ms is 59 ms
+    run(fw, host, 0.0591)
+    assert fw.pulses == (1600, 1400)
+
+
+def test_a_dropout_makes_the_sample_read_no_contact():
+    draws = iter([False, True, True, False])
+    rig = SimulatedRig(seed=1)
+    fw = Firmware(rig, PlantParams().pulse_us_per_rad, now_s=0.0,
+                  dropout=lambda: next(draws))
+    host = p.Deframer()
+    host.feed(fw.boot(0.0))
+    samples = [f.message for f in run(fw, host, 0.08) if isinstance(f.message, p.Sample)]
+    touched = [p.pressure_counts(s.z1_counts, s.z2_counts) > 60 for s in samples]
+    assert touched == [True, False, False, True]
+
+
+def test_the_hidden_rig_is_the_plant_of_xi_its_seed_draws_and_refuses_a_screen_option():
+    from ballplate_sim import emulator
+    from ballplate_sim.uncertainty import sample_xi
+
+    fw = emulator._firmware(_parse(["--hidden-rig-seed", "77"]))
+    truth = sample_xi(77, 1)[0]
+    assert fw.rig.plant.params == truth.plant
+    assert fw.rig.screen.params == truth.screen
+    assert fw.command_delay_samples == truth.extra_delay_samples
+    assert fw.dropout is not None
+    other = emulator._firmware(_parse(["--hidden-rig-seed", "78"]))
+    assert other.rig.plant.params != fw.rig.plant.params
+    with pytest.raises(ValueError, match="--hidden-rig-seed draws the screen"):
+        emulator._firmware(_parse(["--hidden-rig-seed", "77", "--level-error-deg", "1", "0"]))
+    assert _parse(["--ros-args", "-p", "hidden_rig_seed:=5"]).hidden_rig_seed == 5

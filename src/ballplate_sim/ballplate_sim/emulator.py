@@ -28,6 +28,7 @@ import socket
 import sys
 import time
 import tty
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,7 @@ from ballplate_common import protocol as p
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.rig import SimulatedRig
 from ballplate_sim.touchscreen import TouchScreenParams
+from ballplate_sim.uncertainty import Dropouts, RigVariant, sample_xi
 
 FIRMWARE_VERSION = (1, 0)
 STATUS_PERIOD_S = 1.0
@@ -63,7 +65,15 @@ class Firmware:
     """The bridge firmware (docs/protocol.md, "Device behaviour") over a simulated rig."""
 
     def __init__(self, rig: SimulatedRig, pulse_us_per_rad: float, center_us: float = 1500.0,
-                 now_s: float = 0.0, version: int = p.PROTOCOL_VERSION) -> None:
+                 now_s: float = 0.0, version: int = p.PROTOCOL_VERSION,
+                 command_delay_samples: int = 0,
+                 dropout: Callable[[], bool] | None = None) -> None:
+        # A hidden rig of Ξ (``--hidden-rig-seed``): its extra transport delay (a command
+        # takes effect that many sample periods after it came) and its contact dropouts
+        # (``dropout()`` True: this sample's screen reads no contact).
+        self.command_delay_samples = command_delay_samples
+        self.dropout = dropout
+        self._pending: list[tuple[float, int, int]] = []  # (when, pulse x, pulse y)
         self.rig = rig
         self.pulse_us_per_rad = pulse_us_per_rad
         self.center_us = center_us
@@ -127,7 +137,11 @@ class Firmware:
             m = frame.message
             if isinstance(m, p.ServoCommand):
                 self._advance_to(now_s)
-                self._apply(m.pulse_x_us, m.pulse_y_us)
+                if self.command_delay_samples:
+                    delay_s = self.command_delay_samples * self.config.sample_period_us * 1e-6
+                    self._pending.append((now_s + delay_s, m.pulse_x_us, m.pulse_y_us))
+                else:
+                    self._apply(m.pulse_x_us, m.pulse_y_us)
                 self.command_seq = frame.seq
                 self.commands += 1
                 self.last_command_s = now_s
@@ -162,6 +176,8 @@ class Firmware:
     # ---------------------------------------------------------------------- time
     def next_event_s(self) -> float:
         candidates = [self._x_s if self._x_read is None else self._y_s, self._next_status_s]
+        if self._pending:
+            candidates.append(self._pending[0][0])
         if not self.watchdog and self.last_command_s is not None:
             candidates.append(self.last_command_s + self.config.watchdog_timeout_ms * 1e-3)
         return min(candidates)
@@ -175,7 +191,11 @@ class Firmware:
                 return out
             self._advance_to(t)
             timeout_s = self.config.watchdog_timeout_ms * 1e-3
-            if (not self.watchdog and self.last_command_s is not None
+            if self._pending and t == self._pending[0][0]:
+                _, x_us, y_us = self._pending.pop(0)
+                if not self.watchdog:  # a late command does not undo the watchdog's level
+                    self._apply(x_us, y_us)
+            elif (not self.watchdog and self.last_command_s is not None
                     and t >= self.last_command_s + timeout_s):
                 self.watchdog = True
                 self.trips += 1
@@ -193,6 +213,8 @@ class Firmware:
         s = self.rig.read_y(self._x_read)
         self._x_read = None
         xc, yc, zc = s.counts
+        if self.dropout is not None and self.dropout():
+            zc = 0  # the ball bounced off the screen's surface: no pressure
         # Pressure is reported as two reads with z = 1023 − (z2 − z1).
         z1 = zc // 2
         z2 = z1 + 1023 - zc
@@ -355,6 +377,10 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--level-error-deg", type=float, nargs=2, default=(0.0, 0.0),
                     metavar=("X_DEG", "Y_DEG"),
                     help="plate tilt with both servos at their level pulse (°), as built")
+    ap.add_argument("--hidden-rig-seed", type=int, default=None, metavar="N",
+                    help="behind the protocol, a plant of Ξ drawn with this seed (its "
+                         "plant, screen, level error, friction, extra delay and dropouts), "
+                         "not revealed: for identification tests")
     ap.add_argument("--protocol-version", type=int, default=p.PROTOCOL_VERSION,
                     help="protocol version to speak (a wrong one tests the host's check)")
     return ap.parse_args(argv)
@@ -374,9 +400,14 @@ def stop_on_signals() -> dict[str, bool]:
     return stop
 
 
-def _simulated_rig(args: argparse.Namespace) -> tuple[PlantParams, SimulatedRig]:
-    """The rig behind the protocol, from the screen and build options; ValueError for
-    options the models refuse."""
+def hidden_rig(seed: int) -> RigVariant:
+    """The plant of Ξ that ``--hidden-rig-seed`` puts behind the protocol."""
+    return sample_xi(seed, 1)[0]
+
+
+def _simulated_rig(args: argparse.Namespace) -> tuple[PlantParams, SimulatedRig, RigVariant | None]:
+    """The rig behind the protocol, from the screen and build options or a hidden rig
+    of Ξ; ValueError for options the models refuse."""
     screen = {}
     if args.counts_per_m:
         screen["counts_per_m"] = tuple(args.counts_per_m)
@@ -384,11 +415,33 @@ def _simulated_rig(args: argparse.Namespace) -> tuple[PlantParams, SimulatedRig]
         screen["counts_offset"] = tuple(args.counts_offset)
     if args.noise_std_m is not None:
         screen["noise_std_m"] = args.noise_std_m
-    plant_params = PlantParams()
-    rig = SimulatedRig(plant_params, TouchScreenParams(**screen), seed=args.seed,
-                       level_error_rad=tuple(math.radians(v) for v in args.level_error_deg))
+    hidden = None
+    if args.hidden_rig_seed is not None:
+        if screen or any(args.level_error_deg):
+            raise ValueError("--hidden-rig-seed draws the screen and the level error itself: "
+                             "give no --counts-per-m, --counts-offset, --noise-std-m or "
+                             "--level-error-deg with it")
+        hidden = hidden_rig(args.hidden_rig_seed)
+        plant_params, screen_params = hidden.plant, hidden.screen
+        level, crr = hidden.level_error_rad, hidden.rolling_resistance
+    else:
+        plant_params, screen_params = PlantParams(), TouchScreenParams(**screen)
+        level, crr = tuple(math.radians(v) for v in args.level_error_deg), 0.0
+    rig = SimulatedRig(plant_params, screen_params, seed=args.seed, level_error_rad=level,
+                       rolling_resistance=crr)
     rig.reset(tuple(args.initial_position))
-    return plant_params, rig
+    return plant_params, rig, hidden
+
+
+def _firmware(args: argparse.Namespace) -> Firmware:
+    plant_params, rig, hidden = _simulated_rig(args)
+    extra = {}
+    if hidden is not None:
+        dropouts = Dropouts([hidden])
+        extra = {"command_delay_samples": hidden.extra_delay_samples,
+                 "dropout": lambda: bool(dropouts.withheld_rows()[0])}
+    return Firmware(rig, plant_params.pulse_us_per_rad, now_s=time.monotonic(),
+                    version=args.protocol_version, **extra)
 
 
 class _EmulatorLoop:
@@ -504,13 +557,14 @@ class _EmulatorLoop:
 def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
     try:
-        plant_params, rig = _simulated_rig(args)
+        fw = _firmware(args)
     except ValueError as exc:
         print(f"emulator: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals()
-    fw = Firmware(rig, plant_params.pulse_us_per_rad, now_s=time.monotonic(),
-                  version=args.protocol_version)
+    if args.hidden_rig_seed is not None:
+        print(f"emulator: a hidden rig of Ξ (seed {args.hidden_rig_seed}) behind the protocol",
+              flush=True)
     loop = _EmulatorLoop(fw, args.link, args.control, args.seed)
     print(f"emulator: device on {loop.pty.path}" + (f" (link {args.link})" if args.link else ""),
           flush=True)

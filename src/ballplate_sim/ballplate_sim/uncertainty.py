@@ -35,6 +35,7 @@ test samples). Pure: numpy only.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -42,7 +43,7 @@ import numpy as np
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.touchscreen import TouchScreenParams
 
-__all__ = ["XI_RANGES", "RigVariant", "nominal_variant", "sample_xi"]
+__all__ = ["XI_RANGES", "Dropouts", "RigVariant", "nominal_variant", "sample_xi"]
 
 #: The ranges of the table above, for reports and tests.
 XI_RANGES = {
@@ -152,3 +153,37 @@ def nominal_variant(seed: int = 1, initial_position_m: tuple[float, float] = (0.
                       rolling_resistance=0.0, extra_delay_samples=0, dropout_rate=0.0,
                       initial_position_m=initial_position_m, screen_seed=seed,
                       dropout_seed=seed, factors=(("nominal", "rig"),))
+
+
+#: Samples whose dropout draws a plant takes at a time (one call per plant per block).
+DROPOUT_BLOCK = 64
+
+
+class Dropouts:
+    """Ξ's contact dropouts, per plant (the studies' loop and the emulator's hidden
+    rig draw them alike): a dropout of 1 … MAX_DROPOUT_SAMPLES samples
+    starts with probability ``dropout_rate`` at each sample outside one.
+
+    Each plant's stream (``dropout_seed``) gives every sample two uniforms, whether or
+    not they are needed: u₁ < rate starts a dropout, u₂ sets its length. So the draws
+    come in blocks, a plant's independent of the others and of N."""
+
+    def __init__(self, variants: Sequence[RigVariant]) -> None:
+        self.rng = [np.random.default_rng(v.dropout_seed) for v in variants]
+        self.rate = np.array([v.dropout_rate for v in variants])
+        self.left = np.zeros(len(variants), dtype=np.int64)  # samples still to withhold
+        self._next = DROPOUT_BLOCK
+
+    def withheld_rows(self) -> np.ndarray:
+        """(N,) bool: the plants whose measurement is withheld at this sample."""
+        if self._next == DROPOUT_BLOCK:
+            self._draws = np.stack([rng.random((DROPOUT_BLOCK, 2)) for rng in self.rng],
+                                   axis=1)  # (block, N, 2)
+            self._next = 0
+        u = self._draws[self._next]
+        self._next += 1
+        inside = self.left > 0  # inside a dropout: no measurement, command held
+        start = ~inside & (u[:, 0] < self.rate)
+        length = (u[:, 1] * MAX_DROPOUT_SAMPLES).astype(np.int64)  # 0 … MAX − 1 more
+        self.left = np.where(inside, self.left - 1, np.where(start, length, 0))
+        return inside | start

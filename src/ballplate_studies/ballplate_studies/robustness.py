@@ -28,7 +28,7 @@ import numpy as np
 from ballplate_control.batch import BatchController
 from ballplate_control.trajectories import ReferenceConfig, ReferenceGenerator
 from ballplate_sim.rig import SimulatedRig
-from ballplate_sim.uncertainty import MAX_DROPOUT_SAMPLES, RigVariant
+from ballplate_sim.uncertainty import Dropouts, RigVariant
 from ballplate_studies.metrics import RunSeries
 
 __all__ = ["BatchResult", "ControllerSet", "record_run", "run_batch", "run_sets", "summarise"]
@@ -74,39 +74,6 @@ class BatchResult:
                         outside.shape[1] - 1 - np.argmax(outside[:, ::-1], axis=1), -1)
         t = (last + 1) * self.h
         return np.where(last + 1 >= outside.shape[1], np.inf, t)
-
-
-#: Samples whose dropout draws a plant takes at a time (one call per plant per block).
-DROPOUT_BLOCK = 64
-
-
-class _Dropouts:
-    """Ξ's contact dropouts, per plant: a dropout of 1 … MAX_DROPOUT_SAMPLES samples
-    starts with probability ``dropout_rate`` at each sample outside one.
-
-    Each plant's stream (``dropout_seed``) gives every sample two uniforms, whether or
-    not they are needed: u₁ < rate starts a dropout, u₂ sets its length. So the draws
-    come in blocks, a plant's independent of the others and of N."""
-
-    def __init__(self, variants: Sequence[RigVariant]) -> None:
-        self.rng = [np.random.default_rng(v.dropout_seed) for v in variants]
-        self.rate = np.array([v.dropout_rate for v in variants])
-        self.left = np.zeros(len(variants), dtype=np.int64)  # samples still to withhold
-        self._next = DROPOUT_BLOCK
-
-    def withheld_rows(self) -> np.ndarray:
-        """(N,) bool: the plants whose measurement is withheld at this sample."""
-        if self._next == DROPOUT_BLOCK:
-            self._draws = np.stack([rng.random((DROPOUT_BLOCK, 2)) for rng in self.rng],
-                                   axis=1)  # (block, N, 2)
-            self._next = 0
-        u = self._draws[self._next]
-        self._next += 1
-        inside = self.left > 0  # inside a dropout: no measurement, command held
-        start = ~inside & (u[:, 0] < self.rate)
-        length = (u[:, 1] * MAX_DROPOUT_SAMPLES).astype(np.int64)  # 0 … MAX − 1 more
-        self.left = np.where(inside, self.left - 1, np.where(start, length, 0))
-        return inside | start
 
 
 class _DelayLine:
@@ -271,7 +238,7 @@ def _loop(rows: tuple[RigVariant, ...], ctrls: list[BatchController], limits: np
     n_all, n = len(rows), len(rows) // len(ctrls)
     rig = _batch_rig(rows)
     ref = ReferenceGenerator(reference, time_origin=0.0)
-    dropouts, delay_line = _Dropouts(rows), _DelayLine(rows)
+    dropouts, delay_line = Dropouts(rows), _DelayLine(rows)
     k0 = round(TRANSIENT_S / h)
     tally = _Tally(n_all, limits)
     on_plate = np.ones(n_all, dtype=bool)
