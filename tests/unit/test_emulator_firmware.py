@@ -710,6 +710,40 @@ def test_the_hidden_rig_is_the_plant_of_xi_its_seed_draws_and_refuses_a_screen_o
     assert fw.dropout is not None
     other = emulator._firmware(_parse(["--hidden-rig-seed", "78"]))
     assert other.rig.plant.params != fw.rig.plant.params
-    with pytest.raises(ValueError, match="--hidden-rig-seed draws the screen"):
+    with pytest.raises(ValueError, match="--hidden-rig-seed describe the whole rig"):
         emulator._firmware(_parse(["--hidden-rig-seed", "77", "--level-error-deg", "1", "0"]))
     assert _parse(["--ros-args", "-p", "hidden_rig_seed:=5"]).hidden_rig_seed == 5
+
+
+def test_a_rig_file_puts_the_plant_nodes_rig_behind_the_protocol(tmp_path):
+    """config/rig.yaml of `identify`, as the plant node reads it, plus its fitted dead
+    time and dropouts."""
+    import yaml
+
+    from ballplate_sim import emulator
+
+    path = tmp_path / "rig.yaml"
+    path.write_text(yaml.safe_dump({
+        "/**/plant": {"ros__parameters": {
+            "servo_arm_m": 0.024, "level_error_rad": [0.03, -0.02],
+            "rolling_resistance": 0.002, "screen.noise_std_m": 0.001}},
+        "/**/identification": {"ros__parameters": {"dead_time_samples": 1,
+                                                   "dropout_rate": 0.02}}}))
+    fw = emulator._firmware(_parse(["--rig-params", str(path)]))
+    assert fw.rig.plant.params.servo_arm_m == 0.024
+    assert fw.rig.screen.params.noise_std_m == 0.001
+    assert fw.command_delay_samples == 1 and fw.dropout is not None
+    # The tilt and the friction are the file's: the ball rolls as on that rig.
+    want = SimulatedRig(PlantParams(servo_arm_m=0.024), TouchScreenParams(noise_std_m=0.001),
+                        seed=1, level_error_rad=(0.03, -0.02), rolling_resistance=0.002)
+    want.reset((0.0, 0.0))
+    for rig in (fw.rig, want):
+        rig.hold((0.0, 0.0), 0.3)
+    assert tuple(fw.rig.plant.ball_position[0]) == tuple(want.plant.ball_position[0])
+    assert abs(want.plant.ball_position[0][0]) > 1e-3
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({"/**/plant": {"ros__parameters": {"servo_arm_m": -1.0}}}))
+    with pytest.raises(ValueError, match=f"--rig-params {bad}: .*servo_arm_m"):
+        emulator._firmware(_parse(["--rig-params", str(bad)]))
+    with pytest.raises(ValueError, match="--rig-params and --hidden-rig-seed describe"):
+        emulator._firmware(_parse(["--rig-params", str(path), "--hidden-rig-seed", "3"]))

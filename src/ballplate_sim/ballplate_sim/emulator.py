@@ -30,11 +30,14 @@ import time
 import tty
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import yaml
 
 from ballplate_common import protocol as p
+from ballplate_common.params import values_from_file
+from ballplate_sim import rig_params
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.rig import SimulatedRig
 from ballplate_sim.touchscreen import TouchScreenParams
@@ -377,6 +380,10 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--level-error-deg", type=float, nargs=2, default=(0.0, 0.0),
                     metavar=("X_DEG", "Y_DEG"),
                     help="plate tilt with both servos at their level pulse (°), as built")
+    ap.add_argument("--rig-params", default=None, metavar="FILE",
+                    help="behind the protocol, the rig of a parameters file: its /**/plant "
+                         "section as the plant node reads it (config/rig.yaml of "
+                         "`identify`), and its identification's dead time and dropout rate")
     ap.add_argument("--hidden-rig-seed", type=int, default=None, metavar="N",
                     help="behind the protocol, a plant of Ξ drawn with this seed (its "
                          "plant, screen, level error, friction, extra delay and dropouts), "
@@ -405,9 +412,7 @@ def hidden_rig(seed: int) -> RigVariant:
     return sample_xi(seed, 1)[0]
 
 
-def _simulated_rig(args: argparse.Namespace) -> tuple[PlantParams, SimulatedRig, RigVariant | None]:
-    """The rig behind the protocol, from the screen and build options or a hidden rig
-    of Ξ; ValueError for options the models refuse."""
+def _screen_options(args: argparse.Namespace) -> dict:
     screen = {}
     if args.counts_per_m:
         screen["counts_per_m"] = tuple(args.counts_per_m)
@@ -415,33 +420,59 @@ def _simulated_rig(args: argparse.Namespace) -> tuple[PlantParams, SimulatedRig,
         screen["counts_offset"] = tuple(args.counts_offset)
     if args.noise_std_m is not None:
         screen["noise_std_m"] = args.noise_std_m
-    hidden = None
-    if args.hidden_rig_seed is not None:
-        if screen or any(args.level_error_deg):
-            raise ValueError("--hidden-rig-seed draws the screen and the level error itself: "
-                             "give no --counts-per-m, --counts-offset, --noise-std-m or "
-                             "--level-error-deg with it")
-        hidden = hidden_rig(args.hidden_rig_seed)
-        plant_params, screen_params = hidden.plant, hidden.screen
-        level, crr = hidden.level_error_rad, hidden.rolling_resistance
-    else:
-        plant_params, screen_params = PlantParams(), TouchScreenParams(**screen)
-        level, crr = tuple(math.radians(v) for v in args.level_error_deg), 0.0
-    rig = SimulatedRig(plant_params, screen_params, seed=args.seed, level_error_rad=level,
-                       rolling_resistance=crr)
-    rig.reset(tuple(args.initial_position))
-    return plant_params, rig, hidden
+    return screen
 
 
 def _firmware(args: argparse.Namespace) -> Firmware:
-    plant_params, rig, hidden = _simulated_rig(args)
-    extra = {}
-    if hidden is not None:
-        dropouts = Dropouts([hidden])
-        extra = {"command_delay_samples": hidden.extra_delay_samples,
-                 "dropout": lambda: bool(dropouts.withheld_rows()[0])}
+    """The firmware over the rig the options describe: the nominal rig with the screen
+    and build options, a rig file's, or a hidden rig of Ξ; ValueError for options the
+    models refuse."""
+    screen = _screen_options(args)
+    chosen = [flag for flag, given in (("--rig-params", args.rig_params is not None),
+                                       ("--hidden-rig-seed", args.hidden_rig_seed is not None))
+              if given]
+    if len(chosen) > 1 or (chosen and (screen or any(args.level_error_deg))):
+        raise ValueError(f"{' and '.join(chosen)} describe the whole rig: give no other "
+                         "rig option (--counts-per-m, --counts-offset, --noise-std-m, "
+                         "--level-error-deg) with it")
+    delay, dropouts = 0, None
+    if args.hidden_rig_seed is not None:
+        hidden = hidden_rig(args.hidden_rig_seed)
+        plant_params = hidden.plant
+        rig = SimulatedRig(hidden.plant, hidden.screen, seed=args.seed,
+                           level_error_rad=hidden.level_error_rad,
+                           rolling_resistance=hidden.rolling_resistance)
+        delay, dropouts = hidden.extra_delay_samples, Dropouts.of([hidden])
+    elif args.rig_params is not None:
+        plant_params, rig, delay, dropouts = _rig_file(args.rig_params, args.seed)
+    else:
+        plant_params = PlantParams()
+        rig = SimulatedRig(plant_params, TouchScreenParams(**screen), seed=args.seed,
+                           level_error_rad=tuple(math.radians(v) for v in args.level_error_deg))
+    rig.reset(tuple(args.initial_position))
+    dropout = None if dropouts is None else (lambda: bool(dropouts.withheld_rows()[0]))
     return Firmware(rig, plant_params.pulse_us_per_rad, now_s=time.monotonic(),
-                    version=args.protocol_version, **extra)
+                    version=args.protocol_version, command_delay_samples=delay,
+                    dropout=dropout)
+
+
+def _rig_file(path: str, seed: int):
+    """(plant parameters, rig, dead time in samples, dropouts) of a rig file."""
+    try:
+        values = values_from_file(rig_params.PHYSICAL_SPECS, path, "plant")
+        record = yaml.safe_load(Path(path).read_text()) or {}
+        fit = next((section.get("ros__parameters", {}) for key, section in record.items()
+                    if str(key).strip("/").split("/")[-1] == "identification"
+                    and isinstance(section, dict)), {})
+        plant_params, rig = rig_params.rig_from_values(values, seed)
+        delay = int(fit.get("dead_time_samples", 0))
+        rate = float(fit.get("dropout_rate", 0.0))
+        if not (0 <= delay <= 5 and 0.0 <= rate < 1.0):
+            raise ValueError(f"dead time {delay} samples or dropout rate {rate:g} out of range")
+    except (OSError, yaml.YAMLError, ValueError, TypeError, AttributeError) as exc:
+        raise ValueError(f"--rig-params {path}: {exc}") from None
+    # The screen's noise seed and the dropouts' must differ: one stream each.
+    return plant_params, rig, delay, (Dropouts([rate], [seed + 2]) if rate > 0 else None)
 
 
 class _EmulatorLoop:

@@ -51,48 +51,10 @@ from visualization_msgs.msg import MarkerArray
 from ballplate_common import cdr
 from ballplate_common import node_common as nc
 from ballplate_common.markers import plate_and_ball
-from ballplate_sim import lockstep
+from ballplate_sim import lockstep, rig_params
 from ballplate_sim.lockstep import LiveSettings, PlantStepper, build_live_settings
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.rig import SimulatedRig
-from ballplate_sim.touchscreen import TouchScreenParams
-
-PLANT_DESCRIPTIONS = {
-    "fidelity": "full (nonlinear (30a–d), linkage, loaded servos) | linear (design model)",
-    "ball": "solid (I = 2/5 m r²) | hollow (I = 2/3 m r²)",
-    "ball_mass_kg": "ball mass (kg)",
-    "ball_radius_m": "ball radius (m)",
-    "plate_half_size_m": "plate half sizes (x, y) (m); beyond them the ball falls off",
-    "plate_inertia_kg_m2": "plate inertia about the α and β tilt axes (kg·m²)",
-    "servo_arm_m": "servo horn radius r_arm (m); sin α = (r_arm/L) sin θ",
-    "link_lever_m": "linkage lever L from the plate pivot (m)",
-    "servo_speed_s_per_60deg": "servo no-load speed (s per 60°), Table I: 0.07–0.08",
-    "servo_torque_kg_cm": "servo stall torque (kg·cm), Table I: 10–13",
-    "servo_inertia_kg_m2": "servo output-referred rotor inertia (kg·m²)",
-    "servo_bandwidth_rad_s": "servo position-loop natural frequency, unloaded (rad/s)",
-    "servo_damping_ratio": "servo position-loop damping ratio, unloaded",
-    "servo_angle_limit_rad": "servo arm angle limit (rad)",
-    "servo_deadband_us": "servo pulse deadband (µs)",
-    "pulse_us_per_rad": "servo pulse width per arm angle (µs/rad)",
-    "pulse_step_us": "servo pulse quantisation step (µs)",
-    "substep_s": "RK4 substep (s) under each sample period",
-    "gravity_m_s2": "gravitational acceleration (m/s²)",
-}
-SCREEN_DESCRIPTIONS = {
-    "adc_bits": "touch-screen ADC resolution (bits)",
-    "counts_per_m": "screen gain (counts/m) for x and y",
-    "counts_offset": "screen counts at the plate centre (x, y)",
-    "active_half_size_m": "active area half sizes (x, y) (m)",
-    "noise_std_m": "Gaussian position noise, standard deviation (m)",
-    "x_to_y_read_offset_s": "X is read this long before Y (s)",
-    "z_counts_per_newton": "pressure reading per newton of ball weight (counts/N)",
-    "z_noise_std_counts": "pressure reading noise (counts)",
-    "nominal_load_n": "nominal ball weight on the screen (N)",
-    "contact_threshold_counts": "pressure below this: no contact (counts)",
-    "low_pressure_threshold_counts": "pressure below this: spiky readings (counts)",
-    "spike_probability": "probability of a spike per reading at low pressure",
-    "spike_magnitude_m": "spike size, standard deviation (m)",
-}
 
 # The rig's physical description only changes with a restart (a new plant).
 SPECS = (
@@ -115,16 +77,7 @@ SPECS = (
                  "lockstep: sim time (s) of the last step; its sample is answered, then the "
                  "plant holds and steps no more; 0 = never", 0.0, 1e9, read_only=True),
     nc.ParamSpec("markers_rate_hz", 10.0, "plate/markers rate (wall, Hz); 0 = off", 0.0, 100.0),
-    *nc.dataclass_specs(PlantParams, PLANT_DESCRIPTIONS, read_only=True),
-    # The built rig's imperfections (ballplate_sim.plant, "Imperfections"): what
-    # `identify` fits and writes to config/rig.yaml.
-    nc.ParamSpec("level_error_rad", [0.0, 0.0],
-                 "plate angles (α₀, β₀) with the servos centred: a mounting error "
-                 "(rad, each within ±10°)", read_only=True),
-    nc.ParamSpec("rolling_resistance", 0.0,
-                 "rolling-resistance coefficient c_rr of (30a)–(30b)", 0.0, 0.1,
-                 read_only=True),
-    *nc.dataclass_specs(TouchScreenParams, SCREEN_DESCRIPTIONS, prefix="screen.", read_only=True),
+    *rig_params.PHYSICAL_SPECS,
 )
 NAMES = tuple(s.name for s in SPECS)
 LIVE_NAMES = tuple(s.name for s in SPECS if not s.read_only)
@@ -142,13 +95,9 @@ CLOCK_DISCOVERY_S = 2.0
 def _build_rig(values: dict) -> tuple[PlantParams, SimulatedRig, LiveSettings]:
     """The rig and the live settings the start-up values describe, or ConfigError."""
     try:
-        plant_params = nc.dataclass_from_values(PlantParams, values)
-        screen_params = nc.dataclass_from_values(TouchScreenParams, values, "screen.")
+        plant_params, rig = rig_params.rig_from_values(values, seed=values["seed"])
         live = build_live_settings(values, plant_params.plate_half_size_m)
-        rig = SimulatedRig(plant_params, screen_params, seed=values["seed"],
-                           level_error_rad=tuple(values["level_error_rad"]),
-                           rolling_resistance=values["rolling_resistance"])
-        if values["h"] < screen_params.x_to_y_read_offset_s:
+        if values["h"] < rig.read_offset_s:
             raise ValueError("h must be ≥ screen.x_to_y_read_offset_s")
     except ValueError as exc:
         raise nc.ConfigError(str(exc)) from exc

@@ -168,11 +168,16 @@ class Dropouts:
     not they are needed: u₁ < rate starts a dropout, u₂ sets its length. So the draws
     come in blocks, a plant's independent of the others and of N."""
 
-    def __init__(self, variants: Sequence[RigVariant]) -> None:
-        self.rng = [np.random.default_rng(v.dropout_seed) for v in variants]
-        self.rate = np.array([v.dropout_rate for v in variants])
-        self.left = np.zeros(len(variants), dtype=np.int64)  # samples still to withhold
+    def __init__(self, rates: Sequence[float], seeds: Sequence[int]) -> None:
+        self.rng = [np.random.default_rng(s) for s in seeds]
+        self.rate = np.asarray(rates, dtype=float)
+        self.left = np.zeros(len(self.rng), dtype=np.int64)  # samples still to withhold
         self._next = DROPOUT_BLOCK
+
+    @classmethod
+    def of(cls, variants: Sequence[RigVariant]) -> Dropouts:
+        """The dropouts of plants of Ξ, each with its ``dropout_rate`` and ``dropout_seed``."""
+        return cls([v.dropout_rate for v in variants], [v.dropout_seed for v in variants])
 
     def withheld_rows(self) -> np.ndarray:
         """(N,) bool: the plants whose measurement is withheld at this sample."""

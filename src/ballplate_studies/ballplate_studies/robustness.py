@@ -238,7 +238,7 @@ def _loop(rows: tuple[RigVariant, ...], ctrls: list[BatchController], limits: np
     n_all, n = len(rows), len(rows) // len(ctrls)
     rig = _batch_rig(rows)
     ref = ReferenceGenerator(reference, time_origin=0.0)
-    dropouts, delay_line = Dropouts(rows), _DelayLine(rows)
+    dropouts, delay_line = Dropouts.of(rows), _DelayLine(rows)
     k0 = round(TRANSIENT_S / h)
     tally = _Tally(n_all, limits)
     on_plate = np.ones(n_all, dtype=bool)
