@@ -66,27 +66,21 @@ def test_identify_refuses_what_it_cannot_fit_in_one_line(graph, tmp_path):
     assert not (tmp_path / "config").exists()
 
 
-# The experiment on a rig through the driver: a plate built 1° and −0.6° off level.
-LEVEL_ERROR_DEG = (1.0, -0.6)
-
-
-def _held_rig(graph, probe, tmp_path, calibrate: bool = False, **device):
-    """The emulated rig with the driver, a setpoint reference and the controller, the
-    ball put down and let go once the controller answers it (as `level`'s test);
-    ``calibrate``: the screen map from `calibrate --auto` first, as on a new rig."""
+def _held_rig(graph, probe, tmp_path, hidden_rig_seed: int):
+    """The emulated rig (a hidden rig of Ξ) with the driver on its screen map from
+    `calibrate --auto`, as on a new rig, a setpoint reference and the controller; the
+    ball put down and let go once the controller answers it (as `level`'s test)."""
     from test_serial_path import INSTALL as SERIAL_INSTALL
     from test_serial_path import Device, Watch, controller_gains
 
-    dev = Device(graph, tmp_path, **(device or {"level_error_deg": list(LEVEL_ERROR_DEG)}))
-    extra = []
-    if calibrate:
-        calibration = tmp_path / "calibration.yaml"
-        exe = SERIAL_INSTALL / "ballplate_driver" / "lib" / "ballplate_driver" / "calibrate"
-        done = subprocess.run([str(exe), "--port", str(dev.link), "--auto", "--control",
-                               str(dev.control), "--points", "6", "--out", str(calibration)],
-                              capture_output=True, text=True, timeout=120, env=graph.env)
-        assert done.returncode == 0, done.stderr
-        extra = ["--params-file", str(calibration)]
+    dev = Device(graph, tmp_path, hidden_rig_seed=hidden_rig_seed)
+    calibration = tmp_path / "calibration.yaml"
+    exe = SERIAL_INSTALL / "ballplate_driver" / "lib" / "ballplate_driver" / "calibrate"
+    done = subprocess.run([str(exe), "--port", str(dev.link), "--auto", "--control",
+                           str(dev.control), "--points", "6", "--out", str(calibration)],
+                          capture_output=True, text=True, timeout=120, env=graph.env)
+    assert done.returncode == 0, done.stderr
+    extra = ["--params-file", str(calibration)]
     graph.start("ballplate_driver", "driver", params={"port": str(dev.link)}, extra=extra)
     graph.start("ballplate_control", "reference", params={"trajectory": "setpoint"})
     graph.start("ballplate_control", "controller", params=controller_gains())
@@ -121,15 +115,20 @@ def _hidden_rig():
             return seed, truth
 
 
-def test_the_experiment_through_the_driver_gives_a_hidden_rig_back(graph, probe, tmp_path):
-    """`identify` on the running rig: held ball, excitation, bag, fit, the reference put
-    back; behind the driver's pty, a rig of Ξ the test drew and the emulator hides,
-    its screen map calibrated first (`calibrate --auto`)."""
-    from rosbags.highlevel import AnyReader
-
+def test_the_experiment_on_a_hidden_rig_refuses_fits_and_stops_on_ctrl_c(graph, probe, tmp_path):
+    """`identify` on the running rig: a ball not held refused; then held ball,
+    excitation, bag, fit, the reference put back; then Ctrl-C in a second one. Behind
+    the driver's pty, a rig of Ξ the test drew and the emulator hides, its screen map
+    calibrated first (`calibrate --auto`)."""
     seed, truth = _hidden_rig()
     print(f"hidden rig: seed {seed}: {truth.describe()}")
-    _held_rig(graph, probe, tmp_path, calibrate=True, hidden_rig_seed=seed)
+    _, watch = _held_rig(graph, probe, tmp_path, seed)
+    refused = graph.start("ballplate_bringup", "identify", arguments=[
+        "--bag", str(tmp_path / "never"), "--hold-band-mm", "0.001", "--wait-timeout", "2"])
+    assert refused.proc.wait(timeout=60) == 1
+    assert "was not held within 0.001 mm" in refused.output(), refused.output()
+    assert not (tmp_path / "never").exists()  # nothing recorded, nothing moved
+
     bag, out = tmp_path / "bag", tmp_path / "rig.yaml"
     tool = graph.start("ballplate_bringup", "identify", arguments=[
         "--duration", "20", "--bag", str(bag), "--out", str(out), "--wait-timeout", "60",
@@ -153,6 +152,8 @@ def test_the_experiment_through_the_driver_gives_a_hidden_rig_back(graph, probe,
     assert fitted["dead_time_samples"] == truth.extra_delay_samples, fitted
     # The bag, read by an independent reader: the excitation every sample, and the
     # commands carry it (they swing by its ±0.1 rad around what holds the ball).
+    from rosbags.highlevel import AnyReader
+
     with AnyReader([bag]) as reader:
         topics = {c.topic: c for c in reader.connections}
         excitation = [reader.deserialize(raw, c.msgtype).position for c, _, raw in
@@ -162,21 +163,15 @@ def test_the_experiment_through_the_driver_gives_a_hidden_rig_back(graph, probe,
     busy = [e for e in excitation if abs(e[0]) == 0.1]
     assert len(busy) > 0.8 * 20 / 0.02, len(busy)
     assert max(commands) - min(commands) > 0.15
+    _ctrl_c_stops_the_experiment(graph, probe, tmp_path, watch)
 
 
-def test_the_experiment_refuses_a_ball_not_held_and_stops_on_ctrl_c(graph, probe, tmp_path):
+def _ctrl_c_stops_the_experiment(graph, probe, tmp_path, watch) -> None:
     import signal
 
     from diagnostic_msgs.msg import DiagnosticArray
 
     from ballplate_common import node_common as nc
-
-    _, watch = _held_rig(graph, probe, tmp_path)
-    refused = graph.start("ballplate_bringup", "identify", arguments=[
-        "--bag", str(tmp_path / "never"), "--hold-band-mm", "0.001", "--wait-timeout", "2"])
-    assert refused.proc.wait(timeout=60) == 1
-    assert "was not held within 0.001 mm" in refused.output(), refused.output()
-    assert not (tmp_path / "never").exists()  # nothing recorded, nothing moved
 
     excitation: list[str] = []
 
@@ -186,7 +181,7 @@ def test_the_experiment_refuses_a_ball_not_held_and_stops_on_ctrl_c(graph, probe
 
     probe.node.create_subscription(DiagnosticArray, nc.DIAGNOSTICS, on_diag,
                                    nc.DIAGNOSTICS_QOS)
-    bag = tmp_path / "bag"
+    bag = tmp_path / "stopped"
     tool = graph.start("ballplate_bringup", "identify", arguments=[
         "--duration", "600", "--bag", str(bag), "--wait-timeout", "60"])
     probe.spin_until(lambda: any(e != "off" for e in excitation), 60.0,
