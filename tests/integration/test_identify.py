@@ -148,8 +148,14 @@ def test_the_experiment_on_a_hidden_rig_refuses_fits_and_stops_on_ctrl_c(graph, 
     b_hat = rig["/**/controller"]["ros__parameters"]["b_hat"]
     assert abs(b_hat / nominal_linear_gain(truth.plant) - 1) < 0.08, b_hat
     assert abs(plant["screen.noise_std_m"] / truth.screen.noise_std_m - 1) < 0.25, plant
+    # The dead time: the hidden rig's whole samples, and on top of them the serial
+    # link's and the processes' latency (a few ms, more on a loaded machine), which
+    # no simulated rig has. So: at least the hidden delay, less than ¾ sample more.
     fitted = rig["/**/identification"]["ros__parameters"]
-    assert fitted["dead_time_samples"] == truth.extra_delay_samples, fitted
+    (tx, hx), (ty, hy) = fitted["x.dead_time_samples"], fitted["y.dead_time_samples"]
+    pooled = (tx / hx**2 + ty / hy**2) / (1 / hx**2 + 1 / hy**2)
+    assert truth.extra_delay_samples - 0.25 <= pooled <= truth.extra_delay_samples + 0.75, \
+        fitted
     # The bag, read by an independent reader: the excitation every sample, and the
     # commands carry it (they swing by its ±0.1 rad around what holds the ball).
     from rosbags.highlevel import AnyReader

@@ -210,3 +210,22 @@ def test_record_run_without_excitation_is_the_robustness_loop():
     # A measurement and a command at every sample the screen answered, not otherwise.
     assert np.array_equal(series.t_meas, series.t_cmd)
     assert series.t_meas.size < series.t_true.size
+
+
+def test_two_axes_that_each_leave_the_dead_time_open_pin_it_down_together():
+    """The dead time is the link's, the same on both axes: pooled, 2.5 ± 0.3 and
+    2.2 ± 0.3 samples are 2.35 ± 0.21, determined, and two whole samples."""
+    def fit_of(*dead_times: tuple[float, float]) -> identify.RigFit:
+        lag = identify.Estimate(0.05, 0.001, False)
+        axes = tuple(identify.AxisFit(k, {"dead_time_samples": identify.Estimate(v, h, True)},
+                                      lag, lag, 0.001, 10, 1000)
+                     for k, (v, h) in enumerate(dead_times))
+        return identify.RigFit("solid", axes, (0.001, 0.001), (None, None), 0.0)
+
+    fit = fit_of((2.5, 0.3), (2.2, 0.3))
+    pooled = identify.pooled_dead_time(fit)
+    assert pooled.value == pytest.approx(2.35)
+    assert pooled.half_width == pytest.approx(0.3 / 2**0.5)
+    assert not pooled.poorly_determined and identify.dead_time_samples(fit) == 2
+    # Even pooled undetermined: the base rig's 0.
+    assert identify.dead_time_samples(fit_of((2.5, 5.0), (0.5, 5.0))) == 0

@@ -572,11 +572,25 @@ def rig_parameters(fit: RigFit, base: PlantParams | None = None) -> dict[str, di
     return {"plant": plant_values, "controller": {"b_hat": round(b_hat, 5)}}
 
 
+def pooled_dead_time(fit: RigFit) -> Estimate:
+    """Both axes' dead times pooled by inverse variance, and judged pooled: the dead
+    time is the link's and the firmware's, the same for both servos, so two axes that
+    each leave it a little open (2.5 ± 0.3 and 2.2 ± 0.3 samples) pin it down together."""
+    both = [a.estimates["dead_time_samples"] for a in fit.axes]
+    both = [e for e in both if math.isfinite(e.half_width) and e.half_width > 0]
+    if not both:
+        return Estimate(0.0, math.inf, True)
+    weights = [1.0 / e.half_width**2 for e in both]
+    value = sum(w * e.value for w, e in zip(weights, both, strict=True)) / sum(weights)
+    half = 1.0 / math.sqrt(sum(weights))
+    return Estimate(value, half, poorly_determined("dead_time_samples", value, half))
+
+
 def dead_time_samples(fit: RigFit) -> int:
-    """The whole samples of dead time, pooled over both axes (what a lockstep study's
-    extra delay takes)."""
-    x, y = (a.estimates["dead_time_samples"] for a in fit.axes)
-    return round(_pooled(x, y, 0.0))
+    """The whole samples of dead time (what a lockstep study's extra delay takes): the
+    pooled dead time rounded, 0 (the base rig's) when even pooled it is undetermined."""
+    pooled = pooled_dead_time(fit)
+    return 0 if pooled.poorly_determined else max(0, round(pooled.value))
 
 
 def rig_file_text(fit: RigFit, source: str, base: PlantParams | None = None) -> str:
