@@ -55,6 +55,10 @@ def test_identify_refuses_what_it_cannot_fit_in_one_line(graph, tmp_path):
         (["--from-bag", str(empty)], "identify:"),
         (["--from-bag", str(empty), "--ball-mass-kg", "-1"], "--ball-mass-kg"),
         (["--from-bag", str(empty), "--segment-s", "0"], "--segment-s"),
+        # The experiment's options, checked before it looks for a graph.
+        (["--amplitude-rad", "1"], "--amplitude-rad"),
+        (["--duration", "0"], "--duration"),
+        (["--bag", str(empty)], "exists"),
     ]
     for argv, word in cases:
         proc = subprocess.run([str(IDENTIFY), *argv], env=graph.env, capture_output=True,

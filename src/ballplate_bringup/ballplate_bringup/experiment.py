@@ -24,6 +24,7 @@ the reference back and keeps the bag.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -135,7 +136,11 @@ def check_options(args: argparse.Namespace) -> None:
                          f"got {args.amplitude_rad:g}")
     if args.bag is not None and args.bag.exists():
         raise ValueError(f"--bag {args.bag} exists: the recorder writes a new bag")
-    _experiment(args, 0.02)  # the numbers' own checks
+    for flag, value in (("--duration", args.duration), ("--hold-band-mm", args.hold_band_mm),
+                        ("--abort-band-mm", args.abort_band_mm),
+                        ("--wait-timeout", args.wait_timeout)):
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{flag} must be a number > 0, got {value:g}")
 
 
 def _experiment(args: argparse.Namespace, h: float) -> Experiment:
@@ -187,6 +192,9 @@ def _recorded(node, tool: ExperimentNode, stop, saved: dict, bag: Path, limit: f
     try:
         if not _wait_for(node, lambda: node.count_subscribers(tool.pub.topic_name) > before,
                          RECORDER_WAIT_S, stop):
+            if stop.requested:
+                print("identify: stopped before the excitation", file=sys.stderr)
+                return 130
             print(f"identify: the recorder did not subscribe within {RECORDER_WAIT_S:g} s",
                   file=sys.stderr)
             return 1
