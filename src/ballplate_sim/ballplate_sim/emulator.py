@@ -71,8 +71,8 @@ class Firmware:
                  now_s: float = 0.0, version: int = p.PROTOCOL_VERSION,
                  command_delay_samples: int = 0,
                  dropout: Callable[[], bool] | None = None) -> None:
-        # A hidden rig of Ξ (``--hidden-rig-seed``): its extra transport delay (a command
-        # takes effect that many sample periods after it came) and its contact dropouts
+        # A rig file's or a hidden rig of Ξ's extra transport delay (a command takes
+        # effect that many sample periods after it came) and contact dropouts
         # (``dropout()`` True: this sample's screen reads no contact).
         self.command_delay_samples = command_delay_samples
         self.dropout = dropout
@@ -91,6 +91,7 @@ class Firmware:
     def boot(self, now_s: float) -> bytes:
         """Reset (power-up or DTR): defaults, level servos, seq 0, then the hello."""
         self._advance_to(now_s)
+        self._pending.clear()  # commands still in transit die with the old session
         self.boot_s = now_s
         self.config = DEFAULT_CONFIG
         self.config_seq = 0
