@@ -71,9 +71,28 @@ def test_the_set_is_the_rig_files_rig_within_the_floors_when_the_fit_is_tight(tm
     assert np.all(np.abs(level - [0.02, -0.02]) <= math.radians(0.2) + 1e-12)
     noise = np.array([v.screen.noise_std_m for v in plants]) / model.screen.noise_std_m
     assert noise.min() >= 0.8 - 1e-12 and noise.max() <= 1.2 + 1e-12
-    # Near the centre: the set is for the rig's tracking, not for a pick-up.
-    start = np.abs(np.array([v.initial_position_m for v in plants]))
-    assert np.all(start <= around.START_FRACTION * np.array(NOMINAL.plate_half_size_m))
+    assert noise.min() < 0.82 and noise.max() > 1.18
+    # Near the centre, anywhere around it: the set is for the rig's tracking.
+    start = np.array([v.initial_position_m for v in plants])
+    bound = around.START_FRACTION * np.array(NOMINAL.plate_half_size_m)
+    assert np.all(np.abs(start) <= bound)
+    assert np.all(start.min(axis=0) < -0.9 * bound) and np.all(start.max(axis=0) > 0.9 * bound)
+    assert abs(np.corrcoef(start[:, 0], start[:, 1])[0, 1]) < 0.2  # x and y drawn apart
+    # Each plant its own noise streams, and a report line that says where it came from.
+    seeds = [(v.screen_seed, v.dropout_seed) for v in plants]
+    assert all(isinstance(a, int) and isinstance(b, int) for a, b in seeds)
+    assert len(set(seeds)) == len(seeds)
+    assert plants[0].describe().startswith("around rig.yaml, linkage ×")
+
+
+def test_the_servo_bandwidth_is_drawn_log_uniformly_as_in_xi(tmp_path):
+    """Its range spans a factor of several: drawn log-uniformly, half the plants lie
+    below the range's geometric middle, as Ξ draws it."""
+    model = around.read_rig_file(rig_file(tmp_path, x={"servo_bandwidth": (0.4, 0.01)},
+                                          y={"servo_bandwidth": (1.2, 0.1)}))
+    low, high = model.shared_range("servo_bandwidth", around.DEFAULT_MARGIN)
+    bandwidth = factors(around.sample_around(model, 7, 800), "servo_bandwidth")
+    assert np.median(bandwidth) == pytest.approx(math.sqrt(low * high), rel=0.08)
 
 
 def test_the_margin_widens_the_fits_intervals(tmp_path):
