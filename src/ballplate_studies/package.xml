@@ -7,6 +7,7 @@
   <maintainer email="maintainers@ballplate.dev">ballplate maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>ballplate_common</exec_depend>
   <exec_depend>ballplate_control</exec_depend>
   <exec_depend>ballplate_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

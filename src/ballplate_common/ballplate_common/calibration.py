@@ -16,6 +16,8 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
+from ballplate_common.params import node_sections
+
 
 @dataclass(frozen=True)
 class AffineCalibration:
@@ -109,9 +111,7 @@ def write_parameters_file(path: str | Path, fit: Fit, node_name: str = "driver",
 
 
 def read_parameters_file(path: str | Path, node_name: str = "driver") -> AffineCalibration:
-    data = yaml.safe_load(Path(path).read_text()) or {}
-    for key, section in data.items():
-        if key.strip("/").split("/")[-1] == node_name:
-            flat = section["ros__parameters"][PARAM]
-            return AffineCalibration((tuple(flat[0:3]), tuple(flat[3:6])))
+    for section in node_sections(yaml.safe_load(Path(path).read_text()), node_name):
+        flat = section[PARAM]
+        return AffineCalibration((tuple(flat[0:3]), tuple(flat[3:6])))
     raise ValueError(f"{path}: no section for node '{node_name}'")

@@ -131,6 +131,21 @@ def dataclass_values(cls, values: dict[str, Any], prefix: str = "") -> dict[str,
     return out
 
 
+def node_sections(data: Any, node_name: str) -> list[dict[str, Any]]:
+    """The ``ros__parameters`` of each section of a parsed ROS parameters file that
+    names ``node_name``, with or without a namespace wildcard (``/**/controller``,
+    ``controller``), in file order."""
+    if not isinstance(data, dict):
+        return []
+    out = []
+    for key, section in data.items():
+        if str(key).strip("/").split("/")[-1] == node_name and isinstance(section, dict):
+            params = section.get("ros__parameters", {})
+            if isinstance(params, dict):
+                out.append(params)
+    return out
+
+
 def values_from_file(
     specs, params_file: str | Path | Sequence[str | Path] | None, node_name: str,
     overrides: dict | None = None
@@ -144,10 +159,8 @@ def values_from_file(
     files = ([] if params_file is None else [params_file]
              if isinstance(params_file, (str, Path)) else list(params_file))
     for path in files:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-        for key, section in data.items():
-            if key.strip("/").split("/")[-1] == node_name and isinstance(section, dict):
-                values.update(_flatten(section.get("ros__parameters", {})))
+        for section in node_sections(yaml.safe_load(Path(path).read_text()), node_name):
+            values.update(_flatten(section))
     values.update(overrides or {})
     for name, value in values.items():
         if name in specs:

@@ -36,7 +36,7 @@ import numpy as np
 import yaml
 
 from ballplate_common import protocol as p
-from ballplate_common.params import values_from_file
+from ballplate_common.params import node_sections, values_from_file
 from ballplate_sim import rig_params
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.rig import SimulatedRig
@@ -461,10 +461,8 @@ def _rig_file(path: str, seed: int):
     """(plant parameters, rig, dead time in samples, dropouts) of a rig file."""
     try:
         values = values_from_file(rig_params.PHYSICAL_SPECS, path, "plant")
-        record = yaml.safe_load(Path(path).read_text()) or {}
-        fit = next((section.get("ros__parameters", {}) for key, section in record.items()
-                    if str(key).strip("/").split("/")[-1] == "identification"
-                    and isinstance(section, dict)), {})
+        fit = next(iter(node_sections(yaml.safe_load(Path(path).read_text()),
+                                      "identification")), {})
         plant_params, rig = rig_params.rig_from_values(values, seed)
         delay = int(fit.get("dead_time_samples", 0))
         rate = float(fit.get("dropout_rate", 0.0))

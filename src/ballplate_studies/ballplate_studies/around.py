@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ballplate_common.params import node_sections
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.touchscreen import TouchScreenParams
 from ballplate_sim.uncertainty import XI_RANGES, RigVariant
@@ -125,11 +126,8 @@ class RigModel:
 
 
 def _section(data: dict, node: str, source: str) -> dict:
-    for key, section in data.items():
-        if str(key).strip("/").split("/")[-1] == node and isinstance(section, dict):
-            params = section.get("ros__parameters")
-            if isinstance(params, dict):
-                return params
+    for params in node_sections(data, node):
+        return params
     raise ValueError(f"{source}: no /**/{node} section: not a rig file of `identify` "
                      "(docs/identification.md)")
 

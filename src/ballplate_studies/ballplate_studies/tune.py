@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from ballplate_common.params import node_sections
 from ballplate_control.baselines import LQRParams, PIDParams
 from ballplate_control.compensator import default_params
 from ballplate_control.trajectories import ReferenceConfig
@@ -150,13 +151,13 @@ def start_values(controller: str, params_file: str | Path) -> dict[str, float]:
 
     algo = "consecutive" if controller.startswith("consecutive") else controller
     try:
-        data = yaml.safe_load(Path(params_file).read_text()) or {}
-        section = next(v["ros__parameters"] for k, v in data.items()
-                       if str(k).strip("/").split("/")[-1] == "controller")
-        get = {name[len(algo) + 3:]: v for name, v in section.items()
-               if name.startswith(f"{algo}.x.")}
-    except (OSError, yaml.YAMLError, StopIteration, TypeError, KeyError, AttributeError) as exc:
+        sections = node_sections(yaml.safe_load(Path(params_file).read_text()), "controller")
+    except (OSError, yaml.YAMLError) as exc:
         raise ValueError(f"{params_file}: no controller section to start from ({exc})") from None
+    if not sections:
+        raise ValueError(f"{params_file}: no controller section to start from")
+    get = {name[len(algo) + 3:]: v for name, v in sections[0].items()
+           if name.startswith(f"{algo}.x.")}
     if algo == "consecutive":
         get = _consecutive_values(controller, get, params_file)
     missing = [n for n, *_ in SPACES[controller] if n not in get]
