@@ -50,6 +50,10 @@ def variants() -> list[tuple[str, str, object, object]]:
         ("consecutive zoh, no shaping", "consecutive",
          comp_x.replace(discretization="zoh", outlier_gate_m=0.0, approach_accel=0.0)),
         ("lqr without servo lag", "lqr", lqr_x.replace(servo_tau_s=0.0)),
+        # A dead zone below the stream's errors, so κ̂ grows, meets its range and leaks.
+        ("consecutive adapting κ", "consecutive",
+         comp_x.replace(adaptation="kappa", adapt_rate=3e4, adapt_dead_zone_m=0.004,
+                        adapt_leakage=0.5, adapt_kappa_range=(0.8, 1.6))),
     ]
     return sets + [(label, law, p, p) for label, law, p in extra]
 
@@ -98,6 +102,10 @@ def test_a_batch_row_is_the_one_plant_controller_bit_for_bit(label, law, params_
         assert np.array_equal(batch.lost, lost), (label, k)
         lost_seen |= bool(lost.any()) and k > 50
     assert lost_seen, "the stream never lost a ball: the re-acquisition went untested"
+    if law == "consecutive" and params_x.adaptation != "none":
+        kappa_hat = batch.axes[0].kappa_hat
+        assert np.array_equal(kappa_hat, [c.x.kappa_hat for c in singles])
+        assert np.ptp(kappa_hat) > 0.0 and kappa_hat.min() > params_x.kappa, kappa_hat
     assert batch.outliers_rejected == sum(c.outliers_rejected for c in singles)
 
 

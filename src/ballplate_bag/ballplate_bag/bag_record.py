@@ -58,6 +58,7 @@ CONTRACT_TYPES = {
     "servo/state": "sensor_msgs/msg/JointState",
     "servo/excitation": "sensor_msgs/msg/JointState",
     "controller/error": "geometry_msgs/msg/Vector3Stamped",
+    "controller/kappa": "geometry_msgs/msg/Vector3Stamped",
     "plate/markers": "visualization_msgs/msg/MarkerArray",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
     "/clock": "rosgraph_msgs/msg/Clock",

@@ -64,7 +64,7 @@ RECORDER_NICENESS = 10
 # publish too, stay on DDS.
 TAPPED_TOPICS = ("/clock", "ball/position", "ball/true_position", "servo/state",
                  "servo/command", "reference", "reference/accel", "controller/error",
-                 "plate/markers")
+                 "controller/kappa", "plate/markers")
 
 
 class Progress:

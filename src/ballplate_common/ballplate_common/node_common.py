@@ -64,6 +64,7 @@ from ballplate_common.topics import (  # noqa: F401 (re-exported for the nodes)
     BALL_TRUE_POSITION,
     CLOCK,
     CONTROLLER_ERROR,
+    CONTROLLER_KAPPA,
     DIAGNOSTICS,
     FRAME_ID,
     PLATE_MARKERS,

@@ -17,6 +17,8 @@ SERVO_STATE = "servo/state"
 #: An identification experiment's excitation, added to every command (controller).
 SERVO_EXCITATION = "servo/excitation"
 CONTROLLER_ERROR = "controller/error"
+#: The consecutive compensator's adapted gain κ̂ (x, y), while its adaptation is on.
+CONTROLLER_KAPPA = "controller/kappa"
 PLATE_MARKERS = "plate/markers"
 DIAGNOSTICS = "/diagnostics"
 CLOCK = "/clock"

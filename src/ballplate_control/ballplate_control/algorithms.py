@@ -24,6 +24,7 @@ from ballplate_control.baselines import (
     PIDParams,
 )
 from ballplate_control.compensator import (
+    ADAPTATIONS,
     DISCRETIZATIONS,
     CompensatorParams,
     ConsecutiveCompensator,
@@ -62,6 +63,12 @@ FIELD_DESCRIPTIONS = {
     "discretization": "observer (10): euler (paper) | zoh (exact)",
     "integral_rate": "integral zero ω_I (1/s): u −= κ d_0 ω_I ∫e, conditional anti-windup; "
                      "0 = off (the paper's law); an extension beyond the paper",
+    "adaptation": "adapt κ online (Remark 2): none (the paper's law) | kappa",
+    "adapt_rate": "adaptation speed γ (1/(m²·s)): κ̂' = γ κ dz(z)² − σ_l (κ̂ − κ), "
+                  "z = D(p)ê",
+    "adapt_leakage": "adaptation leakage σ_l (1/s): the pull of κ̂ back to κ",
+    "adapt_dead_zone_m": "adaptation dead zone z_0 (m): κ̂ does not grow while |z| ≤ z_0",
+    "adapt_kappa_range": "(r_min, r_max): κ̂ is kept in [r_min κ, r_max κ], r_min ≤ 1 ≤ r_max",
     # PID baseline
     "kp": "proportional gain (rad/m)",
     "ki": "integral gain (rad/(m·s))",
@@ -86,6 +93,7 @@ FIELD_RANGES: dict[str, tuple[float, float]] = {
     "b_hat": (1e-3, 100.0), "outlier_gate_m": (0.0, 1.0), "approach_accel": (0.0, 100.0),
     "rho": (2, 4), "sigma": (1e-3, 1e4), "kappa": (1e-6, 1e4),
     "integral_rate": (0.0, 1e3),
+    "adapt_rate": (0.0, 1e9), "adapt_leakage": (0.0, 1e3), "adapt_dead_zone_m": (0.0, 1.0),
     "kp": (1e-6, 1e4), "ki": (0.0, 1e4), "kd": (0.0, 1e4), "tf_s": (1e-4, 10.0),
     "tt_s": (1e-4, 100.0),
     "q_pos": (1e-9, 1e12), "q_vel": (0.0, 1e12), "r_u": (1e-9, 1e12), "servo_tau_s": (0.0, 1.0),
@@ -93,6 +101,7 @@ FIELD_RANGES: dict[str, tuple[float, float]] = {
 }
 FIELD_CHOICES: dict[str, tuple[str, ...]] = {
     "discretization": DISCRETIZATIONS,
+    "adaptation": ADAPTATIONS,
     "anti_windup": ANTI_WINDUP,
 }
 

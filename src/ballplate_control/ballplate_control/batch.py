@@ -80,11 +80,14 @@ class _CompensatorAxis(_BatchAxis):
         self.co = compensator.CompensatorCoefficients(params)
         self.xi = tuple(np.zeros(n) for _ in range(self.co.n))
         self.q = np.zeros(n)
+        self.kappa_hat = np.full(n, self.co.kappa)
 
     def _advance(self, use, held, went_lost, theta_held, e, ydd_m):
         xi = compensator.acquire(OPS, self.lost, self.xi, e)
-        theta, saturated, xi, q = compensator.sample(self.co, OPS, xi, self.q, e, ydd_m)
+        theta, saturated, xi, q, kappa_hat = compensator.sample(
+            self.co, OPS, xi, self.q, self.kappa_hat, e, ydd_m)
         self.xi = tuple(_pick(use, new, old) for new, old in zip(xi, self.xi, strict=True))
+        self.kappa_hat = _pick(use, kappa_hat, self.kappa_hat)
         # A ball lost at this sample levels the plate: nothing of the old tilt is held.
         self.q = _pick(use, q, _pick(held & went_lost, 0.0, self.q))
         return theta, saturated

@@ -43,6 +43,17 @@ against a constant disturbance such as a plate that is not level. With ω_I =
 (conditional integration: anti-windup). At DC the law is κ d_0 (e + ω_I ∫e), a PI
 zero at ω_I on the paper's D(λ), which keeps the observer and D untouched.
 
+Remark 2's "possible solution" (docs/tuning.md §13), off by default: with
+``adaptation = 'kappa'`` the gain κ of (12) becomes a state κ̂, u = −κ̂ z with
+z = Σ d_j ê^{(j)} = D(p)ê the law's own filtered error, adapted after each sample by
+
+  κ̂(k+1) = clip(κ̂(k) + h[γ κ dz(z(k))² − σ_l (κ̂(k) − κ)], r_min κ, r_max κ)
+
+where dz is a dead zone of half-width z_0 and the growth term is skipped while the
+output is clipped. The projection keeps κ̂ in the designer's interval, the leakage σ_l
+(σ-modification) pulls it back to κ, and the dead zone keeps measurement noise alone
+from driving it up. κ̂ starts at κ, so switching it on changes nothing at once.
+
 The law is linear in (ξ, e), so it is evaluated as u = K_e e + Σ K_i ξ_i with
 coefficients computed once per parameter set; the per-sample work is plain float
 arithmetic (numpy/scipy are used only when a parameter set is built).
@@ -69,6 +80,7 @@ from ballplate_common.validation import positive as _positive
 from ballplate_control.law import AxisLaw, AxisPairController, LawParams
 
 __all__ = [
+    "ADAPTATIONS",
     "DISCRETIZATIONS",
     "AxisCompensator",
     "CompensatorCoefficients",
@@ -83,6 +95,8 @@ __all__ = [
 ]
 
 DISCRETIZATIONS = ("euler", "zoh")
+#: ``none`` is the paper's law; ``kappa`` adapts κ online (Remark 2, docs/tuning.md §13).
+ADAPTATIONS = ("none", "kappa")
 
 
 # --------------------------------------------------------------------------- validation
@@ -236,6 +250,11 @@ class CompensatorParams(LawParams):
     d                   s^j         (d_0 … d_{ρ−1}) of D(λ), Hurwitz, positive
     discretization      –           'euler' (paper (10)) or 'zoh' (exact)
     integral_rate       1/s         ω_I of the integral term (extension); 0 = off
+    adaptation          –           'none' (the paper's law) or 'kappa' (Remark 2)
+    adapt_rate          1/(m²·s)    γ: κ̂ grows by h γ κ dz(z)² a sample
+    adapt_leakage       1/s         σ_l: the pull of κ̂ back to κ
+    adapt_dead_zone_m   m           z_0: no growth while |z| ≤ z_0
+    adapt_kappa_range   –           (r_min, r_max): κ̂ stays in [r_min κ, r_max κ]
     ==================  ==========  ==================================================
     """
 
@@ -246,6 +265,13 @@ class CompensatorParams(LawParams):
     d: tuple[float, ...] = _DEFAULTS[2]["d"]
     discretization: str = "euler"
     integral_rate: float = 0.0
+    adaptation: str = "none"
+    # Defaults from docs/tuning.md §13: a dead zone above what 2 mm of screen noise
+    # gives z through the observer's derivatives, and a slow, leaky growth.
+    adapt_rate: float = 500.0
+    adapt_leakage: float = 0.02
+    adapt_dead_zone_m: float = 0.03
+    adapt_kappa_range: tuple[float, ...] = (0.5, 1.5)
 
     def __post_init__(self) -> None:
         rho_f = _finite("rho", self.rho)
@@ -273,18 +299,46 @@ class CompensatorParams(LawParams):
             )
         _require_polynomials(rho, c, d)
         _require_stable_observer(c, sigma, h, self.discretization)
-        # Overflow guard: σ^{ρ−1}, hence the law's coefficients, must stay representable.
-        coeffs = _law_coefficients(rho, sigma, kappa, c, d)
+        adaptive = _adaptation_fields(self, h)
+        # Overflow guard: σ^{ρ−1}, hence the law's coefficients, must stay representable
+        # up to the largest gain the adaptation may reach.
+        top = kappa * adaptive["adapt_kappa_range"][1]
+        coeffs = _law_coefficients(rho, sigma, top, c, d)
         if not all(math.isfinite(k) for k in coeffs):
             raise ValueError(
-                f"sigma = {sigma!r}, kappa = {kappa!r} give non-finite law coefficients"
+                f"sigma = {sigma!r}, kappa = {top!r} give non-finite law coefficients"
             )
         self._store({"rho": rho, "sigma": sigma, "kappa": kappa, "c": c, "d": d,
-                     "integral_rate": integral_rate})
+                     "integral_rate": integral_rate, **adaptive})
 
     def replace(self, **changes: Any) -> CompensatorParams:
         """A validated copy with some fields changed (ValueError on a bad set)."""
         return validate_compensator_params(**{**self.as_dict(), **changes})
+
+
+def _adaptation_fields(p: CompensatorParams, h: float) -> dict[str, Any]:
+    """The adaptation's fields checked (they are checked with it off too, so that
+    switching it on live cannot meet a bad set)."""
+    if p.adaptation not in ADAPTATIONS:
+        raise ValueError(f"adaptation must be one of {ADAPTATIONS}, got {p.adaptation!r}")
+    rate = _non_negative("adapt_rate", p.adapt_rate)
+    leakage = _non_negative("adapt_leakage", p.adapt_leakage)
+    dead_zone = _non_negative("adapt_dead_zone_m", p.adapt_dead_zone_m)
+    # h σ_l < 1: the leakage is a slow pull, not a reset of κ̂ within one sample.
+    if leakage * h >= 1.0:
+        raise ValueError(
+            f"adapt_leakage = {leakage!r} 1/s must be < 1/h = {1.0 / h:.6g} 1/s"
+        )
+    lo, hi = _float_tuple("adapt_kappa_range", p.adapt_kappa_range, 2,
+                          "(r_min, r_max), factors of kappa")
+    # κ̂ starts at κ, so κ must lie inside its own range.
+    if not 0.0 < lo <= 1.0 <= hi:
+        raise ValueError(
+            f"adapt_kappa_range = {[lo, hi]} must satisfy 0 < r_min ≤ 1 ≤ r_max "
+            "(κ̂ starts at kappa)"
+        )
+    return {"adapt_rate": rate, "adapt_leakage": leakage, "adapt_dead_zone_m": dead_zone,
+            "adapt_kappa_range": (lo, hi)}
 
 
 def validate_compensator_params(**fields_: Any) -> CompensatorParams:
@@ -323,7 +377,8 @@ def _law_coefficients(
 class CompensatorCoefficients:
     """Per-sample constants of one parameter set, as plain floats."""
 
-    __slots__ = ("ff_gain", "gam", "i_gain", "k", "k_e", "limit", "n", "params", "phi",
+    __slots__ = ("adapt", "adapt_gain", "dead_zone", "ff_gain", "gam", "i_gain", "k", "k_e",
+                 "kappa", "kappa_hi", "kappa_lo", "leak", "limit", "n", "params", "phi",
                  "timeout")
 
     def __init__(self, p: CompensatorParams) -> None:
@@ -342,6 +397,14 @@ class CompensatorCoefficients:
         self.ff_gain = 1.0 / p.b_hat if p.feedforward else 0.0
         # q(k+1) = q(k) + i_gain·e(k): h κ d_0 ω_I (0 when the extension is off).
         self.i_gain = p.h * p.kappa * p.d[0] * p.integral_rate
+        # The adaptation of κ (Remark 2): κ̂(k+1) = κ̂ + adapt_gain·dz² − leak·(κ̂ − κ).
+        self.adapt = p.adaptation == "kappa"
+        self.kappa = p.kappa
+        self.adapt_gain = p.h * p.adapt_rate * p.kappa
+        self.leak = p.h * p.adapt_leakage
+        self.dead_zone = p.adapt_dead_zone_m
+        self.kappa_lo = p.kappa * p.adapt_kappa_range[0]
+        self.kappa_hi = p.kappa * p.adapt_kappa_range[1]
 
 
 # --------------------------------------------------------------------------- the equations
@@ -356,16 +419,20 @@ def acquire(ops: Ops, lost: Any, xi: tuple[Any, ...], e: Any) -> tuple[Any, ...]
     return (ops.where(lost, e, xi[0]), *(ops.where(lost, 0.0, x) for x in xi[1:]))
 
 
-def sample(co: CompensatorCoefficients, ops: Ops, xi: tuple[Any, ...], q: Any, e: Any,
-           ydd_m: Any) -> tuple[Any, Any, tuple[Any, ...], Any]:
+def sample(co: CompensatorCoefficients, ops: Ops, xi: tuple[Any, ...], q: Any,
+           kappa_hat: Any, e: Any, ydd_m: Any) -> tuple[Any, Any, tuple[Any, ...], Any, Any]:
     """One measured sample: u of (12) from ξ(k) and e(k), then (10) advances ξ(k) →
-    ξ(k+1); the feed-forward, the integral term with its anti-windup, and the limit.
+    ξ(k+1); the feed-forward, the integral term with its anti-windup, the limit, and,
+    with the adaptation on, κ̂(k) → κ̂(k+1).
 
-    Returns (θ, saturated, ξ(k+1), q(k+1)).
+    Returns (θ, saturated, ξ(k+1), q(k+1), κ̂(k+1)).
     """
     u = co.k_e * e
     for k, x in zip(co.k, xi):  # noqa: B905 - lengths fixed by construction
         u = u + k * x
+    if co.adapt:
+        z = u / -co.kappa  # D(p)ê: (12) is u = −κ z
+        u = u * (kappa_hat / co.kappa)
     advanced = []
     for row, g in zip(co.phi, co.gam):  # noqa: B905
         acc = g * e
@@ -386,7 +453,25 @@ def sample(co: CompensatorCoefficients, ops: Ops, xi: tuple[Any, ...], q: Any, e
         q = ops.where(winding, q, ops.clip(q + dq, -lim, lim))
     theta_raw = direction * u
     saturated = (theta_raw > lim) | (theta_raw < -lim)
-    return ops.clip(theta_raw, -lim, lim), saturated, tuple(advanced), q
+    if co.adapt:
+        kappa_hat = adapt_kappa(co, ops, kappa_hat, z, saturated)
+    return ops.clip(theta_raw, -lim, lim), saturated, tuple(advanced), q, kappa_hat
+
+
+def adapt_kappa(co: CompensatorCoefficients, ops: Ops, kappa_hat: Any, z: Any,
+                saturated: Any) -> Any:
+    """κ̂(k+1) from κ̂(k) and z(k) (docs/tuning.md §13): the Euler step of
+    κ̂' = γ κ dz(z)² − σ_l (κ̂ − κ), projected onto [r_min κ, r_max κ].
+
+    The growth term is the one that cancels the cross term (κ̂ − κ*) z² of the
+    Lyapunov function (14) extended by (κ̂ − κ*)²/(γκ); while the servo is clipped a
+    larger κ̂ changes nothing the plant sees, so it does not grow then (the integral
+    term's anti-windup, for the gain).
+    """
+    excess = z - ops.clip(z, -co.dead_zone, co.dead_zone)  # dz(z): 0 inside ±z_0
+    grow = ops.where(saturated, 0.0, co.adapt_gain * (excess * excess))
+    return ops.clip(kappa_hat + grow - co.leak * (kappa_hat - co.kappa),
+                    co.kappa_lo, co.kappa_hi)
 
 
 # --------------------------------------------------------------------------- one axis
@@ -405,6 +490,7 @@ class AxisCompensator(AxisLaw):
         self._pending: CompensatorCoefficients | None = None
         self._xi: tuple[float, ...] = (0.0,) * self._co.n
         self._q = 0.0  # integral term (rad, law's frame); stays 0 unless integral_rate > 0
+        self._kappa_hat = self._co.kappa  # the adapted κ̂; stays κ unless adaptation is on
         self._clear_output()
 
     # -- inspection
@@ -421,6 +507,11 @@ class AxisCompensator(AxisLaw):
     def integral(self) -> float:
         """The integral term q (rad, law's frame): the output is direction·((12) − q + u_ff)."""
         return self._q
+
+    @property
+    def kappa_hat(self) -> float:
+        """The gain in force (rad/m): the adapted κ̂, or κ with the adaptation off."""
+        return self._kappa_hat
 
     def estimates(self, e: float) -> tuple[float, ...]:
         """(ê, ê', …, ê^{(ρ−1)}) from the current observer state and error e."""
@@ -440,9 +531,10 @@ class AxisCompensator(AxisLaw):
     def reset(self) -> None:
         """Back to the start state: lost, plate level, observer cleared."""
         if self._pending is not None:
-            self._co, self._pending = self._pending, None
+            self._take_pending()
         self._xi = (0.0,) * self._co.n
         self._q = 0.0
+        self._kappa_hat = self._co.kappa
         self._clear_output()
 
     def initialize(self, e: float) -> None:
@@ -461,11 +553,24 @@ class AxisCompensator(AxisLaw):
             raise TypeError(f"expected CompensatorParams, got {type(params).__name__}")
         self._pending = CompensatorCoefficients(params)  # heavy part here, not in step()
 
-    def _apply_pending(self, t: float, e: float | None, ydd_m: float) -> None:
+    def _take_pending(self) -> bool:
+        """The pending set in force; κ̂ keeps its ratio to κ across it (the adaptation's
+        own range then clips it), and a set with the adaptation off runs at κ.
+        Returns whether the gain ratio κ̂/κ, hence the output, is unchanged."""
         new, old = self._pending, self._co
         assert new is not None
         self._pending = None
         self._co = new
+        gain_ratio = self._kappa_hat / old.kappa if (old.adapt and new.adapt) else 1.0
+        kappa_hat = min(max(gain_ratio * new.kappa, new.kappa_lo), new.kappa_hi)
+        same_gain = kappa_hat / new.kappa == self._kappa_hat / old.kappa
+        self._kappa_hat = kappa_hat
+        return same_gain
+
+    def _apply_pending(self, t: float, e: float | None, ydd_m: float) -> None:
+        old = self._co
+        same_gain = self._take_pending()
+        new = self._co
         if self.lost:
             self._xi = (0.0,) * new.n
             self._q = 0.0
@@ -475,7 +580,7 @@ class AxisCompensator(AxisLaw):
         # is re-clipped to the new limit. Switching the integral off folds q into ξ.
         keep_q = min(max(self._q, -new.limit), new.limit) if new.i_gain else 0.0
         same_structure = p_new.rho == p_old.rho and p_new.discretization == p_old.discretization
-        if same_structure and keep_q == self._q:
+        if same_structure and keep_q == self._q and same_gain:
             ratio = p_old.sigma / p_new.sigma
             self._xi = tuple(x * ratio**j for j, x in enumerate(self._xi))
         else:
@@ -492,22 +597,23 @@ class AxisCompensator(AxisLaw):
 
         With the integral term on, q first takes the difference between the natural
         init's output and u_target (as a PID's integrator does), clipped to ±u_limit;
-        ξ takes whatever q could not.
+        ξ takes whatever q could not. With the adaptation on, K is the one of κ̂.
         """
         if self._pending is not None:
-            self._co, self._pending = self._pending, None
+            self._take_pending()
         co = self._co
         theta = min(max(float(theta_prev), -co.limit), co.limit)
         u_target = co.params.direction * theta - co.ff_gain * ydd_m
         self.initialize(e)
+        gain = self._kappa_hat / co.kappa  # 1.0 (exactly) with the adaptation off
         natural = co.k_e * e + co.k[0] * e
         q = 0.0
         if co.i_gain:
-            q = min(max(natural - u_target, -co.limit), co.limit)
+            q = min(max(natural * gain - u_target, -co.limit), co.limit)
         self._q = q
         kk = sum(k * k for k in co.k)
         if kk > 0.0:
-            r = u_target + q - natural
+            r = (u_target + q) / gain - natural
             self._xi = tuple(x + k * r / kk for x, k in zip(self._xi, co.k, strict=True))
         self._theta = theta
         self._t_last = t
@@ -533,8 +639,8 @@ class AxisCompensator(AxisLaw):
         self._xi = acquire(FLOAT_OPS, self.lost, self._xi, e)
         self.lost = False
         self._t_last = t
-        self._theta, self.saturated, self._xi, self._q = sample(
-            co, FLOAT_OPS, self._xi, self._q, e, ydd_m)
+        self._theta, self.saturated, self._xi, self._q, self._kappa_hat = sample(
+            co, FLOAT_OPS, self._xi, self._q, self._kappa_hat, e, ydd_m)
         return self._theta
 
 

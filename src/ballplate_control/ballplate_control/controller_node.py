@@ -4,7 +4,8 @@ On each ``ball/position`` it pairs the measurement with the reference of the sam
 stamp (exact-time sync; only past the generous ``sync_timeout_s`` the latest one,
 logged as an ERROR and counted; docs/interfaces.md, "Lockstep timing"), computes u
 and publishes ``servo/command`` stamped with the measurement's stamp, plus
-``controller/error`` while something subscribes to it.  With no measurement for
+``controller/error`` while something subscribes to it, and with the compensator's
+adaptation on (Remark 2) its adapted gain on ``controller/kappa``.  With no measurement for
 longer than ``lost_timeout_s`` it levels the plate (the algorithm's lost-ball
 handling). An identification experiment's ``servo/excitation`` is added to each
 answer while it is fresh (``ballplate_control.excitation``).
@@ -82,11 +83,7 @@ class ControllerNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
 
         q = nc.CONTROL_QOS
-        pq = nc.CONTROL_PUB_QOS
-        self._cmd_pub = nc.create_publisher(self, tap, JointState, nc.SERVO_COMMAND, pq)
-        self._err_pub = nc.create_publisher(self, tap, Vector3Stamped, nc.CONTROLLER_ERROR, pq)
-        self._diag_pub = nc.create_publisher(
-            self, tap, nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS)
+        self._create_publishers(tap)
         # Raw subscriptions: the per-step messages are read by layout (ballplate_common.cdr).
         self.create_subscription(PointStamped, nc.BALL_POSITION,
                                  self._decoded(nc.BALL_POSITION, self._on_measurement), q, raw=True)
@@ -117,6 +114,15 @@ class ControllerNode(Node):
         )
         self.add_pre_set_parameters_callback(self._complete_rho_change)
         self.get_logger().info(f"{self._active} controller, h = {self._config.h * 1e3:g} ms")
+
+    def _create_publishers(self, tap) -> None:
+        pq = nc.CONTROL_PUB_QOS
+        self._cmd_pub = nc.create_publisher(self, tap, JointState, nc.SERVO_COMMAND, pq)
+        self._err_pub = nc.create_publisher(self, tap, Vector3Stamped, nc.CONTROLLER_ERROR, pq)
+        self._kappa_pub = nc.create_publisher(self, tap, Vector3Stamped, nc.CONTROLLER_KAPPA,
+                                              pq)
+        self._diag_pub = nc.create_publisher(
+            self, tap, nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS)
 
     # ------------------------------------------------------------- parameters
     def _accept(self, config: ControllerConfig) -> None:
@@ -312,7 +318,19 @@ class ControllerNode(Node):
             self._err_pub.publish(
                 cdr.stamped3(sample.t_ns, nc.FRAME_ID, y[0] - y_m[0], y[1] - y_m[1])
             )
+        gains = self._adapted_gains()
+        if gains is not None and self._kappa_pub.get_subscription_count():
+            self._kappa_pub.publish(cdr.stamped3(sample.t_ns, nc.FRAME_ID, *gains))
         self._lost_reported = False
+
+    def _adapted_gains(self) -> tuple[float, float] | None:
+        """(κ̂_x, κ̂_y) in rad/m while the running compensator adapts either axis."""
+        if self._active != "consecutive":
+            return None
+        ctrl = self._controllers["consecutive"]
+        if all(p.adaptation == "none" for p in ctrl.params):
+            return None
+        return (ctrl.x.kappa_hat, ctrl.y.kappa_hat)
 
     def _publish_command(self, t_ns: int, u, saturated) -> bytes:
         """servo/command as pre-serialised CDR (returned: a repeat sends it again)."""
@@ -350,6 +368,7 @@ class ControllerNode(Node):
                                                   ("reference", self._ref_fresh))
                  if fresh.level() != nc.OK]
         pairing = self._pairing
+        gains = self._adapted_gains()
         mismatch = (nc.period_mismatch("ball/position", pairing.measurement_stamps_ns, h)
                     or nc.period_mismatch("reference", pairing.reference_stamps_ns, h))
         level, message = nc.OK, f"{self._active} tracking"
@@ -382,6 +401,7 @@ class ControllerNode(Node):
                                "{:.4f}, {:.4f}".format(*self._excitation.current(
                                    self._steady_s()))),
             "excitation_refused": self._excitation.refused,
+            "kappa_adapted": "off" if gains is None else "{:.4g}, {:.4g}".format(*gains),
         })
         self._window_commands = self._window_saturated = 0
         self._window_dt = []
