@@ -3,7 +3,7 @@
 <package format="3">
   <name>ballplate_control</name>
   <version>0.1.0</version>
-  <description>Consecutive compensator (discrete robust output controller), PID and LQR baselines, the identification experiment's excitation input, and the reference generator for the ball-and-plate rig.</description>
+  <description>Consecutive compensator (discrete robust output controller, with the optional adaptation of its gain of the paper's Remark 2), PID and LQR baselines, the identification experiment's excitation input, and the reference generator for the ball-and-plate rig.</description>
   <maintainer email="maintainers@ballplate.dev">ballplate maintainers</maintainer>
   <license>Apache-2.0</license>
 

@@ -3,7 +3,7 @@
 <package format="3">
   <name>ballplate_studies</name>
   <version>0.1.0</version>
-  <description>ROS-free studies of the ball-and-plate laws: the lockstep loop without ROS, run metrics and the run plot, the robustness study over the uncertainty set, the gain tuner (on Ξ or around an identified rig), the rig identification fit and the identification experiment's state machine.</description>
+  <description>ROS-free studies of the ball-and-plate laws: the lockstep loop without ROS, run metrics and the run plot, the robustness study over the uncertainty set, the gain tuner (on Ξ or around an identified rig), the rig identification fit, the identification experiment's state machine and the tracking bound (21) of the linearised closed loop.</description>
   <maintainer email="maintainers@ballplate.dev">ballplate maintainers</maintainer>
   <license>Apache-2.0</license>
 

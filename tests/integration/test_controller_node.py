@@ -211,3 +211,46 @@ def test_gains_set_for_an_inactive_law_apply_when_it_takes_over(graph, probe):
     for k in range(15, 35):  # now the PID with the gains set while it was idle
         t_ns, u = feed.step(_ball(k))
         assert u == feed.expected(t_ns, _ball(k)), k
+
+
+def test_adaptation_switched_on_and_off_live_publishes_kappa_and_stays_bumpless(graph, probe):
+    """`ros2 param set … adaptation kappa` takes effect at the next sample with κ̂ = κ;
+    the node's commands are the replica's bit for bit while κ̂ moves; controller/kappa
+    and /diagnostics carry κ̂; switching off continues from the last command."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    params = _node_params()
+    graph.start("ballplate_control", "controller", params=OVERRIDES)
+    feed = Feeder(probe, params)
+    gains: dict[int, tuple[float, float]] = {}
+    reports: list[dict] = []
+    probe.node.create_subscription(
+        Vector3Stamped, "controller/kappa",
+        lambda m: gains.__setitem__(nc.stamp_to_ns(m.header.stamp), (m.vector.x, m.vector.y)),
+        nc.CONTROL_QOS)
+    probe.node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: reports.extend(
+        {kv.key: kv.value for kv in s.values} for s in m.status if s.name.endswith(": controller")),
+        nc.DIAGNOSTICS_QOS)
+    for k in range(10):
+        t_ns, u = feed.step(_ball(k))
+        assert u == feed.expected(t_ns, _ball(k))
+    assert not gains  # nothing adapts yet
+    on = {f"consecutive.{a}.{n}": v for a in "xy" for n, v in (
+        ("adaptation", "kappa"), ("adapt_rate", 3.0e5), ("adapt_dead_zone_m", 0.0005))}
+    assert all(r.successful for r in feed.set(**on))
+    feed.values.update(on)
+    feed.replicas["consecutive"].set_params(*build_config(feed.values).params["consecutive"])
+    ctrl = feed.replicas["consecutive"]
+    for k in range(10, 60):
+        t_ns, u = feed.step(_ball(k))
+        assert u == feed.expected(t_ns, _ball(k)), k
+    probe.spin_until(lambda: t_ns in gains, 5.0, "controller/kappa")
+    assert gains[t_ns] == (ctrl.x.kappa_hat, ctrl.y.kappa_hat)
+    assert gains[t_ns][0] > params["consecutive.x.kappa"]
+    probe.spin_until(lambda: any(r.get("kappa_adapted", "off") != "off" for r in reports),
+                     5.0, "kappa_adapted on /diagnostics")
+    off = {f"consecutive.{a}.adaptation": "none" for a in "xy"}
+    assert all(r.successful for r in feed.set(**off))
+    last = u
+    t_ns, u = feed.step(_ball(59))  # the same reading again: the output continues
+    assert abs(u[0] - last[0]) < 1e-9 and abs(u[1] - last[1]) < 1e-9, (u, last)

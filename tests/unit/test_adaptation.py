@@ -1,4 +1,4 @@
-"""The compensator's adaptation of κ (Remark 2, docs/tuning.md §13): off it is the
+"""The compensator's adaptation of κ (Remark 2, docs/tuning.md §16): off it is the
 paper's law bit for bit; on, κ̂ follows its update, stays in its range, does not grow
 while the servo is clipped or inside the dead zone, leaks back to κ, and switching it
 on or off live is bumpless."""

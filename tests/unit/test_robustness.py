@@ -200,3 +200,22 @@ def test_sets_run_together_give_what_each_gives_alone():
     assert together[0].rms_mm.tobytes() != together[1].rms_mm.tobytes()
     with pytest.raises(ValueError, match="no gain sets"):
         run_sets([], xi, 6.0)
+
+
+def test_the_adapted_gains_range_is_reported_per_plant():
+    """κ̂/κ's least and largest value over the run, per plant: 1 for a law that does not
+    adapt (the PID beside it too), within the adaptation's range otherwise, and the
+    same whether the set runs alone or beside others."""
+    plants = sample_xi(11, 4)
+    adaptive = GOOD.replace(adaptation="kappa", adapt_rate=5e4, adapt_dead_zone_m=0.001,
+                            adapt_kappa_range=(0.7, 1.8))
+    pid = PIDParams(kp=8.0, ki=2.0, kd=2.5)
+    res_fixed, res_adapt, res_pid = run_sets(
+        [GOOD_SET, ControllerSet("adapting", "consecutive", adaptive, adaptive),
+         ControllerSet("pid", "pid", pid, pid)], plants, 8.0)
+    assert np.array_equal(res_fixed.kappa_ratio_range, np.ones((4, 2)))
+    assert np.array_equal(res_pid.kappa_ratio_range, np.ones((4, 2)))
+    lo, hi = res_adapt.kappa_ratio_range.T
+    assert np.all(lo >= 0.7) and np.all(hi <= 1.8) and np.all(hi > 1.0)
+    alone = run_batch(ControllerSet("adapting", "consecutive", adaptive, adaptive), plants, 8.0)
+    assert np.array_equal(alone.kappa_ratio_range, res_adapt.kappa_ratio_range)

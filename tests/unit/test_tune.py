@@ -106,7 +106,7 @@ def test_the_yaml_sets_real_controller_parameters(controller):
     params = doc["/**/controller"]["ros__parameters"]
     assert set(params) <= set(NAMES)
     floats = {k: v for k, v in params.items() if k.rsplit(".", 1)[-1] not in ("rho", "algorithm")
-              and not isinstance(v, bool)}
+              and not isinstance(v, (bool, str))}
     for k, v in floats.items():  # a double parameter must not be written as an integer
         assert all(isinstance(x, float) for x in (v if isinstance(v, list) else [v])), (k, v)
     cs = build(controller, result.best, True)
@@ -116,6 +116,29 @@ def test_the_yaml_sets_real_controller_parameters(controller):
     if cs.algorithm == "consecutive":  # the whole law, ρ with its c and d
         assert params["consecutive.x.rho"] == cs.params_x.rho
         assert params["consecutive.y.d"] == pytest.approx(list(cs.params_x.d), rel=1e-5)
+
+
+def test_the_adaptive_law_is_tuned_with_its_range_and_starts_from_a_set_without_it():
+    """consecutive_rho4_integral_adaptive: the shipped ρ = 4 set's space plus the
+    adaptation's rate, dead zone and the top of κ̂'s range (docs/tuning.md §16)."""
+    from pathlib import Path
+
+    from ballplate_studies.tune import start_values
+
+    controller = "consecutive_rho4_integral_adaptive"
+    values = {**default_values(controller), "adapt_kappa_max": 2.2, "adapt_rate": 300.0}
+    cs = build(controller, values, True)
+    assert cs.params_x.adaptation == "kappa"
+    assert cs.params_x.adapt_kappa_range == (0.5, 2.2) and cs.params_x.adapt_rate == 300.0
+    doc = yaml.safe_load(to_yaml(tune(controller, 1, seed=1, train=[],
+                                      evaluate=_fake_costs([]))))["/**/controller"]
+    assert doc["ros__parameters"]["consecutive.y.adaptation"] == "kappa"
+    shipped = Path(__file__).resolve().parents[2] / "config" / "ballplate.yaml"
+    start = start_values(controller, shipped)  # the shipped set has no adaptation fields
+    base = default_params(4)
+    assert start["adapt_rate"] == base.adapt_rate
+    assert start["adapt_kappa_max"] == base.adapt_kappa_range[1]
+    assert start["kappa"] == start_values("consecutive_rho4_integral", shipped)["kappa"]
 
 
 @pytest.mark.parametrize("rho", [3, 4])
@@ -341,3 +364,14 @@ def test_a_set_that_fails_a_constraint_by_more_is_told_a_worse_cost():
                                Objective(duration_s=6.0, nominal_jitter_limit_mrad=1.0), None)
     assert cvars == [np.inf, np.inf]
     assert INFEASIBLE_COST < told[0] < told[1]
+
+
+def test_every_controller_has_a_fixed_seed_salt_of_its_own():
+    """The salts are the positions the first eight controllers had in sorted(SPACES),
+    so adding a controller changes no other controller's candidates."""
+    from ballplate_studies.tune import SEED_SALTS
+
+    assert set(SEED_SALTS) == set(SPACES)
+    assert len(set(SEED_SALTS.values())) == len(SEED_SALTS)
+    first = sorted(n for n in SPACES if not n.endswith("_adaptive"))
+    assert [SEED_SALTS[n] for n in first] == list(range(8))

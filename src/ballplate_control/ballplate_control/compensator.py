@@ -43,7 +43,7 @@ against a constant disturbance such as a plate that is not level. With ω_I =
 (conditional integration: anti-windup). At DC the law is κ d_0 (e + ω_I ∫e), a PI
 zero at ω_I on the paper's D(λ), which keeps the observer and D untouched.
 
-Remark 2's "possible solution" (docs/tuning.md §13), off by default: with
+Remark 2's "possible solution" (docs/tuning.md §16), off by default: with
 ``adaptation = 'kappa'`` the gain κ of (12) becomes a state κ̂, u = −κ̂ z with
 z = Σ d_j ê^{(j)} = D(p)ê the law's own filtered error, adapted after each sample by
 
@@ -95,7 +95,7 @@ __all__ = [
 ]
 
 DISCRETIZATIONS = ("euler", "zoh")
-#: ``none`` is the paper's law; ``kappa`` adapts κ online (Remark 2, docs/tuning.md §13).
+#: ``none`` is the paper's law; ``kappa`` adapts κ online (Remark 2, docs/tuning.md §16).
 ADAPTATIONS = ("none", "kappa")
 
 
@@ -266,7 +266,7 @@ class CompensatorParams(LawParams):
     discretization: str = "euler"
     integral_rate: float = 0.0
     adaptation: str = "none"
-    # Defaults from docs/tuning.md §13: a dead zone above what 2 mm of screen noise
+    # Defaults from docs/tuning.md §16: a dead zone above what 2 mm of screen noise
     # gives z through the observer's derivatives, and a slow, leaky growth.
     adapt_rate: float = 500.0
     adapt_leakage: float = 0.02
@@ -460,7 +460,7 @@ def sample(co: CompensatorCoefficients, ops: Ops, xi: tuple[Any, ...], q: Any,
 
 def adapt_kappa(co: CompensatorCoefficients, ops: Ops, kappa_hat: Any, z: Any,
                 saturated: Any) -> Any:
-    """κ̂(k+1) from κ̂(k) and z(k) (docs/tuning.md §13): the Euler step of
+    """κ̂(k+1) from κ̂(k) and z(k) (docs/tuning.md §16): the Euler step of
     κ̂' = γ κ dz(z)² − σ_l (κ̂ − κ), projected onto [r_min κ, r_max κ].
 
     The growth term is the one that cancels the cross term (κ̂ − κ*) z² of the

@@ -2,7 +2,7 @@
 
 The paper proves (Statement, §II.C) that the error enters a ball of radius (21),
 √(θ / (ζ λ_min(P₁))), through the inequalities (15)–(18). As printed, those cannot be
-evaluated (docs/tuning.md §14 says where): (15) and (18) disagree on the sign of the
+evaluated (docs/tuning.md §17 says where): (15) and (18) disagree on the sign of the
 β term, H acts on η ∈ R^{ρ−1} while LᵀL(A + Y + W) maps ε ∈ R^n, ψ and φ have no
 bound of their own, and the conditions "R₁, R₂ > 0 by the choice of α, β, σ" come
 with no numbers. What is computed here is the nearest correct statement, for the loop

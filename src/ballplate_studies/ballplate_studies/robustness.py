@@ -64,6 +64,9 @@ class BatchResult:
     #: (N, steps + 1) true |e| (m) per sample, when ``run_batch(..., trace=True)``.
     error_trace: np.ndarray | None = None
     h: float = 0.02
+    #: (N, 2): the least and the largest κ̂/κ of either axis over the whole run (1 and 1
+    #: for a law that does not adapt).
+    kappa_ratio_range: np.ndarray | None = None
 
     def settled_after(self, band_m: float) -> np.ndarray:
         """Per plant, the first time (s) after which |e| ≤ band_m for good (inf if never)."""
@@ -101,6 +104,12 @@ class _Tally:
         self.count = 0
         self.limit = np.asarray(limit, dtype=float)[:, None] * (1 - 1e-9)  # per row
         self.prev_cmd: np.ndarray | None = None
+        self.gain_range = np.ones((n, 2))  # least and largest κ̂/κ, every sample
+
+    def add_gains(self, ratios: np.ndarray) -> None:
+        """(N, 2) κ̂/κ of the x and y axes at this sample."""
+        np.minimum(self.gain_range[:, 0], ratios.min(axis=1), out=self.gain_range[:, 0])
+        np.maximum(self.gain_range[:, 1], ratios.max(axis=1), out=self.gain_range[:, 1])
 
     def add(self, e: np.ndarray, cmd: np.ndarray) -> None:
         self.sq_err += e * e
@@ -114,7 +123,7 @@ class _Tally:
     def rows(self, part: slice) -> _Tally:
         """The sums of some rows only."""
         out = _Tally.__new__(_Tally)
-        for name in ("sq_err", "max_err", "sq_jit", "sat", "limit"):
+        for name in ("sq_err", "max_err", "sq_jit", "sat", "limit", "gain_range"):
             setattr(out, name, getattr(self, name)[part])
         out.count, out.prev_cmd = self.count, None
         return out
@@ -241,6 +250,8 @@ def _loop(rows: tuple[RigVariant, ...], ctrls: list[BatchController], limits: np
     dropouts, delay_line = Dropouts.of(rows), _DelayLine(rows)
     k0 = round(TRANSIENT_S / h)
     tally = _Tally(n_all, limits)
+    adapting = any(getattr(p, "adaptation", "none") != "none"
+                   for c in ctrls for p in (c.axes[0].params, c.axes[1].params))
     on_plate = np.ones(n_all, dtype=bool)
     errors = np.empty((n_all, steps + 1)) if trace else None
     sample = rig.measure_now()
@@ -264,11 +275,20 @@ def _loop(rows: tuple[RigVariant, ...], ctrls: list[BatchController], limits: np
         if k >= k0:
             tally.add(e, cmd)
         tally.prev_cmd = cmd
+        if adapting:
+            tally.add_gains(np.concatenate([_gain_ratios(c) for c in ctrls]))
         if k < steps:
             sample = rig.advance(delay_line.applied(cmd), h)
         if progress is not None and k % max(steps // 10, 1) == 0 and k:
             progress(k / steps)
     return tally, on_plate, errors
+
+
+def _gain_ratios(ctrl: BatchController) -> np.ndarray:
+    """(N, 2) κ̂/κ of a batch's x and y axes (ones for a law without κ̂)."""
+    return np.stack([getattr(a, "kappa_hat", a.params.kappa) / a.params.kappa
+                     if hasattr(a.params, "kappa") else np.ones(ctrl.n) for a in ctrl.axes],
+                    axis=1)
 
 
 def _result(cset, variants, tally: _Tally, on_plate, errors, plant_seconds: float,
@@ -281,6 +301,7 @@ def _result(cset, variants, tally: _Tally, on_plate, errors, plant_seconds: floa
         jitter_mrad=np.sqrt(tally.sq_jit / max(tally.count - 1, 1)) * 1e3,
         saturation_share=tally.sat / tally.count, on_plate=on_plate,
         plant_seconds=plant_seconds, wall_s=wall_s, error_trace=errors, h=h,
+        kappa_ratio_range=tally.gain_range,
     )
 
 

@@ -58,6 +58,10 @@ _INTEGRAL = (("integral_rate", 0.2, 2.5, False),)
 # (docs/tuning.md §6: the documented defaults have this shape).
 _HIGHER: Space = (("sigma", 8.0, 60.0, True), ("kappa", 4.0, 40.0, True),
                   ("lead_s", 0.15, 0.8, False), ("lag_s", 0.002, 0.05, True))
+# Remark 2's adaptation of κ (docs/tuning.md §16) on top of a ρ = 4 set: its speed, its
+# dead zone and the top of κ̂'s range (κ̂ never falls below κ: it grows, then leaks).
+_ADAPTIVE: Space = (("adapt_rate", 20.0, 2.0e4, True), ("adapt_dead_zone_m", 0.003, 0.06, True),
+                    ("adapt_kappa_max", 1.05, 3.0, False))
 #: The documented D factors (lead_s, lag_s) of default_params(3) and (4).
 DEFAULT_FACTORS = {3: (0.4, 0.01), 4: (0.35, 0.02)}
 SPACES: dict[str, Space] = {
@@ -67,6 +71,7 @@ SPACES: dict[str, Space] = {
     "consecutive_rho3_integral": (*_HIGHER, *_INTEGRAL),
     "consecutive_rho4": _HIGHER,
     "consecutive_rho4_integral": (*_HIGHER, *_INTEGRAL),
+    "consecutive_rho4_integral_adaptive": (*_HIGHER, *_INTEGRAL, *_ADAPTIVE),
     # Each law's noise filter is free too: the PID's derivative filter, the Kalman
     # filter's assumed acceleration noise (a smaller one trusts the model more).
     "pid": (("kp", 4.0, 40.0, True), ("ki", 0.0, 10.0, False), ("kd", 1.0, 10.0, True),
@@ -74,6 +79,17 @@ SPACES: dict[str, Space] = {
     "lqr": (("q_pos", 50.0, 5000.0, True), ("q_vel", 1.0, 100.0, True),
             ("accel_noise", 0.02, 2.0, True)),
 }
+
+
+#: Each controller's salt in the search's seed. Fixed numbers, not positions in SPACES:
+#: a controller added later takes the next one and leaves every other controller's
+#: candidates (and the runs behind config/) as they were.
+SEED_SALTS = {name: i for i, name in enumerate((
+    "consecutive", "consecutive_integral", "consecutive_rho3", "consecutive_rho3_integral",
+    "consecutive_rho4", "consecutive_rho4_integral", "lqr", "pid",
+    "consecutive_rho4_integral_adaptive"))}
+#: The salts' stride in a CMA-ES seed: the eight controllers there were first.
+_SALT_STRIDE = 8
 
 
 @dataclass(frozen=True)
@@ -101,6 +117,9 @@ def build(controller: str, values: dict[str, float], feedforward: bool,
         rho = _rho(controller)
         d1 = v.pop("d1", None)
         lead, lag = v.pop("lead_s", None), v.pop("lag_s", None)
+        if controller.endswith("_adaptive"):
+            top = v.pop("adapt_kappa_max", default_params(rho).adapt_kappa_range[1])
+            v.update(adaptation="kappa", adapt_kappa_range=(0.5, top))
         if d1 is not None:
             v["d"] = (1.0, d1)
         elif lead is not None:
@@ -135,6 +154,8 @@ def default_values(controller: str) -> dict[str, float]:
             out[name] = DEFAULT_FACTORS[_rho(controller)][name == "lag_s"]
         elif name == "integral_rate":
             out[name] = 1.0  # the documented recommendation (docs/tuning.md §11)
+        elif name == "adapt_kappa_max":
+            out[name] = float(cs.params_x.adapt_kappa_range[1])
         else:
             out[name] = float(getattr(cs.params_x, name))
         out[name] = min(max(out[name], lo), hi)
@@ -173,6 +194,13 @@ def _consecutive_values(controller: str, get: dict, source: str | Path) -> dict:
         raise ValueError(f"{source}: its consecutive law has ρ = {get['rho']}, "
                          f"{controller} is ρ = {rho}")
     out = {k: v for k, v in get.items() if k in ("sigma", "kappa", "integral_rate")}
+    if controller.endswith("_adaptive"):
+        # A set without the adaptation's fields starts it at the module's defaults.
+        base = default_params(rho)
+        out["adapt_rate"] = get.get("adapt_rate", base.adapt_rate)
+        out["adapt_dead_zone_m"] = get.get("adapt_dead_zone_m", base.adapt_dead_zone_m)
+        out["adapt_kappa_max"] = list(get.get("adapt_kappa_range",
+                                              base.adapt_kappa_range))[1]
     d = np.asarray(get.get("d", ()), dtype=float)
     if d.size != rho or d[0] == 0:
         raise ValueError(f"{source}: consecutive.x.d must have ρ = {rho} coefficients")
@@ -336,7 +364,7 @@ class _RandomSearch:
     def __init__(self, controller: str, seed: int, start: dict[str, float],
                  step: float = 0.25) -> None:
         self.box = _Box(SPACES[controller])
-        self.rng = np.random.default_rng([seed, sorted(SPACES).index(controller)])
+        self.rng = np.random.default_rng([seed, SEED_SALTS[controller]])
 
     def ask(self, count: int) -> list[dict[str, float]]:
         return [self.box.values([self.rng.random() for _ in self.box.space])
@@ -367,7 +395,7 @@ class _CMAES:
         self.box = _Box(SPACES[controller])
         x0 = [min(max(u, 0.0), 1.0) for u in self.box.coordinates(start)]
         self.es = cma.CMAEvolutionStrategy(x0, step, {
-            "bounds": [0.0, 1.0], "seed": seed * len(SPACES) + sorted(SPACES).index(controller) + 1,
+            "bounds": [0.0, 1.0], "seed": seed * _SALT_STRIDE + SEED_SALTS[controller] + 1,
             "verbose": -9})
 
     def ask(self, count: int) -> list[dict[str, float]]:
@@ -499,13 +527,16 @@ def to_yaml(result: TuneResult) -> str:
     p = cs.params_x
     if algo == "consecutive":  # the whole law: ρ, c and d belong together
         names = ["rho", "sigma", "kappa", "c", "d", "integral_rate"]
+        if p.adaptation != "none":
+            names += ["adaptation", "adapt_rate", "adapt_leakage", "adapt_dead_zone_m",
+                      "adapt_kappa_range"]
     else:
         names = [n for n, *_ in SPACES[result.controller]]
     for axis in ("x", "y"):
         for name in names:
             value = getattr(p, name)
             text = (f"[{', '.join(_double(v) for v in value)}]" if isinstance(value, tuple)
-                    else str(value) if isinstance(value, int) else _double(value))
+                    else str(value) if isinstance(value, (int, str)) else _double(value))
             lines.append(f"    {algo}.{axis}.{name}: {text}")
     return "\n".join(lines) + "\n"
 
