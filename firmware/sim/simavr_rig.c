@@ -3,7 +3,8 @@
  *   simavr_rig FIRMWARE.elf LINK
  *
  * - UART0 is on a pseudo-terminal; LINK is a symlink to its slave, the device the
- *   host's driver opens. Opening it resets the AVR, as the Uno's DTR line does.
+ *   host's driver opens. Opening it resets the AVR, as the Uno's DTR line does, and
+ *   holds it 0.2 s (AVR time standing still), as the Uno's bootloader would.
  *   Host bytes reach the UART at the line rate (115200 baud, 10 bits a byte).
  * - The ADC inputs get the voltages of the 4-wire touch screen: which layer is
  *   driven is read from DDRC/PORTC at each conversion start, the sense line settles
@@ -332,6 +333,14 @@ static void wire_up(void)
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
 }
 
+/* The Uno's bootloader runs for ~0.5 s after a DTR reset before the sketch starts; the
+ * host's open has long finished by then. Without a wait here the firmware's hello
+ * could reach the pty before the opener's own input flush (pyserial flushes at the
+ * end of open()) and be lost. AVR time stands still meanwhile, as in a stall. */
+#define BOOT_HOLD_NS 200000000ull
+static uint64_t boot_hold_until_ns; /* 0: not holding */
+static uint64_t wall_ns(void);
+
 static void reset_device(void)
 {
     uint64_t before = avr->cycle;
@@ -343,6 +352,7 @@ static void reset_device(void)
     gate_cycle = UINT64_MAX;
     host_gone = 1;
     msg_head('B');
+    boot_hold_until_ns = wall_ns() + BOOT_HOLD_NS;
 }
 
 /* ------------------------------------------------------------ the pty */
@@ -453,8 +463,14 @@ int main(int argc, char **argv)
     while (!stop) {
         /* At most STEP_CYCLES at a time, so that the host's bytes are read within that
          * much AVR time of their arrival also while the AVR catches up after a wait. */
+        int holding = boot_hold_until_ns && wall_ns() < boot_hold_until_ns;
+        if (boot_hold_until_ns && !holding) { /* booted: AVR time runs on from here */
+            boot_hold_until_ns = 0;
+            wall0 = wall_ns();
+            sim0 = sim_cycles();
+        }
         uint64_t now_cycle = sim0 + (wall_ns() - wall0) * (F_CPU / 1000000ull) / 1000ull;
-        uint64_t target = now_cycle;
+        uint64_t target = holding ? sim_cycles() : now_cycle;
         if (target > sim_cycles() + STEP_CYCLES)
             target = sim_cycles() + STEP_CYCLES;
         while (sim_cycles() < target && sim_cycles() < gate_cycle) {
@@ -478,7 +494,7 @@ int main(int argc, char **argv)
 
         struct pollfd fds[2] = {{STDIN_FILENO, POLLIN, 0}, {master, POLLIN, 0}};
         int nfds = host_open ? 2 : 1;
-        int behind = sim_cycles() < now_cycle && sim_cycles() < gate_cycle;
+        int behind = !holding && sim_cycles() < now_cycle && sim_cycles() < gate_cycle;
         poll(fds, (nfds_t)nfds, behind ? 0 : 1); /* behind the wall clock: do not wait */
         if (fds[0].revents & (POLLIN | POLLHUP)) {
             uint16_t v[3];

@@ -47,10 +47,14 @@
  * frame start that falls anywhere in the period. */
 #define SERVO_LEAD_US 17000ul
 #define SERVO_FRAME_US 20000ul
-/* No frame is decoded this close to a scheduled read: decoding and answering a
- * frame takes up to ~0.2 ms, which would delay the read and jitter its timestamp.
- * The bytes wait in the receive buffer (at 115200 baud, 5 bytes per 0.4 ms). */
-#define READ_GUARD_US 400
+/* No frame is decoded this close to a scheduled read: decoding a frame and answering
+ * it would delay the read and jitter its timestamp. The longest is a config frame
+ * with its status reply: with a 0.4 ms guard, configs at random phases delayed reads
+ * by up to 0.25 ms in simavr, so that path takes ~0.65 ms. The bytes wait in the
+ * 64-byte receive buffer (at 115200 baud, 12 bytes per ms). */
+#define DECODE_GUARD_US 1000
+/* The main loop does not sleep this close to a read but waits for its instant. */
+#define WAKE_GUARD_US 400
 #define TICK_US 100u
 
 /* ---------------------------------------------------------------- the clock */
@@ -330,9 +334,9 @@ static void sample_y(void)
 
 static uint32_t next_read_us(void) { return x_done ? next_y_us : next_y_us - X_TO_Y_US; }
 
-static uint8_t read_is_near(void)
+static uint8_t read_within(int32_t guard_us)
 {
-    return (int32_t)(next_read_us() - micros_now()) < READ_GUARD_US;
+    return (int32_t)(next_read_us() - micros_now()) < guard_us;
 }
 
 static void poll_schedule(void)
@@ -401,14 +405,14 @@ int main(void)
     for (;;) {
         wdt_reset();
         int b;
-        while (!read_is_near() && (b = uart_read()) >= 0)
+        while (!read_within(DECODE_GUARD_US) && (b = uart_read()) >= 0)
             if (bp_deframer_feed(&rx, (uint8_t)b))
                 on_frame();
         /* A read that is near is waited for here, not asleep: woken by whichever
          * interrupt came first after it fell due (the 100 us tick, or a received
          * byte), it would begin up to 100 us late and jitter the sample's timestamp
          * by as much. */
-        if (read_is_near()) {
+        if (read_within(WAKE_GUARD_US)) {
             uint32_t due = next_read_us();
             while ((int32_t)(micros_now() - due) < 0) {
             }
@@ -416,7 +420,7 @@ int main(void)
         poll_schedule();
         /* Sleep until the next interrupt (the 100 us tick at the latest); checking
          * for input with interrupts off closes the race with the RX interrupt. */
-        uint8_t near = read_is_near();
+        uint8_t near = read_within(WAKE_GUARD_US);
         cli();
         if (rx_head == rx_tail && !near) {
             sleep_enable();

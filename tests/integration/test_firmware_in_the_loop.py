@@ -394,7 +394,7 @@ def test_each_sample_echoes_the_last_command_by_the_next_sample(bare_rig):
     # Answered at once, a command reaches the firmware with ~14 ms to spare: the sample
     # is on the wire ~4.5 ms after its Y read, the command takes ~1 ms back
     # (firmware.md, "Servo frame phase"), and it is decoded at once except within
-    # 0.4 ms of a read ("Clock and schedule"), so it is echoed by the next sample. Only
+    # 1 ms of a read ("Clock and schedule"), so it is echoed by the next sample. Only
     # a command that reached the UART after that next Y read (this process held up on
     # a busy machine) is echoed one sample later; the harness counts every command
     # that reached the UART later than 16.8 ms after the last Y read as late (timing's
@@ -406,6 +406,49 @@ def test_each_sample_echoes_the_last_command_by_the_next_sample(bare_rig):
           f"{late['n']} of {late['of']} commands too late for their servo frame")
     assert late["of"] == ECHO_COMMANDS
     assert samples_to_echo.count(2) <= late["n"], (samples_to_echo, late)
+
+
+def _sample_after_statuses(port: HostPort) -> p.Sample:
+    """The next sample, past any status frames: a config's reply and the periodic
+    one; two configs that met between samples (a busy machine) bring two replies."""
+    for _ in range(8):
+        _, frame = port.next_frame()
+        if isinstance(frame.message, p.Sample):
+            return frame.message
+        assert isinstance(frame.message, p.Status), frame
+    raise AssertionError("eight status frames from the firmware without a sample")
+
+
+# Configs in the phase test: each written at another phase of the sample period.
+CONFIG_PHASES = 500
+
+
+def test_a_config_at_any_phase_leaves_every_sample_on_the_device_clock(bare_rig):
+    """A config frame and its status reply are the longest work a received frame
+    brings (firmware.md, "Clock and schedule"); decoded near a read, they delay it and
+    move its timestamp off the sample grid. Written at phases swept across the period,
+    none may: every period from the device's own stamps stays within the circle test's
+    ±50 µs. (The sleep places each write at its phase: it is the stimulus, not a wait
+    for anything; on a busy machine the phases scatter, which covers them as well.)"""
+    port = HostPort(bare_rig.link)
+    config = p.Config(20_000, 4, 0, 200, 1000, 1000, 2000, 2000, 1500, 1500, 8000)
+    try:
+        _await_hello(port)
+        for k in range(CONFIG_PHASES):
+            _sample_after_statuses(port)
+            time.sleep((k * 0.377) % 19.5 * 1e-3)
+            port.send(config, k + 1)
+        _sample_after_statuses(port)
+    finally:
+        port.close()
+    timing = bare_rig.ctl("timing")
+    period = timing["period_us"]
+    assert timing["samples"] > CONFIG_PHASES, timing
+    assert 20000 - period["min"] < 50 and period["max"] - 20000 < 50, period
+    end = time.monotonic() + 5.0  # the last config's reply may trail the sample read
+    while bare_rig.status()["config_seq"] != CONFIG_PHASES:
+        assert time.monotonic() < end, bare_rig.status()
+        time.sleep(0.02)
 
 
 def _samples_until_echo(port: HostPort, seq: int, previous: int | None) -> int:
