@@ -60,24 +60,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--controller", default="controller", help="the controller node's name")
 
 
-def remote_parameters(node, target: str, names, timeout_s: float) -> dict:
-    """The values of ``names`` on node ``target`` (RuntimeError if it does not answer)."""
-    import rclpy
-    from rcl_interfaces.srv import GetParameters
-    from rclpy.parameter import parameter_value_to_python
-
-    client = node.create_client(GetParameters, f"{target}/get_parameters")
-    if not client.wait_for_service(timeout_sec=timeout_s):
-        raise RuntimeError(f"no {target} node: its parameter service did not answer within "
-                           f"{timeout_s:g} s (is the rig's graph running?)")
-    future = client.call_async(GetParameters.Request(names=list(names)))
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
-    if future.result() is None:
-        raise RuntimeError(f"{target} did not return its parameters within {timeout_s:g} s")
-    return {n: parameter_value_to_python(v)
-            for n, v in zip(names, future.result().values, strict=True)}
-
-
 def set_remote_parameters(node, target: str, values: dict, timeout_s: float) -> None:
     """Set ``values`` on ``target`` as one change (RuntimeError with its reason)."""
     import rclpy
@@ -159,10 +141,12 @@ def run(argv: list[str], args: argparse.Namespace) -> tuple[int, Path | None]:
     node, stop = nc.start_tool_node(argv, "identify")
     try:
         try:
-            saved = remote_parameters(node, args.reference, (*REFERENCE_PARAMS, "h"),
-                                      SERVICE_WAIT_S)
-            limit = remote_parameters(node, args.controller, ("u_limit_rad",),
-                                      SERVICE_WAIT_S)["u_limit_rad"]
+            hint = "is the rig's graph running?"
+            saved = nc.remote_parameters(node, args.reference, (*REFERENCE_PARAMS, "h"),
+                                         SERVICE_WAIT_S, "reference node", hint)
+            limit = nc.remote_parameters(node, args.controller, ("u_limit_rad",),
+                                         SERVICE_WAIT_S, "controller node",
+                                         hint)["u_limit_rad"]
         except RuntimeError as exc:
             print(f"identify: {exc}", file=sys.stderr)
             return 1, None

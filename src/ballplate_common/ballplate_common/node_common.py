@@ -220,6 +220,27 @@ class StartRefusedError(ConfigError):
 _refusals: list[tuple[Node, StartRefusedError]] = []
 
 
+def remote_parameters(node: Node, target: str, names: Iterable[str], timeout_s: float,
+                      who: str, hint: str) -> dict[str, Any]:
+    """The values of ``names`` on node ``target``, from its parameter service, as
+    Python values; RuntimeError naming ``who`` (and, if it does not answer, ``hint``)."""
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import parameter_value_to_python
+
+    names = list(names)
+    service = f"{target}/get_parameters"
+    client = node.create_client(GetParameters, service)
+    if not client.wait_for_service(timeout_sec=timeout_s):
+        raise RuntimeError(f"no {who}: {node.resolve_service_name(service)} did not answer "
+                           f"within {timeout_s:g} s ({hint})")
+    future = client.call_async(GetParameters.Request(names=names))
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+    if future.result() is None:
+        raise RuntimeError(f"the {who} did not return its parameters within {timeout_s:g} s")
+    return {n: parameter_value_to_python(v)
+            for n, v in zip(names, future.result().values, strict=True)}
+
+
 def refuse_start(node: Node, reason: str) -> None:
     """From a callback: the node refuses to go on. ``run_nodes`` stops spinning and
     exits 2 with one line (an exception raised in a callback would be logged by the

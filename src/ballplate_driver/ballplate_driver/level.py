@@ -56,21 +56,12 @@ DRIVER_WAIT_S = 10.0
 
 def driver_servo_map(node, driver: str, timeout_s: float) -> ServoMap:
     """The running driver's servo map, from its parameter service."""
-    import rclpy
-    from rcl_interfaces.srv import GetParameters
+    from ballplate_common import node_common as nc
 
-    client = node.create_client(GetParameters, f"{driver}/get_parameters")
-    if not client.wait_for_service(timeout_sec=timeout_s):
-        raise RuntimeError(f"no driver: {node.resolve_service_name(driver + '/get_parameters')} "
-                           f"did not answer within {timeout_s:g} s (is the rig's driver "
-                           "running? In simulation the plate is level by construction)")
-    future = client.call_async(GetParameters.Request(names=list(SERVO_PARAMS)))
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
-    if future.result() is None:
-        raise RuntimeError(f"the driver did not return its parameters within {timeout_s:g} s")
-    values = [list(v.double_array_value) or list(v.integer_array_value)
-              for v in future.result().values]
-    fields = dict(zip((n.split(".", 1)[1] for n in SERVO_PARAMS), values, strict=True))
+    values = nc.remote_parameters(
+        node, driver, SERVO_PARAMS, timeout_s, "driver",
+        "is the rig's driver running? In simulation the plate is level by construction")
+    fields = {n.split(".", 1)[1]: v for n, v in values.items()}
     return ServoMap(center_pulse_us=tuple(fields["center_pulse_us"]),
                     trim_us=tuple(fields["trim_us"]),
                     direction=tuple(int(d) for d in fields["direction"]),
