@@ -137,6 +137,11 @@ def xi_figures(results, variants) -> tuple[dict, list[str]]:
                                           "goal": None, "met": None}
     out["adaptive_xi_kappa_moved_share"] = {"value": float((rng[:, 1] > 1.0 + 1e-9).mean()),
                                             "unit": "share", "goal": None, "met": None}
+    top = rng[:, 1]
+    lines.append("")
+    lines.append(f"κ̂/κ of the tuned adaptive set over each run (the largest per plant): "
+                 f"median {np.median(top):.3f}, p90 {np.percentile(top, 90):.3f}, "
+                 f"max {top.max():.3f}; the least on any plant {rng[:, 0].min():.3f}.")
     return out, lines
 
 

@@ -11,10 +11,12 @@ from ballplate_studies.distributed import merge, run_sets_on
 from ballplate_studies.robustness import ControllerSet, run_sets
 
 P = default_params(2, feedforward=True, integral_rate=1.0)
+ADAPTING = P.replace(adaptation="kappa", adapt_rate=5e4, adapt_dead_zone_m=0.001)
 SETS = [ControllerSet("a", "consecutive", P, P),
-        ControllerSet("b", "consecutive", P.replace(kappa=8.0), P.replace(kappa=8.0))]
+        ControllerSet("b", "consecutive", P.replace(kappa=8.0), P.replace(kappa=8.0)),
+        ControllerSet("c", "consecutive", ADAPTING, ADAPTING)]
 FIELDS = ("stable", "rms_mm", "max_mm", "jitter_mrad", "saturation_share", "on_plate",
-          "error_trace")
+          "error_trace", "kappa_ratio_range")
 
 
 def test_chunks_merged_in_plant_order_are_the_whole_run():

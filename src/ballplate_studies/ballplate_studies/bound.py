@@ -30,7 +30,7 @@ that runs:
    Σ_k |C A^k B| w̄ (per input). It is reported beside (21), so the reader sees how
    much the Lyapunov route gives away.
 
-All three are statements about the linearised loop: the servo's slew limit and
+All of it is about the linearised loop: the servo's slew limit and
 clipping, the screen's quantisation and the ball's rolling resistance are outside it.
 """
 

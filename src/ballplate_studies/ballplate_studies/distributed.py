@@ -109,8 +109,11 @@ def merge(parts: Sequence[BatchResult], wall_s: float) -> BatchResult:
                            "on_plate")}
     trace = (None if first.error_trace is None
              else np.concatenate([p.error_trace for p in parts]))
+    gains = (None if first.kappa_ratio_range is None
+             else np.concatenate([p.kappa_ratio_range for p in parts]))
     variants = tuple(v for p in parts for v in p.variants)
-    return replace(first, variants=variants, error_trace=trace, wall_s=wall_s,
+    return replace(first, variants=variants, error_trace=trace, kappa_ratio_range=gains,
+                   wall_s=wall_s,
                    plant_seconds=math.fsum(p.plant_seconds for p in parts), **joined)
 
 
