@@ -52,7 +52,8 @@ z = Σ d_j ê^{(j)} = D(p)ê the law's own filtered error, adapted after each sa
 where dz is a dead zone of half-width z_0 and the growth term is skipped while the
 output is clipped. The projection keeps κ̂ in the designer's interval, the leakage σ_l
 (σ-modification) pulls it back to κ, and the dead zone keeps measurement noise alone
-from driving it up. κ̂ starts at κ, so switching it on changes nothing at once.
+from driving it up. κ̂ starts at κ, so switching it on changes nothing at once. The
+integral term keeps its rate at the nominal κ: it holds the level error, not the gain.
 
 The law is linear in (ξ, e), so it is evaluated as u = K_e e + Σ K_i ξ_i with
 coefficients computed once per parameter set; the per-sample work is plain float
