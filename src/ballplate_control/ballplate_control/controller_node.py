@@ -69,6 +69,7 @@ class ControllerNode(Node):
             for algo, (_, ctrl_cls) in ALGORITHMS.items()
         }
         self._active = self._config.algorithm
+        self._adapting = self._adapts()
         self._pending: ControllerConfig | None = None
         self._last_answer: bytes | None = None  # the last command's bytes, for a repeat
         self._last_meas_ns: int | None = None
@@ -165,6 +166,7 @@ class ControllerNode(Node):
             self.get_logger().info(f"algorithm {self._active} → {new.algorithm}")
             self._active = new.algorithm
         self._config = new
+        self._adapting = self._adapts()
         self._update_accel_subscription()
         self._pairing.configure(
             self._exact_sync(), new.measurement_bound_m, self._accel_sub is not None
@@ -323,13 +325,17 @@ class ControllerNode(Node):
             self._kappa_pub.publish(cdr.stamped3(sample.t_ns, nc.FRAME_ID, *gains))
         self._lost_reported = False
 
+    def _adapts(self) -> bool:
+        """Whether the running law is the compensator adapting either axis (decided
+        when a set is accepted, not on every answer)."""
+        return self._active == "consecutive" and any(
+            p.adaptation != "none" for p in self._config.params["consecutive"])
+
     def _adapted_gains(self) -> tuple[float, float] | None:
         """(κ̂_x, κ̂_y) in rad/m while the running compensator adapts either axis."""
-        if self._active != "consecutive":
+        if not self._adapting:
             return None
         ctrl = self._controllers["consecutive"]
-        if all(p.adaptation == "none" for p in ctrl.params):
-            return None
         return (ctrl.x.kappa_hat, ctrl.y.kappa_hat)
 
     def _publish_command(self, t_ns: int, u, saturated) -> bytes:
