@@ -88,7 +88,9 @@ SEED_SALTS = {name: i for i, name in enumerate((
     "consecutive", "consecutive_integral", "consecutive_rho3", "consecutive_rho3_integral",
     "consecutive_rho4", "consecutive_rho4_integral", "lqr", "pid",
     "consecutive_rho4_integral_adaptive"))}
-#: The salts' stride in a CMA-ES seed: the eight controllers there were first.
+#: The salts' stride in a CMA-ES seed: the eight controllers there were first. A later
+#: controller's seed s is then the number "consecutive" has at s + 1; the two searches
+#: are of different spaces, so their candidates still differ.
 _SALT_STRIDE = 8
 
 
@@ -118,8 +120,9 @@ def build(controller: str, values: dict[str, float], feedforward: bool,
         d1 = v.pop("d1", None)
         lead, lag = v.pop("lead_s", None), v.pop("lag_s", None)
         if controller.endswith("_adaptive"):
-            top = v.pop("adapt_kappa_max", default_params(rho).adapt_kappa_range[1])
-            v.update(adaptation="kappa", adapt_kappa_range=(0.5, top))
+            low, top = default_params(rho).adapt_kappa_range  # r_min is not searched
+            v.update(adaptation="kappa",
+                     adapt_kappa_range=(low, v.pop("adapt_kappa_max", top)))
         if d1 is not None:
             v["d"] = (1.0, d1)
         elif lead is not None:
