@@ -145,8 +145,9 @@ def xi_figures(results, variants) -> tuple[dict, list[str]]:
     return out, lines
 
 
-def nominal_figures(duration_s: float, noise_s: float) -> tuple[dict, dict]:
-    fixed, adaptive = sets()[:2]
+def nominal_figures(csets: list[ControllerSet], duration_s: float,
+                    noise_s: float) -> tuple[dict, dict]:
+    fixed, adaptive = csets[:2]
     nominal = [nominal_variant(seed=1, noise_std_m=0.0005)]
     rows = {c.name: summarise(run_batch(c, nominal, duration_s)) for c in (fixed, adaptive)}
     s = rows[ADAPTIVE]
@@ -165,8 +166,9 @@ def nominal_figures(duration_s: float, noise_s: float) -> tuple[dict, dict]:
     return out, rows
 
 
-def bound_figures(results, variants, accel: float, duration_s: float) -> tuple[dict, dict]:
-    fixed_set = sets()[0]
+def bound_figures(csets: list[ControllerSet], results, variants, accel: float,
+                  duration_s: float) -> tuple[dict, dict]:
+    fixed_set = csets[0]
     nominal = nominal_variant(seed=1, noise_std_m=0.0005)
     measured = summarise(run_batch(fixed_set, [nominal], duration_s))["max_worst_mm"]
     stable, ellipsoid, peak = plant_bound(fixed_set, nominal, accel)
@@ -288,11 +290,11 @@ def main(argv: list[str] | None = None) -> int:
     rows = {c.name: summarise(r) for c, r in zip(csets, results, strict=True)}
     figures, slice_lines = xi_figures(results, variants)
     print("bench_adaptive: the nominal rig and the noise-alone run", file=sys.stderr, flush=True)
-    nominal, nominal_rows = nominal_figures(args.duration, args.noise_s)
+    nominal, nominal_rows = nominal_figures(csets, args.duration, args.noise_s)
     figures.update(nominal)
     print("bench_adaptive: the bound on every plant", file=sys.stderr, flush=True)
     accel = reference_accel_bound(args.duration)
-    bound, detail = bound_figures(results, variants, accel, args.duration)
+    bound, detail = bound_figures(csets, results, variants, accel, args.duration)
     figures.update(bound)
     text = markdown(rows, nominal_rows, figures, slice_lines, detail, args,
                     time.perf_counter() - t0, command)
