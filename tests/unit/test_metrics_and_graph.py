@@ -300,3 +300,34 @@ def test_a_simulated_run_compares_every_measurement_with_the_reference_of_its_st
 
     m = compute(simulate(demo_setup("circle", "consecutive", seed=1), 6.0), transient_s=5.0)
     assert (m.samples, m.samples_used, m.unmatched_samples) == (301, 51, 0)
+
+
+def test_remote_takes_only_the_nodes_that_can_run_elsewhere():
+    import argparse
+
+    import pytest
+
+    from ballplate_bringup.demo import remote_nodes
+
+    assert remote_nodes("controller, reference,controller") == ("controller", "reference")
+    for bad in ("plant", "controller,driver", ","):
+        with pytest.raises(argparse.ArgumentTypeError, match="reference and/or controller"):
+            remote_nodes(bad)
+
+
+def test_nodes_on_another_machine_open_discovery_to_the_subnet(monkeypatch):
+    import pytest
+
+    from ballplate_bringup.demo import graph_env
+
+    monkeypatch.delenv("ROS_AUTOMATIC_DISCOVERY_RANGE", raising=False)
+    assert graph_env(7)["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    env = graph_env(7, ("controller",))
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET" and env["ROS_DOMAIN_ID"] == "7"
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SYSTEM_DEFAULT")
+    assert graph_env(7, ("controller",))["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
+    # A shell that keeps discovery on this machine would never find the other one.
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "localhost")
+    with pytest.raises(ValueError, match="keeps discovery on this machine"):
+        graph_env(7, ("reference",))
+    assert graph_env(7)["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "localhost"

@@ -18,6 +18,7 @@ import argparse
 import json
 import math
 import os
+import shlex
 import shutil
 import sys
 import tempfile
@@ -52,6 +53,11 @@ SCENARIOS: dict[str, dict] = {
     "point_to_point": {"trajectory": "min_jerk"},
 }
 CONTROLLERS = tuple(ALGORITHMS)
+#: The nodes ``--remote`` can leave to another machine. The plant stays here: it owns
+#: /clock and starts last, once the recorder has matched everything else.
+REMOTE_CAPABLE = ("reference", "controller")
+REMOTE_WAIT_S = 300.0  # a person starts the remote nodes by hand
+DISCOVERY_RANGE = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 STALL_TIMEOUT_S = 15.0  # no sim-time progress this long (wall) → abort, never hang
 # The recorder yields to the loop, but not so far that a machine busy with other work
 # at normal priority starves it: at 19 it got ~1 % of a core next to two busy loops
@@ -239,12 +245,30 @@ def graph_domain_id(requested: int | None) -> int:
     return run_domain(requested, _DOMAIN_LEASE)
 
 
-def graph_env(domain: int) -> dict[str, str]:
+def graph_env(domain: int, remote: tuple[str, ...] = ()) -> dict[str, str]:
     """The environment of the graph's processes: the run's domain, logs written as
-    they come, and discovery kept on this machine unless the caller chose otherwise."""
+    they come, and discovery kept on this machine unless the caller chose otherwise.
+
+    With nodes on another machine (``remote``), discovery reaches the subnet (Jazzy's
+    own default); a caller's LOCALHOST would never find them, and is refused.
+    """
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if remote and env.get(DISCOVERY_RANGE, "").upper() in ("LOCALHOST", "OFF"):
+        raise ValueError(f"--remote: {DISCOVERY_RANGE}={env[DISCOVERY_RANGE]} keeps "
+                         "discovery on this machine; unset it or set SUBNET")
+    env.setdefault(DISCOVERY_RANGE, "SUBNET" if remote else "LOCALHOST")
     return env
+
+
+def remote_nodes(text: str) -> tuple[str, ...]:
+    """``--remote``'s value: a comma-separated subset of ``REMOTE_CAPABLE``."""
+    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
+    wrong = [n for n in names if n not in REMOTE_CAPABLE]
+    if wrong or not names:
+        raise argparse.ArgumentTypeError(
+            f"{', '.join(wrong) or repr(text)}: --remote takes "
+            f"{' and/or '.join(REMOTE_CAPABLE)}, comma-separated")
+    return names
 
 
 class GraphRun:
@@ -256,7 +280,8 @@ class GraphRun:
     ``_stop_everything``.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, remote: tuple[str, ...] = ()) -> None:
+        self.remote = remote  # the graph's nodes another machine runs (--remote)
         self.logs: list = []
         self.interrupted = False
         self.failure: str | None = None  # why the run ended before it should have
@@ -288,10 +313,30 @@ class GraphRun:
         return log
 
     def _start_node(self, spec) -> None:
+        """Start a node of the graph here, unless it runs on another machine."""
+        if spec.executable in self.remote:
+            return
         log = self._open_log(spec.executable)
         argv = command(spec, self.graph.params_file, self.overrides.get(spec.executable),
                        self.graph.extra_params_files)
         self.procs.start(spec.executable, argv, self.env, log)
+
+    def _announce_remote(self, domain: int) -> None:
+        """The command line of each node left to another machine, as `ros2 run` there
+        takes it, with the domain and discovery range it must share with this one."""
+        if not self.remote:
+            return
+        print(f"  on the other machine, with ROS_DOMAIN_ID={domain} and "
+              f"{DISCOVERY_RANGE}={self.env[DISCOVERY_RANGE]} (paths are this "
+              "checkout's: give yours there), start:")
+        for spec in self.graph.nodes:
+            if spec.executable in self.remote:
+                argv = command(spec, self.graph.params_file,
+                               self.overrides.get(spec.executable),
+                               self.graph.extra_params_files)
+                print("    " + shlex.join(["ros2", "run", spec.package, spec.executable,
+                                            *argv[1:]]))
+        print(f"  waiting up to {REMOTE_WAIT_S:.0f} s for them", flush=True)
 
     def _close_logs(self) -> None:
         for log in self.logs:
@@ -311,7 +356,7 @@ class DemoRun(GraphRun):
     """
 
     def __init__(self, args: argparse.Namespace):
-        super().__init__()
+        super().__init__(args.remote)
         self.args = args
         self.graph = load_graph(args.graph)
         if args.rig_params is not None:
@@ -328,10 +373,10 @@ class DemoRun(GraphRun):
         self.u_limit = float(node_values(self.graph, "controller",
                                          self.overrides)["u_limit_rad"])
         self.domain = graph_domain_id(args.domain_id)
+        self.env = graph_env(self.domain, self.remote)
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
         self.out = Path(args.out) / f"{stamp}-{args.scenario}-{args.controller}"
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
-        self.env = graph_env(self.domain)
         print(f"ballplate demo: {args.scenario} with the {args.controller} controller, "
               f"{args.duration:.0f} s of sim time (ROS_DOMAIN_ID={self.domain})")
         self.rec = Progress(self.domain)
@@ -373,6 +418,7 @@ class DemoRun(GraphRun):
             for spec in self.graph.nodes:
                 if spec not in plants:
                     self._start_node(spec)
+        self._announce_remote(self.domain)
         both = Processes()
         both.procs = self.procs.procs + self.recorder.procs
         self._wait_until_heard(both)
@@ -420,14 +466,17 @@ class DemoRun(GraphRun):
         message from the first one on.)
         """
         rec = self.rec
+        wait_s = REMOTE_WAIT_S if self.remote else 30.0
         if self.args.record:
             rec.wait_for(lambda: rec.recorder_matched((
                 "/reference", "/reference/accel", "/servo/command", "/controller/error")),
-                both, self.stop, "the recorder did not match the controller and the reference")
+                both, self.stop, "the recorder did not match the controller and the reference",
+                wait_s)
         else:
             rec.wait_for(lambda: all(rec.node.count_publishers(t) > 0
                                      for t in ("reference", "servo/command")),
-                         both, self.stop, "the controller and the reference were not up")
+                         both, self.stop, "the controller and the reference were not up",
+                         wait_s)
 
     def _follow_plant(self) -> None:
         """Progress on the terminal until the plant reports ``--duration``; a stalled
@@ -683,6 +732,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--domain-id", type=int, default=None,
                         help="ROS_DOMAIN_ID for the graph (default: $ROS_DOMAIN_ID, else a "
                              "domain no other ballplate graph on this machine holds)")
+    parser.add_argument("--remote", type=remote_nodes, default=(), metavar="NODES",
+                        help="reference and/or controller, comma-separated: they run on "
+                             "another machine on the same ROS domain; the run prints their "
+                             "command lines and waits for them (up to 5 min). Discovery "
+                             "then reaches the subnet")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -694,6 +748,8 @@ def main(argv: list[str] | None = None) -> int:
                              "the whole graph in one `compose` process (the default)")
     args = parser.parse_args(argv)
     check_arguments(parser, args)
+    if args.remote:
+        args.composed = False  # nodes on two machines are processes of their own
     return run_or_explain(run, args, "demo")
 
 

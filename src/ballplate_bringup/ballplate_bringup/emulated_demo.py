@@ -37,6 +37,7 @@ import numpy as np
 from ballplate_bag import bag_inspect
 from ballplate_bag.bag_io import BagError
 from ballplate_bringup.demo import (
+    REMOTE_WAIT_S,
     GraphRun,
     Progress,
     add_arguments,
@@ -109,9 +110,10 @@ class SerialPathRun(GraphRun):
     def __init__(self, args: argparse.Namespace):
         from ballplate_common.node_common import StopRequest
 
-        super().__init__()
+        super().__init__(args.remote)
         self.args = args
         self.domain = graph_domain_id(args.domain_id)
+        self.env = graph_env(self.domain, self.remote)
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
         self.rig = RIG_NAMES[args.device]
         self.out = Path(args.out) / f"{stamp}-{self.rig}-{args.scenario}-{args.controller}"
@@ -122,7 +124,6 @@ class SerialPathRun(GraphRun):
                       else device_graph(sim, self.link))
         self.overrides = scenario_overrides(args.scenario, args.controller, args.seed)
         self.h, self.u_limit = self._controller_step_and_limit()
-        self.env = graph_env(self.domain)
         self.what = ("emulated rig" if args.device == "emulator"
                      else "the firmware on simavr")
         print(f"ballplate demo ({self.what}, serial path): {args.scenario} with the "
@@ -165,9 +166,10 @@ class SerialPathRun(GraphRun):
         return self.procs.dead() + self.recorder.dead()
 
     def _wait(self, ready, what: str) -> None:
-        """Spin until ``ready()``; a process that exited, or a minute without it, is an
-        error that names ``what`` did not come up."""
-        end = time.monotonic() + 60
+        """Spin until ``ready()``; a process that exited, or a minute without it (five
+        while nodes on another machine are awaited), is an error that names ``what``
+        did not come up."""
+        end = time.monotonic() + (REMOTE_WAIT_S if self.remote else 60.0)
         while not ready():
             if self.stop.requested:
                 raise KeyboardInterrupt
@@ -207,6 +209,7 @@ class SerialPathRun(GraphRun):
             self._start_node(spec)
             if spec.executable == "emulator":  # the driver needs its pty
                 self._wait(self.link.exists, "the emulator's pty")
+        self._announce_remote(self.domain)
         self._wait(lambda: rec.meas and rec.node.count_subscribers(nc.BALL_POSITION) >= 3
                    and rec.node.count_publishers(nc.SERVO_COMMAND) >= 1
                    and rec.recorder_matched(("/ball/position", "/servo/command")),
