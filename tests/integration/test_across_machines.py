@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import os
 import shlex
-import signal
 import subprocess
 import sys
 import threading
@@ -27,7 +26,7 @@ import pytest
 from conftest import STOP_TIMEOUT_S
 
 from ballplate_bringup.demo import demo_setup
-from ballplate_bringup.graph import find_executable
+from ballplate_bringup.graph import Processes, find_executable
 from ballplate_common.domains import DomainLease
 from ballplate_studies import metrics
 from ballplate_studies.closed_loop import simulate
@@ -109,7 +108,7 @@ class SplitRun:
         self.runner = subprocess.Popen(hosts.exec_argv("rig", runner), env=env,
                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                        text=True)
-        self.remote: dict[str, subprocess.Popen] = {}
+        self.remote = Processes()  # the workstation's nodes, stopped as the demos stop theirs
         self.remote_logs: dict[str, Path] = {}
         self.lines: list[str] = []
         self.err = ""
@@ -131,18 +130,16 @@ class SplitRun:
                 argv = [str(find_executable(package, executable)), *words[4:]]
                 log = log_dir / f"workstation-{executable}.log"
                 self.remote_logs[executable] = log
-                self.remote[executable] = subprocess.Popen(
-                    self.hosts.exec_argv("workstation", argv), env=self.remote_env,
-                    stdin=subprocess.DEVNULL, stdout=open(log, "wb"),
-                    stderr=subprocess.STDOUT)
+                with open(log, "wb") as out:
+                    self.remote.start(executable, self.hosts.exec_argv("workstation", argv),
+                                      self.remote_env, out)
             if line.startswith("  waiting up to"):
                 return
         raise AssertionError("the runner never said what to start elsewhere:\n"
                              + "".join(self.lines) + self.err)
 
     def finish(self) -> tuple[int, str]:
-        """The runner's exit code and output, once it has ended; then the remote
-        nodes are stopped with Ctrl-C, as a person there would."""
+        """The runner's exit code and output, once it has ended."""
         try:
             rest, _ = self.runner.communicate(timeout=self.timeout_s)
         finally:
@@ -153,16 +150,8 @@ class SplitRun:
         return self.runner.returncode, "".join(self.lines) + (rest or "") + self.err
 
     def stop_remote(self) -> dict[str, int | None]:
-        codes: dict[str, int | None] = {}
-        for name, p in self.remote.items():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-            try:
-                codes[name] = p.wait(timeout=STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-                codes[name] = None
+        """Ctrl-C to each workstation node, as a person there would; their exit codes."""
+        codes = self.remote.stop(timeout_s=STOP_TIMEOUT_S)
         for name, log in self.remote_logs.items():
             print(f"===== workstation {name}\n{log.read_text(errors='replace')}")
         return codes
@@ -178,7 +167,7 @@ def _run_split(hosts: TwoHosts, runner: list[str], domain_id: int, tmp_path: Pat
     sent_before = hosts.sent_bytes("workstation")
     try:
         run.start_remote_nodes(tmp_path)
-        assert set(run.remote) == {"reference", "controller"}, run.lines
+        assert {n for n, _p in run.remote.procs} == {"reference", "controller"}, run.lines
         code, output = run.finish()
     finally:
         remote_codes = run.stop_remote()
