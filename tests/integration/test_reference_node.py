@@ -153,6 +153,10 @@ def test_wall_clock_stream_in_a_namespace(graph, probe):
     probe.node.create_subscription(PointStamped, "/plate2/reference", on_ref, nc.CONTROL_QOS)
     probe.spin_until(lambda: len(stamps) >= 60, 20.0, "60 samples on /plate2/reference")
     assert all(b > a for a, b in itertools.pairwise(stamps))
+    # Stamped on the timer's grid t_0 + k·h, not at each callback's own (late) time,
+    # so a held-up timer delays samples but leaves no gap in their stamps.
+    h_ns = 20_000_000
+    assert all((s - stamps[0]) % h_ns == 0 for s in stamps), [s - stamps[0] for s in stamps]
     # Each sample lies on the circle, at the phase eq. (31) gives for its own stamp
     # relative to the first sample received.
     x0, y0 = points[0]

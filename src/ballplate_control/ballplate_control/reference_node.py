@@ -4,7 +4,10 @@ With ``use_sim_time`` it follows ``/clock`` and publishes y_m(t_k) as soon as th
 clock reaches t_k, stamped exactly t_k, with the trajectory's time origin at t = 0;
 on the wall clock it runs a timer at h and the first sample is the origin.  A
 ``/clock`` that goes backwards is a restarted simulation: the reference starts
-again from t = 0.  ``plate_half_extent`` is the physical plate and read-only.
+again from t = 0.  On the wall clock the samples are stamped on the timer's grid
+t_0 + k·h, and a late callback also publishes the instants it skipped (up to
+``CATCH_UP_S``; ``sample_grid``), so a busy machine delays references but leaves no
+gap in their stamps.  ``plate_half_extent`` is the physical plate and read-only.
 ``reference/accel`` is published only while something subscribes to it (a
 controller whose law uses ÿ_m, a recorder).
 """
@@ -21,6 +24,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from ballplate_common import cdr
 from ballplate_common import node_common as nc
+from ballplate_control.sample_grid import SampleGrid
 from ballplate_control.trajectories import (
     REFERENCE_MODELS,
     TRAJECTORIES,
@@ -30,6 +34,10 @@ from ballplate_control.trajectories import (
 )
 
 _D = ReferenceConfig()
+# A late wall-clock callback publishes the grid instants it skipped, up to this far
+# back; a longer stall gives the rest up (counted): a burst of stale references
+# would only delay the fresh one.
+CATCH_UP_S = 0.5
 SPECS = (
     nc.ParamSpec("trajectory", _D.trajectory, "reference path", choices=TRAJECTORIES),
     nc.ParamSpec("h", _D.h, "sample period (s); the rig's, so read-only", 1e-4, 1.0,
@@ -95,14 +103,16 @@ class ReferenceNode(Node):
         self._accel_pub = nc.create_publisher(self, tap, Vector3Stamped, nc.REFERENCE_ACCEL, pq)
         self._diag_pub = nc.create_publisher(
             self, tap, nc.DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS)
-        self._timer = None
         if self._sim_time:
             # Every /clock tick matters in lockstep, so keep a queue of them.
             self.create_subscription(
                 ClockMsg, nc.CLOCK, nc.decoded(self, nc.CLOCK, cdr.read_clock, self._on_clock),
                 nc.CONTROL_QOS, raw=True)
         else:
-            self._timer = self.create_timer(self._config.h, self._on_timer)
+            self._grid = SampleGrid(round(self._config.h * 1e9),
+                                    max(1, round(CATCH_UP_S / self._config.h)))
+            # h is read-only: the timer and its grid keep their period for the node's life.
+            self.create_timer(self._config.h, self._on_timer)
         # Diagnostics on the steady clock: they keep coming while sim time is paused.
         self._health = nc.Health(self, "reference", self._diag_pub)
         self.create_timer(nc.DIAGNOSTICS_PERIOD_S, self._on_diagnostics,
@@ -119,7 +129,13 @@ class ReferenceNode(Node):
         self._pending = config
 
     def _on_timer(self) -> None:
-        self._publish(self.get_clock().now().nanoseconds)
+        skipped = self._grid.skipped
+        for t_ns in self._grid.due(self.get_clock().now().nanoseconds):
+            self._publish(t_ns)
+        if self._grid.skipped > skipped:
+            self.get_logger().warning(
+                f"the reference's timer was held up: {self._grid.skipped - skipped} samples "
+                f"older than {CATCH_UP_S} s given up", throttle_duration_sec=5.0)
 
     def _on_clock(self, t_ns: int) -> None:
         self._clock_fresh.touch()
@@ -150,7 +166,6 @@ class ReferenceNode(Node):
         t = (t_ns - self._origin_ns) * 1e-9
         if self._pending is not None:
             new, self._pending = self._pending, None
-            old_h = self._config.h
             old_trajectory = self._config.trajectory
             blend_s = self._generator.configure(new, t)
             self._config = new
@@ -159,10 +174,6 @@ class ReferenceNode(Node):
                     f"trajectory {old_trajectory} → {new.trajectory} at t = {t:.3f} s, "
                     f"blended over {blend_s:.2f} s"
                 )
-            if self._timer is not None and new.h != old_h:
-                self._timer.cancel()
-                self.destroy_timer(self._timer)
-                self._timer = self.create_timer(new.h, self._on_timer)
         k: Kinematics = self._generator.sample(t)
         # Pre-serialised CDR (ballplate_common.cdr): no message objects per sample.
         self._pub.publish(cdr.stamped3(t_ns, nc.FRAME_ID, *k.position))
@@ -191,6 +202,9 @@ class ReferenceNode(Node):
             "time_source": "sim" if self._sim_time else "wall",
             "clock_age_s": nc.age_text(self._clock_fresh.age_s()) if self._sim_time else "n/a",
             "restarts": self._restarts,
+            # Wall clock: samples published late by a held-up timer, and given up.
+            "samples_late": "n/a" if self._sim_time else self._grid.caught_up,
+            "samples_skipped": "n/a" if self._sim_time else self._grid.skipped,
         })
 
 
