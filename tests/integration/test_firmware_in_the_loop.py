@@ -123,6 +123,10 @@ class HostPort:
     def send(self, message: p.Message, seq: int) -> None:
         self._read(block=False)  # whatever has begun to arrive began before this write
         self.ser.write(p.encode(message, seq))
+        # And so did whatever arrived while this process wrote, or was held up on a busy
+        # machine between that read and the write (samples 20 ms apart were both taken
+        # for later ones once): the device cannot have had the command yet for them.
+        self._read(block=False)
         self.writes += 1
 
     def next_frame(self, timeout_s: float = 5.0) -> tuple[int, p.Frame]:
