@@ -320,11 +320,16 @@ def plot(soak: Soak, end_s: float, path: Path) -> None:
     ax_rate.set_ylabel("rate / nominal (5 s windows)")
     ax_rate.legend(fontsize=8, loc="lower left")
     ax_rate.set_title("soak: grey = a change's window (kill, reset, lost ball)")
+    colours = {}  # one colour and one legend entry per executable, however many restarts
     for process, samples in soak.ledger.memory.items():
-        ax_mem.plot([t for t, _m in samples], [m for _t, m in samples], label=process)
+        exe = process.split("#")[0]
+        first = exe not in colours
+        colours.setdefault(exe, f"C{len(colours)}")
+        ax_mem.plot([t for t, _m in samples], [m for _t, m in samples], color=colours[exe],
+                    label=exe if first else None)
     ax_mem.set_ylabel("resident memory (MB)")
     ax_mem.set_xlabel("wall time since the graph tracked (s)")
-    ax_mem.legend(fontsize=7, ncol=3)
+    ax_mem.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -333,8 +338,10 @@ def plot(soak: Soak, end_s: float, path: Path) -> None:
 def markdown(r: dict, command: str) -> str:
     import machine
 
-    growth = ", ".join(f"{p} {g:+.1f}" for p, g in sorted(r["memory_growth_mb"].items()))
+    growth = _growth_by_executable(r["memory_growth_mb"])
     kinds = ", ".join(f"{k} {n}" for k, n in r["changes_by_kind"].items())
+    off = "; ".join(f"{w['start_s']:.0f} s {w['topic']} {w['ratio']:.2f}"
+                    for w in r["rates_off"][:12]) or "none"
     return "\n".join([
         "## Soak: an hour of live changes", "", f"Command: `{command}`.", "",
         machine.describe(),
@@ -344,15 +351,27 @@ def markdown(r: dict, command: str) -> str:
         "| figure | value |", "|---|---|",
         f"| wall time | {r['duration_s']:.0f} s |",
         f"| changes | {kinds} |",
-        f"| 5 s windows checked (excused by a change) | {r['windows']} "
+        f"| topic × 5 s windows checked (excused by a change) | {r['windows']} "
         f"({r['windows_excused']}) |",
-        f"| windows with a rate off by more than 10 %, unexcused | {len(r['rates_off'])} |",
+        f"| of them off their rate by more than 10 %, unexcused | {len(r['rates_off'])} |",
+        f"| which (window start, topic, rate / nominal) | {off} |",
         f"| diagnostics gaps over 3 s (unexcused) | {len(r['stale_gaps'])} "
         f"({len(r['stale_unexcused'])}) |",
         f"| memory growth, 2nd quarter → last (MB) | {growth} |",
         f"| changes not answered outside a restart | {len(r['changes_unanswered'])} |",
         f"| passed | {'yes' if r['passed'] else 'no'} |", "",
         "![soak](img/soak.png)"])
+
+
+def _growth_by_executable(growth: dict[str, float]) -> str:
+    """Memory growth per executable; for one restarted many times, the largest over
+    its processes."""
+    by: dict[str, list[float]] = {}
+    for process, g in growth.items():
+        by.setdefault(process.split("#")[0], []).append(g)
+    return ", ".join(f"{exe} {max(gs):+.2f}" + (f" (largest of {len(gs)} processes)"
+                                                if len(gs) > 1 else "")
+                     for exe, gs in sorted(by.items()))
 
 
 def main(argv: list[str] | None = None) -> int:
