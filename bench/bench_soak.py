@@ -46,6 +46,7 @@ NODES = ("/plant: simulated rig", "/reference: reference", "/controller: control
 # for RESTART_ALLOW_S, so it is drawn rarely enough that most windows are checked.
 KINDS = {"gains": 3, "law": 2, "trajectory": 2, "reset": 1, "restart": 1}
 RESTART_ALLOW_S = 10.0  # a restarted controller is up and answering again within this
+RESTART_CAUSE = "controller killed and restarted"
 LOST_BALL_S = 1.0  # no measurement this long: the ball is off the plate; reset it
 OVERRIDES = {"plant": {"mode": "realtime", "use_sim_time": False},
              "reference": {"use_sim_time": False}, "controller": {"use_sim_time": False}}
@@ -211,7 +212,7 @@ class Soak:
     def _change_restart(self, t: float) -> str:
         """SIGKILL the controller (no goodbye to its peers) and start it again."""
         proc = self.alive["controller"]
-        self.ledger.caused(Cause("controller killed and restarted", t, t + RESTART_ALLOW_S,
+        self.ledger.caused(Cause(RESTART_CAUSE, t, t + RESTART_ALLOW_S,
                                  frozenset({"servo/command", "ball/position"}),
                                  frozenset({"/controller: controller"})))
         proc.send_signal(signal.SIGKILL)
@@ -287,7 +288,7 @@ def report(soak: Soak, end_s: float, failure: str | None, interrupted: bool,
            codes: dict) -> dict:
     """What the run showed; ``passed`` when every check held."""
     verdict = soak.ledger.verdict(end_s)
-    restarts = [c for c in soak.ledger.causes if c.what.startswith("controller killed")]
+    restarts = [c for c in soak.ledger.causes if c.what == RESTART_CAUSE]
     unanswered = [c for c in soak.changes if ("no answer" in c["what"] or "refused" in c["what"])
                   and not any(r.covers(c["t_s"], c["t_s"]) for r in restarts)]
     bad_exits = {n: c for n, c in codes.items() if c not in (0, -signal.SIGKILL)}

@@ -16,6 +16,7 @@ ledger cuts the run into windows and reports:
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import statistics
 from dataclasses import dataclass, field
@@ -53,6 +54,7 @@ class SoakLedger:
     causes: list[Cause] = field(default_factory=list)
 
     def heard(self, topic: str, t_s: float) -> None:
+        """An arrival at ``t_s``, no earlier than the last one (a monotonic clock)."""
         self.arrivals.setdefault(topic, []).append(t_s)
 
     def reported(self, node: str, t_s: float) -> None:
@@ -78,7 +80,9 @@ class SoakLedger:
             a = self.warm_up_s + i * self.window_s
             b = a + self.window_s
             for topic, hz in self.nominal_hz.items():
-                count = sum(1 for t in self.arrivals.get(topic, ()) if a <= t < b)
+                # Arrivals come in time order: two bisections, not a pass over the run.
+                times = self.arrivals.get(topic, [])
+                count = bisect.bisect_left(times, b) - bisect.bisect_left(times, a)
                 rate = count / self.window_s
                 rows.append({"start_s": a, "topic": topic, "rate_hz": rate,
                              "ratio": rate / hz, "excused_by": self._excused(a, b, topic=topic)})
