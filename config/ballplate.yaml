@@ -31,6 +31,7 @@
     lockstep_subscribers: 1      # ball/position subscribers to wait for before t_0
     lockstep_start_timeout_s: 30.0
     stop_at_s: 0.0              # lockstep: sim time of the last step; 0 = run on
+    lockstep_pace: 0.0          # lockstep: sim s per wall s at most (live view); 0 = unpaced
     markers_rate_hz: 10.0
     fidelity: full              # full | linear
     ball: solid                 # solid | hollow

@@ -16,6 +16,7 @@ from ballplate_sim.lockstep import (
     LiveSettings,
     MissingJointPositionsError,
     NonFiniteCommandError,
+    Pacer,
     PlantStepper,
     StartAnswer,
     TickAnswer,
@@ -428,3 +429,46 @@ def test_stop_at_ends_a_lockstep_run_with_the_sample_of_its_last_step(lockstep):
     for _ in range(20):
         never.step()
     assert not never.at_end
+
+
+class _FakeWall:
+    def __init__(self) -> None:
+        self.now_s = 100.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+def test_the_pacer_holds_each_step_to_its_due_wall_time_at_the_given_pace():
+    wall = _FakeWall()
+    pacer = Pacer(2.0, wall_clock_s=wall)  # 2 sim s per wall s
+    assert pacer.wait_s(0.02) == 0.0  # the first step anchors the pace
+    assert pacer.wait_s(0.04) == pytest.approx(0.01)  # 0.02 sim s later: due 10 ms on
+    wall.now_s += 0.004
+    assert pacer.wait_s(0.04) == pytest.approx(0.006)
+    wall.now_s += 0.3  # 1.02 sim s is due 0.5 s after the anchor: 0.196 s from now
+    assert pacer.wait_s(1.02) == pytest.approx(0.196)
+
+
+def test_an_unpaced_pacer_never_waits():
+    wall = _FakeWall()
+    pacer = Pacer(0.0, wall_clock_s=wall)
+    assert [pacer.wait_s(k * 0.02) for k in range(1, 5)] == [0.0] * 4
+
+
+def test_a_pacer_behind_by_more_than_its_lag_starts_afresh_instead_of_rushing():
+    wall = _FakeWall()
+    pacer = Pacer(1.0, wall_clock_s=wall, max_lag_s=0.5)
+    pacer.wait_s(0.0)
+    wall.now_s += 2.0  # a pause: 2 s of wall for no sim time
+    assert pacer.wait_s(0.02) == 0.0  # re-anchored here, not 1.98 s of backlog
+    assert pacer.wait_s(0.04) == pytest.approx(0.02)  # paced again from the new anchor
+    wall.now_s += 0.3  # behind, but within the lag: no wait, no re-anchor
+    assert pacer.wait_s(0.06) == 0.0
+    assert pacer.wait_s(0.40) == pytest.approx(0.38 - 0.3)
+
+
+def test_a_pacer_refuses_a_negative_or_non_finite_pace():
+    for pace in (-1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="lockstep_pace"):
+            Pacer(pace)

@@ -71,6 +71,42 @@ def build_live_settings(values: dict, plate_half_size_m) -> LiveSettings:
     )
 
 
+class Pacer:
+    """Lockstep no faster than ``pace`` sim seconds per wall second; 0: as fast as the
+    graph answers.  For a person watching a live view (``demo --live``).
+
+    Only the wall time of each step depends on it, never a value: every node of the
+    graph waits for the plant's next offer whatever the pace, so a paced run equals
+    an unpaced one bit for bit.  A step found more than ``max_lag_s`` behind its due
+    time (a slow machine, a paused graph) starts the pace afresh from there instead
+    of rushing through the backlog.
+    """
+
+    def __init__(self, pace: float, wall_clock_s: Callable[[], float] = time.monotonic,
+                 max_lag_s: float = 0.5) -> None:
+        if not (math.isfinite(pace) and pace >= 0.0):
+            raise ValueError(f"lockstep_pace = {pace!r} must be ≥ 0 (0: unpaced)")
+        self.pace = pace
+        self._wall_clock_s = wall_clock_s
+        self._max_lag_s = max_lag_s
+        self._anchor: tuple[float, float] | None = None  # (wall s, sim s)
+
+    def wait_s(self, sim_s: float) -> float:
+        """How long to wait (wall s) before offering the sample of ``sim_s``."""
+        if self.pace == 0.0:
+            return 0.0
+        now_s = self._wall_clock_s()
+        if self._anchor is None:
+            self._anchor = (now_s, sim_s)
+            return 0.0
+        wall0_s, sim0_s = self._anchor
+        due_s = wall0_s + (sim_s - sim0_s) / self.pace
+        if now_s - due_s > self._max_lag_s or sim_s < sim0_s:  # behind, or a restart
+            self._anchor = (now_s, sim_s)
+            return 0.0
+        return max(0.0, due_s - now_s)
+
+
 class MissingJointPositionsError(ValueError):
     """A servo command without a position for each of SERVO_JOINTS."""
 

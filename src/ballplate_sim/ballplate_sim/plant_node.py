@@ -76,6 +76,10 @@ SPECS = (
     nc.ParamSpec("stop_at_s", 0.0,
                  "lockstep: sim time (s) of the last step; its sample is answered, then the "
                  "plant holds and steps no more; 0 = never", 0.0, 1e9, read_only=True),
+    nc.ParamSpec("lockstep_pace", 0.0,
+                 "lockstep: at most this many sim seconds per wall second, for a live view; "
+                 "0 = as fast as the graph answers (the values are the same either way)",
+                 0.0, 100.0, read_only=True),
     nc.ParamSpec("markers_rate_hz", 10.0, "plate/markers rate (wall, Hz); 0 = off", 0.0, 100.0),
     *rig_params.PHYSICAL_SPECS,
 )
@@ -90,6 +94,9 @@ _REOFFER_NS = 250_000_000  # a step not answered within this (wall) is offered a
 # cores busy, and its plant answered a second one's announcement later than that
 # (once in 21 tries, in one CI run). 2 s doubles the margin.
 CLOCK_DISCOVERY_S = 2.0
+# lockstep_pace: the longest the plant's executor sleeps before a step (wall s), so
+# that its services, diagnostics and a Ctrl-C are never held up for longer.
+MAX_PACED_WAIT_S = 1.0
 
 
 def _build_rig(values: dict) -> tuple[PlantParams, SimulatedRig, LiveSettings]:
@@ -99,6 +106,11 @@ def _build_rig(values: dict) -> tuple[PlantParams, SimulatedRig, LiveSettings]:
         live = build_live_settings(values, plant_params.plate_half_size_m)
         if values["h"] < rig.read_offset_s:
             raise ValueError("h must be ≥ screen.x_to_y_read_offset_s")
+        if 0.0 < values["lockstep_pace"] < values["h"] / MAX_PACED_WAIT_S:
+            raise ValueError(
+                f"lockstep_pace = {values['lockstep_pace']:g} would hold each step of h = "
+                f"{values['h']:g} s for more than {MAX_PACED_WAIT_S:g} s (wall): use at "
+                f"least {values['h'] / MAX_PACED_WAIT_S:g}, or 0")
     except ValueError as exc:
         raise nc.ConfigError(str(exc)) from exc
     return plant_params, rig, live
@@ -129,6 +141,7 @@ class PlantNode(Node):
             stamp_clock_ns=lambda: self.get_clock().now().nanoseconds,
             delay_window=nc.LATENCY_WINDOW,
         )
+        self._pacer = lockstep.Pacer(values["lockstep_pace"] if self._lockstep else 0.0)
         self._reported_misses = 0  # missed commands and deadlines at the last report
         self._cpu_start = 0.0
         # Lockstep: when sim time last advanced; realtime: when a command last came.
@@ -259,6 +272,11 @@ class PlantNode(Node):
                 f"stop_at_s reached: t = {self.stepper.t_ns * 1e-9:g} s answered, holding",
                 once=True)
             return
+        wait_s = self._pacer.wait_s((self.stepper.t_ns + self._h_ns) * 1e-9)
+        if wait_s > 0.0:
+            # Every node of the graph is waiting for this offer: the sleep holds the
+            # graph's pace, not its values (lockstep_pace, at most MAX_PACED_WAIT_S).
+            time.sleep(wait_s)
         # /clock goes first: the reference computes y_m(t_{k+1}) while the plant
         # integrates, instead of after it, which takes its hop off the critical path.
         self._publish_clock(self.stepper.t_ns + self._h_ns)
