@@ -33,6 +33,9 @@ RIG ?= sim
 # A rig's parameters file on top of config/ballplate.yaml (RIG=sim), e.g. the
 # config/rig.yaml that `identify --from-bag` writes.
 RIG_PARAMS ?=
+# LIVE=1: serve the run to Foxglove while it goes (docs/live.md); the simulated rig
+# then keeps the wall clock's pace.
+LIVE ?=
 DEMO_MODULE_sim := demo
 DEMO_MODULE_emulated := emulated_demo --device emulator
 DEMO_MODULE_simavr := emulated_demo --device simavr
@@ -41,6 +44,7 @@ DEMO_MODULE_simavr := emulated_demo --device simavr
 
 help:
 	@echo "make demo   - simulated rig tracks the paper's circle; writes runs/<timestamp>/"
+	@echo "make demo LIVE=1 - the same at the wall clock's pace, served to Foxglove (docs/live.md)"
 	@echo "make test   - lint + unit + integration tests"
 	@echo "make bench  - benchmarks (results go to docs/benchmarks.md by hand)"
 	@echo "make bench QUICK=1 - the robustness table on 100 plants of Ξ"
@@ -83,7 +87,8 @@ build:
 demo: setup $(if $(filter simavr,$(RIG)),firmware)
 	@test -n "$(DEMO_MODULE_$(RIG))" || { echo "make demo: RIG must be sim, emulated or simavr"; exit 2; }
 	@$(ENV) && python -m ballplate_bringup.$(DEMO_MODULE_$(RIG)) --scenario $(SCENARIO) \
-	    --controller $(CONTROLLER) $(if $(RIG_PARAMS),--rig-params $(RIG_PARAMS))
+	    --controller $(CONTROLLER) $(if $(RIG_PARAMS),--rig-params $(RIG_PARAMS)) \
+	    $(if $(LIVE),--live)
 
 lint: setup
 	@$(ENV) && ruff check .

@@ -22,6 +22,7 @@ MAY_IMPORT = {
     "ballplate_driver": {"ballplate_common"},
     "ballplate_studies": {"ballplate_common", "ballplate_control", "ballplate_sim"},
     "ballplate_bag": {"ballplate_common", "ballplate_studies"},
+    "ballplate_live": {"ballplate_common", "ballplate_bag"},
     "ballplate_bringup": {"ballplate_common", "ballplate_control", "ballplate_sim",
                           "ballplate_driver", "ballplate_studies", "ballplate_bag"},
 }
@@ -36,7 +37,9 @@ THIRD_PARTY = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "pyth
 # (`make setup` installs it on both installs).
 PIP_ONLY = {"numba": "rosdep's python3-numba has no Ubuntu noble (Jazzy) entry",
             "cma": "rosdep has no key for it",
-            "dask": "the client and every worker need the one pinned version"}
+            "dask": "the client and every worker need the one pinned version",
+            "foxglove": "rosdep has no key for foxglove-sdk"}
+PIP_NAMES = {"foxglove": "foxglove-sdk"}  # where the distribution's name is not the import's
 
 
 def _sources(package: str) -> list[Path]:
@@ -126,7 +129,7 @@ def test_package_xml_names_every_module_the_code_imports(package):
             elif root in THIRD_PARTY:
                 key = THIRD_PARTY[root]
             elif root in PIP_ONLY:
-                assert any(req.split("==")[0] == root for req in
+                assert any(req.split("==")[0] == PIP_NAMES.get(root, root) for req in
                            (ROOT / "requirements.txt").read_text().splitlines()), root
                 continue
             else:

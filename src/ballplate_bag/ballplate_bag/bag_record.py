@@ -46,23 +46,8 @@ from ballplate_bag.bag_schema import (
 )
 from ballplate_bag.bag_tap import TapError, TapReader
 from ballplate_common import cdr
+from ballplate_common.topics import CONTRACT_TYPES
 
-# The topic contract: a topic of it is subscribed at once, before any publisher
-# exists, so nothing a node publishes right after it starts is missed.
-CONTRACT_TYPES = {
-    "ball/position": "geometry_msgs/msg/PointStamped",
-    "ball/true_position": "geometry_msgs/msg/PointStamped",
-    "reference": "geometry_msgs/msg/PointStamped",
-    "reference/accel": "geometry_msgs/msg/Vector3Stamped",
-    "servo/command": "sensor_msgs/msg/JointState",
-    "servo/state": "sensor_msgs/msg/JointState",
-    "servo/excitation": "sensor_msgs/msg/JointState",
-    "controller/error": "geometry_msgs/msg/Vector3Stamped",
-    "controller/kappa": "geometry_msgs/msg/Vector3Stamped",
-    "plate/markers": "visualization_msgs/msg/MarkerArray",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-    "/clock": "rosgraph_msgs/msg/Clock",
-}
 DISCOVERY_PERIOD_S = 0.25
 # Every this many discovery passes, each topic's publishers are looked at in full
 # even if their count has not changed (one may have gone and another come).

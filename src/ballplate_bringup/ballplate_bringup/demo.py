@@ -30,12 +30,12 @@ import numpy as np
 
 from ballplate_bag import bag_inspect
 from ballplate_bag.bag_io import BagError, open_bag, write_metadata
-from ballplate_bag.bag_record import CONTRACT_TYPES
 from ballplate_bringup import compose
 from ballplate_bringup.graph import GraphSpec, Processes, command, find_executable, load_graph
 from ballplate_common import cdr
 from ballplate_common import params as params_mod
 from ballplate_common.domains import DomainLease, run_domain
+from ballplate_common.topics import CONTRACT_TYPES
 from ballplate_control.algorithms import ALGORITHMS, build_config
 from ballplate_control.algorithms import SPECS as CONTROLLER_SPECS
 from ballplate_studies.closed_loop import LoopSetup
@@ -55,6 +55,9 @@ SCENARIOS: dict[str, dict] = {
 CONTROLLERS = tuple(ALGORITHMS)
 #: The nodes ``--remote`` can leave to another machine. The plant stays here: it owns
 #: /clock and starts last, once the recorder has matched everything else.
+LIVE_LAYOUT = ROOT / "src" / "ballplate_live" / "layouts" / "ballplate.json"
+# --live: the lockstep graph at the wall clock's pace, so that a person can watch it.
+LIVE_PACE = 1.0
 REMOTE_CAPABLE = ("reference", "controller")
 REMOTE_WAIT_S = 300.0  # a person starts the remote nodes by hand
 DISCOVERY_RANGE = "ROS_AUTOMATIC_DISCOVERY_RANGE"
@@ -321,6 +324,19 @@ class GraphRun:
                        self.graph.extra_params_files)
         self.procs.start(spec.executable, argv, self.env, log)
 
+    def _start_live(self, sim_time: bool) -> None:
+        """``--live``: the live view beside the graph, on its domain (docs/live.md)."""
+        if not self.args.live:
+            return
+        self.procs.start("live", [
+            str(find_executable("ballplate_live", "live")), "--ros-args",
+            "-p", f"port:={self.args.live_port}",
+            "-p", f"use_sim_time:={'true' if sim_time else 'false'}"],
+            self.env, self._open_log("live"))
+        print(f"  live view on ws://127.0.0.1:{self.args.live_port}: in Foxglove, Open "
+              f"connection → Foxglove WebSocket, then import the layout {LIVE_LAYOUT}",
+              flush=True)
+
     def _announce_remote(self, domain: int) -> None:
         """The command line of each node left to another machine, as `ros2 run` there
         takes it, with the domain and discovery range it must share with this one."""
@@ -369,6 +385,8 @@ class DemoRun(GraphRun):
         # The plant steps no further than the run: the bag ends with its last step
         # instead of growing while the recorder drains and the graph stops.
         self.overrides["plant"]["stop_at_s"] = float(args.duration)
+        if args.live:
+            self.overrides["plant"]["lockstep_pace"] = LIVE_PACE
         self.h = float(node_values(self.graph, "plant", self.overrides)["h"])
         self.u_limit = float(node_values(self.graph, "controller",
                                          self.overrides)["u_limit_rad"])
@@ -411,6 +429,7 @@ class DemoRun(GraphRun):
         """
         if self.args.record:
             self._start_recorder()
+        self._start_live(sim_time=True)
         plants = [n for n in self.graph.nodes if n.executable == "plant"]
         if self.args.composed:
             self._start_composed(plants)
@@ -737,6 +756,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "another machine on the same ROS domain; the run prints their "
                              "command lines and waits for them (up to 5 min). Discovery "
                              "then reaches the subnet")
+    parser.add_argument("--live", action="store_true",
+                        help="serve the graph to Foxglove while it runs (docs/live.md); "
+                             "the simulated rig then keeps the wall clock's pace")
+    parser.add_argument("--live-port", type=int, default=8765, metavar="PORT",
+                        help="the live view's WebSocket port (default 8765)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -757,6 +781,8 @@ def check_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -
     """The checks of the options every runner shares (add_arguments): exit 2 on a bad one."""
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         parser.error("--domain-id must be in 0..232 (DDS port range)")
+    if not 0 < args.live_port <= 65535:
+        parser.error("--live-port must be in 1..65535")
     if not args.duration > args.transient >= 0:
         parser.error("--duration must be longer than --transient, which must be ≥ 0")
 

@@ -153,6 +153,7 @@ class SerialPathRun(GraphRun):
             self.bag_dir, self.h, self.u_limit, self.title), self.env, self._open_log("record"))
         if self.args.device == "simavr":
             self._start_simavr()
+        self._start_live(sim_time=False)
         self._start_nodes()
         self._follow()
 

@@ -23,3 +23,21 @@ PLATE_MARKERS = "plate/markers"
 DIAGNOSTICS = "/diagnostics"
 CLOCK = "/clock"
 SERVO_JOINTS = ("servo_x", "servo_y")
+
+# The topic contract's types (docs/interfaces.md): the recorder subscribes to each at
+# once, before any publisher exists, so nothing a node publishes right after it
+# starts is missed; the live view serves each with its schema.
+CONTRACT_TYPES = {
+    BALL_POSITION: "geometry_msgs/msg/PointStamped",
+    BALL_TRUE_POSITION: "geometry_msgs/msg/PointStamped",
+    REFERENCE: "geometry_msgs/msg/PointStamped",
+    REFERENCE_ACCEL: "geometry_msgs/msg/Vector3Stamped",
+    SERVO_COMMAND: "sensor_msgs/msg/JointState",
+    SERVO_STATE: "sensor_msgs/msg/JointState",
+    SERVO_EXCITATION: "sensor_msgs/msg/JointState",
+    CONTROLLER_ERROR: "geometry_msgs/msg/Vector3Stamped",
+    CONTROLLER_KAPPA: "geometry_msgs/msg/Vector3Stamped",
+    PLATE_MARKERS: "visualization_msgs/msg/MarkerArray",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    CLOCK: "rosgraph_msgs/msg/Clock",
+}
