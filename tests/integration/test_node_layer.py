@@ -491,14 +491,19 @@ def test_a_second_lockstep_plant_is_refused_every_time_and_the_first_runs_on(gra
 def test_plant_draws_the_plate_and_the_ball_where_it_is(graph, probe):
     from visualization_msgs.msg import MarkerArray
 
-    graph.start("ballplate_sim", "plant",
-                params={"mode": "realtime", "initial_position": [0.04, -0.02]})
+    from ballplate_common.markers import NO_TF
+
+    plant = graph.start("ballplate_sim", "plant",
+                        params={"mode": "realtime", "initial_position": [0.04, -0.02]})
     seen: dict = {}
     probe.node.create_subscription(MarkerArray, "plate/markers",
-                                   lambda m: seen.update(m=m), 1)
-    probe.spin_until(lambda: "m" in seen, 30.0, "plate/markers")
-    plate, ball = seen["m"].markers
+                                   lambda m: seen.setdefault("m", []).append(m), 1)
+    probe.spin_until(lambda: len(seen.get("m", [])) >= 3, 30.0, "plate/markers")
+    plate, ball = seen["m"][-1].markers
     assert (plate.ns, ball.ns) == ("plate", "ball") and plate.header.frame_id == "plate"
+    # The pip wheels have no tf2_msgs: the plant says so once, and publishes no /tf.
+    assert plant.output().count(NO_TF) == 1, plant.output()
+    assert "/tf" not in dict(probe.node.get_topic_names_and_types())
     assert abs(plate.scale.x - 2 * 0.152) < 1e-9 and abs(plate.scale.y - 2 * 0.114) < 1e-9
     # Where the ball is (it creeps: the unloaded servo settles a hair off zero).
     assert math.dist((ball.pose.position.x, ball.pose.position.y), (0.04, -0.02)) < 0.01

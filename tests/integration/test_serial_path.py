@@ -25,6 +25,7 @@ from sensor_msgs.msg import JointState
 from ballplate_bringup.demo import demo_setup
 from ballplate_common import node_common as nc
 from ballplate_common.calibration import AffineCalibration, read_parameters_file
+from ballplate_common.markers import NO_TF
 from ballplate_studies import metrics
 from ballplate_studies.closed_loop import simulate
 
@@ -309,7 +310,7 @@ def test_calibrate_auto_recovers_a_known_affine_map(graph, tmp_path):
 
 
 def test_measurements_stop_while_the_screen_reports_no_contact(graph, probe, tmp_path):
-    dev, _, _ = start_rig(graph, tmp_path, controller=False)
+    dev, driver, _ = start_rig(graph, tmp_path, controller=False)
     w = Watch(probe)
     dev.ctl("place", position_m=[0.02, 0.01], hold=True)
     probe.spin_until(lambda: len(w.meas) > 10, 60.0, "measurements while the ball is held")
@@ -323,6 +324,8 @@ def test_measurements_stop_while_the_screen_reports_no_contact(graph, probe, tmp
     probe.spin_until(lambda: len(w.state) > n_state + 50, 20.0, "servo/state to go on")
     assert len(w.meas) == n_meas
     probe.spin_until(lambda: w.diag.get("contact") == "False", 10.0, "no contact reported")
+    # The pip wheels have no tf2_msgs: the driver says so once, as the plant does.
+    assert driver.output().count(NO_TF) == 1, driver.output()
 
 
 def test_level_measures_the_plate_tilt_and_its_trims_level_the_plate(graph, probe, tmp_path):

@@ -10,7 +10,8 @@ from conftest import INSTALL, ROOT
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import DescribeParameters
 
-EXECUTABLES = {"ballplate_control": ("reference", "controller"), "ballplate_sim": ("plant",)}
+EXECUTABLES = {"ballplate_control": ("reference", "controller"), "ballplate_sim": ("plant",),
+               "ballplate_live": ("live",)}
 
 
 def test_colcon_lists_every_package_as_ament_python():
@@ -28,6 +29,8 @@ def test_colcon_lists_every_package_as_ament_python():
     assert (share / "config" / "ballplate.yaml").is_file()
     assert (share / "config" / "sim_graph.yaml").is_file()
     assert (share / "launch" / "sim.launch.py").is_file()
+    live = INSTALL / "ballplate_live" / "share" / "ballplate_live" / "layouts"
+    assert (live / "ballplate.json").is_file()
 
 
 def test_invalid_start_up_parameters_exit_2_with_the_reason(graph):
@@ -54,7 +57,8 @@ def test_help_lists_the_parameters_and_starts_nothing(graph):
     cases = [("ballplate_sim", "plant", "stop_at_s = 0.0 in [0, 1e+09] (read-only)"),
              ("ballplate_driver", "driver", "port = '/dev/ttyACM0' (read-only)"),
              ("ballplate_control", "controller", "algorithm = 'consecutive' one of "),
-             ("ballplate_control", "reference", "trajectory = ")]
+             ("ballplate_control", "reference", "trajectory = "),
+             ("ballplate_live", "live", "port = 8765 in [0, 65535] (read-only)")]
     procs = [(graph.start(pkg, exe, arguments=["--help"]), pkg, exe, line)
              for pkg, exe, line in cases]
     for p, pkg, exe, line in procs:
@@ -81,13 +85,15 @@ def test_parameters_have_descriptors_with_ranges(graph, probe):
 
 def test_every_numeric_parameter_of_every_node_has_a_range(graph, probe):
     """What `ros2 param describe` shows: a range on each integer and double parameter
-    of the four nodes; on the plant, the model's own (the dataclass validates the
+    of the five nodes; on the plant, the model's own (the dataclass validates the
     same range, ballplate_common.params.ranged)."""
     from ballplate_control import algorithms, reference_node
     from ballplate_driver import driver_node
+    from ballplate_live import live_node
     from ballplate_sim import plant_node
 
-    for specs in (algorithms.SPECS, reference_node.SPECS, driver_node.SPECS, plant_node.SPECS):
+    for specs in (algorithms.SPECS, reference_node.SPECS, driver_node.SPECS, plant_node.SPECS,
+                  live_node.SPECS):
         bare = [s.name for s in specs if type(s.default) in (int, float)
                 and (s.min_value is None or s.max_value is None)]
         assert bare == [], bare

@@ -36,7 +36,7 @@ from visualization_msgs.msg import MarkerArray
 from ballplate_common import node_common as nc
 from ballplate_common import protocol as p
 from ballplate_common.calibration import AffineCalibration
-from ballplate_common.markers import plate_and_ball
+from ballplate_common.markers import RigPicture
 from ballplate_common.validation import float_tuple, vec2
 from ballplate_driver.clock_map import DeviceClock
 from ballplate_driver.late_commands import LateCommands
@@ -170,7 +170,9 @@ class DriverNode(Node):
 
     def _init_ros(self, markers_rate_hz: float, tap) -> None:
         self._rig_topics = nc.RigTopics(self, tap)  # ball/position and servo/state, as the plant's
-        self._marker_pub = nc.create_publisher(self, tap, MarkerArray, nc.PLATE_MARKERS, 1)
+        self._picture = RigPicture(
+            self, nc.create_publisher(self, tap, MarkerArray, nc.PLATE_MARKERS, 1),
+            self._half, self._ball_radius)
         diag_pub = nc.create_publisher(self, tap, nc.DiagnosticArray, nc.DIAGNOSTICS,
                                        nc.DIAGNOSTICS_QOS)
         self._health = nc.Health(self, "serial bridge", diag_pub)
@@ -265,11 +267,9 @@ class DriverNode(Node):
 
     # ------------------------------------------------------------ diagnostics
     def _publish_markers(self) -> None:
+        # The plate's tilt from the applied servo angles, through the linkage.
         plate = tuple(math.asin(self._linkage * math.sin(a)) for a in self._angles)
-        ball = self._last_position if self._contact else None
-        self._marker_pub.publish(plate_and_ball(
-            self.get_clock().now().to_msg(), nc.FRAME_ID, self._half, plate,
-            self._ball_radius, ball))
+        self._picture.publish(plate, self._last_position if self._contact else None)
 
     def _on_diagnostics(self) -> None:
         now = time.monotonic()

@@ -32,9 +32,11 @@ def _plot(title: str, y_label: str, series: list[tuple[str, str]]) -> fl.PlotPan
 
 
 def _scene() -> fl.ThreeDeePanel:
-    # The plate's own frame: the markers are drawn in it (no /tf on the pip install).
+    # The camera follows the plate's centre, not its tilt. Without /tf (the pip
+    # install) `plate` is the only frame and the markers carry the tilt; with it the
+    # scene's root is `world` and /tf tilts `plate` (ballplate_common.markers).
     return fl.ThreeDeePanel(title="plate and ball", config=fl.ThreeDeeConfig(
-        follow_tf=topics.FRAME_ID, fixed_frame=topics.FRAME_ID,
+        follow_tf=topics.FRAME_ID, follow_mode="follow-position",
         topics={_root(topics.PLATE_MARKERS): fl.BaseRendererRosMarkerTopicSettings(
             visible=True)}))
 

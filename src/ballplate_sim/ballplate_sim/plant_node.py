@@ -50,7 +50,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ballplate_common import cdr
 from ballplate_common import node_common as nc
-from ballplate_common.markers import plate_and_ball
+from ballplate_common.markers import RigPicture
 from ballplate_sim import lockstep, rig_params
 from ballplate_sim.lockstep import LiveSettings, PlantStepper, build_live_settings
 from ballplate_sim.plant import PlantParams
@@ -165,7 +165,9 @@ class PlantNode(Node):
         self._rig_topics = nc.RigTopics(self, tap, matched)
         self._true_pub = nc.create_publisher(self, tap, PointStamped, nc.BALL_TRUE_POSITION,
                                              nc.CONTROL_PUB_QOS)
-        self._marker_pub = nc.create_publisher(self, tap, MarkerArray, nc.PLATE_MARKERS, 1)
+        self._picture = RigPicture(
+            self, nc.create_publisher(self, tap, MarkerArray, nc.PLATE_MARKERS, 1),
+            self._half, self._ball_radius)
         self._diag_pub = nc.create_publisher(self, tap, nc.DiagnosticArray, nc.DIAGNOSTICS,
                                              nc.DIAGNOSTICS_QOS)
         self._clock_pub = (
@@ -380,11 +382,8 @@ class PlantNode(Node):
     # --------------------------------------------------------- visualisation
     def _publish_markers(self) -> None:
         # The simulation knows where the ball really is, contact or not.
-        self._marker_pub.publish(plate_and_ball(
-            self.get_clock().now().to_msg(), nc.FRAME_ID, self._half,
-            tuple(self.stepper.rig.plant.plate_angle[0]), self._ball_radius,
-            self.stepper.sample.true_position_m,
-        ))
+        self._picture.publish(tuple(self.stepper.rig.plant.plate_angle[0]),
+                              self.stepper.sample.true_position_m)
 
     def _on_diagnostics(self) -> None:
         st = self.stepper
