@@ -45,7 +45,7 @@ ROOT = Path(__file__).resolve().parents[1]
 STAGE = ROOT / "build" / "mutation"
 EQUIVALENT = ROOT / "tools" / "mutation_equivalent"  # <module>.yaml: name → reason
 PACKAGES = ("ballplate_common", "ballplate_control", "ballplate_sim", "ballplate_driver",
-            "ballplate_studies", "ballplate_bag", "ballplate_bringup")
+            "ballplate_studies", "ballplate_bag", "ballplate_live", "ballplate_bringup")
 # Import roots that make a module a ROS adapter rather than a pure module.
 ROS_ROOTS = {"rclpy", "launch", "launch_ros", "rcl_interfaces", "ament_index_python",
              "rosidl_runtime_py", "builtin_interfaces"}

@@ -39,6 +39,8 @@ def test_invalid_start_up_parameters_exit_2_with_the_reason(graph):
         ("ballplate_control", "controller", {"consecutive.x.rho": 2, "consecutive.x.c": [1.0],
                                              "consecutive.x.d": [1.0, -1.0]}, "D(λ)"),
         ("ballplate_sim", "plant", {"ball_mass_kg": -1.0}, "ball_mass_kg"),
+        # h = 20 ms held for more than 1 s a step
+        ("ballplate_sim", "plant", {"lockstep_pace": 0.01}, "lockstep_pace = 0.01"),
     ]
     procs = [(graph.start(pkg, exe, params=p), words) for pkg, exe, p, words in cases]
     for p, words in procs:

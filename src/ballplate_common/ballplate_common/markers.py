@@ -113,10 +113,6 @@ class RigPicture:
         if self._tf is None:
             node.get_logger().info(NO_TF)
 
-    @property
-    def publishes_tf(self) -> bool:
-        return self._tf is not None
-
     def publish(self, plate_angle_rad: tuple[float, float],
                 ball_position_m: tuple[float, float] | None) -> None:
         stamp = self._node.get_clock().now().to_msg()

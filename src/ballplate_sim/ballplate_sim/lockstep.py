@@ -101,7 +101,7 @@ class Pacer:
             return 0.0
         wall0_s, sim0_s = self._anchor
         due_s = wall0_s + (sim_s - sim0_s) / self.pace
-        if now_s - due_s > self._max_lag_s or sim_s < sim0_s:  # behind, or a restart
+        if now_s - due_s > self._max_lag_s:
             self._anchor = (now_s, sim_s)
             return 0.0
         return max(0.0, due_s - now_s)
