@@ -76,14 +76,10 @@ def _panels(node) -> list[dict]:
     return [p for c in children for p in _panels(c)]
 
 
-def test_the_shipped_layout_is_the_one_the_module_builds():
-    assert layout.LAYOUT_FILE.read_text() == layout.layout_json(), \
-        "run python -m ballplate_live.layout to write it again"
-
-
 def test_the_layout_asks_only_for_topics_the_live_view_serves():
     served = {n if n.startswith("/") else f"/{n}" for n in CONTRACT_TYPES}
-    panels = _panels(json.loads(layout.LAYOUT_FILE.read_text())["content"])
+    # The shipped file is this JSON (tests/integration/test_workspace.py).
+    panels = _panels(json.loads(layout.layout_json())["content"])
     kinds = {p["panelType"] for p in panels}
     assert kinds == {"ThreeDee", "Plot", "Parameters", "DiagnosticsSummary"}, kinds
     paths = [s["value"] for p in panels if p["panelType"] == "Plot"
