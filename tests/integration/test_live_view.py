@@ -163,3 +163,14 @@ def test_demo_live_paces_the_lockstep_graph_and_serves_it_without_changing_a_val
     # The plant's own figure, sim s per wall s since t_0: ~45 unpaced; load can only
     # lower it.
     assert report["sim_speedup"] <= 1.1, report["sim_speedup"]
+
+
+def test_a_second_live_view_on_a_taken_port_exits_2_in_one_line(graph):
+    port = free_port()
+    first = graph.start("ballplate_live", "live", params={"port": port})
+    FoxgloveClient(f"ws://127.0.0.1:{port}", 30.0, first.running).close()
+    second = graph.start("ballplate_live", "live", params={"port": port})
+    assert second.proc.wait(timeout=30) == 2, second.output()
+    lines = [ln for ln in second.output().splitlines() if ln.strip()]
+    assert lines[-1].startswith(f"live: refused to start: cannot serve on 127.0.0.1:{port}: ")
+    assert "Traceback" not in second.output() and first.running()
