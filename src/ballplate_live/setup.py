@@ -9,7 +9,9 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/layouts", ["layouts/ballplate.json"]),
+        # config/ links to the repository root config/: the layout sits with the
+        # other shipped files, and the installed copy is share/<pkg>/layouts/.
+        (f"share/{PACKAGE}/layouts", ["config/foxglove/ballplate.json"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

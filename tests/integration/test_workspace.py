@@ -29,13 +29,10 @@ def test_colcon_lists_every_package_as_ament_python():
     assert (share / "config" / "ballplate.yaml").is_file()
     assert (share / "config" / "sim_graph.yaml").is_file()
     assert (share / "launch" / "sim.launch.py").is_file()
-    # The shipped and installed layout is the one its module builds.
-    from ballplate_live import layout
-
+    # The installed layout is the shipped one (tests/unit/test_live_view.py).
     installed = INSTALL / "ballplate_live" / "share" / "ballplate_live" / "layouts"
-    for path in (layout.LAYOUT_FILE, installed / "ballplate.json"):
-        assert path.read_text() == layout.layout_json(), \
-            f"{path}: run python -m ballplate_live.layout to write it again"
+    assert (installed / "ballplate.json").read_bytes() == \
+        (ROOT / "config" / "foxglove" / "ballplate.json").read_bytes()
 
 
 def test_invalid_start_up_parameters_exit_2_with_the_reason(graph):

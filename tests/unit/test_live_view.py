@@ -3,8 +3,10 @@ carries them, and the shipped layout."""
 
 from __future__ import annotations
 
+import array
 import json
 import re
+from pathlib import Path
 
 import foxglove
 import pytest
@@ -13,14 +15,18 @@ from ballplate_common.topics import CONTRACT_TYPES
 from ballplate_live import layout, live_params
 from ballplate_live.live_params import (
     BOOL,
+    BOOL_ARRAY,
     BYTE_ARRAY,
     DOUBLE,
     DOUBLE_ARRAY,
     INTEGER,
     INTEGER_ARRAY,
+    NOT_SET,
     STRING,
     STRING_ARRAY,
 )
+
+SHIPPED = Path(__file__).resolve().parents[2] / "config" / "foxglove" / "ballplate.json"
 
 
 def test_a_parameter_is_named_as_foxglove_bridge_names_it():
@@ -53,7 +59,8 @@ def test_a_protocol_value_becomes_the_parameters_ros_type(type_code, value, expe
     (INTEGER, 2.5, "2.5 is not an integer"), (BOOL, 1, "1 is not a bool"),
     (STRING, 3, "3 is not a string"), (DOUBLE_ARRAY, 1.0, "1.0 is not a double array"),
     (INTEGER_ARRAY, [1, 1.5], "1.5 is not an integer"),
-    (BYTE_ARRAY, [1], "cannot be set from Foxglove"),
+    (BYTE_ARRAY, [1], "a byte array parameter cannot be set from Foxglove"),
+    (NOT_SET, 1, "an unset parameter cannot be set from Foxglove"),
 ])
 def test_a_value_of_the_wrong_type_is_refused_with_the_reason(type_code, value, reason):
     with pytest.raises(ValueError, match=re.escape(reason)):
@@ -61,12 +68,26 @@ def test_a_value_of_the_wrong_type_is_refused_with_the_reason(type_code, value, 
 
 
 def test_doubles_keep_their_type_on_the_way_out():
-    p = live_params.to_foxglove("/controller.h", DOUBLE, 1.0)
-    assert (p.type, p.get_value()) == (foxglove.ParameterType.Float64, 1.0)
-    arr = live_params.to_foxglove("/controller.v", DOUBLE_ARRAY, [1, 2])
-    assert arr.type == foxglove.ParameterType.Float64Array
+    p = live_params.to_foxglove("/controller.h", DOUBLE, 1)
+    assert (p.name, p.type, p.get_value()) == ("/controller.h", foxglove.ParameterType.Float64,
+                                               1.0)
+    for value in ([1, 2], array.array("d", [1.0, 2.0]), []):
+        arr = live_params.to_foxglove("/controller.v", DOUBLE_ARRAY, value)
+        assert arr.type == foxglove.ParameterType.Float64Array
+        assert arr.get_value() == [float(v) for v in value]
+
+
+def test_every_other_value_goes_out_as_the_node_has_it():
+    # Arrays off the wire are array.array: they must not go as bytes.
+    cases = [(INTEGER, 3, 3), (BOOL, True, True), (STRING, "circle", "circle"),
+             (INTEGER_ARRAY, array.array("q", [1, -2]), [1, -2]),
+             (BOOL_ARRAY, [True, False], [True, False]), (STRING_ARRAY, ["a", "b"], ["a", "b"])]
+    for type_code, value, expected in cases:
+        p = live_params.to_foxglove("/c.n", type_code, value)
+        assert (p.name, p.get_value()) == ("/c.n", expected), type_code
+    unset = live_params.to_foxglove("/c.u", NOT_SET, None)
+    assert (unset.name, unset.get_value()) == ("/c.u", None)
     assert live_params.to_foxglove("/controller.b", BYTE_ARRAY, b"x") is None
-    assert live_params.to_foxglove("/c.n", INTEGER, 3).get_value() == 3
 
 
 def _panels(node) -> list[dict]:
@@ -76,10 +97,14 @@ def _panels(node) -> list[dict]:
     return [p for c in children for p in _panels(c)]
 
 
+def test_the_shipped_layout_is_the_one_the_module_builds():
+    assert SHIPPED.read_text() == layout.layout_json(), \
+        "run python -m ballplate_live.layout to write it again"
+
+
 def test_the_layout_asks_only_for_topics_the_live_view_serves():
     served = {n if n.startswith("/") else f"/{n}" for n in CONTRACT_TYPES}
-    # The shipped file is this JSON (tests/integration/test_workspace.py).
-    panels = _panels(json.loads(layout.layout_json())["content"])
+    panels = _panels(json.loads(SHIPPED.read_text())["content"])
     kinds = {p["panelType"] for p in panels}
     assert kinds == {"ThreeDee", "Plot", "Parameters", "DiagnosticsSummary"}, kinds
     paths = [s["value"] for p in panels if p["panelType"] == "Plot"

@@ -55,7 +55,7 @@ SCENARIOS: dict[str, dict] = {
 CONTROLLERS = tuple(ALGORITHMS)
 #: The nodes ``--remote`` can leave to another machine. The plant stays here: it owns
 #: /clock and starts last, once the recorder has matched everything else.
-LIVE_LAYOUT = ROOT / "src" / "ballplate_live" / "layouts" / "ballplate.json"
+LIVE_LAYOUT = ROOT / "config" / "foxglove" / "ballplate.json"
 # --live: the lockstep graph at the wall clock's pace, so that a person can watch it.
 LIVE_PACE = 1.0
 REMOTE_CAPABLE = ("reference", "controller")

@@ -1,8 +1,9 @@
 """The Foxglove layout of the live view, built with the SDK's layout types; no rclpy.
 
-``python -m ballplate_live.layout`` writes ``layouts/ballplate.json`` of this package,
-the file the README says to import; a test checks that the shipped file is what this
-module builds and that it asks only for topics the live node serves.
+``python -m ballplate_live.layout`` writes ``config/foxglove/ballplate.json``, the file
+the README says to import (installed as ``share/ballplate_live/layouts/ballplate.json``);
+tests check that the shipped and the installed file are what this module builds and
+that it asks only for topics the live node serves.
 
 The panels name topics by their fully qualified names in the root namespace, as both
 the live node and ``foxglove_bridge`` serve them; a rig in a namespace of its own
@@ -18,7 +19,8 @@ import foxglove.layouts as fl
 
 from ballplate_common import topics
 
-LAYOUT_FILE = Path(__file__).resolve().parents[1] / "layouts" / "ballplate.json"
+# src/ballplate_live/ballplate_live/layout.py → the repository's config/.
+LAYOUT_FILE = Path(__file__).resolve().parents[3] / "config" / "foxglove" / "ballplate.json"
 
 
 def _root(name: str) -> str:
