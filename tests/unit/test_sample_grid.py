@@ -80,3 +80,29 @@ def test_any_timer_that_keeps_within_the_catch_up_leaves_no_gap_and_no_repeat(de
         stamps += out
     assert stamps == [T0 + k * H for k in range(len(stamps))]
     assert grid.skipped == 0
+
+
+def test_the_smallest_grid_works_and_every_count_adds_up_over_the_run():
+    grid = SampleGrid(1, 1)  # 1 ns, no catch-up beyond the newest instant
+    assert grid.due(T0) == [T0] and grid.due(T0 + 3) == [T0 + 3]
+    assert grid.skipped == 2 and grid.caught_up == 0
+    grid = SampleGrid(H, 3)
+    grid.due(T0)
+    assert grid.due(T0 + 3 * H) == [T0 + k * H for k in (1, 2, 3)]  # exactly the catch-up
+    assert (grid.skipped, grid.caught_up) == (0, 2)
+    assert grid.due(T0 + 7 * H) == [T0 + k * H for k in (5, 6, 7)]  # one more than it
+    assert (grid.skipped, grid.caught_up) == (1, 4)
+    assert grid.due(T0 + 7 * H) == []  # the same instant again
+    grid.due(T0 + 5 * H)  # two periods back: a set-back
+    grid.due(T0 + 2 * H)
+    assert grid.clock_set_back == 2
+
+
+def test_a_restart_begins_a_new_grid_at_the_next_call():
+    grid = SampleGrid(H, 25)
+    grid.due(T0)
+    grid.due(T0 + H)
+    grid.restart()
+    later = T0 + H + 7_000_000  # off the old grid
+    assert grid.due(later) == [later]
+    assert grid.due(later + H) == [later + H] and grid.clock_set_back == 0
