@@ -118,3 +118,10 @@ def test_the_layout_asks_only_for_topics_the_live_view_serves():
               in p.get("config", {})}
     assert asked <= served, asked - served
     assert scene["followTf"] == "plate" and "/plate/markers" in scene["topics"]
+
+
+def test_the_layout_command_writes_the_layout_where_it_is_told(tmp_path, capsys):
+    out = tmp_path / "layout.json"
+    assert layout.main([str(out)]) == 0
+    assert out.read_text() == layout.layout_json()
+    assert capsys.readouterr().out == f"layout: wrote {out}\n"

@@ -24,7 +24,8 @@ LAYOUT_FILE = Path(__file__).resolve().parents[3] / "config" / "foxglove" / "bal
 
 
 def _root(name: str) -> str:
-    return name if name.startswith("/") else f"/{name}"
+    """A relative topic of the contract in the root namespace."""
+    return f"/{name}"
 
 
 def _plot(title: str, y_label: str, series: list[tuple[str, str]]) -> fl.PlotPanel:
@@ -64,7 +65,7 @@ def layout() -> fl.Layout:
     the right."""
     left = fl.SplitContainer(direction="column", items=[
         fl.SplitItem(proportion=2, content=_scene()),
-        fl.SplitItem(proportion=1, content=fl.ParametersPanel(title="parameters")),
+        fl.SplitItem(content=fl.ParametersPanel(title="parameters")),
     ])
     right = fl.SplitContainer(direction="column", items=[
         *(fl.SplitItem(content=p) for p in _plots()),
@@ -72,8 +73,9 @@ def layout() -> fl.Layout:
             title="diagnostics", config=fl.DiagnosticsSummaryConfig(
                 topic_to_render=topics.DIAGNOSTICS))),
     ])
-    return fl.Layout(content=fl.SplitContainer(direction="row", items=[
-        fl.SplitItem(proportion=1, content=left), fl.SplitItem(proportion=1, content=right)]))
+    # SplitContainer's default direction is a row, SplitItem's proportion 1.
+    return fl.Layout(content=fl.SplitContainer(items=[
+        fl.SplitItem(content=left), fl.SplitItem(content=right)]))
 
 
 def layout_json() -> str:

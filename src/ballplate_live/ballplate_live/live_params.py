@@ -80,16 +80,15 @@ def coerce(type_code: int, value: Any) -> Any:
 
 def to_foxglove(name: str, type_code: int, value: Any) -> foxglove.Parameter | None:
     """A ROS parameter's value as a Foxglove parameter (None: one the protocol cannot
-    show, a byte array). Doubles carry their type, so 1.0 does not come back as 1 (the
-    SDK types a Python float itself; an empty array needs saying). Arrays off the wire
+    show, a byte array). Doubles go as Python floats, which the SDK types Float64 (an
+    empty list too, Float64Array), so 1.0 does not come back as 1. Arrays off the wire
     are ``array.array``, which the SDK would take for bytes: they go as lists."""
     if type_code == BYTE_ARRAY:
         return None
     if type_code == DOUBLE:
         return foxglove.Parameter(name, value=float(value))
     if type_code == DOUBLE_ARRAY:
-        return foxglove.Parameter(name, value=[float(v) for v in value],
-                                  type=foxglove.ParameterType.Float64Array)
+        return foxglove.Parameter(name, value=[float(v) for v in value])
     if type_code == NOT_SET:
         return foxglove.Parameter(name)
     return foxglove.Parameter(name, value=list(value) if type_code > STRING else value)
