@@ -6,6 +6,7 @@ from __future__ import annotations
 import array
 import json
 import re
+import sys
 from pathlib import Path
 
 import foxglove
@@ -120,8 +121,11 @@ def test_the_layout_asks_only_for_topics_the_live_view_serves():
     assert scene["followTf"] == "plate" and "/plate/markers" in scene["topics"]
 
 
-def test_the_layout_command_writes_the_layout_where_it_is_told(tmp_path, capsys):
-    out = tmp_path / "layout.json"
-    assert layout.main([str(out)]) == 0
-    assert out.read_text() == layout.layout_json()
-    assert capsys.readouterr().out == f"layout: wrote {out}\n"
+def test_the_layout_command_writes_the_layout_where_it_is_told(tmp_path, capsys,
+                                                               monkeypatch):
+    told, default = tmp_path / "told.json", tmp_path / "default.json"
+    monkeypatch.setattr(sys, "argv", ["layout", str(told)])
+    assert layout.main() == 0 and told.read_text() == layout.layout_json()
+    monkeypatch.setattr(layout, "LAYOUT_FILE", default)
+    assert layout.main([]) == 0 and default.read_text() == layout.layout_json()
+    assert capsys.readouterr().out == f"layout: wrote {told}\nlayout: wrote {default}\n"

@@ -92,9 +92,12 @@ def test_the_smallest_grid_works_and_every_count_adds_up_over_the_run():
     assert (grid.skipped, grid.caught_up) == (0, 2)
     assert grid.due(T0 + 7 * H) == [T0 + k * H for k in (5, 6, 7)]  # one more than it
     assert (grid.skipped, grid.caught_up) == (1, 4)
-    assert grid.due(T0 + 7 * H) == []  # the same instant again
-    grid.due(T0 + 5 * H)  # two periods back: a set-back
-    grid.due(T0 + 2 * H)
+    assert grid.due(T0 + 7 * H) == []  # the same instant again: nothing, no count
+    assert (grid.skipped, grid.caught_up) == (1, 4)
+    assert grid.due(T0 + 12 * H) == [T0 + k * H for k in (10, 11, 12)]  # a second stall
+    assert (grid.skipped, grid.caught_up) == (3, 6)
+    grid.due(T0 + 10 * H)  # two periods back: a set-back
+    grid.due(T0 + 7 * H)
     assert grid.clock_set_back == 2
 
 

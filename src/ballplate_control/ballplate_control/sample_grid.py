@@ -50,10 +50,9 @@ class SampleGrid:
             return [now_ns]
         if k_now <= self._last_k:
             return []  # this instant was published already (a callback came early)
-        first = self._last_k + 1
-        if k_now - first + 1 > self.max_catch_up:
-            self.skipped += k_now - self.max_catch_up + 1 - first
-            first = k_now - self.max_catch_up + 1
+        # At most max_catch_up instants, the newest; the older ones are given up.
+        first = max(self._last_k + 1, k_now - self.max_catch_up + 1)
+        self.skipped += first - (self._last_k + 1)
         self.caught_up += k_now - first  # all but the newest are late
         self._last_k = k_now
         return [self.origin_ns + k * self.h_ns for k in range(first, k_now + 1)]
