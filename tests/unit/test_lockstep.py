@@ -5,12 +5,14 @@ timing").  The clocks are the test's own: nothing here waits on wall time."""
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
 
 from ballplate_control.algorithms import ALGORITHMS
 from ballplate_control.trajectories import ReferenceConfig, ReferenceGenerator
+from ballplate_sim import lockstep as lockstep_module
 from ballplate_sim.lockstep import (
     CommandAnswer,
     LiveSettings,
@@ -381,13 +383,14 @@ def test_a_command_is_read_by_joint_name_or_in_joint_order():
     (["servo_x", "servo_y"], [0.1]),
 ])
 def test_a_command_without_both_servo_positions_is_refused(names, positions):
-    with pytest.raises(MissingJointPositionsError):
+    # What the plant logs: "servo/command dropped: it needs positions for …".
+    with pytest.raises(MissingJointPositionsError, match="needs positions for servo_x, servo_y"):
         servo_command(names, positions)
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_a_non_finite_command_is_refused(bad):
-    with pytest.raises(NonFiniteCommandError):
+    with pytest.raises(NonFiniteCommandError, match=re.escape(f"non-finite command (0.0, {bad})")):
         servo_command(["servo_x", "servo_y"], [0.0, bad])
 
 
@@ -472,3 +475,62 @@ def test_a_pacer_refuses_a_negative_or_non_finite_pace():
     for pace in (-1.0, math.nan, math.inf):
         with pytest.raises(ValueError, match="lockstep_pace"):
             Pacer(pace)
+
+
+def test_a_start_on_the_plate_edge_or_past_a_limit_is_refused():
+    base = {"initial_position": [0.0, 0.0], "markers_rate_hz": 10.0,
+            "lockstep_command_timeout_s": 10.0}
+    for change in ({"initial_position": [0.152, 0.0]}, {"initial_position": [0.0, -0.114]},
+                   {"markers_rate_hz": 100.5}, {"lockstep_command_timeout_s": 600.5}):
+        with pytest.raises(ValueError, match=next(iter(change))):
+            build_live_settings({**base, **change}, (0.152, 0.114))
+    edge = build_live_settings({**base, "markers_rate_hz": 100.0,
+                                "lockstep_command_timeout_s": 600.0}, (0.152, 0.114))
+    assert (edge.markers_rate_hz, edge.lockstep_command_timeout_s) == (100.0, 600.0)
+
+
+def test_a_fresh_stepper_holds_the_plate_level_and_has_counted_nothing():
+    stepper, _, _ = make()
+    assert stepper.held_command == (0.0, 0.0)
+    assert stepper.physics_ns == 0 and stepper.late_commands == 0
+
+
+def test_the_physics_time_adds_up_each_steps_own(monkeypatch):
+    ticks = iter(range(0, 10**9, 1000))  # each reading 1 µs after the last
+    monkeypatch.setattr(lockstep_module.time, "perf_counter_ns", lambda: next(ticks))
+    stepper, _, _ = started()
+    for _ in range(5):
+        answer(stepper, (0.0, 0.0))
+    assert stepper.physics_ns == 5 * 1000
+
+
+def test_an_answered_step_is_not_awaited_and_late_commands_add_up():
+    stepper, _, _ = started()
+    assert stepper.command(stepper.t_ns, (0.0, 0.0)) is CommandAnswer.STEP
+    assert not stepper.awaiting and stepper.deadline_tick() is TickAnswer.STEP
+    stepper.step()
+    for _ in range(3):
+        assert stepper.command(0, (0.1, 0.1)) is CommandAnswer.LATE
+    assert stepper.late_commands == 3
+
+
+def test_without_a_controller_the_stepper_starts_at_its_default_start_timeout():
+    wall = Clock(1000.0)
+    stepper = PlantStepper(SimulatedRig(seed=1), H_NS, LiveSettings(ON_PLATE, 10.0, 10.0),
+                           lockstep=True, discovery_s=0.0, wall_clock_s=wall)
+    wall.now += 30.0
+    assert stepper.start_tick(connected=False) is StartAnswer.WAIT
+    wall.now += 0.5
+    assert stepper.start_tick(connected=False) is StartAnswer.START_UNCONNECTED
+
+
+def test_the_default_pacer_starts_afresh_after_half_a_second_behind():
+    wall = _FakeWall()
+    pacer = Pacer(1.0, wall_clock_s=wall)
+    pacer.wait_s(0.0)
+    wall.now_s += 0.02 + 0.45  # 0.45 s behind: within the lag, no wait, no new anchor
+    assert pacer.wait_s(0.02) == 0.0
+    assert pacer.wait_s(0.6) == pytest.approx(0.6 - 0.47)
+    wall.now_s += 1.2  # 1.03 s behind 0.64's due time: past the lag
+    assert pacer.wait_s(0.64) == 0.0  # re-anchored here
+    assert pacer.wait_s(0.66) == pytest.approx(0.02)

@@ -125,9 +125,10 @@ def servo_command(names: Sequence[str], positions: Sequence[float]) -> tuple[flo
         idx = [names.index(j) for j in SERVO_JOINTS] if names else [0, 1]
         command = (float(positions[idx[0]]), float(positions[idx[1]]))
     except (ValueError, IndexError) as exc:
-        raise MissingJointPositionsError(f"needs positions for {list(SERVO_JOINTS)}") from exc
+        raise MissingJointPositionsError(
+            f"it needs positions for {', '.join(SERVO_JOINTS)}") from exc
     if not all(math.isfinite(c) for c in command):
-        raise NonFiniteCommandError(f"non-finite command {command}")
+        raise NonFiniteCommandError(f"non-finite command {command}")  # the node logs it
     return command
 
 

@@ -351,14 +351,8 @@ class PlantNode(Node):
     def _on_command(self, msg: cdr.JointStateFields) -> None:
         try:
             command = lockstep.servo_command(msg.names, msg.positions)
-        except lockstep.MissingJointPositionsError:
-            self.get_logger().warning(
-                f"servo/command needs positions for {list(nc.SERVO_JOINTS)}; dropped",
-                throttle_duration_sec=5.0,
-            )
-            return
-        except lockstep.NonFiniteCommandError:
-            self.get_logger().warning("non-finite servo/command dropped", throttle_duration_sec=5.0)
+        except (lockstep.MissingJointPositionsError, lockstep.NonFiniteCommandError) as exc:
+            self.get_logger().warning(f"servo/command dropped: {exc}", throttle_duration_sec=5.0)
             return
         answer = self.stepper.command(msg.stamp_ns, command)
         if answer is lockstep.CommandAnswer.STEP:
