@@ -95,11 +95,11 @@ lint: setup
 
 # Unit tests keep no wall-clock pace, so they share every core (pytest-xdist); the
 # integration tests run one at a time: the rig emulators and simavr must keep up
-# with the wall clock.
+# with the wall clock. The 15 slowest are listed at the end, where the time goes.
 test: setup firmware
 	@$(MAKE) --no-print-directory -C firmware check
 	@$(ENV) && ruff check . && python -m pytest -n auto --dist loadgroup tests/unit tests/tools \
-	    && python -m pytest tests/integration
+	    && python -m pytest --durations=15 tests/integration
 
 # The bridge firmware: toolchain, ELF + HEX with its size check, the simavr harness.
 firmware:
