@@ -53,11 +53,11 @@ SCENARIOS: dict[str, dict] = {
     "point_to_point": {"trajectory": "min_jerk"},
 }
 CONTROLLERS = tuple(ALGORITHMS)
-#: The nodes ``--remote`` can leave to another machine. The plant stays here: it owns
-#: /clock and starts last, once the recorder has matched everything else.
 LIVE_LAYOUT = ROOT / "config" / "foxglove" / "ballplate.json"
 # --live: the lockstep graph at the wall clock's pace, so that a person can watch it.
 LIVE_PACE = 1.0
+#: The nodes ``--remote`` can leave to another machine. The plant stays here: it owns
+#: /clock and starts last, once the recorder has matched everything else.
 REMOTE_CAPABLE = ("reference", "controller")
 REMOTE_WAIT_S = 300.0  # a person starts the remote nodes by hand
 DISCOVERY_RANGE = "ROS_AUTOMATIC_DISCOVERY_RANGE"
