@@ -92,6 +92,7 @@ def test_a_foxglove_client_gets_every_topic_with_its_schema_and_the_bytes_ros_se
     client.until(lambda: len(client.times_ns) >= 10, 20.0, "time messages")
     assert client.times_ns == sorted(client.times_ns) and client.times_ns[-1] > 0
     assert client.times_ns[-1] < 10**12, "the time is the wall clock, not /clock"
+    assert client.statuses == [], "every subscription taken, nothing refused"
     client.close()
 
 

@@ -213,9 +213,13 @@ class LiveNode(Node):
         self._listener = ParameterListener(
             {t: NodeParameters(self, t, values["service_timeout_s"]) for t in targets},
             self._status)
-        self._server = self._start_server(values["address"], values["port"])
+        # Every channel exists before the server does, so a client is told of them all
+        # as it connects. Made after the server started, the last one was refused
+        # ("Unknown channel ID") to a client that subscribed as soon as it was
+        # advertised, as the app does, in 1 of 40 starts; made first, in none of 80.
         self._channels = [self._serve(name, type_name)
                           for name, type_name in CONTRACT_TYPES.items()]
+        self._server = self._start_server(values["address"], values["port"])
         self.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event,
                                  qos_profile_parameter_events)
         self._diag = self.create_publisher(DiagnosticArray, nc.DIAGNOSTICS, nc.DIAGNOSTICS_QOS)
