@@ -488,6 +488,37 @@ def test_a_second_lockstep_plant_is_refused_every_time_and_the_first_runs_on(gra
     assert "the plant restarted" not in ctrl.output()
 
 
+def test_a_free_running_lockstep_plant_keeps_its_diagnostics_and_markers_periodic(
+        graph, probe):
+    """The plant re-arms its deadline timer at every step. On the clock of its
+    periodic timers, rclpy's EventsExecutor then called those back to back and left
+    gaps after (docs/interfaces.md, "Executor"): the wall-clock stamps they publish
+    show it. (The controller's are sim time, which stands still before the loop
+    runs, so they cannot.)"""
+    from visualization_msgs.msg import MarkerArray
+
+    stamps: dict[str, list[int]] = {"diagnostics": [], "markers": []}
+
+    def on_diagnostics(msg):
+        if any(s.name.endswith(": simulated rig") for s in msg.status):
+            stamps["diagnostics"].append(nc.stamp_to_ns(msg.header.stamp))
+
+    probe.node.create_subscription(DiagnosticArray, nc.DIAGNOSTICS, on_diagnostics, 50)
+    probe.node.create_subscription(MarkerArray, "plate/markers", lambda m: stamps[
+        "markers"].append(nc.stamp_to_ns(m.markers[0].header.stamp)), 50)
+    w = ClockWatch(probe)
+    _lockstep_graph(graph)
+    # 100 s of sim time (a reset of the deadline timer a step) and 8 s of wall time.
+    probe.spin_until(lambda: len(stamps["markers"]) >= 80 and len(stamps["diagnostics"]) >= 32
+                     and bool(w.ticks) and w.ticks[-1] > 100_000_000_000, 120.0,
+                     "100 s of sim time, 80 markers and 32 plant diagnostics")
+    for what, period_s in (("diagnostics", nc.DIAGNOSTICS_PERIOD_S), ("markers", 0.1)):
+        gaps_s = [(b - a) * 1e-9 for a, b in itertools.pairwise(sorted(stamps[what]))]
+        # A timer called twice for one period publishes twice within microseconds.
+        doubled = [g for g in gaps_s if g < 0.01 * period_s]
+        assert doubled == [], f"{what}: {len(doubled)} of {len(gaps_s)} back to back"
+
+
 def test_plant_draws_the_plate_and_the_ball_where_it_is(graph, probe):
     from visualization_msgs.msg import MarkerArray
 
