@@ -32,6 +32,8 @@ DRIVER = "src/ballplate_driver/ballplate_driver/"
 SERIAL = "tests/integration/test_serial_path.py::"
 STUDIES = "src/ballplate_studies/ballplate_studies/"
 BAG = "src/ballplate_bag/ballplate_bag/"
+LIVE = "src/ballplate_live/ballplate_live/"
+LIVE_VIEW = "tests/integration/test_live_view.py::"
 
 # (what the mutant breaks, file, original text, mutated text, tests that must fail)
 MUTANTS = [
@@ -225,6 +227,27 @@ MUTANTS = [
      ["tests/unit/test_plant.py"]),
     ("the servos carry the ball's weight after it fell", SIM + "plant_ode.py",
      "    m = c[_M] * on\n", "    m = c[_M]\n", ["tests/unit/test_plant.py"]),
+    ("the plant's deadline timer shares the clock of its periodic timers",
+     SIM + "plant_node.py", "self._on_lockstep_tick, clock=self._deadline_clock",
+     "self._on_lockstep_tick, clock=steady",
+     [NODE_LAYER
+      + "test_a_free_running_lockstep_plant_keeps_its_diagnostics_and_markers_periodic"]),
+    ("the live view reports every parameter set as accepted", LIVE + "live_node.py",
+     "return None if result.successful else result.reason", "return None",
+     [LIVE_VIEW + "test_kappa_set_from_foxglove_meets_the_controllers_validation"]),
+    ("the live view's time is the wall clock, not /clock", LIVE + "live_node.py",
+     "self._server.broadcast_time(cdr.read_clock(data))",
+     "self._server.broadcast_time(time.time_ns())",
+     [LIVE_VIEW
+      + "test_a_foxglove_client_gets_every_topic_with_its_schema_and_the_bytes_ros_sends"]),
+    ("the lockstep plant ignores lockstep_pace", SIM + "plant_node.py",
+     'lockstep.Pacer(values["lockstep_pace"] if self._lockstep else 0.0)',
+     "lockstep.Pacer(0.0)",
+     [LIVE_VIEW
+      + "test_demo_live_paces_the_lockstep_graph_and_serves_it_without_changing_a_value"]),
+    ("the drawn plate tilts the ball uphill", COMMON + "markers.py",
+     "qx, qy = math.sin(beta / 2), -math.sin(alpha / 2)",
+     "qx, qy = -math.sin(beta / 2), math.sin(alpha / 2)", ["tests/unit/test_markers.py"]),
 ]
 
 
