@@ -228,8 +228,9 @@ MUTANTS = [
     ("the servos carry the ball's weight after it fell", SIM + "plant_ode.py",
      "    m = c[_M] * on\n", "    m = c[_M]\n", ["tests/unit/test_plant.py"]),
     ("the plant's deadline timer shares the clock of its periodic timers",
-     SIM + "plant_node.py", "self._on_lockstep_tick, clock=self._deadline_clock",
-     "self._on_lockstep_tick, clock=steady",
+     SIM + "plant_node.py",
+     "nc.create_rearmed_timer(\n                self, _REOFFER_NS * 1e-9, self._on_lockstep_tick)",
+     "self.create_timer(_REOFFER_NS * 1e-9, self._on_lockstep_tick, clock=steady)",
      [NODE_LAYER
       + "test_a_free_running_lockstep_plant_keeps_its_diagnostics_and_markers_periodic"]),
     ("the live view reports every parameter set as accepted", LIVE + "live_node.py",

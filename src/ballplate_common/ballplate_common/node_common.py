@@ -43,6 +43,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
@@ -501,6 +502,20 @@ def make_executor(default: str = "events"):
         return SingleThreadedExecutor()
     return EventsExecutor()
 
+
+
+def create_rearmed_timer(node: Node, period_s: float, callback):
+    """A steady-clock timer that is reset or cancelled all the time (a deadline, a
+    wait), on a clock of its own.
+
+    rclpy's EventsExecutor looks again at every timer of a clock when one of them is
+    reset, and a periodic timer that n such looks find due before its callback has
+    run is called n times in a row, then not for n periods. Sharing a clock with the
+    diagnostics and markers timers, a timer re-armed at every step made those come
+    in back-to-back pairs and could silence them for seconds (docs/interfaces.md,
+    "Executor"). The timer holds its clock.
+    """
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 DDS_PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
 

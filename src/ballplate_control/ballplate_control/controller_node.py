@@ -99,13 +99,10 @@ class ControllerNode(Node):
             self._exact_sync(), self._config.measurement_bound_m, self._accel_sub is not None
         )
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        # Armed only while a measurement waits for its reference (no polling). On a
-        # steady clock of its own, so that re-arming it, up to once a sample, never
-        # re-times the diagnostics timer (the plant's deadline timer says why).
-        self._sync_clock = Clock(clock_type=ClockType.STEADY_TIME)
-        self._sync_timer = self.create_timer(
-            max(self._config.sync_timeout_s, 1e-4), self._on_sync_timeout,
-            clock=self._sync_clock)
+        # Armed only while a measurement waits for its reference (no polling), up to
+        # once a sample: it keeps off the diagnostics' clock.
+        self._sync_timer = nc.create_rearmed_timer(
+            self, max(self._config.sync_timeout_s, 1e-4), self._on_sync_timeout)
         self._sync_timer.cancel()
         self._health = nc.Health(self, "controller", self._diag_pub)
         self.create_timer(nc.DIAGNOSTICS_PERIOD_S, self._on_diagnostics, clock=steady)

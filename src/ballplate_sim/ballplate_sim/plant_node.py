@@ -186,16 +186,10 @@ class PlantNode(Node):
         if self._lockstep:
             # No polling: the step runs in _on_command; this one-shot-style timer is
             # re-armed at every step and fires only when a command is overdue, or
-            # straight away when there is nothing to wait for (no contact). It has a
-            # steady clock of its own: rclpy's EventsExecutor looks at every timer of
-            # a clock when one of them is reset, and a periodic timer found due by n
-            # looks before its callback runs is called n times in a row, then not for
-            # n periods. On the shared clock, a reset a step made a third of the
-            # diagnostics and markers come in back-to-back pairs (docs/interfaces.md).
-            self._deadline_clock = Clock(clock_type=ClockType.STEADY_TIME)
-            self._deadline_timer = self.create_timer(
-                _REOFFER_NS * 1e-9, self._on_lockstep_tick, clock=self._deadline_clock
-            )
+            # straight away when there is nothing to wait for (no contact). Re-armed
+            # that often, it keeps off the diagnostics' and markers' clock.
+            self._deadline_timer = nc.create_rearmed_timer(
+                self, _REOFFER_NS * 1e-9, self._on_lockstep_tick)
             self._deadline_period_ns = _REOFFER_NS
             self._deadline_timer.cancel()  # armed by the first step
             self._start_timer = self.create_timer(0.05, self._on_start_tick, clock=steady)
