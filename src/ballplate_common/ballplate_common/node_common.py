@@ -503,7 +503,6 @@ def make_executor(default: str = "events"):
     return EventsExecutor()
 
 
-
 def create_rearmed_timer(node: Node, period_s: float, callback):
     """A steady-clock timer that is reset or cancelled all the time (a deadline, a
     wait), on a clock of its own.
@@ -516,6 +515,7 @@ def create_rearmed_timer(node: Node, period_s: float, callback):
     "Executor"). The timer holds its clock.
     """
     return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
 
 DDS_PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
 
