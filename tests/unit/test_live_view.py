@@ -129,3 +129,10 @@ def test_the_layout_command_writes_the_layout_where_it_is_told(tmp_path, capsys,
     monkeypatch.setattr(layout, "LAYOUT_FILE", default)
     assert layout.main([]) == 0 and default.read_text() == layout.layout_json()
     assert capsys.readouterr().out == f"layout: wrote {told}\nlayout: wrote {default}\n"
+
+
+def test_the_demo_names_the_layout_that_ships():
+    # ballplate_bringup may not import ballplate_live, so the path is spelled twice.
+    from ballplate_bringup import demo
+
+    assert demo.LIVE_LAYOUT == layout.LAYOUT_FILE == SHIPPED
