@@ -110,7 +110,8 @@ flash:
 	@$(MAKE) --no-print-directory -C firmware flash PORT=$(PORT)
 
 # QUICK=1: only the robustness table, on 100 plants of Ξ (prints; writes nothing).
-bench: setup
+# The full run needs the firmware: the simavr benches run it.
+bench: setup $(if $(QUICK),,firmware)
 	@$(ENV) && if [ -n "$(QUICK)" ]; then python bench/bench_robustness.py --quick; \
 	    else for b in bench/bench_*.py; do echo "== $$b"; python $$b; done; fi
 

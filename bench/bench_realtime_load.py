@@ -35,21 +35,37 @@ GOALS = {"emulator": 1.2, "simavr": 1.3}
 RIG_NAMES = {"emulator": "emulated", "simavr": "simavr"}
 
 
+class DemoNotRunError(RuntimeError):
+    """A demo that wrote no report (its stderr says why)."""
+
+
+def steal_s() -> float:
+    """CPU time the hypervisor took from this machine's CPUs so far (/proc/stat)."""
+    with open("/proc/stat") as f:
+        fields = f.readline().split()
+    return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+
+
 def demo_run(device: str, domain: int, out: Path) -> dict:
-    """One 30 s serial-path demo; its report, with the late commands where known."""
+    """One 30 s serial-path demo; its report, with the late commands where known and
+    the CPU time the hypervisor stole meanwhile."""
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    stolen_before = steal_s()
     proc = subprocess.run([sys.executable, "-m", "ballplate_bringup.emulated_demo",
                            "--device", device, "--out", str(out), "--domain-id", str(domain)],
                           capture_output=True, text=True, timeout=600, env=env)
-    folders = list(out.iterdir())
-    if not folders:
-        raise RuntimeError(f"the {device} demo wrote nothing: {proc.stderr[-2000:]}")
-    report = json.loads((folders[0] / "report.json").read_text())
-    log = folders[0] / "logs" / "simavr_rig.log"
+    stolen = steal_s() - stolen_before
+    reports = list(out.glob("*/report.json"))
+    if not reports:  # a run that fails its bound still reports: this one never ran
+        raise DemoNotRunError(f"the {device} demo exited with {proc.returncode} and wrote no "
+                         f"report:\n{proc.stderr[-2000:]}")
+    report = json.loads(reports[0].read_text())
+    log = reports[0].parent / "logs" / "simavr_rig.log"
     late = re.search(r"(\d+) of (\d+) commands came too late",
                      log.read_text()) if log.exists() else None
     report["late_commands"] = [int(late[1]), int(late[2])] if late else None
     report["exit_code"] = proc.returncode
+    report["steal_s"] = stolen
     return report
 
 
@@ -92,7 +108,7 @@ def _row(device: str, beside: str, r: dict) -> str:
     return (f"| {RIG_NAMES[device]} | {beside} | {r.get('rms_error_mm', float('nan')):.2f} | "
             f"{r.get('max_error_mm', float('nan')):.2f} | "
             f"{ratio if ratio is None else f'{ratio:.2f}'} | {late_text} | "
-            f"{r.get('failure') or 'none'} |")
+            f"{r['steal_s']:.2f} | {r.get('failure') or 'none'} |")
 
 
 def markdown(m: dict, command: str) -> str:
@@ -102,9 +118,12 @@ def markdown(m: dict, command: str) -> str:
              "the simulated demo's loop at the same gains (0.81 mm); beside the load "
              "harness (`bench/load_harness.py`): another lockstep graph recording to "
              "disk, short-lived ROS processes joining the demo's own domain once a second, "
-             "the unit suite on every core and a disk writer", "",
+             "the unit suite on every core and a disk writer; the loop's nodes at "
+             "SCHED_FIFO 20 and the device at 30 where allowed (each log says which)",
+             "- stolen CPU s: the time the hypervisor took from this VM's CPUs during "
+             "the run (/proc/stat), when nothing inside it runs, whatever its priority", "",
              "| rig | beside | RMS mm | max mm | ratio | late commands (simavr's count) | "
-             "failure |", "|---|---|---:|---:|---:|---|---|"]
+             "stolen CPU s | failure |", "|---|---|---:|---:|---:|---|---:|---|"]
     for device, by in m.items():
         for beside, reports in by.items():
             lines += [_row(device, beside, r) for r in reports]
@@ -125,7 +144,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--each", action="store_true",
                     help="also beside each load of the harness alone")
     args = ap.parse_args(argv)
-    m = measure(args.runs, args.each)
+    try:
+        m = measure(args.runs, args.each)
+    except DemoNotRunError as exc:
+        print(f"bench_realtime_load: {exc}", file=sys.stderr)
+        return 1
     command = "python bench/bench_realtime_load.py" + (
         f" --runs {args.runs}" if args.runs != 1 else "") + (" --each" if args.each else "")
     text = markdown(m, command)
