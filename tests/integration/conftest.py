@@ -45,14 +45,15 @@ def pytest_collection_modifyitems(items):
 class NodeProcess:
     """One node process; its output goes to a file shown when the test fails."""
 
-    def __init__(self, pkg: str, exe: str, arguments: list[str], env: dict, log_dir: Path):
+    def __init__(self, pkg: str, exe: str, arguments: list[str], env: dict, log_dir: Path,
+                 wrapper: tuple[str, ...] = ()):
         self.name = exe
         self.path = INSTALL / pkg / "lib" / pkg / exe
         if not self.path.exists():
             raise FileNotFoundError(f"{self.path} is not installed; run `make setup`")
         self.log_path = log_dir / f"{exe}-{time.monotonic_ns()}.log"
         self._log = open(self.log_path, "wb")
-        self.argv = [str(self.path), *arguments]
+        self.argv = [*wrapper, str(self.path), *arguments]  # wrapper: e.g. setpriv …
         self.proc = subprocess.Popen(
             self.argv, env=env, stdout=self._log, stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
@@ -114,13 +115,15 @@ class Graph:
         params: dict | None = None,
         extra: list[str] | None = None,
         arguments: list[str] | None = None,
+        wrapper: tuple[str, ...] = (),
     ) -> NodeProcess:
         """``extra`` continues the ``--ros-args`` block; ``arguments`` replaces the
-        whole command line (what a launch file passes, for one)."""
+        whole command line (what a launch file passes, for one); ``wrapper`` runs the
+        executable under a command (``setpriv …``)."""
         # The same argv builder the demo runner uses: exactly what `ros2 run` gets.
         if arguments is None:
             arguments = ros_args(params_file, namespace or "", params) + (extra or [])
-        p = NodeProcess(pkg, exe, arguments, self.env, self.log_dir)
+        p = NodeProcess(pkg, exe, arguments, self.env, self.log_dir, wrapper)
         self.processes.append(p)
         return p
 

@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[2]
 PURE = [
     "ballplate_control.trajectories", "ballplate_control.compensator",
     "ballplate_control.baselines", "ballplate_control.algorithms", "ballplate_control.law",
-    "ballplate_common.params", "ballplate_common.validation",
+    "ballplate_common.params", "ballplate_common.validation", "ballplate_common.realtime",
     "ballplate_sim.plant", "ballplate_sim.touchscreen", "ballplate_sim.rig",
     "ballplate_sim.lockstep",
     "ballplate_common.protocol",

@@ -15,9 +15,12 @@ SIM = load_graph(ROOT / "config" / "sim_graph.yaml")
 def test_hardware_graph_swaps_the_plant_for_the_driver_and_nothing_else():
     hw = hardware_graph(SIM, "/dev/ttyACM3")
     assert [n.executable for n in hw.nodes] == ["driver", "reference", "controller"]
-    assert hw.node("driver").parameters == {"port": "/dev/ttyACM3"}
+    # The loop's nodes at real-time priority: on the wall clock, other work on the
+    # machine must not hold them off a core.
+    assert hw.node("driver").parameters == {"port": "/dev/ttyACM3", "realtime_priority": 20}
     # The sim graph's own parameters stay behind; everyone runs on the wall clock.
-    assert all(n.parameters == {"use_sim_time": False} for n in hw.nodes[1:])
+    assert all(n.parameters == {"use_sim_time": False, "realtime_priority": 20}
+               for n in hw.nodes[1:])
     assert hw.params_file == SIM.params_file
 
 
@@ -26,9 +29,10 @@ def test_emulated_graph_keeps_the_demo_parameters_on_the_wall_clock():
     assert [n.executable for n in em.nodes] == ["emulator", "driver", "reference",
                                                 "controller"]
     assert em.node("emulator").parameters == {"link": "/tmp/x/tty", "seed": 4}
-    assert em.node("driver").parameters == {"port": "/tmp/x/tty"}
-    sim_ctrl = SIM.node("controller").parameters
-    assert em.node("controller").parameters == {**sim_ctrl, "use_sim_time": False}
+    assert em.node("driver").parameters == {"port": "/tmp/x/tty", "realtime_priority": 20}
+    for exe in ("controller", "reference"):
+        assert em.node(exe).parameters == {**SIM.node(exe).parameters, "use_sim_time": False,
+                                           "realtime_priority": 20}
 
 
 def _arguments(launch_file: Path) -> dict:

@@ -15,6 +15,12 @@ from pathlib import Path
 
 from ballplate_bringup.compose import block_argv, graph_blocks
 from ballplate_bringup.graph import GraphSpec, NodeSpec, ros_args
+from ballplate_common import realtime
+
+# On the wall clock the loop's nodes must not queue for a core behind other work:
+# they take real-time priority (ballplate_common.realtime; a refusal is a warning).
+LOOP_EXECUTABLES = ("driver", "controller", "reference")
+LOOP_PRIORITY = {"realtime_priority": realtime.HOST_PRIORITY}
 
 
 def _wall_clock(sim: GraphSpec, keep_parameters: bool) -> list[NodeSpec]:
@@ -23,15 +29,21 @@ def _wall_clock(sim: GraphSpec, keep_parameters: bool) -> list[NodeSpec]:
         if n.executable == "plant":
             continue
         params = {**n.parameters} if keep_parameters else {}
+        if n.executable in LOOP_EXECUTABLES:
+            params.update(LOOP_PRIORITY)
         nodes.append(dataclasses.replace(n, parameters={**params, "use_sim_time": False}))
     return nodes
+
+
+def _driver(port: str) -> NodeSpec:
+    return NodeSpec("ballplate_driver", "driver", parameters={"port": port, **LOOP_PRIORITY})
 
 
 def hardware_graph(sim: GraphSpec, port: str) -> GraphSpec:
     """The real rig: the driver on ``port``; the other nodes with config/ballplate.yaml's
     parameters only (whatever the sim graph sets for the simulation stays behind; the
-    gains are the same shipped set for both)."""
-    driver = NodeSpec("ballplate_driver", "driver", parameters={"port": port})
+    gains are the same shipped set for both). The loop's nodes at real-time priority."""
+    driver = _driver(port)
     return GraphSpec((driver, *_wall_clock(sim, keep_parameters=False)), sim.params_file)
 
 
@@ -39,7 +51,7 @@ def device_graph(sim: GraphSpec, link: Path) -> GraphSpec:
     """The driver on the pty at ``link``; the other nodes keep the sim graph's
     parameters, so the loop is the simulated demo's, through the serial path. Whatever
     serves the pty (the emulator, the firmware on simavr) is started beside it."""
-    driver = NodeSpec("ballplate_driver", "driver", parameters={"port": str(link)})
+    driver = _driver(str(link))
     return GraphSpec((driver, *_wall_clock(sim, keep_parameters=True)), sim.params_file)
 
 

@@ -52,7 +52,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
-from ballplate_common import cdr
+from ballplate_common import cdr, realtime
 from ballplate_common.params import (  # noqa: F401 (re-exported for the nodes)
     ParamSpec,
     check_value,
@@ -575,6 +575,41 @@ def usage(name: str, node_class: type[Node], specs: Iterable[ParamSpec]) -> str:
     return "\n".join(lines)
 
 
+#: Declared by the nodes of the wall-clock loop (driver, controller, reference).
+REALTIME_PRIORITY = ParamSpec(
+    "realtime_priority", 0,
+    "SCHED_FIFO priority for every thread of this node's process, taken at start "
+    "(0: normal scheduling). The hardware graphs start the loop's nodes at "
+    f"{realtime.HOST_PRIORITY}; a user other than root needs an rtprio limit for it "
+    "(README). Ignored on sim time (lockstep runs as fast as it can)",
+    min_value=0, max_value=realtime.MAX_PRIORITY, read_only=True)
+
+
+def take_realtime_priority(nodes: Iterable[Node]) -> int:
+    """The highest ``realtime_priority`` among this process's ``nodes``, for all its
+    threads (``ballplate_common.realtime``); returns the priority in force (0: none).
+
+    A refusal is one warning, and the nodes run on at normal priority. On sim time the
+    wall clock sets no deadline, and a lockstep loop at real-time priority would keep
+    a core from everything else: there it is one warning too.
+    """
+    asking = [(n.get_parameter(REALTIME_PRIORITY.name).value, n) for n in nodes
+              if n.has_parameter(REALTIME_PRIORITY.name)]
+    priority, node = max(asking, key=lambda a: a[0], default=(0, None))
+    if priority <= 0:
+        return 0
+    log = node.get_logger()
+    if node.get_parameter("use_sim_time").value:
+        log.warning(f"realtime_priority {priority} ignored: this node runs on sim time")
+        return 0
+    threads, refusal = realtime.use_fifo(priority)
+    if refusal:
+        log.warning(f"running at normal priority: {refusal}")
+        return 0
+    log.info(f"real time: SCHED_FIFO priority {priority} on this process's {threads} threads")
+    return priority
+
+
 def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
               args: list[str] | None = None, executor: str = "events") -> int:
     """Create the nodes in this order and spin them all under one executor.
@@ -596,6 +631,7 @@ def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
             name = node_name  # the one whose parameters a ConfigError is about
             named.append((node_name, factory()))
             spinner.add_node(named[-1][1])
+        take_realtime_priority(node for _name, node in named)
         while rclpy.ok() and not stop.requested:
             # A bounded wait, so a signal is acted on within 0.2 s even when idle.
             spinner.spin_once(timeout_sec=0.2)

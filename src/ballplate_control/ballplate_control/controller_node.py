@@ -62,6 +62,7 @@ class ControllerNode(Node):
         # node_options: rclpy Node keywords (cli_args …) and tap, as `compose` passes them.
         super().__init__("controller", **node_options)
         self._config = nc.declared_config(self, SPECS, build_config)
+        nc.declare(self, [nc.REALTIME_PRIORITY])
         sim_time = bool(self.get_parameter("use_sim_time").value)
         self._sim_time = sim_time
         self._controllers = {
@@ -414,7 +415,7 @@ class ControllerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return nc.run(ControllerNode, args, specs=SPECS)
+    return nc.run(ControllerNode, args, specs=(*SPECS, nc.REALTIME_PRIORITY))
 
 
 if __name__ == "__main__":

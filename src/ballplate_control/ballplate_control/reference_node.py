@@ -85,6 +85,7 @@ class ReferenceNode(Node):
         # node_options: rclpy Node keywords (cli_args …) and tap, as `compose` passes them.
         super().__init__("reference", **node_options)
         self._config = nc.declared_config(self, SPECS, build_config)
+        nc.declare(self, [nc.REALTIME_PRIORITY])
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._generator = ReferenceGenerator(self._config, time_origin=0.0)
         # Trajectory time τ is kept relative to an integer-ns origin: t = 0 in sim
@@ -209,7 +210,7 @@ class ReferenceNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return nc.run(ReferenceNode, args, specs=SPECS)
+    return nc.run(ReferenceNode, args, specs=(*SPECS, nc.REALTIME_PRIORITY))
 
 
 if __name__ == "__main__":

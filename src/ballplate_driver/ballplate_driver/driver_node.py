@@ -117,6 +117,7 @@ class DriverNode(Node):
         # node_options: rclpy Node keywords (cli_args …) and tap, as `compose` passes them.
         super().__init__("driver", **node_options)
         v = nc.declare(self, SPECS)
+        nc.declare(self, [nc.REALTIME_PRIORITY])
         try:
             flat = float_tuple("calibration.matrix", v["calibration.matrix"], 6)
             self._cal = AffineCalibration((flat[0:3], flat[3:6]))
@@ -327,7 +328,8 @@ class DriverNode(Node):
 def main(args: list[str] | None = None) -> int:
     try:
         # executor "single": its reader thread wakes it
-        return nc.run(DriverNode, args, executor="single", specs=SPECS)
+        return nc.run(DriverNode, args, executor="single",
+                      specs=(*SPECS, nc.REALTIME_PRIORITY))
     except LinkError as exc:
         print(f"driver: {exc}", file=sys.stderr)
         return 1

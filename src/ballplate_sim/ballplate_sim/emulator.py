@@ -36,6 +36,7 @@ import numpy as np
 import yaml
 
 from ballplate_common import protocol as p
+from ballplate_common import realtime
 from ballplate_common.params import node_sections, values_from_file
 from ballplate_sim import rig_params
 from ballplate_sim.plant import PlantParams
@@ -595,6 +596,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.hidden_rig_seed is not None:
         print(f"emulator: a hidden rig of Ξ (seed {args.hidden_rig_seed}) behind the protocol",
               flush=True)
+    # A rig's Arduino never waits for the PC's other work: nor does its stand-in.
+    print(f"emulator: {realtime.as_a_device()}", flush=True)
     loop = _EmulatorLoop(fw, args.link, args.control, args.seed)
     print(f"emulator: device on {loop.pty.path}" + (f" (link {args.link})" if args.link else ""),
           flush=True)

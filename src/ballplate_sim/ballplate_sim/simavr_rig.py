@@ -29,7 +29,6 @@ on the UART's input line (garbage, a frame with a bad CRC): ``status``, ``timing
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import select
 import struct
@@ -41,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from ballplate_common import protocol as p
+from ballplate_common import realtime
 from ballplate_sim.emulator import Control, stop_on_signals
 from ballplate_sim.plant import PlantParams
 from ballplate_sim.rig import SimulatedRig
@@ -245,9 +245,8 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
 def _start_harness(args: argparse.Namespace) -> subprocess.Popen:
     # The simulated device is hardware on a real rig: it must not queue behind the
     # host's processes for the CPU, or its replies to the harness (a few per
-    # sample) stall AVR time. Root may raise the priority; the harness inherits it.
-    with contextlib.suppress(PermissionError):
-        os.nice(-10)
+    # sample) stall AVR time. The harness inherits this process's priority.
+    print(f"simavr_rig: {realtime.as_a_device()}", file=sys.stderr, flush=True)
     return subprocess.Popen([str(args.harness), str(args.firmware), args.link],
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
 
