@@ -31,6 +31,8 @@ LOCKSTEP = "tests/unit/test_lockstep.py::"
 DRIVER = "src/ballplate_driver/ballplate_driver/"
 SERIAL = "tests/integration/test_serial_path.py::"
 STUDIES = "src/ballplate_studies/ballplate_studies/"
+REALTIME = "tests/integration/test_realtime_priority.py::"
+FIFO = REALTIME + "test_every_thread_of_a_loop_node_runs_fifo_at_its_priority["
 BAG = "src/ballplate_bag/ballplate_bag/"
 LIVE = "src/ballplate_live/ballplate_live/"
 LIVE_VIEW = "tests/integration/test_live_view.py::"
@@ -249,6 +251,21 @@ MUTANTS = [
     ("the drawn plate tilts the ball uphill", COMMON + "markers.py",
      "qx, qy = math.sin(beta / 2), -math.sin(alpha / 2)",
      "qx, qy = -math.sin(beta / 2), math.sin(alpha / 2)", ["tests/unit/test_markers.py"]),
+    ("real-time priority for the calling thread only", COMMON + "realtime.py",
+     "for tid in thread_ids():", "for tid in thread_ids()[:1]:",
+     ["tests/unit/test_realtime.py", FIFO + "ballplate_control-controller]"]),
+    ("real-time priority taken on sim time", COMMON + "node_common.py",
+     'if node.get_parameter("use_sim_time").value:', "if False:",
+     [REALTIME + "test_on_sim_time_the_priority_is_ignored_with_a_warning"]),
+    ("the controller without realtime_priority", CONTROL + "controller_node.py",
+     "        nc.declare(self, [nc.REALTIME_PRIORITY])\n", "",
+     [FIFO + "ballplate_control-controller]"]),
+    ("the hardware graph's loop at normal priority", "src/ballplate_bringup/ballplate_bringup/"
+     "rigs.py", "            params.update(LOOP_PRIORITY)", "            pass",
+     ["tests/unit/test_rigs.py"]),
+    ("an emulated device at the host's priority", COMMON + "realtime.py",
+     "threads, refusal = use_fifo(DEVICE_PRIORITY)", "threads, refusal = use_fifo(HOST_PRIORITY)",
+     ["tests/unit/test_realtime.py"]),
 ]
 
 
