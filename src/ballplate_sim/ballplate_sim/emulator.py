@@ -596,11 +596,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.hidden_rig_seed is not None:
         print(f"emulator: a hidden rig of Ξ (seed {args.hidden_rig_seed}) behind the protocol",
               flush=True)
-    # A rig's Arduino never waits for the PC's other work: nor does its stand-in.
-    print(f"emulator: {realtime.as_a_device()}", flush=True)
     loop = _EmulatorLoop(fw, args.link, args.control, args.seed)
     print(f"emulator: device on {loop.pty.path}" + (f" (link {args.link})" if args.link else ""),
           flush=True)
+    # A rig's Arduino never waits for the PC's other work: nor does its stand-in, once
+    # it serves a port (a run that fails before has nothing to be on time for).
+    print(f"emulator: {realtime.as_a_device()}", flush=True)
     loop.run(stop)
     return 0
 
