@@ -5,8 +5,12 @@ Each row of a batch is integrated on its own, by the same compiled code whatever
 so row k of a batch is bit-identical to the same plant run alone. Compiled without
 fast-math: IEEE arithmetic in the order written (no contraction into fused
 multiply-adds, no reassociation) and libm's sin, cos, tanh and sqrt, so the results do
-not depend on how the loop is vectorised. ``cache=True`` keeps the machine code beside
-this file: only the first process after an install pays for compiling it.
+not depend on how the loop is vectorised. ``error_model="numpy"``: a division by zero
+gives IEEE's inf or nan instead of raising, which spares a check per division (about
+12 % of the integration's time, with bit-identical results); the plants the parameters
+allow never divide by zero (G = r_arm/L < 1 keeps cos α > 0, and the servos' mass
+matrix has a positive determinant). ``cache=True`` keeps the machine code beside this
+file: only the first process after an install pays for compiling it.
 
 A plant's constants are one row of a coefficient matrix, its columns named by
 ``COEFFICIENTS`` (``coefficient_row`` builds it), so a batch of different plants is
@@ -34,7 +38,7 @@ COEFFICIENTS = ("b", "k", "g", "G", "m", "Ib", "Ip_a", "Ip_b", "Js", "tau", "inv
  _HALF_X, _HALF_Y, _SIN_A0, _COS_A0, _SIN_B0, _COS_B0, _FRICTION) = range(len(COEFFICIENTS))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _linear(c, x, y, vx, vy, tx, ty, wx, wy, gx, gy, imperfect):
     """Fidelity ``linear``: ẍ = −k g G θx (the small-signal (30a) about level, no
     coupling) and the unloaded servo's linearisation; the contact does not enter, as
@@ -49,7 +53,7 @@ def _linear(c, x, y, vx, vy, tx, ty, wx, wy, gx, gy, imperfect):
     return ax, ay, wn2 * (gx - tx) - c1 * wx, wn2 * (gy - ty) - c1 * wy
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _full(c, x, y, vx, vy, tx, ty, wx, wy, gx, gy, on, imperfect):
     """Fidelity ``full``: linkage, ball (30a)–(30b), plate torques (30c)–(30d) and the
     servos that carry them; ``on`` is 1.0 with the ball on the plate, 0.0 without (a
@@ -100,7 +104,7 @@ def _full(c, x, y, vx, vy, tx, ty, wx, wy, gx, gy, on, imperfect):
     return ax, ay, (Ab * r_a - A12 * r_b) / det, (Aa * r_b - A12 * r_a) / det
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def accelerations(c, x, y, vx, vy, tx, ty, wx, wy, gx, gy, on, linear, imperfect):
     """(ẍ, ÿ, θ̈x, θ̈y) of one plant: coefficient row ``c``, its state, servo targets
     (gx, gy), ``on`` 1.0/0.0 for contact."""
@@ -109,7 +113,7 @@ def accelerations(c, x, y, vx, vy, tx, ty, wx, wy, gx, gy, on, linear, imperfect
     return _full(c, x, y, vx, vy, tx, ty, wx, wy, gx, gy, on, imperfect)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rk4_row(c, s, gx, gy, contact, n_sub, h, linear, imperfect):
     """``n_sub`` classical RK4 substeps of length ``h`` of one plant, in place on its
     state ``s`` (8,); returns its contact. Per substep: k1..k4 at s, s + h/2·k1,
@@ -149,7 +153,7 @@ def _rk4_row(c, s, gx, gy, contact, n_sub, h, linear, imperfect):
     return contact
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rk4_rows(coefficients, state, target, contact, n_sub, h, linear, imperfect):
     """Integrate every row: ``coefficients`` (N, K), ``state`` (N, 8) and ``contact``
     (N,) in place, servo targets ``target`` (N, 2) held over ``n_sub`` substeps of ``h``."""
@@ -158,7 +162,7 @@ def rk4_rows(coefficients, state, target, contact, n_sub, h, linear, imperfect):
                                 target[row, 1], contact[row], n_sub, h, linear, imperfect)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def derivatives_rows(coefficients, state, target, contact, linear, imperfect):
     """ds/dt of every row (N, 8): what ``rk4_rows`` integrates (a fallen ball's row 0)."""
     out = np.zeros(state.shape)
