@@ -135,4 +135,6 @@ def test_the_demo_names_the_layout_that_ships():
     # ballplate_bringup may not import ballplate_live, so the path is spelled twice.
     from ballplate_bringup import demo
 
-    assert demo.LIVE_LAYOUT == layout.LAYOUT_FILE == SHIPPED
+    assert demo.LIVE_LAYOUT == layout.LAYOUT_FILE
+    # The shipped file's bytes, not its path: mutation testing runs a copy of the tree.
+    assert layout.LAYOUT_FILE.read_bytes() == SHIPPED.read_bytes()
