@@ -84,3 +84,82 @@ def test_an_emulated_device_that_may_not_have_it_runs_on_and_says_so():
     assert line.startswith(f"normal priority: SCHED_FIFO priority {realtime.DEVICE_PRIORITY} "
                            "refused")
     assert policy == f"{os.SCHED_OTHER} 0"
+
+
+# In this process too, so that mutation testing (which follows only this process's
+# calls) reaches the module; the policy is put back before the test ends.
+
+@pytest.fixture
+def normal_again():
+    yield
+    for tid in os.listdir("/proc/self/task"):  # not thread_ids: a test may replace it
+        os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+
+
+def test_in_this_process_every_thread_runs_fifo_and_a_later_one_inherits_it(normal_again):
+    import threading
+
+    hold = threading.Event()
+    early = threading.Thread(target=hold.wait)
+    early.start()
+    before = realtime.thread_ids()
+    threads, refusal = realtime.use_fifo(7)
+    late = threading.Thread(target=hold.wait)
+    late.start()
+    try:
+        assert (threads, refusal) == (len(before), None)
+        assert {realtime.policy_of(t) for t in realtime.thread_ids()} == {(os.SCHED_FIFO, 7)}
+    finally:
+        hold.set()
+        early.join()
+        late.join()
+
+
+def _refused(*_args):
+    raise PermissionError(1, "Operation not permitted")
+
+
+def test_a_refusal_names_the_limit_and_changes_nothing(monkeypatch):
+    monkeypatch.setattr(os, "sched_setscheduler", _refused)
+    monkeypatch.setattr(realtime.resource, "getrlimit", lambda _which: (3, 3))
+    threads, refusal = realtime.use_fifo(20)
+    assert threads == 0
+    assert refusal.startswith("SCHED_FIFO priority 20 refused (this user's rtprio limit is 3); "
+                              "to allow it, run as root, or give the user a real-time limit")
+    assert realtime.policy_of(realtime.thread_ids()[0]) == (os.SCHED_OTHER, 0)
+
+
+def test_a_thread_that_ends_meanwhile_is_skipped(monkeypatch, normal_again):
+    gone = 2**22 + 1  # no such thread: pid_max is at most 2**22
+    monkeypatch.setattr(realtime, "thread_ids", lambda: [gone, os.getpid()])
+    assert realtime.use_fifo(5) == (1, None)
+    assert os.sched_getscheduler(0) == os.SCHED_FIFO
+
+
+def test_in_this_process_a_device_takes_fifo_above_the_host(normal_again):
+    line = realtime.as_a_device()
+    assert line.startswith(f"SCHED_FIFO priority {realtime.DEVICE_PRIORITY} on ")
+    assert realtime.policy_of(os.getpid()) == (os.SCHED_FIFO, realtime.DEVICE_PRIORITY)
+
+
+@pytest.mark.parametrize("nice_allowed", [True, False])
+def test_a_device_refused_fifo_falls_back_to_nice_where_allowed(monkeypatch, nice_allowed):
+    monkeypatch.setattr(os, "sched_setscheduler", _refused)
+    niced = []
+    monkeypatch.setattr(os, "nice", niced.append if nice_allowed else _refused)
+    line = realtime.as_a_device()
+    first = "nice -10: " if nice_allowed else "normal priority: "
+    assert line.startswith(first + f"SCHED_FIFO priority {realtime.DEVICE_PRIORITY} refused")
+    assert niced == ([-10] if nice_allowed else [])
+
+
+@pytest.mark.parametrize("priority", [1, realtime.MAX_PRIORITY])
+def test_the_ends_of_the_offered_range_are_taken(priority, normal_again):
+    assert realtime.use_fifo(priority)[1] is None
+    assert realtime.policy_of(os.getpid()) == (os.SCHED_FIFO, priority)
+
+
+@pytest.mark.parametrize(("copies", "words"), [(1, "on 1 thread"), (2, "on 2 threads")])
+def test_a_device_says_how_many_threads_it_set(monkeypatch, normal_again, copies, words):
+    monkeypatch.setattr(realtime, "thread_ids", lambda: [os.getpid()] * copies)
+    assert realtime.as_a_device() == f"SCHED_FIFO priority {realtime.DEVICE_PRIORITY} {words}"
