@@ -33,20 +33,13 @@ LATE_S = 0.005  # a wake-up later than this is a freeze, not scheduling noise
 HOG = "import os\nos.nice(19)\nwhile True: pass"
 
 
-def stolen_s() -> float:
-    """CPU time the hypervisor took from this machine's CPUs so far (/proc/stat)."""
-    with open("/proc/stat") as f:
-        fields = f.readline().split()
-    return int(fields[8]) / os.sysconf("SC_CLK_TCK")
-
-
 def probe(seconds: float) -> dict:
     """In this process, at SCHED_FIFO PROBE_PRIORITY: the late wake-ups for ``seconds``."""
     _threads, refusal = realtime.use_fifo(PROBE_PRIORITY)
     if refusal:
         raise SystemExit(f"bench_cpu_freezes: the probe needs SCHED_FIFO: {refusal}")
     freezes_ms: list[float] = []
-    stolen0, start = stolen_s(), time.monotonic()
+    stolen0, start = machine.stolen_cpu_s(), time.monotonic()
     before = start
     while before - start < seconds:
         time.sleep(SLEEP_S)
@@ -55,7 +48,7 @@ def probe(seconds: float) -> dict:
             freezes_ms.append((now - before - SLEEP_S) * 1e3)
         before = now
     return {"seconds": before - start, "freezes_ms": freezes_ms,
-            "stolen_s": stolen_s() - stolen0}
+            "stolen_s": machine.stolen_cpu_s() - stolen0}
 
 
 def measured(seconds: float, hogs: int) -> dict:

@@ -39,22 +39,15 @@ class DemoNotRunError(RuntimeError):
     """A demo that wrote no report (its stderr says why)."""
 
 
-def steal_s() -> float:
-    """CPU time the hypervisor took from this machine's CPUs so far (/proc/stat)."""
-    with open("/proc/stat") as f:
-        fields = f.readline().split()
-    return int(fields[8]) / os.sysconf("SC_CLK_TCK")
-
-
 def demo_run(device: str, domain: int, out: Path) -> dict:
     """One 30 s serial-path demo; its report, with the late commands where known and
     the CPU time the hypervisor stole meanwhile."""
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    stolen_before = steal_s()
+    stolen_before = machine.stolen_cpu_s()
     proc = subprocess.run([sys.executable, "-m", "ballplate_bringup.emulated_demo",
                            "--device", device, "--out", str(out), "--domain-id", str(domain)],
                           capture_output=True, text=True, timeout=600, env=env)
-    stolen = steal_s() - stolen_before
+    stolen = machine.stolen_cpu_s() - stolen_before
     reports = list(out.glob("*/report.json"))
     if not reports:  # a run that fails its bound still reports: this one never ran
         raise DemoNotRunError(f"the {device} demo exited with {proc.returncode} and wrote no "

@@ -38,6 +38,13 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def stolen_cpu_s() -> float:
+    """CPU time (s) the hypervisor has taken from this machine's CPUs so far, over all
+    of them (/proc/stat's steal): time in which nothing inside the machine ran."""
+    fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+    return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+
+
 def update_results(entries: dict, path: Path = RESULTS, replace_prefix: str = "") -> None:
     """Merge ``{key: {value, unit, goal, met}}`` into results.json; other benches'
     keys stay, except those starting with ``replace_prefix`` (a bench's own, which

@@ -20,8 +20,7 @@ NODES = [("ballplate_control", "controller"), ("ballplate_control", "reference")
 
 
 def _policies(pid: int) -> dict[int, tuple[int, int]]:
-    tids = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
-    return {t: (os.sched_getscheduler(t), os.sched_getparam(t).sched_priority) for t in tids}
+    return {int(t): realtime.policy_of(int(t)) for t in os.listdir(f"/proc/{pid}/task")}
 
 
 def _started(graph, probe, pkg: str, exe: str, *, wrapper=(), **params):
