@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import machine
 from load_harness import LOADS, LoadHarness
 
+from ballplate_common import realtime
 from ballplate_common.domains import DomainLease
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,8 +51,8 @@ def demo_run(device: str, domain: int, out: Path) -> dict:
     stolen = machine.stolen_cpu_s() - stolen_before
     reports = list(out.glob("*/report.json"))
     if not reports:  # a run that fails its bound still reports: this one never ran
-        raise DemoNotRunError(f"the {device} demo exited with {proc.returncode} and wrote no "
-                         f"report:\n{proc.stderr[-2000:]}")
+        raise DemoNotRunError(f"the {device} demo exited with {proc.returncode} and wrote "
+                              f"no report:\n{proc.stderr[-2000:]}")
     report = json.loads(reports[0].read_text())
     log = reports[0].parent / "logs" / "simavr_rig.log"
     late = re.search(r"(\d+) of (\d+) commands came too late",
@@ -112,7 +113,8 @@ def markdown(m: dict, command: str) -> str:
              "harness (`bench/load_harness.py`): another lockstep graph recording to "
              "disk, short-lived ROS processes joining the demo's own domain once a second, "
              "the unit suite on every core and a disk writer; the loop's nodes at "
-             "SCHED_FIFO 20 and the device at 30 where allowed (each log says which)",
+             f"SCHED_FIFO {realtime.HOST_PRIORITY} and the device at "
+             f"{realtime.DEVICE_PRIORITY} where allowed (each log says which)",
              "- stolen CPU s: the time the hypervisor took from this VM's CPUs during "
              "the run (/proc/stat), when nothing inside it runs, whatever its priority", "",
              "| rig | beside | RMS mm | max mm | ratio | late commands (simavr's count) | "

@@ -585,9 +585,9 @@ REALTIME_PRIORITY = ParamSpec(
     min_value=0, max_value=realtime.MAX_PRIORITY, read_only=True)
 
 
-def take_realtime_priority(nodes: Iterable[Node]) -> int:
+def take_realtime_priority(nodes: Iterable[Node]) -> None:
     """The highest ``realtime_priority`` among this process's ``nodes``, for all its
-    threads (``ballplate_common.realtime``); returns the priority in force (0: none).
+    threads (``ballplate_common.realtime``); the log says what came of it.
 
     A refusal is one warning, and the nodes run on at normal priority. On sim time the
     wall clock sets no deadline, and a lockstep loop at real-time priority would keep
@@ -597,17 +597,16 @@ def take_realtime_priority(nodes: Iterable[Node]) -> int:
               if n.has_parameter(REALTIME_PRIORITY.name)]
     priority, node = max(asking, key=lambda a: a[0], default=(0, None))
     if priority <= 0:
-        return 0
+        return
     log = node.get_logger()
     if node.get_parameter("use_sim_time").value:
         log.warning(f"realtime_priority {priority} ignored: this node runs on sim time")
-        return 0
+        return
     threads, refusal = realtime.use_fifo(priority)
     if refusal:
         log.warning(f"running at normal priority: {refusal}")
-        return 0
+        return
     log.info(f"real time: SCHED_FIFO priority {priority} on this process's {threads} threads")
-    return priority
 
 
 def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
