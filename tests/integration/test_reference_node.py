@@ -26,17 +26,17 @@ class SimClockDriver:
         self.accels: dict[int, tuple[float, float]] = {}
         self.order: list[int] = []
         self.clock_pub = node.create_publisher(Clock, nc.CLOCK, nc.CLOCK_QOS)
-        node.create_subscription(
-            PointStamped, f"{namespace}/reference", self._on_ref, nc.CONTROL_QOS
-        )
-        node.create_subscription(
-            Vector3Stamped, f"{namespace}/reference/accel", self._on_accel, nc.CONTROL_QOS
-        )
+        subs = [node.create_subscription(PointStamped, f"{namespace}/reference",
+                                         self._on_ref, nc.CONTROL_QOS),
+                node.create_subscription(Vector3Stamped, f"{namespace}/reference/accel",
+                                         self._on_accel, nc.CONTROL_QOS)]
         self.set_params = node.create_client(SetParameters, f"{namespace}/reference/set_parameters")
         self.k = 0
+        # Both of this probe's subscriptions matched, not only the node seen: a sample
+        # published before /reference/accel matched here is lost to it (volatile).
         probe.spin_until(
             lambda: self.clock_pub.get_subscription_count() >= 1
-            and node.count_publishers(f"{namespace}/reference") >= 1,
+            and all(sub.get_publisher_count() >= 1 for sub in subs),
             20.0, "the reference node to appear",
         )
 
