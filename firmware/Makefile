@@ -16,7 +16,7 @@ RAM_MAX := 1536
 PORT ?= /dev/ttyACM0
 
 # Debian packages: the AVR toolchain for the ELF (required), libsimavr for the
-# harness (optional: without it the simavr tests skip and say why).
+# harness (optional for the firmware; without it the simavr tests fail and say why).
 AVR_PACKAGES := gcc-avr avr-libc binutils-avr
 AVR_NEEDED := /usr/bin/avr-gcc /usr/lib/avr/include/avr/io.h
 SIM_PACKAGES := simavr libsimavr-dev libelf-dev pkg-config
@@ -97,11 +97,11 @@ $(BUILD)/simavr_rig: sim/simavr_rig.c
 	@cc -std=gnu11 -O2 -Wall -Wextra -Werror $$(pkg-config --cflags simavr) sim/simavr_rig.c \
 	    -o $@ $$(pkg-config --libs --static simavr) -lelf -lutil -lpthread -lm
 
-# Without libsimavr the harness is not built; the tests that need it skip.
+# Without libsimavr the harness is not built; the tests that need it fail, saying why.
 harness:
 	@if $(MAKE) --no-print-directory -s sim-toolchain; then \
 	    $(MAKE) --no-print-directory -s $(BUILD)/simavr_rig; \
-	else echo "firmware: no simavr; the firmware-in-the-loop tests will skip"; fi
+	else echo "firmware: no simavr; the firmware-in-the-loop tests will fail"; fi
 
 flash: firmware
 	@command -v avrdude > /dev/null || { echo "flash: install avrdude (apt-get install avrdude)"; exit 1; }

@@ -38,10 +38,14 @@ HARNESS = BUILD / "simavr_rig"
 FIRMWARE = Path(os.environ.get("BALLPLATE_FIRMWARE_ELF", BUILD / "firmware.elf"))
 BAUD = 115200
 
-pytestmark = pytest.mark.skipif(
-    not HARNESS.exists(),
-    reason=f"{HARNESS} was not built: libsimavr-dev could not be installed "
-           "(`make firmware` says why)")
+
+@pytest.fixture(autouse=True)
+def _the_harness_is_built():
+    """A missing harness fails these tests: a skipped test would prove nothing, and
+    `make test` installs simavr (firmware/Makefile)."""
+    if not HARNESS.exists():
+        pytest.fail(f"{HARNESS} was not built: libsimavr-dev could not be installed "
+                    "(`make firmware` says why)")
 
 
 class FirmwareRig(Device):
