@@ -74,6 +74,7 @@ class Watch:
         self.ref: list[tuple[int, float, float]] = []
         self.state: list[tuple[int, float, float]] = []
         self.diag: dict[str, str] = {}
+        self.controller_diag: dict[str, str] = {}
         self.diag_stamp = 0  # how many driver diagnostics have come
         self.levels: list[int] = []
         n = probe.node
@@ -97,6 +98,8 @@ class Watch:
                 self.diag = {kv.key: kv.value for kv in s.values}
                 self.diag_stamp += 1
                 self.levels.append(s.level[0] if isinstance(s.level, bytes) else s.level)
+            elif s.name.endswith(": controller"):
+                self.controller_diag = {kv.key: kv.value for kv in s.values}
 
     def count(self, key: str) -> int:
         return int(self.diag.get(key, 0))
@@ -161,6 +164,30 @@ def _loop_running(probe, w, seconds: float = 2.0):
     n = len(w.meas)
     probe.spin_until(lambda: len(w.meas) >= n + int(seconds / 0.02 * 0.8), 30.0,
                      f"{seconds} s more of measurements")
+
+
+def test_each_hop_of_the_loop_is_timed_from_the_sample_instant_in_the_order_it_runs(
+        graph, probe, tmp_path):
+    """The driver's and the controller's marks (ballplate_common.hops) are delays from
+    the same sample instants on the host's clock: along the loop, each p50 is at
+    least the one before it, and the last is the driver's sample → command."""
+    dev, _, _ = start_rig(graph, tmp_path)
+    dev.ctl("place", position_m=[0.02, -0.01], hold=True)
+    w = Watch(probe)
+    chain = [("driver", "sample_to_read"), ("driver", "sample_to_published"),
+             ("controller", "sample_to_controller"), ("controller", "sample_to_answered"),
+             ("driver", "sample_to_command_received"), ("driver", "sample_to_command")]
+
+    def p50s():
+        diag = {"driver": w.diag, "controller": w.controller_diag}
+        return [diag[node].get(f"{mark}_p50_ms", "n/a") for node, mark in chain]
+
+    # Two reports after the first full one: each over more than a hundred samples.
+    probe.spin_until(lambda: len(w.meas) > 200 and "n/a" not in p50s(), 60.0,
+                     "every hop timed in both nodes' diagnostics")
+    delays_ms = [float(v) for v in p50s()]
+    # The frame is read after the instant it carries: the first delay is not zero.
+    assert delays_ms == sorted(delays_ms) and delays_ms[0] > 0, list(zip(chain, delays_ms))
 
 
 def test_injected_faults_are_counted_and_the_loop_recovers(graph, probe, tmp_path):

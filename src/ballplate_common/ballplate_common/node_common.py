@@ -32,7 +32,6 @@ import time
 from collections.abc import Callable, Iterable
 from typing import Any
 
-import numpy as np
 import rclpy
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -53,6 +52,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from ballplate_common import cdr, realtime
+from ballplate_common.hops import LATENCY_WINDOW, percentiles_ms  # noqa: F401 (re-exported)
 from ballplate_common.params import (  # noqa: F401 (re-exported for the nodes)
     ParamSpec,
     check_value,
@@ -433,17 +433,6 @@ def decoded(node: Node, topic: str, read: Callable[[bytes], Any],
             return
         callback(fields)
     return on_data
-
-
-LATENCY_WINDOW = 10_000  # latency percentiles cover the last this many samples
-
-
-def percentiles_ms(name: str, values_ns) -> dict[str, str]:
-    """``<name>_p50_ms`` and ``<name>_p99_ms`` of delays in ns, as diagnostics values."""
-    if not values_ns:
-        return {f"{name}_p50_ms": "n/a", f"{name}_p99_ms": "n/a"}
-    p50, p99 = np.percentile(np.fromiter(values_ns, dtype=float), [50, 99]) * 1e-6
-    return {f"{name}_p50_ms": f"{p50:.2f}", f"{name}_p99_ms": f"{p99:.2f}"}
 
 
 class StopRequest:

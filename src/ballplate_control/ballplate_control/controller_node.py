@@ -5,7 +5,9 @@ stamp (exact-time sync; only past the generous ``sync_timeout_s`` the latest one
 logged as an ERROR and counted; docs/interfaces.md, "Lockstep timing"), computes u
 and publishes ``servo/command`` stamped with the measurement's stamp, plus
 ``controller/error`` while something subscribes to it, and with the compensator's
-adaptation on (Remark 2) its adapted gain on ``controller/kappa``.  With no measurement for
+adaptation on (Remark 2) its adapted gain on ``controller/kappa``. On the wall clock its
+``/diagnostics`` give each sample's delays to the points it passes here
+(``ballplate_common.hops``).  With no measurement for
 longer than ``lost_timeout_s`` it levels the plate (the algorithm's lost-ball
 handling). An identification experiment's ``servo/excitation`` is added to each
 answer while it is fresh (``ballplate_control.excitation``).
@@ -29,6 +31,7 @@ from __future__ import annotations
 
 import math
 import statistics
+import time
 
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
@@ -38,6 +41,7 @@ from sensor_msgs.msg import JointState
 
 from ballplate_common import cdr
 from ballplate_common import node_common as nc
+from ballplate_common.hops import HopMarks
 from ballplate_control.algorithms import (
     ALGORITHMS,
     NAMES,
@@ -55,6 +59,10 @@ from ballplate_control.pairing import (
     Sample,
     exact_sync,
 )
+
+#: The points a sample passes in the controller (hops.py): its callback entered, its
+#: answer published.
+CONTROLLER_MARKS = ("sample_to_controller", "sample_to_answered")
 
 
 class ControllerNode(Node):
@@ -80,6 +88,9 @@ class ControllerNode(Node):
         self._window_commands = self._window_saturated = 0
         self._window_dt: list[float] = []
         self._commands = self._undecodable = 0
+        # On the wall clock, each sample's way through this node from its instant
+        # (hops.py); on sim time its stamp is no instant of the host's.
+        self._hops = None if sim_time else HopMarks(CONTROLLER_MARKS)
         self._meas_fresh, self._ref_fresh = nc.Freshness(), nc.Freshness()
         self._excitation = Excitation()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -249,6 +260,8 @@ class ControllerNode(Node):
 
     def _on_measurement(self, msg: cdr.Stamped3) -> None:
         t_ns, y = msg.stamp_ns, (msg.x, msg.y)
+        if self._hops is not None:
+            self._hops.mark("sample_to_controller", t_ns, time.time_ns())
         decision = self._pairing.on_measurement(t_ns, y)
         if decision.restarted_from_ns is not None:
             self._restart(decision.restarted_from_ns, t_ns)
@@ -316,6 +329,8 @@ class ControllerNode(Node):
         u = self._excitation.added(ctrl.step(t, y, y_m, ydd_m), self._u_limit_rad(),
                                    self._steady_s())
         self._last_answer = self._publish_command(sample.t_ns, u, ctrl.saturated)
+        if self._hops is not None:
+            self._hops.mark("sample_to_answered", sample.t_ns, time.time_ns())
         # controller/error only while someone listens (a recorder, a plot).
         if self._err_pub.get_subscription_count():
             self._err_pub.publish(
@@ -409,6 +424,7 @@ class ControllerNode(Node):
                                    self._steady_s()))),
             "excitation_refused": self._excitation.refused,
             "kappa_adapted": "off" if gains is None else "{:.4g}, {:.4g}".format(*gains),
+            **(self._hops.values() if self._hops is not None else {}),
         })
         self._window_commands = self._window_saturated = 0
         self._window_dt = []

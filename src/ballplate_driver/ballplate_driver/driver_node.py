@@ -14,8 +14,9 @@ servo command.  ROS side (docs/interfaces.md):
 * ``servo/command`` → pulses with per-servo trim, direction, limits and slew limit; a
   non-finite or wrong-length command is rejected, counted and never sent.
 * ``/diagnostics`` — link, frame rate, codec errors, sequence gaps, command → sample
-  round-trip latency, the commands too late for their servo frame (count and share),
-  the device's watchdog; ``plate/markers``.
+  round-trip latency, each sample's delays to the points it passes in the driver
+  (``ballplate_common.hops``), the commands too late for their servo frame (count and
+  share), the device's watchdog; ``plate/markers``.
 
 A lost link (unplugged, read error) is reopened with backoff in the background; the
 diagnostics say ERROR meanwhile.  Realtime only: the device's clock sets the pace.
@@ -36,6 +37,7 @@ from visualization_msgs.msg import MarkerArray
 from ballplate_common import node_common as nc
 from ballplate_common import protocol as p
 from ballplate_common.calibration import AffineCalibration
+from ballplate_common.hops import HopMarks
 from ballplate_common.markers import RigPicture
 from ballplate_common.validation import float_tuple, vec2
 from ballplate_driver.clock_map import DeviceClock
@@ -47,6 +49,10 @@ from ballplate_driver.servo_map import ServoMap
 # AST-150C (2750 / 3600 counts per metre, 512 at the centre).
 DEFAULT_CALIBRATION = AffineCalibration.from_axes((2750.0, 3600.0), (512.0, 512.0))
 _SERVO = ServoMap()
+#: The points a sample passes in the driver, in order (hops.py): read off the port,
+#: published, its answer taken by the callback, that answer written to the port.
+DRIVER_MARKS = ("sample_to_read", "sample_to_published", "sample_to_command_received",
+                "sample_to_command")
 
 SPECS = (
     nc.ParamSpec("port", "/dev/ttyACM0", "serial port of the bridge", read_only=True),
@@ -158,7 +164,8 @@ class DriverNode(Node):
         self._late = LateCommands()  # answers that missed the servo frame before the next sample
         # The most recent round trips and sample → command delays (ns), for percentiles.
         self._round_trips_ns: collections.deque[int] = collections.deque(maxlen=nc.LATENCY_WINDOW)
-        self._answer_ns: collections.deque[int] = collections.deque(maxlen=nc.LATENCY_WINDOW)
+        # Each sample's way through this node, from its instant (hops.py).
+        self._hops = HopMarks(DRIVER_MARKS)
         # Stamps of the last measurements published: a command answers one of them (a
         # levelling command after a lost ball answers none and is not timed).
         self._published_ns: collections.deque[int] = collections.deque(maxlen=64)
@@ -226,7 +233,9 @@ class DriverNode(Node):
         if self._contact:
             x, y = self._cal.to_position(s.x_counts, s.y_counts)
             self._last_position = (float(x), float(y))
+            self._hops.mark("sample_to_read", t_ns, received_ns)
             self._rig_topics.publish_measurement(t_ns, self._last_position)
+            self._hops.mark("sample_to_published", t_ns, time.time_ns())
             self._published_ns.append(t_ns)
         self._pulses = (s.pulse_x_us, s.pulse_y_us)
         self._angles = self._servo.to_angles(self._pulses)
@@ -242,6 +251,7 @@ class DriverNode(Node):
         return seq
 
     def _on_command(self, msg: JointState) -> None:
+        received_ns = time.time_ns()
         try:
             if len(msg.position) != 2:
                 raise ValueError(f"{len(msg.position)} positions, expected 2")
@@ -259,7 +269,8 @@ class DriverNode(Node):
             # The command is stamped with the sample it answers (mapped device time).
             stamp_ns = nc.stamp_to_ns(msg.header.stamp)
             if stamp_ns in self._published_ns:
-                self._answer_ns.append(time.time_ns() - stamp_ns)
+                self._hops.mark("sample_to_command_received", stamp_ns, received_ns)
+                self._hops.mark("sample_to_command", stamp_ns, time.time_ns())
                 self._late.answer(stamp_ns, seq)
             if len(self._sent_ns) > 1000:  # the device stopped echoing: do not grow
                 self._sent_ns.clear()
@@ -300,7 +311,7 @@ class DriverNode(Node):
             "commands_rejected": self._rejected,
             "frames_not_sent": self._unsent,
             **nc.percentiles_ms("round_trip", self._round_trips_ns),
-            **nc.percentiles_ms("sample_to_command", self._answer_ns),
+            **self._hops.values(),
             "contact": self._contact,
             "watchdog": watchdog,
             "device_watchdog_trips": status.watchdog_trips if status else 0,

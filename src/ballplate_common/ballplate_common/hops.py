@@ -1,0 +1,57 @@
+"""Where a sample's time goes on its way to the servo: delays from the sample instant.
+
+A rig's loop is sample → driver → controller → driver → device, in two or three
+processes. Each node marks the points the sample passes in it on the host's wall
+clock (``time.time_ns()``, the clock the driver maps the device's sample instants
+onto, docs/interfaces.md), as a delay from the sample's own stamp. Two marks of one
+node, or one mark each of two nodes, then say how long each hop took, from the
+``/diagnostics`` that both publish (``<mark>_p50_ms``, ``<mark>_p99_ms``):
+
+- the driver: ``sample_to_read`` (the frame read off the port: the device's read, the
+  wire and the reader thread's wake-up), ``sample_to_published`` (ball/position
+  published), ``sample_to_command_received`` (the answering servo/command taken by
+  the driver's callback) and ``sample_to_command`` (its frame written to the port);
+- the controller: ``sample_to_controller`` (its callback entered) and
+  ``sample_to_answered`` (servo/command published).
+
+Pure Python, no ROS.
+"""
+
+from __future__ import annotations
+
+import collections
+from collections.abc import Iterable
+
+import numpy as np
+
+LATENCY_WINDOW = 10_000  # latency percentiles cover the last this many samples
+
+
+def percentiles_ms(name: str, values_ns: Iterable[int]) -> dict[str, str]:
+    """``<name>_p50_ms`` and ``<name>_p99_ms`` of delays in ns, as diagnostics values."""
+    values = np.fromiter(values_ns, dtype=float)
+    if values.size == 0:
+        return {f"{name}_p50_ms": "n/a", f"{name}_p99_ms": "n/a"}
+    p50, p99 = np.percentile(values, [50, 99]) * 1e-6
+    return {f"{name}_p50_ms": f"{p50:.2f}", f"{name}_p99_ms": f"{p99:.2f}"}
+
+
+class HopMarks:
+    """The delays from sample instants to the named marks, the last ``window`` each."""
+
+    def __init__(self, marks: Iterable[str], window: int = LATENCY_WINDOW) -> None:
+        self._delays_ns = {m: collections.deque(maxlen=window) for m in marks}
+
+    def mark(self, name: str, sample_ns: int, now_ns: int) -> None:
+        """The sample stamped ``sample_ns`` passed ``name`` at ``now_ns`` (same clock)."""
+        self._delays_ns[name].append(now_ns - sample_ns)
+
+    def delays_ns(self, name: str) -> list[int]:
+        return list(self._delays_ns[name])
+
+    def values(self) -> dict[str, str]:
+        """Every mark's p50 and p99 (ms), in the order the marks were named."""
+        out: dict[str, str] = {}
+        for name, delays in self._delays_ns.items():
+            out.update(percentiles_ms(name, delays))
+        return out

@@ -1,0 +1,35 @@
+"""Each sample's delays to the marks it passes: what the driver and controller report."""
+
+import pytest
+
+from ballplate_common.hops import HopMarks, percentiles_ms
+
+
+def test_each_mark_reports_the_percentiles_of_its_own_delays_in_ms():
+    hops = HopMarks(("read", "written"))
+    for k in range(100):
+        sample_ns = 1_000_000_000 + k * 20_000_000
+        hops.mark("read", sample_ns, sample_ns + (k + 1) * 10_000)          # 0.01 … 1 ms
+        hops.mark("written", sample_ns, sample_ns + 5_000_000)             # 5 ms each
+    assert list(hops.values()) == ["read_p50_ms", "read_p99_ms",
+                                   "written_p50_ms", "written_p99_ms"]
+    v = hops.values()
+    assert v["read_p50_ms"] == "0.51" and v["read_p99_ms"] == "0.99"
+    assert v["written_p50_ms"] == v["written_p99_ms"] == "5.00"
+    assert hops.delays_ns("written") == [5_000_000] * 100
+
+
+def test_the_window_keeps_the_latest_delays_only():
+    hops = HopMarks(("read",), window=3)
+    for delay_ns in (9_000_000, 1_000_000, 2_000_000, 3_000_000):
+        hops.mark("read", 0, delay_ns)
+    assert hops.delays_ns("read") == [1_000_000, 2_000_000, 3_000_000]
+    assert hops.values()["read_p99_ms"] == "2.98"
+
+
+def test_a_mark_never_passed_reports_na_and_an_unknown_mark_is_refused():
+    hops = HopMarks(("read", "written"))
+    hops.mark("read", 10, 20)
+    assert hops.values()["written_p50_ms"] == "n/a" == percentiles_ms("x", [])["x_p99_ms"]
+    with pytest.raises(KeyError):
+        hops.mark("sent", 0, 1)
