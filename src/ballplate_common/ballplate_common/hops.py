@@ -11,8 +11,8 @@ node, or one mark each of two nodes, then say how long each hop took, from the
   wire and the reader thread's wake-up), ``sample_to_published`` (ball/position
   published), ``sample_to_command_received`` (the answering servo/command taken by
   the driver's callback) and ``sample_to_command`` (its frame written to the port);
-- the controller: ``sample_to_controller`` (its callback entered) and
-  ``sample_to_answered`` (servo/command published).
+- the controller, for each sample it answers: ``sample_to_controller`` (its callback
+  entered) and ``sample_to_answered`` (servo/command published).
 
 Pure Python, no ROS.
 """

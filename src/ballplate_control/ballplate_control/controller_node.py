@@ -29,6 +29,7 @@ Every change is validated as a whole set and applied at the next sample.
 
 from __future__ import annotations
 
+import collections
 import math
 import statistics
 import time
@@ -63,6 +64,7 @@ from ballplate_control.pairing import (
 #: The points a sample passes in the controller (hops.py): its callback entered, its
 #: answer published.
 CONTROLLER_MARKS = ("sample_to_controller", "sample_to_answered")
+ENTERED_KEPT = 64  # samples waiting for their answer, at most
 
 
 class ControllerNode(Node):
@@ -91,6 +93,9 @@ class ControllerNode(Node):
         # On the wall clock, each sample's way through this node from its instant
         # (hops.py); on sim time its stamp is no instant of the host's.
         self._hops = None if sim_time else HopMarks(CONTROLLER_MARKS)
+        # When each waiting sample entered (stamp → ns), marked once it is answered: a
+        # sample dropped or superseded while it waited is no hop of the loop.
+        self._entered_ns: collections.OrderedDict[int, int] = collections.OrderedDict()
         self._meas_fresh, self._ref_fresh = nc.Freshness(), nc.Freshness()
         self._excitation = Excitation()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -261,7 +266,9 @@ class ControllerNode(Node):
     def _on_measurement(self, msg: cdr.Stamped3) -> None:
         t_ns, y = msg.stamp_ns, (msg.x, msg.y)
         if self._hops is not None:
-            self._hops.mark("sample_to_controller", t_ns, time.time_ns())
+            self._entered_ns[t_ns] = time.time_ns()
+            while len(self._entered_ns) > ENTERED_KEPT:
+                self._entered_ns.popitem(last=False)
         decision = self._pairing.on_measurement(t_ns, y)
         if decision.restarted_from_ns is not None:
             self._restart(decision.restarted_from_ns, t_ns)
@@ -329,7 +336,9 @@ class ControllerNode(Node):
         u = self._excitation.added(ctrl.step(t, y, y_m, ydd_m), self._u_limit_rad(),
                                    self._steady_s())
         self._last_answer = self._publish_command(sample.t_ns, u, ctrl.saturated)
-        if self._hops is not None:
+        entered_ns = None if self._hops is None else self._entered_ns.pop(sample.t_ns, None)
+        if entered_ns is not None:
+            self._hops.mark("sample_to_controller", sample.t_ns, entered_ns)
             self._hops.mark("sample_to_answered", sample.t_ns, time.time_ns())
         # controller/error only while someone listens (a recorder, a plot).
         if self._err_pub.get_subscription_count():
