@@ -93,13 +93,17 @@ demo: setup $(if $(filter simavr,$(RIG)),firmware)
 lint: setup
 	@$(ENV) && ruff check .
 
-# Unit tests keep no wall-clock pace, so they share every core (pytest-xdist); the
-# integration tests run one at a time: the rig emulators and simavr must keep up
-# with the wall clock. The 15 slowest are listed at the end, where the time goes.
+# Tests that keep no wall-clock pace share every core (pytest-xdist): the unit tests,
+# then the integration tests of lockstep graphs and one-shot processes. Those marked
+# realtime (a rig in real time, wall-clock rates: the emulator and simavr must keep up
+# with the wall clock) run one at a time, after them. The slowest are listed at the
+# end of each part, where the time goes.
 test: setup firmware
 	@$(MAKE) --no-print-directory -C firmware check
 	@$(ENV) && ruff check . && python -m pytest -n auto --dist loadgroup tests/unit tests/tools \
-	    && python -m pytest --durations=15 tests/integration
+	    && python -m pytest -n auto --dist loadgroup -m "not realtime" --durations=10 \
+	        tests/integration \
+	    && python -m pytest -m realtime --durations=10 tests/integration
 
 # The bridge firmware: toolchain, ELF + HEX with its size check, the simavr harness.
 firmware:

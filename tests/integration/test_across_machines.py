@@ -204,6 +204,7 @@ def test_the_lockstep_graph_across_two_machines_is_the_ros_free_loop_bit_for_bit
     assert sent > 501 * 2 * 100, sent
 
 
+@pytest.mark.realtime
 def test_the_serial_path_across_two_machines_tracks_as_on_one(two_hosts, domain, tmp_path):
     """The emulated rig and its driver on the rig's computer, on the wall clock; the
     reference and the controller on the workstation, their commands over the

@@ -39,6 +39,10 @@ FIRMWARE = Path(os.environ.get("BALLPLATE_FIRMWARE_ELF", BUILD / "firmware.elf")
 BAUD = 115200
 
 
+# Each keeps the wall clock's pace: make test runs these alone (docs/testing.md).
+pytestmark = pytest.mark.realtime
+
+
 @pytest.fixture(autouse=True)
 def _the_harness_is_built():
     """A missing harness fails these tests: a skipped test would prove nothing, and

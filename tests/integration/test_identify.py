@@ -7,6 +7,7 @@ import math
 import subprocess
 from dataclasses import replace
 
+import pytest
 import yaml
 from conftest import INSTALL, run_demo
 
@@ -119,6 +120,7 @@ def _hidden_rig():
             return seed, truth
 
 
+@pytest.mark.realtime
 def test_the_experiment_on_a_hidden_rig_refuses_fits_and_stops_on_ctrl_c(graph, probe, tmp_path):
     """`identify` on the running rig: a ball not held refused; then held ball,
     excitation, bag, fit, the reference put back; then Ctrl-C in a second one. Behind

@@ -10,6 +10,7 @@ import os
 import subprocess
 import sys
 
+import pytest
 from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter
@@ -133,6 +134,7 @@ def test_kappa_set_from_foxglove_meets_the_controllers_validation(graph, probe):
     client.close()
 
 
+@pytest.mark.realtime
 def test_demo_live_paces_the_lockstep_graph_and_serves_it_without_changing_a_value(
         graph, tmp_path):
     """``make demo LIVE=1``: the run keeps the wall clock's pace, a client sees it, and

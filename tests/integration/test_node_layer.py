@@ -242,6 +242,7 @@ def test_a_restarted_plant_resumes_the_loop_without_restarting_the_others(
     assert "restarted" in ctrl.output()
 
 
+@pytest.mark.realtime
 def test_a_stopped_clock_goes_warn_then_stale_and_recovers(graph, probe):
     _lockstep_graph(graph)
     diag = Diagnostics(probe)
@@ -462,25 +463,28 @@ def test_both_executors_deliver_across_processes_and_a_bad_choice_exits_2(graph,
 
 
 SECOND_PLANT_TRIES = 20
+SECOND_PLANTS_AT_ONCE = 4
 
 
 def test_a_second_lockstep_plant_is_refused_every_time_and_the_first_runs_on(graph, probe):
     """A second plant on the same topics finds the first rig's controller at once;
     it must still see the first plant's /clock before it could offer t_0 (it waits
-    plant_node.CLOCK_DISCOVERY_S), and refuse: exit 2, one line. 20 of 20, in a row;
-    once in another namespace."""
+    plant_node.CLOCK_DISCOVERY_S), and refuse: exit 2, one line. 20 of 20, started
+    SECOND_PLANTS_AT_ONCE at a time (more discovery traffic than one alone, and a
+    quarter of the wall time); then once in another namespace."""
     ctrl = _lockstep_graph(graph)
     w = ClockWatch(probe)
     probe.spin_until(lambda: w.ticks and w.ticks[-1] > 1_000_000_000, 60.0, "1 s of sim time")
-    for trial in range(SECOND_PLANT_TRIES + 1):
-        extra = ["-r", "__ns:=/rig2"] if trial == SECOND_PLANT_TRIES else []
-        second = graph.start("ballplate_sim", "plant", extra=extra)
-        assert _wait_exit(probe, second) == 2, (trial, second.output())
-        lines = [ln for ln in second.output().splitlines() if ln.strip()]
-        refusal = [ln for ln in lines if "already publishes /clock" in ln]
-        assert len(refusal) == 1 and "Traceback" not in second.output(), second.output()
-        assert "Exception in" not in second.output(), second.output()
-        graph.processes.remove(second)
+    batches = [[[]] * SECOND_PLANTS_AT_ONCE] * (SECOND_PLANT_TRIES // SECOND_PLANTS_AT_ONCE)
+    for trial, remaps in enumerate([*batches, [["-r", "__ns:=/rig2"]]]):
+        seconds = [graph.start("ballplate_sim", "plant", extra=extra) for extra in remaps]
+        for second in seconds:
+            assert _wait_exit(probe, second) == 2, (trial, second.output())
+            lines = [ln for ln in second.output().splitlines() if ln.strip()]
+            refusal = [ln for ln in lines if "already publishes /clock" in ln]
+            assert len(refusal) == 1 and "Traceback" not in second.output(), second.output()
+            assert "Exception in" not in second.output(), second.output()
+            graph.processes.remove(second)
     # /clock never went back: no second plant ever offered a t_0 of its own.
     assert all(b >= a for a, b in itertools.pairwise(w.ticks)), "sim time went back"
     t = w.ticks[-1]
@@ -488,6 +492,7 @@ def test_a_second_lockstep_plant_is_refused_every_time_and_the_first_runs_on(gra
     assert "the plant restarted" not in ctrl.output()
 
 
+@pytest.mark.realtime
 def test_a_free_running_lockstep_plant_keeps_its_diagnostics_and_markers_periodic(
         graph, probe):
     """The plant re-arms its deadline timer at every step. On the clock of its

@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import math
 
+import pytest
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
@@ -140,6 +141,7 @@ def test_switch_to_figure8_is_bumpless(graph, probe):
     assert abs(x - 0.06 * math.sin(tau)) < 1e-9 and abs(y - 0.03 * math.sin(2 * tau)) < 1e-9
 
 
+@pytest.mark.realtime
 def test_wall_clock_stream_in_a_namespace(graph, probe):
     """Without sim time the node ticks on its own at h; names follow the namespace."""
     graph.start("ballplate_control", "reference", namespace="/plate2")

@@ -35,6 +35,10 @@ INSTALL = ROOT / "ros2_ws" / "install"
 SIM_GRAPH = ROOT / "config" / "sim_graph.yaml"
 
 
+# Each keeps the wall clock's pace: make test runs these alone (docs/testing.md).
+pytestmark = pytest.mark.realtime
+
+
 def controller_gains() -> dict:
     """The demo's controller parameters, in realtime (no /clock on the serial path)."""
     graph = yaml.safe_load(SIM_GRAPH.read_text())
@@ -187,7 +191,8 @@ def test_each_hop_of_the_loop_is_timed_from_the_sample_instant_in_the_order_it_r
                      "every hop timed in both nodes' diagnostics")
     delays_ms = [float(v) for v in p50s()]
     # The frame is read after the instant it carries: the first delay is not zero.
-    assert delays_ms == sorted(delays_ms) and delays_ms[0] > 0, list(zip(chain, delays_ms))
+    assert delays_ms == sorted(delays_ms) and delays_ms[0] > 0, dict(
+        zip(chain, delays_ms, strict=True))
 
 
 def test_injected_faults_are_counted_and_the_loop_recovers(graph, probe, tmp_path):

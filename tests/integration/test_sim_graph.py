@@ -14,6 +14,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 from conftest import ROOT, SHARED_DEMO_ARGS, run_demo
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
@@ -179,6 +180,7 @@ def test_reset_service_puts_the_ball_back(graph, probe):
     assert math.hypot(meas[-1][1], meas[-1][2]) > 0.03  # and back towards the circle
 
 
+@pytest.mark.realtime
 def test_realtime_mode_ticks_on_the_wall_clock(graph, probe):
     graph.start("ballplate_sim", "plant", params={"mode": "realtime"})
     stamps: list[int] = []
@@ -209,6 +211,7 @@ class PlantReports:
         return self.latest.get(name, {}).get(key, default)
 
 
+@pytest.mark.realtime
 def test_the_launch_files_default_runs_a_composed_realtime_rig_in_its_namespace(graph, probe):
     """launch is not installable here: start what sim.launch.py starts by default
     (one compose process) for `mode:=realtime namespace:=/plate2`, as launch would."""

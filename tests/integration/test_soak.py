@@ -10,7 +10,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
+
+
+# Each keeps the wall clock's pace: make test runs these alone (docs/testing.md).
+pytestmark = pytest.mark.realtime
 
 
 def test_a_short_soak_keeps_every_rate_and_report_through_live_changes(tmp_path):
