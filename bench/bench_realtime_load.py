@@ -34,25 +34,21 @@ from load_harness import LOADS, LoadHarness
 
 from ballplate_common import realtime
 from ballplate_common.domains import DomainLease
-from ballplate_control.controller_node import CONTROLLER_MARKS
-from ballplate_driver.driver_node import DRIVER_MARKS
+from ballplate_common.hops import LOOP_MARKS
 
 ROOT = Path(__file__).resolve().parents[1]
 GOALS = {"emulator": 1.2, "simavr": 1.3}
 P99_GOAL_MS = 5.0  # sample → command, beside the harness
 DEFAULT_DURATION_S = 60.0  # the deadline-miss goal's window
 RIG_NAMES = {"emulator": "emulated", "simavr": "simavr"}
-DRIVER, CONTROLLER = "serial bridge", "controller"  # their /diagnostics status names
 
 
 class DemoNotRunError(RuntimeError):
     """A demo that wrote no report (its stderr says why)."""
 
 
-#: The loop's marks in the order a sample passes them (ballplate_common.hops), with the
-#: node whose /diagnostics report each.
-HOP_CHAIN = tuple((DRIVER, m) for m in DRIVER_MARKS[:2]) + tuple(
-    (CONTROLLER, m) for m in CONTROLLER_MARKS) + tuple((DRIVER, m) for m in DRIVER_MARKS[2:])
+#: The /diagnostics status name of each node that marks a sample's way.
+STATUS_NAMES = {"driver": "serial bridge", "controller": "controller"}
 
 
 def last_diagnostics(bag_dir: Path) -> dict[str, dict[str, str]]:
@@ -74,11 +70,11 @@ def loop_figures(bag_dir: Path) -> dict:
     commands (count, share), from the run's last diagnostics."""
     diag = last_diagnostics(bag_dir)
     hops = {}
-    for node, mark in HOP_CHAIN:
-        values = diag.get(node, {})
+    for node, mark in LOOP_MARKS:
+        values = diag.get(STATUS_NAMES[node], {})
         got = [values.get(f"{mark}_p{q}_ms", "n/a") for q in (50, 99)]
         hops[mark] = None if "n/a" in got else [float(v) for v in got]
-    driver = diag.get(DRIVER, {})
+    driver = diag.get(STATUS_NAMES["driver"], {})
     late = (int(driver["late_commands"]), float(driver["late_command_share"])) \
         if "late_commands" in driver else None
     return {"hops_ms": hops, "driver_late": late}
@@ -154,7 +150,7 @@ def _row(device: str, beside: str, r: dict) -> str:
 def _hop_row(device: str, beside: str, r: dict) -> str:
     hops = r.get("hops_ms") or {}
     cells = ["–" if hops.get(mark) is None else "{:.2f} / {:.2f}".format(*hops[mark])
-             for _, mark in HOP_CHAIN]
+             for _, mark in LOOP_MARKS]
     late = r.get("driver_late")
     late_text = "–" if late is None else f"{late[0]} ({late[1]:.2%})"
     return f"| {RIG_NAMES[device]} | {beside} | {' | '.join(cells)} | {late_text} |"
@@ -164,14 +160,14 @@ def hop_table(m: dict) -> list[str]:
     """Where each sample's time went, row by row: the marks' p50 / p99 from the
     sample's instant, as the driver and controller reported them at the run's end."""
     head = " | ".join(mark.removeprefix("sample_to_").replace("_", " ")
-                      for _, mark in HOP_CHAIN)
+                      for _, mark in LOOP_MARKS)
     lines = ["", "Each sample's way through the loop (`ballplate_common.hops`): the delay "
              "from its instant to each point, p50 / p99 in ms over the run's last "
              "10 000 samples, from the driver's and the controller's last /diagnostics "
              "in the run's bag; late: the driver's count of commands that missed their "
              "servo frame (deadline misses; a lower bound, docs/interfaces.md).", "",
              f"| rig | beside | {head} | late (share) |",
-             "|---|---|" + "---:|" * (len(HOP_CHAIN) + 1)]
+             "|---|---|" + "---:|" * (len(LOOP_MARKS) + 1)]
     for device, by in m.items():
         for beside, reports in by.items():
             lines += [_hop_row(device, beside, r) for r in reports]

@@ -2,7 +2,7 @@
 
 import pytest
 
-from ballplate_common.hops import HopMarks, percentiles_ms
+from ballplate_common.hops import LOOP_MARKS, AnswerMarks, HopMarks, percentiles_ms
 
 
 def test_each_mark_reports_the_percentiles_of_its_own_delays_in_ms():
@@ -33,3 +33,28 @@ def test_a_mark_never_passed_reports_na_and_an_unknown_mark_is_refused():
     assert hops.values()["written_p50_ms"] == "n/a" == percentiles_ms("x", [])["x_p99_ms"]
     with pytest.raises(KeyError):
         hops.mark("sent", 0, 1)
+
+
+def test_the_controller_marks_only_the_samples_it_answers_entry_and_answer_together():
+    marks = AnswerMarks(kept=2)
+    marks.entered(100, 1_100)
+    marks.entered(200, 1_300)      # 100 waited and was superseded: never answered
+    marks.answered(200, 2_300)
+    marks.answered(200, 9_999)     # a repeat of an answer is not a second hop
+    assert marks.marks.delays_ns("sample_to_controller") == [1_100]
+    assert marks.marks.delays_ns("sample_to_answered") == [2_100]
+    for stamp in (300, 400, 500):  # only the last `kept` entries wait
+        marks.entered(stamp, stamp + 10)
+    marks.answered(300, 1_000)
+    marks.answered(500, 1_000)
+    assert marks.marks.delays_ns("sample_to_answered") == [2_100, 500]
+    assert list(marks.values()) == ["sample_to_controller_p50_ms", "sample_to_controller_p99_ms",
+                                    "sample_to_answered_p50_ms", "sample_to_answered_p99_ms"]
+
+
+def test_the_loop_s_marks_run_driver_controller_driver_in_the_order_a_sample_passes():
+    assert LOOP_MARKS == (("driver", "sample_to_read"), ("driver", "sample_to_published"),
+                          ("controller", "sample_to_controller"),
+                          ("controller", "sample_to_answered"),
+                          ("driver", "sample_to_command_received"),
+                          ("driver", "sample_to_command"))

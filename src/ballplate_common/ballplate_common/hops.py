@@ -25,6 +25,18 @@ from collections.abc import Iterable
 import numpy as np
 
 LATENCY_WINDOW = 10_000  # latency percentiles cover the last this many samples
+#: The points a sample passes in the driver, in order: read off the port, published,
+#: its answer taken by the callback, that answer written to the port.
+DRIVER_MARKS = ("sample_to_read", "sample_to_published", "sample_to_command_received",
+                "sample_to_command")
+#: The points a sample passes in the controller: its callback entered, its answer
+#: published.
+CONTROLLER_MARKS = ("sample_to_controller", "sample_to_answered")
+#: The loop's marks in the order a sample passes them, with the node that marks each.
+LOOP_MARKS = (*(("driver", m) for m in DRIVER_MARKS[:2]),
+              *(("controller", m) for m in CONTROLLER_MARKS),
+              *(("driver", m) for m in DRIVER_MARKS[2:]))
+ENTERED_KEPT = 64  # samples waiting for their answer, at most
 
 
 def percentiles_ms(name: str, values_ns: Iterable[int]) -> dict[str, str]:
@@ -55,3 +67,29 @@ class HopMarks:
         for name, delays in self._delays_ns.items():
             out.update(percentiles_ms(name, delays))
         return out
+
+
+class AnswerMarks:
+    """The controller's marks, for the samples it answers: when each entered, kept
+    until its answer is published, then both marked together. A sample dropped or
+    superseded while it waited is no hop of the loop (its entry alone would make the
+    entry's p99 exceed the answer's)."""
+
+    def __init__(self, kept: int = ENTERED_KEPT) -> None:
+        self.marks = HopMarks(CONTROLLER_MARKS)
+        self._kept = kept
+        self._entered_ns: collections.OrderedDict[int, int] = collections.OrderedDict()
+
+    def entered(self, sample_ns: int, now_ns: int) -> None:
+        self._entered_ns[sample_ns] = now_ns
+        while len(self._entered_ns) > self._kept:
+            self._entered_ns.popitem(last=False)
+
+    def answered(self, sample_ns: int, now_ns: int) -> None:
+        entered_ns = self._entered_ns.pop(sample_ns, None)
+        if entered_ns is not None:
+            self.marks.mark("sample_to_controller", sample_ns, entered_ns)
+            self.marks.mark("sample_to_answered", sample_ns, now_ns)
+
+    def values(self) -> dict[str, str]:
+        return self.marks.values()

@@ -29,7 +29,6 @@ Every change is validated as a whole set and applied at the next sample.
 
 from __future__ import annotations
 
-import collections
 import math
 import statistics
 import time
@@ -42,7 +41,7 @@ from sensor_msgs.msg import JointState
 
 from ballplate_common import cdr
 from ballplate_common import node_common as nc
-from ballplate_common.hops import HopMarks
+from ballplate_common.hops import AnswerMarks
 from ballplate_control.algorithms import (
     ALGORITHMS,
     NAMES,
@@ -61,11 +60,6 @@ from ballplate_control.pairing import (
     exact_sync,
 )
 
-#: The points a sample passes in the controller (hops.py): its callback entered, its
-#: answer published.
-CONTROLLER_MARKS = ("sample_to_controller", "sample_to_answered")
-ENTERED_KEPT = 64  # samples waiting for their answer, at most
-
 
 class ControllerNode(Node):
     def __init__(self, tap=None, **node_options) -> None:
@@ -73,8 +67,7 @@ class ControllerNode(Node):
         super().__init__("controller", **node_options)
         self._config = nc.declared_config(self, SPECS, build_config)
         nc.declare(self, [nc.REALTIME_PRIORITY])
-        sim_time = bool(self.get_parameter("use_sim_time").value)
-        self._sim_time = sim_time
+        self._sim_time = sim_time = bool(self.get_parameter("use_sim_time").value)
         self._controllers = {
             algo: ctrl_cls(*self._config.params[algo])
             for algo, (_, ctrl_cls) in ALGORITHMS.items()
@@ -90,12 +83,8 @@ class ControllerNode(Node):
         self._window_commands = self._window_saturated = 0
         self._window_dt: list[float] = []
         self._commands = self._undecodable = 0
-        # On the wall clock, each sample's way through this node from its instant
-        # (hops.py); on sim time its stamp is no instant of the host's.
-        self._hops = None if sim_time else HopMarks(CONTROLLER_MARKS)
-        # When each waiting sample entered (stamp → ns), marked once it is answered: a
-        # sample dropped or superseded while it waited is no hop of the loop.
-        self._entered_ns: collections.OrderedDict[int, int] = collections.OrderedDict()
+        # Each sample's way through here (hops.py): a sim-time stamp is no host instant.
+        self._hops = None if sim_time else AnswerMarks()
         self._meas_fresh, self._ref_fresh = nc.Freshness(), nc.Freshness()
         self._excitation = Excitation()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -266,9 +255,7 @@ class ControllerNode(Node):
     def _on_measurement(self, msg: cdr.Stamped3) -> None:
         t_ns, y = msg.stamp_ns, (msg.x, msg.y)
         if self._hops is not None:
-            self._entered_ns[t_ns] = time.time_ns()
-            while len(self._entered_ns) > ENTERED_KEPT:
-                self._entered_ns.popitem(last=False)
+            self._hops.entered(t_ns, time.time_ns())
         decision = self._pairing.on_measurement(t_ns, y)
         if decision.restarted_from_ns is not None:
             self._restart(decision.restarted_from_ns, t_ns)
@@ -336,10 +323,8 @@ class ControllerNode(Node):
         u = self._excitation.added(ctrl.step(t, y, y_m, ydd_m), self._u_limit_rad(),
                                    self._steady_s())
         self._last_answer = self._publish_command(sample.t_ns, u, ctrl.saturated)
-        entered_ns = None if self._hops is None else self._entered_ns.pop(sample.t_ns, None)
-        if entered_ns is not None:
-            self._hops.mark("sample_to_controller", sample.t_ns, entered_ns)
-            self._hops.mark("sample_to_answered", sample.t_ns, time.time_ns())
+        if self._hops is not None:
+            self._hops.answered(sample.t_ns, time.time_ns())
         # controller/error only while someone listens (a recorder, a plot).
         if self._err_pub.get_subscription_count():
             self._err_pub.publish(

@@ -37,7 +37,7 @@ from visualization_msgs.msg import MarkerArray
 from ballplate_common import node_common as nc
 from ballplate_common import protocol as p
 from ballplate_common.calibration import AffineCalibration
-from ballplate_common.hops import HopMarks
+from ballplate_common.hops import DRIVER_MARKS, HopMarks
 from ballplate_common.markers import RigPicture
 from ballplate_common.validation import float_tuple, vec2
 from ballplate_driver.clock_map import DeviceClock
@@ -49,10 +49,6 @@ from ballplate_driver.servo_map import ServoMap
 # AST-150C (2750 / 3600 counts per metre, 512 at the centre).
 DEFAULT_CALIBRATION = AffineCalibration.from_axes((2750.0, 3600.0), (512.0, 512.0))
 _SERVO = ServoMap()
-#: The points a sample passes in the driver, in order (hops.py): read off the port,
-#: published, its answer taken by the callback, that answer written to the port.
-DRIVER_MARKS = ("sample_to_read", "sample_to_published", "sample_to_command_received",
-                "sample_to_command")
 
 SPECS = (
     nc.ParamSpec("port", "/dev/ttyACM0", "serial port of the bridge", read_only=True),
