@@ -133,6 +133,8 @@ def test_make_demo_rig_emulated_tracks_the_circle_like_the_simulated_demo(graph,
     (folder,) = list(out.iterdir())
     report = json.loads((folder / "report.json").read_text())
     assert report["ros_domain_id"] == graph.domain_id
+    # The loop on Fast DDS's UDP transport, away from shared memory (rigs.py).
+    assert report["fastdds_builtin_transports"] == "UDPv4"
     assert all(c == 0 for c in report["exit_codes"].values()), report["exit_codes"]
     assert set(report["exit_codes"]) == {"emulator", "driver", "reference", "controller",
                                          "record"}

@@ -6,7 +6,7 @@ import ast
 from pathlib import Path
 
 from ballplate_bringup.graph import load_graph
-from ballplate_bringup.rigs import emulated_graph, hardware_graph
+from ballplate_bringup.rigs import emulated_graph, hardware_graph, loop_environment
 
 ROOT = Path(__file__).resolve().parents[2]
 SIM = load_graph(ROOT / "config" / "sim_graph.yaml")
@@ -132,3 +132,12 @@ def test_compose_takes_a_process_wide_ros_args_block_before_or_after_the_nodes()
             ("ballplate_control/reference", ["--ros-args", "-p", "h:=0.01"]),
             ("ballplate_sim/plant", [])]
     assert split_process_args(nodes) == ([], nodes)
+
+
+def test_the_loop_runs_on_udp_alone_unless_the_user_chose_a_transport():
+    env = {"ROS_DOMAIN_ID": "7"}
+    assert loop_environment(env) == {"ROS_DOMAIN_ID": "7", "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+    assert env == {"ROS_DOMAIN_ID": "7"}  # the caller's own environment is left as it was
+    chosen = {"FASTDDS_BUILTIN_TRANSPORTS": "SHM"}
+    assert loop_environment(chosen) == chosen
+

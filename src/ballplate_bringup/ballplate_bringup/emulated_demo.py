@@ -51,7 +51,12 @@ from ballplate_bringup.demo import (
     stop_recorder,
 )
 from ballplate_bringup.graph import Processes, load_graph
-from ballplate_bringup.rigs import device_graph, emulated_graph
+from ballplate_bringup.rigs import (
+    FASTDDS_TRANSPORTS,
+    device_graph,
+    emulated_graph,
+    loop_environment,
+)
 from ballplate_studies import metrics as metrics_mod
 from ballplate_studies.plots import plot_run
 
@@ -113,7 +118,7 @@ class SerialPathRun(GraphRun):
         super().__init__(args.remote)
         self.args = args
         self.domain = graph_domain_id(args.domain_id)
-        self.env = graph_env(self.domain, self.remote)
+        self.env = loop_environment(graph_env(self.domain, self.remote))
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
         self.rig = RIG_NAMES[args.device]
         self.out = Path(args.out) / f"{stamp}-{self.rig}-{args.scenario}-{args.controller}"
@@ -257,6 +262,7 @@ class SerialPathRun(GraphRun):
                   "transient_s": self.args.transient,
                   **(m.as_dict() if m else {"metrics": None}), **comparison,
                   "seed": self.args.seed, "ros_domain_id": self.domain,
+                  "fastdds_builtin_transports": self.env.get(FASTDDS_TRANSPORTS, "default"),
                   "interrupted": self.interrupted, "failure": self.failure,
                   "exit_codes": self.codes, "source": f"inspect of {self.bag_dir}"}
         (self.out / "report.json").write_text(json.dumps(report, indent=2) + "\n")

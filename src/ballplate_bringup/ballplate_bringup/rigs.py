@@ -21,6 +21,19 @@ from ballplate_common import realtime
 # they take real-time priority (ballplate_common.realtime; a refusal is a warning).
 LOOP_EXECUTABLES = ("driver", "controller", "reference")
 LOOP_PRIORITY = {"realtime_priority": realtime.HOST_PRIORITY}
+# Fast DDS's shared-memory transport held the loop's processes up by 100–250 ms each
+# time a short-lived participant (a `ros2` command) joined or left their domain; on
+# UDP alone the same loop kept its p99 under 5 ms beside them (docs/benchmarks.md,
+# "Real time beside other work"). The loop's messages are small, so loopback UDP
+# costs it nothing measurable. A transport the user chose is kept.
+FASTDDS_TRANSPORTS = "FASTDDS_BUILTIN_TRANSPORTS"
+LOOP_TRANSPORTS = "UDPv4"
+
+
+def loop_environment(env: dict[str, str]) -> dict[str, str]:
+    """``env`` for the wall-clock loop's processes: Fast DDS on UDP only, unless
+    ``env`` already says which built-in transports to use."""
+    return {FASTDDS_TRANSPORTS: LOOP_TRANSPORTS, **env}
 
 
 def _wall_clock(sim: GraphSpec, keep_parameters: bool) -> list[NodeSpec]:

@@ -14,6 +14,7 @@ reference and controller on the wall clock; the hardware rig is always realtime)
 ``namespace:=/plate2``, ``processes:=true``.
 """
 
+import os
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
@@ -28,6 +29,7 @@ from ballplate_bringup.rigs import (
     hardware_graph,
     launch_processes,
     launched_graph,
+    loop_environment,
 )
 
 RIGS = ("sim", "hardware")
@@ -57,8 +59,10 @@ def _processes(context):
     # The simulated rig composed in one process unless processes:=true; the real rig
     # one process per node (its driver has a serial reader thread of its own).
     composed = rig == "sim" and LaunchConfiguration("processes").perform(context) == "false"
+    # The real rig's loop on Fast DDS's UDP transport only (rigs.loop_environment).
+    env = loop_environment(dict(os.environ)) if rig == "hardware" else None  # None: inherit
     return [Node(package=p.package, executable=p.executable, arguments=list(p.arguments),
-                 output="screen", emulate_tty=True)
+                 output="screen", emulate_tty=True, env=env)
             for p in launch_processes(graph, composed, extra)]
 
 
