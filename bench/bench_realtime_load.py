@@ -32,6 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import machine
 from load_harness import LOADS, LoadHarness
 
+from ballplate_bringup.rigs import FASTDDS_TRANSPORTS
 from ballplate_common import realtime
 from ballplate_common.domains import DomainLease
 from ballplate_common.hops import LOOP_MARKS
@@ -80,10 +81,14 @@ def loop_figures(bag_dir: Path) -> dict:
     return {"hops_ms": hops, "driver_late": late}
 
 
-def demo_run(device: str, domain: int, out: Path, duration_s: float) -> dict:
-    """One serial-path demo; its report, with the late commands where known, where
-    each sample's time went, and the CPU time the hypervisor stole meanwhile."""
+def demo_run(device: str, domain: int, out: Path, duration_s: float,
+             loop_transports: str | None = None) -> dict:
+    """One serial-path demo (its loop on Fast DDS's ``loop_transports``, None: the
+    demo's own choice); its report, with the late commands where known, where each
+    sample's time went, and the CPU time the hypervisor stole meanwhile."""
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    if loop_transports is not None:
+        env[FASTDDS_TRANSPORTS] = loop_transports
     stolen_before = machine.stolen_cpu_s()
     proc = subprocess.run([sys.executable, "-m", "ballplate_bringup.emulated_demo",
                            "--device", device, "--out", str(out), "--domain-id", str(domain),

@@ -21,11 +21,12 @@ from ballplate_common import realtime
 # they take real-time priority (ballplate_common.realtime; a refusal is a warning).
 LOOP_EXECUTABLES = ("driver", "controller", "reference")
 LOOP_PRIORITY = {"realtime_priority": realtime.HOST_PRIORITY}
-# Fast DDS's shared-memory transport held the loop's processes up by 100–250 ms each
-# time a short-lived participant (a `ros2` command) joined or left their domain; on
-# UDP alone the same loop kept its p99 under 5 ms beside them (docs/benchmarks.md,
-# "Real time beside other work"). The loop's messages are small, so loopback UDP
-# costs it nothing measurable. A transport the user chose is kept.
+# Beside short-lived participants (`ros2` commands) joining and leaving the domain,
+# the emulated rig's loop on Fast DDS's shared-memory transport had ~80–100 commands
+# a minute miss their servo frame, p99 ~150 ms; on UDP alone none in five runs of six,
+# p99 under 5 ms (docs/benchmarks.md, "Real time beside other work"). The loop's
+# messages are small: loopback UDP costs its p50 nothing measurable. A transport the
+# user chose is kept.
 FASTDDS_TRANSPORTS = "FASTDDS_BUILTIN_TRANSPORTS"
 LOOP_TRANSPORTS = "UDPv4"
 
