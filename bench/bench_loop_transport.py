@@ -24,7 +24,14 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import machine
-from bench_realtime_load import P99_GOAL_MS, RIG_NAMES, DemoNotRunError, demo_run
+from bench_realtime_load import (
+    P99_GOAL_MS,
+    RIG_NAMES,
+    DemoNotRunError,
+    demo_run,
+    driver_late_cell,
+    hop_cell,
+)
 from load_harness import LoadHarness
 
 from ballplate_common.domains import DomainLease
@@ -54,16 +61,12 @@ def measure(duration_s: float) -> list[dict]:
 
 
 def _row(r: dict) -> str:
-    hops = r.get("hops_ms") or {}
-    cells = ["–" if hops.get(mark) is None else "{:.2f} / {:.2f}".format(*hops[mark])
-             for _, mark in (LOOP_MARKS[0], LOOP_MARKS[-1])]
-    late = r.get("driver_late")
-    late_text = "–" if late is None else f"{late[0]} ({late[1]:.2%})"
+    cells = [hop_cell(r, mark) for _, mark in (LOOP_MARKS[0], LOOP_MARKS[-1])]
     ratio = r.get("rms_ratio_to_sim")
     return (f"| {RIG_NAMES[r['device']]} | {r['transports']} | "
             f"{ratio if ratio is None else f'{ratio:.2f}'} | "
-            f"{r.get('max_error_mm', math.nan):.2f} | {' | '.join(cells)} | {late_text} | "
-            f"{r['cli_runs']} | {r.get('failure') or 'none'} |")
+            f"{r.get('max_error_mm', math.nan):.2f} | {' | '.join(cells)} | "
+            f"{driver_late_cell(r)} | {r['cli_runs']} | {r.get('failure') or 'none'} |")
 
 
 def markdown(rows: list[dict], command: str) -> str:

@@ -152,13 +152,21 @@ def _row(device: str, beside: str, r: dict) -> str:
             f"{r['steal_s']:.2f} | {r.get('failure') or 'none'} |")
 
 
-def _hop_row(device: str, beside: str, r: dict) -> str:
-    hops = r.get("hops_ms") or {}
-    cells = ["–" if hops.get(mark) is None else "{:.2f} / {:.2f}".format(*hops[mark])
-             for _, mark in LOOP_MARKS]
+def hop_cell(r: dict, mark: str) -> str:
+    """A run's p50 / p99 (ms) at ``mark``, for a table cell."""
+    got = (r.get("hops_ms") or {}).get(mark)
+    return "–" if got is None else "{:.2f} / {:.2f}".format(*got)
+
+
+def driver_late_cell(r: dict) -> str:
+    """A run's commands late by the driver's count, with their share."""
     late = r.get("driver_late")
-    late_text = "–" if late is None else f"{late[0]} ({late[1]:.2%})"
-    return f"| {RIG_NAMES[device]} | {beside} | {' | '.join(cells)} | {late_text} |"
+    return "–" if late is None else f"{late[0]} ({late[1]:.2%})"
+
+
+def _hop_row(device: str, beside: str, r: dict) -> str:
+    cells = [hop_cell(r, mark) for _, mark in LOOP_MARKS]
+    return f"| {RIG_NAMES[device]} | {beside} | {' | '.join(cells)} | {driver_late_cell(r)} |"
 
 
 def hop_table(m: dict) -> list[str]:
