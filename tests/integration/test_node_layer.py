@@ -10,6 +10,7 @@ import itertools
 import math
 import os
 import signal
+import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -297,6 +298,9 @@ def test_sample_period_mismatch_is_reported(graph, probe):
 
 # ------------------------------------------------------------ controller inputs
 
+RE_OFFERS = 20  # of the first sample, a second apart, while the controller connects
+
+
 class Feed:
     def __init__(self, probe):
         n = probe.node
@@ -313,7 +317,6 @@ class Feed:
         probe.spin_until(lambda: self.meas.get_subscription_count() > 0
                          and self.ref.get_subscription_count() > 0
                          and commands.get_publisher_count() > 0, 30.0, "the controller")
-        probe.spin_for(0.3)
         self.t0 = n.get_clock().now().nanoseconds // 20_000_000 * 20_000_000
 
     def publish(self, k: int, y, y_m=(0.0, 0.0), accel=(0.0, 0.0)) -> int:
@@ -332,8 +335,22 @@ class Feed:
 
     def answer(self, k: int, y, **kw) -> tuple[float, float]:
         t_ns = self.publish(k, y, **kw)
-        self.probe.spin_until(lambda: any(s == t_ns for s, _ in self.commands), 10.0,
-                              f"the command for step {k}")
+
+        def answered() -> bool:
+            return any(s == t_ns for s, _ in self.commands)
+
+        # Our reader matching the controller's writer does not mean its writer has
+        # matched our reader: an answer published before that is lost (volatile). So,
+        # as the lockstep plant does, the first sample is offered again each second
+        # until it is answered; the controller repeats its answer without stepping its
+        # law twice (the test below checks that), and ignores a repeated reference.
+        for _ in range(RE_OFFERS if not self.commands else 0):
+            end = time.monotonic() + 1.0
+            self.probe.spin_until(lambda end=end: answered() or time.monotonic() > end, 5.0)
+            if answered():
+                break
+            self.publish(k, y, **kw)
+        self.probe.spin_until(answered, 10.0, f"the command for step {k}")
         return next(u for s, u in reversed(self.commands) if s == t_ns)
 
 
