@@ -487,8 +487,8 @@ def test_a_second_lockstep_plant_is_refused_every_time_and_the_first_runs_on(gra
     """A second plant on the same topics finds the first rig's controller at once;
     it must still see the first plant's /clock before it could offer t_0 (it waits
     plant_node.CLOCK_DISCOVERY_S), and refuse: exit 2, one line. 20 of 20, started
-    SECOND_PLANTS_AT_ONCE at a time (more discovery traffic than one alone, and a
-    quarter of the wall time); then once in another namespace."""
+    SECOND_PLANTS_AT_ONCE at a time (more discovery traffic than one alone, and half
+    the wall time); then once in another namespace."""
     ctrl = _lockstep_graph(graph)
     w = ClockWatch(probe)
     probe.spin_until(lambda: w.ticks and w.ticks[-1] > 1_000_000_000, 60.0, "1 s of sim time")
