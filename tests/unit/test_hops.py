@@ -19,6 +19,13 @@ def test_each_mark_reports_the_percentiles_of_its_own_delays_in_ms():
     assert hops.delays_ns("written") == [5_000_000] * 100
 
 
+def test_the_median_is_the_50th_percentile_of_the_delays():
+    hops = HopMarks(("read",))
+    hops.mark("read", 0, 0)
+    hops.mark("read", 0, 10_000_000)
+    assert hops.values()["read_p50_ms"] == "5.00"  # halfway between 0 and 10 ms
+
+
 def test_the_window_keeps_the_latest_delays_only():
     hops = HopMarks(("read",), window=3)
     for delay_ns in (9_000_000, 1_000_000, 2_000_000, 3_000_000):
@@ -46,8 +53,9 @@ def test_the_controller_marks_only_the_samples_it_answers_entry_and_answer_toget
     for stamp in (300, 400, 500):  # only the last `kept` entries wait
         marks.entered(stamp, stamp + 10)
     marks.answered(300, 1_000)
+    marks.answered(400, 1_000)
     marks.answered(500, 1_000)
-    assert marks.marks.delays_ns("sample_to_answered") == [2_100, 500]
+    assert marks.marks.delays_ns("sample_to_answered") == [2_100, 600, 500]
     assert list(marks.values()) == ["sample_to_controller_p50_ms", "sample_to_controller_p99_ms",
                                     "sample_to_answered_p50_ms", "sample_to_answered_p99_ms"]
 
