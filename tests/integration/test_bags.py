@@ -394,7 +394,9 @@ def test_dropped_messages_are_counted_in_diagnostics_and_the_summary(graph, prob
     for k in range(10):
         publish(k)
         probe.spin_for(0.02)
-    probe.spin_until(lambda: counted() == 10, 30.0, "the first 10 to be recorded")
+    probe.spin_until(lambda: counted() == 10, 30.0, "the first 10 to be counted")
+    # A queue of one may drop some of these too on a busy machine; the bag must agree.
+    recorded_before_stop = int(seen.get("count /burst", 0))
     # A recorder that cannot keep up: stopped, with a queue of one, while 5000 go out.
     os.kill(rec.proc.pid, signal.SIGSTOP)
     try:
@@ -407,7 +409,8 @@ def test_dropped_messages_are_counted_in_diagnostics_and_the_summary(graph, prob
     assert graph.stop(rec) == 0
     stamps = [cdr.read_stamp(m.data) // 1_000_000_000 for m in open_bag(bag).messages({"/burst"})]
     dropped = 5010 - len(stamps)
-    assert stamps == sorted(set(stamps)) and stamps[:10] == list(range(10))
+    assert stamps == sorted(set(stamps)) and set(stamps) <= set(range(5010))
+    assert len([k for k in stamps if k < 10]) == recorded_before_stop
     assert dropped > 0 and int(seen["dropped"]) == dropped
     # The last line says on which topic (a user's first question).
     assert f", {dropped} dropped ({dropped} on /burst)," in rec.output().strip().splitlines()[-1]
