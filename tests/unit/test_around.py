@@ -226,3 +226,31 @@ def test_tune_around_on_the_command_line(tmp_path, capsys):
         assert stop.value.code == 2
         assert says in capsys.readouterr().err
 
+
+
+def test_tuning_around_a_rig_checks_jitter_on_the_fitted_rig_against_the_starts_own(tmp_path):
+    path = rig_file(tmp_path)
+    model = around.read_rig_file(path)
+    rig = model.fitted_variant()
+    assert (rig.plant, rig.screen, rig.level_error_rad, rig.rolling_resistance,
+            rig.extra_delay_samples, rig.dropout_rate, rig.initial_position_m) == (
+        model.plant, model.screen, model.level_error_rad, model.rolling_resistance,
+        model.dead_time_samples, model.dropout_rate, (0.0, 0.0))
+    law = "consecutive_rho4_integral"
+    start = tune.start_values(law, SHIPPED)
+
+    def objective(*extra: str) -> tune.Objective:
+        args = tune.parser().parse_args(["--controller", law, "--duration", "6", *extra])
+        chosen = None if args.around is None else model
+        return tune._objective(args, chosen, start, tune.Shaping())
+
+    first = tune.build(law, start, True, tune.Shaping(), model.b_hat)
+    obj = objective("--around", str(path), "--jitter-not-above-start")
+    assert obj.jitter_rig == rig
+    assert obj.nominal_jitter_limit_mrad == tune.nominal_jitter_mrad(first, 6.0, rig)
+    given = objective("--around", str(path), "--nominal-jitter-limit", "30")
+    assert (given.jitter_rig, given.nominal_jitter_limit_mrad) == (rig, 30.0)
+    plain = objective("--jitter-not-above-start")
+    assert plain.jitter_rig is None and plain.nominal_jitter_limit_mrad == (
+        tune.nominal_jitter_mrad(tune.build(law, start, True, tune.Shaping()), 6.0))
+    assert objective().nominal_jitter_limit_mrad is None

@@ -278,7 +278,8 @@ def test_the_defaults_are_those_of_the_usage_line_in_docs_tuning():
         False, None, None)
     choices = re.search(r"--controller \{([^}]*)\}", usage)[1]
     assert sorted(c.strip() for c in choices.split(",")) == sorted(SPACES)
-    for shown in ("[--nominal-jitter-limit MRAD]", "[--tilt-settle-limit S]"):
+    for shown in ("[--nominal-jitter-limit MRAD | --jitter-not-above-start]",
+                  "[--tilt-settle-limit S]"):
         assert shown in usage and shown in parser().format_usage()
 
 
@@ -299,6 +300,7 @@ def test_every_option_is_read_as_its_type_and_says_what_it_does():
             "train_seed": 5, "test_seed": 6,
             "train_plants": 7, "test_plants": 8, "duration": 9.5, "no_feedforward": True,
             "outlier_gate_m": 0.01, "approach_accel": 0.2, "nominal_jitter_limit": 30.0,
+            "jitter_not_above_start": False,
             "tilt_settle_limit": 4.0, "scheduler": "tcp://127.0.0.1:1",
             "around": Path("r.yaml"), "margin": 2.5, "start": Path("s.yaml"), "out": Path("x/y")}
     assert vars(args) == want
@@ -320,6 +322,7 @@ def test_every_option_is_read_as_its_type_and_says_what_it_does():
     (["--outlier-gate-m", "-1"], "outlier_gate_m must be ≥ 0, got -1.0"),
     (["--approach-accel", "-1"], "approach_accel must be ≥ 0, got -1.0"),
     (["--controller", "bogus"], "invalid choice: 'bogus'"),
+    (["--nominal-jitter-limit", "30", "--jitter-not-above-start"], "not allowed with"),
 ])
 def test_a_bad_value_exits_2_naming_it_before_any_run(extra, reason, capsys):
     from ballplate_studies.tune import main
@@ -375,3 +378,24 @@ def test_every_controller_has_a_fixed_seed_salt_of_its_own():
     assert len(set(SEED_SALTS.values())) == len(SEED_SALTS)
     first = sorted(n for n in SPACES if not n.endswith("_adaptive"))
     assert [SEED_SALTS[n] for n in first] == list(range(8))
+
+
+def test_a_jitter_limit_is_checked_on_its_rig_and_a_sets_own_keeps_it_feasible():
+    from ballplate_sim.uncertainty import nominal_variant
+    from ballplate_studies.tune import evaluate_many, no_more_jitter_than, nominal_jitter_mrad
+
+    plants = sample_xi(101, 1)
+    calm = build("consecutive_integral", {"sigma": 7.0, "kappa": 8.0, "d1": 0.5,
+                                          "integral_rate": 1.0}, True)
+    paper = build("consecutive", {}, True)  # σκd_1 = 105 rad/m against 28: more jitter
+    noisy = nominal_variant(seed=3, noise_std_m=0.002)
+    on_noisy = nominal_jitter_mrad(calm, 6.0, noisy)
+    assert on_noisy > 1.5 * nominal_jitter_mrad(calm, 6.0)  # the rig matters
+    obj = no_more_jitter_than(calm, Objective(duration_s=6.0), noisy)
+    assert (obj.jitter_rig, obj.nominal_jitter_limit_mrad) == (noisy, on_noisy)
+    assert np.isfinite(plant_costs(calm, plants, obj)).all()  # its own limit, exactly
+    assert np.isinf(plant_costs(paper, plants, obj)).all()
+    # Just under the set's jitter on the noisy rig: rejected there, not on the nominal.
+    under = Objective(duration_s=6.0, nominal_jitter_limit_mrad=on_noisy * (1 - 1e-9),
+                      jitter_rig=noisy)
+    assert evaluate_many([calm], plants, under)[0].violation > 0

@@ -97,6 +97,17 @@ class RigModel:
                 "rolling_resistance": self.rolling_resistance,
                 "dead_time_samples": float(self.dead_time_samples)}[name]
 
+    def fitted_variant(self, seed: int = 1) -> RigVariant:
+        """The fitted rig itself, the ball at the centre: where ``tune --around``
+        checks a jitter limit (a lab's rig is its nominal rig)."""
+        return RigVariant(index=0, plant=self.plant, screen=self.screen,
+                          level_error_rad=self.level_error_rad,
+                          rolling_resistance=self.rolling_resistance,
+                          extra_delay_samples=self.dead_time_samples,
+                          dropout_rate=self.dropout_rate, initial_position_m=(0.0, 0.0),
+                          screen_seed=seed, dropout_seed=seed,
+                          factors=(("fitted", Path(self.source).name),))
+
     def shared_range(self, name: str, margin: float) -> tuple[float, float]:
         """(low, high) of a shared entry: the module docstring's rules."""
         values, halves = self.fits[name]

@@ -227,6 +227,9 @@ class Objective:
     #: A constraint, not a cost: a candidate commanding more jitter than this (mrad) on
     #: the nominal rig at 0.5 mm screen noise is rejected (cost inf); None = no limit.
     nominal_jitter_limit_mrad: float | None = None
+    #: The rig that jitter limit is checked on, when it is not the nominal one: the
+    #: fitted rig itself, for ``--around`` (a lab's rig is its nominal rig).
+    jitter_rig: RigVariant | None = None
     #: Likewise: a candidate that does not bring the ball back within 1 mm of a
     #: setpoint within this long (s) on the nominal rig tilted 2° per axis is rejected.
     tilt_settle_limit_s: float | None = None
@@ -251,16 +254,28 @@ def tilt_settle_many(csets: Sequence[ControllerSet]) -> list[float]:
     return [float(res.settled_after(0.001)[0]) for res in results]
 
 
-def nominal_jitter_mrad(cset: ControllerSet, duration_s: float) -> float:
-    """Command jitter (mrad) of ``cset`` on the nominal rig at 0.5 mm screen noise,
-    paper circle, ball starting at the centre."""
-    return nominal_jitter_many([cset], duration_s)[0]
+def nominal_jitter_mrad(cset: ControllerSet, duration_s: float,
+                       rig: RigVariant | None = None) -> float:
+    """Command jitter (mrad) of ``cset`` on the nominal rig at 0.5 mm screen noise (or
+    on ``rig``), paper circle, ball starting at the centre."""
+    return nominal_jitter_many([cset], duration_s, rig)[0]
 
 
-def nominal_jitter_many(csets: Sequence[ControllerSet], duration_s: float) -> list[float]:
+def nominal_jitter_many(csets: Sequence[ControllerSet], duration_s: float,
+                        rig: RigVariant | None = None) -> list[float]:
     """``nominal_jitter_mrad`` of each set, all in one batch (``run_sets``)."""
-    results = run_sets(csets, [nominal_variant(seed=1, noise_std_m=0.0005)], duration_s)
+    rig = nominal_variant(seed=1, noise_std_m=0.0005) if rig is None else rig
+    results = run_sets(csets, [rig], duration_s)
     return [float(res.jitter_mrad[0]) for res in results]
+
+
+def no_more_jitter_than(cset: ControllerSet, obj: Objective,
+                        rig: RigVariant | None = None) -> Objective:
+    """``obj`` with the jitter limit at ``cset``'s own jitter on ``rig`` (None: the
+    nominal rig), checked there: a search started from ``cset`` keeps it feasible and
+    picks nothing that commands more jitter on that rig."""
+    return replace(obj, nominal_jitter_limit_mrad=nominal_jitter_mrad(cset, obj.duration_s, rig),
+                   jitter_rig=rig)
 
 
 def plant_costs(cset: ControllerSet, plants: Sequence[RigVariant], obj: Objective) -> np.ndarray:
@@ -290,7 +305,7 @@ def evaluate_many(csets: Sequence[ControllerSet], plants: Sequence[RigVariant],
     on the Dask cluster at ``scheduler``: ``distributed.run_sets_on``)."""
     violation = np.zeros(len(csets))
     if obj.nominal_jitter_limit_mrad is not None and csets:
-        jitter = np.array(nominal_jitter_many(csets, obj.duration_s))
+        jitter = np.array(nominal_jitter_many(csets, obj.duration_s, obj.jitter_rig))
         violation += np.maximum(jitter / obj.nominal_jitter_limit_mrad - 1.0, 0.0)
     if obj.tilt_settle_limit_s is not None and csets:
         # A set that never settles counts as settling at the end of the run.
@@ -603,9 +618,14 @@ def parser() -> argparse.ArgumentParser:
                     help="outlier gate of every candidate (m); 0 = off")
     ap.add_argument("--approach-accel", type=float, default=Shaping.approach_accel,
                     help="approach path's peak acceleration of every candidate (m/s²); 0 = off")
-    ap.add_argument("--nominal-jitter-limit", type=float, default=None, metavar="MRAD",
-                    help="reject candidates commanding more jitter than this on the nominal "
-                         "rig at 0.5 mm screen noise")
+    jitter = ap.add_mutually_exclusive_group()  # both would set the one limit
+    jitter.add_argument("--nominal-jitter-limit", type=float, default=None, metavar="MRAD",
+                        help="reject candidates commanding more jitter than this on the "
+                             "nominal rig at 0.5 mm screen noise (with --around: on the "
+                             "fitted rig)")
+    jitter.add_argument("--jitter-not-above-start", action="store_true",
+                        help="reject candidates commanding more jitter than the start set "
+                             "does on the nominal rig (with --around: on the fitted rig)")
     ap.add_argument("--tilt-settle-limit", type=float, default=None, metavar="S",
                     help="reject candidates that take longer than this to hold the ball "
                          "within 1 mm of a setpoint on the nominal rig tilted 2°")
@@ -659,10 +679,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = parser()
     args = ap.parse_args(argv)
     train, test, model, start = _inputs(ap, args)
-    obj = Objective(duration_s=args.duration,
-                    nominal_jitter_limit_mrad=args.nominal_jitter_limit,
-                    tilt_settle_limit_s=args.tilt_settle_limit)
     shaping = Shaping(args.outlier_gate_m, args.approach_accel)
+    obj = _objective(args, model, start, shaping)
 
     def show(done: int, cost: float, best: float) -> None:
         print(f"tune {args.controller}: evaluation {done}/{args.budget}, CVaR {cost:.4g} "
@@ -688,6 +706,20 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / f"{args.controller}.md").write_text(f"{text}\nCommand: `{command}`\n")
     print(text)
     return 0
+
+
+def _objective(args: argparse.Namespace, model: RigModel | None,
+               start: dict[str, float] | None, shaping: Shaping) -> Objective:
+    """The constraints asked for; with ``--around`` the jitter is checked on the fitted
+    rig, against the start set's own there with ``--jitter-not-above-start``."""
+    rig = None if model is None else model.fitted_variant()
+    obj = Objective(duration_s=args.duration, nominal_jitter_limit_mrad=args.nominal_jitter_limit,
+                    jitter_rig=rig, tilt_settle_limit_s=args.tilt_settle_limit)
+    if not args.jitter_not_above_start:
+        return obj
+    first = build(args.controller, start or default_values(args.controller),
+                  not args.no_feedforward, shaping, None if model is None else model.b_hat)
+    return no_more_jitter_than(first, obj, rig)
 
 
 def sample_name(args: argparse.Namespace) -> str:
