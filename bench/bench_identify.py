@@ -11,11 +11,15 @@ and on the fitted one (``identify.fitted_variant``): what `make demo RIG_PARAMS=
 would show against the rig itself. Last, it tunes for the fitted rig as
 `tune --controller consecutive_rho4_integral --around RIG_FILE --start
 config/ballplate.yaml` would (the set around the rig file, CMA-ES from the shipped
-set, --tune-budget evaluations on --tune-plants plants) and runs that set against the
-shipped one on the hidden rig, circle, true ball.
+set, --tune-budget evaluations on --tune-plants plants; with --jitter-not-above-start,
+as the tuner's option of that name, no candidate commanding more jitter on the fitted
+rig than the shipped set does there) and runs that set against the shipped one on the
+hidden rig, circle, true ball.
 
     python bench/bench_identify.py [--rigs 12] [--duration 60] [--jobs 2]
-                                   [--tune-budget 40] [--tune-plants 48]
+                                   [--tune-budget 120] [--tune-plants 48]
+                                   [--tune-margin 3] [--jitter-not-above-start]
+                                   [--only K,K] [--no-write]
 
 Writes the "Identification" section of docs/benchmarks.md and the
 ``identification.*`` keys of bench/results.json.
@@ -29,7 +33,7 @@ import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -67,20 +71,34 @@ def truth(v) -> dict[str, float]:
     }
 
 
-def tuned_for(fit, stated: PlantParams, budget: int, plants: int) -> ControllerSet:
+@dataclass(frozen=True)
+class Tuning:
+    """How the bench tunes for each fitted rig (its command line's --tune-* options)."""
+
+    budget: int
+    plants: int
+    jitter_not_above_start: bool
+    margin: float = around.DEFAULT_MARGIN
+
+
+def tuned_for(fit, stated: PlantParams, tuning: Tuning) -> ControllerSet:
     """The set `tune --around` picks for the fitted rig, from the shipped set."""
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "rig.yaml"
         path.write_text(identify.rig_file_text(fit, "the bench", stated))
         model = around.read_rig_file(path)
     start = tune.start_values(TUNED_LAW, ROOT / "config" / "ballplate.yaml")
-    train = around.sample_around(model, TRAIN_SEED, plants)
-    result = tune.tune(TUNED_LAW, budget, TUNE_SEED, train, shaping=tune.Shaping(),
-                       start=start, b_hat=model.b_hat)
+    train = around.sample_around(model, TRAIN_SEED, tuning.plants, tuning.margin)
+    objective = tune.Objective()
+    if tuning.jitter_not_above_start:  # as the tuner's option: the start's own jitter
+        first = tune.build(TUNED_LAW, start, True, tune.Shaping(), model.b_hat)
+        objective = tune.no_more_jitter_than(first, objective, model.fitted_variant())
+    result = tune.tune(TUNED_LAW, tuning.budget, TUNE_SEED, train, objective=objective,
+                       shaping=tune.Shaping(), start=start, b_hat=model.b_hat)
     return tune.build(TUNED_LAW, result.best, True, tune.Shaping(), model.b_hat)
 
 
-def one_rig(seed: int, k: int, duration_s: float, budget: int, plants: int) -> dict:
+def one_rig(seed: int, k: int, duration_s: float, tuning: Tuning) -> dict:
     """The experiment, the fit, the tuning and the circle runs of plant k: one row."""
     v = sample_xi(seed, 1, start=k)[0]
     v = replace(v, initial_position_m=identify.EXPERIMENT_WAYPOINTS_M[:2])
@@ -118,17 +136,27 @@ def one_rig(seed: int, k: int, duration_s: float, budget: int, plants: int) -> d
     row["circle_rms_hidden_mm"] = float(res.rms_mm[0])
     row["circle_rms_fitted_mm"] = float(res.rms_mm[1])
     row["circle_jitter_hidden_mrad"] = float(res.jitter_mrad[0])
-    mine = run_sets([tuned_for(fit, stated, budget, plants)], [hidden], CIRCLE_S, h=H)[0]
+    mine = run_sets([tuned_for(fit, stated, tuning)], [hidden], CIRCLE_S, h=H)[0]
     row["circle_rms_tuned_mm"] = float(mine.rms_mm[0])
     row["circle_jitter_tuned_mrad"] = float(mine.jitter_mrad[0])
     return row
 
 
+def command_line(args) -> str:
+    """The command that gives these rows, the options at their defaults left out
+    where the section has always shown them."""
+    return (f"python bench/bench_identify.py --rigs {args.rigs} --duration {args.duration:g} "
+            f"--jobs {args.jobs} --tune-budget {args.tune_budget} --tune-plants "
+            f"{args.tune_plants}"
+            + ("" if args.tune_margin == around.DEFAULT_MARGIN
+               else f" --tune-margin {args.tune_margin:g}")
+            + (" --jitter-not-above-start" if args.jitter_not_above_start else "")
+            + ("" if args.only is None else " --only " + ",".join(map(str, args.only))))
+
+
 def table(rows: list[dict], args, wall_s: float) -> str:
     lines = [
-        f"`python bench/bench_identify.py --rigs {args.rigs} --duration {args.duration:g} "
-        f"--jobs {args.jobs} --tune-budget {args.tune_budget} --tune-plants "
-        f"{args.tune_plants}`, {time.strftime('%Y-%m-%d')}, {wall_s / 60:.1f} min wall:",
+        f"`{command_line(args)}`, {time.strftime('%Y-%m-%d')}, {wall_s / 60:.1f} min wall:",
         "",
         machine.describe(),
         "",
@@ -160,9 +188,11 @@ def table(rows: list[dict], args, wall_s: float) -> str:
     lines += [f"- {r['k']}: {r['rig']}" for r in rows]
     lines += ["", "A `?` after the dead time: the fit reported it poorly determined.",
               f"Rig-tuned: `{TUNED_LAW}` tuned around the rig file (margin "
-              f"{around.DEFAULT_MARGIN:g}), CMA-ES from the shipped set, "
+              f"{args.tune_margin:g}), CMA-ES from the shipped set, "
               f"{args.tune_budget} evaluations on {args.tune_plants} plants (seed "
-              f"{TRAIN_SEED}), with the file's b̂."]
+              f"{TRAIN_SEED}), with the file's b̂"
+              + (", no candidate commanding more jitter on the fitted rig than the shipped "
+                 "set there." if args.jitter_not_above_start else ".")]
     return "\n".join(lines)
 
 
@@ -220,6 +250,11 @@ def summary(rows: list[dict]) -> dict:
             for k, (v, unit, goal) in goals.items()}
 
 
+def plant_list(text: str) -> list[int]:
+    """``--only``'s plants: "1,6,10"."""
+    return [int(k) for k in text.split(",")]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -227,23 +262,33 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=20261224)
     ap.add_argument("--duration", type=float, default=60.0, help="experiment length (s)")
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--tune-budget", type=int, default=40, help="evaluations of each tuning")
+    ap.add_argument("--tune-budget", type=int, default=120, help="evaluations of each tuning")
     ap.add_argument("--tune-plants", type=int, default=48,
                     help="plants around the fitted rig each candidate runs on")
+    ap.add_argument("--tune-margin", type=float, default=around.DEFAULT_MARGIN,
+                    help="the set around the fitted rig, as `tune --margin`")
+    ap.add_argument("--jitter-not-above-start", action="store_true",
+                    help="tune as `tune --jitter-not-above-start` does")
+    ap.add_argument("--only", type=plant_list, default=None,
+                    metavar="K,K", help="a probe: these plants of the sample only, printed, "
+                                        "nothing written")
     ap.add_argument("--no-write", action="store_true", help="print only")
     args = ap.parse_args()
-    if min(args.rigs, args.jobs, args.tune_budget, args.tune_plants) < 1 or args.duration <= 10:
-        ap.error("--rigs, --jobs, --tune-budget and --tune-plants must be ≥ 1 and "
-                 "--duration > 10 s")
+    if min(args.rigs, args.jobs, args.tune_budget, args.tune_plants) < 1 or args.duration <= 10 \
+            or not args.tune_margin >= 0 or min(args.only or [0]) < 0:
+        ap.error("--rigs, --jobs, --tune-budget and --tune-plants must be ≥ 1, --duration "
+                 "> 10 s, --tune-margin and --only ≥ 0")
     t0 = time.perf_counter()
     rows = []
     try:
         with ProcessPoolExecutor(args.jobs) as pool:
-            futures = [pool.submit(one_rig, args.seed, k, args.duration, args.tune_budget,
-                                   args.tune_plants) for k in range(args.rigs)]
+            tuning = Tuning(args.tune_budget, args.tune_plants, args.jitter_not_above_start,
+                            args.tune_margin)
+            futures = [pool.submit(one_rig, args.seed, k, args.duration, tuning)
+                       for k in (args.only or range(args.rigs))]
             for done, f in enumerate(futures, 1):
                 rows.append(f.result())
-                print(f"bench_identify: rig {done}/{args.rigs} fitted "
+                print(f"bench_identify: rig {done}/{len(futures)} fitted "
                       f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
     except KeyboardInterrupt:
         print("bench_identify: interrupted; nothing written", file=sys.stderr)
@@ -253,7 +298,7 @@ def main() -> int:
     print(text)
     for k, v in results.items():
         print(f"{k}: {v['value']} {v['unit']} (goal {v['goal']}, met {v['met']})")
-    if not args.no_write:
+    if not (args.no_write or args.only):
         machine.replace_section(ROOT / "docs" / "benchmarks.md", "identification",
                                 "## Identification\n\n" + text + "\n\n" + "\n".join(
                                     f"- `{k}`: {v['value']} {v['unit']} (goal {v['goal']}; "
