@@ -219,6 +219,7 @@ def test_the_serial_path_across_two_machines_tracks_as_on_one(two_hosts, domain,
     assert np.allclose(np.diff(t), 0.02, atol=1e-4) and t.size >= 1000
     one_machine = simulate(demo_setup("circle", "consecutive", seed=1), 20.0)
     bound = 1.5 * metrics.compute(one_machine, transient_s=5.0).rms_error_mm
-    assert report["rms_error_mm"] <= bound, (report["rms_error_mm"], bound)
+    assert report["rms_error_mm"] <= bound, (report["rms_error_mm"], bound,
+                                             report["device_timing"])
     assert report["lost_contact_s"] == 0.0
     assert sent > t.size * 2 * 100, sent

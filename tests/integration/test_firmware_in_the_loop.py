@@ -277,7 +277,9 @@ def test_make_demo_rig_simavr_writes_a_run_within_2x_of_the_simulated_demo(graph
     demo = simulate(demo_setup("circle", "consecutive", seed=1), report["duration_s"])
     demo_rms = metrics.compute(demo, transient_s=5.0).rms_error_mm
     assert report["sim_rms_error_mm"] == pytest.approx(demo_rms, rel=1e-6)
-    assert report["within_2x_of_sim"] is True
+    assert report["device_timing"] in log.splitlines(), report["device_timing"]
+    assert report["device_timing"].startswith("simavr_rig: the AVR waited for a stalled host")
+    assert report["within_2x_of_sim"] is True, report["device_timing"]
     assert report["rms_error_mm"] <= 2.0 * demo_rms
     t = np.load(folder / "series.npz")["t_meas"]
     # Stamped by the firmware's timer, mapped to host time by the driver (whose offset

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -144,7 +145,13 @@ def test_make_demo_rig_emulated_tracks_the_circle_like_the_simulated_demo(graph,
     # `make demo`: the same gains on the lockstep simulated rig, ROS-free, bit-exact.
     demo = simulate(demo_setup("circle", "consecutive", seed=1), 30.0)
     demo_rms = metrics.compute(demo, transient_s=5.0).rms_error_mm
-    assert report["rms_error_mm"] <= 1.5 * demo_rms, (report["rms_error_mm"], demo_rms)
+    # The emulator's own stalls, said on its way out and kept in the report: a figure
+    # lost with the host on time is told apart from one the host lost.
+    said = re.fullmatch(r"emulator: fell behind the wall clock \d+ times, [\d.]+ s in all "
+                        r"\(longest \d+ ms\), in (\d+) samples", report["device_timing"] or "")
+    assert said and int(said[1]) >= t.size, report["device_timing"]
+    assert report["rms_error_mm"] <= 1.5 * demo_rms, (report["rms_error_mm"], demo_rms,
+                                                      report["device_timing"])
     assert report["lost_contact_s"] == 0.0
     assert (folder / "plot.png").stat().st_size > 10_000
     # The run's figures are those of its wall-clock bag: `inspect` of the bag alone

@@ -747,3 +747,20 @@ def test_a_rig_file_puts_the_plant_nodes_rig_behind_the_protocol(tmp_path):
         emulator._firmware(_parse(["--rig-params", str(bad)]))
     with pytest.raises(ValueError, match="--rig-params and --hidden-rig-seed describe"):
         emulator._firmware(_parse(["--rig-params", str(path), "--hidden-rig-seed", "3"]))
+
+
+def test_a_turn_that_finds_its_events_overdue_counts_the_emulator_behind_its_clock():
+    fw, _, host = firmware()
+    run(fw, host, 0.1)  # every event handled at its own instant
+    assert fw.behind() == {"n": 0, "total_s": 0.0, "max_ms": 0.0, "samples": 5}
+    host.feed(fw.due(0.122))  # the X read of 0.118 s taken 4 ms late: not behind
+    assert fw.behind()["n"] == 0
+    host.feed(fw.due(0.18, count_behind=False))  # nobody has the port open: no stall
+    assert fw.behind()["n"] == 0
+    burst = host.feed(fw.due(0.258))  # 60 ms late: three samples go out at once
+    assert sum(isinstance(f.message, p.Sample) for f in burst) == 3
+    b = fw.behind()
+    assert (b["n"], b["samples"]) == (1, 12)
+    assert b["total_s"] == pytest.approx(0.06) and b["max_ms"] == pytest.approx(60.0)
+    assert fw.behind_summary() == ("emulator: fell behind the wall clock 1 times, 0.06 s in "
+                                   "all (longest 60 ms), in 12 samples")

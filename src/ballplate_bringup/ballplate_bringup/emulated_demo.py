@@ -263,6 +263,7 @@ class SerialPathRun(GraphRun):
                   **(m.as_dict() if m else {"metrics": None}), **comparison,
                   "seed": self.args.seed, "ros_domain_id": self.domain,
                   "fastdds_builtin_transports": self.env.get(FASTDDS_TRANSPORTS, "default"),
+                  "device_timing": self._device_timing(),
                   "interrupted": self.interrupted, "failure": self.failure,
                   "exit_codes": self.codes, "source": f"inspect of {self.bag_dir}"}
         (self.out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
@@ -273,6 +274,19 @@ class SerialPathRun(GraphRun):
             print(f"demo failed: {self.failure}; logs in {self.out / 'logs'}", file=sys.stderr)
             return 130 if self.interrupted else 1
         return self._conclude(series, m, comparison)
+
+    def _device_timing(self) -> str | None:
+        """The device's own account of its clock, the line it ends its log with: the
+        emulator's stalls, or how often the AVR waited for a stalled host. A run that
+        lost its figure with the host on time was disturbed on the test rig's side."""
+        device = "emulator" if self.rig == "emulated" else "simavr_rig"
+        try:
+            lines = (self.out / "logs" / f"{device}.log").read_text(errors="replace")
+        except OSError:
+            return None
+        said = [line for line in lines.splitlines() if line.startswith(f"{device}: ")
+                and ("fell behind" in line or "waited for a stalled host" in line)]
+        return said[-1] if said else None
 
     def _read_bag(self, duration: float):
         """(The run's length, its series, its metrics) from the bag, its window noted

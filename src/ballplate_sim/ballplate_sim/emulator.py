@@ -46,6 +46,11 @@ from ballplate_sim.uncertainty import Dropouts, RigVariant, sample_xi
 
 FIRMWARE_VERSION = (1, 0)
 STATUS_PERIOD_S = 1.0
+#: A turn that finds its oldest event this late (s) found the emulator itself behind the
+#: wall clock: what was due goes out in a burst, and the rig ran on the pulses in force
+#: meanwhile, however fast the host answers. A rig's Arduino is never behind its own
+#: clock, so these are the test rig's stalls, not the host's (docs/interfaces.md).
+BEHIND_S = 0.005
 CONTROL_HELP = """control socket (--control PATH): one JSON object per line, one reply each
   {"op": "place", "position_m": [x, y], "hold": true}  put the ball there (and keep it)
   {"op": "garbage", "bytes": n}      send n random bytes to the host now
@@ -54,7 +59,8 @@ CONTROL_HELP = """control socket (--control PATH): one JSON object per line, one
   {"op": "stall", "seconds": s}      send nothing for s seconds
   {"op": "disconnect", "seconds": s} unplug: close the pty, plug a new one in after s
   {"op": "status"}                   counters, pulses, ball position, contact, where
-                                     a hand holds the ball (held_m, null: nowhere)"""
+                                     a hand holds the ball (held_m, null: nowhere),
+                                     and the emulator's own stalls (behind)"""
 DEFAULT_CONFIG = p.Config(20_000, 4, 0, 200, 1000, 1000, 2000, 2000, 1500, 1500, 8000)
 
 
@@ -86,6 +92,8 @@ class Firmware:
         self._sim_s = now_s  # the instant up to which the rig has been integrated
         self.held: tuple[float, float] | None = None  # a hand holds the ball here
         self.pulses = (round(center_us), round(center_us))
+        self.behind_s: list[float] = []  # how late each turn that found it behind was
+        self.samples_sent = 0
         self.boot(now_s)
 
     # ------------------------------------------------------------------ life cycle
@@ -187,9 +195,12 @@ class Firmware:
             candidates.append(self.last_command_s + self.config.watchdog_timeout_ms * 1e-3)
         return min(candidates)
 
-    def due(self, now_s: float) -> bytes:
-        """Everything whose time has come by ``now_s``, in order; the bytes to send."""
+    def due(self, now_s: float, count_behind: bool = True) -> bytes:
+        """Everything whose time has come by ``now_s``, in order; the bytes to send.
+        ``count_behind``: whether a host listens, so that a late turn is a stall."""
         out = b""
+        if count_behind and now_s - self.next_event_s() > BEHIND_S:
+            self.behind_s.append(now_s - self.next_event_s())
         while True:
             t = self.next_event_s()
             if t > now_s:
@@ -227,7 +238,18 @@ class Firmware:
         frame = self._frame(p.Sample(t_us, xc, yc, z1, z2, *self.pulses, self.command_seq), t)
         self._last_y_s = t
         self._schedule_next_sample()
+        self.samples_sent += 1
         return frame
+
+    def behind(self) -> dict:
+        """The emulator's own stalls (``BEHIND_S``): how many, their sum and the longest."""
+        return {"n": len(self.behind_s), "total_s": float(sum(self.behind_s)),
+                "max_ms": 1e3 * max(self.behind_s, default=0.0), "samples": self.samples_sent}
+
+    def behind_summary(self) -> str:
+        b = self.behind()
+        return (f"emulator: fell behind the wall clock {b['n']} times, {b['total_s']:.2f} s "
+                f"in all (longest {b['max_ms']:.0f} ms), in {b['samples']} samples")
 
     def _status(self, boot: bool = False) -> p.Status:
         flags = ((p.FLAG_BOOT if boot else 0) | (p.FLAG_WATCHDOG if self.watchdog else 0)
@@ -520,7 +542,7 @@ class _EmulatorLoop:
                 "watchdog": fw.watchdog, "pulses_us": list(fw.pulses),
                 "ball_m": list(plant.ball_position[0]), "contact": bool(plant.contact[0]),
                 "held_m": list(fw.held) if fw.held is not None else None,
-                "path": self.pty.path if self.pty else None}
+                "path": self.pty.path if self.pty else None, "behind": fw.behind()}
 
     def run(self, stop: dict[str, bool]) -> None:
         try:
@@ -534,7 +556,9 @@ class _EmulatorLoop:
         or input and take in the host's bytes and the control requests."""
         now = time.monotonic()
         self._watch_port(now)
-        out = self.fw.due(now)
+        # Until the host opens the port nobody waits for the samples: the start-up
+        # (and the time between sessions) is no stall. Opening it reboots the device.
+        out = self.fw.due(now, count_behind=self.host_open)
         if self.host_open and self.pty is not None:
             _write(self.pty, out, self.fw)
         # Sleep until the next event; while nobody has the port open, look again
@@ -603,6 +627,7 @@ def main(argv: list[str] | None = None) -> int:
     # it serves a port (a run that fails before has nothing to be on time for).
     print(f"emulator: {realtime.as_a_device()}", flush=True)
     loop.run(stop)
+    print(fw.behind_summary(), flush=True)
     return 0
 
 
