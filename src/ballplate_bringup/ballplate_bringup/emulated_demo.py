@@ -276,9 +276,9 @@ class SerialPathRun(GraphRun):
         return self._conclude(series, m, comparison)
 
     def _device_timing(self) -> str | None:
-        """The device's own account of its clock, the line it ends its log with: the
-        emulator's stalls, or how often the AVR waited for a stalled host. A run that
-        lost its figure with the host on time was disturbed on the test rig's side."""
+        """The device's own account of its clock, the last such line of its log: the
+        emulator's own stalls, or how often the AVR waited for a stalled host, to lay
+        beside a run's figure (the host's half of the loop has its own, in the bag)."""
         device = "emulator" if self.rig == "emulated" else "simavr_rig"
         try:
             lines = (self.out / "logs" / f"{device}.log").read_text(errors="replace")
