@@ -143,8 +143,8 @@ def one_rig(seed: int, k: int, duration_s: float, tuning: Tuning) -> dict:
 
 
 def command_line(args) -> str:
-    """The command that gives these rows, the options at their defaults left out
-    where the section has always shown them."""
+    """The command that gives these rows; the margin, the jitter limit and --only are
+    shown when they are not the default."""
     return (f"python bench/bench_identify.py --rigs {args.rigs} --duration {args.duration:g} "
             f"--jobs {args.jobs} --tune-budget {args.tune_budget} --tune-plants "
             f"{args.tune_plants}"
