@@ -104,6 +104,9 @@ def demo_run(device: str, domain: int, out: Path, duration_s: float,
     late = re.search(r"(\d+) of (\d+) commands came too late",
                      log.read_text()) if log.exists() else None
     report["late_commands"] = [int(late[1]), int(late[2])] if late else None
+    stalls = re.search(r"fell behind the wall clock (\d+) times, ([\d.]+) s",
+                       report.get("device_timing") or "")
+    report["emulator_stalls"] = [int(stalls[1]), float(stalls[2])] if stalls else None
     report.update(loop_figures(reports[0].parent / "bag"))
     report["exit_code"] = proc.returncode
     report["steal_s"] = stolen
@@ -145,10 +148,12 @@ def measure(runs: int, each: bool, duration_s: float) -> dict:
 def _row(device: str, beside: str, r: dict) -> str:
     late = r["late_commands"]
     late_text = f"{late[0]} of {late[1]}" if late else "–"
+    stalls = r.get("emulator_stalls")
+    stall_text = f"{stalls[0]}, {stalls[1]:.2f}" if stalls else "–"
     ratio = r.get("rms_ratio_to_sim")
     return (f"| {RIG_NAMES[device]} | {beside} | {r.get('rms_error_mm', float('nan')):.2f} | "
             f"{r.get('max_error_mm', float('nan')):.2f} | "
-            f"{ratio if ratio is None else f'{ratio:.2f}'} | {late_text} | "
+            f"{ratio if ratio is None else f'{ratio:.2f}'} | {late_text} | {stall_text} | "
             f"{r['steal_s']:.2f} | {r.get('failure') or 'none'} |")
 
 
@@ -220,9 +225,12 @@ def markdown(m: dict, command: str, duration_s: float) -> str:
              f"SCHED_FIFO {realtime.HOST_PRIORITY} and the device at "
              f"{realtime.DEVICE_PRIORITY} where allowed (each log says which)",
              "- stolen CPU s: the time the hypervisor took from this VM's CPUs during "
-             "the run (/proc/stat), when nothing inside it runs, whatever its priority", "",
+             "the run (/proc/stat), when nothing inside it runs, whatever its priority",
+             "- the emulator's stalls: its own turns more than 5 ms late, and their sum "
+             "(docs/interfaces.md)", "",
              "| rig | beside | RMS mm | max mm | ratio | late commands (simavr's count) | "
-             "stolen CPU s | failure |", "|---|---|---:|---:|---:|---|---:|---|"]
+             "the emulator's stalls (n, s) | stolen CPU s | failure |",
+             "|---|---|---:|---:|---:|---|---|---:|---|"]
     for device, by in m.items():
         for beside, reports in by.items():
             lines += [_row(device, beside, r) for r in reports]
