@@ -573,10 +573,31 @@ def test_a_full_pty_buffer_drops_and_counts_instead_of_blocking():
             if fw.tx_dropped:
                 break
         assert fw.tx_dropped == 1
-        _write(pty, b"\x55" * 1024, fw)
-        assert fw.tx_dropped == 2
+        # The kernel moves what the master holds on into the line discipline behind
+        # the writer's back, so a few more writes may go through until both are full
+        # (its 4 KiB at most); every other one is dropped and counted, none blocks.
+        for _ in range(20):
+            _write(pty, b"\x55" * 1024, fw)
+        assert 1 + 20 - 4 <= fw.tx_dropped <= 1 + 20
     finally:
         os.close(host)
+        pty.close()
+
+
+def test_a_frame_the_pty_takes_only_part_of_is_counted_dropped(monkeypatch):
+    from ballplate_sim import emulator
+
+    fw = Firmware(SimulatedRig(seed=1), PlantParams().pulse_us_per_rad, now_s=0.0)
+    pty = Pty(None)
+    try:
+        monkeypatch.setattr(emulator.os, "write", lambda fd, data: len(data) - 1)
+        _write(pty, b"\x55" * 26, fw)  # the host would get a frame cut short
+        assert fw.tx_dropped == 1
+        monkeypatch.setattr(emulator.os, "write", lambda fd, data: len(data))
+        _write(pty, b"\x55" * 26, fw)
+        assert fw.tx_dropped == 1
+    finally:
+        monkeypatch.undo()
         pty.close()
 
 

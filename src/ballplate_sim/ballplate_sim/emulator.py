@@ -199,8 +199,9 @@ class Firmware:
         """Everything whose time has come by ``now_s``, in order; the bytes to send.
         ``count_behind``: whether a host listens, so that a late turn is a stall."""
         out = b""
-        if count_behind and now_s - self.next_event_s() > BEHIND_S:
-            self.behind_s.append(now_s - self.next_event_s())
+        late_s = now_s - self.next_event_s()
+        if count_behind and late_s > BEHIND_S:
+            self.behind_s.append(late_s)
         while True:
             t = self.next_event_s()
             if t > now_s:
@@ -316,9 +317,11 @@ def _write(pty: Pty, data: bytes, fw: Firmware) -> None:
     if not data:
         return
     try:
-        os.write(pty.master, data)
+        written = os.write(pty.master, data)
     except (BlockingIOError, OSError):
-        fw.tx_dropped += 1  # the UART buffer is full (or the host went away)
+        written = 0  # the UART buffer is full (or the host went away)
+    if written < len(data):  # a frame cut short is lost as surely as one not sent
+        fw.tx_dropped += 1
 
 
 class Control:
