@@ -228,7 +228,7 @@ def test_the_launch_files_default_runs_a_composed_realtime_rig_in_its_namespace(
                      and reports.value(plant, "sample_to_command_p50_ms", "n/a") != "n/a",
                      60.0, "the composed rig in /plate2 to answer its samples")
     assert reports.value(plant, "mode") == "realtime"
-    assert reports.value(controller, "reference_sync") == "latest"  # on the wall clock
+    assert reports.value(controller, "reference_sync") == "stamp"  # on the wall clock
     # The delay from publishing a sample to its command arriving is positive, and
     # most samples are answered before the next one (h = 20 ms).
     assert 0.0 < float(reports.value(plant, "sample_to_command_p50_ms")) < 20.0

@@ -99,7 +99,7 @@ def test_ranges_and_choices_are_what_ros2_param_describe_shows():
     assert "none" in by_name()["pid.y.anti_windup"].description
     assert by_name()["consecutive.x.c"].choices == ()
     assert by_name()["algorithm"].choices == ("consecutive", "pid", "lqr")
-    assert by_name()["reference_sync"].choices == ("auto", "exact", "latest")
+    assert by_name()["reference_sync"].choices == ("auto", "exact", "stamp", "latest")
 
 
 def test_the_defaults_build_every_law_on_both_axes():
@@ -128,7 +128,7 @@ def test_shared_values_reach_every_law_and_direction_goes_per_axis():
 
 @pytest.mark.parametrize("change, message", [
     ({"algorithm": "mpc"}, r"^algorithm 'mpc' is unknown; choose one of consecutive, pid, lqr$"),
-    ({"reference_sync": "soon"}, r"^reference_sync must be one of auto, exact, latest$"),
+    ({"reference_sync": "soon"}, r"^reference_sync must be one of auto, exact, stamp, latest$"),
     ({"direction": [1]}, r"^direction must have 2 elements \(x, y\), got 1$"),
     ({"direction": [1, 1, 1]}, r"^direction must have 2 elements"),
     ({"lqr.y.r_u": -1.0}, r"^lqr\.y: "),

@@ -19,7 +19,7 @@ from ballplate_control.pairing import (
     Action,
     MeasurementPairing,
     Sample,
-    exact_sync,
+    pairing_mode,
 )
 
 H_NS = 20_000_000
@@ -36,8 +36,8 @@ def ref_at(k: int) -> tuple[float, float]:
     return (0.001 * k, -0.002 * k)
 
 
-def pairing(exact: bool = True, uses_accel: bool = False) -> MeasurementPairing:
-    return MeasurementPairing(exact, BOUND_M, uses_accel)
+def pairing(mode: str = "exact", uses_accel: bool = False) -> MeasurementPairing:
+    return MeasurementPairing(mode, BOUND_M, uses_accel)
 
 
 def answered(p: MeasurementPairing, k: int, y=BALL) -> Sample:
@@ -158,7 +158,7 @@ def test_with_no_reference_at_all_a_measurement_waits_for_one():
 # ----------------------------------------------------------------- latest mode
 
 def test_latest_pairing_answers_at_once_with_the_newest_reference_uncounted():
-    p = pairing(exact=False, uses_accel=True)
+    p = pairing(mode="latest", uses_accel=True)
     p.on_reference(stamp(0), ref_at(0))
     p.on_reference(stamp(1), ref_at(1))
     p.on_accel(stamp(1), (0.1, 0.2))
@@ -174,32 +174,42 @@ def test_latest_pairing_answers_at_once_with_the_newest_reference_uncounted():
 
 
 def test_latest_pairing_takes_the_reference_received_last_even_for_a_stamp_seen_before():
-    p = pairing(exact=False)
+    p = pairing(mode="latest")
     p.on_reference(stamp(4), ref_at(4))
     p.on_reference(stamp(4), (0.06, 0.06))  # the same stamp again, a new value
     assert p.on_measurement(stamp(4), BALL).sample.y_m == (0.06, 0.06)
 
 
 def test_latest_pairing_with_no_reference_yet_answers_nothing_until_one_comes():
-    p = pairing(exact=False)
+    p = pairing(mode="latest")
     assert p.on_measurement(stamp(0), BALL).action is Action.NOTHING
     decision = p.on_reference(stamp(0), ref_at(3))
     assert decision.action is Action.READY
     assert decision.sample.t_ns == stamp(0) and decision.sample.y_m == ref_at(3)
 
 
-@pytest.mark.parametrize("mode, sim_time, exact", [
-    ("exact", False, True), ("exact", True, True), ("auto", True, True),
-    ("auto", False, False), ("latest", True, False), ("latest", False, False)])
-def test_auto_pairs_by_stamp_on_sim_time_only(mode, sim_time, exact):
-    assert exact_sync(mode, sim_time) is exact
+@pytest.mark.parametrize("reference_sync, sim_time, mode", [
+    ("exact", False, "exact"), ("exact", True, "exact"), ("auto", True, "exact"),
+    ("auto", False, "stamp"), ("stamp", True, "stamp"), ("latest", True, "latest"),
+    ("latest", False, "latest")])
+def test_auto_waits_for_the_stamp_on_sim_time_and_takes_it_at_once_on_the_wall_clock(
+        reference_sync, sim_time, mode):
+    assert pairing_mode(reference_sync, sim_time) == mode
+
+
+@pytest.mark.parametrize("mode", ["soon", "", "Exact"])
+def test_an_unknown_mode_is_refused(mode):
+    with pytest.raises(ValueError, match="is not one of"):
+        pairing_mode(mode, sim_time=False)
+    with pytest.raises(ValueError, match="is not one of"):
+        MeasurementPairing(mode, BOUND_M, uses_accel=False)
 
 
 def test_a_changed_mode_and_bound_apply_from_the_next_input():
-    p = pairing(exact=True)
+    p = pairing(mode="exact")
     p.on_reference(stamp(0), ref_at(0))
-    p.configure(False, (0.2, 0.2), uses_accel=False)
-    assert not p.exact
+    p.configure("latest", (0.2, 0.2), uses_accel=False)
+    assert p.mode == "latest"
     decision = p.on_measurement(stamp(3), (0.18, -0.19))  # inside the new bound
     assert decision.action is Action.READY and decision.sample.y_m == ref_at(0)
 
@@ -210,10 +220,10 @@ def test_a_law_that_stops_using_the_acceleration_forgets_the_stored_ones():
     p.on_accel(stamp(2), (0.8, 0.8))
     p.on_reference(stamp(1), ref_at(1))
     p.on_reference(stamp(2), ref_at(2))
-    p.configure(True, BOUND_M, uses_accel=False)
+    p.configure("exact", BOUND_M, uses_accel=False)
     assert p.on_measurement(stamp(1), BALL).sample.ydd_m == (0.0, 0.0)
     # And the latest one is gone too: a timeout answer gets no stale ÿ_m.
-    p.configure(True, BOUND_M, uses_accel=True)
+    p.configure("exact", BOUND_M, uses_accel=True)
     p.on_measurement(stamp(2), BALL)
     assert p.on_sync_timeout().sample.ydd_m == (0.0, 0.0)
 
@@ -269,7 +279,7 @@ def test_a_non_finite_reference_is_dropped_counted_and_never_tracked(y_m):
                          NON_FINITE_REFERENCE: 1}
     assert p.on_measurement(stamp(1), BALL).action is Action.WAIT
     assert p.on_sync_timeout().action is Action.NOTHING  # not even as the latest
-    latest = pairing(exact=False)
+    latest = pairing(mode="latest")
     latest.on_reference(stamp(1), y_m)
     assert latest.on_measurement(stamp(1), BALL).action is Action.NOTHING
 
@@ -324,7 +334,7 @@ def test_a_restart_forgets_the_references_stored_after_the_new_stamp():
 
 
 def test_a_restart_forgets_the_latest_reference_too():
-    p = pairing(exact=False)
+    p = pairing(mode="latest")
     for k in range(6):
         answered(p, k)
     decision = p.on_measurement(stamp(1), BALL)
@@ -405,3 +415,50 @@ def test_the_last_200_accelerations_are_kept_for_pairing():
 
     assert not first_sample_waits(200)
     assert first_sample_waits(201)
+
+
+# ------------------------------------------------------------------ stamp mode
+
+def test_stamp_pairing_answers_at_once_with_the_reference_at_the_measurements_stamp():
+    p = pairing(mode="stamp", uses_accel=True)
+    for k in range(4):  # a straight path: its parabola is the line itself
+        p.on_reference(stamp(k), ref_at(k))
+        p.on_accel(stamp(k), (0.25 * k, 0.0))
+    decision = p.on_measurement(stamp(2) + H_NS // 4, BALL)  # between two: their line
+    assert decision.action is Action.READY and not decision.fell_back
+    assert decision.sample.y_m == pytest.approx(ref_at(2.25), abs=1e-12)
+    assert decision.sample.ydd_m == pytest.approx((0.5625, 0.0), abs=1e-12)
+    decision = p.on_measurement(stamp(3) + H_NS // 2, BALL)  # half a period past the newest
+    assert decision.action is Action.READY and not decision.fell_back
+    assert decision.sample.y_m == pytest.approx(ref_at(3.5), abs=1e-12)
+    assert decision.sample.ydd_m == (0.75, 0.0)  # ÿ_m is held, not extrapolated
+    assert p.reference_track.extrapolated == 1 and p.reference_track.interpolated == 1
+    assert p.fallbacks == 0
+
+
+def test_stamp_pairing_with_no_reference_yet_answers_nothing_until_one_comes():
+    p = pairing(mode="stamp")
+    assert p.on_measurement(stamp(5), BALL).action is Action.NOTHING
+    decision = p.on_reference(stamp(0), ref_at(0))
+    assert decision.action is Action.READY and decision.sample.y_m == ref_at(0)
+
+
+def test_stamp_pairing_forgets_the_references_of_a_restarted_run():
+    p = pairing(mode="stamp")
+    for k in range(10, 14):
+        p.on_reference(stamp(k), ref_at(k))
+    answered_stamp = p.on_measurement(stamp(13), BALL).sample.t_ns
+    decision = p.on_measurement(stamp(2), BALL)  # the plant restarted
+    assert decision.restarted_from_ns == answered_stamp
+    assert decision.action is Action.NOTHING  # nothing of the new run yet
+    p.on_reference(stamp(2), (0.5, 0.5))
+    assert p.on_measurement(stamp(3), BALL).sample.y_m == (0.5, 0.5)
+
+
+def test_a_switch_to_stamp_pairing_has_the_references_received_before_it():
+    p = pairing(mode="latest")
+    for k in range(4):
+        p.on_reference(stamp(k), ref_at(k))
+    assert p.on_measurement(stamp(1), BALL).sample.y_m == ref_at(3)
+    p.configure("stamp", BOUND_M, uses_accel=False)
+    assert p.on_measurement(stamp(2), BALL).sample.y_m == ref_at(2)

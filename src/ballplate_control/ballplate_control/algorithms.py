@@ -120,7 +120,7 @@ def _spec(name: str, field_name: str, value, description: str) -> ParamSpec:
 # ------------------------------------------------- the controller node's parameters
 
 AXES = ("x", "y")
-SYNC_MODES = ("auto", "exact", "latest")
+SYNC_MODES = ("auto", "exact", "stamp", "latest")
 
 
 def _axis_specs() -> list[ParamSpec]:
@@ -161,8 +161,11 @@ def controller_specs() -> tuple[ParamSpec, ...]:
         ParamSpec("algorithm", "consecutive", "control law, switchable live",
                   choices=tuple(ALGORITHMS)),
         ParamSpec("reference_sync", "auto",
-                  "pairing of measurement and reference: exact stamp (lockstep), latest "
-                  "(realtime), auto = exact with use_sim_time", choices=SYNC_MODES),
+                  "pairing of measurement and reference: exact = wait for the reference "
+                  "of the same stamp (lockstep); stamp = at once, the reference "
+                  "interpolated or extrapolated to the measurement's stamp (wall clock); "
+                  "latest = the newest reference, whatever its stamp; auto = exact with "
+                  "use_sim_time, else stamp", choices=SYNC_MODES),
         ParamSpec("sync_timeout_s", 10.0,
                   "exact sync: wall time to wait for the reference of a stamp (s); past it "
                   "the latest reference is used, logged as an ERROR and counted", 0.0, 600.0),

@@ -1,8 +1,10 @@
 """``controller`` node: the consecutive compensator (or a baseline) between topics.
 
 On each ``ball/position`` it pairs the measurement with the reference of the same
-stamp (exact-time sync; only past the generous ``sync_timeout_s`` the latest one,
-logged as an ERROR and counted; docs/interfaces.md, "Lockstep timing"), computes u
+stamp: in lockstep it waits for that one (exact-time sync; only past the generous
+``sync_timeout_s`` the latest one, logged as an ERROR and counted; docs/interfaces.md,
+"Lockstep timing"), on the wall clock it takes the reference interpolated or
+extrapolated to the measurement's stamp (``reference_sync``), computes u
 and publishes ``servo/command`` stamped with the measurement's stamp, plus
 ``controller/error`` while something subscribes to it, and with the compensator's
 adaptation on (Remark 2) its adapted gain on ``controller/kappa``. On the wall clock its
@@ -57,7 +59,7 @@ from ballplate_control.pairing import (
     Decision,
     MeasurementPairing,
     Sample,
-    exact_sync,
+    pairing_mode,
 )
 
 
@@ -102,7 +104,7 @@ class ControllerNode(Node):
         self._accel_sub = None
         self._update_accel_subscription()
         self._pairing = MeasurementPairing(
-            self._exact_sync(), self._config.measurement_bound_m, self._accel_sub is not None
+            self._pairing_mode(), self._config.measurement_bound_m, self._accel_sub is not None
         )
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # Armed only while a measurement waits for its reference (no polling), up to
@@ -175,7 +177,7 @@ class ControllerNode(Node):
         self._adapting = self._adapts()
         self._update_accel_subscription()
         self._pairing.configure(
-            self._exact_sync(), new.measurement_bound_m, self._accel_sub is not None
+            self._pairing_mode(), new.measurement_bound_m, self._accel_sub is not None
         )
         self._sync_timer.timer_period_ns = round(max(new.sync_timeout_s, 1e-4) * 1e9)
         self._watchdog.timer_period_ns = round(self._lost_timeout_s() * 1e9)
@@ -196,8 +198,8 @@ class ControllerNode(Node):
             self.destroy_subscription(self._accel_sub)
             self._accel_sub = None
 
-    def _exact_sync(self) -> bool:
-        return exact_sync(self._config.reference_sync, self._sim_time)
+    def _pairing_mode(self) -> str:
+        return pairing_mode(self._config.reference_sync, self._sim_time)
 
     # ------------------------------------------------------------------ inputs
     def _decoded(self, topic: str, callback):
@@ -412,7 +414,11 @@ class ControllerNode(Node):
             "outliers_rejected": sum(c.outliers_rejected for c in self._controllers.values()),
             **{f"dropped_{k}": v for k, v in pairing.dropped.items()},
             "dropped_undecodable": self._undecodable,
-            "reference_sync": "exact" if pairing.exact else "latest",
+            "reference_sync": pairing.mode,
+            # Stamp pairing: how each sample's reference was found (reference_at_stamp).
+            "reference_interpolated": pairing.reference_track.interpolated,
+            "reference_extrapolated": pairing.reference_track.extrapolated,
+            "reference_held": pairing.reference_track.held,
             "excitation_rad": ("off" if not self._excitation.fresh(self._steady_s()) else
                                "{:.4f}, {:.4f}".format(*self._excitation.current(
                                    self._steady_s()))),

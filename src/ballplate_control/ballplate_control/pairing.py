@@ -10,7 +10,14 @@ inputs (stamps in integer ns, values as tuples), it says what to do with each
 
 * Exact pairing (lockstep): a measurement waits for its reference and acceleration;
   only when the node's sync timeout fires does it take the latest ones, counted in
-  ``fallbacks``.  Latest pairing (the wall clock): the latest reference at once.
+  ``fallbacks``.
+* Stamp pairing (the wall clock): at once, the reference at the measurement's own
+  stamp, interpolated between the references around it or extrapolated past the
+  newest (``ballplate_control.reference_at_stamp``, which says how, and what it does
+  at a step).
+* Latest pairing: the latest reference at once, whatever its stamp.  On the wall
+  clock that is a reference a fixed 0 to h old, and the ball tracks the path that
+  much behind; kept to measure against.
 * A re-offered stamp that was answered already is to be answered again with the same
   command: the law never steps twice on one sample (``duplicates``).
 * A measurement stamp that goes back is a restart of the plant (``restarts``): the
@@ -27,18 +34,24 @@ from collections import deque
 from dataclasses import dataclass, replace
 from enum import Enum
 
+from ballplate_control.reference_at_stamp import ReferenceAtStamp
+
 __all__ = [
     "DROP_REASONS",
+    "EXACT",
+    "LATEST",
     "NON_FINITE_MEASUREMENT",
     "NON_FINITE_REFERENCE",
     "OFF_PLATE_MEASUREMENT",
+    "PAIRING_MODES",
     "PERIOD_HISTORY",
     "REFERENCE_HISTORY",
+    "STAMP",
     "Action",
     "Decision",
     "MeasurementPairing",
     "Sample",
-    "exact_sync",
+    "pairing_mode",
 ]
 
 REFERENCE_HISTORY = 200  # references (and accelerations) kept for exact pairing
@@ -51,13 +64,21 @@ DROP_REASONS = (NON_FINITE_MEASUREMENT, OFF_PLATE_MEASUREMENT, NON_FINITE_REFERE
 
 _NOTHING_ANSWERED_NS = -1
 
+EXACT, STAMP, LATEST = "exact", "stamp", "latest"
+PAIRING_MODES = (EXACT, STAMP, LATEST)
+
 Pair = tuple[float, float]
 
 
-def exact_sync(reference_sync: str, sim_time: bool) -> bool:
-    """Pair by stamp for ``exact``, and for ``auto`` on sim time (lockstep); on the
-    wall clock ``auto`` means the latest reference."""
-    return reference_sync == "exact" or (reference_sync == "auto" and sim_time)
+def pairing_mode(reference_sync: str, sim_time: bool) -> str:
+    """The pairing of the parameter ``reference_sync``: ``auto`` is exact on sim time
+    (lockstep) and the reference at the measurement's stamp on the wall clock."""
+    if reference_sync == "auto":
+        return EXACT if sim_time else STAMP
+    if reference_sync not in PAIRING_MODES:
+        raise ValueError(f"reference_sync '{reference_sync}' is not one of auto, "
+                         f"{', '.join(PAIRING_MODES)}")
+    return reference_sync
 
 
 class Action(Enum):
@@ -100,21 +121,24 @@ _NOTHING = Decision(Action.NOTHING)
 class MeasurementPairing:
     """Pairs ball/position with reference and reference/accel by stamp.
 
-    ``exact``: pair by stamp (else the latest reference); ``measurement_bound_m``: the
-    half extents (x, y) beyond which a measurement is off the plate;
-    ``uses_accel``: whether the running law takes ÿ_m (then exact pairing waits for
-    it too).  Counters: ``duplicates``, ``fallbacks``, ``restarts`` and ``dropped``
-    (per reason of DROP_REASONS), never reset.
+    ``mode``: one of PAIRING_MODES; ``measurement_bound_m``: the half extents (x, y)
+    beyond which a measurement is off the plate; ``uses_accel``: whether the running
+    law takes ÿ_m (then exact pairing waits for it too).  Counters: ``duplicates``,
+    ``fallbacks``, ``restarts`` and ``dropped`` (per reason of DROP_REASONS), never
+    reset; ``reference_track`` counts how stamp pairing found its references.
     """
 
-    def __init__(self, exact: bool, measurement_bound_m: Pair, uses_accel: bool) -> None:
-        self._exact = exact
+    def __init__(self, mode: str, measurement_bound_m: Pair, uses_accel: bool) -> None:
+        self._mode = _checked(mode)
         self._bound_m = (float(measurement_bound_m[0]), float(measurement_bound_m[1]))
         self._uses_accel = uses_accel
         self._refs: dict[int, Pair] = {}
         self._accels: dict[int, Pair] = {}
         self._latest_ref: tuple[int, Pair] | None = None
         self._latest_accel: Pair = (0.0, 0.0)
+        # Fed in every mode, so a switch to stamp pairing has its history at once.
+        self.reference_track = ReferenceAtStamp()
+        self._accel_track = ReferenceAtStamp(extrapolate=False)
         self._waiting: tuple[int, Pair] | None = None
         self._last_answered_ns = _NOTHING_ANSWERED_NS
         self._measurement_stamps: deque[int] = deque(maxlen=PERIOD_HISTORY)
@@ -123,8 +147,8 @@ class MeasurementPairing:
         self.dropped = dict.fromkeys(DROP_REASONS, 0)
 
     @property
-    def exact(self) -> bool:
-        return self._exact
+    def mode(self) -> str:
+        return self._mode
 
     @property
     def measurement_stamps_ns(self) -> list[int]:
@@ -136,13 +160,14 @@ class MeasurementPairing:
         """The last PERIOD_HISTORY accepted reference stamps of this run."""
         return list(self._reference_stamps)
 
-    def configure(self, exact: bool, measurement_bound_m: Pair, uses_accel: bool) -> None:
+    def configure(self, mode: str, measurement_bound_m: Pair, uses_accel: bool) -> None:
         """New settings, in force from the next input on."""
         if self._uses_accel and not uses_accel:
             # No more ÿ_m arrives: what is stored would be stale if a law took it up again.
             self._accels.clear()
+            self._accel_track.clear()
             self._latest_accel = (0.0, 0.0)
-        self._exact = exact
+        self._mode = _checked(mode)
         self._bound_m = (float(measurement_bound_m[0]), float(measurement_bound_m[1]))
         self._uses_accel = uses_accel
 
@@ -177,6 +202,7 @@ class MeasurementPairing:
         self._reference_stamps.append(t_ns)
         self._refs[t_ns] = (y_m[0], y_m[1])
         _keep_latest(self._refs)
+        self.reference_track.add(t_ns, y_m)
         if self._latest_ref is None or t_ns >= self._latest_ref[0]:
             self._latest_ref = (t_ns, (y_m[0], y_m[1]))
         return self._try_answer(force=False)
@@ -189,6 +215,7 @@ class MeasurementPairing:
             return Decision(Action.DROPPED, reason=NON_FINITE_REFERENCE)
         self._accels[t_ns] = (ydd_m[0], ydd_m[1])
         _keep_latest(self._accels)
+        self._accel_track.add(t_ns, ydd_m)
         self._latest_accel = (ydd_m[0], ydd_m[1])
         return self._try_answer(force=False)
 
@@ -209,20 +236,23 @@ class MeasurementPairing:
         if self._waiting is None:
             return _NOTHING
         t_ns, y = self._waiting
-        ref = self._refs.get(t_ns) if self._exact else None
+        exact_ref = self._refs.get(t_ns) if self._mode == EXACT else None
         accel_missing = self._uses_accel and t_ns not in self._accels
-        if self._exact and not force and (ref is None or accel_missing):
+        if self._mode == EXACT and not force and (exact_ref is None or accel_missing):
             return _WAIT  # for y_m(t_k) and ÿ_m(t_k), at most sync_timeout_s
-        fell_back = False
-        if ref is None:
-            if self._latest_ref is None:
-                return _NOTHING  # no reference at all yet: nothing sensible to track
-            if self._exact:
-                # Past the timeout the pairing depends on wall time: the node says so.
-                self.fallbacks += 1
-                fell_back = True
-            ref = self._latest_ref[1]
-        accel = self._accels.get(t_ns, self._latest_accel)
+        if exact_ref is None and self._latest_ref is None:
+            return _NOTHING  # no reference at all yet: nothing sensible to track
+        if self._mode == STAMP:
+            accel = self._accel_track.at(t_ns) or (0.0, 0.0)
+            return self._ready(t_ns, y, self.reference_track.at(t_ns), accel, False)
+        # Exact past the timeout: the pairing now depends on wall time (the node says so).
+        fell_back = self._mode == EXACT and exact_ref is None
+        if fell_back:
+            self.fallbacks += 1
+        ref = self._latest_ref[1] if exact_ref is None else exact_ref
+        return self._ready(t_ns, y, ref, self._accels.get(t_ns, self._latest_accel), fell_back)
+
+    def _ready(self, t_ns: int, y: Pair, ref: Pair, accel: Pair, fell_back: bool) -> Decision:
         self._waiting = None
         self._last_answered_ns = t_ns
         return Decision(Action.READY, Sample(t_ns, y, ref, accel), fell_back=fell_back)
@@ -238,10 +268,18 @@ class MeasurementPairing:
         for store in (self._refs, self._accels):
             for stamp in [s for s in store if s > t_ns]:
                 del store[stamp]
+        self.reference_track.forget_after(t_ns)
+        self._accel_track.forget_after(t_ns)
         if self._latest_ref is not None and self._latest_ref[0] > t_ns:
             self._latest_ref = None
         self._measurement_stamps.clear()
         self._reference_stamps.clear()
+
+
+def _checked(mode: str) -> str:
+    if mode not in PAIRING_MODES:
+        raise ValueError(f"pairing mode '{mode}' is not one of {', '.join(PAIRING_MODES)}")
+    return mode
 
 
 def _keep_latest(store: dict[int, Pair]) -> None:
