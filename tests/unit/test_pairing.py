@@ -462,3 +462,90 @@ def test_a_switch_to_stamp_pairing_has_the_references_received_before_it():
     assert p.on_measurement(stamp(1), BALL).sample.y_m == ref_at(3)
     p.configure("stamp", BOUND_M, uses_accel=False)
     assert p.on_measurement(stamp(2), BALL).sample.y_m == ref_at(2)
+
+
+def test_stamp_pairing_without_any_acceleration_feeds_forward_nothing():
+    p = pairing(mode="stamp", uses_accel=True)
+    p.on_reference(stamp(0), ref_at(0))
+    decision = p.on_measurement(stamp(0) + H_NS // 2, BALL)
+    assert decision.sample.ydd_m == (0.0, 0.0) and decision.sample.y == BALL
+
+
+# ------------------------------------------------ counters and edges, each mode
+
+def test_each_drop_is_counted_not_only_the_first():
+    p = pairing(uses_accel=True)
+    for k in range(3):
+        p.on_reference(stamp(k), (math.nan, 0.0))
+        p.on_accel(stamp(k), (0.0, math.inf))
+        p.on_measurement(stamp(k), (math.nan, 0.0))
+        p.on_measurement(stamp(k), (0.5, 0.0))
+    assert p.dropped == {NON_FINITE_MEASUREMENT: 3, OFF_PLATE_MEASUREMENT: 3,
+                         NON_FINITE_REFERENCE: 6}
+
+
+def test_each_restart_is_counted():
+    p = pairing()
+    for _ in range(3):
+        answered(p, 5)
+        p.on_reference(stamp(2), ref_at(2))
+        assert p.on_measurement(stamp(2), BALL).restarted_from_ns == stamp(5)
+    assert p.restarts == 3
+
+
+def test_restarts_one_after_another_each_answered_from_what_is_stored_for_them():
+    p = pairing(mode="exact")
+    for k in range(7):
+        answered(p, k)
+    # The plant restarts at t_2, then at t_1: each answered at once with the stored
+    # reference of its stamp; the old run's later ones (and the latest) are forgotten.
+    for k in (2, 1):
+        decision = p.on_measurement(stamp(k), BALL)
+        assert decision.restarted_from_ns is not None
+        assert decision.action is Action.READY and decision.sample.y_m == ref_at(k)
+    assert p.restarts == 2
+    assert p.on_measurement(stamp(3), BALL).action is Action.WAIT
+
+
+def test_latest_pairing_after_a_restart_keeps_the_reference_of_the_restart_stamp():
+    p = pairing(mode="latest")
+    for k in range(6):
+        p.on_reference(stamp(k), ref_at(k))
+    p.on_measurement(stamp(8), BALL)
+    decision = p.on_measurement(stamp(5), BALL)  # the plant restarted at t_5
+    assert decision.restarted_from_ns == stamp(8) and decision.sample.y_m == ref_at(5)
+
+
+def test_a_restart_on_a_refused_measurement_leaves_nothing_of_the_old_run_waiting():
+    p = pairing(mode="exact")
+    answered(p, 5)
+    p.on_measurement(stamp(6), BALL)  # waits for its reference
+    decision = p.on_measurement(stamp(2), (0.9, 0.0))  # back in time, and off the plate
+    assert decision.action is Action.DROPPED and decision.restarted_from_ns == stamp(5)
+    assert p.on_reference(stamp(6), ref_at(6)).action is Action.NOTHING
+    assert p.on_sync_timeout().action is Action.NOTHING
+
+
+def test_a_reference_offered_again_for_its_stamp_keeps_the_period_history():
+    p = pairing(mode="exact")
+    for k in range(5):
+        answered(p, k)
+    p.on_reference(stamp(4), ref_at(4))  # the same stamp again
+    assert p.reference_stamps_ns == [stamp(k) for k in range(5)] + [stamp(4)]
+    assert p.measurement_stamps_ns == [stamp(k) for k in range(5)]
+
+
+def test_a_changed_bound_applies_to_each_axis_its_own():
+    p = pairing(mode="latest")
+    p.on_reference(stamp(0), ref_at(0))
+    p.configure("latest", (0.2, 0.05), uses_accel=False)
+    assert p.on_measurement(stamp(1), (0.18, 0.0)).action is Action.READY
+    assert p.on_measurement(stamp(2), (0.0, 0.06)).reason == OFF_PLATE_MEASUREMENT
+
+
+def test_a_law_that_keeps_using_the_acceleration_keeps_the_stored_ones():
+    p = pairing(uses_accel=True)
+    p.on_accel(stamp(1), (0.7, 0.7))
+    p.on_reference(stamp(1), ref_at(1))
+    p.configure("exact", (0.2, 0.2), uses_accel=True)  # another bound, ÿ_m still used
+    assert p.on_measurement(stamp(1), BALL).sample.ydd_m == (0.7, 0.7)

@@ -69,10 +69,18 @@ def test_a_stamp_of_a_reference_gets_that_reference_and_one_between_two_their_li
     assert (track.interpolated, track.extrapolated, track.held) == (2, 0, 0)
 
 
+def test_the_newest_and_the_oldest_stamp_get_their_own_references_interpolated():
+    track = grid_track(lambda t: (t * 1e-9, -2.0 * t * 1e-9), 6)  # keeps stamps 2..5
+    assert track.at(EPOCH_NS + 5 * H_NS) == (0.1, -0.2)
+    assert track.at(EPOCH_NS + 2 * H_NS) == (0.04, -0.08)
+    assert (track.interpolated, track.extrapolated, track.held) == (2, 0, 0)
+
+
 def test_a_stamp_older_than_every_reference_kept_gets_the_oldest_and_is_counted_held():
     track = grid_track(lambda t: (t * 1e-9, 0.0), 6)  # keeps stamps 2..5
     assert track.at(EPOCH_NS) == (0.04, 0.0)
-    assert track.held == 1
+    assert track.at(EPOCH_NS + H_NS) == (0.04, 0.0)
+    assert (track.interpolated, track.held) == (0, 2)
 
 
 def test_past_the_newest_it_extrapolates_only_with_four_references():
@@ -84,6 +92,8 @@ def test_past_the_newest_it_extrapolates_only_with_four_references():
     true = circle(3 * H_NS + 14 * MS)
     assert abs(x - true[0]) < 1e-6 and abs(y - true[1]) < 1e-6
     assert (track.extrapolated, track.held) == (1, 1)
+    track.at(lead + H_NS + MS)
+    assert (track.extrapolated, track.held) == (2, 1)
 
 
 def test_a_sample_far_past_a_stalled_reference_gets_the_path_a_bounded_lead_ahead():
@@ -118,12 +128,16 @@ def test_after_a_step_the_newest_is_held_until_the_path_is_smooth_again(jump_m):
     assert old.extrapolated == extrapolated + 1
 
 
-def test_a_deviation_just_past_the_tolerance_is_a_step_and_just_within_is_not():
-    for deviation, held in ((0.9 * SMOOTH_TOLERANCE_M, 0), (1.1 * SMOOTH_TOLERANCE_M, 1)):
-        track = grid_track(lambda t: (0.0, 0.0), 3)
-        track.add(EPOCH_NS + 3 * H_NS, (0.0, deviation))
-        track.at(EPOCH_NS + 3 * H_NS + 5 * MS)
-        assert track.held == held
+@pytest.mark.parametrize("deviation_m, held", [
+    (0.9 * SMOOTH_TOLERANCE_M, 0), (SMOOTH_TOLERANCE_M, 0), (1.1 * SMOOTH_TOLERANCE_M, 1)])
+@pytest.mark.parametrize("axis", [0, 1])
+def test_a_deviation_past_the_tolerance_on_either_axis_is_a_step_and_up_to_it_is_not(
+        deviation_m, held, axis):
+    track = grid_track(lambda t: (0.0, 0.0), 3)  # its parabola foretells 0 exactly
+    deviated = (deviation_m, 0.0) if axis == 0 else (0.0, -deviation_m)
+    track.add(EPOCH_NS + 3 * H_NS, deviated)
+    track.at(EPOCH_NS + 3 * H_NS + 5 * MS)
+    assert track.held == held
 
 
 def test_without_extrapolation_it_interpolates_and_holds_the_newest():
@@ -131,6 +145,22 @@ def test_without_extrapolation_it_interpolates_and_holds_the_newest():
     assert track.at(EPOCH_NS + 4 * H_NS + 10 * MS) == (0.08, 1.0)
     assert track.at(EPOCH_NS + 3 * H_NS + 10 * MS)[0] == pytest.approx(0.07, abs=1e-12)
     assert (track.interpolated, track.extrapolated, track.held) == (1, 0, 1)
+
+
+def test_a_reference_of_a_stamp_again_replaces_its_value_and_keeps_the_older_ones():
+    track = grid_track(circle, 4)
+    track.add(EPOCH_NS + 3 * H_NS, (0.5, 0.5))
+    assert len(track) == 4 and track.at(EPOCH_NS + 3 * H_NS) == (0.5, 0.5)
+    track.add(EPOCH_NS + 3 * H_NS + 1, (0.6, 0.6))  # a nanosecond later: both kept
+    track.add(EPOCH_NS + 3 * H_NS + 1, (0.7, 0.7))
+    assert len(track) == 4 and track.at(EPOCH_NS + 3 * H_NS) == (0.5, 0.5)
+    assert track.at(EPOCH_NS + 3 * H_NS + 1) == (0.7, 0.7)
+
+
+def test_forgetting_after_a_stamp_keeps_that_stamps_reference():
+    track = grid_track(lambda t: (t * 1e-9, 0.0), 4)
+    track.forget_after(EPOCH_NS + 2 * H_NS)
+    assert len(track) == 3 and track.at(EPOCH_NS + 3 * H_NS) == (0.04, 0.0)
 
 
 def test_a_stamp_that_goes_back_forgets_what_came_after_it():

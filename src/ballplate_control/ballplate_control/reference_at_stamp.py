@@ -47,14 +47,14 @@ _KEPT = 4  # the three of the parabola and the one before, to check it was smoot
 
 
 def _parabola(points: list[tuple[int, Pair]], t_ns: int) -> Pair:
-    """Lagrange's parabola through three (stamp, value) points, at t_ns (times in s
-    from the newest stamp, so epoch nanoseconds lose no precision)."""
-    origin = points[-1][0]
-    (t0, v0), (t1, v1), (t2, v2) = [((s - origin) * 1e-9, v) for s, v in points]
-    t = (t_ns - origin) * 1e-9
-    w0 = (t - t1) * (t - t2) / ((t0 - t1) * (t0 - t2))
-    w1 = (t - t0) * (t - t2) / ((t1 - t0) * (t1 - t2))
-    w2 = (t - t0) * (t - t1) / ((t2 - t0) * (t2 - t1))
+    """Lagrange's parabola through three (stamp, value) points, the newest last, at
+    t_ns.  Times are in s from the newest stamp, so epoch nanoseconds lose no
+    precision, and the newest's time is 0."""
+    (s0, v0), (s1, v1), (s2, v2) = points
+    t0, t1, t = ((stamp - s2) * 1e-9 for stamp in (s0, s1, t_ns))
+    w0 = t * (t - t1) / (t0 * (t0 - t1))
+    w1 = t * (t - t0) / (t1 * (t1 - t0))
+    w2 = (t - t0) * (t - t1) / (t0 * t1)
     return (w0 * v0[0] + w1 * v1[0] + w2 * v2[0], w0 * v0[1] + w1 * v1[1] + w2 * v2[1])
 
 
@@ -110,20 +110,19 @@ class ReferenceAtStamp:
         return _parabola(points, min(t_ns, lead_limit_ns))
 
     def _within(self, t_ns: int) -> Pair:
-        later = None
-        for point in reversed(self._recent):
-            if point[0] <= t_ns:
-                self.interpolated += 1
-                return point[1] if point[0] == t_ns else _line(point, later, t_ns)
-            later = point
-        self.held += 1
-        return later[1]  # older than all kept: the oldest is the nearest there is
+        """The value at a stamp no later than the newest's."""
+        points = list(self._recent)
+        if t_ns < points[0][0]:
+            self.held += 1
+            return points[0][1]  # older than all kept: the oldest is the nearest there is
+        self.interpolated += 1
+        k = next(i for i, (stamp, _) in enumerate(points) if stamp >= t_ns)
+        return points[k][1] if points[k][0] == t_ns else _line(points[k - 1], points[k], t_ns)
 
     def _smooth(self) -> bool:
         """Whether the parabola through the three before the newest foretold it."""
         if len(self._recent) < _KEPT:
             return False
         points = list(self._recent)
-        foretold = _parabola(points[:3], points[3][0])
-        actual = points[3][1]
-        return all(abs(f - a) <= SMOOTH_TOLERANCE_M for f, a in zip(foretold, actual, strict=True))
+        (x, y), (x_seen, y_seen) = _parabola(points[:3], points[3][0]), points[3][1]
+        return max(abs(x - x_seen), abs(y - y_seen)) <= SMOOTH_TOLERANCE_M
