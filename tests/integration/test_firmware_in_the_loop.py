@@ -361,6 +361,8 @@ def test_firmware_counts_injected_faults_and_its_watchdog_levels_the_plate(graph
 
 # Commands in the echo test: a second of samples, each answered at once.
 ECHO_COMMANDS = 50
+# A command not echoed within this many samples (a second and more) is never echoed.
+ECHO_GIVEN_UP_SAMPLES = 60
 
 
 def _next_sample(port: HostPort) -> tuple[int, p.Sample]:
@@ -412,14 +414,17 @@ def test_each_sample_echoes_the_last_command_by_the_next_sample(bare_rig):
     # a command that reached the UART after that next Y read (this process held up on
     # a busy machine) is echoed one sample later; the harness counts every command
     # that reached the UART later than 16.8 ms after the last Y read as late (timing's
-    # late_commands), so there are at most as many echoes a sample late. None can be
-    # later still: the harness takes the host's bytes within 1 ms of AVR time and the
-    # 12 bytes take 1 ms, and in those ~2 ms at most one sample can begin.
+    # late_commands), so there are at most as many echoes a sample late or later. The
+    # harness takes the host's bytes within 1 ms of AVR time and the 12 bytes take
+    # 1 ms, so a command is later still only when the harness itself was held up
+    # between the pty and the AVR (a freeze of its process on a busy machine, seen
+    # beside the load harness): it counts that command late too.
     late = bare_rig.ctl("timing")["late_commands"]
     print(f"samples from a command to its echo: {collections.Counter(samples_to_echo)}; "
           f"{late['n']} of {late['of']} commands too late for their servo frame")
     assert late["of"] == ECHO_COMMANDS
-    assert samples_to_echo.count(2) <= late["n"], (samples_to_echo, late)
+    later = [n for n in samples_to_echo if n >= 2]
+    assert len(later) <= late["n"], (collections.Counter(samples_to_echo), late)
 
 
 def _sample_after_statuses(port: HostPort) -> p.Sample:
@@ -467,10 +472,10 @@ def test_a_config_at_any_phase_leaves_every_sample_on_the_device_clock(bare_rig)
 
 def _samples_until_echo(port: HostPort, seq: int, previous: int | None) -> int:
     """Samples begun after command seq was written, up to the one that echoes it
-    (a sample begun before the write was on its way already: not counted); fails at
-    a second one without the echo."""
+    (a sample begun before the write was on its way already: not counted); fails
+    after ECHO_GIVEN_UP_SAMPLES without the echo."""
     counted = 0
-    for _ in range(3):  # one on its way, then at most two counted
+    for _ in range(ECHO_GIVEN_UP_SAMPLES):
         after, s = _next_sample(port)
         counted += after == port.writes
         if s.command_seq == seq:
@@ -478,5 +483,5 @@ def _samples_until_echo(port: HostPort, seq: int, previous: int | None) -> int:
             return counted
         # Until then the sample reports the command in force before it.
         assert previous is None or s.command_seq == previous, (seq, previous, s)
-        assert counted < 2, f"command seq {seq} not echoed by the 2 samples after it: {s}"
-    raise AssertionError(f"command seq {seq}: three samples without the echo")
+    raise AssertionError(f"command seq {seq}: {ECHO_GIVEN_UP_SAMPLES} samples without "
+                         "the echo")
