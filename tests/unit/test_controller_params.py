@@ -100,6 +100,22 @@ def test_ranges_and_choices_are_what_ros2_param_describe_shows():
     assert by_name()["consecutive.x.c"].choices == ()
     assert by_name()["algorithm"].choices == ("consecutive", "pid", "lqr")
     assert by_name()["reference_sync"].choices == ("auto", "exact", "stamp", "latest")
+    timeout = by_name()["sync_timeout_s"]
+    assert (timeout.min_value, timeout.max_value) == (0.0, 600.0)
+
+
+def test_only_the_sample_period_is_read_only():
+    # h sizes the law's discretisation and the reference's grid for the node's life.
+    assert [s.name for s in specs() if s.read_only] == ["h"]
+
+
+def test_a_polynomial_given_as_a_list_reaches_the_law_as_a_tuple():
+    # ROS parameters arrive as lists; the frozen law parameters hold tuples, so a
+    # config compares equal to the same gains however they were given.
+    values = _defaults()
+    values["consecutive.x.d"] = [1.0, 0.4]
+    px, _ = build_config(values).params["consecutive"]
+    assert px.d == (1.0, 0.4) and isinstance(px.d, tuple)
 
 
 def test_the_defaults_build_every_law_on_both_axes():

@@ -215,8 +215,8 @@ def build_config(values: dict[str, Any]) -> ControllerConfig:
                 elif f.name in COMMON_FIELDS:
                     kwargs[f.name] = values[f.name]
                 else:
-                    v = values[f"{algo}.{axis}.{f.name}"]
-                    kwargs[f.name] = tuple(v) if not isinstance(v, (str, bool, int, float)) else v
+                    # Lists (as ROS gives them) too: each law's params store float tuples.
+                    kwargs[f.name] = values[f"{algo}.{axis}.{f.name}"]
             try:
                 pair.append(params_cls(**kwargs))
             except ValueError as exc:
