@@ -197,12 +197,18 @@ def test_auto_waits_for_the_stamp_on_sim_time_and_takes_it_at_once_on_the_wall_c
     assert pairing_mode(reference_sync, sim_time) == mode
 
 
-@pytest.mark.parametrize("mode", ["soon", "", "Exact"])
+@pytest.mark.parametrize("mode", ["soon", "", "Exact", "auto"])
 def test_an_unknown_mode_is_refused(mode):
-    with pytest.raises(ValueError, match="is not one of"):
-        pairing_mode(mode, sim_time=False)
-    with pytest.raises(ValueError, match="is not one of"):
+    with pytest.raises(ValueError, match="is not one of exact, stamp, latest"):
         MeasurementPairing(mode, BOUND_M, uses_accel=False)
+    p = pairing(uses_accel=True)
+    p.on_accel(stamp(1), (0.7, 0.7))
+    p.on_reference(stamp(1), ref_at(1))
+    with pytest.raises(ValueError, match="is not one of"):
+        p.configure(mode, (0.01, 0.01), uses_accel=False)
+    # Nothing of the refused settings took: the mode, the bound, the stored ÿ_m.
+    assert p.mode == "exact"
+    assert p.on_measurement(stamp(1), BALL).sample.ydd_m == (0.7, 0.7)
 
 
 def test_a_changed_mode_and_bound_apply_from_the_next_input():

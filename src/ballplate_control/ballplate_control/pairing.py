@@ -71,13 +71,11 @@ Pair = tuple[float, float]
 
 
 def pairing_mode(reference_sync: str, sim_time: bool) -> str:
-    """The pairing of the parameter ``reference_sync``: ``auto`` is exact on sim time
-    (lockstep) and the reference at the measurement's stamp on the wall clock."""
+    """The pairing of the (validated) parameter ``reference_sync``: ``auto`` is exact on
+    sim time (lockstep) and the reference at the measurement's stamp on the wall
+    clock; the others name their mode."""
     if reference_sync == "auto":
         return EXACT if sim_time else STAMP
-    if reference_sync not in PAIRING_MODES:
-        raise ValueError(f"reference_sync '{reference_sync}' is not one of auto, "
-                         f"{', '.join(PAIRING_MODES)}")
     return reference_sync
 
 
@@ -161,13 +159,15 @@ class MeasurementPairing:
         return list(self._reference_stamps)
 
     def configure(self, mode: str, measurement_bound_m: Pair, uses_accel: bool) -> None:
-        """New settings, in force from the next input on."""
+        """New settings, in force from the next input on (none of them for a mode
+        that is not one of PAIRING_MODES)."""
+        mode = _checked(mode)
         if self._uses_accel and not uses_accel:
             # No more ÿ_m arrives: what is stored would be stale if a law took it up again.
             self._accels.clear()
             self._accel_track.clear()
             self._latest_accel = (0.0, 0.0)
-        self._mode = _checked(mode)
+        self._mode = mode
         self._bound_m = (float(measurement_bound_m[0]), float(measurement_bound_m[1]))
         self._uses_accel = uses_accel
 
