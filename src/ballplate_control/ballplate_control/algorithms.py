@@ -30,6 +30,7 @@ from ballplate_control.compensator import (
     ConsecutiveCompensator,
 )
 from ballplate_control.law import LawParams
+from ballplate_control.pairing import PAIRING_MODES
 
 ALGORITHMS: dict[str, tuple[type, type]] = {
     "consecutive": (CompensatorParams, ConsecutiveCompensator),
@@ -120,7 +121,7 @@ def _spec(name: str, field_name: str, value, description: str) -> ParamSpec:
 # ------------------------------------------------- the controller node's parameters
 
 AXES = ("x", "y")
-SYNC_MODES = ("auto", "exact", "stamp", "latest")
+SYNC_MODES = ("auto", *PAIRING_MODES)  # auto: exact on sim time, else stamp
 
 
 def _axis_specs() -> list[ParamSpec]:
