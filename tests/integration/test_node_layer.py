@@ -536,8 +536,12 @@ def test_a_free_running_lockstep_plant_keeps_its_diagnostics_and_markers_periodi
                      "100 s of sim time, 80 markers and 32 plant diagnostics")
     for what, period_s in (("diagnostics", nc.DIAGNOSTICS_PERIOD_S), ("markers", 0.1)):
         gaps_s = [(b - a) * 1e-9 for a, b in itertools.pairwise(sorted(stamps[what]))]
-        # A timer called twice for one period publishes twice within microseconds.
-        doubled = [g for g in gaps_s if g < 0.01 * period_s]
+        # A timer called twice for one period publishes twice within microseconds,
+        # then leaves a gap. rcl keeps a timer's phase, so a call held up by nearly a
+        # period (a busy machine) is followed at once by the next period's too, but
+        # after a gap: that pair is the machine's, not the executor's.
+        doubled = [g for i, g in enumerate(gaps_s) if g < 0.01 * period_s
+                   and not (i > 0 and gaps_s[i - 1] > 1.5 * period_s)]
         assert doubled == [], f"{what}: {len(doubled)} of {len(gaps_s)} back to back"
 
 
