@@ -229,3 +229,58 @@ def test_two_axes_that_each_leave_the_dead_time_open_pin_it_down_together():
     assert not pooled.poorly_determined and identify.dead_time_samples(fit) == 2
     # Even pooled undetermined: the base rig's 0.
     assert identify.dead_time_samples(fit_of((2.5, 5.0), (0.5, 5.0))) == 0
+
+
+def test_parameter_sets_simulated_together_each_get_their_answer_alone(fitted):
+    """The fit's Jacobian runs its stepped parameter sets in one batched plant: each
+    set's answer is, bit for bit, what it gets alone (every row of the batch is
+    integrated by itself), and sets of different dead times are refused (it sets the
+    steps' durations, which the batch shares)."""
+    variant, series, _ = fitted[0]
+    data = identify._axis_data(series, 0, identify.SEGMENT_S)
+    n_seg = data.starts.size
+    rng = np.random.default_rng(5)
+    sets = np.array([[1.0, 1.0, 1.0, 0.0, 0.0, 1.3], [1.2, 0.8, 1.5, 0.01, 0.002, 1.3],
+                     [0.9, 1.1, 0.7, -0.02, 0.0, 1.3]])
+    x0, v0 = rng.normal(0, 0.02, (3, n_seg)), rng.normal(0, 0.1, (3, n_seg))
+    base = stated(variant)
+    together = identify._simulate(data, 0, base, base.ball, H, sets, x0, v0)
+    for m in range(3):
+        alone = identify._simulate(data, 0, base, base.ball, H, sets[m:m + 1], x0[m:m + 1],
+                                   v0[m:m + 1])[0]
+        assert np.array_equal(together[m], alone), m
+    # The sets differ, and so do their answers (the test compares something).
+    assert not np.array_equal(together[0], together[1])
+    sets[1, -1] = 1.4
+    with pytest.raises(ValueError, match="share the dead time"):
+        identify._simulate(data, 0, base, base.ball, H, sets, x0, v0)
+
+
+def test_the_jacobian_is_each_parameter_stepped_alone(fitted):
+    """Forward differences in two batched simulations: every column is, bit for bit,
+    the residuals' change with that one parameter stepped alone (a segment's start
+    moves only its own segment)."""
+    variant, series, _ = fitted[0]
+    data = identify._axis_data(series, 1, identify.SEGMENT_S)
+    n_seg, n_glob = data.starts.size, len(identify.GLOBALS)
+    base = stated(variant)
+    seen = np.isfinite(np.stack([data.y[a:a + data.length] for a in data.starts]))
+    seen[0, :3] = False  # readings the screen did not give move no residual
+
+    def simulate(sets):
+        return identify._simulate(data, 1, base, base.ball, H, sets[:, :n_glob],
+                                  sets[:, n_glob:n_glob + n_seg], sets[:, n_glob + n_seg:])
+
+    rng = np.random.default_rng(8)
+    p = np.concatenate([[1.1, 0.9, 1.2, 0.005, 0.001, 0.6], rng.normal(0, 0.02, n_seg),
+                        rng.normal(0, 0.05, n_seg)])
+    steps = np.concatenate([[1e-6] * 5, [0.02], np.full(n_seg, 1e-6), np.full(n_seg, 1e-5)])
+    jac = identify._jacobian(simulate, p, steps, n_seg, seen, 2e-4)
+    at_p = simulate(p[None])[0]
+    for i in range(p.size):
+        q = p.copy()
+        q[i] += steps[i]
+        column = np.where(seen, simulate(q[None])[0] - at_p, 0.0) / (steps[i] * 2e-4)
+        assert np.array_equal(jac[:, i], column.ravel()), i
+    assert np.count_nonzero(jac[:, n_glob]) <= data.length  # the first start: its segment
+    assert np.all(jac[:3, :] == 0) and np.any(jac[:, n_glob - 1] != 0)

@@ -228,19 +228,26 @@ def _axis_params(base: PlantParams, ball: str, g: np.ndarray) -> PlantParams:
 
 def _simulate(data: _AxisData, axis: int, base: PlantParams, ball: str, h: float,
               g: np.ndarray, x0: np.ndarray, v0: np.ndarray) -> np.ndarray:
-    """(S, L) the axis's position at every sample of every segment."""
-    n_seg, length = data.starts.size, data.length
-    level = np.zeros(2)
-    level[axis] = g[3]
-    plant = Plant(_axis_params(base, ball, g), batch=n_seg, level_error_rad=level,
-                  rolling_resistance=float(g[4]))
-    whole = math.floor(g[5])
-    rest = float(g[5]) - whole
+    """(M, S, L) the axis's position at every sample of every segment, for each of M
+    parameter sets: globals ``g`` (M, 6), starts ``x0`` and ``v0`` (M, S). One batched
+    plant runs them all, so they must share the dead time (it sets the steps'
+    durations); each row of the batch is integrated alone (``rk4_rows``), so a set's
+    answer does not depend on the others beside it."""
+    n_sets, n_seg, length = g.shape[0], data.starts.size, data.length
+    dead_time = float(g[0, GLOBALS.index("dead_time_samples")])
+    if np.any(g[:, GLOBALS.index("dead_time_samples")] != dead_time):
+        raise ValueError("the parameter sets of one simulation must share the dead time")
+    level = np.zeros((n_sets * n_seg, 2))
+    level[:, axis] = np.repeat(g[:, 3], n_seg)
+    plant = Plant([p for row in g for p in [_axis_params(base, ball, row)] * n_seg],
+                  level_error_rad=level, rolling_resistance=np.repeat(g[:, 4], n_seg))
+    whole = math.floor(dead_time)
+    rest = dead_time - whole
     u = data.u
 
     def command(k: np.ndarray) -> np.ndarray:
-        cmd = np.zeros((n_seg, 2))
-        cmd[:, axis] = u[np.clip(k, 0, u.size - 1)]
+        cmd = np.zeros((n_sets * n_seg, 2))
+        cmd[:, axis] = np.tile(u[np.clip(k, 0, u.size - 1)], n_sets)
         return cmd
 
     # Each segment is simulated from WARMUP_SAMPLES before its first reading. The
@@ -251,10 +258,10 @@ def _simulate(data: _AxisData, axis: int, base: PlantParams, ball: str, h: float
     # start leaves on the ball, the segment's own (x0, v0) take up: they are the
     # ball's state at the start of the warm-up.
     first = data.starts - WARMUP_SAMPLES
-    position, velocity = np.zeros((n_seg, 2)), np.zeros((n_seg, 2))
-    position[:, axis], velocity[:, axis] = x0, v0
+    position, velocity = np.zeros((n_sets * n_seg, 2)), np.zeros((n_sets * n_seg, 2))
+    position[:, axis], velocity[:, axis] = np.ravel(x0), np.ravel(v0)
     plant.reset(position, velocity, command(first - MAX_WHOLE_DELAY - 1))
-    out = np.empty((n_seg, length))
+    out = np.empty((n_sets * n_seg, length))
     for j in range(1, WARMUP_SAMPLES + length):
         k = first + j - 1  # the interval [t_k, t_{k+1})
         if rest > 0:
@@ -263,7 +270,7 @@ def _simulate(data: _AxisData, axis: int, base: PlantParams, ball: str, h: float
         plant.step(command(k - whole), (1.0 - rest) * h)
         if j >= WARMUP_SAMPLES:
             out[:, j - WARMUP_SAMPLES] = plant.ball_position[:, axis]
-    return out
+    return out.reshape(n_sets, n_seg, length)
 
 
 # ---------------------------------------------------------------- the fit
@@ -322,25 +329,36 @@ def _jacobian(simulate, p: np.ndarray, steps: np.ndarray, n_seg: int,
               seen: np.ndarray, scale: float) -> np.ndarray:
     """Forward differences of the residuals, dense. Every global moves every
     residual; a segment's start moves only its own row of the batch, so all the
-    segments' positions are stepped in one simulation, and all their velocities in
-    one more: 8 simulations per Jacobian, not 6 + 2S."""
+    segments' positions are stepped in one parameter set, and all their velocities
+    in one more. ``simulate`` takes a stack of sets that share the dead time: ``p``,
+    each other global stepped and the two groups go in one batch, τ stepped in a
+    second (2 simulations per Jacobian, not 6 + 2S)."""
     n_glob = len(GLOBALS)
-    base = simulate(p)
+    tau = GLOBALS.index("dead_time_samples")
+    others = [i for i in range(n_glob) if i != tau]
+    groups = (slice(n_glob, n_glob + n_seg), slice(n_glob + n_seg, None))
+    stepped = [_stepped(p, steps, i) for i in others] + [_stepped(p, steps, g)
+                                                         for g in groups]
+    base, *moved = simulate(np.stack([p, *stepped]))
+    moved.append(simulate(_stepped(p, steps, tau)[None])[0])
     length = base.shape[1]
     jac = np.zeros((n_seg * length, p.size))
-    for i in range(n_glob):
-        q = p.copy()
-        q[i] += steps[i]
-        jac[:, i] = (np.where(seen, simulate(q) - base, 0.0) / (steps[i] * scale)).ravel()
+    for i, m in zip([*others, tau], [*moved[:len(others)], moved[-1]], strict=True):
+        jac[:, i] = (np.where(seen, m - base, 0.0) / (steps[i] * scale)).ravel()
     rows = np.arange(n_seg * length).reshape(n_seg, length)
-    for group in (slice(n_glob, n_glob + n_seg), slice(n_glob + n_seg, None)):
-        q = p.copy()
-        q[group] += steps[group]
-        moved = np.where(seen, simulate(q) - base, 0.0) / (steps[group][:, None] * scale)
+    for group, m in zip(groups, moved[len(others):-1], strict=True):
+        change = np.where(seen, m - base, 0.0) / (steps[group][:, None] * scale)
         columns = np.arange(p.size)[group]
         for s in range(n_seg):
-            jac[rows[s], columns[s]] = moved[s]
+            jac[rows[s], columns[s]] = change[s]
     return jac
+
+
+def _stepped(p: np.ndarray, steps: np.ndarray, which: int | slice) -> np.ndarray:
+    """``p`` with the parameters ``which`` moved by their difference steps."""
+    q = p.copy()
+    q[which] += steps[which]
+    return q
 
 
 def fit_axis(series: RunSeries, axis: int, base: PlantParams | None = None,
@@ -370,12 +388,12 @@ def fit_axis(series: RunSeries, axis: int, base: PlantParams | None = None,
     scale = _noise_scale(data.y)
     n_glob = len(GLOBALS)
 
-    def simulate(p: np.ndarray) -> np.ndarray:
-        return _simulate(data, axis, base, ball, h, p[:n_glob], p[n_glob:n_glob + n_seg],
-                         p[n_glob + n_seg:])
+    def simulate(sets: np.ndarray) -> np.ndarray:  # (M, P) → (M, S, L)
+        return _simulate(data, axis, base, ball, h, sets[:, :n_glob],
+                         sets[:, n_glob:n_glob + n_seg], sets[:, n_glob + n_seg:])
 
     def residuals(p: np.ndarray) -> np.ndarray:
-        return (np.where(seen, simulate(p) - target, 0.0) / scale).ravel()
+        return (np.where(seen, simulate(p[None])[0] - target, 0.0) / scale).ravel()
 
     x0, v0 = _initial_states(data, h)
     glob0 = np.array([1.0, 1.0, 1.0, 0.0, 0.001, dead_time_guess_samples])
