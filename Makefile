@@ -94,14 +94,16 @@ lint: setup
 	@$(ENV) && ruff check .
 
 # Tests that keep no wall-clock pace share every core (pytest-xdist): the unit tests,
-# then the integration tests of lockstep graphs and one-shot processes. They run at
-# nice 19, beside those marked realtime (a rig in real time, wall-clock rates: the
-# emulator and simavr must keep up with the wall clock), which run one at a time in
-# the foreground (tools/run_tests.py, docs/testing.md). The slowest are listed at the
+# then the integration tests of lockstep graphs and one-shot processes. Those marked
+# realtime (a rig in real time, wall-clock rates: the emulator and simavr must keep up
+# with the wall clock) run one at a time, after them. The slowest are listed at the
 # end of each part, where the time goes.
 test: setup firmware
 	@$(MAKE) --no-print-directory -C firmware check
-	@$(ENV) && ruff check . && python tools/run_tests.py
+	@$(ENV) && ruff check . && python -m pytest -n auto --dist loadgroup tests/unit tests/tools \
+	    && python -m pytest -n auto --dist loadgroup -m "not realtime" --durations=10 \
+	        tests/integration \
+	    && python -m pytest -m realtime --durations=10 tests/integration
 
 # The bridge firmware: toolchain, ELF + HEX with its size check, the simavr harness.
 firmware:
