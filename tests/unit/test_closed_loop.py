@@ -41,6 +41,36 @@ def test_the_loop_gives_the_figures_of_the_robustness_loop_for_the_same_plant(al
     assert m.saturation_share == pytest.approx(float(r.saturation_share[0]), abs=1e-12)
 
 
+@pytest.mark.parametrize("algorithm", ["consecutive", "pid", "lqr"])
+def test_on_a_tilted_rough_plate_with_two_different_axes_the_loops_agree(algorithm):
+    """The same, on a rig with a level error and rolling resistance, each axis with
+    gains of its own and the feed-forward on: the loop must hand each axis its own
+    parameters, the plant its imperfections and the controller ÿ_m, as the
+    robustness loop does (a loop that dropped any of them would track differently;
+    the last assertion shows each one matters here)."""
+    from dataclasses import replace
+
+    start, level, rough = (0.01, -0.02), (0.012, -0.017), 0.003
+    base = replace(ALGORITHMS[algorithm][0](), feedforward=True)
+    gain = {"consecutive": "kappa", "pid": "kp", "lqr": "q_pos"}[algorithm]
+    px, py = base, replace(base, **{gain: 0.7 * getattr(base, gain)})
+    plant = PlantParams(ball_mass_kg=0.15)
+    setup = LoopSetup(CIRCLE, algorithm, px, py, plant=plant, seed=3, initial_position=start,
+                      level_error_rad=level, rolling_resistance=rough)
+    m = metrics.compute(simulate(setup, 8.0), transient_s=5.0)
+    variant = RigVariant(0, plant, TouchScreenParams(), level, rough, 0, 0.0, start, 3, 0)
+    r = run_batch(ControllerSet("one", algorithm, px, py), [variant], 8.0, CIRCLE)
+    assert m.true_rms_error_mm == pytest.approx(float(r.rms_mm[0]), rel=1e-9)
+    assert m.true_max_error_mm == pytest.approx(float(r.max_mm[0]), rel=1e-9)
+    for changed in (replace(setup, params_y=px), replace(setup, params_x=py),
+                    replace(setup, level_error_rad=(0.0, 0.0)),
+                    replace(setup, rolling_resistance=0.0),
+                    replace(setup, params_x=replace(px, feedforward=False),
+                            params_y=replace(py, feedforward=False))):
+        other = metrics.compute(simulate(changed, 8.0), transient_s=5.0)
+        assert other.true_rms_error_mm != pytest.approx(m.true_rms_error_mm, rel=1e-6)
+
+
 def test_the_series_are_on_the_sample_grid_from_zero_to_the_duration():
     s = simulate(_setup(h_ns=10_000_000), 2.0)
     assert s.h == pytest.approx(0.01) and s.duration_s == pytest.approx(2.0)
@@ -89,3 +119,22 @@ def test_the_commands_are_the_controllers_answers_to_the_readings():
         r = ref.sample(float(t))
         assert law.step(float(t), tuple(y), r.position, r.acceleration) == pytest.approx(
             tuple(u), abs=0.0)
+
+
+def test_with_no_reading_the_servos_hold_the_level_start():
+    """A screen that never reports contact (its threshold above any pressure): no
+    measurement, so no command; the servos hold the level start throughout, and the
+    ball does what it does on the rig held at (0, 0) (it creeps: the servos give a
+    little under its off-centre weight)."""
+    from ballplate_sim.rig import SimulatedRig
+
+    screen = TouchScreenParams(contact_threshold_counts=1023,
+                               low_pressure_threshold_counts=1023)
+    s = simulate(_setup(screen=screen, initial_position=(0.03, -0.02)), 2.0)
+    assert s.t_meas.size == 0 and s.t_cmd.size == 0 and s.u.shape == (0, 2)
+    rig = SimulatedRig(PlantParams(), screen, seed=1)
+    rig.reset((0.03, -0.02))
+    held = [rig.measure_now().true_position_m]
+    held += [rig.advance((0.0, 0.0), 0.02).true_position_m for _ in range(100)]
+    assert np.array_equal(s.y_true, np.array(held))
+    assert not np.array_equal(s.y_true[-1], s.y_true[0])  # the creep: the test sees motion
