@@ -284,3 +284,64 @@ def test_the_jacobian_is_each_parameter_stepped_alone(fitted):
         assert np.array_equal(jac[:, i], column.ravel()), i
     assert np.count_nonzero(jac[:, n_glob]) <= data.length  # the first start: its segment
     assert np.all(jac[:3, :] == 0) and np.any(jac[:, n_glob - 1] != 0)
+
+
+def _one_segment(u: np.ndarray, start: int = 60, length: int = 40):
+    """One axis of a made-up run: commands ``u`` on the grid, one segment."""
+    return identify._AxisData(u, np.zeros(u.size), np.array([start]), length)
+
+
+def _positions(data, dead_time: float) -> np.ndarray:
+    """The simulated ball's x at each sample of the segment, from rest at the centre
+    of a level, smooth plate (where no command leaves it at exactly 0)."""
+    g = np.array([[1.0, 1.0, 1.0, 0.0, 0.0, dead_time]])
+    return identify._simulate(data, 0, PlantParams(), "solid", H, g, np.zeros((1, 1)),
+                              np.zeros((1, 1)))[0, 0]
+
+
+@pytest.mark.parametrize("dead_time", [0.0, 0.5, 1.0, 1.5, 2.25])
+def test_a_command_first_reaches_the_reading_its_dead_time_later(dead_time):
+    """The command of sample k drives over [t_k, t_{k+1}) once the dead time τ has
+    passed: the first reading it moves is that of sample k + ⌊τ⌋ + 1 (for a
+    fractional τ it drives the end of that interval), none before."""
+    k0, start = 75, 60
+    u = np.zeros(200)
+    u[k0:] = 0.05
+    moved = np.flatnonzero(_positions(_one_segment(u, start), dead_time))
+    assert moved.size and start + moved[0] == k0 + math.floor(dead_time) + 1
+
+
+def test_the_servos_start_settled_at_the_oldest_command_a_dead_time_can_reach():
+    """Each segment's servos start at rest on the command of WARMUP_SAMPLES +
+    MAX_WHOLE_DELAY + 1 samples before its first reading, the oldest any dead time
+    of BOUNDS can still apply there. At a whole dead time nothing else before the
+    warm-up is read: a command there that differs changes nothing, even one a
+    deadband away from what follows (a zero-length step on it would move the
+    deadband's reference, and the servo would then hold one pulse step short)."""
+    start = 60
+    oldest = start - identify.WARMUP_SAMPLES - identify.MAX_WHOLE_DELAY - 1
+    for index, moves in ((oldest, True), (oldest - 1, False), (oldest + 1, False)):
+        u = np.zeros(200)
+        u[index] = 0.05  # read at τ = 0.5 only by the start, if at all
+        assert np.any(_positions(_one_segment(u, start), 0.5) != 0) == moves, index
+    first = start - identify.WARMUP_SAMPLES
+    for dead_time in (0.0, 1.0):
+        read_first = first - int(dead_time)  # the earliest command the warm-up reads
+        u = np.zeros(200)
+        u[read_first:] = 0.05 + 1.0 / PlantParams().pulse_us_per_rad  # 1 µs above 0.05
+        before = u.copy()
+        before[read_first - 1] = 0.05
+        assert np.array_equal(_positions(_one_segment(u, start), dead_time),
+                              _positions(_one_segment(before, start), dead_time)), dead_time
+
+
+def test_a_segments_start_is_the_balls_state_at_the_start_of_its_warm_up():
+    """(x0, v0) are where the ball is and how fast it rolls WARMUP_SAMPLES before the
+    segment's first reading: with no command on a level plate it rolls on, so that
+    reading is x0 + v0·WARMUP_SAMPLES·h (to the creep of the servos under it)."""
+    u = np.zeros(200)
+    g = np.array([[1.0, 1.0, 1.0, 0.0, 0.0, 0.5]])
+    x = identify._simulate(_one_segment(u), 0, PlantParams(), "solid", H, g,
+                           np.full((1, 1), 0.01), np.full((1, 1), 0.1))[0, 0]
+    assert x[0] == pytest.approx(0.01 + 0.1 * identify.WARMUP_SAMPLES * H, rel=1e-3)
+    assert x[1] - x[0] == pytest.approx(0.1 * H, rel=1e-2)
