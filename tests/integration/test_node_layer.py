@@ -25,7 +25,14 @@ from ballplate_common import node_common as nc
 
 LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 # The diagnostic key that carries the age of the input a stopped clock starves.
-AGE_KEYS = {"controller": "measurement_age_s", "reference": "clock_age_s"}
+# The ages of what each node goes STALE on, on its steady clock (which goes on while
+# sim time stands still): the oldest of them is what its level is judged on.
+AGE_KEYS = {"controller": ("ball_position_steady_age_s", "reference_steady_age_s"),
+            "reference": ("clock_age_s",)}
+
+
+def steady_age_s(node: str, values: dict[str, str]) -> float:
+    return max(float(values[key]) for key in AGE_KEYS[node])
 
 
 def _wait_exit(probe, proc, timeout: float = 30.0) -> int:
@@ -264,6 +271,10 @@ def test_a_stopped_clock_goes_warn_then_stale_and_recovers(graph, probe):
             history = diag.history[node]
             first_stale = history.index("STALE", start)
             before = history[first_stale - 1] if first_stale > 0 else None
+            # STALE says its input is a second old on the steady clock, and the report
+            # gives that age (sim time, and ages on it, stand still).
+            stale_age_s = steady_age_s(node, diag.values[node][first_stale])
+            assert stale_age_s >= nc.STALL_STALE_S, (node, stale_age_s)
             if before != "WARN":
                 # Reports come every DIAGNOSTICS_PERIOD_S (0.25 s) and WARN holds for
                 # an input STALL_WARN_S to STALL_STALE_S old (0.5 s to 1 s), so OK can
@@ -275,8 +286,8 @@ def test_a_stopped_clock_goes_warn_then_stale_and_recovers(graph, probe):
                 # both reports at once.
                 warn_window_s = nc.STALL_STALE_S - nc.STALL_WARN_S
                 ages = diag.values[node]
-                gap_s = (float(ages[first_stale][AGE_KEYS[node]])
-                         - float(ages[first_stale - 1][AGE_KEYS[node]]))
+                gap_s = (steady_age_s(node, ages[first_stale])
+                         - steady_age_s(node, ages[first_stale - 1]))
                 assert before == "OK" and gap_s > warn_window_s, (node, history, gap_s)
     finally:
         os.kill(plant.proc.pid, signal.SIGCONT)

@@ -405,6 +405,10 @@ class ControllerNode(Node):
             "algorithm": self._active,
             "saturation_share": f"{share:.3f}",
             "measurement_age_s": nc.age_text(age),
+            # The inputs' ages WARN and STALE are judged on: on the steady clock, which
+            # goes on while sim time stands still with /clock (measurement_age_s's).
+            "ball_position_steady_age_s": nc.age_text(self._meas_fresh.age_s()),
+            "reference_steady_age_s": nc.age_text(self._ref_fresh.age_s()),
             "dt_jitter_max_s": f"{jitter_max:.6f}",
             "dt_jitter_std_s": f"{jitter_std:.6f}",
             "commands": self._commands,
