@@ -24,7 +24,6 @@ from std_srvs.srv import Trigger
 from ballplate_common import node_common as nc
 
 LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
-# The diagnostic key that carries the age of the input a stopped clock starves.
 # The ages of what each node goes STALE on, on its steady clock (which goes on while
 # sim time stands still): the oldest of them is what its level is judged on.
 AGE_KEYS = {"controller": ("ball_position_steady_age_s", "reference_steady_age_s"),
