@@ -785,3 +785,22 @@ def test_a_turn_that_finds_its_events_overdue_counts_the_emulator_behind_its_clo
     assert b["total_s"] == pytest.approx(0.06) and b["max_ms"] == pytest.approx(60.0)
     assert fw.behind_summary() == ("emulator: fell behind the wall clock 1 times, 0.06 s in "
                                    "all (longest 60 ms), in 12 samples")
+
+
+def test_a_command_read_late_comes_after_the_samples_due_before_it():
+    """The emulator woke late: a sample was due at 20 ms and the host's command is read
+    at 25 ms. The sample reports the pulses before the command, and the rig where it
+    was at 20 ms; the command is in force from 25 ms on."""
+    fw, _, host = firmware()
+    fw.place_ball((0.02, -0.01), 0.0)  # at rest, a free ball: it rolls from here
+    frames = host.feed(fw.arrive(p.encode(p.ServoCommand(1600, 1400), 1), 0.025))
+    (sample,) = [f.message for f in frames if isinstance(f.message, p.Sample)]
+    assert sample.t_us == 20_000
+    assert (sample.pulse_x_us, sample.pulse_y_us, sample.command_seq) == (1500, 1500, 0)
+    again, _, other = firmware()  # the same rig, its sample taken on time
+    again.place_ball((0.02, -0.01), 0.0)
+    (on_time,) = [f.message for f in run(again, other, 0.02) if isinstance(f.message, p.Sample)]
+    assert (sample.x_counts, sample.y_counts) == (on_time.x_counts, on_time.y_counts)
+    assert fw.pulses == (1600, 1400)
+    later = [f.message for f in run(fw, host, 0.04) if isinstance(f.message, p.Sample)]
+    assert (later[-1].pulse_x_us, later[-1].pulse_y_us, later[-1].command_seq) == (1600, 1400, 1)

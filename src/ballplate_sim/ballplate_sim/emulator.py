@@ -171,6 +171,14 @@ class Firmware:
                 self.unknown_dir += 1  # a device-to-host frame sent to the device
         return out
 
+    def arrive(self, data: bytes, now_s: float) -> bytes:
+        """The host's bytes, read at ``now_s`` however late this process woke: what
+        was due by then first, then the bytes; what to send, in order. A device keeps
+        its own clock, so a sample whose time came before a command arrived reports
+        the pulses before it (taken after it, it would report the command in force
+        at an instant it was not, and the rig's position of the later instant)."""
+        return self.due(now_s) + self.receive(data, now_s)
+
     def _limit(self, target: tuple[int, int]) -> tuple[int, int]:
         c = self.config
         step = c.slew_us_per_s * c.sample_period_us * 1e-6
@@ -600,7 +608,7 @@ class _EmulatorLoop:
         except OSError:  # EIO: the host closed its end
             data, self.host_open = b"", False
         if data:
-            _write(self.pty, self.fw.receive(data, time.monotonic()), self.fw)
+            _write(self.pty, self.fw.arrive(data, time.monotonic()), self.fw)
 
     def close(self) -> None:
         if self.control:
