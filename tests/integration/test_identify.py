@@ -143,8 +143,12 @@ def test_the_experiment_on_a_hidden_rig_refuses_fits_and_stops_on_ctrl_c(graph, 
     text = tool.output()
     print(text)
     assert "Traceback" not in text
+    # The fit took the pulses the device held (servo/state): on a busy host a tenth
+    # of the commands sent reach the servos a sample or more late, or not as sent.
+    in_force = ("fitted to the commands servo/state reports in force, most of them "
+                f"{truth.extra_delay_samples + 1} samples after the command's stamp")
     for said in ("exciting ±0.1 rad for 20 s", "excitation off, the reference back to setpoint",
-                 f"wrote {out}"):
+                 in_force, f"wrote {out}"):
         assert said in text, text
     rig = yaml.safe_load(out.read_text())
     plant = rig["/**/plant"]["ros__parameters"]

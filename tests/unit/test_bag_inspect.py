@@ -287,19 +287,26 @@ def test_the_other_topics_of_a_bag_do_not_touch_its_figures(tmp_path, capsys):
     run's topics only."""
     bag = _run_bag(tmp_path / "run")
     alone = _metrics_of(bag, capsys)
-    w = bag_io.BagWriter(tmp_path / "more", custom_data=dict(
-        bag_io.open_bag(bag).metadata["custom_data"]))
+    commands = [(m.data, m.log_time_ns, m.publish_time_ns)
+                for m in bag_io.open_bag(bag).messages({"/servo/command"})]
+    _with_servo_state(bag, tmp_path / "more", commands)
+    assert _metrics_of(tmp_path / "more", capsys) == alone
+
+
+def _with_servo_state(bag, path, states) -> None:
+    """``bag`` copied to ``path`` with a /servo/state of ``states`` (data, log time,
+    publish time) beside its topics."""
+    w = bag_io.BagWriter(path, custom_data=dict(bag_io.open_bag(bag).metadata["custom_data"]))
     src = bag_io.open_bag(bag)
     index = {t.name: w.add_topic(bag_io.TopicInfo(t.name, t.type, [bag_schema.Qos()], "", ""))
              for t in src.topics.values()}
-    extra = w.add_topic(bag_io.TopicInfo("/servo/state", TYPES["/servo/command"],
-                                         [bag_schema.Qos()], "", ""))
     for m in src.messages():
         w.write(index[m.topic], m.data, m.log_time_ns, m.publish_time_ns)
-        if m.topic == "/servo/command":
-            w.write(extra, m.data, m.log_time_ns, m.publish_time_ns)
+    state = w.add_topic(bag_io.TopicInfo("/servo/state", TYPES["/servo/command"],
+                                         [bag_schema.Qos()], "", ""))
+    for data, log_ns, publish_ns in states:
+        w.write(state, data, log_ns, publish_ns)
     w.close()
-    assert _metrics_of(tmp_path / "more", capsys) == alone
 
 
 @pytest.mark.parametrize("key", ["ballplate.start_ns", "ballplate.duration_s", "ballplate.h",
@@ -336,3 +343,18 @@ def test_a_channel_only_the_summary_holds_is_listed_with_zero(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert [(t["name"], t["count"]) for t in out["topics"]] == [("/p", 1), ("/rosout", 0)]
     assert out["unfinished_files"] == [] and out["message_count"] == 1
+
+
+def test_servo_state_where_recorded_comes_into_the_series_stamped_as_written(tmp_path):
+    """servo/state (the pulses a driver's device holds) is what an identification
+    fits where it reports the commands; a bag without it gives empty arrays."""
+    bag = _run_bag(tmp_path / "run")
+    assert bag_inspect.run_series(bag_io.open_bag(bag)).t_state.size == 0
+    # One sample after each of the first ten commands.
+    _with_servo_state(bag, tmp_path / "more", [
+        (cdr.joint_state(k * H_NS, ("servo_x", "servo_y"), (0.01 * k, -0.02)),
+         k * H_NS + 1_000, k * H_NS) for k in range(1, 11)])
+    series = bag_inspect.run_series(bag_io.open_bag(tmp_path / "more"))
+    assert series.t_state == pytest.approx([k * H_NS * 1e-9 for k in range(1, 11)])
+    assert series.u_state.tolist() == [[0.01 * k, -0.02] for k in range(1, 11)]
+    assert series.u.shape == (STEPS + 1, 2)  # the commands are still the commands

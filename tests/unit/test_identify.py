@@ -14,6 +14,7 @@ from ballplate_common.params import values_from_file
 from ballplate_control.compensator import default_params
 from ballplate_sim import plant_node
 from ballplate_sim.plant import PlantParams, nominal_linear_gain
+from ballplate_sim.touchscreen import TouchScreenParams
 from ballplate_sim.uncertainty import nominal_variant, sample_xi
 from ballplate_studies import identify
 from ballplate_studies.metrics import RunSeries
@@ -345,3 +346,59 @@ def test_a_segments_start_is_the_balls_state_at_the_start_of_its_warm_up():
                            np.full((1, 1), 0.01), np.full((1, 1), 0.1))[0, 0]
     assert x[0] == pytest.approx(0.01 + 0.1 * identify.WARMUP_SAMPLES * H, rel=1e-3)
     assert x[1] - x[0] == pytest.approx(0.1 * H, rel=1e-2)
+
+
+def _state_of(series: RunSeries, u_state: np.ndarray, lag: int) -> RunSeries:
+    """``series`` with a servo/state of ``u_state``, each ``lag`` samples after the
+    command of its row, rounded to the µs as a driver reports a pulse (637 µs/rad)."""
+    return replace(series, t_state=series.t_cmd + lag * H,
+                   u_state=np.round(u_state * 637.0) / 637.0)
+
+
+@pytest.mark.parametrize("lag", [1, 3, identify.MAX_WHOLE_DELAY + 1])
+def test_a_state_that_reports_the_commands_gives_their_lag_and_a_servos_arm_none(lag):
+    """The driver's state is the pulses in force: the commands themselves, a fixed
+    lag on. A servo's arm (the simulator's) follows them smoothly and is none."""
+    n = 400
+    t = np.arange(n) * H
+    # The excitation's two levels and what a controller adds to them every sample.
+    rng = np.random.default_rng(11)
+    u = rng.choice([-0.1, 0.1], (n, 2)) + rng.normal(0.0, 0.02, (n, 2))
+    series = RunSeries(t, np.zeros((n, 2)), t, np.zeros((n, 2)), t, u, H, t[-1], 0.35)
+    assert identify.applied_lag_samples(series) is None  # no state recorded
+    assert identify.applied_lag_samples(_state_of(series, u, lag)) == lag
+    arm = np.zeros_like(u)
+    for k in range(1, n):  # a servo's first-order lag of 15 ms
+        arm[k] = arm[k - 1] + (u[k - 1] - arm[k - 1]) * (1 - math.exp(-H / 0.015))
+    assert identify.applied_lag_samples(_state_of(series, arm, 1)) is None
+    # Nor is an arm settled on each command, but its y sagging 5 mrad under the ball.
+    sagging = u + np.array([0.0, 0.005])
+    assert identify.applied_lag_samples(_state_of(series, sagging, lag)) is None
+    # More than half of the samples agree at that lag, or it says nothing.
+    for share, found in ((0.45, None), (0.55, lag)):
+        other = np.where(np.arange(n)[:, None] < share * n, u, u + 0.05)
+        assert identify.applied_lag_samples(_state_of(series, other, lag)) == found
+    assert identify.applied_lag_samples(_state_of(series, u, 0)) is None  # before sent
+
+
+def test_where_the_state_reports_the_commands_in_force_the_fit_takes_those(fitted):
+    """A driver's bag: 15 % of the commands sent did not reach the servos as sent (on
+    a busy host they come late; the driver clips and slew-limits them), and servo/state
+    holds what did, a sample after the rig's dead time. Fitted to the commands sent,
+    b is 11 % low; fitted to the state, the fit is the clean run's, the dead time
+    counted from the commands' stamps."""
+    v, series, clean = fitted[0]
+    rng = np.random.default_rng(7)
+    moved = rng.random(series.t_cmd.size) < 0.15
+    sent = series.u + np.where(moved[:, None], rng.choice([-0.1, 0.1], series.u.shape), 0.0)
+    lag = v.extra_delay_samples + 1
+    bag = _state_of(replace(series, u=sent), series.u, lag)
+    axis = identify.fit_axis(bag, 0, stated(v),
+                             reading_lead_s=TouchScreenParams().x_to_y_read_offset_s)
+    assert axis.state_lag_samples == lag
+    want = clean.axes[0]
+    assert axis.b_m_s2_per_rad.value == pytest.approx(want.b_m_s2_per_rad.value, rel=0.02)
+    level, level_clean = (a.estimates["level_error_rad"].value for a in (axis, want))
+    assert abs(level - level_clean) < math.radians(0.03)
+    dead, dead_clean = (a.estimates["dead_time_samples"] for a in (axis, want))
+    assert abs(dead.value - dead_clean.value) < 0.1, (dead, dead_clean)

@@ -98,9 +98,9 @@ def _service(bag: Bag, t) -> dict:
 
 
 def _row(kind: str, data: bytes) -> tuple[int, float, float] | None:
-    """(stamp, x, y) of a recorded message: a servo command's two positions, or a
-    point's x and y; None for a command that does not name both servos."""
-    if kind == "servo/command":
+    """(stamp, x, y) of a recorded message: a servo command's or state's two
+    positions, or a point's x and y; None for one that does not name both servos."""
+    if kind in ("servo/command", "servo/state"):
         m = cdr.read_joint_state(data)
         return (m.stamp_ns, *m.positions[:2]) if len(m.positions) >= 2 else None
     m = cdr.read_stamped3(data)
@@ -141,9 +141,9 @@ def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
     names = {k: ns + k for k in ("ball/position", "reference", "servo/command")}
     if not all(n in bag.topics for n in names.values()):
         return None
-    truth = ns + "ball/true_position"  # simulated runs only
-    if truth in bag.topics:
-        names["ball/true_position"] = truth
+    for optional in ("ball/true_position", "servo/state"):  # simulated runs; if recorded
+        if ns + optional in bag.topics:
+            names[optional] = ns + optional
     rows = _read_rows(bag, names)
     # t = 0 is the run's start where the runner noted it, else the bag's first
     # measurement, whatever its clock (sim time from 0, a recorder started mid-run,
@@ -169,6 +169,7 @@ def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
     tr, ym = arr(rows["reference"])
     tc, u = arr(rows["servo/command"])
     tt, yt = arr(rows.get("ball/true_position", []))
+    ts, us = arr(rows.get("servo/state", []))
     h = _custom_number(bag, KEY_H, float)
     if h is None:
         h = float(np.median(np.diff(tr))) if tr.size > 1 else 0.0
@@ -179,7 +180,7 @@ def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
     u_limit = _custom_number(bag, KEY_U_LIMIT, float)
     return metrics_mod.RunSeries(tm, y, tr, ym, tc, u, h, duration,
                                  math.inf if u_limit is None else u_limit, tt, yt,
-                                 origin_ns=origin_ns)
+                                 origin_ns=origin_ns, t_state=ts, u_state=us)
 
 
 def report(bag: Bag, transient_s: float, namespace: str = "/"):

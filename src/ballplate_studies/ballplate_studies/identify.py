@@ -75,6 +75,15 @@ MAX_WHOLE_DELAY = int(BOUNDS["dead_time_samples"][1])
 SEGMENT_S = 3.0
 #: The simulated plate for the fit: large, so no candidate's ball falls off it.
 FIT_PLATE_HALF_M = (5.0, 5.0)
+#: A servo/state sample reports the command of L samples earlier when the two agree
+#: to this (rad): the driver's state is the angle of a pulse rounded to the µs, within
+#: 0.8 mrad of its command at the default 637 µs/rad, within 2 mrad down to 250 µs/rad.
+APPLIED_TOLERANCE_RAD = 2e-3
+#: servo/state reports the commands in force (the driver's: the pulses the device
+#: holds) when more than this share of its samples agree with the commands of one
+#: fixed lag. A servo's arm angle (the simulator's) agrees with a command by chance
+#: only: in a quarter of a demo's samples at its likeliest lag.
+APPLIED_SHARE = 0.5
 
 
 #: The experiment's path (m): the ball led slowly between four points 40 and 30 mm
@@ -156,6 +165,10 @@ class AxisFit:
     residual_std_m: float      # robust std of the fit's residuals
     segments: int
     readings: int
+    # Whole samples from a command's stamp to the servo/state that first reports it
+    # in force, where the fit took the commands from servo/state; None: from the
+    # commands sent (servo/command).
+    state_lag_samples: int | None = None
 
 
 @dataclass(frozen=True)
@@ -216,6 +229,39 @@ def _axis_data(series: RunSeries, axis: int, segment_s: float) -> _AxisData:
     enough = np.array([np.isfinite(y[a:a + length]).sum() >= length // 2 for a in starts],
                       dtype=bool)
     return _AxisData(u, y, starts[enough] if starts.size else starts, length)
+
+
+def applied_lag_samples(series: RunSeries) -> int | None:
+    """Where servo/state reports the commands in force (``APPLIED_SHARE``): the whole
+    samples L from a command's stamp to the first state that reports it, the lag most
+    state samples agree at. None where it does not, or was not recorded."""
+    if min(series.t_state.size, series.t_cmd.size) < 10:
+        return None
+    t0, size, _, k_cmd = _grid(series)
+    k_state = np.rint((series.t_state - t0) / sample_period(series)).astype(np.int64)
+    sent = np.full((max(size, int(k_state.max()) + 1), 2), np.nan)
+    sent[k_cmd] = series.u
+    shares = []
+    for lag in range(1, MAX_WHOLE_DELAY + 2):
+        j = k_state - lag
+        ok = j >= 0
+        close = np.abs(series.u_state[ok] - sent[j[ok]]) <= APPLIED_TOLERANCE_RAD
+        shares.append(np.count_nonzero(np.all(close, axis=1)) / k_state.size)
+    best = int(np.argmax(shares))
+    return best + 1 if shares[best] > APPLIED_SHARE else None
+
+
+def _in_force(series: RunSeries) -> tuple[RunSeries, int | None]:
+    """The series with the commands the device held, where servo/state reports them,
+    and their lag L (``applied_lag_samples``); else the series as it is and None."""
+    lag = applied_lag_samples(series)
+    if lag is None:
+        return series, None
+    # The pulses a state reports at t_k took effect within (t_{k-1}, t_k]. Stamped
+    # t_{k-1}, they leave the fit the fraction of a sample in which they did; the
+    # L - 1 whole samples before it are the lag's.
+    return replace(series, t_cmd=series.t_state - sample_period(series),
+                   u=series.u_state), lag
 
 
 # ---------------------------------------------------------------- the model
@@ -363,17 +409,23 @@ def _stepped(p: np.ndarray, steps: np.ndarray, which: int | slice) -> np.ndarray
 
 def fit_axis(series: RunSeries, axis: int, base: PlantParams | None = None,
              ball: str | None = None, segment_s: float = SEGMENT_S,
-             dead_time_guess_samples: float = 0.5, reading_lead_s: float = 0.0) -> AxisFit:
+             dead_time_guess_samples: float = 0.5, reading_lead_s: float = 0.0,
+             servo_state: bool = True) -> AxisFit:
     """Fit one axis of ``series`` (see the module docstring). ``reading_lead_s``: how
     long before its stamp the screen read this axis (x is read before y); the
     readings then lag the commands by that much less, and the dead time reported is
     the one from the stamp, what the loop sees. The dead time's start is half a
     sample: at a whole number of samples the servo's deadband makes the residuals
-    jump by a little, and a fit started exactly there can stop at its first step."""
+    jump by a little, and a fit started exactly there can stop at its first step.
+    ``servo_state``: where servo/state reports the commands in force, fit those
+    (``_in_force``): they are what the servos got, a command that came late, was
+    clipped or slew-limited included, where the commands sent would each be placed
+    one fixed dead time after their stamp. On a busy host a tenth of them is not."""
     base = PlantParams() if base is None else base
     ball = base.ball if ball is None else ball
     if ball not in BALL_TYPES:
         raise ValueError(f"ball must be one of {tuple(BALL_TYPES)} (got {ball!r})")
+    series, state_lag = _in_force(series) if servo_state else (series, None)
     h = sample_period(series)
     if not (math.isfinite(h) and h > 0):
         raise ValueError("the run's readings have no sample period (fewer than two)")
@@ -412,8 +464,9 @@ def fit_axis(series: RunSeries, axis: int, base: PlantParams | None = None,
                         ftol=1e-5,
                         jac=lambda p: _jacobian(simulate, _inside(p, steps, upper), steps,
                                                 n_seg, seen, scale))
-    return _axis_result(fit, axis, base, ball, h, scale, int(seen.sum()), n_seg,
-                        reading_lead_s / h)
+    offset = (0 if state_lag is None else state_lag - 1) - reading_lead_s / h
+    return replace(_axis_result(fit, axis, base, ball, h, scale, int(seen.sum()), n_seg,
+                                offset), state_lag_samples=state_lag)
 
 
 def _inside(p: np.ndarray, steps: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -429,10 +482,10 @@ def poorly_determined(name: str, value: float, half_width: float) -> bool:
 
 
 def _axis_result(fit, axis: int, base: PlantParams, ball: str, h: float, scale: float,
-                 readings: int, n_seg: int, lead_samples: float) -> AxisFit:
+                 readings: int, n_seg: int, dead_time_offset_samples: float) -> AxisFit:
     n_glob = len(GLOBALS)
     glob = fit.x[:n_glob].copy()
-    glob[GLOBALS.index("dead_time_samples")] -= lead_samples  # see fit_axis
+    glob[GLOBALS.index("dead_time_samples")] += dead_time_offset_samples  # see fit_axis
     jac = fit.jac.toarray() if hasattr(fit.jac, "toarray") else np.asarray(fit.jac)
     r = fit.fun * scale
     dof = max(readings - fit.x.size, 1)
@@ -540,6 +593,10 @@ def fit_rig(series: RunSeries, base: PlantParams | None = None, ball: str | None
         noise.append(axes[axis].residual_std_m if std is None else std)
     notes = [f"{name} of axis {'xy'[a.axis]} is poorly determined by this run"
              for a in axes for name, e in a.estimates.items() if e.poorly_determined]
+    lag = axes[0].state_lag_samples
+    if lag is not None:
+        notes.insert(0, "fitted to the commands servo/state reports in force, most of them "
+                        f"{lag} samples after the command's stamp")
     return RigFit(ball, (axes[0], axes[1]), (noise[0], noise[1]), steps,
                   dropout_rate(series), tuple(notes))
 

@@ -30,6 +30,10 @@ class RunSeries:
     t_true: np.ndarray = field(default_factory=lambda: np.zeros(0))
     y_true: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     origin_ns: int = 0       # the stamp (ns) of t = 0: a bag's first measurement
+    # servo/state where recorded (empty where not): the simulator's arm angles
+    # reached, the driver's angles of the pulses the device reports in force.
+    t_state: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    u_state: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
     def reference_at(self, t: np.ndarray) -> np.ndarray:
         """(len(t), 2) y_m interpolated at the times t."""
