@@ -612,6 +612,7 @@ def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
     named: list[tuple[str, Node]] = []
     spinner = None
     code = 0
+    half_built: list[Node] = []
     name = factories[0][0] if factories else ""
     try:
         spinner = make_executor(executor)
@@ -636,13 +637,31 @@ def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
         kind = "refused to start" if isinstance(exc, StartRefusedError) else "invalid parameters"
         print(f"{name}: {kind}: {reason}", file=sys.stderr)
         code = 2
+        half_built = _half_built(exc, [node for _name, node in named])
     finally:
-        _teardown(spinner, [node for _name, node in named])
+        _teardown(spinner, [node for _name, node in named], half_built)
     return code
 
 
-def _teardown(spinner, nodes: list[Node]) -> None:
-    """The nodes out of the executor, then destroyed, then rclpy shut down.
+def _half_built(exc: BaseException, built: list[Node]) -> list[Node]:
+    """The nodes whose constructor ``exc`` came out of, from its traceback. Destroyed
+    with the others, they go before rclpy shuts down; left to the interpreter's exit,
+    their handles would go after the context's, in whatever order the collector
+    takes them (rclpy destroys a node's entities before the node for a reason: out of
+    order, DDS has hung there)."""
+    found: list[Node] = []
+    tb = exc.__traceback__
+    while tb is not None:
+        obj = tb.tb_frame.f_locals.get("self")
+        if isinstance(obj, Node) and all(obj is not n for n in (*built, *found)):
+            found.append(obj)
+        tb = tb.tb_next
+    return found
+
+
+def _teardown(spinner, nodes: list[Node], half_built: list[Node]) -> None:
+    """The nodes out of the executor, then destroyed (and those whose constructor
+    raised, ``_half_built``), then rclpy shut down.
 
     From here on a second signal (a launcher repeating SIGINT, then SIGTERM) must
     not cut the teardown short; and rclpy's shutdown would put the default handlers
@@ -656,6 +675,8 @@ def _teardown(spinner, nodes: list[Node]) -> None:
     for node in reversed(nodes):
         if spinner is not None:
             spinner.remove_node(node)
+        node.destroy_node()
+    for node in half_built:  # never added to the executor
         node.destroy_node()
     if spinner is not None:
         spinner.shutdown()
