@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 import subprocess
-from dataclasses import replace
 
 import pytest
 import yaml
@@ -99,25 +98,16 @@ def _held_rig(graph, probe, tmp_path, hidden_rig_seed: int):
 def _hidden_rig():
     """A hidden rig of Ξ for the emulator, drawn by the test (from a fixed generator,
     so a failure can be run again): the first draw whose ROS-free experiment under the
-    shipped set keeps the ball on the plate (Ξ holds rigs no fixed set can hold; they
-    say nothing about the identification)."""
-    import numpy as np
-
+    shipped set keeps the ball on the plate (``identify.held_hidden_rigs``; the bench
+    bench/bench_identify_emulated.py runs the next ones too)."""
     from ballplate_bringup.demo import demo_setup
-    from ballplate_sim.emulator import hidden_rig
     from ballplate_studies import identify
     from ballplate_studies.robustness import ControllerSet
 
     setup = demo_setup("circle", "consecutive")
     shipped = ControllerSet("shipped", "consecutive", setup.params_x, setup.params_y)
-    rng = np.random.default_rng(20261224)
-    while True:
-        seed = int(rng.integers(1, 2**31 - 1))
-        truth = hidden_rig(seed)
-        series = identify.simulate_experiment(shipped, replace(truth, initial_position_m=(
-            0.0, 0.0)), 20.0)
-        if np.all(np.abs(series.y_true) < 0.8 * np.array(truth.plant.plate_half_size_m)):
-            return seed, truth
+    ((seed, truth),) = identify.held_hidden_rigs(shipped, 1, 20261224)
+    return seed, truth
 
 
 @pytest.mark.realtime
@@ -158,14 +148,15 @@ def test_the_experiment_on_a_hidden_rig_refuses_fits_and_stops_on_ctrl_c(graph, 
     b_hat = rig["/**/controller"]["ros__parameters"]["b_hat"]
     assert abs(b_hat / nominal_linear_gain(truth.plant) - 1) < 0.08, b_hat
     assert abs(plant["screen.noise_std_m"] / truth.screen.noise_std_m - 1) < 0.25, plant
-    # The dead time: the hidden rig's whole samples, and on top of them the serial
-    # link's and the processes' latency (a few ms, more on a loaded machine), which
-    # no simulated rig has. So: at least the hidden delay, less than ¾ sample more.
+    # The dead time in whole samples, exact: the hidden rig's extra delay (the host's
+    # answer and the link take under a sample), measured from servo/state. Its
+    # fraction the fit trades against the servo's lag (on a busy host 2.0 to 2.75
+    # samples for this rig); their sum, the lag, it determines on both axes.
     fitted = rig["/**/identification"]["ros__parameters"]
-    (tx, hx), (ty, hy) = fitted["x.dead_time_samples"], fitted["y.dead_time_samples"]
-    pooled = (tx / hx**2 + ty / hy**2) / (1 / hx**2 + 1 / hy**2)
-    assert truth.extra_delay_samples - 0.25 <= pooled <= truth.extra_delay_samples + 0.75, \
-        fitted
+    assert fitted["dead_time_samples"] == truth.extra_delay_samples, fitted
+    for axis in "xy":
+        lag_s, half_width_s = fitted[f"{axis}.lag_s"]
+        assert 0 < half_width_s < 0.2 * lag_s, fitted  # not poorly determined
     # The bag, read by an independent reader: the excitation every sample, and the
     # commands carry it (they swing by its ±0.1 rad around what holds the ball).
     from rosbags.highlevel import AnyReader

@@ -230,6 +230,12 @@ def test_two_axes_that_each_leave_the_dead_time_open_pin_it_down_together():
     assert not pooled.poorly_determined and identify.dead_time_samples(fit) == 2
     # Even pooled undetermined: the base rig's 0.
     assert identify.dead_time_samples(fit_of((2.5, 5.0), (0.5, 5.0))) == 0
+    # Fitted to servo/state, reached 3 samples after the stamps: 2 whole samples,
+    # measured, whatever fraction the fit traded against the servo's lag.
+    for dead_times in (((2.8, 0.2), (2.7, 0.2)), ((2.5, 5.0), (0.5, 5.0))):
+        fit = fit_of(*dead_times)
+        stated = replace(fit, axes=tuple(replace(a, state_lag_samples=3) for a in fit.axes))
+        assert identify.dead_time_samples(stated) == 2
 
 
 def test_parameter_sets_simulated_together_each_get_their_answer_alone(fitted):

@@ -5,7 +5,8 @@ Without ``--from-bag`` it runs the experiment on the running graph first
 commands, everything recorded to a bag) and then fits that bag.
 
 The fit (``ballplate_studies.identify``, docs/identification.md) takes the run's
-servo commands and ball readings and fits the project's own plant to them, per axis:
+servo commands (where the driver recorded servo/state, the pulses the device held)
+and ball readings and fits the project's own plant to them, per axis:
 the linkage gain for the stated ball (the data give b = k g G, the controller's b̂),
 the servo's bandwidth and slew, the dead time, the plate's level error and the
 rolling resistance, each with a 95 % interval, and, from the readings alone, the

@@ -2,6 +2,9 @@
 
 A bag of a run holds, per axis, the servo commands u(t_j) that were sent (stamped
 with the measurement they answer) and the ball positions y(t_k) the screen reported.
+Where it also holds servo/state as the driver records it, the pulses the device held
+at each sample, the fit takes those for u instead (``applied_lag_samples``): on a busy
+host a command can reach the servos a sample or more late.
 The model that maps one to the other is ``ballplate_sim.plant`` itself (docs/
 identification.md), one axis at a time, with:
 
@@ -112,6 +115,25 @@ def simulate_experiment(cset: ControllerSet, variant: RigVariant, duration_s: fl
     return record_run(cset, variant, duration_s,
                       lambda t: excitation[min(round(t / h), last)],
                       experiment_reference(h), h)
+
+
+def held_hidden_rigs(cset: ControllerSet, count: int,
+                     seed: int) -> list[tuple[int, RigVariant]]:
+    """The first ``count`` (seed, rig) of the rigs the device emulator hides
+    (``--hidden-rig-seed``, seeds drawn from a generator of ``seed``) on which 20 s
+    of the experiment under ``cset``, ROS-free, keep the ball within 80 % of the
+    plate: Ξ holds rigs no fixed set can hold, and they say nothing of a fit."""
+    from ballplate_sim.emulator import hidden_rig
+
+    rng = np.random.default_rng(seed)
+    found: list[tuple[int, RigVariant]] = []
+    while len(found) < count:
+        rig_seed = int(rng.integers(1, 2**31 - 1))
+        rig = hidden_rig(rig_seed)
+        series = simulate_experiment(cset, replace(rig, initial_position_m=(0.0, 0.0)), 20.0)
+        if np.all(np.abs(series.y_true) < 0.8 * np.array(rig.plant.plate_half_size_m)):
+            found.append((rig_seed, rig))
+    return found
 
 
 def prbs(seed: int, duration_s: float, h: float, amplitude_rad: float,
@@ -662,8 +684,15 @@ def pooled_dead_time(fit: RigFit) -> Estimate:
 
 
 def dead_time_samples(fit: RigFit) -> int:
-    """The whole samples of dead time (what a lockstep study's extra delay takes): the
-    pooled dead time rounded, 0 (the base rig's) when even pooled it is undetermined."""
+    """The whole samples of dead time (what a lockstep study's extra delay and the
+    emulator's take). Where the fit took servo/state, whose pulses the commands reached
+    L samples after their stamps: L - 1, the whole samples before the one in which
+    they took effect, measured, where the fit's fraction trades off against the
+    servo's lag. Else the pooled dead time rounded, 0 (the base rig's) when even
+    pooled it is undetermined."""
+    lag = fit.axes[0].state_lag_samples
+    if lag is not None:
+        return lag - 1
     pooled = pooled_dead_time(fit)
     return 0 if pooled.poorly_determined else max(0, round(pooled.value))
 
