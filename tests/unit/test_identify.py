@@ -184,6 +184,21 @@ def test_the_noise_comes_from_the_readings_less_their_rounding_to_the_step():
     assert identify.reading_noise_std(data.y, step) == pytest.approx(5e-4, rel=0.05)
 
 
+def test_the_noise_leaves_out_every_third_difference_a_spike_enters():
+    """1.2 mm of noise, and in 6 % of the readings a spike of 10-30 mm, as a light
+    ball's low pressure gives: each spike enters four third differences, two of them
+    only times its own size, and those must go too (kept, the noise came out 23 %
+    high; with the robust σ taken once, spikes inflating it, 8 %)."""
+    rng = np.random.default_rng(9)
+    n = 3000
+    t = np.arange(n) * H
+    y = 0.03 * np.sin(0.7 * t) + rng.normal(0, 1.2e-3, n)
+    spiked = rng.random(n) < 0.06
+    y[spiked] += rng.choice([-1.0, 1.0], spiked.sum()) * rng.uniform(0.01, 0.03, spiked.sum())
+    assert identify.reading_noise_std(y, None) == pytest.approx(1.2e-3, rel=0.04)
+    assert identify.reading_noise_std(np.full(n, 0.01), None) == 0.0  # a still, exact ball
+
+
 def test_dropouts_are_counted_per_sample_outside_one():
     k = np.arange(1000)
     gone = np.zeros(1000, dtype=bool)

@@ -364,16 +364,33 @@ def third_difference_std(y: np.ndarray) -> float | None:
     """The std (m) of one reading's noise and rounding together, from the third
     differences of consecutive readings on the grid (NaN: no reading): for white
     noise their variance is 20σ², while the ball's own motion adds little (its jerk
-    times h³, a tenth of a millimetre at a step of the excitation). Values more than
-    5 robust σ out (the screen's spikes) are left out. None with fewer than 10."""
+    times h³, a tenth of a millimetre at a step of the excitation). The screen's
+    spikes are left out (``_spike_free``). None with fewer than 10."""
     d3 = y[3:] - 3.0 * y[2:-1] + 3.0 * y[1:-2] - y[:-3]
-    d3 = d3[np.isfinite(d3)]
-    if d3.size < 10:
+    finite = np.isfinite(d3)
+    if np.count_nonzero(finite) < 10:
         return None
-    centre = np.median(d3)
-    robust = 1.4826 * np.median(np.abs(d3 - centre))
-    kept = d3[np.abs(d3 - centre) <= 5.0 * robust] if robust > 0 else d3
-    return float(np.std(kept) / math.sqrt(20.0))
+    return float(np.std(d3[_spike_free(d3, finite)]) / math.sqrt(20.0))
+
+
+def _spike_free(d3: np.ndarray, finite: np.ndarray, passes: int = 3) -> np.ndarray:
+    """The third differences no spike enters. A spike (10-30 mm on a screen of 1 mm of
+    noise) enters four of them, times 1, 3, 3 and 1: the two times 3 stand out beyond
+    4 robust σ, and all four go with them, with their neighbours. Spikes, common
+    under a light ball, inflate the robust σ itself, so it is taken again from what
+    is left, ``passes`` times. On a hollow ball of half the mass (rig 1456756035 of
+    the emulator, 10 % of its third differences spiked) the noise came out 67 % high
+    at 5 σ with the spikes' small footprints kept; 3 % with this."""
+    keep = finite.copy()
+    for _ in range(passes):
+        centre = np.median(d3[keep])
+        robust = 1.4826 * np.median(np.abs(d3[keep] - centre))
+        if robust == 0:
+            return keep
+        spiked = finite & (np.abs(d3 - centre) > 4.0 * robust)
+        near = np.convolve(spiked.astype(float), np.ones(7), mode="same") > 0
+        keep = finite & ~near
+    return keep
 
 
 def reading_noise_std(y: np.ndarray, step_m: float | None) -> float | None:
