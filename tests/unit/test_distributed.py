@@ -40,22 +40,3 @@ def test_without_a_scheduler_it_is_run_sets_here():
         assert a.rms_mm.tobytes() == b.rms_mm.tobytes()
     with pytest.raises(ValueError, match="chunk"):
         run_sets_on(SETS, plants, 6.0, scheduler="tcp://127.0.0.1:1", chunk=0)
-
-
-def test_a_port_nothing_listens_on_is_refused_at_once_and_a_listening_one_passes():
-    """Nothing at a tcp:// scheduler's port: refused before Dask's client would retry
-    it for CONNECT_TIMEOUT_S. A port something listens on, or another address form,
-    is left to the client."""
-    import socket
-
-    from ballplate_studies import distributed
-
-    with socket.socket() as server:
-        server.bind(("127.0.0.1", 0))
-        server.listen()
-        port = server.getsockname()[1]
-        distributed._refuse_if_nothing_listens(f"tcp://127.0.0.1:{port}")
-    with pytest.raises(ConnectionRefusedError, match="nothing listens there"):
-        distributed._refuse_if_nothing_listens(f"tcp://127.0.0.1:{port}")
-    distributed._refuse_if_nothing_listens("inproc://127.0.0.1/1/1")
-    distributed._refuse_if_nothing_listens("tcp://no-port-given")

@@ -52,24 +52,8 @@ def _client(scheduler: str):
     if scheduler not in _clients:
         from dask.distributed import Client
 
-        _refuse_if_nothing_listens(scheduler)
         _clients[scheduler] = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
     return _clients[scheduler]
-
-
-def _refuse_if_nothing_listens(scheduler: str) -> None:
-    """ConnectionRefusedError at once where a tcp:// scheduler's port refuses a
-    connection (nothing listens there): Dask's client would retry it for
-    CONNECT_TIMEOUT_S before saying so. Any other answer is left to the client."""
-    host, sep, port = scheduler.removeprefix("tcp://").rpartition(":")
-    if not (scheduler.startswith("tcp://") and sep and port.isdigit()):
-        return
-    try:
-        socket.create_connection((host.strip("[]"), int(port)), CONNECT_TIMEOUT_S).close()
-    except ConnectionRefusedError:
-        raise ConnectionRefusedError("connection refused: nothing listens there") from None
-    except OSError:
-        return  # unreachable or slow: the client's own timeout and message
 
 
 def workers(scheduler: str) -> list[str]:
