@@ -13,7 +13,8 @@ from ballplate_common import node_common as nc
 
 
 class _Refusing(Node):
-    """Gets as far as a publisher, then refuses its parameters, as a node does."""
+    """Gets as far as a publisher, then refuses its parameters, as a node does; its
+    own destroy_node uses what its constructor never got to make."""
 
     made: ClassVar[list[Node]] = []
 
@@ -22,6 +23,11 @@ class _Refusing(Node):
         _Refusing.made.append(self)
         self.create_publisher(nc.PointStamped, "refusing/out", 10)
         raise nc.ConfigError("gain: must be > 0 (got -1)")
+        self.server = object()  # never reached
+
+    def destroy_node(self):
+        del self.server  # AttributeError on a half-built node
+        super().destroy_node()
 
 
 @pytest.fixture

@@ -677,7 +677,9 @@ def _teardown(spinner, nodes: list[Node], half_built: list[Node]) -> None:
             spinner.remove_node(node)
         node.destroy_node()
     for node in half_built:  # never added to the executor
-        node.destroy_node()
+        # rclpy's own destroy_node: a node's override may use what its constructor
+        # never got to make (the live node's server, for one).
+        Node.destroy_node(node)
     if spinner is not None:
         spinner.shutdown()
     if rclpy.ok():
