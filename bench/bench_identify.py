@@ -294,18 +294,8 @@ def main() -> int:
         print("bench_identify: interrupted; nothing written", file=sys.stderr)
         return 130
     text = table(rows, args, time.perf_counter() - t0)
-    results = summary(rows)
-    print(text)
-    for k, v in results.items():
-        print(f"{k}: {v['value']} {v['unit']} (goal {v['goal']}, met {v['met']})")
-    if not (args.no_write or args.only):
-        machine.replace_section(ROOT / "docs" / "benchmarks.md", "identification",
-                                "## Identification\n\n" + text + "\n\n" + "\n".join(
-                                    f"- `{k}`: {v['value']} {v['unit']} (goal {v['goal']}; "
-                                    f"{'met' if v['met'] else 'not met'})"
-                                    for k, v in results.items()))
-        machine.update_results(results, ROOT / "bench" / "results.json",
-                               replace_prefix="identification.")
+    machine.publish_goals("identification", "Identification", text, summary(rows),
+                          not (args.no_write or args.only))
     return 0
 
 

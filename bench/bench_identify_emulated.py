@@ -237,18 +237,8 @@ def main() -> int:
         print(f"bench_identify_emulated: {exc}", file=sys.stderr)
         return 1
     text = table(rows, args, time.perf_counter() - t0)
-    results = summary(rows)
-    print(text)
-    for k, v in results.items():
-        print(f"{k}: {v['value']} {v['unit']} (goal {v['goal']}, met {v['met']})")
-    if not args.no_write:
-        machine.replace_section(ROOT / "docs" / "benchmarks.md", "identification_emulated",
-                                "## Identification through the driver\n\n" + text + "\n\n"
-                                + "\n".join(f"- `{k}`: {v['value']} {v['unit']} (goal "
-                                            f"{v['goal']}; {'met' if v['met'] else 'not met'})"
-                                            for k, v in results.items()))
-        machine.update_results(results, ROOT / "bench" / "results.json",
-                               replace_prefix="identification_emulated.")
+    machine.publish_goals("identification_emulated", "Identification through the driver",
+                          text, summary(rows), not args.no_write)
     return 0
 
 

@@ -68,3 +68,19 @@ def replace_section(docs: Path, name: str, text: str) -> None:
     else:
         body = body.rstrip("\n") + "\n\n" + section + "\n"
     docs.write_text(body)
+
+
+def publish_goals(section: str, heading: str, text: str, results: dict, write: bool) -> None:
+    """Print a bench's table and its goals; with ``write``, also put them in
+    docs/benchmarks.md (between the ``section`` markers, under ``heading``) and the
+    goals in results.json (its ``section.*`` keys replaced as a whole)."""
+    print(text)
+    for k, v in results.items():
+        print(f"{k}: {v['value']} {v['unit']} (goal {v['goal']}, met {v['met']})")
+    if not write:
+        return
+    goals = "\n".join(f"- `{k}`: {v['value']} {v['unit']} (goal {v['goal']}; "
+                      f"{'met' if v['met'] else 'not met'})" for k, v in results.items())
+    replace_section(RESULTS.parents[1] / "docs" / "benchmarks.md", section,
+                    f"## {heading}\n\n{text}\n\n{goals}")
+    update_results(results, RESULTS, replace_prefix=f"{section}.")
