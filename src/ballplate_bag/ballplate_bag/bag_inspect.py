@@ -141,7 +141,8 @@ def run_series(bag: Bag, namespace: str = "/") -> metrics_mod.RunSeries | None:
     names = {k: ns + k for k in ("ball/position", "reference", "servo/command")}
     if not all(n in bag.topics for n in names.values()):
         return None
-    for optional in ("ball/true_position", "servo/state"):  # simulated runs; if recorded
+    # The true ball: simulated runs only; servo/state: where it was recorded.
+    for optional in ("ball/true_position", "servo/state"):
         if ns + optional in bag.topics:
             names[optional] = ns + optional
     rows = _read_rows(bag, names)
