@@ -36,14 +36,13 @@ import machine
 import yaml
 
 from ballplate_bringup.demo import demo_setup, graph_domain_id, graph_env
-from ballplate_bringup.graph import NodeSpec, Processes, command, find_executable
-from ballplate_bringup.rigs import LOOP_PRIORITY, loop_environment
+from ballplate_bringup.graph import NodeSpec, Processes, command, find_executable, load_graph
+from ballplate_bringup.rigs import device_graph, loop_environment
 from ballplate_sim.plant import nominal_linear_gain
 from ballplate_studies import identify
 from ballplate_studies.robustness import ControllerSet
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ROOT / "config" / "ballplate.yaml"
 SIM_GRAPH = ROOT / "config" / "sim_graph.yaml"
 DRAW_SEED = 20261224
 
@@ -71,12 +70,6 @@ def _wait(ready, what: str, procs: Processes, timeout_s: float = 60.0) -> None:
         time.sleep(0.05)
 
 
-def _controller_parameters() -> dict:
-    graph = yaml.safe_load(SIM_GRAPH.read_text())
-    (ctrl,) = [n for n in graph["nodes"] if n["executable"] == "controller"]
-    return {**ctrl["parameters"], "use_sim_time": False, **LOOP_PRIORITY}
-
-
 def _start_rig(folder: Path, rig_seed: int, env: dict, procs: Processes, log) -> None:
     """Emulator, `calibrate --auto`, driver, reference and controller; the ball held
     at the centre until the controller commands, then let go."""
@@ -92,16 +85,15 @@ def _start_rig(folder: Path, rig_seed: int, env: dict, procs: Processes, log) ->
                           stderr=subprocess.STDOUT, timeout=180)
     if done.returncode != 0:
         raise RuntimeError(f"calibrate --auto exited {done.returncode}")
-    nodes = [
-        (NodeSpec("ballplate_driver", "driver", parameters={"port": str(link), **LOOP_PRIORITY}),
-         (calibration,)),
-        (NodeSpec("ballplate_control", "reference",
-                  parameters={"trajectory": "setpoint", "use_sim_time": False}), ()),
-        (NodeSpec("ballplate_control", "controller", parameters=_controller_parameters()), ()),
-    ]
+    # The nodes of `make demo RIG=emulated` (rigs.device_graph), the reference on a
+    # setpoint and the driver on the screen map just fitted.
+    graph = device_graph(load_graph(SIM_GRAPH), link)
     _control(ctl, op="place", position_m=[0.0, 0.0], hold=True)
-    for spec, extra in nodes:
-        procs.start(spec.executable, command(spec, CONFIG, extra_params_files=extra), env, log)
+    for name, overrides, extra in (("driver", {}, (calibration,)),
+                                   ("reference", {"trajectory": "setpoint"}, ()),
+                                   ("controller", {}, ())):
+        procs.start(name, command(graph.node(name), graph.params_file, overrides, extra),
+                    env, log)
     _wait(lambda: _control(ctl, op="status")["commands"] > 50, "the loop", procs)
     _control(ctl, op="place", position_m=[0.0, 0.0])
 
