@@ -26,6 +26,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from ballplate_bringup.graph import ros_args
+from ballplate_bringup.rigs import loop_environment
 from ballplate_common import node_common as nc
 from ballplate_common.domains import DomainLease  # the demos' leases too: see there
 
@@ -126,6 +127,12 @@ class Graph:
         p = NodeProcess(pkg, exe, arguments, self.env, self.log_dir, wrapper)
         self.processes.append(p)
         return p
+
+    def as_the_rig_runs(self) -> None:
+        """The processes started from here on run as the rig's launch runs its
+        wall-clock loop: Fast DDS on UDP alone (``rigs.loop_environment``), not its
+        shared-memory transport. The probe, in the pytest process, keeps the default."""
+        self.env = loop_environment(self.env)
 
     def spare_domain(self, i: int) -> int:
         """Another domain for a second graph in the same test (the i-th; claimed once)."""

@@ -161,6 +161,7 @@ def start_loop(graph, probe, rig, w: Watch):
     """Driver and controller first, the reference once the measurements flow: the
     reference's t = 0 then meets the ball at rest, as in `make demo` (started with the
     rest, it would be seconds into the circle before the loop closes)."""
+    graph.as_the_rig_runs()
     graph.start("ballplate_driver", "driver", params={"port": str(rig.link)})
     ctrl = graph.start("ballplate_control", "controller", params=controller_gains())
     probe.spin_until(lambda: len(w.meas) > 0, 60.0, "the first measurement")

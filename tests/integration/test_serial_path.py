@@ -53,6 +53,7 @@ class Device:
     def __init__(self, graph, folder: Path, **params):
         self.link = folder / "tty"
         self.control = folder / "ctl"
+        graph.as_the_rig_runs()  # the emulator and all that talks to it
         self.proc = graph.start("ballplate_sim", "emulator", params_file=None,
                                 params={"link": str(self.link), "control": str(self.control),
                                         **params})
