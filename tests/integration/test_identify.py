@@ -73,9 +73,9 @@ def test_identify_refuses_what_it_cannot_fit_in_one_line(graph, tmp_path):
 def _held_rig(graph, probe, tmp_path, hidden_rig_seed: int):
     """The emulated rig (a hidden rig of Ξ) with the driver on its screen map from
     `calibrate --auto`, as on a new rig, a setpoint reference and the controller; the
-    ball put down and let go once the controller answers it (as `level`'s test)."""
+    ball put down and let go once the controller answers it."""
     from test_serial_path import INSTALL as SERIAL_INSTALL
-    from test_serial_path import Device, Watch, controller_gains
+    from test_serial_path import Device, Watch, controller_gains, put_the_ball_down
 
     dev = Device(graph, tmp_path, hidden_rig_seed=hidden_rig_seed)
     calibration = tmp_path / "calibration.yaml"
@@ -89,9 +89,8 @@ def _held_rig(graph, probe, tmp_path, hidden_rig_seed: int):
     graph.start("ballplate_control", "reference", params={"trajectory": "setpoint"})
     graph.start("ballplate_control", "controller", params=controller_gains())
     watch = Watch(probe)
-    dev.ctl("place", position_m=[0.0, 0.0], hold=True)
-    probe.spin_until(lambda: len(watch.meas) > 50 and watch.ref, 60.0, "the loop running")
-    dev.ctl("place", position_m=[0.0, 0.0])
+    put_the_ball_down(probe, dev, watch)
+    probe.spin_until(lambda: watch.ref, 60.0, "the reference")
     return dev, watch
 
 

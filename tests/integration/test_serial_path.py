@@ -36,7 +36,8 @@ INSTALL = ROOT / "ros2_ws" / "install"
 SIM_GRAPH = ROOT / "config" / "sim_graph.yaml"
 
 
-# Each keeps the wall clock's pace: make test runs these alone (docs/testing.md).
+# Each keeps the wall clock's pace: make test runs these apart from the lockstep
+# tests, two at a time (docs/testing.md).
 pytestmark = pytest.mark.realtime
 
 
@@ -83,7 +84,10 @@ class Watch:
         self.controller_diag: dict[str, str] = {}
         self.diag_stamp = 0  # how many driver diagnostics have come
         self.levels: list[int] = []
+        self.command_stamps: list[int] = []
         n = probe.node
+        n.create_subscription(JointState, nc.SERVO_COMMAND, lambda m: self.command_stamps
+                              .append(nc.stamp_to_ns(m.header.stamp)), nc.CONTROL_QOS)
         n.create_subscription(PointStamped, nc.BALL_POSITION, self._point(self.meas),
                               nc.CONTROL_QOS)
         n.create_subscription(PointStamped, nc.REFERENCE, self._point(self.ref), nc.CONTROL_QOS)
@@ -109,6 +113,22 @@ class Watch:
 
     def count(self, key: str) -> int:
         return int(self.diag.get(key, 0))
+
+    def answered_since(self, n_meas: int) -> int:
+        """How many of the measurements after the first ``n_meas`` a command answered."""
+        measured = {t for t, _, _ in self.meas[n_meas:]}
+        return sum(t in measured for t in self.command_stamps)
+
+
+def put_the_ball_down(probe, dev: Device, w: Watch, position_m=(0.0, 0.0)) -> None:
+    """The ball held at ``position_m`` until the controller answers its measurements
+    (not the levelling commands of its lost-ball watchdog), then let go at rest: on a
+    tilted plate it would roll off the device watchdog's levelled plate, and on a
+    loaded machine the controller can come up seconds after the driver."""
+    dev.ctl("place", position_m=list(position_m), hold=True)
+    n = len(w.meas)
+    probe.spin_until(lambda: w.answered_since(n) > 25, 60.0, "answered measurements")
+    dev.ctl("place", position_m=list(position_m))
 
 
 def start_rig(graph, tmp_path, controller: bool = True, **driver_params):
@@ -377,26 +397,7 @@ def test_level_measures_the_plate_tilt_and_its_trims_level_the_plate(graph, prob
     graph.start("ballplate_control", "reference", params={"trajectory": "setpoint"})
     graph.start("ballplate_control", "controller", params=controller_gains())
     w = Watch(probe)
-    commands: list[int] = []  # their stamps
-    probe.node.create_subscription(
-        JointState, nc.SERVO_COMMAND,
-        lambda m: commands.append(nc.stamp_to_ns(m.header.stamp)), nc.CONTROL_QOS)
-
-    def answered_since(n_meas: int) -> int:
-        measured = {t for t, _, _ in w.meas[n_meas:]}
-        return sum(t in measured for t in commands)
-
-    def put_the_ball_down():
-        # Held until the controller answers its measurements (not the levelling
-        # commands of its lost-ball watchdog), then let go at rest: on a tilted plate
-        # it would roll off the device watchdog's levelled plate, and on a loaded
-        # machine the controller can come up seconds after the driver.
-        dev.ctl("place", position_m=[0.0, 0.0], hold=True)
-        n = len(w.meas)
-        probe.spin_until(lambda: answered_since(n) > 25, 60.0, "answered measurements")
-        dev.ctl("place", position_m=[0.0, 0.0])
-
-    put_the_ball_down()
+    put_the_ball_down(probe, dev, w)
 
     def level(out: Path) -> tuple[float, float]:
         lv = graph.start("ballplate_driver", "level",
@@ -413,7 +414,7 @@ def test_level_measures_the_plate_tilt_and_its_trims_level_the_plate(graph, prob
     assert graph.stop(driver) == 0
     graph.start("ballplate_driver", "driver", params={"port": str(dev.link)},
                 extra=["--params-file", str(tmp_path / "level.yaml")])
-    put_the_ball_down()
+    put_the_ball_down(probe, dev, w)
     # Levelled: what the controller still holds the ball with is a small remainder.
     second = level(tmp_path / "level2.yaml")
     for axis in (0, 1):
