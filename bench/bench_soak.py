@@ -34,6 +34,8 @@ from soak_checks import Cause, SoakLedger
 
 from ballplate_bringup.demo import DEFAULT_GRAPH
 from ballplate_bringup.graph import Processes, command, load_graph
+from ballplate_bringup.rigs import LOOP_PRIORITY
+from ballplate_common import realtime
 from ballplate_common.domains import DomainLease
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,8 +50,14 @@ KINDS = {"gains": 3, "law": 2, "trajectory": 2, "reset": 1, "restart": 1}
 RESTART_ALLOW_S = 10.0  # a restarted controller is up and answering again within this
 RESTART_CAUSE = "controller killed and restarted"
 LOST_BALL_S = 1.0  # no measurement this long: the ball is off the plate; reset it
-OVERRIDES = {"plant": {"mode": "realtime", "use_sim_time": False},
-             "reference": {"use_sim_time": False}, "controller": {"use_sim_time": False}}
+# On the wall clock the plant plays the device and takes its priority; the controller
+# and the reference take the host loop's, as on a rig (rigs.LOOP_PRIORITY). Without
+# them, beside two busy loops on 2 cores the plant made 93-98 % of its steps, and the
+# short soak of make test failed 2 runs of 5 on rates it checks to 10 %.
+OVERRIDES = {"plant": {"mode": "realtime", "use_sim_time": False,
+                       "realtime_priority": realtime.DEVICE_PRIORITY},
+             "reference": {"use_sim_time": False, **LOOP_PRIORITY},
+             "controller": {"use_sim_time": False, **LOOP_PRIORITY}}
 
 
 class Monitor:
@@ -346,8 +354,9 @@ def markdown(r: dict, command: str) -> str:
     return "\n".join([
         "## Soak: an hour of live changes", "", f"Command: `{command}`.", "",
         machine.describe(),
-        "- the simulated graph on the wall clock (plant `mode: realtime`, reference, "
-        "controller, one process each), a random live change every "
+        "- the simulated graph on the wall clock (plant `mode: realtime` at the device's "
+        "real-time priority, reference and controller at the host loop's, one process "
+        "each), a random live change every "
         f"{r['change_every_s']:g} s; checks of `bench/soak_checks.py`", "",
         "| figure | value |", "|---|---|",
         f"| wall time | {r['duration_s']:.0f} s |",
