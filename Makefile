@@ -95,15 +95,18 @@ lint: setup
 
 # Tests that keep no wall-clock pace share every core (pytest-xdist): the unit tests,
 # then the integration tests of lockstep graphs and one-shot processes. Those marked
-# realtime (a rig in real time, wall-clock rates: the emulator and simavr must keep up
-# with the wall clock) run one at a time, after them. The slowest are listed at the
-# end of each part, where the time goes.
+# realtime (a rig in real time, wall-clock rates) run after them, two at a time: the
+# emulated rig keeps the wall clock's pace beside another such test and two busy
+# loops. Those marked alone need a core to themselves for it (the firmware emulated
+# cycle by cycle in simavr, the soak's whole graph): they run last, one at a time.
+# The slowest are listed at the end of each part, where the time goes.
 test: setup firmware
 	@$(MAKE) --no-print-directory -C firmware check
 	@$(ENV) && ruff check . && python -m pytest -n auto --dist loadgroup tests/unit tests/tools \
 	    && python -m pytest -n auto --dist loadgroup -m "not realtime" --durations=10 \
 	        tests/integration \
-	    && python -m pytest -m realtime --durations=10 tests/integration
+	    && python -m pytest -n 2 -m "realtime and not alone" --durations=10 tests/integration \
+	    && python -m pytest -m alone --durations=10 tests/integration
 
 # The bridge firmware: toolchain, ELF + HEX with its size check, the simavr harness.
 firmware:

@@ -39,8 +39,9 @@ FIRMWARE = Path(os.environ.get("BALLPLATE_FIRMWARE_ELF", BUILD / "firmware.elf")
 BAUD = 115200
 
 
-# Each keeps the wall clock's pace: make test runs these alone (docs/testing.md).
-pytestmark = pytest.mark.realtime
+# Each keeps the wall clock's pace, and simavr needs a core to itself to do it:
+# make test runs these one at a time, after the other real-time tests (docs/testing.md).
+pytestmark = [pytest.mark.realtime, pytest.mark.alone]
 
 
 @pytest.fixture(autouse=True)

@@ -15,8 +15,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 
-# Each keeps the wall clock's pace: make test runs these alone (docs/testing.md).
-pytestmark = pytest.mark.realtime
+# The whole graph keeps the wall clock's pace at real-time priority, each rate checked
+# to 10 %: make test runs it alone, after the other real-time tests (docs/testing.md).
+pytestmark = [pytest.mark.realtime, pytest.mark.alone]
 
 
 def test_a_short_soak_keeps_every_rate_and_report_through_live_changes(tmp_path):
