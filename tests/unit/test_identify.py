@@ -199,6 +199,65 @@ def test_the_noise_leaves_out_every_third_difference_a_spike_enters():
     assert identify.reading_noise_std(np.full(n, 0.01), None) == 0.0  # a still, exact ball
 
 
+def test_the_noise_of_white_readings_is_their_std_from_ten_third_differences_on():
+    """A third difference of white readings has variance 20σ² (1 + 9 + 9 + 1): on
+    200,000 readings of 1 mm the estimate is within 1 %. Ten third differences (13
+    readings) are the least it takes; nine give None."""
+    rng = np.random.default_rng(4)
+    y = rng.normal(0, 1e-3, 200_000)
+    assert identify.third_difference_std(y) == pytest.approx(1e-3, rel=0.01)
+    assert identify.third_difference_std(y[:13]) is not None
+    assert identify.third_difference_std(y[:12]) is None
+    with_gaps = y[:40].copy()
+    with_gaps[2::3] = np.nan  # every third difference touches a gap
+    assert identify.third_difference_std(with_gaps) is None
+
+
+def test_heavy_spikes_take_three_passes_of_the_robust_sigma():
+    """15 % of the readings spiked by 10-30 mm, 1 % missing: the robust σ, inflated
+    by the spikes, is taken again from what is left until they are all out. Within
+    10 % of the 1.2 mm; with one pass fewer the noise came out 30 % high, with one
+    pass 240 %."""
+    rng = np.random.default_rng(2)
+    n = 3000
+    y = 0.03 * np.sin(0.7 * np.arange(n) * H) + rng.normal(0, 1.2e-3, n)
+    spiked = rng.random(n) < 0.15
+    y[spiked] += rng.choice([-1.0, 1.0], spiked.sum()) * rng.uniform(0.01, 0.03, spiked.sum())
+    y[rng.random(n) < 0.01] = np.nan  # dropouts: no reading
+    assert identify.reading_noise_std(y, None) == pytest.approx(1.2e-3, rel=0.10)
+
+
+def test_a_ball_at_rest_that_flips_a_screen_step_has_that_for_its_noise():
+    """A still ball read one step up in 5 % of the samples: most third differences
+    are 0, so their robust σ is 0, and the flips are the reading's noise, not
+    spikes: its std, q·√(0.05·0.95)."""
+    rng = np.random.default_rng(6)
+    q = 0.86e-3
+    y = 0.01 + q * (rng.random(5000) < 0.05)
+    assert identify.third_difference_std(y) == pytest.approx(q * math.sqrt(0.05 * 0.95),
+                                                             rel=0.1)
+
+
+def test_the_hidden_rigs_are_the_draws_the_set_holds_in_the_order_drawn():
+    """``held_hidden_rigs``: the emulator's rigs of the seeds a generator draws, in
+    order, less those on which 20 s of the experiment from the plate's centre take
+    the ball beyond 80 % of the plate; here three of the first five are left out."""
+    from ballplate_sim.emulator import hidden_rig
+
+    def holds(rig) -> bool:
+        series = identify.simulate_experiment(
+            HOLD_SET, replace(rig, initial_position_m=(0.0, 0.0)), 20.0)
+        return bool(np.all(np.abs(series.y_true)
+                           < 0.8 * np.array(rig.plant.plate_half_size_m)))
+
+    found = identify.held_hidden_rigs(HOLD_SET, 2, 2)
+    rng = np.random.default_rng(2)
+    draws = [int(rng.integers(1, 2**31 - 1)) for _ in range(5)]
+    held = [seed for seed in draws if holds(hidden_rig(seed))]
+    assert [seed for seed, _ in found] == held
+    assert all(rig == hidden_rig(seed) for seed, rig in found)
+
+
 def test_dropouts_are_counted_per_sample_outside_one():
     k = np.arange(1000)
     gone = np.zeros(1000, dtype=bool)
@@ -245,6 +304,8 @@ def test_two_axes_that_each_leave_the_dead_time_open_pin_it_down_together():
     assert not pooled.poorly_determined and identify.dead_time_samples(fit) == 2
     # Even pooled undetermined: the base rig's 0.
     assert identify.dead_time_samples(fit_of((2.5, 5.0), (0.5, 5.0))) == 0
+    # Determined and under half a sample: none.
+    assert identify.dead_time_samples(fit_of((0.3, 0.1), (0.2, 0.1))) == 0
     # Fitted to servo/state, reached 3 samples after the stamps: 2 whole samples,
     # measured, whatever fraction the fit traded against the servo's lag.
     for dead_times in (((2.8, 0.2), (2.7, 0.2)), ((2.5, 5.0), (0.5, 5.0))):
@@ -400,6 +461,14 @@ def test_a_state_that_reports_the_commands_gives_their_lag_and_a_servos_arm_none
         other = np.where(np.arange(n)[:, None] < share * n, u, u + 0.05)
         assert identify.applied_lag_samples(_state_of(series, other, lag)) == found
     assert identify.applied_lag_samples(_state_of(series, u, 0)) is None  # before sent
+    # Stamped on the wall clock, as a driver's bag is.
+    wall = 1.8e9 + t
+    on_the_wall = replace(series, t_meas=wall, t_ref=wall, t_cmd=wall)
+    assert identify.applied_lag_samples(_state_of(on_the_wall, u, lag)) == lag
+    # Ten commands and ten states are the least it takes.
+    for k, found in ((10, lag), (9, None)):
+        first = replace(series, t_meas=t[:k], y=series.y[:k], t_cmd=t[:k], u=u[:k])
+        assert identify.applied_lag_samples(_state_of(first, u[:k], lag)) == found
 
 
 def test_where_the_state_reports_the_commands_in_force_the_fit_takes_those(fitted):
