@@ -457,10 +457,13 @@ def test_a_state_that_reports_the_commands_gives_their_lag_and_a_servos_arm_none
     sagging = u + np.array([0.0, 0.005])
     assert identify.applied_lag_samples(_state_of(series, sagging, lag)) is None
     # More than half of the samples agree at that lag, or it says nothing.
-    for share, found in ((0.45, None), (0.55, lag)):
+    for share, found in ((0.45, None), (0.5, None), (0.55, lag)):
         other = np.where(np.arange(n)[:, None] < share * n, u, u + 0.05)
         assert identify.applied_lag_samples(_state_of(series, other, lag)) == found
     assert identify.applied_lag_samples(_state_of(series, u, 0)) is None  # before sent
+    # Later than the longest dead time the fit takes (L - 1 <= MAX_WHOLE_DELAY): none.
+    too_late = identify.MAX_WHOLE_DELAY + 2
+    assert identify.applied_lag_samples(_state_of(series, u, too_late)) is None
     # Stamped on the wall clock, as a driver's bag is.
     wall = 1.8e9 + t
     on_the_wall = replace(series, t_meas=wall, t_ref=wall, t_cmd=wall)

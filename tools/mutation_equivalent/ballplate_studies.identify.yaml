@@ -8,12 +8,11 @@ equivalent:
   ballplate_studies.identify.x__spike_free__mutmut_1: >-
     a fourth pass of the robust sigma: by the third the kept set has settled (on 15 %
     of the readings spiked, 3, 4 and 6 passes agree within 0.2 % of the noise)
-  ballplate_studies.identify.x__spike_free__mutmut_11: >-
-    the robust sigma about -centre: the centre is the median third difference, the
-    ball's jerk times h^3, zero to within the noise over any run (the jerk changes
-    sign with every step of the excitation), so |d3 + c| and |d3 - c| spread alike
   ballplate_studies.identify.x__spike_free__mutmut_17: >-
-    spikes taken beyond 4 robust sigma about -centre: as _spike_free__mutmut_11
+    spikes taken beyond 4 robust sigma about -centre, not +centre: the centre is the
+    median third difference, the ball's jerk times h^3, which changes sign with every
+    step of the excitation and is zero to within the noise over a run, so no third
+    difference but a spike's own moves across 4 robust sigma
   ballplate_studies.identify.x__spike_free__mutmut_18: >-
     >= for > against 4 robust sigma: a third difference exactly there, a real number
     against 5.93 times a median, does not come (and where the robust sigma is 0 the
@@ -26,6 +25,19 @@ equivalent:
   ballplate_studies.identify.x_held_hidden_rigs__mutmut_35: >-
     <= for < at 80 % of the plate: a simulated ball exactly there, a real number, does
     not come
+  ballplate_studies.identify.x_applied_lag_samples__mutmut_26: >-
+    one row more of NaN in the commands by grid index: a state at index k is compared
+    with the command at k - L, L >= 1, never with a row past the last state's
+  ballplate_studies.identify.x_applied_lag_samples__mutmut_40: >-
+    the first command (grid index 0) left out of the comparison: the share it moves
+    by is one sample in the run's, hundreds or more; it decides nothing but a share
+    within one sample of one half
+  ballplate_studies.identify.x_applied_lag_samples__mutmut_41: >-
+    j >= 1 for j >= 0: as applied_lag_samples__mutmut_40
+  ballplate_studies.identify.x_applied_lag_samples__mutmut_45: >-
+    < for <= at 2 mrad: a state and a command exactly 2 mrad apart do not come (the
+    driver reports whole microseconds, at its default servo.pulse_us_per_rad 1.57
+    mrad each, of which 2 mrad is no multiple)
   ballplate_studies.identify.x_dead_time_samples__mutmut_2: >-
     the state's lag of axis y for axis x's: fit_rig fits both axes of one series,
     whose lag applied_lag_samples finds over both axes at once, the same on each
