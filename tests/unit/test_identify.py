@@ -216,8 +216,8 @@ def test_the_noise_of_white_readings_is_their_std_from_ten_third_differences_on(
 def test_heavy_spikes_take_three_passes_of_the_robust_sigma():
     """15 % of the readings spiked by 10-30 mm, 1 % missing: the robust σ, inflated
     by the spikes, is taken again from what is left until they are all out. Within
-    10 % of the 1.2 mm; with one pass fewer the noise came out 30 % high, with one
-    pass 240 %."""
+    10 % of the 1.2 mm; on the same readings without the dropouts, one pass fewer
+    put it 30 % high, and one pass alone 240 %."""
     rng = np.random.default_rng(2)
     n = 3000
     y = 0.03 * np.sin(0.7 * np.arange(n) * H) + rng.normal(0, 1.2e-3, n)
