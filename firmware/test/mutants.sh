@@ -34,7 +34,10 @@ PY
             tests/integration/test_firmware_in_the_loop.py -k "$tests" >> "$log" 2>&1)
     fi
     ok=$?
-    if [ $ok = 0 ]; then
+    if [ $ok = 5 ]; then  # pytest selected no test: nothing was run against the mutant
+        echo "NOT RUN  $name: no test matches -k \"$tests\""
+        survived=1
+    elif [ $ok = 0 ]; then
         echo "SURVIVED $name"
         survived=1
     else
@@ -57,7 +60,7 @@ mutant crc_errors_not_reported src/main.cpp faults "    s.crc_errors = st->crc_e
 mutant framing_errors_not_reported src/main.cpp faults "    s.framing_errors = (uint16_t)(st->framing + st->overruns);" "    s.framing_errors = (uint16_t)(st->overruns);"
 mutant command_seq_not_echoed src/main.cpp echo "    s.command_seq = command_seq;" "    s.command_seq = 0;"
 mutant command_seq_echoed_a_sample_late src/main.cpp echo "    s.command_seq = command_seq;" "    static uint16_t stale_seq; s.command_seq = stale_seq; stale_seq = command_seq;"
-mutant sample_period_from_loop src/main.cpp tracks "    next_y_us += config.sample_period_us;
+mutant sample_period_from_loop src/main.cpp own_clock "    next_y_us += config.sample_period_us;
     /* Late" "    next_y_us = micros_now() + config.sample_period_us;
     /* Late"
 exit $survived

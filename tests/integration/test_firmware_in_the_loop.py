@@ -183,44 +183,25 @@ def _wait_status(probe, rig, pred, what: str, timeout: float = 10.0) -> dict:
     return out
 
 
-def late_share(before: dict, after: dict) -> float:
-    """The share of commands too late for their servo frame between two `timing`s."""
-    n = after["late_commands"]["n"] - before["late_commands"]["n"]
-    of = after["late_commands"]["of"] - before["late_commands"]["of"]
-    return n / of if of else 1.0
-
-
-def test_firmware_tracks_the_paper_circle_on_its_own_sample_clock(graph, probe, rig):
+def test_firmware_samples_on_its_own_clock_and_applies_the_drivers_config(graph, probe, rig):
+    """The loop closed through the firmware: its sample period from its own timestamps,
+    the driver's config applied, its commands counted, and a held controller's late
+    answers counted by both sides. (How well it tracks the circle is
+    `test_make_demo_rig_simavr_writes_a_run_within_2x_of_the_simulated_demo`'s claim.)"""
     w = Watch(probe)
     ctrl = start_loop(graph, probe, rig, w)
-    demo = simulate(demo_setup("circle", "consecutive", seed=1), 30.0)
-    demo_rms = metrics.compute(demo, transient_s=5.0).rms_error_mm
-    # One measurement, 25 s from the first reference: no second chance.
-    first = w.ref[0][0]
-    before = rig.ctl("timing")
-    end = first + 25e9
-    probe.spin_until(lambda: w.meas[-1][0] > end, 120.0, "25 s of measurements")
-    late = late_share(before, rig.ctl("timing"))
-    m = np.array([r for r in w.meas if first <= r[0] <= end], dtype=float)
-    r = np.array([q for q in w.ref if first <= q[0] <= end], dtype=float)
-    tm, tr = (m[:, 0] - first) * 1e-9, (r[:, 0] - first) * 1e-9
-    series = metrics.RunSeries(tm, m[:, 1:], tr, r[:, 1:], tr, 0 * r[:, 1:], 0.02,
-                               float(tm[-1]), 0.35)
-    rms = metrics.compute(series, transient_s=5.0).rms_error_mm
-    print(f"firmware in the loop: RMS {rms:.2f} mm, make demo {demo_rms:.2f} mm; "
-          f"{late:.0%} of the commands too late for their servo frame")
-    assert rms <= 2.0 * demo_rms, (rms, demo_rms, late)
+    _driver_counts_the_answers_a_hold_makes_late(probe, rig, w, ctrl)
+    probe.spin_until(lambda: len(w.meas) > 500, 60.0, "500 measurements")
     timing = rig.ctl("timing")
     print("timing", timing)
-    _driver_counts_the_answers_a_hold_makes_late(probe, rig, w, ctrl)
     # The sample period from the device's own timestamps: the timer, not loop().
-    assert timing["samples"] > 1000
+    assert timing["samples"] > 500
     assert timing["period_us"]["mean"] == pytest.approx(20000, abs=1)
     assert 20000 - timing["period_us"]["min"] < 50 and timing["period_us"]["max"] - 20000 < 50
     # The driver configured the firmware, and the firmware applied its commands.
     st = rig.status()
     assert st["flags"] & p.FLAG_CONFIGURED and not st["flags"] & p.FLAG_WATCHDOG
-    assert st["commands"] > 1000
+    assert st["commands"] > 400
 
 
 def _driver_counts_the_answers_a_hold_makes_late(probe, rig, w, ctrl) -> None:
