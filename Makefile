@@ -93,18 +93,19 @@ demo: setup $(if $(filter simavr,$(RIG)),firmware)
 lint: setup
 	@$(ENV) && ruff check .
 
-# Tests that keep no wall-clock pace share every core (pytest-xdist): the unit tests,
-# then the integration tests of lockstep graphs and one-shot processes. Those marked
-# realtime (a rig in real time, wall-clock rates) run after them, two at a time: the
-# emulated rig keeps the wall clock's pace beside another such test and two busy
-# loops. Those marked alone need a core to themselves for it (the firmware emulated
-# cycle by cycle in simavr, the soak's whole graph): they run last, one at a time.
+# Tests that keep no wall-clock pace share every core in one session (pytest-xdist):
+# the integration tests of lockstep graphs and one-shot processes first, so that the
+# longest of them start early, then the unit tests, which fill the cores as they
+# finish. Those marked realtime (a rig in real time, wall-clock rates) run after them,
+# two at a time: the emulated rig keeps the wall clock's pace beside another such test
+# and two busy loops. Those marked alone need a core to themselves for it (the
+# firmware emulated cycle by cycle in simavr, the soak's whole graph): they run last,
+# one at a time.
 # The slowest are listed at the end of each part, where the time goes.
 test: setup firmware
 	@$(MAKE) --no-print-directory -C firmware check
-	@$(ENV) && ruff check . && python -m pytest -n auto --dist loadgroup tests/unit tests/tools \
-	    && python -m pytest -n auto --dist loadgroup -m "not realtime" --durations=10 \
-	        tests/integration \
+	@$(ENV) && ruff check . && python -m pytest -n auto --dist loadgroup -m "not realtime" \
+	        --durations=10 tests/integration tests/unit tests/tools \
 	    && python -m pytest -n 2 -m "realtime and not alone" --durations=10 tests/integration \
 	    && python -m pytest -m alone --durations=10 tests/integration
 

@@ -9,7 +9,6 @@ other.  The test side is a real rclpy node in the pytest process.
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import signal
 import subprocess
@@ -21,6 +20,7 @@ from pathlib import Path
 
 import pytest
 import rclpy
+from harness import CONFIG, INSTALL, SHARED_DEMO_ARGS, STOP_TIMEOUT_S, run_demo
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -29,12 +29,6 @@ from ballplate_bringup.graph import ros_args
 from ballplate_bringup.rigs import loop_environment
 from ballplate_common import node_common as nc
 from ballplate_common.domains import DomainLease  # the demos' leases too: see there
-
-ROOT = Path(__file__).resolve().parents[2]
-INSTALL = ROOT / "ros2_ws" / "install"
-CONFIG = ROOT / "config" / "ballplate.yaml"
-STOP_TIMEOUT_S = 5.0
-
 
 
 def pytest_collection_modifyitems(items):
@@ -237,23 +231,6 @@ def probe(graph):
     node.close()
 
 
-def run_demo(tmp_path: Path, domain: int, *extra: str) -> tuple[dict, Path]:
-    """`make demo`'s runner as a process; returns its report and results folder."""
-    out = tmp_path / f"runs-{domain}"
-    proc = subprocess.run(
-        [sys.executable, "-m", "ballplate_bringup.demo", "--out", str(out),
-         "--domain-id", str(domain), *extra],
-        capture_output=True, text=True, timeout=300,
-        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"),
-    )
-    print(proc.stdout, proc.stderr)
-    assert proc.returncode == 0, proc.stderr
-    assert "Traceback" not in proc.stdout + proc.stderr
-    (folder,) = list(out.iterdir())
-    assert str(folder) in proc.stdout.splitlines()[-1]  # the summary ends with the path
-    return json.loads((folder / "report.json").read_text()), folder
-
-
 @contextlib.contextmanager
 def busy_cores():
     """Both cores busy, as on a shared CI machine, while it is held.
@@ -277,11 +254,6 @@ def cpu_hog():
     """Both cores busy for the length of a test."""
     with busy_cores():
         yield
-
-
-# The composed demo's run that several tests read (its figures, its bag, its replay):
-# a demo run costs the suite about five seconds of process start-up, so it runs once.
-SHARED_DEMO_ARGS = ("--duration", "10", "--transient", "1", "--seed", "7")
 
 
 @pytest.fixture(scope="session")

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import STOP_TIMEOUT_S
+from harness import STOP_TIMEOUT_S
 
 from ballplate_bringup.demo import demo_setup
 from ballplate_bringup.graph import Processes, find_executable

@@ -8,7 +8,7 @@ import subprocess
 
 import pytest
 import yaml
-from conftest import INSTALL, run_demo
+from harness import INSTALL, run_demo
 
 from ballplate_sim.plant import PlantParams, nominal_linear_gain
 

@@ -77,7 +77,7 @@ class Diagnostics:
 def test_compose_refuses_a_bad_value_of_one_node_naming_that_node(graph):
     import subprocess
 
-    from conftest import CONFIG, INSTALL
+    from harness import CONFIG, INSTALL
 
     compose = INSTALL / "ballplate_bringup" / "lib" / "ballplate_bringup" / "compose"
     argv = [str(compose),

@@ -15,9 +15,9 @@ import time
 
 import numpy as np
 import pytest
-from conftest import ROOT, SHARED_DEMO_ARGS, run_demo
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
+from harness import ROOT, SHARED_DEMO_ARGS, run_demo
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger

@@ -6,7 +6,7 @@ import os
 import subprocess
 import time
 
-from conftest import INSTALL, ROOT
+from harness import INSTALL, ROOT
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import DescribeParameters
 
@@ -29,7 +29,7 @@ def test_colcon_lists_every_package_as_ament_python():
     assert (share / "config" / "ballplate.yaml").is_file()
     assert (share / "config" / "sim_graph.yaml").is_file()
     assert (share / "launch" / "sim.launch.py").is_file()
-    # The installed layout is the shipped one (tests/unit/test_live_view.py).
+    # The installed layout is the shipped one (tests/unit/test_live_parameters_and_layout.py).
     installed = INSTALL / "ballplate_live" / "share" / "ballplate_live" / "layouts"
     assert (installed / "ballplate.json").read_bytes() == \
         (ROOT / "config" / "foxglove" / "ballplate.json").read_bytes()
