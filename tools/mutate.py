@@ -266,6 +266,12 @@ MUTANTS = [
     ("an emulated device at the host's priority", COMMON + "realtime.py",
      "threads, refusal = use_fifo(DEVICE_PRIORITY)", "threads, refusal = use_fifo(HOST_PRIORITY)",
      ["tests/unit/test_realtime.py"]),
+    ("the plant without realtime_priority", SIM + "plant_node.py",
+     "        nc.declare(self, [nc.REALTIME_PRIORITY])  # the device's, in realtime mode\n",
+     "", [FIFO + "ballplate_sim-plant]"]),
+    ("the lockstep plant takes real-time priority", SIM + "plant_node.py",
+     "self.makes_sim_time = self._lockstep", "self.makes_sim_time = False",
+     [REALTIME + "test_the_lockstep_plant_that_makes_sim_time_ignores_it_with_a_warning"]),
 ]
 
 

@@ -1,7 +1,8 @@
 """The wall-clock loop's nodes take real-time priority from their ``realtime_priority``
 parameter, started as `ros2 run` starts them: every thread of the process, rclpy's and
-DDS's included. A user who may not have it is told how to grant it and the node runs
-on; on sim time the parameter is ignored, with a warning."""
+DDS's included; so does the plant in realtime mode, where it plays the device. A user
+who may not have it is told how to grant it and the node runs on; on sim time, and in
+the lockstep plant that makes it, the parameter is ignored, with a warning."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from ballplate_common import realtime
 UNPRIVILEGED = ("setpriv", "--inh-caps=-sys_nice", "--bounding-set=-sys_nice",
                 "prlimit", "--rtprio=0", "--")
 NODES = [("ballplate_control", "controller"), ("ballplate_control", "reference"),
-         ("ballplate_driver", "driver")]
+         ("ballplate_driver", "driver"), ("ballplate_sim", "plant")]
 
 
 def _policies(pid: int) -> dict[int, tuple[int, int]]:
@@ -45,6 +46,8 @@ def test_every_thread_of_a_loop_node_runs_fifo_at_its_priority(graph, probe, tmp
         assert set(_policies(device.proc.pid).values()) == {
             (os.SCHED_FIFO, realtime.DEVICE_PRIORITY)}, device.output()
         params = {"port": str(link)}
+    if exe == "plant":
+        params = {"mode": "realtime", "use_sim_time": False}
     _assert_fifo_everywhere(_started(graph, probe, pkg, exe, **params))
 
 
@@ -68,4 +71,11 @@ def test_a_user_who_may_not_have_it_is_told_how_to_grant_it_and_the_node_runs_on
 def test_on_sim_time_the_priority_is_ignored_with_a_warning(graph, probe):
     node = _started(graph, probe, "ballplate_control", "controller", use_sim_time=True)
     assert "realtime_priority 20 ignored: this node runs on sim time" in node.output()
+    assert set(_policies(node.proc.pid).values()) == {(os.SCHED_OTHER, 0)}
+
+
+def test_the_lockstep_plant_that_makes_sim_time_ignores_it_with_a_warning(graph, probe):
+    node = _started(graph, probe, "ballplate_sim", "plant", mode="lockstep",
+                    use_sim_time=False)
+    assert "realtime_priority 20 ignored: this node makes sim time (lockstep)" in node.output()
     assert set(_policies(node.proc.pid).values()) == {(os.SCHED_OTHER, 0)}

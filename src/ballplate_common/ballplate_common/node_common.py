@@ -564,7 +564,8 @@ def usage(name: str, node_class: type[Node], specs: Iterable[ParamSpec]) -> str:
     return "\n".join(lines)
 
 
-#: Declared by the nodes of the wall-clock loop (driver, controller, reference).
+#: Declared by the nodes of the wall-clock loop (driver, controller, reference) and by
+#: the plant, which in realtime mode plays the rig's device.
 REALTIME_PRIORITY = ParamSpec(
     "realtime_priority", 0,
     "SCHED_FIFO priority for every thread of this node's process, taken at start "
@@ -580,7 +581,8 @@ def take_realtime_priority(nodes: Iterable[Node]) -> None:
 
     A refusal is one warning, and the nodes run on at normal priority. On sim time the
     wall clock sets no deadline, and a lockstep loop at real-time priority would keep
-    a core from everything else: there it is one warning too.
+    a core from everything else: there it is one warning too. A node that makes sim
+    time (the lockstep plant) says so with a true ``makes_sim_time`` attribute.
     """
     asking = [(n.get_parameter(REALTIME_PRIORITY.name).value, n) for n in nodes
               if n.has_parameter(REALTIME_PRIORITY.name)]
@@ -590,6 +592,10 @@ def take_realtime_priority(nodes: Iterable[Node]) -> None:
     log = node.get_logger()
     if node.get_parameter("use_sim_time").value:
         log.warning(f"realtime_priority {priority} ignored: this node runs on sim time")
+        return
+    if getattr(node, "makes_sim_time", False):
+        log.warning(f"realtime_priority {priority} ignored: this node makes sim time "
+                    "(lockstep)")
         return
     threads, refusal = realtime.use_fifo(priority)
     if refusal:

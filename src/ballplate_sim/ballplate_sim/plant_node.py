@@ -127,8 +127,10 @@ class PlantNode(Node):
         super().__init__("plant", **node_options)
         self._tap = tap
         values = nc.declare(self, SPECS)
+        nc.declare(self, [nc.REALTIME_PRIORITY])  # the device's, in realtime mode
         plant_params, rig, self._live = _build_rig(values)
         self._lockstep = values["mode"] == "lockstep"
+        self.makes_sim_time = self._lockstep  # no real-time priority then (node_common)
         self._h_ns = round(values["h"] * 1e9)
         self._wait_subscribers = values["lockstep_subscribers"]
         self._half = plant_params.plate_half_size_m
@@ -434,7 +436,7 @@ class PlantNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return nc.run(PlantNode, args, specs=SPECS)
+    return nc.run(PlantNode, args, specs=(*SPECS, nc.REALTIME_PRIORITY))
 
 
 if __name__ == "__main__":
