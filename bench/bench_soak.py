@@ -51,9 +51,10 @@ RESTART_ALLOW_S = 10.0  # a restarted controller is up and answering again withi
 RESTART_CAUSE = "controller killed and restarted"
 LOST_BALL_S = 1.0  # no measurement this long: the ball is off the plate; reset it
 # On the wall clock the plant plays the device and takes its priority; the controller
-# and the reference take the host loop's, as on a rig (rigs.LOOP_PRIORITY). Without
-# them, beside two busy loops on 2 cores the plant made 93-98 % of its steps, and the
-# short soak of make test failed 2 runs of 5 on rates it checks to 10 %.
+# and the reference take the host loop's, as on a rig (rigs.LOOP_PRIORITY). With every
+# process at normal priority, beside two busy loops on 2 cores the plant made 93-98 %
+# of its steps, and the short soak of make test failed 2 runs of 5 on rates it checks
+# to 10 % (docs/testing.md says what the priorities did and did not change).
 OVERRIDES = {"plant": {"mode": "realtime", "use_sim_time": False,
                        "realtime_priority": realtime.DEVICE_PRIORITY},
              "reference": {"use_sim_time": False, **LOOP_PRIORITY},
@@ -141,6 +142,7 @@ class Soak:
         self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.procs = Processes()
         self.alive: dict[str, object] = {}  # executable → its current Popen
+        self.priorities: dict[str, int] = {}  # executable → its SCHED_FIFO priority, 0 none
         self.incarnation: dict[str, int] = {}
         self.ledger = SoakLedger(NOMINAL_HZ, NODES)
         self.monitor = Monitor(domain_id, self.ledger, time.monotonic())
@@ -252,6 +254,9 @@ class Soak:
         for exe in ("plant", "reference", "controller"):
             self.start(exe)
         self.wait_until_tracking()
+        # What each process runs at, once up: a refused priority is one WARN in its log,
+        # and the run goes on at normal priority, so the report says which it was.
+        self.priorities = {exe: _priority_of(proc.pid) for exe, proc in self.alive.items()}
         # The run starts once the graph tracks: what came before is start-up.
         self.monitor.t0 = time.monotonic()
         self.ledger.arrivals.clear()
@@ -282,6 +287,15 @@ class Soak:
         return codes
 
 
+def _priority_of(pid: int) -> int:
+    """The SCHED_FIFO priority of the process's main thread; 0 at normal priority."""
+    try:
+        policy, priority = realtime.policy_of(pid)
+    except OSError:  # it has exited: the run says why
+        return 0
+    return priority if policy == os.SCHED_FIFO else 0
+
+
 def _rss_mb(pid: int) -> float | None:
     try:
         for line in Path(f"/proc/{pid}/status").read_text().splitlines():
@@ -305,7 +319,9 @@ def report(soak: Soak, end_s: float, failure: str | None, interrupted: bool,
             "change_every_s": soak.args.change_every, "changes_by_kind": kinds,
             "changes_unanswered": unanswered, "exit_codes": codes, "bad_exits": bad_exits,
             "failure": failure, "interrupted": interrupted, **verdict,
-            "changes": soak.changes,
+            "changes": soak.changes, "priorities": soak.priorities,
+            "priorities_asked": {exe: o.get("realtime_priority", 0)
+                                 for exe, o in OVERRIDES.items()},
             "passed": verdict["passed"] and not failure and not unanswered and not bad_exits}
 
 
@@ -349,6 +365,8 @@ def markdown(r: dict, command: str) -> str:
 
     growth = _growth_by_executable(r["memory_growth_mb"])
     kinds = ", ".join(f"{k} {n}" for k, n in r["changes_by_kind"].items())
+    taken = ", ".join(f"{exe} {r['priorities'].get(exe, 0)} ({asked})"
+                      for exe, asked in r["priorities_asked"].items())
     off = "; ".join(f"{w['start_s']:.0f} s {w['topic']} {w['ratio']:.2f}"
                     for w in r["rates_off"][:12]) or "none"
     return "\n".join([
@@ -360,6 +378,7 @@ def markdown(r: dict, command: str) -> str:
         f"{r['change_every_s']:g} s; checks of `bench/soak_checks.py`", "",
         "| figure | value |", "|---|---|",
         f"| wall time | {r['duration_s']:.0f} s |",
+        f"| SCHED_FIFO priority taken (asked), 0 = normal | {taken} |",
         f"| changes | {kinds} |",
         f"| topic × 5 s windows checked (excused by a change) | {r['windows']} "
         f"({r['windows_excused']}) |",

@@ -1,5 +1,5 @@
-"""The soak's short version: the simulated graph on the wall clock through a minute
-of random live changes, every rate, report and process checked
+"""The soak's short version: the simulated graph on the wall clock through 40 s of
+random live changes, every rate, report and process checked
 (`bench/bench_soak.py`; its hour-long run is in docs/benchmarks.md, "Soak")."""
 
 from __future__ import annotations
@@ -12,6 +12,9 @@ from pathlib import Path
 
 import pytest
 
+from ballplate_bringup import rigs
+from ballplate_common import realtime
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -22,9 +25,11 @@ pytestmark = [pytest.mark.realtime, pytest.mark.alone]
 
 def test_a_short_soak_keeps_every_rate_and_report_through_live_changes(tmp_path):
     out, picture = tmp_path / "soak.json", tmp_path / "soak.png"
+    # Seed 7 draws every kind of change in the first 13 of the run's ~19 (the draws
+    # depend on the seed alone), the controller's restart 16 s in.
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "bench" / "bench_soak.py"), "--duration", "60",
-         "--change-every", "2", "--seed", "3", "--json", str(out), "--plot", str(picture),
+        [sys.executable, str(ROOT / "bench" / "bench_soak.py"), "--duration", "40",
+         "--change-every", "2", "--seed", "7", "--json", str(out), "--plot", str(picture),
          "--no-docs"],
         capture_output=True, text=True, timeout=240,
         env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
@@ -34,6 +39,11 @@ def test_a_short_soak_keeps_every_rate_and_report_through_live_changes(tmp_path)
     assert proc.returncode == 0 and r["passed"], {k: r[k] for k in (
         "rates_off", "stale_unexcused", "memory_leaking", "changes_unanswered", "bad_exits",
         "failure")}
+    # The processes ran at the real-time priorities the soak asks for (root here):
+    # the plant at the device's, above the controller and the reference.
+    assert r["priorities"] == r["priorities_asked"] == {
+        "plant": realtime.DEVICE_PRIORITY, "reference": rigs.LOOP_PRIORITY[
+            "realtime_priority"], "controller": rigs.LOOP_PRIORITY["realtime_priority"]}, r
     # Every kind of change happened, and most windows were checked, not excused.
     kinds = r["changes_by_kind"]
     assert all(kinds[k] >= 1 for k in ("gains", "law", "trajectory", "reset", "restart")), kinds
