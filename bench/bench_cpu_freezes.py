@@ -33,8 +33,12 @@ LATE_S = 0.005  # a wake-up later than this is a freeze, not scheduling noise
 HOG = "import os\nos.nice(19)\nwhile True: pass"
 
 
-def probe(seconds: float) -> dict:
-    """In this process, at SCHED_FIFO PROBE_PRIORITY: the late wake-ups for ``seconds``."""
+def probe(seconds: float, cpu: int | None = None, stream=None) -> dict:
+    """In this process, at SCHED_FIFO PROBE_PRIORITY (on ``cpu`` alone if given): the
+    late wake-ups for ``seconds``. With ``stream``, each freeze is written there as it
+    is seen, as ``start duration`` in seconds on CLOCK_MONOTONIC (the soak's clock)."""
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
     _threads, refusal = realtime.use_fifo(PROBE_PRIORITY)
     if refusal:
         raise SystemExit(f"bench_cpu_freezes: the probe needs SCHED_FIFO: {refusal}")
@@ -46,6 +50,9 @@ def probe(seconds: float) -> dict:
         now = time.monotonic()
         if now - before - SLEEP_S > LATE_S:
             freezes_ms.append((now - before - SLEEP_S) * 1e3)
+            if stream is not None:
+                print(f"{before + SLEEP_S:.6f} {now - before - SLEEP_S:.6f}", file=stream,
+                      flush=True)
         before = now
     return {"seconds": before - start, "freezes_ms": freezes_ms,
             "stolen_s": machine.stolen_cpu_s() - stolen0}
@@ -85,9 +92,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=40.0, help="each case (default 40)")
     ap.add_argument("--probe", type=float, help=argparse.SUPPRESS)
+    ap.add_argument("--cpu", type=int, help=argparse.SUPPRESS)  # the probe on this CPU
+    ap.add_argument("--stream", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.probe is not None:
-        print(json.dumps(probe(args.probe)))
+        try:
+            r = probe(args.probe, args.cpu, sys.stdout if args.stream else None)
+        except KeyboardInterrupt:  # the soak stops its probes so
+            return 0
+        if not args.stream:
+            print(json.dumps(r))
         return 0
     cpus = os.cpu_count() or 1
     rows = {}

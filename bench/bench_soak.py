@@ -14,7 +14,9 @@ controller killed (SIGKILL) and started again. The checks are ``soak_checks``'s:
 every periodic topic within 10 % of its rate, no node's diagnostics stale, and no
 process's memory growing, except where a change explains it (the topics a killed
 controller publishes while it is down, the measurements of a ball that rolled off).
-Exit 0 when every check holds, 1 otherwise.
+Below its rate a topic is counted over the time the machine ran: a probe on each CPU
+(``bench_cpu_freezes.py``, at SCHED_FIFO 90 where allowed) measures when the
+hypervisor froze it. Exit 0 when every check holds, 1 otherwise.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import json
 import os
 import random
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -39,6 +42,7 @@ from ballplate_common import realtime
 from ballplate_common.domains import DomainLease
 
 ROOT = Path(__file__).resolve().parents[1]
+FREEZE_PROBE = Path(__file__).with_name("bench_cpu_freezes.py")
 H_HZ = 50.0  # the graph's h = 20 ms
 MARKERS_HZ = 10.0  # the plant's markers_rate_hz default
 NOMINAL_HZ = {"servo/state": H_HZ, "reference": H_HZ, "servo/command": H_HZ,
@@ -144,6 +148,8 @@ class Soak:
         self.alive: dict[str, object] = {}  # executable → its current Popen
         self.priorities: dict[str, int] = {}  # executable → its SCHED_FIFO priority, 0 none
         self.incarnation: dict[str, int] = {}
+        self.probes: dict[int, subprocess.Popen] = {}  # CPU → its freeze probe
+        self.freeze_probe = "not started"
         self.ledger = SoakLedger(NOMINAL_HZ, NODES)
         self.monitor = Monitor(domain_id, self.ledger, time.monotonic())
         self.changes: list[dict] = []
@@ -249,8 +255,41 @@ class Soak:
             if rss is not None:
                 self.ledger.resident(f"{exe}#{self.incarnation[exe]}", t, rss)
 
+    def start_freeze_probes(self) -> None:
+        """A probe per CPU at SCHED_FIFO 90 (bench_cpu_freezes.py): when the hypervisor
+        froze each CPU, which the rate check takes off its windows (soak_checks)."""
+        for cpu in sorted(os.sched_getaffinity(0)):
+            out = open(self.log_dir / f"freezes-cpu{cpu}.txt", "wb")
+            self.probes[cpu] = subprocess.Popen(
+                [sys.executable, str(FREEZE_PROBE), "--probe", str(self.args.duration + 3600),
+                 "--cpu", str(cpu), "--stream"],
+                stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+            out.close()
+
+    def read_freeze_probes(self) -> str:
+        """Stop the probes and give the ledger their freezes; what came of them."""
+        refused = []
+        for cpu, proc in self.probes.items():
+            proc.terminate()  # each freeze is on its line already
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            for line in (self.log_dir / f"freezes-cpu{cpu}.txt").read_text().splitlines():
+                try:
+                    start_s, duration_s = (float(f) for f in line.split())
+                except ValueError:  # the probe's refusal, in one line
+                    refused.append(f"CPU {cpu}: {line}")
+                    continue
+                self.ledger.froze(cpu, start_s - self.monitor.t0, duration_s)
+        if refused or not self.probes:
+            return "not measured: " + ("; ".join(refused) or "no probe ran")
+        return "measured on CPUs " + ", ".join(str(cpu) for cpu in self.probes)
+
     def run(self) -> str | None:
         """The graph for ``--duration`` s with its changes; why it ended early, if it did."""
+        self.start_freeze_probes()
         for exe in ("plant", "reference", "controller"):
             self.start(exe)
         self.wait_until_tracking()
@@ -283,6 +322,7 @@ class Soak:
 
     def stop(self) -> dict:
         codes = self.procs.stop()
+        self.freeze_probe = self.read_freeze_probes()
         self.monitor.close()
         return codes
 
@@ -320,6 +360,7 @@ def report(soak: Soak, end_s: float, failure: str | None, interrupted: bool,
             "changes_unanswered": unanswered, "exit_codes": codes, "bad_exits": bad_exits,
             "failure": failure, "interrupted": interrupted, **verdict,
             "changes": soak.changes, "priorities": soak.priorities,
+            "freeze_probe": soak.freeze_probe,
             "priorities_asked": {exe: o.get("realtime_priority", 0)
                                  for exe, o in OVERRIDES.items()},
             "passed": verdict["passed"] and not failure and not unanswered and not bad_exits}
@@ -365,6 +406,8 @@ def markdown(r: dict, command: str) -> str:
 
     growth = _growth_by_executable(r["memory_growth_mb"])
     kinds = ", ".join(f"{k} {n}" for k, n in r["changes_by_kind"].items())
+    frozen = ", ".join(f"CPU {cpu} {seconds:.2f} s"
+                       for cpu, seconds in r["frozen_s_by_cpu"].items()) or "none"
     taken = ", ".join(f"{exe} {r['priorities'].get(exe, 0)} ({asked})"
                       for exe, asked in r["priorities_asked"].items())
     off = "; ".join(f"{w['start_s']:.0f} s {w['topic']} {w['ratio']:.2f}"
@@ -382,7 +425,11 @@ def markdown(r: dict, command: str) -> str:
         f"| changes | {kinds} |",
         f"| topic × 5 s windows checked (excused by a change) | {r['windows']} "
         f"({r['windows_excused']}) |",
-        f"| of them off their rate by more than 10 %, unexcused | {len(r['rates_off'])} |",
+        f"| time each CPU was frozen (the hypervisor; {r['freeze_probe']}) | {frozen} |",
+        f"| of them off their rate by more than 10 % (below it: over the time the "
+        f"machine ran), unexcused | {len(r['rates_off'])} |",
+        f"| below it over the whole window, within it over the time the machine ran | "
+        f"{len(r['rates_off_but_for_freezes'])} |",
         f"| which (window start, topic, rate / nominal) | {off} |",
         f"| diagnostics gaps over 3 s (unexcused) | {len(r['stale_gaps'])} "
         f"({len(r['stale_unexcused'])}) |",
@@ -446,6 +493,8 @@ def run(args: argparse.Namespace) -> int:
 
 def conclude(soak: Soak, args: argparse.Namespace, r: dict, end_s: float) -> int:
     summary = {k: r[k] for k in ("duration_s", "changes_by_kind", "windows", "windows_excused",
+                                 "freeze_probe", "frozen_s_by_cpu",
+                                 "rates_off_but_for_freezes",
                                  "memory_growth_mb", "failure", "passed")}
     print(json.dumps(summary, indent=1))
     for key in ("rates_off", "stale_unexcused", "changes_unanswered", "bad_exits"):

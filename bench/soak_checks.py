@@ -7,7 +7,10 @@ the topics and nodes that change may disturb and for how long (a *cause*). The
 ledger cuts the run into windows and reports:
 
 - every periodic topic's rate in each window, against its nominal rate: outside a
-  cause's window it must stay within ``RATE_TOLERANCE`` (10 %);
+  cause's window it must stay within ``RATE_TOLERANCE`` (10 %). Below it, the rate
+  counts over the time the machine ran: the time a CPU was frozen (the hypervisor
+  took it, measured by a probe per CPU) comes off the window, the longest freeze
+  total of any CPU, since no priority keeps a node running on a CPU that is not;
 - every node's diagnostics: no gap longer than ``STALE_AFTER_S`` without a cause;
 - every process's memory: the growth from the run's second quarter to its last,
   which must stay under ``MEMORY_GROWTH_LIMIT_MB`` (a leak grows with the run; the
@@ -52,6 +55,8 @@ class SoakLedger:
     reports: dict[str, list[float]] = field(default_factory=dict)
     memory: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
     causes: list[Cause] = field(default_factory=list)
+    # Per CPU, each time it was frozen: (start, duration) in the arrivals' seconds.
+    freezes: dict[int, list[tuple[float, float]]] = field(default_factory=dict)
 
     def heard(self, topic: str, t_s: float) -> None:
         """An arrival at ``t_s``, no earlier than the last one (a monotonic clock)."""
@@ -65,6 +70,14 @@ class SoakLedger:
 
     def caused(self, cause: Cause) -> None:
         self.causes.append(cause)
+
+    def froze(self, cpu: int, start_s: float, duration_s: float) -> None:
+        self.freezes.setdefault(cpu, []).append((start_s, duration_s))
+
+    def frozen_s(self, start_s: float, end_s: float) -> float:
+        """The longest time any one CPU was frozen within [start_s, end_s)."""
+        return max((sum(max(0.0, min(end_s, t + d) - max(start_s, t)) for t, d in spans)
+                    for spans in self.freezes.values()), default=0.0)
 
     def _excused(self, start_s: float, end_s: float, topic: str = "", node: str = "") -> str:
         for c in self.causes:
@@ -83,10 +96,19 @@ class SoakLedger:
                 # Arrivals come in time order: two bisections, not a pass over the run.
                 times = self.arrivals.get(topic, [])
                 count = bisect.bisect_left(times, b) - bisect.bisect_left(times, a)
-                rate = count / self.window_s
+                rate, frozen = count / self.window_s, self.frozen_s(a, b)
+                running = count / max(self.window_s - frozen, 1e-9)
                 rows.append({"start_s": a, "topic": topic, "rate_hz": rate,
-                             "ratio": rate / hz, "excused_by": self._excused(a, b, topic=topic)})
+                             "ratio": rate / hz, "frozen_s": frozen,
+                             "ratio_running": running / hz,
+                             "excused_by": self._excused(a, b, topic=topic)})
         return rows
+
+    @staticmethod
+    def off_rate(window: dict) -> bool:
+        """Above nominal by the tolerance, or below it over the time the machine ran."""
+        return (window["ratio"] > 1.0 + RATE_TOLERANCE
+                or window["ratio_running"] < 1.0 - RATE_TOLERANCE)
 
     def stale_gaps(self, end_s: float) -> list[dict]:
         """Every gap in a node's diagnostics longer than ``STALE_AFTER_S``."""
@@ -115,16 +137,21 @@ class SoakLedger:
     def verdict(self, end_s: float) -> dict:
         """Everything the run must show, and whether it did."""
         windows = self.rate_windows(end_s)
-        off_rate = [w for w in windows if not w["excused_by"]
-                    and abs(w["ratio"] - 1.0) > RATE_TOLERANCE]
+        off_rate = [w for w in windows if not w["excused_by"] and self.off_rate(w)]
+        # Those the machine's freezes explain: below the tolerance over the whole window.
+        frozen_off = [w for w in windows if not w["excused_by"] and not self.off_rate(w)
+                      and w["ratio"] < 1.0 - RATE_TOLERANCE]
         gaps = self.stale_gaps(end_s)
         unexcused = [g for g in gaps if not g["excused_by"]]
         growth = self.memory_growth_mb()
         leaking = {p: g for p, g in growth.items() if g > MEMORY_GROWTH_LIMIT_MB}
         return {
             "windows": len(windows), "windows_excused": sum(1 for w in windows if w["excused_by"]),
-            "rates_off": off_rate, "stale_gaps": gaps, "stale_unexcused": unexcused,
+            "rates_off": off_rate, "rates_off_but_for_freezes": frozen_off,
+            "stale_gaps": gaps, "stale_unexcused": unexcused,
             "memory_growth_mb": growth, "memory_leaking": leaking,
+            "frozen_s_by_cpu": {cpu: sum(d for _t, d in spans)
+                                for cpu, spans in self.freezes.items()},
             "changes": len(self.causes),
             "passed": bool(windows) and not off_rate and not unexcused and not leaking,
         }

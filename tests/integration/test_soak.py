@@ -44,6 +44,10 @@ def test_a_short_soak_keeps_every_rate_and_report_through_live_changes(tmp_path)
     assert r["priorities"] == r["priorities_asked"] == {
         "plant": realtime.DEVICE_PRIORITY, "reference": rigs.LOOP_PRIORITY[
             "realtime_priority"], "controller": rigs.LOOP_PRIORITY["realtime_priority"]}, r
+    # The hypervisor's freezes were measured on every CPU: below its rate, a topic is
+    # checked over the time the machine ran (bench/soak_checks.py).
+    assert r["freeze_probe"] == "measured on CPUs " + ", ".join(
+        str(cpu) for cpu in sorted(os.sched_getaffinity(0))), r["freeze_probe"]
     # Every kind of change happened, and most windows were checked, not excused.
     kinds = r["changes_by_kind"]
     assert all(kinds[k] >= 1 for k in ("gains", "law", "trajectory", "reset", "restart")), kinds

@@ -7,6 +7,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
 
+import pytest
 from soak_checks import Cause, SoakLedger
 
 NODES = ("/plant: simulated rig", "/controller: controller")
@@ -55,6 +56,47 @@ def test_a_rate_off_by_less_than_ten_percent_passes_and_more_fails():
     for k in range(40):  # 48 extra messages in 5 s would be +19 %; 40 is +16 %
         fast.heard("servo/state", 30.0 + k * 0.01)
     assert not fast.verdict(40.0)["passed"]
+
+
+def test_time_a_cpu_was_frozen_comes_off_the_window_below_the_rate_and_not_above():
+    # 0.6 s without servo/state in the window from 20 s: 220 of 250, off by 12 % ...
+    ledger = _ledger(gap=("servo/state", 20.0, 20.6))
+    assert not ledger.verdict(40.0)["passed"]
+    # ... unless a CPU was frozen for most of it: 220 in 4.55 s is 0.967 of 50 Hz.
+    ledger.froze(0, 20.0, 0.1)
+    ledger.froze(1, 20.1, 0.2)
+    ledger.froze(1, 20.35, 0.25)
+    v = ledger.verdict(40.0)
+    assert v["passed"], v["rates_off"]
+    (w,) = [w for w in ledger.rate_windows(40.0)
+            if w["start_s"] == 20.0 and w["topic"] == "servo/state"]
+    assert v["rates_off_but_for_freezes"] == [w]  # said, not hidden
+    assert w["frozen_s"] == pytest.approx(0.45) and w["ratio"] == pytest.approx(0.88)
+    assert w["ratio_running"] == pytest.approx(220 / (4.55 * 50))
+    assert v["frozen_s_by_cpu"] == {0: pytest.approx(0.1), 1: pytest.approx(0.45)}
+    # The longest total of one CPU, not the sum over CPUs: a node runs on one at a time.
+    spread = _ledger(gap=("servo/state", 20.0, 20.6))
+    for cpu in range(4):
+        spread.froze(cpu, 20.0 + cpu, 0.1)  # 220 in 4.9 s: 0.898; in 4.6 s it would pass
+    assert not spread.verdict(40.0)["passed"]
+    # A freeze across a window's edge counts in each window for its part there.
+    edge = SoakLedger({"servo/state": 50.0}, ())
+    edge.froze(0, 19.7, 0.6)
+    assert edge.frozen_s(15.0, 20.0) == pytest.approx(0.3)
+    assert edge.frozen_s(20.0, 25.0) == pytest.approx(0.3)
+    assert edge.frozen_s(25.0, 30.0) == 0.0
+    # A freeze the node did not feel (it ran on another CPU) leaves its rate nominal:
+    # over the time the machine ran that is 11 % above, and no fault.
+    unfelt = _ledger()
+    unfelt.froze(0, 30.5, 0.5)
+    assert unfelt.verdict(40.0)["passed"]
+    # Above nominal a freeze excuses nothing: it cannot make a node publish more.
+    fast = SoakLedger({"servo/state": 50.0}, ())
+    extra = [30.0 + k * 0.01 for k in range(40)]
+    for t in sorted([k / 50 for k in range(2000)] + extra):
+        fast.heard("servo/state", t)
+    fast.froze(0, 30.5, 0.5)
+    assert [w["start_s"] for w in fast.verdict(40.0)["rates_off"]] == [30.0]
 
 
 def test_diagnostics_that_stop_are_stale_unless_the_node_was_being_restarted():
