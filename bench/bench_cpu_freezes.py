@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.probe is not None:
         try:
             r = probe(args.probe, args.cpu, sys.stdout if args.stream else None)
-        except KeyboardInterrupt:  # the soak stops its probes so
+        except KeyboardInterrupt:  # Ctrl-C of the soak reaches its probes too
             return 0
         if not args.stream:
             print(json.dumps(r))
