@@ -92,11 +92,12 @@ class SoakLedger:
         for i in range(n):
             a = self.warm_up_s + i * self.window_s
             b = a + self.window_s
+            frozen = self.frozen_s(a, b)  # the window's, whichever topic
             for topic, hz in self.nominal_hz.items():
                 # Arrivals come in time order: two bisections, not a pass over the run.
                 times = self.arrivals.get(topic, [])
                 count = bisect.bisect_left(times, b) - bisect.bisect_left(times, a)
-                rate, frozen = count / self.window_s, self.frozen_s(a, b)
+                rate = count / self.window_s
                 running = count / max(self.window_s - frozen, 1e-9)
                 rows.append({"start_s": a, "topic": topic, "rate_hz": rate,
                              "ratio": rate / hz, "frozen_s": frozen,
